@@ -1,0 +1,170 @@
+#include "spectrum.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+namespace kinespec::dsp {
+namespace {
+constexpr std::size_t kMinZeroPad = 2048;
+
+void check_weight(double k, const char* name) {
+  if (!std::isfinite(k) || k < 0) {
+    throw std::invalid_argument(std::string(name) + " = " + std::to_string(k) +
+                                " must be finite and >= 0");
+  }
+}
+
+// The two weighted sums of features(): s1 = sum P w1, sc = sum |c2| w2 / (1 + c1^2)^1.5.
+// Four partial sums each, so the loops vectorise without reassociating floating point; built for
+// AVX-512, AVX2 and baseline x86-64, picked at load time (the sqrt and division dominate).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+void feature_sums(const double* P, const double* w1, const double* w2, std::size_t bins,
+                  double inv_2df, double inv_df2, double& s1_out, double& sc_out) {
+  double s1[4] = {0, 0, 0, 0};
+  std::size_t m = 0;
+  for (; m + 4 <= bins; m += 4) {
+    for (int k = 0; k < 4; ++k) s1[k] += P[m + k] * w1[m + k];
+  }
+  for (; m < bins; ++m) s1[0] += P[m] * w1[m];
+  double sc[4] = {0, 0, 0, 0};
+  m = 1;
+  for (; m + 4 < bins; m += 4) {
+    for (int k = 0; k < 4; ++k) {
+      const std::size_t j = m + k;
+      const double c1 = (P[j + 1] - P[j - 1]) * inv_2df;
+      const double c2 = (P[j + 1] - 2.0 * P[j] + P[j - 1]) * inv_df2;
+      const double s = 1.0 + c1 * c1;
+      sc[k] += std::abs(c2) * w2[j] / (s * std::sqrt(s));
+    }
+  }
+  for (; m + 1 < bins; ++m) {
+    const double c1 = (P[m + 1] - P[m - 1]) * inv_2df;
+    const double c2 = (P[m + 1] - 2.0 * P[m] + P[m - 1]) * inv_df2;
+    const double s = 1.0 + c1 * c1;
+    sc[0] += std::abs(c2) * w2[m] / (s * std::sqrt(s));
+  }
+  s1_out = (s1[0] + s1[1]) + (s1[2] + s1[3]);
+  sc_out = (sc[0] + sc[1]) + (sc[2] + sc[3]);
+}
+
+// f^k with 0^0 = 1.
+double freq_pow(double f, double k) { return k == 0.0 ? 1.0 : std::pow(f, k); }
+}  // namespace
+
+std::size_t zero_pad_length(std::size_t n) noexcept {
+  std::size_t p = kMinZeroPad;
+  while (p < n) p *= 2;
+  return p;
+}
+
+std::vector<double> hann_window(std::size_t n) {
+  if (n < 2) throw std::invalid_argument("hann_window: n = " + std::to_string(n) + ", need >= 2");
+  std::vector<double> w(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    w[i] = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * double(i) / double(n - 1)));
+  }
+  return w;
+}
+
+double weighted_log_integral(std::span<const double> density, double df_hz, double k) {
+  check_weight(k, "frequency weight k");
+  double sum = 0.0;
+  for (std::size_t m = 0; m < density.size(); ++m) {
+    sum += density[m] * freq_pow(double(m) * df_hz, k);
+  }
+  return std::log(sum * df_hz);
+}
+
+std::vector<double> curvature_density(std::span<const double> psd, double df_hz) {
+  std::vector<double> c(psd.size(), 0.0);
+  for (std::size_t m = 1; m + 1 < psd.size(); ++m) {
+    const double c1 = (psd[m + 1] - psd[m - 1]) / (2.0 * df_hz);
+    const double c2 = (psd[m + 1] - 2.0 * psd[m] + psd[m - 1]) / (df_hz * df_hz);
+    const double s = 1.0 + c1 * c1;
+    c[m] = std::abs(c2) / (s * std::sqrt(s));
+  }
+  return c;
+}
+
+SpectrumAnalyzer::SpectrumAnalyzer(std::size_t max_samples, double dt_s, FeatureWeights weights)
+    : max_samples_(max_samples), dt_s_(dt_s), weights_(weights) {
+  if (max_samples < 2) {
+    throw std::invalid_argument("SpectrumAnalyzer: max_samples = " + std::to_string(max_samples) +
+                                ", need >= 2");
+  }
+  if (!std::isfinite(dt_s) || dt_s <= 0) {
+    throw std::invalid_argument("SpectrumAnalyzer: dt_s = " + std::to_string(dt_s) +
+                                " must be finite and > 0");
+  }
+  check_weight(weights.k1, "k1");
+  check_weight(weights.k2, "k2");
+  for (std::size_t n = kMinZeroPad; n <= zero_pad_length(max_samples); n *= 2) {
+    Plan p{RealFft(n), {}, {}, std::vector<double>(n / 2 + 1)};
+    const double df = 1.0 / (double(n) * dt_s);
+    p.w1.resize(n / 2 + 1);
+    p.w2.resize(n / 2 + 1);
+    for (std::size_t m = 0; m <= n / 2; ++m) {
+      p.w1[m] = freq_pow(double(m) * df, weights.k1) * df;
+      p.w2[m] = freq_pow(double(m) * df, weights.k2) * df;
+    }
+    plans_.push_back(std::move(p));
+  }
+  window_.reserve(max_samples);
+}
+
+SpectrumAnalyzer::Plan& SpectrumAnalyzer::plan_for(std::size_t n) {
+  std::size_t i = 0;
+  while (plans_[i].fft.size() < n) ++i;
+  current_ = i;
+  return plans_[i];
+}
+
+std::span<const double> SpectrumAnalyzer::psd(std::span<const double> v) {
+  const std::size_t n = v.size();
+  if (n < 2 || n > max_samples_) {
+    throw std::invalid_argument("SpectrumAnalyzer::psd: series of " + std::to_string(n) +
+                                " samples, need 2.." + std::to_string(max_samples_));
+  }
+  if (window_.size() != n) {  // capacity reserved: no allocation
+    window_.resize(n);
+    s2_ = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      window_[i] = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * double(i) / double(n - 1)));
+      s2_ += window_[i] * window_[i];
+    }
+  }
+  Plan& p = plan_for(n);
+  double* in = p.fft.input().data();
+  const double* w = window_.data();
+  for (std::size_t i = 0; i < n; ++i) in[i] = v[i] * w[i];
+  std::fill(in + n, in + p.fft.size(), 0.0);
+  p.fft.execute();
+  // Interleaved re, im of the n_zp/2 + 1 outputs.
+  const double* out = reinterpret_cast<const double*>(p.fft.output().data());
+  const std::size_t bins = p.psd.size();
+  const double scale = dt_s_ / s2_;
+  double* P = p.psd.data();
+  for (std::size_t m = 0; m < bins; ++m) {
+    P[m] = 2.0 * scale * (out[2 * m] * out[2 * m] + out[2 * m + 1] * out[2 * m + 1]);
+  }
+  P[0] *= 0.5;  // DC and Nyquist bins are counted once
+  P[bins - 1] *= 0.5;
+  return p.psd;
+}
+
+Features SpectrumAnalyzer::features(std::span<const double> v) {
+  const double* P = psd(v).data();
+  const Plan& p = plans_[current_];
+  const std::size_t bins = p.psd.size();
+  const double df = 1.0 / (double(p.fft.size()) * dt_s_);
+  double s1 = 0.0, sc = 0.0;
+  feature_sums(P, p.w1.data(), p.w2.data(), bins, 0.5 / df, 1.0 / (df * df), s1, sc);
+  return {std::log(s1), std::log(sc)};
+}
+
+}  // namespace kinespec::dsp

@@ -1,0 +1,12 @@
+include(GoogleTest)
+
+add_executable(dsp_tests dsp_filter_test.cpp dsp_spectrum_test.cpp dsp_cluster_test.cpp)
+target_link_libraries(dsp_tests PRIVATE kinespec::dsp GTest::gtest_main)
+target_compile_definitions(dsp_tests PRIVATE
+  KINESPEC_TEST_REFERENCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/reference")
+gtest_discover_tests(dsp_tests DISCOVERY_TIMEOUT 60)
+
+# Command-line tests: real processes checked against scipy/numpy, run with Debian's python3.
+set(KINESPEC_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with Debian's numpy/scipy/sklearn")
+add_test(NAME cli_dsp COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_dsp_test.py
+         $<TARGET_FILE:kinespec>)

@@ -1,0 +1,150 @@
+// PSD, q1 and qc against an independent numpy implementation of METHOD.md sections 4-5
+// (tests/reference/gen_dsp_reference.py, spectrum.txt), plus Parseval and a sinusoid's bin.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <numeric>
+
+#include "dsp/motion.hpp"
+#include "dsp/spectrum.hpp"
+#include "reference_file.hpp"
+
+namespace kd = kinespec::dsp;
+
+TEST(Spectrum, ZeroPadLength) {
+  EXPECT_EQ(kd::zero_pad_length(2), 2048u);
+  EXPECT_EQ(kd::zero_pad_length(2048), 2048u);
+  EXPECT_EQ(kd::zero_pad_length(2049), 4096u);
+  EXPECT_EQ(kd::zero_pad_length(5000), 8192u);
+}
+
+// P(m) to 1e-12 of its peak, q1 and qc to 1e-9 relative, for 5 series (N_ZP 2048 and 4096,
+// N = 2048 and 2049 on the padding boundary) and 7 weight pairs including real-valued ones.
+TEST(Spectrum, MatchesNumpyReference) {
+  const auto ref = kinespec::test::read_reference("spectrum.txt");
+  std::size_t i = 0, cases = 0;
+  while (i < ref.size()) {
+    ASSERT_EQ(ref[i].tag, "spectrum");
+    const double rate = ref[i].num(0);
+    const std::size_t n_zp = std::stoul(ref[i].words[2]);
+    const double df = ref[i].num(3);
+    const auto v = ref[i + 1].nums();
+    const auto P = ref[i + 2].nums();
+    i += 3;
+    kd::SpectrumAnalyzer an(v.size(), 1.0 / rate);
+    const auto mine = an.psd(v);
+    EXPECT_EQ(an.n_zp(), n_zp);
+    EXPECT_NEAR(an.df_hz(), df, 1e-15);
+    ASSERT_EQ(mine.size(), P.size());
+    const double peak = *std::max_element(P.begin(), P.end());
+    for (std::size_t m = 0; m < P.size(); ++m) ASSERT_NEAR(mine[m], P[m], 1e-12 * peak) << m;
+    for (; i < ref.size() && ref[i].tag == "features"; ++i) {
+      const kd::FeatureWeights w{ref[i].num(0), ref[i].num(1)};
+      kd::SpectrumAnalyzer wa(v.size(), 1.0 / rate, w);
+      const kd::Features f = wa.features(v);
+      EXPECT_NEAR(f.q1, ref[i].num(2), 1e-9 * std::abs(ref[i].num(2))) << w.k1;
+      EXPECT_NEAR(f.qc, ref[i].num(3), 1e-9 * std::abs(ref[i].num(3))) << w.k2;
+      // The free functions the study uses give the same numbers.
+      const std::vector<double> Pv(mine.begin(), mine.end());
+      EXPECT_NEAR(kd::weighted_log_integral(Pv, df, w.k1), f.q1, 1e-12 * std::abs(f.q1) + 1e-12);
+      EXPECT_NEAR(kd::weighted_log_integral(kd::curvature_density(Pv, df), df, w.k2), f.qc,
+                  1e-12 * std::abs(f.qc) + 1e-12);
+    }
+    ++cases;
+  }
+  EXPECT_EQ(cases, 5u);
+}
+
+// Parseval for the Heinzel normalisation: sum P(m) df = sum (v w)^2 / S2 over the one-sided
+// spectrum (bins 0 and N_ZP/2 counted once), since sum |V|^2 = N_ZP sum (v w)^2.
+TEST(Spectrum, Parseval) {
+  for (std::size_t n : {2u, 3u, 100u, 480u, 2048u, 3001u}) {
+    std::vector<double> v(n);
+    for (std::size_t i = 0; i < n; ++i) v[i] = 1.0 + std::sin(0.37 * double(i)) + 0.01 * double(i % 7);
+    const double dt = 1.0 / 120.0;
+    kd::SpectrumAnalyzer an(n, dt);
+    const auto P = an.psd(v);
+    const double lhs = std::accumulate(P.begin(), P.end(), 0.0) * an.df_hz();
+    const auto w = kd::hann_window(n);
+    double e = 0, s2 = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      e += v[i] * w[i] * v[i] * w[i];
+      s2 += w[i] * w[i];
+    }
+    if (n == 2) {  // the window is 0 at both ends: no energy at all
+      EXPECT_EQ(e, 0.0);
+      continue;
+    }
+    EXPECT_NEAR(lhs, e / s2, 1e-12 * (e / s2)) << n;
+  }
+}
+
+// A sinusoid at an exact bin frequency has its PSD peak in that bin.
+TEST(Spectrum, SinusoidPeakInItsBin) {
+  const double rate = 120.0;
+  const std::size_t n = 2048;
+  const double df = rate / double(n);
+  for (std::size_t bin : {10u, 77u, 300u}) {
+    std::vector<double> v(n);
+    for (std::size_t i = 0; i < n; ++i)
+      v[i] = std::sin(2 * std::numbers::pi * double(bin) * df * double(i) / rate);
+    kd::SpectrumAnalyzer an(n, 1.0 / rate);
+    const auto P = an.psd(v);
+    const auto peak = std::max_element(P.begin(), P.end()) - P.begin();
+    EXPECT_EQ(std::size_t(peak), bin);
+  }
+}
+
+TEST(Spectrum, RejectsBadInput) {
+  EXPECT_THROW(kd::SpectrumAnalyzer(1, 0.01), std::invalid_argument);
+  EXPECT_THROW(kd::SpectrumAnalyzer(10, -0.01), std::invalid_argument);
+  EXPECT_THROW(kd::SpectrumAnalyzer(10, NAN), std::invalid_argument);
+  EXPECT_THROW(kd::SpectrumAnalyzer(10, 0.01, {-1, 0}), std::invalid_argument);
+  EXPECT_THROW(kd::SpectrumAnalyzer(10, 0.01, {0, NAN}), std::invalid_argument);
+  kd::SpectrumAnalyzer an(10, 0.01);
+  std::vector<double> one{1.0}, many(11, 1.0), empty;
+  EXPECT_THROW((void)an.psd(one), std::invalid_argument);
+  EXPECT_THROW((void)an.psd(empty), std::invalid_argument);
+  EXPECT_THROW((void)an.psd(many), std::invalid_argument);
+  // No motion: the features are -infinity, never a made-up number.
+  std::vector<double> still(10, 0.0);
+  const auto f = an.features(still);
+  EXPECT_TRUE(std::isinf(f.q1) && f.q1 < 0);
+  EXPECT_TRUE(std::isinf(f.qc) && f.qc < 0);
+}
+
+TEST(Motion, SpeedOfKnownTrajectory) {
+  // Two "joints" moving at constant velocity (3,4,0) and (0,0,0): speed 5 / dt... per frame 5.
+  std::vector<double> pos;
+  for (int n = 0; n < 5; ++n) {
+    pos.insert(pos.end(), {3.0 * n, 4.0 * n, 0.0, 1.0, 1.0, 1.0});
+  }
+  const auto v = kd::motion_speed(pos, 6, 0.5);
+  ASSERT_EQ(v.size(), 4u);
+  for (double x : v) EXPECT_DOUBLE_EQ(x, 10.0);
+}
+
+TEST(Motion, SpeedRejectsBadInput) {
+  std::vector<double> pos(12, 0.0);
+  EXPECT_THROW((void)kd::motion_speed(pos, 5, 0.1), std::invalid_argument);
+  EXPECT_THROW((void)kd::motion_speed(std::vector<double>(6, 0.0), 6, 0.1), std::invalid_argument);
+  EXPECT_THROW((void)kd::motion_speed(pos, 6, 0.0), std::invalid_argument);
+  pos[7] = NAN;
+  try {
+    (void)kd::motion_speed(pos, 6, 0.1);
+    FAIL() << "no throw";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("frame 1 value 1"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Motion, StationaryTrim) {
+  // mean = (0+0+4+1+4+0)/6 = 1.5, threshold 1.125: samples 2 and 4 are above.
+  const std::vector<double> v{0, 0, 4, 1, 4, 0};
+  EXPECT_EQ(kd::stationary_trim(v), (kd::IndexRange{2, 5}));
+  EXPECT_EQ(kd::stationary_trim(std::vector<double>(4, 0.0)), (kd::IndexRange{0, 4}));
+  EXPECT_EQ(kd::stationary_trim(std::vector<double>{}), (kd::IndexRange{0, 0}));
+  // constant motion: nothing is above 0.75 * mean? every sample is (1 > 0.75).
+  EXPECT_EQ(kd::stationary_trim(std::vector<double>(5, 1.0)), (kd::IndexRange{0, 5}));
+}

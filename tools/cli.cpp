@@ -1,0 +1,119 @@
+#include "cli.hpp"
+
+#include <charconv>
+#include <cctype>
+#include <cmath>
+#include <utility>
+
+namespace kinespec::cli {
+
+bool Args::help() {
+  bool h = false;
+  std::erase_if(tokens_, [&](const std::string& t) {
+    if (t == "--help" || t == "-h") return h = true;
+    return false;
+  });
+  return h;
+}
+
+bool Args::flag(const std::string& name) {
+  const std::string key = "--" + name;
+  bool found = false;
+  std::erase_if(tokens_, [&](const std::string& t) {
+    if (t == key) return found = true;
+    return false;
+  });
+  return found;
+}
+
+std::vector<std::string> Args::values(const std::string& name) {
+  const std::string key = "--" + name;
+  std::vector<std::string> out;
+  std::vector<std::string> rest;
+  for (std::size_t i = 0; i < tokens_.size(); ++i) {
+    const std::string& t = tokens_[i];
+    if (t == key) {
+      if (i + 1 >= tokens_.size()) throw UsageError(key + " needs a value");
+      out.push_back(tokens_[++i]);
+    } else if (t.rfind(key + "=", 0) == 0) {
+      out.push_back(t.substr(key.size() + 1));
+    } else {
+      rest.push_back(t);
+    }
+  }
+  tokens_ = std::move(rest);
+  return out;
+}
+
+std::optional<std::string> Args::value(const std::string& name) {
+  auto v = values(name);
+  if (v.empty()) return std::nullopt;
+  return v.back();
+}
+
+std::string Args::value_or(const std::string& name, const std::string& fallback) {
+  return value(name).value_or(fallback);
+}
+
+std::string Args::required(const std::string& name) {
+  auto v = value(name);
+  if (!v) throw UsageError("--" + name + " is required");
+  return *v;
+}
+
+double parse_double(const std::string& token, const std::string& what) {
+  double v = 0;
+  const char* end = token.data() + token.size();
+  auto [p, ec] = std::from_chars(token.data(), end, v);
+  if (ec != std::errc() || p != end || !std::isfinite(v)) {
+    throw UsageError(what + ": '" + token + "' is not a finite number");
+  }
+  return v;
+}
+
+long long parse_integer(const std::string& token, const std::string& what) {
+  long long v = 0;
+  const char* end = token.data() + token.size();
+  auto [p, ec] = std::from_chars(token.data(), end, v);
+  if (ec != std::errc() || p != end) throw UsageError(what + ": '" + token + "' is not an integer");
+  return v;
+}
+
+std::optional<double> Args::number(const std::string& name) {
+  auto v = value(name);
+  if (!v) return std::nullopt;
+  return parse_double(*v, "--" + name);
+}
+
+double Args::number_or(const std::string& name, double fallback) {
+  return number(name).value_or(fallback);
+}
+
+std::optional<long long> Args::integer(const std::string& name) {
+  auto v = value(name);
+  if (!v) return std::nullopt;
+  return parse_integer(*v, "--" + name);
+}
+
+long long Args::integer_or(const std::string& name, long long fallback) {
+  return integer(name).value_or(fallback);
+}
+
+std::vector<std::string> Args::positionals() {
+  for (const std::string& t : tokens_) {
+    if (t.size() > 1 && t[0] == '-' && !(t.size() > 1 && (std::isdigit(t[1]) || t[1] == '.'))) {
+      throw UsageError("unknown option '" + t + "'");
+    }
+  }
+  return std::exchange(tokens_, {});
+}
+
+void Args::finish() {
+  if (!tokens_.empty()) {
+    const std::string& t = tokens_.front();
+    throw UsageError(t.rfind("-", 0) == 0 ? "unknown option '" + t + "'"
+                                          : "unexpected argument '" + t + "'");
+  }
+}
+
+}  // namespace kinespec::cli

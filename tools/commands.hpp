@@ -1,0 +1,26 @@
+#pragma once
+/// \file commands.hpp
+/// The kinespec subcommands. Each takes the arguments after its name and returns the exit status
+/// (0 ok, 1 runtime failure such as a bad input file, 2 usage error); they throw cli::UsageError
+/// for usage mistakes and std::exception for other failures, which main() reports.
+
+#include <string>
+#include <vector>
+
+#include "cli.hpp"
+
+namespace kinespec::tools {
+
+struct Command {
+  const char* name;
+  const char* summary;
+  int (*run)(cli::Args&);
+};
+
+int cmd_design(cli::Args& args);
+int cmd_spectrum(cli::Args& args);
+
+/// Every subcommand, in the order `kinespec --help` lists them.
+const std::vector<Command>& commands();
+
+}  // namespace kinespec::tools

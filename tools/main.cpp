@@ -1,0 +1,62 @@
+// kinespec: the command-line entry point. Dispatches to the subcommands in commands.hpp and is
+// the one place where exceptions become messages and exit codes.
+#include <cstdio>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+
+namespace kt = kinespec::tools;
+
+namespace {
+void usage(std::FILE* out) {
+  std::fprintf(out,
+               "usage: kinespec SUBCOMMAND [options]   (kinespec SUBCOMMAND --help for its options)\n\n"
+               "kinespec analyses motion capture live: spectral motion features q1 (intensity) and\n"
+               "qc (complexity) and the nearest motion category, per performer.\n\nsubcommands:\n");
+  for (const auto& c : kt::commands()) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
+}
+}  // namespace
+
+namespace kinespec::tools {
+const std::vector<Command>& commands() {
+  static const std::vector<Command> all = {
+      {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",
+       cmd_design},
+      {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum},
+  };
+  return all;
+}
+}  // namespace kinespec::tools
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    usage(stderr);
+    return 2;
+  }
+  const std::string sub = argv[1];
+  if (sub == "--help" || sub == "-h" || sub == "help") {
+    usage(stdout);
+    return 0;
+  }
+  for (const auto& c : kt::commands()) {
+    if (sub != c.name) continue;
+    kinespec::cli::Args args(std::vector<std::string>(argv + 2, argv + argc));
+    try {
+      return c.run(args);
+    } catch (const kinespec::cli::UsageError& e) {
+      std::fprintf(stderr, "kinespec %s: %s (see kinespec %s --help)\n", c.name, e.what(), c.name);
+      return 2;
+    } catch (const std::invalid_argument& e) {
+      std::fprintf(stderr, "kinespec %s: invalid argument: %s\n", c.name, e.what());
+      return 2;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "kinespec %s: error: %s\n", c.name, e.what());
+      return 1;
+    }
+  }
+  std::fprintf(stderr, "kinespec: unknown subcommand '%s'\n\n", sub.c_str());
+  usage(stderr);
+  return 2;
+}
