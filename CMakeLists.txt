@@ -22,6 +22,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
 
 add_subdirectory(dsp)
+add_subdirectory(mocap)
 add_subdirectory(tools)
 
 if(KINESPEC_BUILD_TESTS)

@@ -1,9 +1,11 @@
 add_library(kinespec_dsp
+  clip_features.cpp
   cluster.cpp
   fft.cpp
   filter_design.cpp
   motion.cpp
   offline_filter.cpp
+  pose.cpp
   sos_filter.cpp
   spectrum.cpp
 )

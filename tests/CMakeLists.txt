@@ -10,3 +10,12 @@ gtest_discover_tests(dsp_tests DISCOVERY_TIMEOUT 60)
 set(KINESPEC_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with Debian's numpy/scipy/sklearn")
 add_test(NAME cli_dsp COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_dsp_test.py
          $<TARGET_FILE:kinespec>)
+
+get_filename_component(KINESPEC_DEFAULT_CMU_DIR "${CMAKE_SOURCE_DIR}/../shared/cmu" ABSOLUTE)
+add_executable(mocap_tests mocap_test.cpp)
+target_link_libraries(mocap_tests PRIVATE kinespec::mocap GTest::gtest_main)
+target_compile_definitions(mocap_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")
+gtest_discover_tests(mocap_tests DISCOVERY_TIMEOUT 60)
+
+add_test(NAME mocap_fk COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/mocap_fk_test.py
+         $<TARGET_FILE:kinespec>)

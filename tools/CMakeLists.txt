@@ -3,7 +3,10 @@ add_executable(kinespec
   cli.cpp
   cmd_design.cpp
   cmd_spectrum.cpp
+  cmd_features.cpp
+  cmd_positions.cpp
+  pipeline_options.cpp
   series_file.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kinespec PRIVATE kinespec::dsp nlohmann_json::nlohmann_json)
+target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap nlohmann_json::nlohmann_json)

@@ -19,6 +19,8 @@ struct Command {
 
 int cmd_design(cli::Args& args);
 int cmd_spectrum(cli::Args& args);
+int cmd_features(cli::Args& args);
+int cmd_positions(cli::Args& args);
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

@@ -25,6 +25,8 @@ const std::vector<Command>& commands() {
       {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",
        cmd_design},
       {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum},
+      {"features", "q1 and qc of mocap clips (BVH, ASF/AMC), offline", cmd_features},
+      {"positions", "world joint positions of a clip (forward kinematics)", cmd_positions},
   };
   return all;
 }

@@ -1,0 +1,142 @@
+#include <fstream>
+#include <sstream>
+
+#include "readers.hpp"
+#include "text_scanner.hpp"
+
+namespace kinespec::mocap {
+
+namespace detail {
+std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ParseError(path + ": cannot open");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+}  // namespace detail
+
+namespace {
+
+using detail::Scanner;
+
+Channel parse_channel(Scanner& s, std::string_view t) {
+  if (t == "Xposition") return Channel::x_position;
+  if (t == "Yposition") return Channel::y_position;
+  if (t == "Zposition") return Channel::z_position;
+  if (t == "Xrotation") return Channel::x_rotation;
+  if (t == "Yrotation") return Channel::y_rotation;
+  if (t == "Zrotation") return Channel::z_rotation;
+  s.fail_token(t, "a channel name (Xposition ... Zrotation)");
+}
+
+// Parses the body `{ OFFSET ... CHANNELS ... JOINT ... End Site ... }` of joint `index`.
+void parse_joint_body(Scanner& s, Skeleton& sk, int index, int depth) {
+  if (depth > 256) s.fail("hierarchy nested deeper than 256 levels");
+  s.expect("{");
+  bool have_offset = false;
+  for (;;) {
+    const auto t = s.next();
+    if (t == "}") break;
+    if (t == "OFFSET") {
+      for (int a = 0; a < 3; ++a) sk.joints[std::size_t(index)].offset[a] = s.next_number("an OFFSET value");
+      have_offset = true;
+    } else if (t == "CHANNELS") {
+      const auto nt = s.next();
+      const double n = s.number(nt, "a channel count");
+      if (n < 0 || n > 6 || n != std::floor(n)) s.fail_token(nt, "a channel count 0..6");
+      for (int c = 0; c < int(n); ++c)
+        sk.joints[std::size_t(index)].channels.push_back(parse_channel(s, s.next()));
+    } else if (t == "JOINT") {
+      const auto name = s.next();
+      if (name.empty() || name == "{") s.fail_token(name, "a joint name");
+      Joint j;
+      j.name = std::string(name);
+      j.parent = index;
+      sk.joints.push_back(j);
+      parse_joint_body(s, sk, int(sk.joints.size() - 1), depth + 1);
+    } else if (t == "End") {
+      s.expect("Site");
+      Joint j;
+      j.name = sk.joints[std::size_t(index)].name + "_end";
+      j.parent = index;
+      j.end_site = true;
+      sk.joints.push_back(j);
+      const int e = int(sk.joints.size() - 1);
+      s.expect("{");
+      s.expect("OFFSET");
+      for (int a = 0; a < 3; ++a) sk.joints[std::size_t(e)].offset[a] = s.next_number("an OFFSET value");
+      s.expect("}");
+    } else {
+      s.fail_token(t, "OFFSET, CHANNELS, JOINT, End Site or '}'");
+    }
+  }
+  if (!have_offset) s.fail("joint '" + sk.joints[std::size_t(index)].name + "' has no OFFSET");
+}
+
+}  // namespace
+
+Clip parse_bvh(const std::string& text, const std::string& name) {
+  Scanner s(text, name);
+  Clip clip;
+  clip.format = "bvh";
+  clip.source = name;
+  clip.units = "file units";
+  s.expect("HIERARCHY");
+  s.expect("ROOT");
+  const auto root = s.next();
+  if (root.empty()) s.fail_token(root, "the root joint's name");
+  clip.skeleton.joints.push_back(Joint{std::string(root), -1, {}, Eigen::Matrix3d::Identity(), {}, false});
+  parse_joint_body(s, clip.skeleton, 0, 0);
+  {
+    // names must be unique: profiles and streams address joints by name
+    const auto& js = clip.skeleton.joints;
+    for (std::size_t i = 0; i < js.size(); ++i)
+      for (std::size_t k = i + 1; k < js.size(); ++k)
+        if (js[i].name == js[k].name) s.fail("joint name '" + js[i].name + "' appears twice");
+  }
+  s.expect("MOTION");
+  s.expect("Frames:");
+  const auto ft = s.next();
+  const double frames = s.number(ft, "a frame count");
+  if (frames < 1 || frames != std::floor(frames)) s.fail_token(ft, "a frame count >= 1");
+  s.expect("Frame");
+  s.expect("Time:");
+  const auto tt = s.next();
+  clip.frame_time_s = s.number(tt, "a frame time in seconds");
+  if (clip.frame_time_s <= 0) s.fail_token(tt, "a frame time > 0");
+  clip.frames = static_cast<std::size_t>(frames);
+  const std::size_t nch = clip.skeleton.channel_count();
+  clip.values.resize(clip.frames * nch);
+  s.skip_line();
+  for (std::size_t f = 0; f < clip.frames; ++f) {
+    if (s.at_end()) {
+      s.fail("MOTION data ends after " + std::to_string(f) + " of " + std::to_string(clip.frames) +
+             " frames (truncated file?)");
+    }
+    double* row = clip.values.data() + f * nch;
+    for (std::size_t c = 0; c < nch; ++c) {
+      const auto t = s.next_on_line();
+      if (t.empty()) {
+        s.fail("frame " + std::to_string(f + 1) + " has " + std::to_string(c) + " values, expected " +
+               std::to_string(nch) + " (one per channel)");
+      }
+      row[c] = s.number(t, "a channel value");
+    }
+    const auto extra = s.next_on_line();
+    if (!extra.empty()) {
+      s.fail("frame " + std::to_string(f + 1) + " has more than " + std::to_string(nch) +
+             " values (one per channel)");
+    }
+  }
+  if (!s.at_end()) {
+    const auto t = s.next();
+    s.fail_token(t, "end of file after " + std::to_string(clip.frames) + " frames (Frames: says " +
+                        std::to_string(clip.frames) + ")");
+  }
+  return clip;
+}
+
+Clip read_bvh(const std::string& path) { return parse_bvh(detail::read_file(path), path); }
+
+}  // namespace kinespec::mocap

@@ -1,0 +1,139 @@
+#include "profile.hpp"
+
+#include <algorithm>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+namespace kinespec::mocap {
+
+const std::vector<SkeletonProfile>& builtin_profiles() {
+  // Order of `major`: L/R shoulder, L/R elbow, L/R wrist, L/R fingers, L/R knee, L/R ankle,
+  // L/R toes, neck, head.
+  static const std::vector<SkeletonProfile> all = {
+      {"cmu-asf",
+       {"lhumerus", "rhumerus", "lradius", "rradius", "lwrist", "rwrist", "lfingers", "rfingers",
+        "ltibia", "rtibia", "lfoot", "rfoot", "ltoes", "rtoes", "lowerneck", "head"},
+       "root", "lfemur", "rfemur", "upperback"},
+      {"cgspeed-mb",
+       {"LeftArm", "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand", "LFingers",
+        "RFingers", "LeftLeg", "RightLeg", "LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase",
+        "Neck", "Head"},
+       "Hips", "LeftUpLeg", "RightUpLeg", "Spine"},
+      {"cgspeed-daz",
+       {"lShldr", "rShldr", "lForeArm", "rForeArm", "lHand", "rHand", "lMid1", "rMid1", "lShin",
+        "rShin", "lFoot", "rFoot", "lFoot_end", "rFoot_end", "neck", "head"},
+       "hip", "lThigh", "rThigh", "chest"},
+      {"smpl",
+       {"lshoulder", "rshoulder", "lelbow", "relbow", "lwrist", "rwrist", "lwrist", "rwrist",
+        "lknee", "rknee", "lankle", "rankle", "ltoe", "rtoe", "lowerneck", "upperneck"},
+       "root", "lhip", "rhip", "upperback"},
+  };
+  return all;
+}
+
+namespace {
+int index_of(const std::vector<std::string>& names, const std::string& n) {
+  const auto it = std::find(names.begin(), names.end(), n);
+  return it == names.end() ? -1 : int(it - names.begin());
+}
+std::vector<std::string> missing(const SkeletonProfile& p, const std::vector<std::string>& names) {
+  std::vector<std::string> m;
+  auto check = [&](const std::string& n) {
+    if (index_of(names, n) < 0 && std::find(m.begin(), m.end(), n) == m.end()) m.push_back(n);
+  };
+  for (const auto& n : p.major) check(n);
+  check(p.pelvis);
+  check(p.left_hip);
+  check(p.right_hip);
+  check(p.spine);
+  return m;
+}
+}  // namespace
+
+std::optional<ResolvedProfile> resolve(const SkeletonProfile& p,
+                                       const std::vector<std::string>& names) {
+  if (!missing(p, names).empty()) return std::nullopt;
+  ResolvedProfile r;
+  r.name = p.name;
+  for (std::size_t i = 0; i < p.major.size(); ++i) r.major[i] = index_of(names, p.major[i]);
+  r.pelvis = index_of(names, p.pelvis);
+  r.left_hip = index_of(names, p.left_hip);
+  r.right_hip = index_of(names, p.right_hip);
+  r.spine = index_of(names, p.spine);
+  return r;
+}
+
+ResolvedProfile detect_profile(const std::vector<std::string>& names) {
+  std::string best;
+  std::size_t best_missing = std::numeric_limits<std::size_t>::max();
+  std::vector<std::string> best_list;
+  for (const auto& p : builtin_profiles()) {
+    if (auto r = resolve(p, names)) return *r;
+    const auto m = missing(p, names);
+    if (m.size() < best_missing) {
+      best_missing = m.size();
+      best = p.name;
+      best_list = m;
+    }
+  }
+  std::string msg = "skeleton matches no built-in profile (cmu-asf, cgspeed-mb, cgspeed-daz, smpl); "
+                    "closest is " + best + ", which needs joints";
+  for (const auto& n : best_list) msg += " " + n;
+  msg += "; give a mapping file with --profile FILE";
+  throw std::runtime_error(msg);
+}
+
+SkeletonProfile read_profile_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open");
+  SkeletonProfile p;
+  p.name = "file:" + path;
+  std::vector<std::string> roles(dsp::kMajorJointNames.begin(), dsp::kMajorJointNames.end());
+  roles.insert(roles.end(), {"pelvis", "left_hip", "right_hip", "spine"});
+  std::vector<std::string> value(roles.size());
+  std::string line;
+  std::size_t n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    std::istringstream is(line);
+    std::string role, joint, extra;
+    if (!(is >> role) || role[0] == '#') continue;
+    const auto at = std::string(path) + ":" + std::to_string(n) + ": ";
+    if (!(is >> joint)) throw std::runtime_error(at + "role '" + role + "' has no joint name");
+    if (is >> extra) throw std::runtime_error(at + "expected 'ROLE JOINT', found more");
+    const auto it = std::find(roles.begin(), roles.end(), role);
+    if (it == roles.end()) throw std::runtime_error(at + "unknown role '" + role + "'");
+    auto& slot = value[std::size_t(it - roles.begin())];
+    if (!slot.empty()) throw std::runtime_error(at + "role '" + role + "' given twice");
+    slot = joint;
+  }
+  for (std::size_t i = 0; i < roles.size(); ++i)
+    if (value[i].empty()) throw std::runtime_error(path + ": role '" + roles[i] + "' is missing");
+  for (std::size_t i = 0; i < dsp::kMajorJoints; ++i) p.major[i] = value[i];
+  p.pelvis = value[16];
+  p.left_hip = value[17];
+  p.right_hip = value[18];
+  p.spine = value[19];
+  return p;
+}
+
+std::vector<std::string> joint_names(const Skeleton& sk) {
+  std::vector<std::string> n;
+  for (const auto& j : sk.joints) n.push_back(j.name);
+  return n;
+}
+
+double neutral_height(const Skeleton& sk, int up_axis) {
+  Pose pose;
+  forward_kinematics(sk, nullptr, pose);
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const auto& p : pose.positions) {
+    lo = std::min(lo, p[up_axis]);
+    hi = std::max(hi, p[up_axis]);
+  }
+  return hi - lo;
+}
+
+}  // namespace kinespec::mocap

@@ -1,0 +1,54 @@
+#pragma once
+/// \file profile.hpp
+/// Skeleton profiles: which joints of a skeleton are the 16 major joints of METHOD.md and the
+/// pelvis frame, for every skeleton convention in ../shared/cmu, detected from joint names, plus
+/// user mapping files for other skeletons. The table in the README documents each choice.
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "dsp/pose.hpp"
+#include "skeleton.hpp"
+
+namespace kinespec::mocap {
+
+/// Joint names for each role. Roles: the 16 major joints in dsp::kMajorJointNames order, then
+/// pelvis (the frame origin), left_hip, right_hip, spine (a point above the pelvis on the spine;
+/// these three build the frame when only positions are known).
+struct SkeletonProfile {
+  std::string name;
+  std::array<std::string, dsp::kMajorJoints> major;
+  std::string pelvis, left_hip, right_hip, spine;
+};
+
+/// A profile resolved against one skeleton: joint indices.
+struct ResolvedProfile {
+  std::string name;
+  std::array<int, dsp::kMajorJoints> major{};
+  int pelvis = -1, left_hip = -1, right_hip = -1, spine = -1;
+};
+
+/// The built-in profiles: cmu-asf, cgspeed-mb, cgspeed-daz, smpl.
+[[nodiscard]] const std::vector<SkeletonProfile>& builtin_profiles();
+
+/// Resolves `p` against joint names; std::nullopt if a name is missing.
+[[nodiscard]] std::optional<ResolvedProfile> resolve(const SkeletonProfile& p,
+                                                     const std::vector<std::string>& joint_names);
+
+/// The first built-in profile whose every joint exists. Throws std::runtime_error listing the
+/// profiles tried and, for the closest one, the missing joints.
+[[nodiscard]] ResolvedProfile detect_profile(const std::vector<std::string>& joint_names);
+
+/// Reads a mapping file: one `ROLE JOINT` pair per line ('#' comments), every role once.
+/// Throws std::runtime_error "FILE:LINE: ...".
+[[nodiscard]] SkeletonProfile read_profile_file(const std::string& path);
+
+[[nodiscard]] std::vector<std::string> joint_names(const Skeleton& sk);
+
+/// Standing height in the neutral pose (every channel zero): the extent of all joints, End
+/// Sites included, along the up axis (Y for every file here).
+[[nodiscard]] double neutral_height(const Skeleton& sk, int up_axis = 1);
+
+}  // namespace kinespec::mocap

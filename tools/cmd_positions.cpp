@@ -1,0 +1,55 @@
+#include <cstdio>
+#include <iostream>
+
+#include "commands.hpp"
+#include "mocap/feature_input.hpp"
+#include "pipeline_options.hpp"
+
+namespace kinespec::tools {
+
+namespace {
+constexpr const char* kHelp = R"(usage: kinespec positions CLIP [--first N] [--count N] [--rate-hz R]
+
+Forward kinematics of a clip: prints world joint positions (file units), one line per frame and
+joint: `frame joint_index joint_name x y z`, full precision. End Sites are joints named
+<parent>_end. The first lines (starting with #) give the skeleton profile and body height.
+
+  --first N   first frame (0-based, default 0)
+  --count N   number of frames (default: all)
+)";
+}  // namespace
+
+int cmd_positions(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  const auto first = args.integer_or("first", 0);
+  const auto count = args.integer_or("count", -1);
+  const auto rate = args.number("rate-hz");
+  const auto pos = args.positionals();
+  if (pos.size() != 1) throw cli::UsageError("expected one clip");
+  const mocap::Clip clip = mocap::read_clip(pos[0], rate);
+  std::string profile = "none";
+  try {
+    profile = mocap::detect_profile(mocap::joint_names(clip.skeleton)).name;
+  } catch (const std::exception&) {
+  }
+  std::printf("# clip %s format %s frames %zu rate_hz %.17g profile %s body_height %.17g\n",
+              pos[0].c_str(), clip.format.c_str(), clip.frames, clip.rate_hz(), profile.c_str(),
+              mocap::neutral_height(clip.skeleton));
+  if (first < 0 || std::size_t(first) >= clip.frames) throw cli::UsageError("--first out of range");
+  const std::size_t end = count < 0 ? clip.frames : std::min(clip.frames, std::size_t(first + count));
+  mocap::Pose pose;
+  const std::size_t nch = clip.skeleton.channel_count();
+  for (std::size_t f = std::size_t(first); f < end; ++f) {
+    mocap::forward_kinematics(clip.skeleton, clip.values.data() + f * nch, pose);
+    for (std::size_t j = 0; j < pose.positions.size(); ++j) {
+      const auto& p = pose.positions[j];
+      std::printf("%zu %zu %s %.17g %.17g %.17g\n", f, j, clip.skeleton.joints[j].name.c_str(), p.x(), p.y(), p.z());
+    }
+  }
+  return 0;
+}
+
+}  // namespace kinespec::tools

@@ -1,0 +1,32 @@
+#include "pipeline_options.hpp"
+
+namespace kinespec::tools {
+
+ClipOptions ClipOptions::parse(cli::Args& args) {
+  ClipOptions o;
+  o.rate_hz = args.number("rate-hz");
+  if (o.rate_hz && *o.rate_hz <= 0) throw cli::UsageError("--rate-hz must be > 0");
+  o.profile_file = args.value_or("profile", "");
+  const std::string pelvis = args.value_or("pelvis", "root");
+  if (pelvis == "root") o.pelvis = mocap::PelvisOrientation::root_joint;
+  else if (pelvis == "hips") o.pelvis = mocap::PelvisOrientation::hips_and_spine;
+  else throw cli::UsageError("--pelvis: '" + pelvis + "' (expected root or hips)");
+  return o;
+}
+
+OfflineOptions OfflineOptions::parse(cli::Args& args) {
+  OfflineOptions o;
+  o.filter.family = dsp::parse_filter_family(args.value_or("filter", "butterworth"));
+  const bool iir = o.filter.family == dsp::FilterFamily::butterworth ||
+                   o.filter.family == dsp::FilterFamily::chebyshev1;
+  o.filter.application = dsp::parse_filter_application(
+      args.value_or("application", iir ? "zero-phase" : "frequency-domain"));
+  o.filter.order = static_cast<int>(args.integer_or("order", 4));
+  o.filter.cutoff_hz = args.number_or("cutoff-hz", 6.0);
+  o.filter.ripple_db = args.number_or("ripple-db", 0.5);
+  o.weights = {args.number_or("k1", 0.0), args.number_or("k2", 0.0)};
+  if (o.weights.k1 < 0 || o.weights.k2 < 0) throw cli::UsageError("--k1 and --k2 must be >= 0");
+  return o;
+}
+
+}  // namespace kinespec::tools
