@@ -23,6 +23,8 @@ find_package(Threads REQUIRED)
 
 add_subdirectory(dsp)
 add_subdirectory(mocap)
+add_subdirectory(proto)
+add_subdirectory(stream)
 add_subdirectory(tools)
 
 if(KINESPEC_BUILD_TESTS)

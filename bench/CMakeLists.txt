@@ -1,2 +1,7 @@
 add_executable(bench_dsp bench_dsp.cpp)
 target_link_libraries(bench_dsp PRIVATE kinespec::dsp benchmark::benchmark)
+
+get_filename_component(KINESPEC_DEFAULT_CMU_DIR "${CMAKE_SOURCE_DIR}/../shared/cmu" ABSOLUTE)
+add_executable(bench_mocap bench_mocap.cpp)
+target_link_libraries(bench_mocap PRIVATE kinespec::mocap benchmark::benchmark)
+target_compile_definitions(bench_mocap PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")

@@ -19,3 +19,9 @@ gtest_discover_tests(mocap_tests DISCOVERY_TIMEOUT 60)
 
 add_test(NAME mocap_fk COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/mocap_fk_test.py
          $<TARGET_FILE:kinespec>)
+
+add_test(NAME replay_record COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/replay_record_test.py
+         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
+add_test(NAME replay_timing_60s COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/replay_record_test.py
+         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python --timing)
+set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)

@@ -5,8 +5,11 @@ add_executable(kinespec
   cmd_spectrum.cpp
   cmd_features.cpp
   cmd_positions.cpp
+  cmd_replay.cpp
+  cmd_record.cpp
+  cmd_generate.cpp
   pipeline_options.cpp
   series_file.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap nlohmann_json::nlohmann_json)
+target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream nlohmann_json::nlohmann_json)

@@ -20,6 +20,11 @@ class Args {
  public:
   explicit Args(std::vector<std::string> tokens) : tokens_(std::move(tokens)) {}
 
+  /// Treats the short option `short_name` (e.g. "-o") as `--long_name`.
+  void alias(const std::string& short_name, const std::string& long_name) {
+    for (auto& t : tokens_)
+      if (t == short_name) t = "--" + long_name;
+  }
   /// True if --help or -h was given.
   [[nodiscard]] bool help();
   /// Removes and returns whether `--name` was present.

@@ -21,6 +21,9 @@ int cmd_design(cli::Args& args);
 int cmd_spectrum(cli::Args& args);
 int cmd_features(cli::Args& args);
 int cmd_positions(cli::Args& args);
+int cmd_replay(cli::Args& args);
+int cmd_record(cli::Args& args);
+int cmd_generate(cli::Args& args);
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

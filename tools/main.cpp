@@ -27,6 +27,9 @@ const std::vector<Command>& commands() {
       {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum},
       {"features", "q1 and qc of mocap clips (BVH, ASF/AMC), offline", cmd_features},
       {"positions", "world joint positions of a clip (forward kinematics)", cmd_positions},
+      {"replay", "stream clips / recordings as if live (UDP or ZeroMQ)", cmd_replay},
+      {"record", "record received streams to a .kspec file", cmd_record},
+      {"generate", "write a synthetic BVH clip (walk, sway, punch, run, still)", cmd_generate},
   };
   return all;
 }

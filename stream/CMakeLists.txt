@@ -1,0 +1,13 @@
+find_package(cppzmq REQUIRED)
+find_package(Boost 1.74 REQUIRED)
+
+add_library(kinespec_stream
+  recording.cpp
+  replay.cpp
+  transport.cpp
+  wire.cpp
+)
+add_library(kinespec::stream ALIAS kinespec_stream)
+target_include_directories(kinespec_stream PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
+target_link_libraries(kinespec_stream PUBLIC kinespec::dsp kinespec::mocap kinespec::proto
+                      cppzmq Boost::headers Threads::Threads)

@@ -1,0 +1,55 @@
+#pragma once
+/// \file recording.hpp
+/// .kspec recordings: the 8-byte magic "KSPECRC1", then records, each a varint length followed
+/// by that many bytes of a wire::RecordEntry (receive time + the envelope as received).
+/// Append-only; each record is handed to the kernel with one write() as it arrives, so a
+/// recorder killed at any point leaves every record received before the last one intact, and at
+/// worst a torn last record, which the reader reports and skips.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "kinespec.pb.h"
+
+namespace kinespec::stream {
+
+inline constexpr char kRecordingMagic[8] = {'K', 'S', 'P', 'E', 'C', 'R', 'C', '1'};
+
+/// Owns the file descriptor (move-only). Not thread-safe.
+class RecordingWriter {
+ public:
+  /// Creates or truncates `path` and writes the magic. Throws std::runtime_error naming the path.
+  explicit RecordingWriter(const std::string& path);
+  ~RecordingWriter();
+  RecordingWriter(RecordingWriter&& o) noexcept;
+  RecordingWriter& operator=(RecordingWriter&&) = delete;
+  RecordingWriter(const RecordingWriter&) = delete;
+  RecordingWriter& operator=(const RecordingWriter&) = delete;
+
+  /// Appends one record (one write() call). Throws std::runtime_error on an I/O error.
+  void append(std::uint64_t receive_time_ns, const wire::Envelope& env);
+  /// fsync()s the file.
+  void sync();
+  [[nodiscard]] std::uint64_t records() const noexcept { return records_; }
+
+ private:
+  int fd_ = -1;
+  std::string path_;
+  std::string buf_;
+  wire::RecordEntry entry_;
+  std::uint64_t records_ = 0;
+};
+
+struct Recording {
+  std::vector<wire::RecordEntry> entries;
+  /// Empty if the file ended cleanly; otherwise what was wrong at the end ("torn record at byte
+  /// N: ..."). The entries before it are complete.
+  std::string tail_problem;
+};
+
+/// Reads a whole recording. Throws std::runtime_error if the file cannot be opened or does not
+/// start with the magic; a torn or corrupt tail is reported in tail_problem, not thrown.
+[[nodiscard]] Recording read_recording(const std::string& path);
+
+}  // namespace kinespec::stream

@@ -1,0 +1,153 @@
+#include "transport.hpp"
+
+#include <boost/asio/ip/address.hpp>
+#include <boost/asio/ip/udp.hpp>
+#include <boost/system/error_code.hpp>
+#include <stdexcept>
+
+namespace kinespec::stream {
+
+namespace asio = boost::asio;
+using asio::ip::udp;
+
+udp::endpoint parse_udp_endpoint(const std::string& hp) {
+  const auto colon = hp.rfind(':');
+  if (colon == std::string::npos || colon == 0 || colon + 1 >= hp.size())
+    throw std::invalid_argument("'" + hp + "' is not HOST:PORT");
+  std::string host = hp.substr(0, colon);
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+  const std::string port_s = hp.substr(colon + 1);
+  int port = -1;
+  try {
+    std::size_t used = 0;
+    port = std::stoi(port_s, &used);
+    if (used != port_s.size()) port = -1;
+  } catch (...) {
+  }
+  if (port < 0 || port > 65535) throw std::invalid_argument("'" + hp + "': port '" + port_s + "' is not 0..65535");
+  boost::system::error_code ec;
+  auto addr = asio::ip::make_address(host == "localhost" ? "127.0.0.1" : host, ec);
+  if (ec) {
+    asio::io_context io;
+    udp::resolver r(io);
+    auto res = r.resolve(udp::v4(), host, port_s, ec);
+    if (ec || res.empty()) throw std::invalid_argument("'" + hp + "': cannot resolve host '" + host + "'");
+    return *res.begin();
+  }
+  return {addr, static_cast<unsigned short>(port)};
+}
+
+namespace {
+
+class UdpSink final : public Sink {
+ public:
+  explicit UdpSink(const std::string& hp) : to_(parse_udp_endpoint(hp)), socket_(io_) {
+    socket_.open(to_.protocol());
+    socket_.non_blocking(true);
+    socket_.set_option(asio::socket_base::send_buffer_size(4 << 20));
+    text_ = "udp " + hp;
+  }
+  bool send(std::string_view bytes) override {
+    boost::system::error_code ec;
+    socket_.send_to(asio::buffer(bytes.data(), bytes.size()), to_, 0, ec);
+    return !ec;
+  }
+  std::string describe() const override { return text_; }
+
+ private:
+  asio::io_context io_;
+  udp::endpoint to_;
+  udp::socket socket_;
+  std::string text_;
+};
+
+class ZmqSink final : public Sink {
+ public:
+  ZmqSink(zmq::context_t& ctx, const std::string& ep, zmq::socket_type type, bool bind)
+      : socket_(ctx, type) {
+    socket_.set(zmq::sockopt::linger, 1000);
+    socket_.set(zmq::sockopt::sndhwm, 100000);
+    if (bind) {
+      text_ = "zmq " + bind_socket(socket_, ep);
+    } else {
+      socket_.connect(ep);
+      text_ = "zmq " + ep;
+    }
+  }
+  bool send(std::string_view bytes) override {
+    auto r = socket_.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::dontwait);
+    return r.has_value();
+  }
+  std::string describe() const override { return text_; }
+
+ private:
+  zmq::socket_t socket_;
+  std::string text_;
+};
+
+}  // namespace
+
+std::unique_ptr<Sink> make_udp_sink(const std::string& hp) { return std::make_unique<UdpSink>(hp); }
+std::unique_ptr<Sink> make_zmq_push_sink(zmq::context_t& ctx, const std::string& ep) {
+  return std::make_unique<ZmqSink>(ctx, ep, zmq::socket_type::push, false);
+}
+std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx, const std::string& ep) {
+  return std::make_unique<ZmqSink>(ctx, ep, zmq::socket_type::pub, true);
+}
+
+UdpReceiver::UdpReceiver(const std::string& hp, int rcvbuf) : socket_(io_) {
+  const udp::endpoint ep = parse_udp_endpoint(hp);
+  socket_.open(ep.protocol());
+  socket_.set_option(asio::socket_base::reuse_address(true));
+  socket_.set_option(asio::socket_base::receive_buffer_size(rcvbuf));
+  boost::system::error_code ec;
+  socket_.bind(ep, ec);
+  if (ec) throw std::runtime_error("udp " + hp + ": cannot bind: " + ec.message());
+  socket_.non_blocking(true);
+}
+
+bool UdpReceiver::receive(std::string& buf) {
+  buf.resize(65536);
+  boost::system::error_code ec;
+  udp::endpoint from;
+  const std::size_t n = socket_.receive_from(asio::buffer(buf.data(), buf.size()), from, 0, ec);
+  if (ec) {
+    buf.clear();
+    return false;
+  }
+  buf.resize(n);
+  return true;
+}
+
+std::string UdpReceiver::describe() const {
+  const auto ep = socket_.local_endpoint();
+  return "udp " + ep.address().to_string() + ":" + std::to_string(ep.port());
+}
+
+std::vector<bool> poll_readable(const std::vector<zmq::socket_t*>& zs, const std::vector<int>& fds,
+                                int timeout_ms) {
+  std::vector<zmq::pollitem_t> items;
+  for (auto* s : zs) items.push_back({s->handle(), 0, ZMQ_POLLIN, 0});
+  for (int fd : fds) items.push_back({nullptr, fd, ZMQ_POLLIN, 0});
+  std::vector<bool> out(items.size(), false);
+  if (items.empty()) return out;
+  try {
+    zmq::poll(items.data(), items.size(), std::chrono::milliseconds(timeout_ms));
+  } catch (const zmq::error_t& e) {
+    if (e.num() != EINTR) throw;
+    return out;
+  }
+  for (std::size_t i = 0; i < items.size(); ++i) out[i] = (items[i].revents & ZMQ_POLLIN) != 0;
+  return out;
+}
+
+std::string bind_socket(zmq::socket_t& sock, const std::string& ep) {
+  try {
+    sock.bind(ep);
+  } catch (const zmq::error_t& e) {
+    throw std::runtime_error("zmq " + ep + ": cannot bind: " + e.what());
+  }
+  return sock.get(zmq::sockopt::last_endpoint);
+}
+
+}  // namespace kinespec::stream

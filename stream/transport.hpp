@@ -1,0 +1,61 @@
+#pragma once
+/// \file transport.hpp
+/// Sending and receiving datagrams / messages: UDP through Boost.Asio, ZeroMQ through cppzmq.
+/// Every class is a move-only RAII owner; sockets are used by the thread that owns them.
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/udp.hpp>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+#include <zmq.hpp>
+
+namespace kinespec::stream {
+
+/// "HOST:PORT" -> endpoint (numeric IPv4/IPv6 or a name that resolves). Throws
+/// std::invalid_argument naming the text.
+[[nodiscard]] boost::asio::ip::udp::endpoint parse_udp_endpoint(const std::string& host_port);
+
+/// Where messages go. send() never blocks: it returns false if the message could not be
+/// handed to the transport (ZeroMQ high-water mark reached, UDP buffer full).
+class Sink {
+ public:
+  virtual ~Sink() = default;
+  [[nodiscard]] virtual bool send(std::string_view bytes) = 0;
+  [[nodiscard]] virtual std::string describe() const = 0;
+};
+
+/// UDP datagrams to HOST:PORT.
+[[nodiscard]] std::unique_ptr<Sink> make_udp_sink(const std::string& host_port);
+/// ZeroMQ PUSH socket connected to `endpoint` (a node's or recorder's PULL).
+[[nodiscard]] std::unique_ptr<Sink> make_zmq_push_sink(zmq::context_t& ctx, const std::string& endpoint);
+/// ZeroMQ PUB socket bound to `endpoint` (a node's SUB connects).
+[[nodiscard]] std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx, const std::string& endpoint);
+
+/// A UDP socket bound to HOST:PORT, read without blocking. Port 0 picks a free port.
+class UdpReceiver {
+ public:
+  explicit UdpReceiver(const std::string& host_port, int receive_buffer_bytes = 8 << 20);
+  /// The next datagram into `buf` (resized to its length), or false if none is waiting.
+  [[nodiscard]] bool receive(std::string& buf);
+  [[nodiscard]] int native_handle() { return socket_.native_handle(); }
+  [[nodiscard]] unsigned short port() const { return socket_.local_endpoint().port(); }
+  [[nodiscard]] std::string describe() const;
+
+ private:
+  boost::asio::io_context io_;
+  boost::asio::ip::udp::socket socket_;
+};
+
+/// Blocks up to `timeout_ms` until one of `zmq_sockets` or `fds` is readable (zmq_poll).
+/// Returns the readable flags in the same order: zmq sockets first, then fds.
+std::vector<bool> poll_readable(const std::vector<zmq::socket_t*>& zmq_sockets,
+                                const std::vector<int>& fds, int timeout_ms);
+
+/// Binds or connects `sock` to `endpoint`; for "tcp://HOST:0" binding picks a free port and the
+/// return value is the endpoint actually bound. Throws std::runtime_error naming the endpoint.
+std::string bind_socket(zmq::socket_t& sock, const std::string& endpoint);
+
+}  // namespace kinespec::stream

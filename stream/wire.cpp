@@ -1,0 +1,131 @@
+#include "wire.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <unordered_set>
+
+namespace kinespec::stream {
+
+const char* to_string(DropReason r) noexcept {
+  switch (r) {
+    case DropReason::not_protobuf: return "not_protobuf";
+    case DropReason::oversize: return "oversize";
+    case DropReason::empty_envelope: return "empty_envelope";
+    case DropReason::bad_description: return "bad_description";
+    case DropReason::bad_stream_id: return "bad_stream_id";
+    case DropReason::no_description: return "no_description";
+    case DropReason::joint_count: return "joint_count";
+    case DropReason::non_finite: return "non_finite";
+    case DropReason::absurd_value: return "absurd_value";
+    case DropReason::duplicate: return "duplicate";
+    case DropReason::late: return "late";
+    case DropReason::stream_cap: return "stream_cap";
+    case DropReason::count_: break;
+  }
+  return "?";
+}
+
+bool valid_stream_id(std::string_view id) noexcept {
+  if (id.empty() || id.size() > 64) return false;
+  for (char c : id) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '_' || c == '.' || c == ':' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+std::optional<StreamInfo> from_wire(const wire::StreamDescription& d, std::string* why) {
+  auto fail = [&](const std::string& w) -> std::optional<StreamInfo> {
+    if (why) *why = w;
+    return std::nullopt;
+  };
+  if (!valid_stream_id(d.stream_id())) return fail("stream id '" + d.stream_id().substr(0, 80) + "' is invalid");
+  const int n = d.joint_names_size();
+  if (n < 1 || std::size_t(n) > kMaxJoints)
+    return fail("stream " + d.stream_id() + ": " + std::to_string(n) + " joints (need 1.." + std::to_string(kMaxJoints) + ")");
+  if (d.parent_indices_size() != n)
+    return fail("stream " + d.stream_id() + ": " + std::to_string(d.parent_indices_size()) + " parent indices for " + std::to_string(n) + " joints");
+  std::unordered_set<std::string> names;
+  StreamInfo s;
+  s.stream_id = d.stream_id();
+  s.session = d.session();
+  for (int i = 0; i < n; ++i) {
+    const std::string& name = d.joint_names(i);
+    if (name.empty() || !names.insert(name).second)
+      return fail("stream " + d.stream_id() + ": joint " + std::to_string(i) + " name '" + name + "' is empty or repeated");
+    const int p = d.parent_indices(i);
+    if (p < -1 || p >= i)
+      return fail("stream " + d.stream_id() + ": joint " + std::to_string(i) + " has parent " + std::to_string(p) + " (must be -1.." + std::to_string(i - 1) + ")");
+    s.joint_names.push_back(name);
+    s.parents.push_back(p);
+  }
+  if (!(d.nominal_rate_hz() > 0 && d.nominal_rate_hz() <= 10000))
+    return fail("stream " + d.stream_id() + ": nominal_rate_hz " + std::to_string(d.nominal_rate_hz()) + " outside (0, 10000]");
+  if (!(std::isfinite(d.body_height()) && d.body_height() > 0))
+    return fail("stream " + d.stream_id() + ": body_height " + std::to_string(d.body_height()) + " must be > 0");
+  s.units = d.units();
+  s.up_axis = d.up_axis() == wire::UP_Y ? 1 : d.up_axis() == wire::UP_Z ? 2 : 0;
+  s.rate_hz = d.nominal_rate_hz();
+  s.source = d.source();
+  s.body_height = d.body_height();
+  s.skeleton_profile = d.skeleton_profile();
+  return s;
+}
+
+void to_wire(const StreamInfo& s, wire::StreamDescription* d) {
+  d->Clear();
+  d->set_stream_id(s.stream_id);
+  d->set_session(s.session);
+  for (const auto& n : s.joint_names) d->add_joint_names(n);
+  for (int p : s.parents) d->add_parent_indices(p);
+  d->set_units(s.units);
+  d->set_up_axis(s.up_axis == 1 ? wire::UP_Y : s.up_axis == 2 ? wire::UP_Z : wire::UP_X);
+  d->set_nominal_rate_hz(s.rate_hz);
+  d->set_source(s.source);
+  d->set_body_height(s.body_height);
+  d->set_skeleton_profile(s.skeleton_profile);
+}
+
+void to_wire(const FrameData& f, wire::SkeletonFrame* out) {
+  out->Clear();
+  out->set_stream_id(f.stream_id);
+  out->set_session(f.session);
+  out->set_sequence(f.sequence);
+  out->set_capture_time_ns(f.capture_time_ns);
+  out->mutable_positions()->Add(f.positions.begin(), f.positions.end());
+  if (f.root_orientation) out->mutable_root_orientation()->Add(f.root_orientation->begin(), f.root_orientation->end());
+}
+
+std::optional<DropReason> validate_frame(const wire::SkeletonFrame& f, std::size_t joints) noexcept {
+  if (std::size_t(f.positions_size()) != 3 * joints) return DropReason::joint_count;
+  for (float x : f.positions()) {
+    if (!std::isfinite(x)) return DropReason::non_finite;
+    if (std::abs(x) > 1e6f) return DropReason::absurd_value;
+  }
+  if (f.root_orientation_size() != 0) {
+    if (f.root_orientation_size() != 4) return DropReason::absurd_value;
+    double n2 = 0;
+    for (float q : f.root_orientation()) {
+      if (!std::isfinite(q)) return DropReason::non_finite;
+      n2 += double(q) * q;
+    }
+    if (std::abs(std::sqrt(n2) - 1.0) > 1e-3) return DropReason::absurd_value;
+  }
+  return std::nullopt;
+}
+
+std::optional<DropReason> parse_envelope(std::string_view bytes, wire::Envelope& env) noexcept {
+  if (bytes.size() > kMaxMessageBytes) return DropReason::oversize;
+  if (!env.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) return DropReason::not_protobuf;
+  if (env.body_case() == wire::Envelope::BODY_NOT_SET) return DropReason::empty_envelope;
+  return std::nullopt;
+}
+
+std::uint64_t now_ns() noexcept {
+  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        std::chrono::system_clock::now().time_since_epoch())
+                                        .count());
+}
+
+}  // namespace kinespec::stream

@@ -1,0 +1,93 @@
+#pragma once
+/// \file wire.hpp
+/// The one boundary between protobuf messages (proto/kinespec.proto) and kinespec's value
+/// types, with the validation of everything that arrives from the network or a recording.
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "kinespec.pb.h"
+
+namespace kinespec::stream {
+
+/// Largest datagram / message the node accepts (bytes). A frame of 31 joints is ~400 bytes;
+/// descriptions of big skeletons can be a few KiB.
+inline constexpr std::size_t kMaxMessageBytes = 65000;
+/// Largest skeleton a description may declare.
+inline constexpr std::size_t kMaxJoints = 512;
+
+/// Why an incoming message was dropped. Counted per reason by the node and the recorder.
+enum class DropReason : int {
+  not_protobuf,      ///< bytes do not parse as an Envelope
+  oversize,          ///< longer than kMaxMessageBytes
+  empty_envelope,    ///< parses, but carries neither a description nor a frame
+  bad_description,   ///< a description that fails validation (see validate_description)
+  bad_stream_id,     ///< stream id empty, too long or with characters outside [A-Za-z0-9_.:-]
+  no_description,    ///< a frame whose stream (and session) has no description yet
+  joint_count,       ///< positions.size() != 3 * joints of the description
+  non_finite,        ///< NaN or Inf in positions or orientation
+  absurd_value,      ///< |coordinate| > 1e6 units, or an orientation that is not a unit quaternion
+  duplicate,         ///< a sequence number seen already
+  late,              ///< older than the newest frame of the stream (out of order)
+  stream_cap,        ///< a new stream beyond --max-streams
+  count_             ///< number of reasons
+};
+inline constexpr std::size_t kDropReasons = static_cast<std::size_t>(DropReason::count_);
+[[nodiscard]] const char* to_string(DropReason r) noexcept;
+
+/// A validated stream description (the value type behind wire::StreamDescription).
+struct StreamInfo {
+  std::string stream_id;
+  std::uint32_t session = 0;
+  std::vector<std::string> joint_names;
+  std::vector<int> parents;
+  std::string units;
+  int up_axis = 1;  ///< 0 = x, 1 = y, 2 = z
+  double rate_hz = 0;
+  std::string source;
+  double body_height = 0;
+  std::string skeleton_profile;
+  bool operator==(const StreamInfo&) const = default;
+};
+
+[[nodiscard]] bool valid_stream_id(std::string_view id) noexcept;
+
+/// Checks and converts a description: stream id, 1..kMaxJoints joints with unique names,
+/// parents in -1..i-1 (parents precede children, so no cycles), rate in (0, 10000], body height
+/// finite and > 0. On failure returns std::nullopt and sets `why`.
+[[nodiscard]] std::optional<StreamInfo> from_wire(const wire::StreamDescription& d,
+                                                  std::string* why = nullptr);
+void to_wire(const StreamInfo& info, wire::StreamDescription* out);
+
+/// A frame as a value (for the replay and recorder tools; the node reads the protobuf
+/// message in place).
+struct FrameData {
+  std::string stream_id;
+  std::uint32_t session = 0;
+  std::uint64_t sequence = 0;
+  std::uint64_t capture_time_ns = 0;
+  std::vector<float> positions;
+  std::optional<std::array<float, 4>> root_orientation;  ///< w, x, y, z
+};
+void to_wire(const FrameData& f, wire::SkeletonFrame* out);
+
+/// Checks a frame against its stream's description: joint count, finite values, absurd values,
+/// orientation a unit quaternion (|q| within 1e-3 of 1) if present. Returns the drop reason or
+/// std::nullopt if the frame is good.
+[[nodiscard]] std::optional<DropReason> validate_frame(const wire::SkeletonFrame& f,
+                                                       std::size_t joints) noexcept;
+
+/// Parses bytes into `env` (reused: no allocation once warmed up for same-size messages).
+/// Returns the drop reason on failure.
+[[nodiscard]] std::optional<DropReason> parse_envelope(std::string_view bytes,
+                                                       wire::Envelope& env) noexcept;
+
+/// CLOCK_REALTIME in ns since the epoch (the clock of capture / receive / publish stamps).
+[[nodiscard]] std::uint64_t now_ns() noexcept;
+
+}  // namespace kinespec::stream

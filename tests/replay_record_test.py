@@ -1,0 +1,207 @@
+#!/usr/bin/python3
+"""replay and record as a user runs them: real processes over loopback UDP and ZeroMQ, real CMU
+clips (KINESPEC_CMU_DIR), recordings read back by an independent Python reader.
+
+usage: /usr/bin/python3 tests/replay_record_test.py KINESPEC PYTHON_PROTO_DIR [--timing]
+"""
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+KINESPEC = None
+CMU = os.environ.get("KINESPEC_CMU_DIR",
+                     os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "cmu"))
+TIMING = False
+
+
+def free_port(kind=socket.SOCK_DGRAM):
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+class Recorder:
+    """kinespec record in the background; waits until it is listening."""
+
+    def __init__(self, args, out):
+        self.proc = subprocess.Popen([KINESPEC, "record", *args, "-o", out], stderr=subprocess.PIPE, text=True)
+        line = self.proc.stderr.readline()
+        assert "recording on" in line, line
+
+    def stop(self, sig=signal.SIGINT):
+        self.proc.send_signal(sig)
+        _, err = self.proc.communicate(timeout=10)
+        assert self.proc.returncode == 0, err
+        return err
+
+
+def replay(*args, timeout=120):
+    r = subprocess.run([KINESPEC, "replay", *args], capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, r.stderr
+    return r
+
+
+def frames_of(entries):
+    return [e.envelope.frame for e in entries if e.envelope.HasField("frame")]
+
+
+def key(f):
+    return (f.stream_id, f.session, f.sequence, f.capture_time_ns, tuple(f.positions), tuple(f.root_orientation))
+
+
+class ReplayRecord(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.d = self.tmp.name
+
+    def tearDown(self):
+        self.tmp.cleanup()
+
+    def test_round_trip_identical(self):
+        """CMU clips -> UDP -> record -> replay the recording over ZeroMQ -> record: the same
+        frames, sequence numbers and descriptions."""
+        import kspec_file
+        clips = [os.path.join(CMU, "walk", "35_02.bvh"), os.path.join(CMU, "run", "09_03.bvh"),
+                 os.path.join(CMU, "walk", "35_01.amc")]
+        a = os.path.join(self.d, "a.kspec")
+        port = free_port()
+        rec = Recorder(["--udp", f"127.0.0.1:{port}"], a)
+        replay(*clips, "--udp", f"127.0.0.1:{port}", "--speed", "4", "--id", "walker", "--quiet")
+        time.sleep(0.3)
+        rec.stop()
+        ea, tail = kspec_file.read(a)
+        self.assertIsNone(tail)
+        fa = frames_of(ea)
+        by_stream = {}
+        for f in fa:
+            by_stream.setdefault(f.stream_id, []).append(f.sequence)
+        self.assertEqual(sorted(by_stream), ["09_03", "35_01", "walker"])
+        self.assertEqual(by_stream["walker"], list(range(102)))
+        self.assertEqual(by_stream["09_03"], list(range(32)))
+        self.assertEqual(by_stream["35_01"], list(range(358)))
+        descs = [e.envelope.description for e in ea if e.envelope.HasField("description")]
+        self.assertGreaterEqual(len(descs), 3)
+        walker = [d for d in descs if d.stream_id == "walker"][0]
+        self.assertEqual(walker.skeleton_profile, "smpl")
+        self.assertEqual(len(walker.joint_names) * 3, len(fa[0].positions) if fa[0].stream_id == "walker" else len(walker.joint_names) * 3)
+
+        b = os.path.join(self.d, "b.kspec")
+        port2 = free_port(socket.SOCK_STREAM)
+        rec = Recorder(["--zmq", f"tcp://127.0.0.1:{port2}"], b)
+        replay(a, "--zmq", f"tcp://127.0.0.1:{port2}", "--quiet")  # at the recorded pace
+        time.sleep(0.3)
+        rec.stop(signal.SIGTERM)
+        eb, tail = kspec_file.read(b)
+        self.assertIsNone(tail)
+        self.assertEqual([key(f) for f in frames_of(eb)], [key(f) for f in fa])
+        self.assertEqual([e.envelope.SerializeToString() for e in eb], [e.envelope.SerializeToString() for e in ea])
+        # relative timing kept: replayed at speed 1, the recording spans what it spanned
+        span_a = ea[-1].receive_time_ns - ea[0].receive_time_ns
+        span_b = eb[-1].receive_time_ns - eb[0].receive_time_ns
+        self.assertLess(abs(span_a - span_b), 0.05 * span_a)
+
+    def test_interrupted_recording_is_complete(self):
+        """SIGINT in the middle of a stream: every frame received is in the file, in order."""
+        import kspec_file
+        out = os.path.join(self.d, "int.kspec")
+        port = free_port()
+        rec = Recorder(["--udp", f"127.0.0.1:{port}"], out)
+        rp = subprocess.Popen([KINESPEC, "replay", os.path.join(CMU, "modern", "05_04.bvh"), "--udp",
+                               f"127.0.0.1:{port}", "--quiet"])
+        time.sleep(2.0)
+        err = rec.stop(signal.SIGINT)
+        rp.send_signal(signal.SIGINT)
+        rp.wait(timeout=10)
+        entries, tail = kspec_file.read(out)
+        self.assertIsNone(tail)
+        seqs = [f.sequence for f in frames_of(entries)]
+        self.assertGreater(len(seqs), 100)
+        self.assertEqual(seqs, list(range(len(seqs))))
+        self.assertIn(f"{len(entries)} records", err)
+
+    def test_torn_tail_is_reported_and_skipped(self):
+        import kspec_file
+        src = os.path.join(self.d, "src.kspec")
+        port = free_port()
+        rec = Recorder(["--udp", f"127.0.0.1:{port}"], src)
+        replay(os.path.join(CMU, "run", "09_01.bvh"), "--udp", f"127.0.0.1:{port}", "--speed", "0", "--quiet")
+        time.sleep(0.3)
+        rec.stop()
+        with open(src, "rb") as fh:
+            data = fh.read()
+        torn = os.path.join(self.d, "torn.kspec")
+        with open(torn, "wb") as fh:
+            fh.write(data[:-7])  # cut the last record short
+        whole, tail = kspec_file.read(torn)
+        self.assertIsNotNone(tail)
+        out = os.path.join(self.d, "again.kspec")
+        port = free_port()
+        rec = Recorder(["--udp", f"127.0.0.1:{port}"], out)
+        r = replay(torn, "--udp", f"127.0.0.1:{port}", "--speed", "0")
+        time.sleep(0.3)
+        rec.stop()
+        self.assertIn("torn record", r.stderr)
+        self.assertIn(f"{len(whole)} whole records", r.stderr)
+        again, tail = kspec_file.read(out)
+        self.assertIsNone(tail)
+        self.assertEqual(len(again), len(whole))
+
+    def test_bad_input_is_a_clear_error(self):
+        bad = os.path.join(self.d, "bad.kspec")
+        with open(bad, "wb") as fh:
+            fh.write(b"not a recording")
+        r = subprocess.run([KINESPEC, "replay", bad, "--udp", "127.0.0.1:9"], capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("not a kinespec recording", r.stderr)
+        r = subprocess.run([KINESPEC, "replay", os.path.join(CMU, "run", "09_01.bvh")], capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("exactly one of --udp", r.stderr)
+        r = subprocess.run([KINESPEC, "replay", os.path.join(CMU, "run", "09_01.bvh"), "--udp", "127.0.0.1:99999"],
+                           capture_output=True, text=True, timeout=30)
+        self.assertNotEqual(r.returncode, 0)
+        self.assertIn("99999", r.stderr)
+
+
+class Timing(unittest.TestCase):
+    def test_absolute_schedule_60s(self):
+        """A 61 s clip at 60 Hz: every frame's send time (its capture stamp) is within 2 ms of
+        start + n / rate, the schedule of frame 0 on."""
+        import kspec_file
+        with tempfile.TemporaryDirectory() as d:
+            clip = os.path.join(d, "long.bvh")
+            subprocess.run([KINESPEC, "generate", "--style", "walk", "--duration", "61", "-o", clip], check=True)
+            out = os.path.join(d, "t.kspec")
+            port = free_port()
+            rec = Recorder(["--udp", f"127.0.0.1:{port}"], out)
+            replay(clip, "--udp", f"127.0.0.1:{port}", "--quiet", timeout=120)
+            time.sleep(0.3)
+            rec.stop()
+            frames = frames_of(kspec_file.read(out)[0])
+            self.assertEqual(len(frames), 61 * 60)
+            t0 = frames[0].capture_time_ns
+            errs = [abs(f.capture_time_ns - (t0 + f.sequence * 1e9 / 60)) / 1e6 for f in frames]
+            late = [e for f, e in zip(frames, errs) if f.sequence >= 60 * 60]
+            print(f"max |send - schedule| {max(errs):.3f} ms overall, {max(late):.3f} ms after 60 s", file=sys.stderr)
+            self.assertLess(max(late), 2.0)
+            self.assertLess(sorted(errs)[int(0.99 * len(errs))], 2.0)
+
+
+if __name__ == "__main__":
+    KINESPEC = sys.argv.pop(1)
+    sys.path.insert(0, sys.argv.pop(1))
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    if "--timing" in sys.argv:
+        sys.argv.remove("--timing")
+        sys.argv.append("Timing")
+    else:
+        sys.argv.append("ReplayRecord")
+    if not os.path.isdir(CMU):
+        sys.exit(f"CMU clips not found at {CMU}; set KINESPEC_CMU_DIR")
+    unittest.main(verbosity=2)

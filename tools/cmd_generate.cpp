@@ -1,0 +1,169 @@
+// kinespec generate: a small synthetic motion generator. It writes BVH clips of a 20-joint
+// skeleton (cgspeed MotionBuilder joint names, metres, Y up) moving in one of a few styles,
+// built from sinusoids and pulses on joint angles plus a little measurement jitter. The clips
+// are synthetic: they stand in for real captures in the shipped demo session (replay_data/),
+// nothing more.
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <iostream>
+#include <numbers>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+
+namespace kinespec::tools {
+
+namespace {
+constexpr const char* kHelp = R"(usage: kinespec generate --style STYLE -o FILE.bvh [--duration S] [--rate-hz R] [--seed N]
+
+Writes a synthetic BVH clip (20 joints named like the cgspeed MotionBuilder skeleton, metres,
+Y up). Styles:
+  walk    gait at 0.9 Hz: legs, counter-swinging arms, turning slowly
+  sway    slow dance at 0.4 Hz: swaying hips, arms rising and falling, torso bends
+  punch   boxing: alternating sharp arm extensions at 1.4 Hz, bouncing stance
+  run     running at 2.6 Hz with large leg and arm amplitudes
+  still   standing, breathing (almost no motion)
+Measurement jitter (0.3 degrees, white) is added to every angle.
+
+  --duration S   seconds (default 20)
+  --rate-hz R    frames per second (default 60)
+  --seed N       random seed for phases and jitter (default 1)
+)";
+
+struct J {
+  const char* name;
+  int parent;
+  double ox, oy, oz;
+};
+
+// Hips first; order = BVH order (depth first).
+const std::vector<J> kJoints = {
+    {"Hips", -1, 0, 0.95, 0},          {"LeftUpLeg", 0, 0.09, -0.05, 0},
+    {"LeftLeg", 1, 0, -0.42, 0},       {"LeftFoot", 2, 0, -0.42, 0},
+    {"LeftToeBase", 3, 0, -0.05, 0.13}, {"RightUpLeg", 0, -0.09, -0.05, 0},
+    {"RightLeg", 5, 0, -0.42, 0},      {"RightFoot", 6, 0, -0.42, 0},
+    {"RightToeBase", 7, 0, -0.05, 0.13}, {"Spine", 0, 0, 0.12, 0},
+    {"Neck", 9, 0, 0.40, 0},           {"Head", 10, 0, 0.10, 0},
+    {"LeftArm", 9, 0.18, 0.36, 0},     {"LeftForeArm", 12, 0.28, 0, 0},
+    {"LeftHand", 13, 0.26, 0, 0},      {"LFingers", 14, 0.08, 0, 0},
+    {"RightArm", 9, -0.18, 0.36, 0},   {"RightForeArm", 16, -0.28, 0, 0},
+    {"RightHand", 17, -0.26, 0, 0},    {"RFingers", 18, -0.08, 0, 0},
+};
+// End Sites (offset) after these joints.
+bool has_end(int i) { return i == 4 || i == 8 || i == 11 || i == 15 || i == 19; }
+
+double pulse(double phase) {  // sharp periodic pulse in [0, 1]
+  const double s = std::max(0.0, std::sin(phase));
+  return std::pow(s, 6);
+}
+
+}  // namespace
+
+int cmd_generate(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  args.alias("-o", "output");
+  const std::string style = args.required("style");
+  const std::string out = args.required("output");
+  const double duration = args.number_or("duration", 20);
+  const double rate = args.number_or("rate-hz", 60);
+  const auto seed = args.integer_or("seed", 1);
+  args.finish();
+  if (!(duration > 0) || !(rate > 0)) throw cli::UsageError("--duration and --rate-hz must be > 0");
+  if (style != "walk" && style != "sway" && style != "punch" && style != "run" && style != "still")
+    throw cli::UsageError("--style: unknown '" + style + "'");
+
+  std::FILE* f = std::fopen(out.c_str(), "w");
+  if (!f) throw std::runtime_error(out + ": cannot create");
+  std::fprintf(f, "HIERARCHY\n");
+  // write hierarchy recursively
+  std::function<void(int, int)> write = [&](int i, int depth) {
+    const std::string ind(std::size_t(depth), '\t');
+    const J& j = kJoints[std::size_t(i)];
+    std::fprintf(f, "%s%s %s\n%s{\n", ind.c_str(), i == 0 ? "ROOT" : "JOINT", j.name, ind.c_str());
+    std::fprintf(f, "%s\tOFFSET %.4f %.4f %.4f\n", ind.c_str(), i == 0 ? 0.0 : j.ox, i == 0 ? 0.0 : j.oy, i == 0 ? 0.0 : j.oz);
+    std::fprintf(f, "%s\tCHANNELS %s\n", ind.c_str(),
+                 i == 0 ? "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" : "3 Zrotation Xrotation Yrotation");
+    for (std::size_t k = 0; k < kJoints.size(); ++k)
+      if (kJoints[k].parent == i) write(int(k), depth + 1);
+    if (has_end(i)) {
+      const double ex = (i == 15 ? 0.08 : i == 19 ? -0.08 : 0), ey = (i == 11 ? 0.20 : 0), ez = (i == 4 || i == 8 ? 0.05 : 0);
+      std::fprintf(f, "%s\tEnd Site\n%s\t{\n%s\t\tOFFSET %.4f %.4f %.4f\n%s\t}\n", ind.c_str(), ind.c_str(), ind.c_str(), ex, ey, ez, ind.c_str());
+    }
+    std::fprintf(f, "%s}\n", ind.c_str());
+  };
+  write(0, 0);
+  const auto frames = static_cast<std::size_t>(std::llround(duration * rate));
+  std::fprintf(f, "MOTION\nFrames: %zu\nFrame Time: %.9f\n", frames, 1.0 / rate);
+
+  std::mt19937_64 rng(static_cast<std::uint64_t>(seed));
+  std::normal_distribution<double> jitter(0.0, 0.3);
+  std::uniform_real_distribution<double> uni(0, 2 * std::numbers::pi);
+  const double ph0 = uni(rng), ph1 = uni(rng);
+  const double tau = 2 * std::numbers::pi;
+  for (std::size_t n = 0; n < frames; ++n) {
+    const double t = double(n) / rate;
+    std::vector<double> a(kJoints.size() * 3, 0.0);  // per joint: Z, X, Y rotation (degrees)
+    double px = 0, py = 0.95, pz = 0, yaw = 0;
+    auto rot = [&](int j, double z, double x, double y) {
+      a[std::size_t(3 * j)] += z;
+      a[std::size_t(3 * j + 1)] += x;
+      a[std::size_t(3 * j + 2)] += y;
+    };
+    rot(12, -75, 0, 0);  // arms down from the T pose
+    rot(16, 75, 0, 0);
+    if (style == "walk" || style == "run") {
+      const bool run = style == "run";
+      const double fr = run ? 2.6 : 0.9, w = tau * fr * t + ph0;
+      const double leg = run ? 40 : 25, arm = run ? 45 : 20;
+      rot(1, 0, -leg * std::sin(w), 0);
+      rot(5, 0, leg * std::sin(w), 0);
+      rot(2, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2)), 0);
+      rot(6, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2 + std::numbers::pi)), 0);
+      rot(12, 0, arm * std::sin(w), 0);
+      rot(16, 0, -arm * std::sin(w), 0);
+      rot(13, 0, -(run ? 80 : 20) - 10 * std::sin(w), 0);
+      rot(17, 0, -(run ? 80 : 20) + 10 * std::sin(w), 0);
+      py += (run ? 0.05 : 0.02) * std::sin(2 * w);
+      yaw = 10 * t;  // turning slowly on a circle
+      pz = (run ? 3.0 : 1.2) * t;
+    } else if (style == "sway") {
+      const double w = tau * 0.4 * t + ph0;
+      px = 0.08 * std::sin(w);
+      rot(0, 8 * std::sin(w), 0, 20 * std::sin(0.5 * w));
+      rot(9, -6 * std::sin(w), 10 * std::sin(0.5 * w + ph1), 0);
+      rot(12, 60 * (0.5 + 0.5 * std::sin(w)), 0, 20 * std::sin(0.7 * w));
+      rot(16, -60 * (0.5 + 0.5 * std::sin(w + 1.0)), 0, -20 * std::sin(0.7 * w));
+      rot(13, 0, -30 * (0.5 + 0.5 * std::sin(1.3 * w)), 0);
+      rot(17, 0, -30 * (0.5 + 0.5 * std::sin(1.3 * w + 2)), 0);
+      rot(11, 10 * std::sin(0.8 * w), 8 * std::sin(w), 0);
+    } else if (style == "punch") {
+      const double w = tau * 1.4 * t + ph0;
+      const double pl = pulse(w), pr = pulse(w + std::numbers::pi);
+      rot(12, 75 - 10, -70 * pl, 0);  // left arm raised forward as it punches
+      rot(13, 0, -90 * (1 - pl), 0);
+      rot(16, -75 + 10, -70 * pr, 0);
+      rot(17, 0, -90 * (1 - pr), 0);
+      rot(9, 0, 5, 15 * (pl - pr));
+      py += 0.03 * std::sin(2 * tau * 1.4 * t);
+      rot(2, 0, 15 + 5 * std::sin(2 * tau * 1.4 * t), 0);
+      rot(6, 0, 15 + 5 * std::sin(2 * tau * 1.4 * t), 0);
+    } else {  // still: breathing
+      rot(9, 0, 1.0 * std::sin(tau * 0.25 * t + ph0), 0);
+    }
+    for (double& v : a) v += jitter(rng);
+    std::fprintf(f, "%.5f %.5f %.5f %.4f %.4f %.4f", px, py, pz, a[0], a[1], a[2] + yaw);
+    for (std::size_t j = 1; j < kJoints.size(); ++j)
+      std::fprintf(f, " %.4f %.4f %.4f", a[3 * j], a[3 * j + 1], a[3 * j + 2]);
+    std::fprintf(f, "\n");
+  }
+  if (std::fclose(f) != 0) throw std::runtime_error(out + ": write failed");
+  return 0;
+}
+
+}  // namespace kinespec::tools

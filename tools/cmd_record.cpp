@@ -1,0 +1,117 @@
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+
+#include "commands.hpp"
+#include "signals.hpp"
+#include "stream/recording.hpp"
+#include "stream/transport.hpp"
+#include "stream/wire.hpp"
+
+namespace kinespec::tools {
+
+namespace {
+constexpr const char* kHelp = R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT)... -o FILE
+                       [--duration S] [--quiet]
+
+Writes every description and frame received, with its receive time, to FILE: an append-only
+.kspec file of length-delimited protobuf records (proto/README.md). Each record is written as it
+arrives, so SIGINT/SIGTERM leave a complete recording up to the last frame received, and a crash
+leaves one readable up to its last whole record. `kinespec replay FILE` plays it back with the
+recorded timing. Messages that are not kinespec envelopes are counted and not recorded.
+
+  --udp HOST:PORT     receive UDP datagrams on HOST:PORT (bind)
+  --zmq ENDPOINT      ZeroMQ PULL bound to ENDPOINT (senders: kinespec replay --zmq)
+  --zmq-sub ENDPOINT  ZeroMQ SUB connected to ENDPOINT (a sender's PUB)
+  -o, --output FILE   the recording to write (replaced if it exists)
+  --duration S        stop after S seconds (default: until SIGINT/SIGTERM)
+  --quiet             no start/summary lines
+)";
+}  // namespace
+
+int cmd_record(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  const auto udps = args.values("udp");
+  const auto pulls = args.values("zmq");
+  const auto subs = args.values("zmq-sub");
+  args.alias("-o", "output");
+  const auto out = args.value("output");
+  if (!out) throw cli::UsageError("-o FILE is required");
+  const double duration = args.number_or("duration", -1);
+  const bool quiet = args.flag("quiet");
+  args.finish();
+  if (udps.empty() && pulls.empty() && subs.empty()) throw cli::UsageError("give --udp, --zmq or --zmq-sub");
+
+  install_stop_handlers();
+  std::vector<std::unique_ptr<stream::UdpReceiver>> udp;
+  for (const auto& u : udps) udp.push_back(std::make_unique<stream::UdpReceiver>(u));
+  zmq::context_t ctx(1);
+  std::vector<std::unique_ptr<zmq::socket_t>> zs;
+  std::vector<std::string> where;
+  for (const auto& u : udp) where.push_back(u->describe());
+  for (const auto& p : pulls) {
+    zs.push_back(std::make_unique<zmq::socket_t>(ctx, zmq::socket_type::pull));
+    zs.back()->set(zmq::sockopt::rcvhwm, 1000000);
+    where.push_back("zmq pull " + stream::bind_socket(*zs.back(), p));
+  }
+  for (const auto& s : subs) {
+    zs.push_back(std::make_unique<zmq::socket_t>(ctx, zmq::socket_type::sub));
+    zs.back()->set(zmq::sockopt::subscribe, "");
+    zs.back()->set(zmq::sockopt::rcvhwm, 1000000);
+    zs.back()->connect(s);
+    where.push_back("zmq sub " + s);
+  }
+  stream::RecordingWriter writer(*out);
+  if (!quiet) {
+    std::string w;
+    for (const auto& x : where) w += (w.empty() ? "" : ", ") + x;
+    std::fprintf(stderr, "record: recording on %s -> %s\n", w.c_str(), out->c_str());
+  }
+  std::vector<zmq::socket_t*> zp;
+  for (auto& s : zs) zp.push_back(s.get());
+  std::vector<int> fds;
+  for (auto& u : udp) fds.push_back(u->native_handle());
+
+  wire::Envelope env;
+  std::string buf;
+  std::uint64_t frames = 0, descriptions = 0;
+  std::array<std::uint64_t, stream::kDropReasons> drops{};
+  auto handle = [&](std::string_view bytes) {
+    const auto t = stream::now_ns();
+    if (auto why = stream::parse_envelope(bytes, env)) {
+      ++drops[std::size_t(*why)];
+      return;
+    }
+    writer.append(t, env);
+    if (env.has_frame()) ++frames; else ++descriptions;
+  };
+  const auto start = std::chrono::steady_clock::now();
+  while (!stop_requested().load()) {
+    if (duration >= 0 && std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration)) break;
+    const auto ready = stream::poll_readable(zp, fds, 50);
+    for (std::size_t i = 0; i < zp.size(); ++i) {
+      if (!ready[i]) continue;
+      zmq::message_t m;
+      while (zp[i]->recv(m, zmq::recv_flags::dontwait)) handle(std::string_view(static_cast<const char*>(m.data()), m.size()));
+    }
+    for (std::size_t i = 0; i < udp.size(); ++i) {
+      if (!ready[zp.size() + i]) continue;
+      while (udp[i]->receive(buf)) handle(buf);
+    }
+  }
+  writer.sync();
+  if (!quiet) {
+    std::string d;
+    for (std::size_t r = 0; r < drops.size(); ++r)
+      if (drops[r]) d += " " + std::string(stream::to_string(stream::DropReason(r))) + "=" + std::to_string(drops[r]);
+    std::fprintf(stderr, "record: %llu records (%llu frames, %llu descriptions) -> %s%s%s\n",
+                 (unsigned long long)writer.records(), (unsigned long long)frames, (unsigned long long)descriptions,
+                 out->c_str(), d.empty() ? "" : "; not recorded:", d.c_str());
+  }
+  return 0;
+}
+
+}  // namespace kinespec::tools

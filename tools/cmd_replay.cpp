@@ -1,0 +1,96 @@
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+
+#include "commands.hpp"
+#include "pipeline_options.hpp"
+#include "signals.hpp"
+#include "stream/replay.hpp"
+
+namespace kinespec::tools {
+
+namespace {
+constexpr const char* kHelp = R"(usage: kinespec replay FILE... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
+                       [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
+
+Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf beside it) is one
+performer; a .kspec recording (from kinespec record) replays every stream in it. All files run
+concurrently at their own rates on an absolute schedule (start + n / rate, no drift); clips get
+sequence numbers from 0 and capture time = send time, and their description is sent at the start
+and every second. Recordings are sent as recorded (same payloads, same relative timing).
+
+  --udp HOST:PORT     send UDP datagrams (e.g. to a node's --udp)
+  --zmq ENDPOINT      ZeroMQ PUSH, connecting to ENDPOINT (a node's --zmq-pull or kinespec record --zmq)
+  --zmq-pub ENDPOINT  ZeroMQ PUB, bound to ENDPOINT (a node's --zmq-sub connects to it)
+  --speed X           time scale: 2 = twice as fast; 0 = as fast as possible (default 1)
+  --loop              start every file again when it ends (until SIGINT/SIGTERM)
+  --rate-hz R         frame rate for clips instead of the file's
+  --id ID             stream id of the n-th clip (repeat per clip; default: the file name stem)
+  --profile FILE      joint mapping file for clips of an unknown skeleton
+  --quiet             no status line
+)";
+}  // namespace
+
+int cmd_replay(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  const auto udp = args.value("udp");
+  const auto zmq_push = args.value("zmq");
+  const auto zmq_pub = args.value("zmq-pub");
+  const double speed = args.number_or("speed", 1.0);
+  if (speed < 0) throw cli::UsageError("--speed must be >= 0");
+  const bool loop = args.flag("loop");
+  const bool quiet = args.flag("quiet");
+  const auto ids = args.values("id");
+  const ClipOptions co = ClipOptions::parse(args);
+  const auto files = args.positionals();
+  if (files.empty()) throw cli::UsageError("no file to replay");
+  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(zmq_pub)) != 1)
+    throw cli::UsageError("give exactly one of --udp, --zmq, --zmq-pub");
+
+  std::vector<std::unique_ptr<stream::Track>> tracks;
+  std::size_t clip_n = 0;
+  for (const auto& f : files) {
+    if (std::filesystem::path(f).extension() == ".kspec") {
+      auto rec = stream::read_recording(f);
+      if (!rec.tail_problem.empty()) std::fprintf(stderr, "kinespec replay: warning: %s\n", rec.tail_problem.c_str());
+      tracks.push_back(stream::make_recording_track(f, std::move(rec), loop));
+    } else {
+      const auto lc = mocap::load_clip(f, co.rate_hz, co.profile_file);
+      const std::string id = clip_n < ids.size() ? ids[clip_n] : std::filesystem::path(f).stem().string();
+      ++clip_n;
+      tracks.push_back(stream::make_clip_track(lc, id, loop));
+    }
+  }
+  if (ids.size() > clip_n) throw cli::UsageError("more --id than clips");
+
+  zmq::context_t ctx(1);
+  std::unique_ptr<stream::Sink> sink = udp        ? stream::make_udp_sink(*udp)
+                                       : zmq_push ? stream::make_zmq_push_sink(ctx, *zmq_push)
+                                                  : stream::make_zmq_pub_sink(ctx, *zmq_pub);
+  install_stop_handlers();
+  double total = 0;
+  for (const auto& t : tracks) total = std::max(total, t->duration_s());
+  if (speed > 0) total /= speed;
+  auto status = [&](double elapsed) {
+    if (quiet) return;
+    std::string line = "replay " + std::to_string(int(elapsed)) + "/" + (loop ? std::string("loop") : std::to_string(int(total + 0.5))) + " s";
+    for (const auto& t : tracks) {
+      line += " | " + std::filesystem::path(t->name()).filename().string() + " " + std::to_string(t->frames_sent()) +
+              "/" + std::to_string(t->frames_total());
+    }
+    std::fprintf(stderr, "%s\n", line.c_str());
+  };
+  if (!quiet) std::fprintf(stderr, "replay: %zu file(s) -> %s\n", tracks.size(), sink->describe().c_str());
+  const auto st = stream::run_replay(tracks, *sink, speed, stop_requested(), status);
+  if (!quiet) {
+    std::fprintf(stderr, "replay: done, %llu messages (%llu frames) sent, %llu refused by the transport, worst lateness %.3f ms\n",
+                 (unsigned long long)st.sent, (unsigned long long)st.frames, (unsigned long long)st.not_sent,
+                 st.max_lateness_ms);
+  }
+  return 0;
+}
+
+}  // namespace kinespec::tools
