@@ -2,6 +2,10 @@ find_package(cppzmq REQUIRED)
 find_package(Boost 1.74 REQUIRED)
 
 add_library(kinespec_stream
+  log.cpp
+  model.cpp
+  node.cpp
+  performer.cpp
   recording.cpp
   replay.cpp
   transport.cpp
@@ -10,4 +14,4 @@ add_library(kinespec_stream
 add_library(kinespec::stream ALIAS kinespec_stream)
 target_include_directories(kinespec_stream PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(kinespec_stream PUBLIC kinespec::dsp kinespec::mocap kinespec::proto
-                      cppzmq Boost::headers Threads::Threads)
+                      cppzmq Boost::headers Threads::Threads PRIVATE nlohmann_json::nlohmann_json)

@@ -8,8 +8,15 @@ add_executable(kinespec
   cmd_replay.cpp
   cmd_record.cpp
   cmd_generate.cpp
+  cmd_node.cpp
+  cmd_subscribe.cpp
+  cmd_train.cpp
+  clip_set.cpp
+  node_options.cpp
   pipeline_options.cpp
   series_file.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream nlohmann_json::nlohmann_json)
+target_compile_definitions(kinespec PRIVATE
+  KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json")

@@ -1,11 +1,43 @@
 #include "cli.hpp"
 
 #include <charconv>
+#include <fstream>
 #include <cctype>
 #include <cmath>
 #include <utility>
 
 namespace kinespec::cli {
+
+void Args::load_config() {
+  const auto path = value("config");
+  if (!path) return;
+  std::ifstream in(*path);
+  if (!in) throw UsageError("--config " + *path + ": cannot open");
+  std::vector<std::string> pre;
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    const auto hash = line.find('#');
+    if (hash != std::string::npos) line.erase(hash);
+    auto trim = [](std::string x) {
+      const auto b = x.find_first_not_of(" \t\r");
+      if (b == std::string::npos) return std::string();
+      return x.substr(b, x.find_last_not_of(" \t\r") - b + 1);
+    };
+    line = trim(line);
+    if (line.empty()) continue;
+    auto cut = line.find('=');
+    if (cut == std::string::npos) cut = line.find_first_of(" \t");
+    const std::string key = trim(line.substr(0, cut));
+    const std::string val = cut == std::string::npos ? "true" : trim(line.substr(cut + 1));
+    if (key.empty() || key[0] == '-' || val.empty())
+      throw UsageError(*path + ":" + std::to_string(n) + ": expected 'key = value'");
+    pre.push_back("--" + key);
+    if (val != "true") pre.push_back(val);
+  }
+  tokens_.insert(tokens_.begin(), pre.begin(), pre.end());
+}
 
 bool Args::help() {
   bool h = false;

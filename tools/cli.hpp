@@ -25,6 +25,10 @@ class Args {
     for (auto& t : tokens_)
       if (t == short_name) t = "--" + long_name;
   }
+  /// If `--config FILE` is present, reads FILE (one `key = value` or `key value` per line, `#`
+  /// comments; `key = true` for a flag) and puts its options before the command line's, so the
+  /// command line wins. Throws UsageError naming FILE:LINE on a malformed line.
+  void load_config();
   /// True if --help or -h was given.
   [[nodiscard]] bool help();
   /// Removes and returns whether `--name` was present.
@@ -41,6 +45,8 @@ class Args {
   [[nodiscard]] std::string required(const std::string& name);
   /// The remaining tokens; throws UsageError if one of them looks like an unknown option.
   [[nodiscard]] std::vector<std::string> positionals();
+  /// The tokens as they are now, untouched.
+  [[nodiscard]] const std::vector<std::string>& positionals_raw() const { return tokens_; }
   /// Throws UsageError if anything is left.
   void finish();
 

@@ -24,6 +24,9 @@ int cmd_positions(cli::Args& args);
 int cmd_replay(cli::Args& args);
 int cmd_record(cli::Args& args);
 int cmd_generate(cli::Args& args);
+int cmd_node(cli::Args& args);
+int cmd_train(cli::Args& args);
+int cmd_subscribe(cli::Args& args);
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

@@ -22,6 +22,9 @@ void usage(std::FILE* out) {
 namespace kinespec::tools {
 const std::vector<Command>& commands() {
   static const std::vector<Command> all = {
+      {"node", "the live node: ingest frames, publish q1/qc and labels per performer", cmd_node},
+      {"subscribe", "show a node's live features and labels (table or JSON lines)", cmd_subscribe},
+      {"train", "learn the category model from labelled clips", cmd_train},
       {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",
        cmd_design},
       {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum},

@@ -1,0 +1,105 @@
+#pragma once
+/// \file performer.hpp
+/// The causal per-performer pipeline of the node (and of `kinespec train`): pelvis frame and
+/// height normalisation, causal IIR low-pass of the 48 feature channels, motion speed, a
+/// sliding window of speeds, q1/qc every hop.
+///
+/// Streaming equals offline: the features of an update equal dsp::SpectrumAnalyzer::features
+/// applied to the last `window_frames` speeds of motion_speed(sosfilt_steady(channels)) over
+/// every frame since the pipeline (re)started (bridged frames included).
+
+#include <cstdint>
+#include <memory>
+#include <map>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "dsp/filter_design.hpp"
+#include "dsp/pose.hpp"
+#include "dsp/sos_filter.hpp"
+#include "dsp/spectrum.hpp"
+#include "mocap/profile.hpp"
+
+namespace kinespec::stream {
+
+/// Settings of the live pipeline. Defaults and their reasons are in the README.
+struct PipelineSettings {
+  dsp::FilterKind filter = dsp::FilterKind::butterworth;
+  int order = 4;
+  double cutoff_hz = 6.0;
+  double ripple_db = 0.5;
+  double window_s = 2.0;        ///< sliding window of speeds
+  unsigned hop_frames = 1;      ///< a feature update every hop frames
+  dsp::FeatureWeights weights{1.0, 1.0};  ///< k1, k2
+  double max_bridge_s = 0.1;    ///< gaps up to this long are interpolated, longer ones restart
+  double min_fill = 0.5;        ///< below this window fill an update carries no label
+  /// Throws std::invalid_argument naming the parameter if out of range (for any rate).
+  void validate() const;
+  /// The window length in speed samples at `rate_hz` (at least 2).
+  [[nodiscard]] std::size_t window_frames(double rate_hz) const;
+};
+
+/// SpectrumAnalyzers shared by every pipeline of one thread, one per (window length, dt).
+/// Not thread-safe.
+class AnalyzerCache {
+ public:
+  explicit AnalyzerCache(dsp::FeatureWeights w) : weights_(w) {}
+  dsp::SpectrumAnalyzer& get(std::size_t window, double dt_s);
+
+ private:
+  dsp::FeatureWeights weights_;
+  std::map<std::pair<std::size_t, double>, std::unique_ptr<dsp::SpectrumAnalyzer>> cache_;
+};
+
+/// The result of one pushed frame.
+struct PipelineOutput {
+  bool update = false;      ///< a feature update is due (hop reached, >= 2 speeds)
+  dsp::Features features;   ///< valid if update
+  double fill = 0;          ///< speeds in the window / window length
+  std::size_t window_frames = 0;
+  double mean_speed = 0;    ///< mean speed in the window, body heights per second
+};
+
+/// One performer's pipeline. Owned and called by one thread; push() never allocates.
+class PerformerPipeline {
+ public:
+  /// `profile` indexes the stream's joints. Throws std::invalid_argument if the filter cannot be
+  /// designed at `rate_hz` (e.g. cut-off at or above Nyquist) or body_height <= 0.
+  PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
+                    const mocap::ResolvedProfile& profile, AnalyzerCache& analyzers);
+
+  /// Feeds the next frame: world positions (3 per stream joint) and optionally the root
+  /// orientation quaternion (w, x, y, z; nullptr if the stream sends none). `missing` frames
+  /// before it were lost: they are bridged by linear interpolation of the feature channels.
+  /// Preconditions (validated by the caller): sizes match, values finite.
+  PipelineOutput push(std::span<const float> world, const float* quat, unsigned missing = 0) noexcept;
+
+  /// Starts again: filter primed by the next frame, empty window.
+  void reset() noexcept;
+
+  [[nodiscard]] std::uint64_t frames_bridged() const noexcept { return bridged_; }
+  [[nodiscard]] std::size_t window_length() const noexcept { return window_; }
+  /// The feature channels of the last frame pushed (for tests).
+  [[nodiscard]] std::span<const double> last_channels() const noexcept { return prev_raw_; }
+
+ private:
+  void feed(std::span<const double> raw) noexcept;
+
+  PipelineSettings settings_;
+  double dt_s_;
+  double height_;
+  mocap::ResolvedProfile profile_;
+  dsp::SosFilterBank filter_;
+  dsp::SpectrumAnalyzer* analyzer_;
+  std::size_t window_;
+  std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;
+  std::vector<double> ring_;  // speeds, mirrored: ring_[i] == ring_[i + window_]
+  std::size_t head_ = 0, count_ = 0;
+  double speed_sum_ = 0;
+  bool have_prev_ = false;
+  unsigned since_update_ = 0;
+  std::uint64_t bridged_ = 0;
+};
+
+}  // namespace kinespec::stream

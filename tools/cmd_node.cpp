@@ -1,0 +1,106 @@
+#include <cstdio>
+#include <iostream>
+#include <thread>
+
+#include "commands.hpp"
+#include "node_options.hpp"
+#include "signals.hpp"
+#include "stream/log.hpp"
+#include "stream/node.hpp"
+
+namespace kinespec::tools {
+
+namespace {
+const std::string kHelp = std::string(R"(usage: kinespec node [--udp HOST:PORT]... [--zmq-sub ENDPOINT]... [--zmq-pull ENDPOINT]...
+                     [--pub ENDPOINT] [--model FILE] [pipeline options] [--config FILE]
+
+Receives skeleton frames of many performers (proto/README.md), keeps a causal pipeline per
+performer and publishes rolling q1 / qc with the nearest motion category over ZeroMQ PUB:
+topic "f/<stream_id>" (FeatureUpdate) per update, topic "status" (NodeStatus) every second.
+With no input option it listens on --udp 127.0.0.1:45454.
+
+Inputs and outputs:
+  --udp HOST:PORT       bind a UDP socket (repeatable)
+  --zmq-sub ENDPOINT    connect a SUB socket to a sender's PUB (repeatable)
+  --zmq-pull ENDPOINT   bind a PULL socket for senders' PUSH (repeatable)
+  --pub ENDPOINT        bind the PUB socket (default tcp://127.0.0.1:45455)
+  --pub-hwm N           updates queued per subscriber before ZeroMQ drops for it (default 10000)
+  --print-endpoints     print the bound endpoints on stdout at start (for scripts using port 0)
+
+Model and pipeline:
+  --model FILE          category model (default: the shipped )") + KINESPEC_DEFAULT_MODEL + R"()
+)" + kPipelineHelp + R"(
+Streams:
+  --stream-timeout-s T  close a stream silent for T seconds (default 5)
+  --max-streams N       refuse streams beyond N (default 1024)
+
+Operation:
+  --config FILE         read options from FILE (`key = value` per line); the command line wins
+  --log-level L         error | warn | info (default) | debug, to stderr
+  --duration S          stop by itself after S seconds (default: run until SIGINT/SIGTERM)
+
+SIGINT/SIGTERM: stops ingest, publishes an 'ended' update for every stream and a last status,
+and exits 0 within a second.
+)";
+}  // namespace
+
+int cmd_node(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  args.load_config();
+  stream::NodeConfig cfg;
+  cfg.udp = args.values("udp");
+  cfg.zmq_sub = args.values("zmq-sub");
+  cfg.zmq_pull = args.values("zmq-pull");
+  if (cfg.udp.empty() && cfg.zmq_sub.empty() && cfg.zmq_pull.empty()) cfg.udp.push_back("127.0.0.1:45454");
+  cfg.pub = args.value_or("pub", cfg.pub);
+  cfg.pub_hwm = int(args.integer_or("pub-hwm", cfg.pub_hwm));
+  cfg.stream_timeout_s = args.number_or("stream-timeout-s", cfg.stream_timeout_s);
+  const auto max_streams = args.integer_or("max-streams", 1024);
+  if (max_streams < 1) throw cli::UsageError("--max-streams must be >= 1");
+  cfg.max_streams = std::size_t(max_streams);
+  if (!(cfg.stream_timeout_s > 0)) throw cli::UsageError("--stream-timeout-s must be > 0");
+  cfg.status_interval_s = args.number_or("status-interval-s", 1.0);
+  const std::string model_path = args.value_or("model", KINESPEC_DEFAULT_MODEL);
+  stream::log_level() = stream::parse_log_level(args.value_or("log-level", "info"));
+  const double duration = args.number_or("duration", -1);
+  const bool print_endpoints = args.flag("print-endpoints");
+  cfg.pipeline = parse_pipeline(args);
+  args.finish();
+
+  stream::Model model = stream::Model::load(model_path);
+  install_stop_handlers();
+  stream::Node node(cfg, std::move(model));
+  std::string where;
+  for (const auto& u : node.udp_endpoints()) where += " " + u;
+  for (const auto& p : node.pull_endpoints()) where += " zmq-pull " + p;
+  for (const auto& s : cfg.zmq_sub) where += " zmq-sub " + s;
+  if (print_endpoints) {
+    for (const auto& u : node.udp_endpoints()) std::printf("udp %s\n", u.substr(4).c_str());
+    for (const auto& p : node.pull_endpoints()) std::printf("pull %s\n", p.c_str());
+    std::printf("pub %s\n", node.pub_endpoint().c_str());
+    std::fflush(stdout);
+  }
+  stream::log(stream::LogLevel::info, "node: listening on" + where + ", publishing on " + node.pub_endpoint() + ", model " + model_path);
+  std::thread timer;
+  if (duration >= 0) {
+    timer = std::thread([duration] {
+      const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
+      while (!stop_requested().load() && std::chrono::steady_clock::now() < end)
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      stop_requested() = true;
+    });
+  }
+  node.run(stop_requested());
+  if (timer.joinable()) timer.join();
+  const auto& c = node.counters();
+  std::uint64_t dropped = 0;
+  for (auto d : c.drops) dropped += d;
+  stream::log(stream::LogLevel::info, "node: stopped; " + std::to_string(c.frames_in) + " frames in, " +
+                                          std::to_string(c.updates_out) + " updates out, " + std::to_string(dropped) + " dropped");
+  return 0;
+}
+
+}  // namespace kinespec::tools

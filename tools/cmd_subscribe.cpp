@@ -1,0 +1,147 @@
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <zmq.hpp>
+
+#include "commands.hpp"
+#include "kinespec.pb.h"
+#include "signals.hpp"
+#include "stream/wire.hpp"
+
+namespace kinespec::tools {
+
+namespace {
+constexpr const char* kHelp = R"(usage: kinespec subscribe [ENDPOINT] [--stream PREFIX] [--json] [--count N] [--duration S]
+
+Subscribes to a node's feature updates (default endpoint tcp://127.0.0.1:45455) and shows, per
+performer, the label, q1, qc, window fill and latency (now minus the node's receive time of
+the frame, so sender clocks do not matter). On a terminal the table is redrawn twice a second;
+otherwise it is printed once a second.
+
+  --stream PREFIX  only streams whose id starts with PREFIX
+  --json           one JSON object per update per line: stream_id, seq, label, q1, qc (null
+                   when the spectrum is zero), window_fill, latency_us, capture_time_ns,
+                   ended, end_reason, distances {category: distance}
+  --count N        exit after N updates
+  --duration S     exit after S seconds
+)";
+
+struct Row {
+  std::string label;
+  double q1 = 0, qc = 0, fill = 0, latency_us = 0;
+  std::uint64_t updates = 0, seq = 0;
+  bool ended = false;
+  std::string end_reason;
+};
+
+void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::NodeStatus* st) {
+  if (tty) std::printf("\033[H\033[2J");
+  std::printf("%-20s %-12s %9s %9s %6s %10s %8s\n", "stream", "label", "q1", "qc", "fill", "latency", "updates");
+  for (const auto& [id, r] : rows) {
+    std::string label = r.ended ? "(ended: " + r.end_reason + ")" : r.label.empty() ? "..." : r.label;
+    std::printf("%-20s %-12s %9.3f %9.3f %5.0f%% %8.0fus %8llu\n", id.c_str(), label.c_str(), r.q1, r.qc, 100 * r.fill,
+                r.latency_us, (unsigned long long)r.updates);
+  }
+  if (st) {
+    std::printf("node: %u streams, %llu frames in, %llu updates out, latency p50 %.0f us p99 %.0f us\n", st->active_streams(),
+                (unsigned long long)st->frames_in(), (unsigned long long)st->updates_out(), st->latency_p50_us(), st->latency_p99_us());
+  }
+  if (!tty) std::printf("\n");
+  std::fflush(stdout);
+}
+}  // namespace
+
+int cmd_subscribe(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  const std::string prefix = args.value_or("stream", "");
+  const bool json = args.flag("json");
+  const auto count = args.integer_or("count", -1);
+  const double duration = args.number_or("duration", -1);
+  auto pos = args.positionals();
+  if (pos.size() > 1) throw cli::UsageError("expected at most one ENDPOINT");
+  const std::string ep = pos.empty() ? "tcp://127.0.0.1:45455" : pos[0];
+
+  install_stop_handlers();
+  zmq::context_t ctx(1);
+  zmq::socket_t sub(ctx, zmq::socket_type::sub);
+  sub.set(zmq::sockopt::subscribe, "f/" + prefix);
+  if (!json) sub.set(zmq::sockopt::subscribe, "status");
+  sub.set(zmq::sockopt::rcvhwm, 100000);
+  try {
+    sub.connect(ep);
+  } catch (const zmq::error_t& e) {
+    throw std::runtime_error(ep + ": cannot connect: " + e.what());
+  }
+  const bool tty = !json && ::isatty(STDOUT_FILENO);
+  std::map<std::string, Row> rows;
+  wire::FeatureUpdate u;
+  wire::NodeStatus status;
+  bool have_status = false;
+  long long seen = 0;
+  const auto start = std::chrono::steady_clock::now();
+  auto next_draw = start;
+  zmq::message_t topic, body;
+  while (!stop_requested().load()) {
+    const auto now = std::chrono::steady_clock::now();
+    if (duration >= 0 && now - start >= std::chrono::duration<double>(duration)) break;
+    if (count >= 0 && seen >= count) break;
+    if (!json && now >= next_draw) {
+      print_table(rows, tty, have_status ? &status : nullptr);
+      next_draw = now + std::chrono::milliseconds(tty ? 500 : 1000);
+    }
+    zmq::pollitem_t item{sub.handle(), 0, ZMQ_POLLIN, 0};
+    try {
+      zmq::poll(&item, 1, std::chrono::milliseconds(50));
+    } catch (const zmq::error_t&) {
+      continue;
+    }
+    while (sub.recv(topic, zmq::recv_flags::dontwait)) {
+      if (!topic.more() || !sub.recv(body, zmq::recv_flags::none)) continue;
+      const std::string_view t(static_cast<const char*>(topic.data()), topic.size());
+      if (t == "status") {
+        have_status = status.ParseFromArray(body.data(), int(body.size()));
+        continue;
+      }
+      if (!u.ParseFromArray(body.data(), int(body.size()))) continue;
+      const double lat = u.receive_time_ns() ? (double(stream::now_ns()) - double(u.receive_time_ns())) / 1000.0 : 0.0;
+      ++seen;
+      if (json) {
+        auto num = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
+        nlohmann::json d = nlohmann::json::object();
+        for (const auto& c : u.distances()) d[c.name()] = num(c.distance());
+        nlohmann::json j{{"stream_id", u.stream_id()}, {"seq", u.sequence()},       {"label", u.label()},
+                         {"q1", num(u.q1())},          {"qc", num(u.qc())},         {"window_fill", u.window_fill()},
+                         {"latency_us", lat},          {"capture_time_ns", u.capture_time_ns()},
+                         {"ended", u.ended()},         {"end_reason", u.end_reason()}, {"distances", d}};
+        std::printf("%s\n", j.dump().c_str());
+        std::fflush(stdout);
+      } else {
+        Row& r = rows[u.stream_id()];
+        r.ended = u.ended();
+        r.end_reason = u.end_reason();
+        if (!u.ended()) {
+          r.label = u.label();
+          r.q1 = u.q1();
+          r.qc = u.qc();
+          r.fill = u.window_fill();
+          r.latency_us = lat;
+          r.seq = u.sequence();
+          ++r.updates;
+        }
+      }
+      if (count >= 0 && seen >= count) break;
+    }
+  }
+  if (!json) print_table(rows, false, have_status ? &status : nullptr);
+  return 0;
+}
+
+}  // namespace kinespec::tools
