@@ -104,7 +104,7 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
   out.window_frames = count_;
   out.fill = double(count_) / double(window_);
   out.mean_speed = count_ ? speed_sum_ / double(count_) : 0.0;
-  if (++since_update_ >= settings_.hop_frames && count_ >= 2) {
+  if (++since_update_ >= settings_.hop_frames && count_ >= 3) {
     since_update_ = 0;
     // the window: the last count_ speeds, contiguous thanks to the mirror
     const std::size_t start = (head_ + window_ - count_) % window_;

@@ -54,7 +54,8 @@ class AnalyzerCache {
 
 /// The result of one pushed frame.
 struct PipelineOutput {
-  bool update = false;      ///< a feature update is due (hop reached, >= 2 speeds)
+  bool update = false;      ///< a feature update is due (hop reached, >= 3 speeds: a
+                            ///< 2-sample Hann window is all zeros)
   dsp::Features features;   ///< valid if update
   double fill = 0;          ///< speeds in the window / window length
   std::size_t window_frames = 0;

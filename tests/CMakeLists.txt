@@ -25,3 +25,11 @@ add_test(NAME replay_record COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DI
 add_test(NAME replay_timing_60s COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/replay_record_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python --timing)
 set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)
+
+add_executable(node_tests node_test.cpp)
+target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)
+target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")
+gtest_discover_tests(node_tests DISCOVERY_TIMEOUT 60)
+add_test(NAME node_e2e COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/node_e2e_test.py
+         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
+set_tests_properties(node_e2e PROPERTIES TIMEOUT 240)

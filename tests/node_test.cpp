@@ -1,0 +1,450 @@
+// The node over real loopback sockets: an in-process Node on its own thread, frames sent by a
+// real UDP socket, updates read by a real ZeroMQ SUB socket. KINESPEC_CMU_DIR overrides
+// ../shared/cmu.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <random>
+#include <thread>
+
+#include "dsp/motion.hpp"
+#include "dsp/pose.hpp"
+#include "dsp/sos_filter.hpp"
+#include "mocap/feature_input.hpp"
+#include "stream/node.hpp"
+#include "stream/replay.hpp"
+
+namespace ks = kinespec::stream;
+namespace km = kinespec::mocap;
+namespace kd = kinespec::dsp;
+using namespace std::chrono_literals;
+namespace wire = kinespec::wire;
+
+namespace {
+
+std::string cmu(const std::string& rel) {
+  const char* env = std::getenv("KINESPEC_CMU_DIR");
+  return std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/" + rel;
+}
+
+ks::Model test_model(const ks::PipelineSettings& s) {
+  ks::Model m;
+  m.settings = s;
+  m.categories = {{"slow", {0.0, 0.0}, 1.0, 10}, {"fast", {3.0, 3.0}, 1.0, 10}};
+  m.unknown_factor = 1000;  // nothing is 'unknown' unless a test wants it
+  m.still_speed = 0.0;
+  return m;
+}
+
+/// A node on a thread, a UDP sender and a SUB subscriber, all on 127.0.0.1.
+class NodeHarness {
+ public:
+  explicit NodeHarness(ks::NodeConfig cfg, std::optional<ks::Model> model = {}) {
+    cfg.udp = {"127.0.0.1:0"};
+    cfg.pub = "tcp://127.0.0.1:0";
+    cfg.status_interval_s = 0.05;
+    node_ = std::make_unique<ks::Node>(cfg, model ? *model : test_model(cfg.pipeline));
+    sink_ = ks::make_udp_sink(node_->udp_endpoints()[0].substr(4));
+    sub_.set(zmq::sockopt::subscribe, "");
+    sub_.set(zmq::sockopt::rcvhwm, 1000000);
+    sub_.connect(node_->pub_endpoint());
+    thread_ = std::thread([this] { node_->run(stop_); });
+    // wait until the subscription carries messages (a status arrives)
+    const auto until = std::chrono::steady_clock::now() + 5s;
+    while (std::chrono::steady_clock::now() < until && !last_status_) poll(20ms);
+    EXPECT_TRUE(last_status_.has_value()) << "no status from the node";
+  }
+  ~NodeHarness() { stop(); }
+
+  void stop() {
+    if (thread_.joinable()) {
+      stop_ = true;
+      thread_.join();
+      poll(200ms);
+    }
+  }
+  void send(const wire::Envelope& e) {
+    std::string b;
+    e.SerializeToString(&b);
+    ASSERT_TRUE(sink_->send(b));
+  }
+  void send_raw(const std::string& b) { ASSERT_TRUE(sink_->send(b)); }
+
+  /// Reads what arrives for `d`.
+  void poll(std::chrono::milliseconds d) {
+    const auto until = std::chrono::steady_clock::now() + d;
+    zmq::message_t topic, body;
+    while (std::chrono::steady_clock::now() < until) {
+      zmq::pollitem_t it{sub_.handle(), 0, ZMQ_POLLIN, 0};
+      zmq::poll(&it, 1, 10ms);
+      while (sub_.recv(topic, zmq::recv_flags::dontwait)) {
+        (void)sub_.recv(body);
+        const std::string t(static_cast<const char*>(topic.data()), topic.size());
+        if (t == "status") {
+          wire::NodeStatus s;
+          s.ParseFromArray(body.data(), int(body.size()));
+          last_status_ = s;
+        } else {
+          wire::FeatureUpdate u;
+          u.ParseFromArray(body.data(), int(body.size()));
+          EXPECT_EQ(t, "f/" + u.stream_id());
+          updates_.push_back(u);
+        }
+      }
+    }
+  }
+  /// Polls until `n` updates for `id` arrived or 5 s passed.
+  void wait_updates(const std::string& id, std::size_t n) {
+    const auto until = std::chrono::steady_clock::now() + 5s;
+    while (std::chrono::steady_clock::now() < until && of(id).size() < n) poll(20ms);
+  }
+  std::vector<wire::FeatureUpdate> of(const std::string& id, bool include_ended = false) const {
+    std::vector<wire::FeatureUpdate> v;
+    for (const auto& u : updates_)
+      if (u.stream_id() == id && (include_ended || !u.ended())) v.push_back(u);
+    return v;
+  }
+  std::uint64_t drops(ks::DropReason r) const { return node_->counters().drops[std::size_t(r)]; }
+  const std::optional<wire::NodeStatus>& status() const { return last_status_; }
+  ks::Node& node() { return *node_; }
+
+ private:
+  zmq::context_t ctx_{1};
+  zmq::socket_t sub_{ctx_, zmq::socket_type::sub};
+  std::unique_ptr<ks::Node> node_;
+  std::unique_ptr<ks::Sink> sink_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+  std::vector<wire::FeatureUpdate> updates_;
+  std::optional<wire::NodeStatus> last_status_;
+};
+
+/// Frames of a clip as replay sends them: world positions and root quaternion, floats.
+struct SentClip {
+  ks::StreamInfo info;
+  std::vector<std::vector<float>> positions;
+  std::vector<std::array<float, 4>> quats;
+  km::ResolvedProfile profile;
+};
+
+SentClip sent_clip(const std::string& path, const std::string& id, std::uint32_t session) {
+  const auto lc = km::load_clip(path);
+  SentClip s{ks::describe_clip(lc, id, session), {}, {}, lc.profile};
+  km::Pose pose;
+  std::vector<float> xyz;
+  Eigen::Quaterniond q;
+  for (std::size_t f = 0; f < lc.clip.frames; ++f) {
+    km::world_frame(lc.clip, f, pose, xyz, q);
+    q.normalize();
+    s.positions.push_back(xyz);
+    s.quats.push_back({float(q.w()), float(q.x()), float(q.y()), float(q.z())});
+  }
+  return s;
+}
+
+wire::Envelope description(const ks::StreamInfo& info) {
+  wire::Envelope e;
+  ks::to_wire(info, e.mutable_description());
+  return e;
+}
+
+wire::Envelope frame(const SentClip& c, std::size_t f, std::uint64_t seq, bool quat = true) {
+  ks::FrameData d;
+  d.stream_id = c.info.stream_id;
+  d.session = c.info.session;
+  d.sequence = seq;
+  d.capture_time_ns = ks::now_ns();
+  d.positions = c.positions[f];
+  if (quat) d.root_orientation = c.quats[f];
+  wire::Envelope e;
+  ks::to_wire(d, e.mutable_frame());
+  return e;
+}
+
+/// The offline reference: the same float frames -> pelvis frame -> causal filter from steady
+/// state over every frame -> speeds -> the last `window` speeds -> features.
+kd::Features offline(const SentClip& c, std::size_t last_frame, const ks::PipelineSettings& s,
+                     std::size_t window) {
+  std::vector<std::vector<double>> ch(kd::kFeatureChannels);
+  std::vector<double> row(kd::kFeatureChannels);
+  for (std::size_t f = 0; f <= last_frame; ++f) {
+    const auto& p = c.positions[f];
+    const auto& q = c.quats[f];
+    const Eigen::Matrix3d r = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+    const std::size_t o = 3 * std::size_t(c.profile.pelvis);
+    kd::to_pelvis_frame(std::span<const float>(p), c.profile.major, r, Eigen::Vector3d(p[o], p[o + 1], p[o + 2]),
+                        c.info.body_height, row);
+    for (std::size_t k = 0; k < row.size(); ++k) ch[k].push_back(row[k]);
+  }
+  const kd::Sos sos = kd::design({s.filter, s.order, s.cutoff_hz, c.info.rate_hz, s.ripple_db});
+  const std::size_t n = last_frame + 1;
+  std::vector<double> flat(n * kd::kFeatureChannels);
+  for (std::size_t k = 0; k < ch.size(); ++k) {
+    const auto y = kd::sosfilt_steady(sos, ch[k]);
+    for (std::size_t f = 0; f < n; ++f) flat[f * kd::kFeatureChannels + k] = y[f];
+  }
+  const auto v = kd::motion_speed(flat, kd::kFeatureChannels, 1.0 / c.info.rate_hz);
+  const std::size_t m = std::min(window, v.size());
+  kd::SpectrumAnalyzer an(m, 1.0 / c.info.rate_hz, s.weights);
+  return an.features(std::span<const double>(v).subspan(v.size() - m));
+}
+
+}  // namespace
+
+// Streaming equals offline: every published q1/qc of a replayed CMU clip equals the offline
+// pipeline on the same frames to 1e-9, for a 30 Hz SMPL clip and a 120 Hz ASF/AMC clip, while
+// the window fills and after.
+TEST(Node, StreamingEqualsOffline) {
+  ks::NodeConfig cfg;
+  cfg.pipeline.hop_frames = 1;
+  cfg.pipeline.window_s = 1.0;
+  NodeHarness h(cfg);
+  for (const auto& [rel, id] : {std::pair{"walk/35_02.bvh", "smpl30"}, std::pair{"walk/35_01.amc", "asf120"}}) {
+    const SentClip c = sent_clip(cmu(rel), id, 7);
+    h.send(description(c.info));
+    std::this_thread::sleep_for(20ms);
+    for (std::size_t f = 0; f < c.positions.size(); ++f) {
+      h.send(frame(c, f, f));
+      if (f % 50 == 49) std::this_thread::sleep_for(2ms);  // loopback UDP: keep the socket buffer shallow
+    }
+    const std::size_t expect = c.positions.size() - 3;  // updates once there are >= 3 speeds
+    h.wait_updates(id, expect);
+    const auto ups = h.of(id);
+    ASSERT_EQ(ups.size(), expect) << id;
+    const std::size_t window = cfg.pipeline.window_frames(c.info.rate_hz);
+    double worst = 0;
+    for (const auto& u : ups) {
+      const auto ref = offline(c, u.sequence(), cfg.pipeline, window);
+      const double e1 = std::abs(u.q1() - ref.q1) / std::max(1.0, std::abs(ref.q1));
+      const double ec = std::abs(u.qc() - ref.qc) / std::max(1.0, std::abs(ref.qc));
+      worst = std::max({worst, e1, ec});
+      ASSERT_LT(e1, 1e-9) << id << " seq " << u.sequence();
+      ASSERT_LT(ec, 1e-9) << id << " seq " << u.sequence();
+      EXPECT_NEAR(u.window_fill(), double(std::min<std::size_t>(u.sequence(), window)) / double(window), 1e-12);
+    }
+    RecordProperty(std::string("worst_relative_error_") + id, std::to_string(worst));
+  }
+  EXPECT_EQ(h.drops(ks::DropReason::late), 0u);
+}
+
+// Duplicates and late frames are dropped and counted; a short gap is bridged by interpolation;
+// a long gap restarts the window.
+TEST(Node, SequenceGapsAndReordering) {
+  ks::NodeConfig cfg;
+  cfg.pipeline.max_bridge_s = 0.1;  // 3 frames at 30 Hz
+  NodeHarness h(cfg);
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "p", 1);
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t s = 0; s < 10; ++s) h.send(frame(c, s, s));
+  h.send(frame(c, 9, 9));  // duplicate of the newest
+  h.send(frame(c, 5, 5));  // duplicate of an older one
+  h.send(frame(c, 12, 12));  // gap of 2: bridged
+  h.send(frame(c, 11, 11));  // late
+  h.send(frame(c, 13, 13));
+  h.wait_updates("p", 9);
+  h.poll(100ms);
+  EXPECT_EQ(h.drops(ks::DropReason::duplicate), 2u);
+  EXPECT_EQ(h.drops(ks::DropReason::late), 1u);
+  auto ups = h.of("p");
+  ASSERT_EQ(ups.size(), 9u);  // frames 3..9, 12, 13
+  EXPECT_EQ(ups.back().frames_bridged(), 2u);
+  EXPECT_EQ(ups.back().window_frames(), 13u);  // 14 frames incl. 2 bridged -> 13 speeds
+  // a long gap (50 frames > 3): the window restarts
+  h.send(frame(c, 63, 63));
+  h.send(frame(c, 64, 64));
+  h.send(frame(c, 65, 65));
+  h.send(frame(c, 66, 66));
+  h.wait_updates("p", 10);
+  ups = h.of("p");
+  ASSERT_EQ(ups.size(), 10u);
+  EXPECT_EQ(ups.back().sequence(), 66u);
+  EXPECT_EQ(ups.back().window_frames(), 3u);
+  EXPECT_EQ(h.node().counters().window_restarts, 1u);
+}
+
+// Malformed input of every kind is counted by reason and dropped, while a good stream sent in
+// between loses nothing.
+TEST(Node, MalformedInputIsCountedAndDropped) {
+  ks::NodeConfig cfg;
+  NodeHarness h(cfg);
+  const SentClip c = sent_clip(cmu("run/09_01.bvh"), "good", 3);
+  const SentClip other = sent_clip(cmu("run/09_02.bvh"), "other", 4);
+  h.send(frame(other, 0, 0));  // before its description
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  std::mt19937 rng(5);
+  for (std::size_t f = 0; f < c.positions.size(); ++f) {
+    h.send(frame(c, f, f));
+    std::string junk(1 + rng() % 300, '\0');
+    for (auto& ch : junk) ch = char(rng());
+    h.send_raw(junk);  // random bytes: not_protobuf or empty_envelope
+    auto bad = frame(c, f, 1000 + f);
+    switch (f % 6) {
+      case 0: bad.mutable_frame()->mutable_positions()->RemoveLast(); break;
+      case 1: bad.mutable_frame()->set_positions(3, NAN); break;
+      case 2: bad.mutable_frame()->set_positions(3, 1e9f); break;
+      case 3: bad.mutable_frame()->set_root_orientation(0, 3.0f); break;
+      case 4: bad.mutable_frame()->set_stream_id("bad id!"); break;
+      case 5: bad.mutable_frame()->set_session(99); break;
+    }
+    h.send(bad);
+  }
+  h.send_raw(std::string(65400, 'x'));  // over kMaxMessageBytes, under the UDP limit
+  auto bad_desc = description(c.info);
+  bad_desc.mutable_description()->set_stream_id("d2");
+  bad_desc.mutable_description()->set_parent_indices(0, 5);
+  h.send(bad_desc);
+  h.wait_updates("good", c.positions.size() - 3);
+  h.poll(100ms);
+  EXPECT_EQ(h.of("good").size(), c.positions.size() - 3);
+  const std::size_t n = c.positions.size();
+  auto per = [&](std::size_t k) { return (n + 5 - k) / 6; };  // frames f with f % 6 == k
+  EXPECT_EQ(h.drops(ks::DropReason::joint_count), per(0));
+  EXPECT_EQ(h.drops(ks::DropReason::non_finite), per(1));
+  EXPECT_EQ(h.drops(ks::DropReason::absurd_value), per(2) + per(3));
+  EXPECT_EQ(h.drops(ks::DropReason::bad_stream_id), per(4));
+  EXPECT_EQ(h.drops(ks::DropReason::no_description), per(5) + 1);
+  EXPECT_EQ(h.drops(ks::DropReason::oversize), 1u);
+  EXPECT_EQ(h.drops(ks::DropReason::bad_description), 1u);
+  EXPECT_EQ(h.drops(ks::DropReason::not_protobuf) + h.drops(ks::DropReason::empty_envelope), n);
+  ASSERT_TRUE(h.status());
+  std::uint64_t total = 0;
+  for (const auto& d : h.status()->drops()) total += d.count();
+  EXPECT_GT(total, 0u);
+}
+
+// A sender that restarts (new session, sequence from 0) gets a fresh window, not 'late' drops;
+// the old session's stream is ended with reason "restart".
+TEST(Node, SenderRestartGetsFreshWindow) {
+  ks::NodeConfig cfg;
+  NodeHarness h(cfg);
+  SentClip c = sent_clip(cmu("walk/35_02.bvh"), "r", 1);
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t s = 0; s < 50; ++s) h.send(frame(c, s, s));
+  h.wait_updates("r", 47);
+  c.info.session = 2;
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t s = 0; s < 20; ++s) h.send(frame(c, s, s));
+  h.wait_updates("r", 47 + 17);
+  EXPECT_EQ(h.drops(ks::DropReason::late), 0u);
+  const auto all = h.of("r", true);
+  bool restart_seen = false;
+  for (const auto& u : all) restart_seen |= u.ended() && u.end_reason() == "restart" && u.session() == 1;
+  EXPECT_TRUE(restart_seen);
+  const auto ups = h.of("r");
+  ASSERT_EQ(ups.size(), 47u + 17u);
+  EXPECT_EQ(ups.back().session(), 2u);
+  EXPECT_EQ(ups.back().window_frames(), 19u);
+}
+
+// A silent stream is closed after the timeout with an 'ended' update; a cap bounds the number of
+// streams and refuses the one over it without disturbing the others.
+TEST(Node, TimeoutAndStreamCap) {
+  ks::NodeConfig cfg;
+  cfg.stream_timeout_s = 0.3;
+  cfg.max_streams = 2;
+  NodeHarness h(cfg);
+  SentClip a = sent_clip(cmu("run/09_01.bvh"), "a", 1);
+  SentClip b = a, x = a;
+  b.info.stream_id = "b";
+  x.info.stream_id = "x";
+  h.send(description(a.info));
+  h.send(description(b.info));
+  std::this_thread::sleep_for(20ms);
+  h.send(description(x.info));
+  for (std::uint64_t s = 0; s < 10; ++s) {
+    h.send(frame(a, s, s));
+    h.send(frame(b, s, s));
+    h.send(frame(x, s, s));
+  }
+  h.wait_updates("a", 7);
+  h.wait_updates("b", 7);
+  EXPECT_EQ(h.of("a").size(), 7u);
+  EXPECT_EQ(h.of("b").size(), 7u);
+  EXPECT_TRUE(h.of("x", true).empty());
+  EXPECT_EQ(h.node().counters().streams_refused, 1u);
+  EXPECT_EQ(h.drops(ks::DropReason::no_description), 10u);  // x's frames
+  h.poll(600ms);  // both go silent
+  const auto ended = h.of("a", true);
+  ASSERT_FALSE(ended.empty());
+  EXPECT_TRUE(ended.back().ended());
+  EXPECT_EQ(ended.back().end_reason(), "timeout");
+  ASSERT_TRUE(h.status());
+  EXPECT_EQ(h.status()->active_streams(), 0u);
+  EXPECT_EQ(h.status()->streams_closed(), 2u);
+  // the cap is free again: x can start now
+  h.send(description(x.info));
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t s = 0; s < 5; ++s) h.send(frame(x, s, s));
+  h.wait_updates("x", 2);
+  EXPECT_EQ(h.of("x").size(), 2u);
+}
+
+// Labels: 'still' for a window without motion, 'unknown' far from every category, "" until the
+// window is min_fill full, else the nearest category; distances to every category are sent.
+TEST(Node, LabelsStillUnknownAndNearest) {
+  ks::PipelineSettings s;
+  ks::Model m = test_model(s);
+  m.still_speed = 0.05;
+  m.unknown_factor = 3;
+  m.categories = {{"near", {0, 0}, 0.1, 1}, {"far", {100, 100}, 0.1, 1}};
+  ks::PipelineOutput o;
+  o.fill = 1;
+  o.mean_speed = 1;
+  std::vector<double> d;
+  const auto nc = m.classifier();
+  o.features = {0.1, 0.1};
+  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "near");
+  ASSERT_EQ(d.size(), 2u);
+  EXPECT_NEAR(d[0], std::sqrt(0.02), 1e-15);
+  o.features = {0.4, 0.0};  // 0.4 > 3 x 0.1
+  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "unknown");
+  o.features = {0.1, 0.1};
+  o.mean_speed = 0.01;
+  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "still");
+  o.mean_speed = 1;
+  o.features = {-INFINITY, -INFINITY};
+  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "still");
+  o.features = {0.1, 0.1};
+  o.fill = 0.4;
+  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "");
+
+  // and through a live node: a standing performer (kinespec's own 'still' generator style is
+  // breathing only) is labelled still
+  ks::NodeConfig cfg;
+  cfg.pipeline = s;
+  NodeHarness h(cfg, m);
+  SentClip c = sent_clip(cmu("walk/35_02.bvh"), "statue", 1);
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t k = 0; k < 80; ++k) h.send(frame(c, 0, k));  // the same pose every frame
+  h.wait_updates("statue", 77);
+  const auto ups = h.of("statue");
+  ASSERT_EQ(ups.size(), 77u);
+  EXPECT_EQ(ups.back().label(), "still");
+  EXPECT_EQ(ups.back().distances_size(), 2);
+  EXPECT_EQ(ups.front().label(), "");  // window far from half full
+}
+
+TEST(Node, RefusesAModelTrainedWithOtherSettings) {
+  ks::NodeConfig cfg;
+  ks::Model m = test_model(cfg.pipeline);
+  m.settings.cutoff_hz = 4;
+  m.settings.weights.k2 = 3;
+  cfg.udp = {"127.0.0.1:0"};
+  cfg.pub = "tcp://127.0.0.1:0";
+  try {
+    ks::Node n(cfg, m);
+    FAIL() << "accepted";
+  } catch (const std::runtime_error& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("cutoff_hz is 6 here but 4 in the model"), std::string::npos) << w;
+    EXPECT_NE(w.find("k2 is 1 here but 3 in the model"), std::string::npos) << w;
+  }
+}
