@@ -5,3 +5,7 @@ get_filename_component(KINESPEC_DEFAULT_CMU_DIR "${CMAKE_SOURCE_DIR}/../shared/c
 add_executable(bench_mocap bench_mocap.cpp)
 target_link_libraries(bench_mocap PRIVATE kinespec::mocap benchmark::benchmark)
 target_compile_definitions(bench_mocap PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")
+
+add_executable(load_node load_node.cpp)
+target_link_libraries(load_node PRIVATE kinespec::stream)
+target_compile_definitions(load_node PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")

@@ -5,6 +5,7 @@ add_library(kinespec_dsp
   filter_design.cpp
   motion.cpp
   offline_filter.cpp
+  optimize.cpp
   pose.cpp
   sos_filter.cpp
   spectrum.cpp

@@ -84,6 +84,36 @@ double davies_bouldin(const Eigen::MatrixXd& points, std::span<const int> labels
   return sum / k;
 }
 
+double leave_one_out_accuracy(const Eigen::MatrixXd& points, std::span<const int> labels) {
+  const int k = check_labels(points, labels);
+  Eigen::MatrixXd sums = Eigen::MatrixXd::Zero(k, points.cols());
+  std::vector<double> count(static_cast<std::size_t>(k), 0.0);
+  for (Eigen::Index r = 0; r < points.rows(); ++r) {
+    sums.row(labels[std::size_t(r)]) += points.row(r);
+    count[std::size_t(labels[std::size_t(r)])] += 1;
+  }
+  std::size_t right = 0;
+  for (Eigen::Index r = 0; r < points.rows(); ++r) {
+    const int own = labels[std::size_t(r)];
+    int best = -1;
+    double best_d = std::numeric_limits<double>::infinity();
+    for (int c = 0; c < k; ++c) {
+      const double n = count[std::size_t(c)] - (c == own ? 1.0 : 0.0);
+      if (n <= 0) continue;
+      Eigen::RowVectorXd centroid = sums.row(c);
+      if (c == own) centroid -= points.row(r);
+      centroid /= n;
+      const double d = (points.row(r) - centroid).squaredNorm();
+      if (d < best_d) {
+        best_d = d;
+        best = c;
+      }
+    }
+    right += best == own;
+  }
+  return double(right) / double(points.rows());
+}
+
 NearestCentroid::NearestCentroid(std::vector<Category> categories)
     : categories_(std::move(categories)) {
   for (const Category& c : categories_) {

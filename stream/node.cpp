@@ -237,14 +237,53 @@ void Node::publish_update(StreamState& s, const PipelineOutput& out, const wire:
   }
   *u.mutable_settings() = settings_msg_;
   u.set_frames_bridged(std::uint32_t(s.pipeline->frames_bridged()));
+  if (config_.coalesce_us <= 0) {
+    const std::uint64_t pub_ns = now_ns();
+    u.set_publish_time_ns(pub_ns);
+    u.SerializeToString(&out_);
+    send_message(s.topic, out_);
+    ++counters_.updates_out;
+    const std::uint64_t lat = pub_ns > receive_ns ? (pub_ns - receive_ns) / 1000 : 0;
+    if (latencies_us_.size() < latencies_us_.capacity()) latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
+    return;
+  }
+  // publish_time is stamped when the batch is flushed: serialise now without it, and append
+  // the field (proto3 field 6, fixed... varint) at flush time.
+  if (pending_count_ == pending_.size()) pending_.emplace_back();
+  Pending& p = pending_[pending_count_++];
+  if (pending_count_ == 1) pending_since_ = steady::now();
+  p.topic.assign(s.topic);
+  u.clear_publish_time_ns();
+  u.SerializeToString(&p.body);
+  p.receive_ns = receive_ns;
+  if (pending_count_ >= 64) flush_pending();
+}
+
+void Node::send_message(const std::string& topic, const std::string& body) {
+  (void)pub_->send(zmq::buffer(topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+  (void)pub_->send(zmq::buffer(body), zmq::send_flags::dontwait);
+}
+
+void Node::flush_pending() {
   const std::uint64_t pub_ns = now_ns();
-  u.set_publish_time_ns(pub_ns);
-  u.SerializeToString(&out_);
-  (void)pub_->send(zmq::buffer(s.topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-  (void)pub_->send(zmq::buffer(out_), zmq::send_flags::dontwait);
-  ++counters_.updates_out;
-  const std::uint64_t lat = pub_ns > receive_ns ? (pub_ns - receive_ns) / 1000 : 0;
-  if (latencies_us_.size() < latencies_us_.capacity()) latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
+  for (std::size_t i = 0; i < pending_count_; ++i) {
+    Pending& p = pending_[i];
+    // Appending a field to a serialised message is valid protobuf (the last value wins, and
+    // publish_time_ns was cleared before serialising): tag (6 << 3 | varint) then the value.
+    std::uint64_t v = pub_ns;
+    p.body.push_back(char(6 << 3));
+    do {
+      unsigned char b = v & 0x7f;
+      v >>= 7;
+      if (v) b |= 0x80;
+      p.body.push_back(char(b));
+    } while (v);
+    send_message(p.topic, p.body);
+    ++counters_.updates_out;
+    const std::uint64_t lat = pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0;
+    if (latencies_us_.size() < latencies_us_.capacity()) latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
+  }
+  pending_count_ = 0;
 }
 
 void Node::publish_ended(StreamState& s, const std::string& reason) {
@@ -258,8 +297,8 @@ void Node::publish_ended(StreamState& s, const std::string& reason) {
   u.set_publish_time_ns(now_ns());
   *u.mutable_settings() = settings_msg_;
   u.SerializeToString(&out_);
-  (void)pub_->send(zmq::buffer(s.topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-  (void)pub_->send(zmq::buffer(out_), zmq::send_flags::dontwait);
+  flush_pending();  // the stream's last updates go out before its 'ended'
+  send_message(s.topic, out_);
   ++counters_.streams_closed;
   log(LogLevel::info, "stream " + s.info.stream_id + " ended (" + reason + ")");
 }
@@ -291,8 +330,8 @@ void Node::publish_status() {
     latencies_us_.clear();
   }
   st.SerializeToString(&out_);
-  (void)pub_->send(zmq::str_buffer("status"), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-  (void)pub_->send(zmq::buffer(out_), zmq::send_flags::dontwait);
+  static const std::string topic = "status";
+  send_message(topic, out_);
 }
 
 void Node::close_idle_streams() {
@@ -315,10 +354,15 @@ void Node::run(const std::atomic<bool>& stop) {
   for (auto& u : udp_) fds.push_back(u->native_handle());
   auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(std::chrono::duration<double>(config_.status_interval_s));
   auto next_sweep = steady::now() + std::chrono::milliseconds(100);
-  std::string buf;
   zmq::message_t msg;
+  bool busy = false;
+  std::uint64_t window_start_count = 0;
+  auto window_start = steady::now();
   while (!stop.load(std::memory_order_relaxed)) {
-    const auto ready = poll_readable(zs, fds, 20);
+    // Light load: flush as soon as the inputs are idle (poll 0). Heavy load (> 20000 messages/s
+    // over the last 10 ms): wait up to 1 ms for more, so a batch gathers.
+    const int wait_ms = !pending_count_ ? 20 : (busy ? 1 : 0);
+    const auto ready = poll_readable(zs, fds, wait_ms);
     // Drain at most a bounded batch per socket and round, so no input starves the others.
     for (std::size_t i = 0; i < zs.size(); ++i) {
       if (!ready[i]) continue;
@@ -327,9 +371,23 @@ void Node::run(const std::atomic<bool>& stop) {
     }
     for (std::size_t i = 0; i < udp_.size(); ++i) {
       if (!ready[zs.size() + i]) continue;
-      for (int n = 0; n < 4096 && udp_[i]->receive(buf); ++n) handle(buf, now_ns());
+      for (int n = 0; n < 64; ++n) {  // up to 64 x 64 datagrams per round
+        const auto& batch = udp_[i]->receive_batch();
+        if (batch.empty()) break;
+        const std::uint64_t t = now_ns();
+        for (const auto d : batch) handle(d, t);
+      }
     }
     const auto now = steady::now();
+    if (now - window_start >= std::chrono::milliseconds(10)) {
+      const std::uint64_t total = counters_.frames_in;
+      busy = double(total - window_start_count) / std::chrono::duration<double>(now - window_start).count() > 20000;
+      window_start_count = total;
+      window_start = now;
+    }
+    const bool idle = std::none_of(ready.begin(), ready.end(), [](bool b) { return b; });
+    if (pending_count_ && (idle || now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))
+      flush_pending();
     if (now >= next_sweep) {
       close_idle_streams();
       next_sweep = now + std::chrono::milliseconds(100);
@@ -340,6 +398,7 @@ void Node::run(const std::atomic<bool>& stop) {
       if (next_status < now) next_status = now;
     }
   }
+  flush_pending();
   for (auto& [id, s] : streams_) publish_ended(*s, "shutdown");
   streams_.clear();
   publish_status();

@@ -35,6 +35,10 @@ struct NodeConfig {
   std::size_t max_streams = 1024;  ///< more concurrent streams are refused
   int pub_hwm = 10000;             ///< messages queued per subscriber before ZeroMQ drops
   double status_interval_s = 1.0;
+  /// Updates are handed to ZeroMQ in batches: when 64 are pending or the oldest has waited this
+  /// long (0 = each at once). Batching wakes ZeroMQ's I/O thread once per batch instead of once
+  /// per update, which under load costs less CPU than it adds latency.
+  double coalesce_us = 500;
 };
 
 /// Counters, readable after run() returns (and published in NodeStatus).
@@ -75,6 +79,8 @@ class Node {
                       std::uint64_t receive_ns);
   void publish_ended(StreamState& s, const std::string& reason);
   void publish_status();
+  void send_message(const std::string& topic, const std::string& body);
+  void flush_pending();
   void close_idle_streams();
   void drop(DropReason r, const std::string& stream_id);
 
@@ -98,6 +104,13 @@ class Node {
   std::string out_;
   std::vector<double> distances_;
   std::vector<std::uint32_t> latencies_us_;
+  struct Pending {
+    std::string topic, body;
+    std::uint64_t receive_ns = 0;
+  };
+  std::vector<Pending> pending_;  // slots reused; pending_count_ in use
+  std::size_t pending_count_ = 0;
+  std::chrono::steady_clock::time_point pending_since_;
 };
 
 }  // namespace kinespec::stream

@@ -3,6 +3,8 @@
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/ip/udp.hpp>
 #include <boost/system/error_code.hpp>
+#include <sys/socket.h>
+
 #include <stdexcept>
 
 namespace kinespec::stream {
@@ -106,16 +108,38 @@ UdpReceiver::UdpReceiver(const std::string& hp, int rcvbuf) : socket_(io_) {
   socket_.non_blocking(true);
 }
 
-bool UdpReceiver::receive(std::string& buf) {
-  buf.resize(65536);
+std::optional<std::string_view> UdpReceiver::receive() {
   boost::system::error_code ec;
-  udp::endpoint from;
-  const std::size_t n = socket_.receive_from(asio::buffer(buf.data(), buf.size()), from, 0, ec);
-  if (ec) {
+  const std::size_t n = socket_.receive(asio::buffer(buffer_.data(), buffer_.size()), 0, ec);
+  if (ec) return std::nullopt;
+  return std::string_view(buffer_.data(), n);
+}
+
+const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max) {
+  constexpr std::size_t kSlot = 65536;  // any UDP datagram fits: 4 MiB for 64 slots
+  max = std::min<std::size_t>(max, 64);
+  batch_buf_.resize(64 * kSlot);
+  batch_.clear();
+  mmsghdr msgs[64];
+  iovec iov[64];
+  for (std::size_t i = 0; i < max; ++i) {
+    iov[i] = {batch_buf_.data() + i * kSlot, kSlot};
+    msgs[i] = {};
+    msgs[i].msg_hdr.msg_iov = &iov[i];
+    msgs[i].msg_hdr.msg_iovlen = 1;
+  }
+  const int n = ::recvmmsg(socket_.native_handle(), msgs, unsigned(max), MSG_DONTWAIT, nullptr);
+  for (int i = 0; i < n; ++i) batch_.emplace_back(batch_buf_.data() + std::size_t(i) * kSlot, msgs[i].msg_len);
+  return batch_;
+}
+
+bool UdpReceiver::receive(std::string& buf) {
+  const auto v = receive();
+  if (!v) {
     buf.clear();
     return false;
   }
-  buf.resize(n);
+  buf.assign(v->data(), v->size());
   return true;
 }
 

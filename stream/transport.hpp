@@ -40,6 +40,12 @@ class UdpReceiver {
   explicit UdpReceiver(const std::string& host_port, int receive_buffer_bytes = 8 << 20);
   /// The next datagram into `buf` (resized to its length), or false if none is waiting.
   [[nodiscard]] bool receive(std::string& buf);
+  /// The next datagram as a view into the receiver's own buffer (valid until the next call),
+  /// or an empty optional if none is waiting. No allocation, no copy.
+  [[nodiscard]] std::optional<std::string_view> receive();
+  /// Up to `max` waiting datagrams at once (one recvmmsg system call on the Asio socket's
+  /// descriptor), as views valid until the next call. Empty if none is waiting.
+  [[nodiscard]] const std::vector<std::string_view>& receive_batch(std::size_t max = 64);
   [[nodiscard]] int native_handle() { return socket_.native_handle(); }
   [[nodiscard]] unsigned short port() const { return socket_.local_endpoint().port(); }
   [[nodiscard]] std::string describe() const;
@@ -47,6 +53,9 @@ class UdpReceiver {
  private:
   boost::asio::io_context io_;
   boost::asio::ip::udp::socket socket_;
+  std::vector<char> buffer_ = std::vector<char>(65536);
+  std::vector<char> batch_buf_;  // receive_batch(): 64 slots of 64 KiB
+  std::vector<std::string_view> batch_;
 };
 
 /// Blocks up to `timeout_ms` until one of `zmq_sockets` or `fds` is readable (zmq_poll).

@@ -1,0 +1,315 @@
+// Load tool for the live node. Starts `kinespec node` as a child process, streams N simulated
+// performers at R Hz over loopback UDP into it (frames of a real CMU clip, each performer at its
+// own offset), and subscribes to the node's updates, measuring send-to-receive latency (the
+// frame's capture stamp, set as it is sent, to the moment the subscriber has the update) and
+// losses. Prints one line of figures per run.
+//
+//   build/bench/load_node --kinespec build/tools/kinespec [--performers N] [--rate-hz R]
+//                         [--seconds S] [--hop H] [--search]
+// --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <algorithm>
+#include <cstring>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+#include <zmq.hpp>
+
+#include "mocap/feature_input.hpp"
+#include "stream/replay.hpp"
+#include "stream/transport.hpp"
+#include "stream/wire.hpp"
+
+namespace ks = kinespec::stream;
+namespace km = kinespec::mocap;
+namespace wire = kinespec::wire;
+
+namespace {
+
+struct Options {
+  std::string kinespec = "build/tools/kinespec";
+  int performers = 500;
+  double rate = 120;
+  double seconds = 10;
+  int hop = 1;
+  bool search = false;
+  bool burst = false;  // all performers' frames at the same instant instead of spread over the period
+};
+
+struct Result {
+  int performers = 0;
+  std::uint64_t sent = 0, node_in = 0, updates = 0, expected = 0, node_drops = 0;
+  double p50 = 0, p90 = 0, p99 = 0, max = 0;
+  double node_cpu_s = 0, wall_s = 0;
+  bool ok() const { return updates == expected && node_drops == 0 && node_in == sent && p99 < 2000; }
+};
+
+int free_port(int type) {
+  int fd = ::socket(AF_INET, type, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t len = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  ::close(fd);
+  return ntohs(a.sin_port);
+}
+
+double cpu_seconds(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string s((std::istreambuf_iterator<char>(in)), {});
+  std::istringstream is(s.substr(s.rfind(')') + 2));
+  std::string f;
+  std::vector<std::string> v;
+  while (is >> f) v.push_back(f);
+  // fields after the name: state(3) ... utime(14) stime(15) -> indices 11, 12
+  return (std::stod(v.at(11)) + std::stod(v.at(12))) / double(::sysconf(_SC_CLK_TCK));
+}
+
+Result run(const Options& o, int n, const km::LoadedClip& clip) {
+  const int udp_port = free_port(SOCK_DGRAM), pub_port = free_port(SOCK_STREAM);
+  const std::string udp = "127.0.0.1:" + std::to_string(udp_port);
+  const std::string pub = "tcp://127.0.0.1:" + std::to_string(pub_port);
+  const pid_t node = ::fork();
+  if (node == 0) {
+    const std::string hop = std::to_string(o.hop);
+    ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub", pub.c_str(), "--hop",
+            hop.c_str(), "--log-level", "warn", "--max-streams", "100000", "--pub-hwm", "1000000", nullptr);
+    std::perror("exec kinespec");  // the child never returns
+    std::_Exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+
+  zmq::context_t ctx(1);
+  zmq::socket_t sub(ctx, zmq::socket_type::sub);
+  sub.set(zmq::sockopt::subscribe, "f/");
+  sub.set(zmq::sockopt::subscribe, "status");
+  sub.set(zmq::sockopt::rcvhwm, 0);
+  sub.set(zmq::sockopt::rcvbuf, 8 << 20);
+  sub.connect(pub);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+
+  std::atomic<bool> done{false};
+  std::vector<std::uint32_t> lat;
+  lat.reserve(std::size_t(double(n) * o.rate * (o.seconds + 2)));
+  std::uint64_t updates = 0, node_in = 0, node_drops = 0;
+  std::thread reader([&] {
+    zmq::message_t topic, body;
+    wire::FeatureUpdate u;
+    wire::NodeStatus st;
+    auto quiet_since = std::chrono::steady_clock::now();
+    while (true) {
+      zmq::pollitem_t it{sub.handle(), 0, ZMQ_POLLIN, 0};
+      zmq::poll(&it, 1, std::chrono::milliseconds(20));
+      bool got = false;
+      while (sub.recv(topic, zmq::recv_flags::dontwait)) {
+        (void)sub.recv(body);
+        const auto now = ks::now_ns();
+        if (topic.size() == 6 && std::memcmp(topic.data(), "status", 6) == 0) {
+          st.ParseFromArray(body.data(), int(body.size()));
+          node_in = st.frames_in();
+          node_drops = 0;
+          for (const auto& d : st.drops()) node_drops += d.count();
+          continue;
+        }
+        u.ParseFromArray(body.data(), int(body.size()));
+        if (u.ended()) continue;
+        got = true;  // quiet = no updates (the status keeps coming)
+        ++updates;
+        lat.push_back(std::uint32_t((now - u.capture_time_ns()) / 1000));
+      }
+      if (got) quiet_since = std::chrono::steady_clock::now();
+      if (done && std::chrono::steady_clock::now() - quiet_since > std::chrono::milliseconds(1500)) break;
+    }
+  });
+
+  auto sink = ks::make_udp_sink(udp);
+  // per performer: description, frames from the clip at an offset
+  const std::size_t frames = clip.clip.frames;
+  std::vector<std::vector<float>> pos(frames);
+  std::vector<std::array<float, 4>> quat(frames);
+  {
+    km::Pose pose;
+    Eigen::Quaterniond q;
+    for (std::size_t f = 0; f < frames; ++f) {
+      km::world_frame(clip.clip, f, pose, pos[f], q);
+      q.normalize();
+      quat[f] = {float(q.w()), float(q.x()), float(q.y()), float(q.z())};
+    }
+  }
+  std::vector<std::string> descs(static_cast<std::size_t>(n));
+  for (int p = 0; p < n; ++p) {
+    ks::StreamInfo info = ks::describe_clip(clip, "p" + std::to_string(p), std::uint32_t(p + 1));
+    info.rate_hz = o.rate;
+    wire::Envelope e;
+    ks::to_wire(info, e.mutable_description());
+    e.SerializeToString(&descs[std::size_t(p)]);
+  }
+  for (const auto& d : descs) (void)sink->send(d);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+
+  const double cpu0 = cpu_seconds(node);
+  const auto total = static_cast<std::uint64_t>(o.seconds * o.rate);
+  wire::Envelope env;
+  std::uint64_t sent = 0, refused = 0;
+  const auto start = std::chrono::steady_clock::now();
+  // Performers are independent senders: performer p sends frame k at (k + p / n) / rate (with
+  // --burst, all at k / rate, as if one capture system sent every performer at once).
+  const int groups = o.burst ? 1 : std::min(n, 50);  // wake-ups per period
+  // One sendmmsg per group: the load tool itself must leave the node its share of 2 cores.
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(std::uint16_t(udp_port));
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::vector<std::string> bufs(static_cast<std::size_t>(n));
+  std::vector<mmsghdr> msgs(static_cast<std::size_t>(n));
+  std::vector<iovec> iov(static_cast<std::size_t>(n));
+  auto flush = [&](int from, int to_p) {
+    for (int q = from; q < to_p; ++q) {
+      iov[std::size_t(q)] = {bufs[std::size_t(q)].data(), bufs[std::size_t(q)].size()};
+      msgs[std::size_t(q)] = {};
+      msgs[std::size_t(q)].msg_hdr.msg_name = &to;
+      msgs[std::size_t(q)].msg_hdr.msg_namelen = sizeof to;
+      msgs[std::size_t(q)].msg_hdr.msg_iov = &iov[std::size_t(q)];
+      msgs[std::size_t(q)].msg_hdr.msg_iovlen = 1;
+    }
+    int done_n = 0;
+    while (done_n < to_p - from) {
+      const int r = ::sendmmsg(fd, msgs.data() + from + done_n, unsigned(to_p - from - done_n), 0);
+      if (r <= 0) {
+        refused += std::uint64_t(to_p - from - done_n);
+        break;
+      }
+      done_n += r;
+      sent += std::uint64_t(r);
+    }
+  };
+  for (std::uint64_t k = 0; k < total; ++k) {
+    if (k % std::uint64_t(o.rate) == 0 && k > 0)
+      for (const auto& d : descs) (void)sink->send(d);
+    int group_start = 0;
+    for (int p = 0; p < n; ++p) {
+      if (p * groups % n < groups) {  // first performer of a group: send the previous group, wait
+        if (p > group_start) flush(group_start, p);
+        group_start = p;
+        std::this_thread::sleep_until(start + std::chrono::nanoseconds(std::int64_t((double(k) + double(p) / n) * 1e9 / o.rate)));
+      }
+      const std::size_t f = (k + std::size_t(p) * 7) % frames;
+      auto* fr = env.mutable_frame();
+      fr->set_stream_id("p" + std::to_string(p));
+      fr->set_session(std::uint32_t(p + 1));
+      fr->set_sequence(k);
+      fr->mutable_positions()->Clear();
+      fr->mutable_positions()->Add(pos[f].begin(), pos[f].end());
+      fr->mutable_root_orientation()->Clear();
+      fr->mutable_root_orientation()->Add(quat[f].begin(), quat[f].end());
+      fr->set_capture_time_ns(ks::now_ns());
+      env.SerializeToString(&bufs[std::size_t(p)]);
+    }
+    flush(group_start, n);
+  }
+  ::close(fd);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
+  const double cpu1 = cpu_seconds(node);
+  done = true;
+  reader.join();
+  ::kill(node, SIGINT);
+  int status = 0;
+  ::waitpid(node, &status, 0);
+
+  Result r;
+  r.performers = n;
+  r.sent = sent;
+  r.node_in = node_in;
+  r.node_drops = node_drops;
+  r.updates = updates;
+  // updates start at the 4th frame of each stream (3 speeds) and come every hop frames after
+  r.expected = std::uint64_t(n) * ((total - 3) / std::uint64_t(o.hop) + ((total - 3) % std::uint64_t(o.hop) ? 1 : 0));
+  if (o.hop == 1) r.expected = std::uint64_t(n) * (total - 3);
+  std::sort(lat.begin(), lat.end());
+  auto pct = [&](double q) { return lat.empty() ? 0.0 : double(lat[std::min(lat.size() - 1, std::size_t(q * double(lat.size())))]); };
+  r.p50 = pct(0.5);
+  r.p90 = pct(0.9);
+  r.p99 = pct(0.99);
+  r.max = lat.empty() ? 0 : double(lat.back());
+  r.node_cpu_s = cpu1 - cpu0;
+  r.wall_s = wall;
+  (void)refused;
+  return r;
+}
+
+void print(const Result& r, const Options& o) {
+  const double frames_per_s = double(r.node_in) / r.wall_s;
+  std::printf("performers %5d  rate %.0f Hz  hop %d | frames sent %9llu  node in %9llu  node drops %llu | updates %9llu/%9llu "
+              "(lost %lld) | latency us p50 %6.0f p90 %6.0f p99 %6.0f max %7.0f | node cpu %.2f s = %.1f%% of a core, %.2f us/frame | %s%s\n",
+              r.performers, o.rate, o.hop, (unsigned long long)r.sent, (unsigned long long)r.node_in,
+              (unsigned long long)r.node_drops, (unsigned long long)r.updates, (unsigned long long)r.expected,
+              (long long)r.expected - (long long)r.updates, r.p50, r.p90, r.p99, r.max, r.node_cpu_s,
+              100 * r.node_cpu_s / r.wall_s, 1e6 * r.node_cpu_s / std::max(1.0, frames_per_s * r.wall_s), r.ok() ? "HOLDS" : "FAILS", o.burst ? " (burst)" : "");
+  std::fflush(stdout);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "%s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--kinespec") o.kinespec = next();
+    else if (a == "--performers") o.performers = std::stoi(next());
+    else if (a == "--rate-hz") o.rate = std::stod(next());
+    else if (a == "--seconds") o.seconds = std::stod(next());
+    else if (a == "--hop") o.hop = std::stoi(next());
+    else if (a == "--search") o.search = true;
+    else if (a == "--burst") o.burst = true;
+    else {
+      std::fprintf(stderr, "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] [--hop H] [--search]\n");
+      return 2;
+    }
+  }
+  const char* env = std::getenv("KINESPEC_CMU_DIR");
+  const auto clip = km::load_clip(std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/modern/05_04.bvh");
+  if (!o.search) {
+    print(run(o, o.performers, clip), o);
+    return 0;
+  }
+  int lo = 0, hi = o.performers;
+  while (true) {  // grow until it fails
+    const Result r = run(o, hi, clip);
+    print(r, o);
+    if (!r.ok()) break;
+    lo = hi;
+    hi *= 2;
+  }
+  while (hi - lo > std::max(10, lo / 20)) {
+    const int mid = (lo + hi) / 2;
+    const Result r = run(o, mid, clip);
+    print(r, o);
+    (r.ok() ? lo : hi) = mid;
+  }
+  std::printf("largest N that holds (zero loss, p99 < 2 ms): %d performers at %.0f Hz, hop %d\n", lo, o.rate, o.hop);
+  return 0;
+}
