@@ -7,6 +7,7 @@ add_library(kinespec_dsp
   offline_filter.cpp
   optimize.cpp
   pose.cpp
+  resample.cpp
   sos_filter.cpp
   spectrum.cpp
 )

@@ -22,19 +22,17 @@ ClipSpectrum clip_spectrum(std::span<const double> channels, std::size_t channel
   for (double x : channels)
     if (!std::isfinite(x)) throw std::invalid_argument("clip_spectrum: a value is not finite");
   const OfflineFilter f(filter, rate_hz);
-  // Filter each channel as a column series.
-  std::vector<double> col(frames), filtered(channels.size());
-  for (std::size_t c = 0; c < channel_count; ++c) {
-    for (std::size_t n = 0; n < frames; ++n) col[n] = channels[n * channel_count + c];
-    const std::vector<double> y = f.apply(col);
-    for (std::size_t n = 0; n < frames; ++n) filtered[n * channel_count + c] = y[n];
-  }
+  return spectrum_of_filtered(f.apply_columns(channels, channel_count), channel_count, rate_hz, trim);
+}
+
+ClipSpectrum spectrum_of_filtered(std::span<const double> filtered, std::size_t channel_count,
+                                  double rate_hz, bool trim) {
   ClipSpectrum out;
   out.speed = motion_speed(filtered, channel_count, 1.0 / rate_hz);
   out.used = trim ? stationary_trim(out.speed) : IndexRange{0, out.speed.size()};
   if (out.used.size() < 2) out.used = {0, out.speed.size()};
   const std::span<const double> v(out.speed.data() + out.used.begin, out.used.size());
-  SpectrumAnalyzer an(v.size(), 1.0 / rate_hz);
+  SpectrumAnalyzer an(v.size(), 1.0 / rate_hz, {}, /*measure=*/false);
   const auto P = an.psd(v);
   out.psd.assign(P.begin(), P.end());
   out.df_hz = an.df_hz();

@@ -32,4 +32,8 @@ struct ClipSpectrum {
                                          double rate_hz, const OfflineFilterSpec& filter,
                                          bool trim = true);
 
+/// The same from channels that are already filtered (frames x channel_count, row-major).
+[[nodiscard]] ClipSpectrum spectrum_of_filtered(std::span<const double> filtered, std::size_t channel_count,
+                                                double rate_hz, bool trim = true);
+
 }  // namespace kinespec::dsp

@@ -17,7 +17,9 @@ namespace kinespec::dsp {
 class RealFft {
  public:
   /// Throws std::invalid_argument if n < 2, std::runtime_error if FFTW cannot plan.
-  explicit RealFft(std::size_t n);
+  /// `measure` = FFTW_MEASURE (slower to plan, faster to run: for plans used many times);
+  /// otherwise FFTW_ESTIMATE.
+  explicit RealFft(std::size_t n, bool measure = true);
   ~RealFft();
   RealFft(RealFft&&) noexcept;
   RealFft& operator=(RealFft&&) noexcept;

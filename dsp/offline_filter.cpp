@@ -87,40 +87,105 @@ OfflineFilter::OfflineFilter(const OfflineFilterSpec& spec, double sample_rate_h
 }
 
 std::vector<double> OfflineFilter::apply(std::span<const double> x) const {
-  if (x.size() < 2) {
-    throw std::invalid_argument("OfflineFilter: series of " + std::to_string(x.size()) +
-                                " samples, need >= 2");
-  }
-  if (spec_.application == FilterApplication::causal) return sosfilt_steady(sos_, x);
-  if (spec_.application == FilterApplication::zero_phase) return sosfiltfilt(sos_, x);
+  return apply_columns(x, 1);
+}
 
-  const std::size_t len = x.size();
+std::vector<double> OfflineFilter::apply_columns(std::span<const double> frames, std::size_t channels) const {
+  if (channels == 0 || frames.size() % channels != 0)
+    throw std::invalid_argument("OfflineFilter: values are not whole frames of " + std::to_string(channels));
+  const std::size_t len = frames.size() / channels;
+  if (len < 2) {
+    throw std::invalid_argument("OfflineFilter: series of " + std::to_string(len) + " samples, need >= 2");
+  }
+  std::vector<double> out(frames.size()), x(len);
+  auto column = [&](std::size_t c) {
+    for (std::size_t n = 0; n < len; ++n) x[n] = frames[n * channels + c];
+  };
+  if (spec_.application != FilterApplication::frequency_domain) {
+    for (std::size_t c = 0; c < channels; ++c) {
+      column(c);
+      const auto y = spec_.application == FilterApplication::causal ? sosfilt_steady(sos_, x) : sosfiltfilt(sos_, x);
+      for (std::size_t n = 0; n < len; ++n) out[n * channels + c] = y[n];
+    }
+    return out;
+  }
   const std::size_t pad = len - 1;
-  std::vector<double> ext;
-  ext.reserve(len + 2 * pad);
-  for (std::size_t i = pad; i >= 1; --i) ext.push_back(2.0 * x[0] - x[i]);
-  ext.insert(ext.end(), x.begin(), x.end());
-  for (std::size_t i = 0; i < pad; ++i) ext.push_back(2.0 * x[len - 1] - x[len - 2 - i]);
-  std::size_t n = 2;
-  while (n < ext.size()) n *= 2;
-
-  RealFft fwd(n);
-  auto in = fwd.input();
-  std::fill(in.begin(), in.end(), 0.0);
-  std::copy(ext.begin(), ext.end(), in.begin());
-  fwd.execute();
-  InverseRealFft inv(n);
-  auto spec_in = inv.input();
-  const auto out = fwd.output();
-  const double df = sample_rate_hz_ / double(n);
-  for (std::size_t m = 0; m < out.size(); ++m) {
-    spec_in[m] = out[m] * frequency_domain_gain(spec_, &sos_, double(m) * df, sample_rate_hz_);
+  std::size_t n_fft = 2;
+  while (n_fft < len + 2 * pad) n_fft *= 2;
+  RealFft fwd(n_fft, /*measure=*/false);
+  InverseRealFft inv(n_fft);
+  const double df = sample_rate_hz_ / double(n_fft);
+  std::vector<double> gain(n_fft / 2 + 1);
+  for (std::size_t m = 0; m < gain.size(); ++m) gain[m] = frequency_domain_gain(spec_, &sos_, double(m) * df, sample_rate_hz_);
+  for (std::size_t c = 0; c < channels; ++c) {
+    column(c);
+    auto in = fwd.input();
+    std::fill(in.begin(), in.end(), 0.0);
+    std::size_t k = 0;
+    for (std::size_t i = pad; i >= 1; --i) in[k++] = 2.0 * x[0] - x[i];
+    for (std::size_t i = 0; i < len; ++i) in[k++] = x[i];
+    for (std::size_t i = 0; i < pad; ++i) in[k++] = 2.0 * x[len - 1] - x[len - 2 - i];
+    fwd.execute();
+    const auto spec = fwd.output();
+    auto spec_in = inv.input();
+    for (std::size_t m = 0; m < spec.size(); ++m) spec_in[m] = spec[m] * gain[m];
+    inv.execute();
+    const auto y = inv.output();
+    for (std::size_t n = 0; n < len; ++n) out[n * channels + c] = y[pad + n] / double(n_fft);
   }
-  inv.execute();
-  const auto y = inv.output();
-  std::vector<double> result(len);
-  for (std::size_t i = 0; i < len; ++i) result[i] = y[pad + i] / double(n);
-  return result;
+  return out;
+}
+
+std::vector<std::vector<double>> filter_frequency_domain_many(std::span<const double> frames, std::size_t channels,
+                                                              double rate, const std::vector<OfflineFilterSpec>& specs) {
+  if (channels == 0 || frames.size() % channels != 0) throw std::invalid_argument("filter_frequency_domain_many: not whole frames");
+  const std::size_t len = frames.size() / channels;
+  if (len < 2) throw std::invalid_argument("filter_frequency_domain_many: fewer than 2 samples");
+  std::vector<OfflineFilter> filters;
+  for (const auto& s : specs) {
+    if (s.application != FilterApplication::frequency_domain)
+      throw std::invalid_argument("filter_frequency_domain_many: every spec must be frequency-domain");
+    filters.emplace_back(s, rate);
+  }
+  const std::size_t pad = len - 1;
+  std::size_t n_fft = 2;
+  while (n_fft < len + 2 * pad) n_fft *= 2;
+  RealFft fwd(n_fft, false);
+  InverseRealFft inv(n_fft);
+  const double df = rate / double(n_fft);
+  std::vector<std::vector<double>> gains(specs.size(), std::vector<double>(n_fft / 2 + 1));
+  for (std::size_t k = 0; k < specs.size(); ++k) {
+    const Sos* sos = nullptr;
+    Sos design_sos;
+    if (specs[k].family == FilterFamily::butterworth || specs[k].family == FilterFamily::chebyshev1) {
+      design_sos = design({specs[k].family == FilterFamily::chebyshev1 ? FilterKind::chebyshev1 : FilterKind::butterworth,
+                           specs[k].order, specs[k].cutoff_hz, rate, specs[k].ripple_db});
+      sos = &design_sos;
+    }
+    for (std::size_t m = 0; m < gains[k].size(); ++m) gains[k][m] = frequency_domain_gain(specs[k], sos, double(m) * df, rate);
+  }
+  std::vector<std::vector<double>> out(specs.size(), std::vector<double>(frames.size()));
+  std::vector<std::complex<double>> spectrum(n_fft / 2 + 1);
+  std::vector<double> x(len);
+  for (std::size_t c = 0; c < channels; ++c) {
+    for (std::size_t n = 0; n < len; ++n) x[n] = frames[n * channels + c];
+    auto in = fwd.input();
+    std::fill(in.begin(), in.end(), 0.0);
+    std::size_t k = 0;
+    for (std::size_t i = pad; i >= 1; --i) in[k++] = 2.0 * x[0] - x[i];
+    for (std::size_t i = 0; i < len; ++i) in[k++] = x[i];
+    for (std::size_t i = 0; i < pad; ++i) in[k++] = 2.0 * x[len - 1] - x[len - 2 - i];
+    fwd.execute();
+    std::copy(fwd.output().begin(), fwd.output().end(), spectrum.begin());
+    for (std::size_t s = 0; s < specs.size(); ++s) {
+      auto spec_in = inv.input();
+      for (std::size_t m = 0; m < spectrum.size(); ++m) spec_in[m] = spectrum[m] * gains[s][m];
+      inv.execute();
+      const auto y = inv.output();
+      for (std::size_t n = 0; n < len; ++n) out[s][n * channels + c] = y[pad + n] / double(n_fft);
+    }
+  }
+  return out;
 }
 
 }  // namespace kinespec::dsp

@@ -51,6 +51,9 @@ class OfflineFilter {
  public:
   OfflineFilter(const OfflineFilterSpec& spec, double sample_rate_hz);
   [[nodiscard]] std::vector<double> apply(std::span<const double> x) const;
+  /// Filters every column of a row-major block of frames x `channels` values (FFT plans made
+  /// once for all columns). Same result as apply() per column.
+  [[nodiscard]] std::vector<double> apply_columns(std::span<const double> frames, std::size_t channels) const;
   [[nodiscard]] const OfflineFilterSpec& spec() const noexcept { return spec_; }
 
  private:
@@ -58,5 +61,14 @@ class OfflineFilter {
   double sample_rate_hz_;
   Sos sos_;  // IIR families only
 };
+
+/// Frequency-domain filtering of every column of a frames x `channels` block by several specs
+/// at once: each column's spectrum is computed once and reused for every spec (the study's
+/// Gaussian and ideal filters at nine cut-offs). Returns one filtered block per spec, identical
+/// to OfflineFilter(spec, rate).apply_columns(). Every spec must be valid at this rate and have
+/// application frequency_domain (throws std::invalid_argument otherwise).
+[[nodiscard]] std::vector<std::vector<double>> filter_frequency_domain_many(
+    std::span<const double> frames, std::size_t channels, double sample_rate_hz,
+    const std::vector<OfflineFilterSpec>& specs);
 
 }  // namespace kinespec::dsp

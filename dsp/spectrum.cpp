@@ -91,7 +91,8 @@ std::vector<double> curvature_density(std::span<const double> psd, double df_hz)
   return c;
 }
 
-SpectrumAnalyzer::SpectrumAnalyzer(std::size_t max_samples, double dt_s, FeatureWeights weights)
+SpectrumAnalyzer::SpectrumAnalyzer(std::size_t max_samples, double dt_s, FeatureWeights weights,
+                                   bool measure)
     : max_samples_(max_samples), dt_s_(dt_s), weights_(weights) {
   if (max_samples < 2) {
     throw std::invalid_argument("SpectrumAnalyzer: max_samples = " + std::to_string(max_samples) +
@@ -104,7 +105,7 @@ SpectrumAnalyzer::SpectrumAnalyzer(std::size_t max_samples, double dt_s, Feature
   check_weight(weights.k1, "k1");
   check_weight(weights.k2, "k2");
   for (std::size_t n = kMinZeroPad; n <= zero_pad_length(max_samples); n *= 2) {
-    Plan p{RealFft(n), {}, {}, std::vector<double>(n / 2 + 1)};
+    Plan p{RealFft(n, measure), {}, {}, std::vector<double>(n / 2 + 1)};
     const double df = 1.0 / (double(n) * dt_s);
     p.w1.resize(n / 2 + 1);
     p.w2.resize(n / 2 + 1);

@@ -55,7 +55,9 @@ struct Features {
 class SpectrumAnalyzer {
  public:
   /// max_samples >= 2, dt_s > 0 and finite, weights >= 0. Throws std::invalid_argument.
-  SpectrumAnalyzer(std::size_t max_samples, double dt_s, FeatureWeights weights = {});
+  /// `measure`: plan FFTs with FFTW_MEASURE (for analyzers used many times) or FFTW_ESTIMATE.
+  SpectrumAnalyzer(std::size_t max_samples, double dt_s, FeatureWeights weights = {},
+                   bool measure = true);
 
   /// P(m), m = 0..N_ZP/2 of the series v (2 <= v.size() <= max_samples(); values finite, which
   /// the caller guarantees). Throws std::invalid_argument on a size outside that range.

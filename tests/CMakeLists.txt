@@ -1,6 +1,6 @@
 include(GoogleTest)
 
-add_executable(dsp_tests dsp_filter_test.cpp dsp_spectrum_test.cpp dsp_cluster_test.cpp)
+add_executable(dsp_tests dsp_filter_test.cpp dsp_spectrum_test.cpp dsp_cluster_test.cpp dsp_optimize_test.cpp)
 target_link_libraries(dsp_tests PRIVATE kinespec::dsp GTest::gtest_main)
 target_compile_definitions(dsp_tests PRIVATE
   KINESPEC_TEST_REFERENCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/reference")
@@ -33,3 +33,5 @@ gtest_discover_tests(node_tests DISCOVERY_TIMEOUT 60)
 add_test(NAME node_e2e COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/node_e2e_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
 set_tests_properties(node_e2e PROPERTIES TIMEOUT 240)
+add_test(NAME study COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/study_test.py $<TARGET_FILE:kinespec>)
+set_tests_properties(study PROPERTIES TIMEOUT 300)

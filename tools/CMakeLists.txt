@@ -11,6 +11,7 @@ add_executable(kinespec
   cmd_node.cpp
   cmd_subscribe.cpp
   cmd_train.cpp
+  cmd_study.cpp
   clip_set.cpp
   node_options.cpp
   pipeline_options.cpp
@@ -19,4 +20,5 @@ add_executable(kinespec
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream nlohmann_json::nlohmann_json)
 target_compile_definitions(kinespec PRIVATE
-  KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json")
+  KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json"
+  KINESPEC_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -25,6 +25,7 @@ const std::vector<Command>& commands() {
       {"node", "the live node: ingest frames, publish q1/qc and labels per performer", cmd_node},
       {"subscribe", "show a node's live features and labels (table or JSON lines)", cmd_subscribe},
       {"train", "learn the category model from labelled clips", cmd_train},
+      {"study", "the offline study: filters x cut-offs x weights -> DB index, report, figures", cmd_study},
       {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",
        cmd_design},
       {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum},
