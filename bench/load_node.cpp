@@ -144,16 +144,12 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::vector<std::array<float, 4>> quat(frames);
   {
     km::Pose pose;
-    Eigen::Quaterniond q;
-    for (std::size_t f = 0; f < frames; ++f) {
-      km::world_frame(clip.clip, f, pose, pos[f], q);
-      q.normalize();
-      quat[f] = {float(q.w()), float(q.x()), float(q.y()), float(q.z())};
-    }
+    for (std::size_t f = 0; f < frames; ++f) km::world_frame(clip.clip, f, pose, pos[f], quat[f]);
   }
-  std::vector<std::string> descs(static_cast<std::size_t>(n));
+  std::vector<std::string> descs(static_cast<std::size_t>(n)), ids(static_cast<std::size_t>(n));
   for (int p = 0; p < n; ++p) {
-    ks::StreamInfo info = ks::describe_clip(clip, "p" + std::to_string(p), std::uint32_t(p + 1));
+    ids[std::size_t(p)] = std::string(1, 'p').append(std::to_string(p));  // (no + chain: GCC 12 -Wrestrict)
+    ks::StreamInfo info = ks::describe_clip(clip, ids[std::size_t(p)], std::uint32_t(p + 1));
     info.rate_hz = o.rate;
     wire::Envelope e;
     ks::to_wire(info, e.mutable_description());
@@ -211,7 +207,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       }
       const std::size_t f = (k + std::size_t(p) * 7) % frames;
       auto* fr = env.mutable_frame();
-      fr->set_stream_id("p" + std::to_string(p));
+      fr->set_stream_id(ids[std::size_t(p)]);
       fr->set_session(std::uint32_t(p + 1));
       fr->set_sequence(k);
       fr->mutable_positions()->Clear();

@@ -109,31 +109,7 @@ std::vector<double> OfflineFilter::apply_columns(std::span<const double> frames,
     }
     return out;
   }
-  const std::size_t pad = len - 1;
-  std::size_t n_fft = 2;
-  while (n_fft < len + 2 * pad) n_fft *= 2;
-  RealFft fwd(n_fft, /*measure=*/false);
-  InverseRealFft inv(n_fft);
-  const double df = sample_rate_hz_ / double(n_fft);
-  std::vector<double> gain(n_fft / 2 + 1);
-  for (std::size_t m = 0; m < gain.size(); ++m) gain[m] = frequency_domain_gain(spec_, &sos_, double(m) * df, sample_rate_hz_);
-  for (std::size_t c = 0; c < channels; ++c) {
-    column(c);
-    auto in = fwd.input();
-    std::fill(in.begin(), in.end(), 0.0);
-    std::size_t k = 0;
-    for (std::size_t i = pad; i >= 1; --i) in[k++] = 2.0 * x[0] - x[i];
-    for (std::size_t i = 0; i < len; ++i) in[k++] = x[i];
-    for (std::size_t i = 0; i < pad; ++i) in[k++] = 2.0 * x[len - 1] - x[len - 2 - i];
-    fwd.execute();
-    const auto spec = fwd.output();
-    auto spec_in = inv.input();
-    for (std::size_t m = 0; m < spec.size(); ++m) spec_in[m] = spec[m] * gain[m];
-    inv.execute();
-    const auto y = inv.output();
-    for (std::size_t n = 0; n < len; ++n) out[n * channels + c] = y[pad + n] / double(n_fft);
-  }
-  return out;
+  return filter_frequency_domain_many(frames, channels, sample_rate_hz_, {spec_}).front();
 }
 
 std::vector<std::vector<double>> filter_frequency_domain_many(std::span<const double> frames, std::size_t channels,

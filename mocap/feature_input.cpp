@@ -42,13 +42,14 @@ FeatureInput feature_input(const Clip& clip, const ResolvedProfile& profile,
 }
 
 void world_frame(const Clip& clip, std::size_t frame, Pose& pose, std::vector<float>& xyz,
-                 Eigen::Quaterniond& root_orientation) {
+                 std::array<float, 4>& root_wxyz) {
   const std::size_t nch = clip.skeleton.channel_count();
   forward_kinematics(clip.skeleton, clip.values.data() + frame * nch, pose);
   xyz.resize(3 * pose.positions.size());
   for (std::size_t j = 0; j < pose.positions.size(); ++j)
     for (int a = 0; a < 3; ++a) xyz[3 * j + std::size_t(a)] = float(pose.positions[j][a]);
-  root_orientation = Eigen::Quaterniond(pose.rotations[0]);
+  const Eigen::Quaterniond q = Eigen::Quaterniond(pose.rotations[0]).normalized();
+  root_wxyz = {float(q.w()), float(q.x()), float(q.y()), float(q.z())};
 }
 
 LoadedClip load_clip(const std::string& path, std::optional<double> rate_hz,

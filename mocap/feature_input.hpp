@@ -4,6 +4,7 @@
 /// streaming.
 
 #include <Eigen/Geometry>
+#include <array>
 #include <string>
 #include <vector>
 
@@ -31,10 +32,10 @@ struct FeatureInput {
 [[nodiscard]] FeatureInput feature_input(const Clip& clip, const ResolvedProfile& profile,
                                          PelvisOrientation orientation);
 
-/// One frame's world positions of every joint (3 floats each) and the root orientation, as a
-/// capture system streams them.
+/// One frame's world positions of every joint (3 floats each) and the root orientation as a
+/// unit quaternion (w, x, y, z), as a capture system streams them.
 void world_frame(const Clip& clip, std::size_t frame, Pose& scratch, std::vector<float>& xyz,
-                 Eigen::Quaterniond& root_orientation);
+                 std::array<float, 4>& root_wxyz);
 
 /// Loads a clip and resolves its profile: `profile_file` if given, else detected from the
 /// joint names. Throws ParseError / std::runtime_error naming the file.

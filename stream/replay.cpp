@@ -40,12 +40,11 @@ class ClipTrack final : public Track {
     info_ = describe_clip(lc, id, random_session());
     mocap::Pose pose;
     std::vector<float> xyz;
-    Eigen::Quaterniond q;
+    std::array<float, 4> q{};
     for (std::size_t f = 0; f < frames_; ++f) {
       mocap::world_frame(lc.clip, f, pose, xyz, q);
       positions_.insert(positions_.end(), xyz.begin(), xyz.end());
-      q.normalize();
-      orientations_.push_back({float(q.w()), float(q.x()), float(q.y()), float(q.z())});
+      orientations_.push_back(q);
     }
     per_frame_ = xyz.size();
     to_wire(info_, desc_env_.mutable_description());

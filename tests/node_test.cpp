@@ -135,12 +135,11 @@ SentClip sent_clip(const std::string& path, const std::string& id, std::uint32_t
   SentClip s{ks::describe_clip(lc, id, session), {}, {}, lc.profile};
   km::Pose pose;
   std::vector<float> xyz;
-  Eigen::Quaterniond q;
+  std::array<float, 4> q{};
   for (std::size_t f = 0; f < lc.clip.frames; ++f) {
     km::world_frame(lc.clip, f, pose, xyz, q);
-    q.normalize();
     s.positions.push_back(xyz);
-    s.quats.push_back({float(q.w()), float(q.x()), float(q.y()), float(q.z())});
+    s.quats.push_back(q);
   }
   return s;
 }
@@ -430,6 +429,15 @@ TEST(Node, LabelsStillUnknownAndNearest) {
   EXPECT_EQ(ups.back().label(), "still");
   EXPECT_EQ(ups.back().distances_size(), 2);
   EXPECT_EQ(ups.front().label(), "");  // window far from half full
+}
+
+// The wire budget of issue 3: a frame of a 31-joint skeleton (cgspeed MotionBuilder, 38 joints
+// with its End Sites, and a root orientation) fits in one 1400-byte datagram.
+TEST(Wire, FrameOf31JointsFitsOneDatagram) {
+  const SentClip c = sent_clip(cmu("modern/05_04.bvh"), "a_long_performer_name_01", 0xffffffffu);
+  EXPECT_EQ(c.info.joint_names.size(), 38u);
+  wire::Envelope e = frame(c, 100, 1ull << 40);
+  EXPECT_LT(e.ByteSizeLong(), 1400u);
 }
 
 TEST(Node, RefusesAModelTrainedWithOtherSettings) {

@@ -66,12 +66,10 @@ int cmd_train(cli::Args& args) {
       ClipPoints cp{cat_index.at(c.category), {}};
       mocap::Pose pose;
       std::vector<float> xyz;
-      Eigen::Quaterniond q;
+      std::array<float, 4> quat{};
       for (std::size_t f = 0; f < lc.clip.frames; ++f) {
-        mocap::world_frame(lc.clip, f, pose, xyz, q);
-        q.normalize();
-        const float quat[4] = {float(q.w()), float(q.x()), float(q.y()), float(q.z())};
-        const auto o = pipe.push(xyz, quat);
+        mocap::world_frame(lc.clip, f, pose, xyz, quat);
+        const auto o = pipe.push(xyz, quat.data());
         if (o.update && o.fill + 1e-12 >= model.settings.min_fill && std::isfinite(o.features.q1) && std::isfinite(o.features.qc))
           cp.pts.emplace_back(o.features.q1, o.features.qc);
       }
