@@ -38,6 +38,9 @@ Operation:
   --config FILE         read options from FILE (`key = value` per line); the command line wins
   --log-level L         error | warn | info (default) | debug, to stderr
   --duration S          stop by itself after S seconds (default: run until SIGINT/SIGTERM)
+  --coalesce-us U       under load (> 20000 frames/s), hand updates to ZeroMQ in batches of up
+                        to 64 or U microseconds (default 500; 0 sends each at once)
+  --status-interval-s T status message period in seconds (default 1)
 
 SIGINT/SIGTERM: stops ingest, publishes an 'ended' update for every stream and a last status,
 and exits 0 within a second.
@@ -63,6 +66,9 @@ int cmd_node(cli::Args& args) {
   cfg.max_streams = std::size_t(max_streams);
   if (!(cfg.stream_timeout_s > 0)) throw cli::UsageError("--stream-timeout-s must be > 0");
   cfg.status_interval_s = args.number_or("status-interval-s", 1.0);
+  if (!(cfg.status_interval_s > 0)) throw cli::UsageError("--status-interval-s must be > 0");
+  cfg.coalesce_us = args.number_or("coalesce-us", cfg.coalesce_us);
+  if (cfg.coalesce_us < 0) throw cli::UsageError("--coalesce-us must be >= 0");
   const std::string model_path = args.value_or("model", KINESPEC_DEFAULT_MODEL);
   stream::log_level() = stream::parse_log_level(args.value_or("log-level", "info"));
   const double duration = args.number_or("duration", -1);
