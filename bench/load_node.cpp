@@ -54,6 +54,8 @@ struct Result {
   std::uint64_t sent = 0, node_in = 0, updates = 0, expected = 0, node_drops = 0;
   double p50 = 0, p90 = 0, p99 = 0, max = 0;
   double node_cpu_s = 0, wall_s = 0;
+  double sender_late_max_us = 0;        // the load tool's own worst wake-up delay
+  std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
   bool ok() const { return updates == expected && node_drops == 0 && node_in == sent && p99 < 2000; }
 };
 
@@ -161,7 +163,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const double cpu0 = cpu_seconds(node);
   const auto total = static_cast<std::uint64_t>(o.seconds * o.rate);
   wire::Envelope env;
-  std::uint64_t sent = 0, refused = 0;
+  std::uint64_t sent = 0, refused = 0, sender_late_groups = 0;
+  double sender_late_max_us = 0;
   const auto start = std::chrono::steady_clock::now();
   // Performers are independent senders: performer p sends frame k at (k + p / n) / rate (with
   // --burst, all at k / rate, as if one capture system sent every performer at once).
@@ -203,7 +206,11 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       if (p * groups % n < groups) {  // first performer of a group: send the previous group, wait
         if (p > group_start) flush(group_start, p);
         group_start = p;
-        std::this_thread::sleep_until(start + std::chrono::nanoseconds(std::int64_t((double(k) + double(p) / n) * 1e9 / o.rate)));
+        const auto due = start + std::chrono::nanoseconds(std::int64_t((double(k) + double(p) / n) * 1e9 / o.rate));
+        std::this_thread::sleep_until(due);
+        const double late = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - due).count();
+        sender_late_max_us = std::max(sender_late_max_us, late);
+        if (late > 1000) ++sender_late_groups;
       }
       const std::size_t f = (k + std::size_t(p) * 7) % frames;
       auto* fr = env.mutable_frame();
@@ -246,6 +253,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.max = lat.empty() ? 0 : double(lat.back());
   r.node_cpu_s = cpu1 - cpu0;
   r.wall_s = wall;
+  r.sender_late_max_us = sender_late_max_us;
+  r.sender_late_groups = sender_late_groups;
   (void)refused;
   return r;
 }
@@ -258,6 +267,8 @@ void print(const Result& r, const Options& o) {
               (unsigned long long)r.node_drops, (unsigned long long)r.updates, (unsigned long long)r.expected,
               (long long)r.expected - (long long)r.updates, r.p50, r.p90, r.p99, r.max, r.node_cpu_s,
               100 * r.node_cpu_s / r.wall_s, 1e6 * r.node_cpu_s / std::max(1.0, frames_per_s * r.wall_s), r.ok() ? "HOLDS" : "FAILS", o.burst ? " (burst)" : "");
+  std::printf("    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late\n", r.sender_late_max_us,
+              (unsigned long long)r.sender_late_groups);
   std::fflush(stdout);
 }
 
