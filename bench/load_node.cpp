@@ -5,7 +5,7 @@
 // losses. Prints one line of figures per run.
 //
 //   build/bench/load_node --kinespec build/tools/kinespec [--performers N] [--rate-hz R]
-//                         [--seconds S] [--hop H] [--search]
+//                         [--seconds S] [--hop H] [--coalesce-us U] [--burst] [--search]
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
 #include <signal.h>
 #include <sys/wait.h>
@@ -46,6 +46,7 @@ struct Options {
   double seconds = 10;
   int hop = 1;
   bool search = false;
+  std::string coalesce_us = "200";  // node --coalesce-us
   bool burst = false;  // all performers' frames at the same instant instead of spread over the period
 };
 
@@ -90,7 +91,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   if (node == 0) {
     const std::string hop = std::to_string(o.hop);
     ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub", pub.c_str(), "--hop",
-            hop.c_str(), "--log-level", "warn", "--max-streams", "100000", "--pub-hwm", "1000000", nullptr);
+            hop.c_str(), "--log-level", "warn", "--max-streams", "100000", "--pub-hwm", "1000000", "--coalesce-us",
+            o.coalesce_us.c_str(), nullptr);
     std::perror("exec kinespec");  // the child never returns
     std::_Exit(127);
   }
@@ -292,8 +294,9 @@ int main(int argc, char** argv) {
     else if (a == "--hop") o.hop = std::stoi(next());
     else if (a == "--search") o.search = true;
     else if (a == "--burst") o.burst = true;
+    else if (a == "--coalesce-us") o.coalesce_us = next();
     else {
-      std::fprintf(stderr, "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] [--hop H] [--search]\n");
+      std::fprintf(stderr, "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] [--hop H] [--coalesce-us U] [--burst] [--search]\n");
       return 2;
     }
   }

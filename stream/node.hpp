@@ -38,7 +38,7 @@ struct NodeConfig {
   /// Updates are handed to ZeroMQ in batches: when 64 are pending or the oldest has waited this
   /// long (0 = each at once). Batching wakes ZeroMQ's I/O thread once per batch instead of once
   /// per update, which under load costs less CPU than it adds latency.
-  double coalesce_us = 500;
+  double coalesce_us = 200;
 };
 
 /// Counters, readable after run() returns (and published in NodeStatus).

@@ -39,7 +39,7 @@ Operation:
   --log-level L         error | warn | info (default) | debug, to stderr
   --duration S          stop by itself after S seconds (default: run until SIGINT/SIGTERM)
   --coalesce-us U       under load (> 20000 frames/s), hand updates to ZeroMQ in batches of up
-                        to 64 or U microseconds (default 500; 0 sends each at once)
+                        to 64 or U microseconds (default 200; 0 sends each at once)
   --status-interval-s T status message period in seconds (default 1)
 
 SIGINT/SIGTERM: stops ingest, publishes an 'ended' update for every stream and a last status,
