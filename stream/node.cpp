@@ -11,6 +11,7 @@ using steady = std::chrono::steady_clock;
 
 struct Node::StreamState {
   StreamInfo info;
+  std::string description_bytes;  // the envelope that described it, to recognise repeats cheaply
   mocap::ResolvedProfile profile;
   std::unique_ptr<PerformerPipeline> pipeline;
   std::string topic;
@@ -105,11 +106,17 @@ void Node::handle(std::string_view bytes, std::uint64_t receive_ns) {
     drop(*why, "");
     return;
   }
-  if (env_.has_description()) on_description(env_.description());
+  if (env_.has_description()) on_description(env_.description(), bytes);
   else on_frame(env_.frame(), receive_ns);
 }
 
-void Node::on_description(const wire::StreamDescription& d) {
+void Node::on_description(const wire::StreamDescription& d, std::string_view bytes) {
+  // Senders repeat their description every second: an identical repeat only says the stream is
+  // alive, and must cost a comparison, not a validation (500 of them arrive each second).
+  if (auto it = streams_.find(d.stream_id()); it != streams_.end() && it->second->description_bytes == bytes) {
+    it->second->last_heard = steady::now();
+    return;
+  }
   std::string why;
   auto info = from_wire(d, &why);
   if (!info) {
@@ -122,6 +129,7 @@ void Node::on_description(const wire::StreamDescription& d) {
     StreamState& s = *it->second;
     if (s.info == *info) {
       s.last_heard = steady::now();
+      s.description_bytes.assign(bytes);
       return;
     }
     // A new session (or a changed skeleton): the sender restarted.
@@ -147,6 +155,7 @@ void Node::on_description(const wire::StreamDescription& d) {
     return;
   }
   st->info = std::move(*info);
+  st->description_bytes.assign(bytes);
   st->profile = *profile;
   st->topic = "f/" + st->info.stream_id;
   st->last_heard = steady::now();

@@ -73,7 +73,7 @@ class Node {
  private:
   struct StreamState;
   void handle(std::string_view bytes, std::uint64_t receive_ns);
-  void on_description(const wire::StreamDescription& d);
+  void on_description(const wire::StreamDescription& d, std::string_view bytes);
   void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns);
   void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
                       std::uint64_t receive_ns);
