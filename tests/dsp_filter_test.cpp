@@ -16,6 +16,13 @@ using kinespec::test::read_reference;
 
 namespace {
 
+// 3 significant digits in scientific notation, for RecordProperty figures.
+std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", v);
+  return b;
+}
+
 kd::FilterSpec spec_from(const kinespec::test::RefLine& l) {
   return {kd::parse_filter_kind(l.words[0]), std::stoi(l.words[1]), l.num(2), l.num(3), l.num(4)};
 }
@@ -58,8 +65,8 @@ TEST(FilterDesign, MatchesScipyAcrossTheGrid) {
     }
   }
   EXPECT_EQ(even_checked, 360);
-  RecordProperty("worst_response_error", std::to_string(worst_h));
-  RecordProperty("worst_coefficient_error", std::to_string(worst_coef));
+  RecordProperty("worst_response_error", sci(worst_h));
+  RecordProperty("worst_coefficient_error", sci(worst_coef));
 }
 
 // Analytic checks independent of scipy: unit DC gain, -3 dB at the Butterworth cut-off, the

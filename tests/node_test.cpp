@@ -25,6 +25,13 @@ namespace wire = kinespec::wire;
 
 namespace {
 
+// 3 significant digits in scientific notation, for RecordProperty figures.
+std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", v);
+  return b;
+}
+
 std::string cmu(const std::string& rel) {
   const char* env = std::getenv("KINESPEC_CMU_DIR");
   return std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/" + rel;
@@ -224,7 +231,7 @@ TEST(Node, StreamingEqualsOffline) {
       ASSERT_LT(ec, 1e-9) << id << " seq " << u.sequence();
       EXPECT_NEAR(u.window_fill(), double(std::min<std::size_t>(u.sequence(), window)) / double(window), 1e-12);
     }
-    RecordProperty(std::string("worst_relative_error_") + id, std::to_string(worst));
+    RecordProperty(std::string("worst_relative_error_") + id, sci(worst));
   }
   EXPECT_EQ(h.drops(ks::DropReason::late), 0u);
 }
