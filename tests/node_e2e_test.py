@@ -15,18 +15,12 @@ import tempfile
 import time
 import unittest
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from loopback import CMU, free_port  # noqa: E402
+
 KINESPEC = None
 PROTO = None
 HERE = os.path.dirname(os.path.abspath(__file__))
-CMU = os.environ.get("KINESPEC_CMU_DIR", os.path.join(HERE, "..", "..", "shared", "cmu"))
-
-
-def free_port(kind):
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 class NodeProcess:
