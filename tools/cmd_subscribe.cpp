@@ -48,8 +48,11 @@ void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::N
                 r.latency_us, (unsigned long long)r.updates);
   }
   if (st) {
-    std::printf("node: %u streams, %llu frames in, %llu updates out, latency p50 %.0f us p99 %.0f us\n", st->active_streams(),
-                (unsigned long long)st->frames_in(), (unsigned long long)st->updates_out(), st->latency_p50_us(), st->latency_p99_us());
+    std::printf("node: %u streams, %llu frames in, %llu updates out", st->active_streams(), (unsigned long long)st->frames_in(),
+                (unsigned long long)st->updates_out());
+    // the node's own receive -> publish latency over its last second (none if nothing was sent)
+    if (st->latency_max_us() > 0) std::printf(", node latency p50 %.0f us p99 %.0f us", st->latency_p50_us(), st->latency_p99_us());
+    std::printf("\n");
   }
   if (!tty) std::printf("\n");
   std::fflush(stdout);
