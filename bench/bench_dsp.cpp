@@ -19,7 +19,8 @@ static void BM_FilterFrame48(benchmark::State& state) {
   kd::SosFilterBank bank(kd::design({kind, order, 6.0, 120.0, 0.5}), 48);
   // 256 precomputed frames, cycled, so the loop measures the filter and not the input.
   std::vector<double> frames(256 * 48), out(48);
-  for (std::size_t i = 0; i < frames.size(); ++i) frames[i] = std::sin(0.01 * double(i / 48) + double(i % 48));
+  for (std::size_t i = 0; i < frames.size(); ++i)
+    frames[i] = std::sin(0.01 * double(i / 48) + double(i % 48));
   std::size_t f = 0;
   for (auto _ : state) {
     bank.process(std::span<const double>(frames).subspan(48 * f, 48), out);

@@ -28,7 +28,8 @@ static void BM_BvhParseAndFk(benchmark::State& state) {
     }
     joint_frames += c.frames * c.skeleton.joints.size();
   }
-  state.counters["joint_frames_per_s"] = benchmark::Counter(double(joint_frames), benchmark::Counter::kIsRate);
+  state.counters["joint_frames_per_s"] =
+      benchmark::Counter(double(joint_frames), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_BvhParseAndFk)->Unit(benchmark::kMillisecond);
 

@@ -7,20 +7,19 @@
 //   build/bench/load_node --kinespec build/tools/kinespec [--performers N] [--rate-hz R]
 //                         [--seconds S] [--hop H] [--coalesce-us U] [--burst] [--search]
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-
 #include <algorithm>
-#include <cstring>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -47,7 +46,8 @@ struct Options {
   int hop = 1;
   bool search = false;
   std::string coalesce_us = "200";  // node --coalesce-us
-  bool burst = false;  // all performers' frames at the same instant instead of spread over the period
+  bool burst =
+      false;  // all performers' frames at the same instant instead of spread over the period
 };
 
 struct Result {
@@ -55,9 +55,11 @@ struct Result {
   std::uint64_t sent = 0, node_in = 0, updates = 0, expected = 0, node_drops = 0;
   double p50 = 0, p90 = 0, p99 = 0, max = 0;
   double node_cpu_s = 0, wall_s = 0;
-  double sender_late_max_us = 0;        // the load tool's own worst wake-up delay
+  double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
-  bool ok() const { return updates == expected && node_drops == 0 && node_in == sent && p99 < 2000; }
+  bool ok() const {
+    return updates == expected && node_drops == 0 && node_in == sent && p99 < 2000;
+  }
 };
 
 int free_port(int type) {
@@ -90,9 +92,9 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const pid_t node = ::fork();
   if (node == 0) {
     const std::string hop = std::to_string(o.hop);
-    ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub", pub.c_str(), "--hop",
-            hop.c_str(), "--log-level", "warn", "--max-streams", "100000", "--pub-hwm", "1000000", "--coalesce-us",
-            o.coalesce_us.c_str(), nullptr);
+    ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub",
+            pub.c_str(), "--hop", hop.c_str(), "--log-level", "warn", "--max-streams", "100000",
+            "--pub-hwm", "1000000", "--coalesce-us", o.coalesce_us.c_str(), nullptr);
     std::perror("exec kinespec");  // the child never returns
     std::_Exit(127);
   }
@@ -137,7 +139,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         lat.push_back(std::uint32_t((now - u.capture_time_ns()) / 1000));
       }
       if (got) quiet_since = std::chrono::steady_clock::now();
-      if (done && std::chrono::steady_clock::now() - quiet_since > std::chrono::milliseconds(1500)) break;
+      if (done && std::chrono::steady_clock::now() - quiet_since > std::chrono::milliseconds(1500))
+        break;
     }
   });
 
@@ -152,7 +155,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   }
   std::vector<std::string> descs(static_cast<std::size_t>(n)), ids(static_cast<std::size_t>(n));
   for (int p = 0; p < n; ++p) {
-    ids[std::size_t(p)] = std::string(1, 'p').append(std::to_string(p));  // (no + chain: GCC 12 -Wrestrict)
+    ids[std::size_t(p)] =
+        std::string(1, 'p').append(std::to_string(p));  // (no + chain: GCC 12 -Wrestrict)
     ks::StreamInfo info = ks::describe_clip(clip, ids[std::size_t(p)], std::uint32_t(p + 1));
     info.rate_hz = o.rate;
     wire::Envelope e;
@@ -208,9 +212,12 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       if (p * groups % n < groups) {  // first performer of a group: send the previous group, wait
         if (p > group_start) flush(group_start, p);
         group_start = p;
-        const auto due = start + std::chrono::nanoseconds(std::int64_t((double(k) + double(p) / n) * 1e9 / o.rate));
+        const auto due = start + std::chrono::nanoseconds(
+                                     std::int64_t((double(k) + double(p) / n) * 1e9 / o.rate));
         std::this_thread::sleep_until(due);
-        const double late = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - due).count();
+        const double late =
+            std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - due)
+                .count();
         sender_late_max_us = std::max(sender_late_max_us, late);
         if (late > 1000) ++sender_late_groups;
       }
@@ -229,7 +236,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     flush(group_start, n);
   }
   ::close(fd);
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
   const double cpu1 = cpu_seconds(node);
   done = true;
@@ -245,10 +253,14 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.node_drops = node_drops;
   r.updates = updates;
   // updates start at the 4th frame of each stream (3 speeds) and come every hop frames after
-  r.expected = std::uint64_t(n) * ((total - 3) / std::uint64_t(o.hop) + ((total - 3) % std::uint64_t(o.hop) ? 1 : 0));
+  r.expected = std::uint64_t(n) *
+               ((total - 3) / std::uint64_t(o.hop) + ((total - 3) % std::uint64_t(o.hop) ? 1 : 0));
   if (o.hop == 1) r.expected = std::uint64_t(n) * (total - 3);
   std::sort(lat.begin(), lat.end());
-  auto pct = [&](double q) { return lat.empty() ? 0.0 : double(lat[std::min(lat.size() - 1, std::size_t(q * double(lat.size())))]); };
+  auto pct = [&](double q) {
+    return lat.empty() ? 0.0
+                       : double(lat[std::min(lat.size() - 1, std::size_t(q * double(lat.size())))]);
+  };
   r.p50 = pct(0.5);
   r.p90 = pct(0.9);
   r.p99 = pct(0.99);
@@ -263,14 +275,20 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
 
 void print(const Result& r, const Options& o) {
   const double frames_per_s = double(r.node_in) / r.wall_s;
-  std::printf("performers %5d  rate %.0f Hz  hop %d | frames sent %9llu  node in %9llu  node drops %llu | updates %9llu/%9llu "
-              "(lost %lld) | latency us p50 %6.0f p90 %6.0f p99 %6.0f max %7.0f | node cpu %.2f s = %.1f%% of a core, %.2f us/frame | %s%s\n",
-              r.performers, o.rate, o.hop, (unsigned long long)r.sent, (unsigned long long)r.node_in,
-              (unsigned long long)r.node_drops, (unsigned long long)r.updates, (unsigned long long)r.expected,
-              (long long)r.expected - (long long)r.updates, r.p50, r.p90, r.p99, r.max, r.node_cpu_s,
-              100 * r.node_cpu_s / r.wall_s, 1e6 * r.node_cpu_s / std::max(1.0, frames_per_s * r.wall_s), r.ok() ? "HOLDS" : "FAILS", o.burst ? " (burst)" : "");
-  std::printf("    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late\n", r.sender_late_max_us,
-              (unsigned long long)r.sender_late_groups);
+  std::printf(
+      "performers %5d  rate %.0f Hz  hop %d | frames sent %9llu  node in %9llu  node drops %llu | "
+      "updates %9llu/%9llu "
+      "(lost %lld) | latency us p50 %6.0f p90 %6.0f p99 %6.0f max %7.0f | node cpu %.2f s = %.1f%% "
+      "of a core, %.2f us/frame | %s%s\n",
+      r.performers, o.rate, o.hop, (unsigned long long)r.sent, (unsigned long long)r.node_in,
+      (unsigned long long)r.node_drops, (unsigned long long)r.updates,
+      (unsigned long long)r.expected, (long long)r.expected - (long long)r.updates, r.p50, r.p90,
+      r.p99, r.max, r.node_cpu_s, 100 * r.node_cpu_s / r.wall_s,
+      1e6 * r.node_cpu_s / std::max(1.0, frames_per_s * r.wall_s), r.ok() ? "HOLDS" : "FAILS",
+      o.burst ? " (burst)" : "");
+  std::printf(
+      "    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late\n",
+      r.sender_late_max_us, (unsigned long long)r.sender_late_groups);
   std::fflush(stdout);
 }
 
@@ -287,21 +305,32 @@ int main(int argc, char** argv) {
       }
       return argv[++i];
     };
-    if (a == "--kinespec") o.kinespec = next();
-    else if (a == "--performers") o.performers = std::stoi(next());
-    else if (a == "--rate-hz") o.rate = std::stod(next());
-    else if (a == "--seconds") o.seconds = std::stod(next());
-    else if (a == "--hop") o.hop = std::stoi(next());
-    else if (a == "--search") o.search = true;
-    else if (a == "--burst") o.burst = true;
-    else if (a == "--coalesce-us") o.coalesce_us = next();
+    if (a == "--kinespec")
+      o.kinespec = next();
+    else if (a == "--performers")
+      o.performers = std::stoi(next());
+    else if (a == "--rate-hz")
+      o.rate = std::stod(next());
+    else if (a == "--seconds")
+      o.seconds = std::stod(next());
+    else if (a == "--hop")
+      o.hop = std::stoi(next());
+    else if (a == "--search")
+      o.search = true;
+    else if (a == "--burst")
+      o.burst = true;
+    else if (a == "--coalesce-us")
+      o.coalesce_us = next();
     else {
-      std::fprintf(stderr, "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] [--hop H] [--coalesce-us U] [--burst] [--search]\n");
+      std::fprintf(stderr,
+                   "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] "
+                   "[--hop H] [--coalesce-us U] [--burst] [--search]\n");
       return 2;
     }
   }
   const char* env = std::getenv("KINESPEC_CMU_DIR");
-  const auto clip = km::load_clip(std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/modern/05_04.bvh");
+  const auto clip =
+      km::load_clip(std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/modern/05_04.bvh");
   if (!o.search) {
     print(run(o, o.performers, clip), o);
     return 0;
@@ -320,6 +349,7 @@ int main(int argc, char** argv) {
     print(r, o);
     (r.ok() ? lo : hi) = mid;
   }
-  std::printf("largest N that holds (zero loss, p99 < 2 ms): %d performers at %.0f Hz, hop %d\n", lo, o.rate, o.hop);
+  std::printf("largest N that holds (zero loss, p99 < 2 ms): %d performers at %.0f Hz, hop %d\n",
+              lo, o.rate, o.hop);
   return 0;
 }

@@ -16,13 +16,13 @@ ClipSpectrum clip_spectrum(std::span<const double> channels, std::size_t channel
     throw std::invalid_argument("clip_spectrum: values are not whole frames");
   const std::size_t frames = channels.size() / channel_count;
   if (frames < 3) {
-    throw std::invalid_argument("clip_spectrum: " + std::to_string(frames) +
-                                " frames, need >= 3");
+    throw std::invalid_argument("clip_spectrum: " + std::to_string(frames) + " frames, need >= 3");
   }
   for (double x : channels)
     if (!std::isfinite(x)) throw std::invalid_argument("clip_spectrum: a value is not finite");
   const OfflineFilter f(filter, rate_hz);
-  return spectrum_of_filtered(f.apply_columns(channels, channel_count), channel_count, rate_hz, trim);
+  return spectrum_of_filtered(f.apply_columns(channels, channel_count), channel_count, rate_hz,
+                              trim);
 }
 
 ClipSpectrum spectrum_of_filtered(std::span<const double> filtered, std::size_t channel_count,

@@ -28,12 +28,13 @@ struct ClipSpectrum {
 /// `channels` is frames x kFeatureChannels (row-major). Throws std::invalid_argument if there
 /// are fewer than 3 frames, a value is not finite, or the filter spec is invalid at this rate.
 /// With trim = false the whole speed series is used.
-[[nodiscard]] ClipSpectrum clip_spectrum(std::span<const double> channels, std::size_t channel_count,
-                                         double rate_hz, const OfflineFilterSpec& filter,
-                                         bool trim = true);
+[[nodiscard]] ClipSpectrum clip_spectrum(std::span<const double> channels,
+                                         std::size_t channel_count, double rate_hz,
+                                         const OfflineFilterSpec& filter, bool trim = true);
 
 /// The same from channels that are already filtered (frames x channel_count, row-major).
-[[nodiscard]] ClipSpectrum spectrum_of_filtered(std::span<const double> filtered, std::size_t channel_count,
-                                                double rate_hz, bool trim = true);
+[[nodiscard]] ClipSpectrum spectrum_of_filtered(std::span<const double> filtered,
+                                                std::size_t channel_count, double rate_hz,
+                                                bool trim = true);
 
 }  // namespace kinespec::dsp

@@ -77,7 +77,8 @@ double davies_bouldin(const Eigen::MatrixXd& points, std::span<const int> labels
     for (int j = 0; j < k; ++j) {
       if (i == j) continue;
       const double d = m(i, j) == 0.0 ? std::numeric_limits<double>::infinity() : m(i, j);
-      worst = std::max(worst, (s[static_cast<std::size_t>(i)] + s[static_cast<std::size_t>(j)]) / d);
+      worst =
+          std::max(worst, (s[static_cast<std::size_t>(i)] + s[static_cast<std::size_t>(j)]) / d);
     }
     sum += worst;
   }
@@ -126,7 +127,8 @@ NearestCentroid::NearestCentroid(std::vector<Category> categories)
 
 NearestCentroid NearestCentroid::train(const Eigen::MatrixXd& points, std::span<const int> labels,
                                        const std::vector<std::string>& names) {
-  if (points.cols() != 2) throw std::invalid_argument("NearestCentroid::train: points need 2 columns");
+  if (points.cols() != 2)
+    throw std::invalid_argument("NearestCentroid::train: points need 2 columns");
   const Eigen::MatrixXd c = cluster_centroids(points, labels);
   if (static_cast<std::size_t>(c.rows()) != names.size()) {
     throw std::invalid_argument("NearestCentroid::train: " + std::to_string(c.rows()) +

@@ -30,7 +30,8 @@ namespace kinespec::dsp {
 /// centroids of all the other points (its own cluster's centroid without it); the fraction
 /// classified into its own cluster. A point that is alone in its cluster counts as wrong (its
 /// cluster has no centroid without it). Same validation as cluster_centroids.
-[[nodiscard]] double leave_one_out_accuracy(const Eigen::MatrixXd& points, std::span<const int> labels);
+[[nodiscard]] double leave_one_out_accuracy(const Eigen::MatrixXd& points,
+                                            std::span<const int> labels);
 
 /// A category of the nearest-centroid model: its centroid in the (q1, qc) plane and its spread
 /// (root-mean-square distance of its training points to the centroid).

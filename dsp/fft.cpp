@@ -38,7 +38,8 @@ RealFft::RealFft(std::size_t n, bool measure) : impl_(std::make_unique<Impl>()) 
   // FFTW_MEASURE would overwrite the buffers while planning; they hold nothing yet.
   impl_->plan = fftw_plan_dft_r2c_1d(static_cast<int>(n), impl_->in, impl_->out,
                                      measure ? FFTW_MEASURE : FFTW_ESTIMATE);
-  if (!impl_->plan) throw std::runtime_error("RealFft: FFTW could not plan n = " + std::to_string(n));
+  if (!impl_->plan)
+    throw std::runtime_error("RealFft: FFTW could not plan n = " + std::to_string(n));
   std::fill(impl_->in, impl_->in + n, 0.0);
 }
 RealFft::~RealFft() = default;
@@ -65,7 +66,8 @@ struct InverseRealFft::Impl {
 };
 
 InverseRealFft::InverseRealFft(std::size_t n) : impl_(std::make_unique<Impl>()) {
-  if (n < 2) throw std::invalid_argument("InverseRealFft: n = " + std::to_string(n) + ", need >= 2");
+  if (n < 2)
+    throw std::invalid_argument("InverseRealFft: n = " + std::to_string(n) + ", need >= 2");
   impl_->n = n;
   std::lock_guard lock(planner_mutex());
   impl_->in = fftw_alloc_complex(n / 2 + 1);

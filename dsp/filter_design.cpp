@@ -72,8 +72,8 @@ void validate(const FilterSpec& s) {
   if (!std::isfinite(s.cutoff_hz) || s.cutoff_hz <= 0)
     bad("cutoff_hz = " + num(s.cutoff_hz) + " must be finite and > 0");
   if (s.cutoff_hz >= s.sample_rate_hz / 2)
-    bad("cutoff_hz = " + num(s.cutoff_hz) + " must be below Nyquist (" +
-        num(s.sample_rate_hz / 2) + " Hz at sample_rate_hz = " + num(s.sample_rate_hz) + ")");
+    bad("cutoff_hz = " + num(s.cutoff_hz) + " must be below Nyquist (" + num(s.sample_rate_hz / 2) +
+        " Hz at sample_rate_hz = " + num(s.sample_rate_hz) + ")");
   if (s.kind == FilterKind::chebyshev1 &&
       (!std::isfinite(s.ripple_db) || s.ripple_db <= 0 || s.ripple_db > 40))
     bad("ripple_db = " + num(s.ripple_db) + " is outside (0, 40]");

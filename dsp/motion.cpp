@@ -17,8 +17,7 @@ std::vector<double> motion_speed(std::span<const double> positions, std::size_t 
   }
   const std::size_t frames = positions.size() / values_per_frame;
   if (frames < 2) {
-    throw std::invalid_argument("motion_speed: " + std::to_string(frames) +
-                                " frame(s), need >= 2");
+    throw std::invalid_argument("motion_speed: " + std::to_string(frames) + " frame(s), need >= 2");
   }
   if (!std::isfinite(dt_s) || dt_s <= 0) {
     throw std::invalid_argument("motion_speed: dt_s = " + std::to_string(dt_s) +

@@ -20,10 +20,14 @@ FilterFamily parse_filter_family(const std::string& name) {
 
 const char* to_string(FilterFamily f) noexcept {
   switch (f) {
-    case FilterFamily::gaussian: return "gaussian";
-    case FilterFamily::ideal: return "ideal";
-    case FilterFamily::butterworth: return "butterworth";
-    case FilterFamily::chebyshev1: return "chebyshev1";
+    case FilterFamily::gaussian:
+      return "gaussian";
+    case FilterFamily::ideal:
+      return "ideal";
+    case FilterFamily::butterworth:
+      return "butterworth";
+    case FilterFamily::chebyshev1:
+      return "chebyshev1";
   }
   return "?";
 }
@@ -39,9 +43,12 @@ FilterApplication parse_filter_application(const std::string& name) {
 
 const char* to_string(FilterApplication a) noexcept {
   switch (a) {
-    case FilterApplication::causal: return "causal";
-    case FilterApplication::zero_phase: return "zero-phase";
-    case FilterApplication::frequency_domain: return "frequency-domain";
+    case FilterApplication::causal:
+      return "causal";
+    case FilterApplication::zero_phase:
+      return "zero-phase";
+    case FilterApplication::frequency_domain:
+      return "frequency-domain";
   }
   return "?";
 }
@@ -59,7 +66,8 @@ double frequency_domain_gain(const OfflineFilterSpec& spec, const Sos* sos, doub
       const double r = f_hz / spec.cutoff_hz;
       return std::exp(-0.5 * std::numbers::ln2 * r * r);
     }
-    case FilterFamily::ideal: return f_hz <= spec.cutoff_hz ? 1.0 : 0.0;
+    case FilterFamily::ideal:
+      return f_hz <= spec.cutoff_hz ? 1.0 : 0.0;
     case FilterFamily::butterworth:
     case FilterFamily::chebyshev1:
       if (!sos) throw std::invalid_argument("frequency_domain_gain: IIR family needs its sos");
@@ -90,12 +98,15 @@ std::vector<double> OfflineFilter::apply(std::span<const double> x) const {
   return apply_columns(x, 1);
 }
 
-std::vector<double> OfflineFilter::apply_columns(std::span<const double> frames, std::size_t channels) const {
+std::vector<double> OfflineFilter::apply_columns(std::span<const double> frames,
+                                                 std::size_t channels) const {
   if (channels == 0 || frames.size() % channels != 0)
-    throw std::invalid_argument("OfflineFilter: values are not whole frames of " + std::to_string(channels));
+    throw std::invalid_argument("OfflineFilter: values are not whole frames of " +
+                                std::to_string(channels));
   const std::size_t len = frames.size() / channels;
   if (len < 2) {
-    throw std::invalid_argument("OfflineFilter: series of " + std::to_string(len) + " samples, need >= 2");
+    throw std::invalid_argument("OfflineFilter: series of " + std::to_string(len) +
+                                " samples, need >= 2");
   }
   std::vector<double> out(frames.size()), x(len);
   auto column = [&](std::size_t c) {
@@ -104,7 +115,8 @@ std::vector<double> OfflineFilter::apply_columns(std::span<const double> frames,
   if (spec_.application != FilterApplication::frequency_domain) {
     for (std::size_t c = 0; c < channels; ++c) {
       column(c);
-      const auto y = spec_.application == FilterApplication::causal ? sosfilt_steady(sos_, x) : sosfiltfilt(sos_, x);
+      const auto y = spec_.application == FilterApplication::causal ? sosfilt_steady(sos_, x)
+                                                                    : sosfiltfilt(sos_, x);
       for (std::size_t n = 0; n < len; ++n) out[n * channels + c] = y[n];
     }
     return out;
@@ -112,15 +124,18 @@ std::vector<double> OfflineFilter::apply_columns(std::span<const double> frames,
   return filter_frequency_domain_many(frames, channels, sample_rate_hz_, {spec_}).front();
 }
 
-std::vector<std::vector<double>> filter_frequency_domain_many(std::span<const double> frames, std::size_t channels,
-                                                              double rate, const std::vector<OfflineFilterSpec>& specs) {
-  if (channels == 0 || frames.size() % channels != 0) throw std::invalid_argument("filter_frequency_domain_many: not whole frames");
+std::vector<std::vector<double>> filter_frequency_domain_many(
+    std::span<const double> frames, std::size_t channels, double rate,
+    const std::vector<OfflineFilterSpec>& specs) {
+  if (channels == 0 || frames.size() % channels != 0)
+    throw std::invalid_argument("filter_frequency_domain_many: not whole frames");
   const std::size_t len = frames.size() / channels;
   if (len < 2) throw std::invalid_argument("filter_frequency_domain_many: fewer than 2 samples");
   std::vector<OfflineFilter> filters;
   for (const auto& s : specs) {
     if (s.application != FilterApplication::frequency_domain)
-      throw std::invalid_argument("filter_frequency_domain_many: every spec must be frequency-domain");
+      throw std::invalid_argument(
+          "filter_frequency_domain_many: every spec must be frequency-domain");
     filters.emplace_back(s, rate);
   }
   const std::size_t pad = len - 1;
@@ -133,12 +148,15 @@ std::vector<std::vector<double>> filter_frequency_domain_many(std::span<const do
   for (std::size_t k = 0; k < specs.size(); ++k) {
     const Sos* sos = nullptr;
     Sos design_sos;
-    if (specs[k].family == FilterFamily::butterworth || specs[k].family == FilterFamily::chebyshev1) {
-      design_sos = design({specs[k].family == FilterFamily::chebyshev1 ? FilterKind::chebyshev1 : FilterKind::butterworth,
+    if (specs[k].family == FilterFamily::butterworth ||
+        specs[k].family == FilterFamily::chebyshev1) {
+      design_sos = design({specs[k].family == FilterFamily::chebyshev1 ? FilterKind::chebyshev1
+                                                                       : FilterKind::butterworth,
                            specs[k].order, specs[k].cutoff_hz, rate, specs[k].ripple_db});
       sos = &design_sos;
     }
-    for (std::size_t m = 0; m < gains[k].size(); ++m) gains[k][m] = frequency_domain_gain(specs[k], sos, double(m) * df, rate);
+    for (std::size_t m = 0; m < gains[k].size(); ++m)
+      gains[k][m] = frequency_domain_gain(specs[k], sos, double(m) * df, rate);
   }
   std::vector<std::vector<double>> out(specs.size(), std::vector<double>(frames.size()));
   std::vector<std::complex<double>> spectrum(n_fft / 2 + 1);

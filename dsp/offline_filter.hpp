@@ -53,7 +53,8 @@ class OfflineFilter {
   [[nodiscard]] std::vector<double> apply(std::span<const double> x) const;
   /// Filters every column of a row-major block of frames x `channels` values (FFT plans made
   /// once for all columns). Same result as apply() per column.
-  [[nodiscard]] std::vector<double> apply_columns(std::span<const double> frames, std::size_t channels) const;
+  [[nodiscard]] std::vector<double> apply_columns(std::span<const double> frames,
+                                                  std::size_t channels) const;
   [[nodiscard]] const OfflineFilterSpec& spec() const noexcept { return spec_; }
 
  private:

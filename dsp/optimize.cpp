@@ -14,7 +14,8 @@ MinimizeResult minimize_nelder_mead(const std::function<double(const Eigen::Vect
                                     const Eigen::VectorXd& hi, double step, double xtol,
                                     double ftol, int max_evals) {
   const Eigen::Index n = x0.size();
-  if (lo.size() != n || hi.size() != n || n == 0) throw std::invalid_argument("minimize: size mismatch");
+  if (lo.size() != n || hi.size() != n || n == 0)
+    throw std::invalid_argument("minimize: size mismatch");
   if ((lo.array() > hi.array()).any()) throw std::invalid_argument("minimize: lo > hi");
   MinimizeResult r;
   auto clamp = [&](Eigen::VectorXd x) { return Eigen::VectorXd(x.cwiseMax(lo).cwiseMin(hi)); };
@@ -34,7 +35,8 @@ MinimizeResult minimize_nelder_mead(const std::function<double(const Eigen::Vect
   std::vector<std::size_t> order(p.size());
   while (r.evaluations < max_evals) {
     std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return v[a] < v[b]; });
+    std::sort(order.begin(), order.end(),
+              [&](std::size_t a, std::size_t b) { return v[a] < v[b]; });
     const std::size_t best = order.front(), worst = order.back(), second = order[order.size() - 2];
     double spread_x = 0;
     for (const auto& q : p) spread_x = std::max(spread_x, (q - p[best]).cwiseAbs().maxCoeff());
@@ -63,7 +65,8 @@ MinimizeResult minimize_nelder_mead(const std::function<double(const Eigen::Vect
       v[worst] = vr;
     } else {
       const bool outside = vr < v[worst];
-      const Eigen::VectorXd xc = outside ? clamp(c + 0.5 * (xr - c)) : clamp(c + 0.5 * (p[worst] - c));
+      const Eigen::VectorXd xc =
+          outside ? clamp(c + 0.5 * (xr - c)) : clamp(c + 0.5 * (p[worst] - c));
       const double vc = eval(xc);
       if (vc < std::min(vr, v[worst])) {
         p[worst] = xc;

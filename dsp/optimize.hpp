@@ -20,10 +20,9 @@ struct MinimizeResult {
 /// and its points by less than `xtol`, or after `max_evals` evaluations. f must be defined on
 /// the whole box; a NaN value counts as +infinity. Throws std::invalid_argument on mismatched
 /// sizes or lo > hi.
-[[nodiscard]] MinimizeResult minimize_nelder_mead(const std::function<double(const Eigen::VectorXd&)>& f,
-                                                  Eigen::VectorXd x0, const Eigen::VectorXd& lo,
-                                                  const Eigen::VectorXd& hi, double step = 0.5,
-                                                  double xtol = 1e-6, double ftol = 1e-10,
-                                                  int max_evals = 2000);
+[[nodiscard]] MinimizeResult minimize_nelder_mead(
+    const std::function<double(const Eigen::VectorXd&)>& f, Eigen::VectorXd x0,
+    const Eigen::VectorXd& lo, const Eigen::VectorXd& hi, double step = 0.5, double xtol = 1e-6,
+    double ftol = 1e-10, int max_evals = 2000);
 
 }  // namespace kinespec::dsp

@@ -41,13 +41,13 @@ void to_frame(std::span<const T> world, const std::array<int, kMajorJoints>& idx
 }  // namespace
 
 void to_pelvis_frame(std::span<const float> world, const std::array<int, kMajorJoints>& idx,
-                     const Eigen::Matrix3d& rotation, const Eigen::Vector3d& origin,
-                     double height, std::span<double> out) noexcept {
+                     const Eigen::Matrix3d& rotation, const Eigen::Vector3d& origin, double height,
+                     std::span<double> out) noexcept {
   to_frame(world, idx, rotation, origin, height, out);
 }
 void to_pelvis_frame(std::span<const double> world, const std::array<int, kMajorJoints>& idx,
-                     const Eigen::Matrix3d& rotation, const Eigen::Vector3d& origin,
-                     double height, std::span<double> out) noexcept {
+                     const Eigen::Matrix3d& rotation, const Eigen::Vector3d& origin, double height,
+                     std::span<double> out) noexcept {
   to_frame(world, idx, rotation, origin, height, out);
 }
 

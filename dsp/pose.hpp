@@ -15,7 +15,7 @@ inline constexpr std::size_t kMajorJoints = 16;
 inline constexpr std::size_t kFeatureChannels = 3 * kMajorJoints;
 inline constexpr std::array<const char*, kMajorJoints> kMajorJointNames = {
     "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
-    "left_fingers",  "right_fingers",  "left_knee",  "right_knee", "left_ankle", "right_ankle",
+    "left_fingers",  "right_fingers",  "left_knee",  "right_knee",  "left_ankle", "right_ankle",
     "left_toes",     "right_toes",     "neck",       "head"};
 
 /// The pelvis orientation built from positions only (when no root orientation is streamed):

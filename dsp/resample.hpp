@@ -13,7 +13,8 @@ namespace kinespec::dsp {
 /// 0.4 x to_hz) against aliasing; then linear interpolation at t = n / to_hz for every t within
 /// the clip. Returns the new block (frames' = floor((frames - 1) * to_hz / from_hz) + 1).
 /// Throws std::invalid_argument on rates <= 0 or fewer than 2 frames.
-[[nodiscard]] std::vector<double> resample_columns(std::span<const double> frames, std::size_t channels,
-                                                   double from_hz, double to_hz);
+[[nodiscard]] std::vector<double> resample_columns(std::span<const double> frames,
+                                                   std::size_t channels, double from_hz,
+                                                   double to_hz);
 
 }  // namespace kinespec::dsp

@@ -41,8 +41,7 @@ struct Features {
 
 /// ln( sum_m density[m] f_m^k df ), f_m = m df. Throws std::invalid_argument if k < 0 or not
 /// finite.
-[[nodiscard]] double weighted_log_integral(std::span<const double> density, double df_hz,
-                                           double k);
+[[nodiscard]] double weighted_log_integral(std::span<const double> density, double df_hz, double k);
 
 /// The curvature density |c2| / (1 + c1^2)^(3/2) per bin (0 at the first and last bin), so
 /// qc = weighted_log_integral(curvature_density(P, df), df, k2).

@@ -137,18 +137,23 @@ Asf parse_asf(const std::string& text, const std::string& name) {
     }
     if (section == ":units") {
       if (w.size() < 2) L.fail("expected 'mass|length|angle VALUE'");
-      if (w[0] == "length") asf.length_unit = L.number(w[1], "a length unit");
+      if (w[0] == "length")
+        asf.length_unit = L.number(w[1], "a length unit");
       else if (w[0] == "angle") {
-        if (w[1] == "deg") asf.radians = false;
-        else if (w[1] == "rad") asf.radians = true;
-        else L.fail("'" + std::string(w[1]) + "': expected deg or rad");
+        if (w[1] == "deg")
+          asf.radians = false;
+        else if (w[1] == "rad")
+          asf.radians = true;
+        else
+          L.fail("'" + std::string(w[1]) + "': expected deg or rad");
       }
     } else if (section == ":root") {
       if (w[0] == "order") {
         for (std::size_t i = 1; i < w.size(); ++i) asf.root_order.push_back(dof_channel(L, w[i]));
         if (asf.root_order.empty()) L.fail("root order lists no channel");
       } else if (w[0] == "axis") {
-        if (w.size() != 2 || !parse_axis_order(w[1], asf.root_axis)) L.fail("expected 'axis XYZ' (any order)");
+        if (w.size() != 2 || !parse_axis_order(w[1], asf.root_axis))
+          L.fail("expected 'axis XYZ' (any order)");
       } else if (w[0] == "position" || w[0] == "orientation") {
         if (w.size() != 4) L.fail("expected '" + std::string(w[0]) + " X Y Z'");
         Eigen::Vector3d& v = w[0] == "position" ? asf.root_position : asf.root_orientation;
@@ -168,7 +173,8 @@ Asf parse_asf(const std::string& text, const std::string& name) {
       Bone& b = asf.bones.back();
       if (w[0] == "end") {
         if (b.name.empty()) L.fail("bone without a name");
-        if (!b.have_direction || !b.have_length) L.fail("bone '" + b.name + "' lacks direction or length");
+        if (!b.have_direction || !b.have_length)
+          L.fail("bone '" + b.name + "' lacks direction or length");
         in_bone = false;
         in_limits = false;
       } else if (w[0] == "id") {
@@ -176,7 +182,8 @@ Asf parse_asf(const std::string& text, const std::string& name) {
         if (w.size() != 2) L.fail("expected 'name NAME'");
         b.name = std::string(w[1]);
         for (std::size_t i = 0; i + 1 < asf.bones.size(); ++i)
-          if (asf.bones[i].name == b.name || b.name == "root") L.fail("bone name '" + b.name + "' is used twice");
+          if (asf.bones[i].name == b.name || b.name == "root")
+            L.fail("bone name '" + b.name + "' is used twice");
       } else if (w[0] == "direction") {
         if (w.size() != 4) L.fail("expected 'direction X Y Z'");
         for (int a = 0; a < 3; ++a) b.direction[a] = L.number(w[std::size_t(a) + 1], "a number");
@@ -187,8 +194,10 @@ Asf parse_asf(const std::string& text, const std::string& name) {
         b.have_length = true;
       } else if (w[0] == "axis") {
         if (w.size() != 5) L.fail("expected 'axis A B C ORDER'");
-        for (int a = 0; a < 3; ++a) b.axis_deg[a] = L.number(w[std::size_t(a) + 1], "an axis angle");
-        if (!parse_axis_order(w[4], b.axis_order)) L.fail("'" + std::string(w[4]) + "': expected an axis order such as XYZ");
+        for (int a = 0; a < 3; ++a)
+          b.axis_deg[a] = L.number(w[std::size_t(a) + 1], "an axis angle");
+        if (!parse_axis_order(w[4], b.axis_order))
+          L.fail("'" + std::string(w[4]) + "': expected an axis order such as XYZ");
       } else if (w[0] == "dof") {
         for (std::size_t i = 1; i < w.size(); ++i) b.dofs.push_back(dof_channel(L, w[i]));
       } else if (w[0] == "limits" || (in_limits && w[0][0] == '(')) {
@@ -234,8 +243,8 @@ ChannelLayout layout(const std::vector<Channel>& dofs, const std::string& order)
     if (std::find(dofs.begin(), dofs.end(), rc) != dofs.end()) out.channels.push_back(rc);
   }
   for (Channel c : dofs) {
-    out.slot_of_value.push_back(std::size_t(std::find(out.channels.begin(), out.channels.end(), c) -
-                                            out.channels.begin()));
+    out.slot_of_value.push_back(
+        std::size_t(std::find(out.channels.begin(), out.channels.end(), c) - out.channels.begin()));
   }
   return out;
 }
@@ -260,7 +269,8 @@ Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, doub
     if (parent != "root" && !bone_index.count(parent))
       throw ParseError(asf_path + ": :hierarchy names unknown bone '" + parent + "'");
     for (const auto& k : kids)
-      if (!bone_index.count(k)) throw ParseError(asf_path + ": :hierarchy names unknown bone '" + k + "'");
+      if (!bone_index.count(k))
+        throw ParseError(asf_path + ": :hierarchy names unknown bone '" + k + "'");
   }
 
   // Build joints depth-first from the root. Each bone appears once; a bone listed under two
@@ -289,7 +299,8 @@ Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, doub
   auto push_children = [&](const std::string& parent, int parent_joint) {
     auto it = asf.children.find(parent);
     if (it == asf.children.end()) return;
-    for (auto k = it->second.rbegin(); k != it->second.rend(); ++k) stack.push_back({*k, parent_joint});
+    for (auto k = it->second.rbegin(); k != it->second.rend(); ++k)
+      stack.push_back({*k, parent_joint});
   };
   push_children("root", 0);
   while (!stack.empty()) {
@@ -297,7 +308,8 @@ Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, doub
     stack.pop_back();
     const std::size_t bi = bone_index.at(item.bone);
     if (joint_of_bone[bi] >= 0)
-      throw ParseError(asf_path + ": bone '" + item.bone + "' appears twice in :hierarchy (cycle or two parents)");
+      throw ParseError(asf_path + ": bone '" + item.bone +
+                       "' appears twice in :hierarchy (cycle or two parents)");
     const Bone& b = asf.bones[bi];
     const auto p = std::size_t(item.parent_joint);
     const Eigen::Matrix3d c = ordered_rotation(b.axis_order, b.axis_deg);
@@ -368,25 +380,30 @@ Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, doub
     if (w.size() == 1 && std::all_of(w[0].begin(), w[0].end(), ::isdigit)) {
       const long n = std::stol(std::string(w[0]));
       if (expected_frame >= 0 && n != expected_frame + 1)
-        L.fail("frame number " + std::to_string(n) + " after frame " + std::to_string(expected_frame));
+        L.fail("frame number " + std::to_string(n) + " after frame " +
+               std::to_string(expected_frame));
       finish_frame();
       expected_frame = n;
       row.assign(nch, 0.0);
       continue;
     }
-    if (expected_frame < 0) L.fail("'" + std::string(w[0]) + "': expected a frame number before bone values");
+    if (expected_frame < 0)
+      L.fail("'" + std::string(w[0]) + "': expected a frame number before bone values");
     const auto it = joint_by_name.find(std::string(w[0]));
-    if (it == joint_by_name.end()) L.fail("unknown bone '" + std::string(w[0]) + "' (not in " + asf_path + ")");
+    if (it == joint_by_name.end())
+      L.fail("unknown bone '" + std::string(w[0]) + "' (not in " + asf_path + ")");
     const auto ji = std::size_t(it->second);
     const ChannelLayout& lay = layouts[ji];
     if (w.size() - 1 != lay.slot_of_value.size()) {
-      L.fail("bone '" + std::string(w[0]) + "' has " + std::to_string(w.size() - 1) + " values, expected " +
-             std::to_string(lay.slot_of_value.size()) + " (its dof in the ASF)");
+      L.fail("bone '" + std::string(w[0]) + "' has " + std::to_string(w.size() - 1) +
+             " values, expected " + std::to_string(lay.slot_of_value.size()) +
+             " (its dof in the ASF)");
     }
     for (std::size_t i = 0; i + 1 < w.size(); ++i) {
       double v = L.number(w[i + 1], "a number");
       const Channel c = sk.joints[ji].channels[lay.slot_of_value[i]];
-      const bool rotation = c == Channel::x_rotation || c == Channel::y_rotation || c == Channel::z_rotation;
+      const bool rotation =
+          c == Channel::x_rotation || c == Channel::y_rotation || c == Channel::z_rotation;
       if (rotation && radians) v *= 180.0 / std::numbers::pi;
       row[first_channel[ji] + lay.slot_of_value[i]] = v;
     }
@@ -416,7 +433,8 @@ Clip read_clip(const std::string& path, std::optional<double> rate_hz) {
       for (const auto& e : fs::directory_iterator(p.parent_path().empty() ? "." : p.parent_path()))
         if (e.path().extension() == ".asf") found.push_back(e.path());
       if (found.size() != 1)
-        throw ParseError(path + ": no skeleton file " + asf.string() + " beside it (and not exactly one .asf in its folder)");
+        throw ParseError(path + ": no skeleton file " + asf.string() +
+                         " beside it (and not exactly one .asf in its folder)");
       asf = found.front();
     }
     return read_asf_amc(asf.string(), path, rate_hz.value_or(120.0));

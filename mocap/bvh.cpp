@@ -39,7 +39,8 @@ void parse_joint_body(Scanner& s, Skeleton& sk, int index, int depth) {
     const auto t = s.next();
     if (t == "}") break;
     if (t == "OFFSET") {
-      for (int a = 0; a < 3; ++a) sk.joints[std::size_t(index)].offset[a] = s.next_number("an OFFSET value");
+      for (int a = 0; a < 3; ++a)
+        sk.joints[std::size_t(index)].offset[a] = s.next_number("an OFFSET value");
       have_offset = true;
     } else if (t == "CHANNELS") {
       const auto nt = s.next();
@@ -65,7 +66,8 @@ void parse_joint_body(Scanner& s, Skeleton& sk, int index, int depth) {
       const int e = int(sk.joints.size() - 1);
       s.expect("{");
       s.expect("OFFSET");
-      for (int a = 0; a < 3; ++a) sk.joints[std::size_t(e)].offset[a] = s.next_number("an OFFSET value");
+      for (int a = 0; a < 3; ++a)
+        sk.joints[std::size_t(e)].offset[a] = s.next_number("an OFFSET value");
       s.expect("}");
     } else {
       s.fail_token(t, "OFFSET, CHANNELS, JOINT, End Site or '}'");
@@ -86,7 +88,8 @@ Clip parse_bvh(const std::string& text, const std::string& name) {
   s.expect("ROOT");
   const auto root = s.next();
   if (root.empty()) s.fail_token(root, "the root joint's name");
-  clip.skeleton.joints.push_back(Joint{std::string(root), -1, {}, Eigen::Matrix3d::Identity(), {}, false});
+  clip.skeleton.joints.push_back(
+      Joint{std::string(root), -1, {}, Eigen::Matrix3d::Identity(), {}, false});
   parse_joint_body(s, clip.skeleton, 0, 0);
   {
     // names must be unique: profiles and streams address joints by name
@@ -118,8 +121,8 @@ Clip parse_bvh(const std::string& text, const std::string& name) {
     for (std::size_t c = 0; c < nch; ++c) {
       const auto t = s.next_on_line();
       if (t.empty()) {
-        s.fail("frame " + std::to_string(f + 1) + " has " + std::to_string(c) + " values, expected " +
-               std::to_string(nch) + " (one per channel)");
+        s.fail("frame " + std::to_string(f + 1) + " has " + std::to_string(c) +
+               " values, expected " + std::to_string(nch) + " (one per channel)");
       }
       row[c] = s.number(t, "a channel value");
     }

@@ -33,10 +33,9 @@ FeatureInput feature_input(const Clip& clip, const ResolvedProfile& profile,
             : dsp::pelvis_frame_from_points(pose.positions[std::size_t(profile.left_hip)],
                                             pose.positions[std::size_t(profile.right_hip)],
                                             pose.positions[std::size_t(profile.spine)]);
-    dsp::to_pelvis_frame(std::span<const double>(world), profile.major, r, pose.positions[pel],
-                         in.body_height,
-                         std::span<double>(in.channels).subspan(f * dsp::kFeatureChannels,
-                                                                dsp::kFeatureChannels));
+    dsp::to_pelvis_frame(
+        std::span<const double>(world), profile.major, r, pose.positions[pel], in.body_height,
+        std::span<double>(in.channels).subspan(f * dsp::kFeatureChannels, dsp::kFeatureChannels));
   }
   return in;
 }

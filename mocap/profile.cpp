@@ -15,20 +15,32 @@ const std::vector<SkeletonProfile>& builtin_profiles() {
       {"cmu-asf",
        {"lhumerus", "rhumerus", "lradius", "rradius", "lwrist", "rwrist", "lfingers", "rfingers",
         "ltibia", "rtibia", "lfoot", "rfoot", "ltoes", "rtoes", "lowerneck", "head"},
-       "root", "lfemur", "rfemur", "upperback"},
+       "root",
+       "lfemur",
+       "rfemur",
+       "upperback"},
       {"cgspeed-mb",
        {"LeftArm", "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand", "LFingers",
         "RFingers", "LeftLeg", "RightLeg", "LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase",
         "Neck", "Head"},
-       "Hips", "LeftUpLeg", "RightUpLeg", "Spine"},
+       "Hips",
+       "LeftUpLeg",
+       "RightUpLeg",
+       "Spine"},
       {"cgspeed-daz",
        {"lShldr", "rShldr", "lForeArm", "rForeArm", "lHand", "rHand", "lMid1", "rMid1", "lShin",
         "rShin", "lFoot", "rFoot", "lFoot_end", "rFoot_end", "neck", "head"},
-       "hip", "lThigh", "rThigh", "chest"},
+       "hip",
+       "lThigh",
+       "rThigh",
+       "chest"},
       {"smpl",
        {"lshoulder", "rshoulder", "lelbow", "relbow", "lwrist", "rwrist", "lwrist", "rwrist",
         "lknee", "rknee", "lankle", "rankle", "ltoe", "rtoe", "lowerneck", "upperneck"},
-       "root", "lhip", "rhip", "upperback"},
+       "root",
+       "lhip",
+       "rhip",
+       "upperback"},
   };
   return all;
 }
@@ -78,8 +90,10 @@ ResolvedProfile detect_profile(const std::vector<std::string>& names) {
       best_list = m;
     }
   }
-  std::string msg = "skeleton matches no built-in profile (cmu-asf, cgspeed-mb, cgspeed-daz, smpl); "
-                    "closest is " + best + ", which needs joints";
+  std::string msg =
+      "skeleton matches no built-in profile (cmu-asf, cgspeed-mb, cgspeed-daz, smpl); "
+      "closest is " +
+      best + ", which needs joints";
   for (const auto& n : best_list) msg += " " + n;
   msg += "; give a mapping file with --profile FILE";
   throw std::runtime_error(msg);

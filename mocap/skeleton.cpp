@@ -22,9 +22,15 @@ Eigen::Matrix3d axis_rotation(int axis, double degrees) {
   const double c = std::cos(a), s = std::sin(a);
   Eigen::Matrix3d r;
   switch (axis) {
-    case 0: r << 1, 0, 0, 0, c, -s, 0, s, c; break;
-    case 1: r << c, 0, s, 0, 1, 0, -s, 0, c; break;
-    default: r << c, -s, 0, s, c, 0, 0, 0, 1; break;
+    case 0:
+      r << 1, 0, 0, 0, c, -s, 0, s, c;
+      break;
+    case 1:
+      r << c, 0, s, 0, 1, 0, -s, 0, c;
+      break;
+    default:
+      r << c, -s, 0, s, c, 0, 0, 0, 1;
+      break;
   }
   return r;
 }
@@ -42,12 +48,24 @@ void forward_kinematics(const Skeleton& sk, const double* values, Pose& pose) {
       const double v = values ? values[k] : 0.0;
       ++k;
       switch (c) {
-        case Channel::x_position: t.x() += v; break;
-        case Channel::y_position: t.y() += v; break;
-        case Channel::z_position: t.z() += v; break;
-        case Channel::x_rotation: r = r * axis_rotation(0, v); break;
-        case Channel::y_rotation: r = r * axis_rotation(1, v); break;
-        case Channel::z_rotation: r = r * axis_rotation(2, v); break;
+        case Channel::x_position:
+          t.x() += v;
+          break;
+        case Channel::y_position:
+          t.y() += v;
+          break;
+        case Channel::z_position:
+          t.z() += v;
+          break;
+        case Channel::x_rotation:
+          r = r * axis_rotation(0, v);
+          break;
+        case Channel::y_rotation:
+          r = r * axis_rotation(1, v);
+          break;
+        case Channel::z_rotation:
+          r = r * axis_rotation(2, v);
+          break;
       }
     }
     if (j.parent < 0) {

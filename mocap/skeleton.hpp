@@ -40,7 +40,7 @@ struct Skeleton {
 struct Clip {
   Skeleton skeleton;
   std::size_t frames = 0;
-  double frame_time_s = 0.0;  ///< from the file; see rate override in the readers
+  double frame_time_s = 0.0;   ///< from the file; see rate override in the readers
   std::vector<double> values;  ///< frames x skeleton.channel_count()
   std::string format;          ///< "bvh" or "asf/amc"
   std::string units;           ///< what a position unit is, as far as the file says

@@ -53,14 +53,16 @@ class Scanner {
     throw ParseError(name_ + ":" + std::to_string(token_line_) + ": " + what);
   }
   [[noreturn]] void fail_token(std::string_view tok, const std::string& expected) const {
-    if (tok.empty()) fail("unexpected end of " + std::string(line_ > token_line_ ? "line" : "file") +
-                          ", expected " + expected);
+    if (tok.empty())
+      fail("unexpected end of " + std::string(line_ > token_line_ ? "line" : "file") +
+           ", expected " + expected);
     fail("'" + std::string(tok.substr(0, 40)) + "': expected " + expected);
   }
   void expect(std::string_view want) {
     const auto t = next();
     if (t != want) {
-      std::string quoted(1, '\'');  // built stepwise: GCC 12 warns falsely (-Wrestrict) on a + chain
+      std::string quoted(1,
+                         '\'');  // built stepwise: GCC 12 warns falsely (-Wrestrict) on a + chain
       quoted.append(want);
       quoted.push_back('\'');
       fail_token(t, quoted);
@@ -79,7 +81,9 @@ class Scanner {
   double next_number(const char* what = "a number") { return number(next(), what); }
 
  private:
-  static bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v'; }
+  static bool is_space(char c) {
+    return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
+  }
   void skip_space(bool newlines) {
     while (pos_ < text_.size()) {
       const char c = text_[pos_];

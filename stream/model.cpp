@@ -26,7 +26,8 @@ Model Model::load(const std::string& path) {
   }
   try {
     if (j.at("format").get<std::string>() != kFormat)
-      throw std::runtime_error("format is '" + j.at("format").get<std::string>() + "', expected '" + kFormat + "'");
+      throw std::runtime_error("format is '" + j.at("format").get<std::string>() + "', expected '" +
+                               kFormat + "'");
     Model m;
     const json& s = j.at("settings");
     m.settings.filter = dsp::parse_filter_kind(s.at("filter").get<std::string>());
@@ -48,7 +49,8 @@ Model Model::load(const std::string& path) {
       dsp::Category cat;
       cat.name = c.at("name").get<std::string>();
       const auto xy = c.at("centroid").get<std::vector<double>>();
-      if (xy.size() != 2) throw std::runtime_error("category '" + cat.name + "': centroid needs [q1, qc]");
+      if (xy.size() != 2)
+        throw std::runtime_error("category '" + cat.name + "': centroid needs [q1, qc]");
       cat.centroid = {xy[0], xy[1]};
       cat.spread = c.at("spread").get<double>();
       cat.count = c.at("count").get<std::size_t>();
@@ -71,7 +73,10 @@ Model Model::load(const std::string& path) {
 void Model::save(const std::string& path) const {
   json cats = json::array();
   for (const auto& c : categories)
-    cats.push_back({{"name", c.name}, {"centroid", {c.centroid.x(), c.centroid.y()}}, {"spread", c.spread}, {"count", c.count}});
+    cats.push_back({{"name", c.name},
+                    {"centroid", {c.centroid.x(), c.centroid.y()}},
+                    {"spread", c.spread},
+                    {"count", c.count}});
   const json j{
       {"format", kFormat},
       {"settings",
@@ -101,27 +106,33 @@ std::string Model::mismatch(const PipelineSettings& s) const {
   std::ostringstream os;
   const PipelineSettings& m = settings;
   auto diff = [&](const char* what, auto mine, auto theirs) {
-    os << (os.tellp() > 0 ? "; " : "") << what << " is " << mine << " here but " << theirs << " in the model";
+    os << (os.tellp() > 0 ? "; " : "") << what << " is " << mine << " here but " << theirs
+       << " in the model";
   };
   if (s.filter != m.filter) diff("filter", dsp::to_string(s.filter), dsp::to_string(m.filter));
   if (s.order != m.order) diff("order", s.order, m.order);
   if (s.cutoff_hz != m.cutoff_hz) diff("cutoff_hz", s.cutoff_hz, m.cutoff_hz);
-  if (s.filter == dsp::FilterKind::chebyshev1 && s.ripple_db != m.ripple_db) diff("ripple_db", s.ripple_db, m.ripple_db);
+  if (s.filter == dsp::FilterKind::chebyshev1 && s.ripple_db != m.ripple_db)
+    diff("ripple_db", s.ripple_db, m.ripple_db);
   if (s.window_s != m.window_s) diff("window_s", s.window_s, m.window_s);
   if (s.weights.k1 != m.weights.k1) diff("k1", s.weights.k1, m.weights.k1);
   if (s.weights.k2 != m.weights.k2) diff("k2", s.weights.k2, m.weights.k2);
   return os.str();
 }
 
-const std::string& label_point(const Model& m, const dsp::NearestCentroid& nc, const PipelineOutput& out,
-                               double min_fill, std::vector<double>& distances, int* nearest) {
+const std::string& label_point(const Model& m, const dsp::NearestCentroid& nc,
+                               const PipelineOutput& out, double min_fill,
+                               std::vector<double>& distances, int* nearest) {
   const int i = nc.classify(Eigen::Vector2d(out.features.q1, out.features.qc), distances);
   if (nearest) *nearest = i;
   if (out.fill + 1e-12 < min_fill) return kEmpty;
-  if (out.mean_speed < m.still_speed || !std::isfinite(out.features.q1) || !std::isfinite(out.features.qc)) return kStill;
+  if (out.mean_speed < m.still_speed || !std::isfinite(out.features.q1) ||
+      !std::isfinite(out.features.qc))
+    return kStill;
   if (i < 0) return kUnknown;
   const auto& cat = m.categories[std::size_t(i)];
-  if (distances[std::size_t(i)] > m.unknown_factor * std::max(cat.spread, m.min_spread)) return kUnknown;
+  if (distances[std::size_t(i)] > m.unknown_factor * std::max(cat.spread, m.min_spread))
+    return kUnknown;
   return cat.name;
 }
 

@@ -44,14 +44,15 @@ struct Model {
 };
 
 struct Label {
-  std::string name;     ///< see the file comment
-  int nearest = -1;     ///< index into categories, -1 if none
+  std::string name;  ///< see the file comment
+  int nearest = -1;  ///< index into categories, -1 if none
 };
 
 /// The labelling rule (see file comment). `distances` are filled with the distance to every
 /// category (no allocation once sized).
 [[nodiscard]] const std::string& label_point(const Model& m, const dsp::NearestCentroid& nc,
                                              const PipelineOutput& out, double min_fill,
-                                             std::vector<double>& distances, int* nearest = nullptr);
+                                             std::vector<double>& distances,
+                                             int* nearest = nullptr);
 
 }  // namespace kinespec::stream

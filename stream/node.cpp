@@ -46,8 +46,9 @@ Node::Node(NodeConfig config, Model model)
       ctx_(1) {
   config_.pipeline.validate();
   if (const std::string m = model_.mismatch(config_.pipeline); !m.empty())
-    throw std::runtime_error("the model was trained with other settings: " + m +
-                             " (retrain it with kinespec train, or run the node with the model's settings)");
+    throw std::runtime_error(
+        "the model was trained with other settings: " + m +
+        " (retrain it with kinespec train, or run the node with the model's settings)");
   pub_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
   pub_->set(zmq::sockopt::sndhwm, config_.pub_hwm);
   pub_->set(zmq::sockopt::linger, 500);
@@ -96,7 +97,8 @@ void Node::drop(DropReason r, const std::string& id) {
   ++counters_.drops[std::size_t(r)];
   if (!warned_[std::size_t(r)]) {
     warned_[std::size_t(r)] = true;
-    log(LogLevel::warn, std::string("dropping messages: ") + to_string(r) + (id.empty() ? "" : " (stream " + id + ")") +
+    log(LogLevel::warn, std::string("dropping messages: ") + to_string(r) +
+                            (id.empty() ? "" : " (stream " + id + ")") +
                             "; further drops are only counted (see the status topic)");
   }
 }
@@ -106,21 +108,25 @@ void Node::handle(std::string_view bytes, std::uint64_t receive_ns) {
     drop(*why, "");
     return;
   }
-  if (env_.has_description()) on_description(env_.description(), bytes);
-  else on_frame(env_.frame(), receive_ns);
+  if (env_.has_description())
+    on_description(env_.description(), bytes);
+  else
+    on_frame(env_.frame(), receive_ns);
 }
 
 void Node::on_description(const wire::StreamDescription& d, std::string_view bytes) {
   // Senders repeat their description every second: an identical repeat only says the stream is
   // alive, and must cost a comparison, not a validation (500 of them arrive each second).
-  if (auto it = streams_.find(d.stream_id()); it != streams_.end() && it->second->description_bytes == bytes) {
+  if (auto it = streams_.find(d.stream_id());
+      it != streams_.end() && it->second->description_bytes == bytes) {
     it->second->last_heard = steady::now();
     return;
   }
   std::string why;
   auto info = from_wire(d, &why);
   if (!info) {
-    drop(valid_stream_id(d.stream_id()) ? DropReason::bad_description : DropReason::bad_stream_id, "");
+    drop(valid_stream_id(d.stream_id()) ? DropReason::bad_description : DropReason::bad_stream_id,
+         "");
     log(LogLevel::debug, "bad description: " + why);
     return;
   }
@@ -143,12 +149,14 @@ void Node::on_description(const wire::StreamDescription& d, std::string_view byt
   auto profile = profile_for(*info);
   if (!profile) {
     drop(DropReason::bad_description, info->stream_id);
-    log(LogLevel::warn, "stream " + info->stream_id + ": its joint names match no skeleton profile; ignored");
+    log(LogLevel::warn,
+        "stream " + info->stream_id + ": its joint names match no skeleton profile; ignored");
     return;
   }
   auto st = std::make_unique<StreamState>();
   try {
-    st->pipeline = std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz, info->body_height, *profile, analyzers_);
+    st->pipeline = std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz,
+                                                       info->body_height, *profile, analyzers_);
   } catch (const std::exception& e) {
     drop(DropReason::bad_description, info->stream_id);
     log(LogLevel::warn, "stream " + info->stream_id + ": " + e.what() + "; ignored");
@@ -159,11 +167,13 @@ void Node::on_description(const wire::StreamDescription& d, std::string_view byt
   st->profile = *profile;
   st->topic = "f/" + st->info.stream_id;
   st->last_heard = steady::now();
-  st->max_bridge = static_cast<std::size_t>(std::floor(config_.pipeline.max_bridge_s * st->info.rate_hz));
+  st->max_bridge =
+      static_cast<std::size_t>(std::floor(config_.pipeline.max_bridge_s * st->info.rate_hz));
   st->restart_jump = static_cast<std::uint64_t>(std::ceil(2.0 * st->info.rate_hz));
-  log(LogLevel::info, "stream " + st->info.stream_id + " (session " + std::to_string(st->info.session) + "): " +
-                          std::to_string(st->info.joint_names.size()) + " joints, " + profile->name + ", " +
-                          std::to_string(st->info.rate_hz) + " Hz");
+  log(LogLevel::info, "stream " + st->info.stream_id + " (session " +
+                          std::to_string(st->info.session) +
+                          "): " + std::to_string(st->info.joint_names.size()) + " joints, " +
+                          profile->name + ", " + std::to_string(st->info.rate_hz) + " Hz");
   const std::string key = st->info.stream_id;
   streams_.emplace(key, std::move(st));
 }
@@ -171,7 +181,8 @@ void Node::on_description(const wire::StreamDescription& d, std::string_view byt
 void Node::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns) {
   auto it = streams_.find(f.stream_id());
   if (it == streams_.end() || it->second->info.session != f.session()) {
-    drop(valid_stream_id(f.stream_id()) ? DropReason::no_description : DropReason::bad_stream_id, f.stream_id());
+    drop(valid_stream_id(f.stream_id()) ? DropReason::no_description : DropReason::bad_stream_id,
+         f.stream_id());
     return;
   }
   StreamState& s = *it->second;
@@ -220,7 +231,8 @@ void Node::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns) {
   s.last_heard = steady::now();
   ++counters_.frames_in;
   const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
-  const PipelineOutput out = s.pipeline->push(std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat, missing);
+  const PipelineOutput out = s.pipeline->push(
+      std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat, missing);
   if (out.update) publish_update(s, out, f, receive_ns);
 }
 
@@ -238,7 +250,8 @@ void Node::publish_update(StreamState& s, const PipelineOutput& out, const wire:
   u.set_q1(out.features.q1);
   u.set_qc(out.features.qc);
   int nearest = -1;
-  u.set_label(label_point(model_, classifier_, out, config_.pipeline.min_fill, distances_, &nearest));
+  u.set_label(
+      label_point(model_, classifier_, out, config_.pipeline.min_fill, distances_, &nearest));
   for (std::size_t i = 0; i < distances_.size(); ++i) {
     auto* d = u.add_distances();
     d->set_name(model_.categories[i].name);
@@ -253,7 +266,8 @@ void Node::publish_update(StreamState& s, const PipelineOutput& out, const wire:
     send_message(s.topic, out_);
     ++counters_.updates_out;
     const std::uint64_t lat = pub_ns > receive_ns ? (pub_ns - receive_ns) / 1000 : 0;
-    if (latencies_us_.size() < latencies_us_.capacity()) latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
+    if (latencies_us_.size() < latencies_us_.capacity())
+      latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
     return;
   }
   // publish_time is stamped when the batch is flushed: serialise now without it, and append
@@ -290,7 +304,8 @@ void Node::flush_pending() {
     send_message(p.topic, p.body);
     ++counters_.updates_out;
     const std::uint64_t lat = pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0;
-    if (latencies_us_.size() < latencies_us_.capacity()) latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
+    if (latencies_us_.size() < latencies_us_.capacity())
+      latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
   }
   pending_count_ = 0;
 }
@@ -328,7 +343,8 @@ void Node::publish_status() {
   st.set_streams_closed(counters_.streams_closed);
   if (!latencies_us_.empty()) {
     auto pct = [&](double p) {
-      const std::size_t k = std::min(latencies_us_.size() - 1, std::size_t(p * double(latencies_us_.size())));
+      const std::size_t k =
+          std::min(latencies_us_.size() - 1, std::size_t(p * double(latencies_us_.size())));
       std::nth_element(latencies_us_.begin(), latencies_us_.begin() + long(k), latencies_us_.end());
       return double(latencies_us_[k]);
     };
@@ -361,7 +377,8 @@ void Node::run(const std::atomic<bool>& stop) {
   for (auto& s : inputs_) zs.push_back(s.get());
   std::vector<int> fds;
   for (auto& u : udp_) fds.push_back(u->native_handle());
-  auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(std::chrono::duration<double>(config_.status_interval_s));
+  auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(
+                                         std::chrono::duration<double>(config_.status_interval_s));
   auto next_sweep = steady::now() + std::chrono::milliseconds(100);
   zmq::message_t msg;
   bool busy = false;
@@ -390,12 +407,16 @@ void Node::run(const std::atomic<bool>& stop) {
     const auto now = steady::now();
     if (now - window_start >= std::chrono::milliseconds(10)) {
       const std::uint64_t total = counters_.frames_in;
-      busy = double(total - window_start_count) / std::chrono::duration<double>(now - window_start).count() > 20000;
+      busy = double(total - window_start_count) /
+                 std::chrono::duration<double>(now - window_start).count() >
+             20000;
       window_start_count = total;
       window_start = now;
     }
     const bool idle = std::none_of(ready.begin(), ready.end(), [](bool b) { return b; });
-    if (pending_count_ && (idle || now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))
+    if (pending_count_ &&
+        (idle ||
+         now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))
       flush_pending();
     if (now >= next_sweep) {
       close_idle_streams();
@@ -403,7 +424,8 @@ void Node::run(const std::atomic<bool>& stop) {
     }
     if (now >= next_status) {
       publish_status();
-      next_status += std::chrono::duration_cast<steady::duration>(std::chrono::duration<double>(config_.status_interval_s));
+      next_status += std::chrono::duration_cast<steady::duration>(
+          std::chrono::duration<double>(config_.status_interval_s));
       if (next_status < now) next_status = now;
     }
   }

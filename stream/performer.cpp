@@ -10,12 +10,17 @@ void PipelineSettings::validate() const {
   auto bad = [](const std::string& w) { throw std::invalid_argument(w); };
   if (order < 1 || order > 10) bad("order = " + std::to_string(order) + " is outside 1..10");
   if (!(cutoff_hz > 0)) bad("cutoff_hz = " + std::to_string(cutoff_hz) + " must be > 0");
-  if (!(window_s > 0 && window_s <= 60)) bad("window_s = " + std::to_string(window_s) + " is outside (0, 60]");
-  if (hop_frames < 1 || hop_frames > 100000) bad("hop_frames = " + std::to_string(hop_frames) + " is outside 1..100000");
-  if (!(weights.k1 >= 0 && weights.k2 >= 0 && std::isfinite(weights.k1) && std::isfinite(weights.k2)))
+  if (!(window_s > 0 && window_s <= 60))
+    bad("window_s = " + std::to_string(window_s) + " is outside (0, 60]");
+  if (hop_frames < 1 || hop_frames > 100000)
+    bad("hop_frames = " + std::to_string(hop_frames) + " is outside 1..100000");
+  if (!(weights.k1 >= 0 && weights.k2 >= 0 && std::isfinite(weights.k1) &&
+        std::isfinite(weights.k2)))
     bad("k1, k2 must be finite and >= 0");
-  if (!(max_bridge_s >= 0 && max_bridge_s <= 10)) bad("max_bridge_s = " + std::to_string(max_bridge_s) + " is outside [0, 10]");
-  if (!(min_fill > 0 && min_fill <= 1)) bad("min_fill = " + std::to_string(min_fill) + " is outside (0, 1]");
+  if (!(max_bridge_s >= 0 && max_bridge_s <= 10))
+    bad("max_bridge_s = " + std::to_string(max_bridge_s) + " is outside [0, 10]");
+  if (!(min_fill > 0 && min_fill <= 1))
+    bad("min_fill = " + std::to_string(min_fill) + " is outside (0, 1]");
 }
 
 std::size_t PipelineSettings::window_frames(double rate_hz) const {
@@ -29,16 +34,19 @@ dsp::SpectrumAnalyzer& AnalyzerCache::get(std::size_t window, double dt_s) {
 }
 
 PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
-                                     const mocap::ResolvedProfile& profile, AnalyzerCache& analyzers)
+                                     const mocap::ResolvedProfile& profile,
+                                     AnalyzerCache& analyzers)
     : settings_(s),
       dt_s_(1.0 / rate_hz),
       height_(body_height),
       profile_(profile),
-      filter_(dsp::design({s.filter, s.order, s.cutoff_hz, rate_hz, s.ripple_db}), dsp::kFeatureChannels),
+      filter_(dsp::design({s.filter, s.order, s.cutoff_hz, rate_hz, s.ripple_db}),
+              dsp::kFeatureChannels),
       analyzer_(nullptr),
       window_(s.window_frames(rate_hz)) {
   s.validate();
-  if (!(body_height > 0)) throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
+  if (!(body_height > 0))
+    throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
   analyzer_ = &analyzers.get(window_, dt_s_);
   raw_.assign(dsp::kFeatureChannels, 0.0);
   prev_raw_ = raw_;
@@ -65,8 +73,10 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
       s += d * d;
     }
     const double v = std::sqrt(s) / dt_s_;
-    if (count_ == window_) speed_sum_ -= ring_[head_];
-    else ++count_;
+    if (count_ == window_)
+      speed_sum_ -= ring_[head_];
+    else
+      ++count_;
     ring_[head_] = v;
     ring_[head_ + window_] = v;
     speed_sum_ += v;
@@ -85,14 +95,16 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
   };
   const Eigen::Vector3d origin = point(pj.pelvis);
   const Eigen::Matrix3d r =
-      quat ? Eigen::Quaterniond(quat[0], quat[1], quat[2], quat[3]).normalized().toRotationMatrix()
-           : dsp::pelvis_frame_from_points(point(pj.left_hip), point(pj.right_hip), point(pj.spine));
+      quat
+          ? Eigen::Quaterniond(quat[0], quat[1], quat[2], quat[3]).normalized().toRotationMatrix()
+          : dsp::pelvis_frame_from_points(point(pj.left_hip), point(pj.right_hip), point(pj.spine));
   dsp::to_pelvis_frame(world, pj.major, r, origin, height_, raw_);
 
   if (missing > 0 && have_prev_) {
     for (unsigned k = 1; k <= missing; ++k) {
       const double a = double(k) / double(missing + 1);
-      for (std::size_t c = 0; c < dsp::kFeatureChannels; ++c) tmp_[c] = (1 - a) * prev_raw_[c] + a * raw_[c];
+      for (std::size_t c = 0; c < dsp::kFeatureChannels; ++c)
+        tmp_[c] = (1 - a) * prev_raw_[c] + a * raw_[c];
       feed(tmp_);
     }
     bridged_ += missing;

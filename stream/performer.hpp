@@ -9,8 +9,8 @@
 /// every frame since the pipeline (re)started (bridged frames included).
 
 #include <cstdint>
-#include <memory>
 #include <map>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -29,11 +29,11 @@ struct PipelineSettings {
   int order = 4;
   double cutoff_hz = 6.0;
   double ripple_db = 0.5;
-  double window_s = 2.0;        ///< sliding window of speeds
-  unsigned hop_frames = 1;      ///< a feature update every hop frames
+  double window_s = 2.0;                  ///< sliding window of speeds
+  unsigned hop_frames = 1;                ///< a feature update every hop frames
   dsp::FeatureWeights weights{1.0, 1.0};  ///< k1, k2
-  double max_bridge_s = 0.1;    ///< gaps up to this long are interpolated, longer ones restart
-  double min_fill = 0.5;        ///< below this window fill an update carries no label
+  double max_bridge_s = 0.1;  ///< gaps up to this long are interpolated, longer ones restart
+  double min_fill = 0.5;      ///< below this window fill an update carries no label
   /// Throws std::invalid_argument naming the parameter if out of range (for any rate).
   void validate() const;
   /// The window length in speed samples at `rate_hz` (at least 2).
@@ -54,12 +54,12 @@ class AnalyzerCache {
 
 /// The result of one pushed frame.
 struct PipelineOutput {
-  bool update = false;      ///< a feature update is due (hop reached, >= 3 speeds: a
-                            ///< 2-sample Hann window is all zeros)
-  dsp::Features features;   ///< valid if update
-  double fill = 0;          ///< speeds in the window / window length
+  bool update = false;     ///< a feature update is due (hop reached, >= 3 speeds: a
+                           ///< 2-sample Hann window is all zeros)
+  dsp::Features features;  ///< valid if update
+  double fill = 0;         ///< speeds in the window / window length
   std::size_t window_frames = 0;
-  double mean_speed = 0;    ///< mean speed in the window, body heights per second
+  double mean_speed = 0;  ///< mean speed in the window, body heights per second
 };
 
 /// One performer's pipeline. Owned and called by one thread; push() never allocates.
@@ -74,7 +74,8 @@ class PerformerPipeline {
   /// orientation quaternion (w, x, y, z; nullptr if the stream sends none). `missing` frames
   /// before it were lost: they are bridged by linear interpolation of the feature channels.
   /// Preconditions (validated by the caller): sizes match, values finite.
-  PipelineOutput push(std::span<const float> world, const float* quat, unsigned missing = 0) noexcept;
+  PipelineOutput push(std::span<const float> world, const float* quat,
+                      unsigned missing = 0) noexcept;
 
   /// Starts again: filter primed by the next frame, empty window.
   void reset() noexcept;

@@ -65,7 +65,8 @@ Recording read_recording(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   const std::string data = ss.str();
-  if (data.size() < sizeof kRecordingMagic || std::memcmp(data.data(), kRecordingMagic, sizeof kRecordingMagic) != 0)
+  if (data.size() < sizeof kRecordingMagic ||
+      std::memcmp(data.data(), kRecordingMagic, sizeof kRecordingMagic) != 0)
     throw std::runtime_error(path + ": not a kinespec recording (no KSPECRC1 magic)");
   Recording rec;
   std::size_t pos = sizeof kRecordingMagic;
@@ -93,7 +94,8 @@ Recording read_recording(const std::string& path) {
       break;
     }
     if (len > data.size() - pos) {
-      problem("torn record (" + std::to_string(len) + " bytes announced, " + std::to_string(data.size() - pos) + " left)");
+      problem("torn record (" + std::to_string(len) + " bytes announced, " +
+              std::to_string(data.size() - pos) + " left)");
       break;
     }
     wire::RecordEntry e;

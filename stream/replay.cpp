@@ -9,7 +9,8 @@
 
 namespace kinespec::stream {
 
-StreamInfo describe_clip(const mocap::LoadedClip& lc, const std::string& id, std::uint32_t session) {
+StreamInfo describe_clip(const mocap::LoadedClip& lc, const std::string& id,
+                         std::uint32_t session) {
   StreamInfo s;
   s.stream_id = id;
   s.session = session;
@@ -108,7 +109,8 @@ class RecordingTrack final : public Track {
       std::uint64_t t1 = t0_;
       for (const auto& e : rec_.entries) t1 = std::max<std::uint64_t>(t1, e.receive_time_ns());
       // one pass lasts until the last record plus one mean record interval
-      span_ = t1 - t0_ + (rec_.entries.size() > 1 ? (t1 - t0_) / (rec_.entries.size() - 1) : 1'000'000);
+      span_ =
+          t1 - t0_ + (rec_.entries.size() > 1 ? (t1 - t0_) / (rec_.entries.size() - 1) : 1'000'000);
     }
   }
   std::optional<std::uint64_t> next_offset_ns() const override {
@@ -122,9 +124,11 @@ class RecordingTrack final : public Track {
       e.envelope().SerializeToString(&out);
     } else {
       env_ = e.envelope();
-      if (env_.has_frame()) env_.mutable_frame()->set_session(env_.frame().session() + std::uint32_t(pass_));
+      if (env_.has_frame())
+        env_.mutable_frame()->set_session(env_.frame().session() + std::uint32_t(pass_));
       if (env_.has_description())
-        env_.mutable_description()->set_session(env_.description().session() + std::uint32_t(pass_));
+        env_.mutable_description()->set_session(env_.description().session() +
+                                                std::uint32_t(pass_));
       env_.SerializeToString(&out);
     }
     if (frame) ++sent_;
@@ -151,8 +155,10 @@ class RecordingTrack final : public Track {
 
 }  // namespace
 
-std::unique_ptr<Track> make_clip_track(const mocap::LoadedClip& clip, const std::string& id, bool loop) {
-  if (!valid_stream_id(id)) throw std::invalid_argument("stream id '" + id + "' is invalid (use [A-Za-z0-9_.:-], 1..64)");
+std::unique_ptr<Track> make_clip_track(const mocap::LoadedClip& clip, const std::string& id,
+                                       bool loop) {
+  if (!valid_stream_id(id))
+    throw std::invalid_argument("stream id '" + id + "' is invalid (use [A-Za-z0-9_.:-], 1..64)");
   return std::make_unique<ClipTrack>(clip, id, loop);
 }
 
@@ -180,10 +186,11 @@ ReplayStats run_replay(std::vector<std::unique_ptr<Track>>& tracks, Sink& sink, 
     }
     if (!best) break;
     if (speed > 0) {
-      const auto due = start + std::chrono::nanoseconds(static_cast<std::int64_t>(double(best_t) / speed));
+      const auto due =
+          start + std::chrono::nanoseconds(static_cast<std::int64_t>(double(best_t) / speed));
       // Long waits in 50 ms slices so a stop request is seen; the last one to the exact time.
-      for (auto now = clock::now(); due - now > std::chrono::milliseconds(50) &&
-                                    !stop.load(std::memory_order_relaxed);
+      for (auto now = clock::now();
+           due - now > std::chrono::milliseconds(50) && !stop.load(std::memory_order_relaxed);
            now = clock::now()) {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
       }

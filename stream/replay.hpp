@@ -31,7 +31,7 @@ class Track {
   [[nodiscard]] virtual std::string name() const = 0;
   [[nodiscard]] virtual std::uint64_t frames_sent() const = 0;
   [[nodiscard]] virtual std::uint64_t frames_total() const = 0;  ///< one pass
-  [[nodiscard]] virtual double duration_s() const = 0;            ///< one pass
+  [[nodiscard]] virtual double duration_s() const = 0;           ///< one pass
 };
 
 /// A clip as one performer: its world joint positions and root orientation per frame, frame n

@@ -1,10 +1,10 @@
 #include "transport.hpp"
 
+#include <sys/socket.h>
+
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/ip/udp.hpp>
 #include <boost/system/error_code.hpp>
-#include <sys/socket.h>
-
 #include <stdexcept>
 
 namespace kinespec::stream {
@@ -17,7 +17,8 @@ udp::endpoint parse_udp_endpoint(const std::string& hp) {
   if (colon == std::string::npos || colon == 0 || colon + 1 >= hp.size())
     throw std::invalid_argument("'" + hp + "' is not HOST:PORT");
   std::string host = hp.substr(0, colon);
-  if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']')
+    host = host.substr(1, host.size() - 2);
   const std::string port_s = hp.substr(colon + 1);
   int port = -1;
   try {
@@ -26,14 +27,16 @@ udp::endpoint parse_udp_endpoint(const std::string& hp) {
     if (used != port_s.size()) port = -1;
   } catch (...) {
   }
-  if (port < 0 || port > 65535) throw std::invalid_argument("'" + hp + "': port '" + port_s + "' is not 0..65535");
+  if (port < 0 || port > 65535)
+    throw std::invalid_argument("'" + hp + "': port '" + port_s + "' is not 0..65535");
   boost::system::error_code ec;
   auto addr = asio::ip::make_address(host == "localhost" ? "127.0.0.1" : host, ec);
   if (ec) {
     asio::io_context io;
     udp::resolver r(io);
     auto res = r.resolve(udp::v4(), host, port_s, ec);
-    if (ec || res.empty()) throw std::invalid_argument("'" + hp + "': cannot resolve host '" + host + "'");
+    if (ec || res.empty())
+      throw std::invalid_argument("'" + hp + "': cannot resolve host '" + host + "'");
     return *res.begin();
   }
   return {addr, static_cast<unsigned short>(port)};
@@ -129,7 +132,8 @@ const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max)
     msgs[i].msg_hdr.msg_iovlen = 1;
   }
   const int n = ::recvmmsg(socket_.native_handle(), msgs, unsigned(max), MSG_DONTWAIT, nullptr);
-  for (int i = 0; i < n; ++i) batch_.emplace_back(batch_buf_.data() + std::size_t(i) * kSlot, msgs[i].msg_len);
+  for (int i = 0; i < n; ++i)
+    batch_.emplace_back(batch_buf_.data() + std::size_t(i) * kSlot, msgs[i].msg_len);
   return batch_;
 }
 

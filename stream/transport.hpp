@@ -30,9 +30,11 @@ class Sink {
 /// UDP datagrams to HOST:PORT.
 [[nodiscard]] std::unique_ptr<Sink> make_udp_sink(const std::string& host_port);
 /// ZeroMQ PUSH socket connected to `endpoint` (a node's or recorder's PULL).
-[[nodiscard]] std::unique_ptr<Sink> make_zmq_push_sink(zmq::context_t& ctx, const std::string& endpoint);
+[[nodiscard]] std::unique_ptr<Sink> make_zmq_push_sink(zmq::context_t& ctx,
+                                                       const std::string& endpoint);
 /// ZeroMQ PUB socket bound to `endpoint` (a node's SUB connects).
-[[nodiscard]] std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx, const std::string& endpoint);
+[[nodiscard]] std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx,
+                                                      const std::string& endpoint);
 
 /// A UDP socket bound to HOST:PORT, read without blocking. Port 0 picks a free port.
 class UdpReceiver {

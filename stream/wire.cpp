@@ -8,19 +8,32 @@ namespace kinespec::stream {
 
 const char* to_string(DropReason r) noexcept {
   switch (r) {
-    case DropReason::not_protobuf: return "not_protobuf";
-    case DropReason::oversize: return "oversize";
-    case DropReason::empty_envelope: return "empty_envelope";
-    case DropReason::bad_description: return "bad_description";
-    case DropReason::bad_stream_id: return "bad_stream_id";
-    case DropReason::no_description: return "no_description";
-    case DropReason::joint_count: return "joint_count";
-    case DropReason::non_finite: return "non_finite";
-    case DropReason::absurd_value: return "absurd_value";
-    case DropReason::duplicate: return "duplicate";
-    case DropReason::late: return "late";
-    case DropReason::stream_cap: return "stream_cap";
-    case DropReason::count_: break;
+    case DropReason::not_protobuf:
+      return "not_protobuf";
+    case DropReason::oversize:
+      return "oversize";
+    case DropReason::empty_envelope:
+      return "empty_envelope";
+    case DropReason::bad_description:
+      return "bad_description";
+    case DropReason::bad_stream_id:
+      return "bad_stream_id";
+    case DropReason::no_description:
+      return "no_description";
+    case DropReason::joint_count:
+      return "joint_count";
+    case DropReason::non_finite:
+      return "non_finite";
+    case DropReason::absurd_value:
+      return "absurd_value";
+    case DropReason::duplicate:
+      return "duplicate";
+    case DropReason::late:
+      return "late";
+    case DropReason::stream_cap:
+      return "stream_cap";
+    case DropReason::count_:
+      break;
   }
   return "?";
 }
@@ -40,12 +53,15 @@ std::optional<StreamInfo> from_wire(const wire::StreamDescription& d, std::strin
     if (why) *why = w;
     return std::nullopt;
   };
-  if (!valid_stream_id(d.stream_id())) return fail("stream id '" + d.stream_id().substr(0, 80) + "' is invalid");
+  if (!valid_stream_id(d.stream_id()))
+    return fail("stream id '" + d.stream_id().substr(0, 80) + "' is invalid");
   const int n = d.joint_names_size();
   if (n < 1 || std::size_t(n) > kMaxJoints)
-    return fail("stream " + d.stream_id() + ": " + std::to_string(n) + " joints (need 1.." + std::to_string(kMaxJoints) + ")");
+    return fail("stream " + d.stream_id() + ": " + std::to_string(n) + " joints (need 1.." +
+                std::to_string(kMaxJoints) + ")");
   if (d.parent_indices_size() != n)
-    return fail("stream " + d.stream_id() + ": " + std::to_string(d.parent_indices_size()) + " parent indices for " + std::to_string(n) + " joints");
+    return fail("stream " + d.stream_id() + ": " + std::to_string(d.parent_indices_size()) +
+                " parent indices for " + std::to_string(n) + " joints");
   std::unordered_set<std::string> names;
   StreamInfo s;
   s.stream_id = d.stream_id();
@@ -53,17 +69,21 @@ std::optional<StreamInfo> from_wire(const wire::StreamDescription& d, std::strin
   for (int i = 0; i < n; ++i) {
     const std::string& name = d.joint_names(i);
     if (name.empty() || !names.insert(name).second)
-      return fail("stream " + d.stream_id() + ": joint " + std::to_string(i) + " name '" + name + "' is empty or repeated");
+      return fail("stream " + d.stream_id() + ": joint " + std::to_string(i) + " name '" + name +
+                  "' is empty or repeated");
     const int p = d.parent_indices(i);
     if (p < -1 || p >= i)
-      return fail("stream " + d.stream_id() + ": joint " + std::to_string(i) + " has parent " + std::to_string(p) + " (must be -1.." + std::to_string(i - 1) + ")");
+      return fail("stream " + d.stream_id() + ": joint " + std::to_string(i) + " has parent " +
+                  std::to_string(p) + " (must be -1.." + std::to_string(i - 1) + ")");
     s.joint_names.push_back(name);
     s.parents.push_back(p);
   }
   if (!(d.nominal_rate_hz() > 0 && d.nominal_rate_hz() <= 10000))
-    return fail("stream " + d.stream_id() + ": nominal_rate_hz " + std::to_string(d.nominal_rate_hz()) + " outside (0, 10000]");
+    return fail("stream " + d.stream_id() + ": nominal_rate_hz " +
+                std::to_string(d.nominal_rate_hz()) + " outside (0, 10000]");
   if (!(std::isfinite(d.body_height()) && d.body_height() > 0))
-    return fail("stream " + d.stream_id() + ": body_height " + std::to_string(d.body_height()) + " must be > 0");
+    return fail("stream " + d.stream_id() + ": body_height " + std::to_string(d.body_height()) +
+                " must be > 0");
   s.units = d.units();
   s.up_axis = d.up_axis() == wire::UP_Y ? 1 : d.up_axis() == wire::UP_Z ? 2 : 0;
   s.rate_hz = d.nominal_rate_hz();
@@ -94,10 +114,12 @@ void to_wire(const FrameData& f, wire::SkeletonFrame* out) {
   out->set_sequence(f.sequence);
   out->set_capture_time_ns(f.capture_time_ns);
   out->mutable_positions()->Add(f.positions.begin(), f.positions.end());
-  if (f.root_orientation) out->mutable_root_orientation()->Add(f.root_orientation->begin(), f.root_orientation->end());
+  if (f.root_orientation)
+    out->mutable_root_orientation()->Add(f.root_orientation->begin(), f.root_orientation->end());
 }
 
-std::optional<DropReason> validate_frame(const wire::SkeletonFrame& f, std::size_t joints) noexcept {
+std::optional<DropReason> validate_frame(const wire::SkeletonFrame& f,
+                                         std::size_t joints) noexcept {
   if (std::size_t(f.positions_size()) != 3 * joints) return DropReason::joint_count;
   for (float x : f.positions()) {
     if (!std::isfinite(x)) return DropReason::non_finite;
@@ -117,7 +139,8 @@ std::optional<DropReason> validate_frame(const wire::SkeletonFrame& f, std::size
 
 std::optional<DropReason> parse_envelope(std::string_view bytes, wire::Envelope& env) noexcept {
   if (bytes.size() > kMaxMessageBytes) return DropReason::oversize;
-  if (!env.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) return DropReason::not_protobuf;
+  if (!env.ParseFromArray(bytes.data(), static_cast<int>(bytes.size())))
+    return DropReason::not_protobuf;
   if (env.body_case() == wire::Envelope::BODY_NOT_SET) return DropReason::empty_envelope;
   return std::nullopt;
 }

@@ -23,19 +23,19 @@ inline constexpr std::size_t kMaxJoints = 512;
 
 /// Why an incoming message was dropped. Counted per reason by the node and the recorder.
 enum class DropReason : int {
-  not_protobuf,      ///< bytes do not parse as an Envelope
-  oversize,          ///< longer than kMaxMessageBytes
-  empty_envelope,    ///< parses, but carries neither a description nor a frame
-  bad_description,   ///< a description that fails validation (see validate_description)
-  bad_stream_id,     ///< stream id empty, too long or with characters outside [A-Za-z0-9_.:-]
-  no_description,    ///< a frame whose stream (and session) has no description yet
-  joint_count,       ///< positions.size() != 3 * joints of the description
-  non_finite,        ///< NaN or Inf in positions or orientation
-  absurd_value,      ///< |coordinate| > 1e6 units, or an orientation that is not a unit quaternion
-  duplicate,         ///< a sequence number seen already
-  late,              ///< older than the newest frame of the stream (out of order)
-  stream_cap,        ///< a new stream beyond --max-streams
-  count_             ///< number of reasons
+  not_protobuf,     ///< bytes do not parse as an Envelope
+  oversize,         ///< longer than kMaxMessageBytes
+  empty_envelope,   ///< parses, but carries neither a description nor a frame
+  bad_description,  ///< a description that fails validation (see validate_description)
+  bad_stream_id,    ///< stream id empty, too long or with characters outside [A-Za-z0-9_.:-]
+  no_description,   ///< a frame whose stream (and session) has no description yet
+  joint_count,      ///< positions.size() != 3 * joints of the description
+  non_finite,       ///< NaN or Inf in positions or orientation
+  absurd_value,     ///< |coordinate| > 1e6 units, or an orientation that is not a unit quaternion
+  duplicate,        ///< a sequence number seen already
+  late,             ///< older than the newest frame of the stream (out of order)
+  stream_cap,       ///< a new stream beyond --max-streams
+  count_            ///< number of reasons
 };
 inline constexpr std::size_t kDropReasons = static_cast<std::size_t>(DropReason::count_);
 [[nodiscard]] const char* to_string(DropReason r) noexcept;

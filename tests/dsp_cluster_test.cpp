@@ -39,7 +39,7 @@ TEST(DaviesBouldin, DegenerateAndBadInput) {
 
 TEST(NearestCentroid, TrainsAndClassifies) {
   Eigen::MatrixXd x(6, 2);
-  x << 0, 0, 2, 0, 1, 3,  // category a: centroid (1, 1)
+  x << 0, 0, 2, 0, 1, 3,       // category a: centroid (1, 1)
       10, 10, 12, 10, 11, 13;  // category b: centroid (11, 11)
   std::vector<int> l{0, 0, 0, 1, 1, 1};
   const auto model = kd::NearestCentroid::train(x, l, {"a", "b"});

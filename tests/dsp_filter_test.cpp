@@ -98,12 +98,15 @@ TEST(FilterDesign, RejectsOutOfRangeParameters) {
     }
     return std::string("no exception");
   };
-  EXPECT_NE(msg({kd::FilterKind::butterworth, 0, 6, 120, 0.5}).find("order = 0"), std::string::npos);
-  EXPECT_NE(msg({kd::FilterKind::butterworth, 11, 6, 120, 0.5}).find("order = 11"), std::string::npos);
+  EXPECT_NE(msg({kd::FilterKind::butterworth, 0, 6, 120, 0.5}).find("order = 0"),
+            std::string::npos);
+  EXPECT_NE(msg({kd::FilterKind::butterworth, 11, 6, 120, 0.5}).find("order = 11"),
+            std::string::npos);
   EXPECT_NE(msg({kd::FilterKind::butterworth, 4, 60, 120, 0.5}).find("Nyquist"), std::string::npos);
   EXPECT_NE(msg({kd::FilterKind::butterworth, 4, 70, 120, 0.5}).find("cutoff_hz = 70"),
             std::string::npos);
-  EXPECT_NE(msg({kd::FilterKind::butterworth, 4, 0, 120, 0.5}).find("cutoff_hz"), std::string::npos);
+  EXPECT_NE(msg({kd::FilterKind::butterworth, 4, 0, 120, 0.5}).find("cutoff_hz"),
+            std::string::npos);
   EXPECT_NE(msg({kd::FilterKind::butterworth, 4, 6, -120, 0.5}).find("sample_rate_hz = -120"),
             std::string::npos);
   EXPECT_NE(msg({kd::FilterKind::butterworth, 4, 6, NAN, 0.5}).find("sample_rate_hz"),

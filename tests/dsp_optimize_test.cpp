@@ -29,7 +29,9 @@ TEST(NelderMead, FindsAKnownInteriorOptimum) {
 
 // The optimum outside the box: the search ends on the boundary, at the box's best point.
 TEST(NelderMead, StaysInTheBox) {
-  auto f = [](const Eigen::VectorXd& x) { return (x[0] + 1) * (x[0] + 1) + (x[1] - 12) * (x[1] - 12); };
+  auto f = [](const Eigen::VectorXd& x) {
+    return (x[0] + 1) * (x[0] + 1) + (x[1] - 12) * (x[1] - 12);
+  };
   Eigen::VectorXd x0(2), lo = Eigen::VectorXd::Zero(2), hi = Eigen::VectorXd::Constant(2, 10.0);
   x0 << 5, 5;
   const auto r = kd::minimize_nelder_mead(f, x0, lo, hi);
@@ -50,20 +52,25 @@ TEST(Resample, RampExactAndSinusoidKept) {
     EXPECT_NEAR(up[2 * k + 1], -double(k) / 2, 1e-12);
   }
   std::vector<double> s(1200);
-  for (std::size_t n = 0; n < s.size(); ++n) s[n] = std::sin(2 * std::numbers::pi * 1.5 * double(n) / 120);
+  for (std::size_t n = 0; n < s.size(); ++n)
+    s[n] = std::sin(2 * std::numbers::pi * 1.5 * double(n) / 120);
   const auto down = kd::resample_columns(s, 1, 120, 30);
   ASSERT_EQ(down.size(), 300u);
-  for (std::size_t k = 60; k < 240; ++k) EXPECT_NEAR(down[k], std::sin(2 * std::numbers::pi * 1.5 * double(k) / 30), 2e-3);
+  for (std::size_t k = 60; k < 240; ++k)
+    EXPECT_NEAR(down[k], std::sin(2 * std::numbers::pi * 1.5 * double(k) / 30), 2e-3);
 }
 
 // The study's bank (one forward FFT per channel, many gains) equals filtering by each spec alone.
 TEST(FrequencyDomainBank, EqualsOneFilterAtATime) {
   const double fs = 60;
   std::vector<double> x(3 * 200);
-  for (std::size_t i = 0; i < x.size(); ++i) x[i] = std::sin(0.05 * double(i)) + 0.3 * std::cos(0.9 * double(i % 7));
+  for (std::size_t i = 0; i < x.size(); ++i)
+    x[i] = std::sin(0.05 * double(i)) + 0.3 * std::cos(0.9 * double(i % 7));
   std::vector<kd::OfflineFilterSpec> specs;
-  for (auto fam : {kd::FilterFamily::gaussian, kd::FilterFamily::ideal, kd::FilterFamily::butterworth})
-    for (double fc : {2.0, 5.0}) specs.push_back({fam, kd::FilterApplication::frequency_domain, 4, fc, 0.5});
+  for (auto fam :
+       {kd::FilterFamily::gaussian, kd::FilterFamily::ideal, kd::FilterFamily::butterworth})
+    for (double fc : {2.0, 5.0})
+      specs.push_back({fam, kd::FilterApplication::frequency_domain, 4, fc, 0.5});
   const auto bank = kd::filter_frequency_domain_many(x, 3, fs, specs);
   ASSERT_EQ(bank.size(), specs.size());
   for (std::size_t k = 0; k < specs.size(); ++k) {

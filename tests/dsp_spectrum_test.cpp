@@ -61,7 +61,8 @@ TEST(Spectrum, MatchesNumpyReference) {
 TEST(Spectrum, Parseval) {
   for (std::size_t n : {2u, 3u, 100u, 480u, 2048u, 3001u}) {
     std::vector<double> v(n);
-    for (std::size_t i = 0; i < n; ++i) v[i] = 1.0 + std::sin(0.37 * double(i)) + 0.01 * double(i % 7);
+    for (std::size_t i = 0; i < n; ++i)
+      v[i] = 1.0 + std::sin(0.37 * double(i)) + 0.01 * double(i % 7);
     const double dt = 1.0 / 120.0;
     kd::SpectrumAnalyzer an(n, dt);
     const auto P = an.psd(v);

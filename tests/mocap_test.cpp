@@ -31,8 +31,8 @@ std::string slurp(const std::string& path) {
 class TempDir {
  public:
   TempDir() {
-    path_ = fs::temp_directory_path() / ("kinespec_mocap_" + std::to_string(::getpid()) + "_" +
-                                         std::to_string(counter_++));
+    path_ = fs::temp_directory_path() /
+            ("kinespec_mocap_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++));
     fs::create_directories(path_);
   }
   ~TempDir() { fs::remove_all(path_); }
@@ -53,7 +53,8 @@ void expect_error(const std::function<void()>& f, std::initializer_list<std::str
     f();
     ADD_FAILURE() << "no error";
   } catch (const km::ParseError& e) {
-    for (const auto& n : needles) EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what() << " lacks " << n;
+    for (const auto& n : needles)
+      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what() << " lacks " << n;
   }
 }
 
@@ -95,7 +96,8 @@ TEST(Bvh, CorruptedCopiesGiveClearErrors) {
   // a wrong channel count on a line
   std::string s = good;
   s.replace(s.rfind("0 0\r\n"), 5, "0\r\n");
-  expect_error([&] { (void)km::parse_bvh(s, "c.bvh"); }, {"c.bvh:20:", "frame 2 has 9 values, expected 10"});
+  expect_error([&] { (void)km::parse_bvh(s, "c.bvh"); },
+               {"c.bvh:20:", "frame 2 has 9 values, expected 10"});
   s = good;
   s.replace(s.rfind("0 0\r\n"), 5, "0 0 7\r\n");
   expect_error([&] { (void)km::parse_bvh(s, "c.bvh"); }, {"c.bvh:20:", "more than 10"});
@@ -118,7 +120,8 @@ TEST(Bvh, CorruptedCopiesGiveClearErrors) {
   s.replace(s.find("JOINT Arm"), 9, "JOINT Hips");
   expect_error([&] { (void)km::parse_bvh(s, "d.bvh"); }, {"'Hips' appears twice"});
   expect_error([&] { (void)km::parse_bvh("", "e.bvh"); }, {"e.bvh:1:", "HIERARCHY"});
-  expect_error([&] { (void)km::read_bvh("/nonexistent/x.bvh"); }, {"/nonexistent/x.bvh", "cannot open"});
+  expect_error([&] { (void)km::read_bvh("/nonexistent/x.bvh"); },
+               {"/nonexistent/x.bvh", "cannot open"});
 }
 
 TEST(Bvh, RealClipsOfEveryConventionAndProfiles) {
@@ -130,9 +133,9 @@ TEST(Bvh, RealClipsOfEveryConventionAndProfiles) {
     double height_lo, height_hi;  // plausible standing height in file units
   };
   const Case cases[] = {
-      {"modern/05_04.bvh", "cgspeed-mb", 1200, 120, 25, 34},     // ASF units (5.64 cm)
-      {"salsa/60_02.bvh", "cgspeed-daz", 2102, 120, 140, 200},   // cm
-      {"walk/35_02.bvh", "smpl", 102, 30, 1.3, 1.9},             // m
+      {"modern/05_04.bvh", "cgspeed-mb", 1200, 120, 25, 34},    // ASF units (5.64 cm)
+      {"salsa/60_02.bvh", "cgspeed-daz", 2102, 120, 140, 200},  // cm
+      {"walk/35_02.bvh", "smpl", 102, 30, 1.3, 1.9},            // m
   };
   for (const Case& c : cases) {
     const auto lc = km::load_clip(cmu_dir() + "/" + c.file);
@@ -168,18 +171,22 @@ TEST(AsfAmc, RealClipsAndCorruptedCopies) {
   // a wrong number of values for a bone
   a = amc;
   a.replace(a.find("rtibia 25.6934"), 14, "rtibia 25.6934 1");
-  expect_error([&] { (void)km::read_clip(tmp.write("35_91.amc", a)); }, {"35_91.amc:", "'rtibia' has 2 values, expected 1"});
+  expect_error([&] { (void)km::read_clip(tmp.write("35_91.amc", a)); },
+               {"35_91.amc:", "'rtibia' has 2 values, expected 1"});
   // non-numeric value
   a = amc;
   a.replace(a.find("11.505"), 6, "1l.505");
-  expect_error([&] { (void)km::read_clip(tmp.write("35_92.amc", a)); }, {"35_92.amc:6:", "'1l.505'"});
+  expect_error([&] { (void)km::read_clip(tmp.write("35_92.amc", a)); },
+               {"35_92.amc:6:", "'1l.505'"});
   // zero frames
-  expect_error([&] { (void)km::read_clip(tmp.write("35_93.amc", ":FULLY-SPECIFIED\n:DEGREES\n")); }, {"35_93.amc", "no frames"});
+  expect_error([&] { (void)km::read_clip(tmp.write("35_93.amc", ":FULLY-SPECIFIED\n:DEGREES\n")); },
+               {"35_93.amc", "no frames"});
   // cyclic hierarchy: lfemur listed as a child of ltoes as well
   std::string s = asf;
   s.replace(s.find("lfoot ltoes"), 11, "lfoot ltoes\n    ltoes lfemur");
   tmp.write("35.asf", s);
-  expect_error([&] { (void)km::read_clip(tmp.write("35_94.amc", amc)); }, {"'lfemur' appears twice"});
+  expect_error([&] { (void)km::read_clip(tmp.write("35_94.amc", amc)); },
+               {"'lfemur' appears twice"});
   // missing parent: a bone in :hierarchy that is not in :bonedata
   s = asf;
   s.replace(s.find("lfoot ltoes"), 11, "lfoot ltoes\n    ghost lfoot");
@@ -192,7 +199,8 @@ TEST(AsfAmc, RealClipsAndCorruptedCopies) {
     s.erase(at, s.find('\n', at) + 1 - at);
   }
   tmp.write("35.asf", s);
-  expect_error([&] { (void)km::read_clip(tmp.write("35_96.amc", amc)); }, {"'ltoes' is not connected"});
+  expect_error([&] { (void)km::read_clip(tmp.write("35_96.amc", amc)); },
+               {"'ltoes' is not connected"});
   // bad dof and non-numeric length
   s = asf;
   s.replace(s.find("dof rx ry rz"), 12, "dof rx qq rz");
@@ -230,7 +238,8 @@ TEST(Profiles, UnknownSkeletonAndMappingFile) {
     (void)km::read_profile_file(dup);
     FAIL();
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("m3.txt:2: role 'head' given twice"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("m3.txt:2: role 'head' given twice"), std::string::npos)
+        << e.what();
   }
 }
 
@@ -242,7 +251,8 @@ TEST(Features, SameClipTwoSkeletonsAgree) {
   auto q = [&](const std::string& rel) {
     const auto lc = km::load_clip(cmu_dir() + "/" + rel);
     const auto in = km::feature_input(lc.clip, lc.profile, km::PelvisOrientation::root_joint);
-    return kinespec::dsp::clip_spectrum(in.channels, kinespec::dsp::kFeatureChannels, in.rate_hz, f).features({});
+    return kinespec::dsp::clip_spectrum(in.channels, kinespec::dsp::kFeatureChannels, in.rate_hz, f)
+        .features({});
   };
   const auto a = q("walk/35_01.amc");
   const auto b = q("alt/amass/walk/35_01.bvh");

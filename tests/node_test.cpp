@@ -1,6 +1,8 @@
 // The node over real loopback sockets: an in-process Node on its own thread, frames sent by a
 // real UDP socket, updates read by a real ZeroMQ SUB socket. KINESPEC_CMU_DIR overrides
 // ../shared/cmu.
+#include "stream/node.hpp"
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -14,7 +16,6 @@
 #include "dsp/pose.hpp"
 #include "dsp/sos_filter.hpp"
 #include "mocap/feature_input.hpp"
-#include "stream/node.hpp"
 #include "stream/replay.hpp"
 
 namespace ks = kinespec::stream;
@@ -179,10 +180,11 @@ kd::Features offline(const SentClip& c, std::size_t last_frame, const ks::Pipeli
   for (std::size_t f = 0; f <= last_frame; ++f) {
     const auto& p = c.positions[f];
     const auto& q = c.quats[f];
-    const Eigen::Matrix3d r = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+    const Eigen::Matrix3d r =
+        Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
     const std::size_t o = 3 * std::size_t(c.profile.pelvis);
-    kd::to_pelvis_frame(std::span<const float>(p), c.profile.major, r, Eigen::Vector3d(p[o], p[o + 1], p[o + 2]),
-                        c.info.body_height, row);
+    kd::to_pelvis_frame(std::span<const float>(p), c.profile.major, r,
+                        Eigen::Vector3d(p[o], p[o + 1], p[o + 2]), c.info.body_height, row);
     for (std::size_t k = 0; k < row.size(); ++k) ch[k].push_back(row[k]);
   }
   const kd::Sos sos = kd::design({s.filter, s.order, s.cutoff_hz, c.info.rate_hz, s.ripple_db});
@@ -208,13 +210,15 @@ TEST(Node, StreamingEqualsOffline) {
   cfg.pipeline.hop_frames = 1;
   cfg.pipeline.window_s = 1.0;
   NodeHarness h(cfg);
-  for (const auto& [rel, id] : {std::pair{"walk/35_02.bvh", "smpl30"}, std::pair{"walk/35_01.amc", "asf120"}}) {
+  for (const auto& [rel, id] :
+       {std::pair{"walk/35_02.bvh", "smpl30"}, std::pair{"walk/35_01.amc", "asf120"}}) {
     const SentClip c = sent_clip(cmu(rel), id, 7);
     h.send(description(c.info));
     std::this_thread::sleep_for(20ms);
     for (std::size_t f = 0; f < c.positions.size(); ++f) {
       h.send(frame(c, f, f));
-      if (f % 50 == 49) std::this_thread::sleep_for(2ms);  // loopback UDP: keep the socket buffer shallow
+      if (f % 50 == 49)
+        std::this_thread::sleep_for(2ms);  // loopback UDP: keep the socket buffer shallow
     }
     const std::size_t expect = c.positions.size() - 3;  // updates once there are >= 3 speeds
     h.wait_updates(id, expect);
@@ -229,7 +233,8 @@ TEST(Node, StreamingEqualsOffline) {
       worst = std::max({worst, e1, ec});
       ASSERT_LT(e1, 1e-9) << id << " seq " << u.sequence();
       ASSERT_LT(ec, 1e-9) << id << " seq " << u.sequence();
-      EXPECT_NEAR(u.window_fill(), double(std::min<std::size_t>(u.sequence(), window)) / double(window), 1e-12);
+      EXPECT_NEAR(u.window_fill(),
+                  double(std::min<std::size_t>(u.sequence(), window)) / double(window), 1e-12);
     }
     RecordProperty(std::string("worst_relative_error_") + id, sci(worst));
   }
@@ -246,8 +251,8 @@ TEST(Node, SequenceGapsAndReordering) {
   h.send(description(c.info));
   std::this_thread::sleep_for(20ms);
   for (std::uint64_t s = 0; s < 10; ++s) h.send(frame(c, s, s));
-  h.send(frame(c, 9, 9));  // duplicate of the newest
-  h.send(frame(c, 5, 5));  // duplicate of an older one
+  h.send(frame(c, 9, 9));    // duplicate of the newest
+  h.send(frame(c, 5, 5));    // duplicate of an older one
   h.send(frame(c, 12, 12));  // gap of 2: bridged
   h.send(frame(c, 11, 11));  // late
   h.send(frame(c, 13, 13));
@@ -290,12 +295,24 @@ TEST(Node, MalformedInputIsCountedAndDropped) {
     h.send_raw(junk);  // random bytes: not_protobuf or empty_envelope
     auto bad = frame(c, f, 1000 + f);
     switch (f % 6) {
-      case 0: bad.mutable_frame()->mutable_positions()->RemoveLast(); break;
-      case 1: bad.mutable_frame()->set_positions(3, NAN); break;
-      case 2: bad.mutable_frame()->set_positions(3, 1e9f); break;
-      case 3: bad.mutable_frame()->set_root_orientation(0, 3.0f); break;
-      case 4: bad.mutable_frame()->set_stream_id("bad id!"); break;
-      case 5: bad.mutable_frame()->set_session(99); break;
+      case 0:
+        bad.mutable_frame()->mutable_positions()->RemoveLast();
+        break;
+      case 1:
+        bad.mutable_frame()->set_positions(3, NAN);
+        break;
+      case 2:
+        bad.mutable_frame()->set_positions(3, 1e9f);
+        break;
+      case 3:
+        bad.mutable_frame()->set_root_orientation(0, 3.0f);
+        break;
+      case 4:
+        bad.mutable_frame()->set_stream_id("bad id!");
+        break;
+      case 5:
+        bad.mutable_frame()->set_session(99);
+        break;
     }
     h.send(bad);
   }
@@ -341,7 +358,8 @@ TEST(Node, SenderRestartGetsFreshWindow) {
   EXPECT_EQ(h.drops(ks::DropReason::late), 0u);
   const auto all = h.of("r", true);
   bool restart_seen = false;
-  for (const auto& u : all) restart_seen |= u.ended() && u.end_reason() == "restart" && u.session() == 1;
+  for (const auto& u : all)
+    restart_seen |= u.ended() && u.end_reason() == "restart" && u.session() == 1;
   EXPECT_TRUE(restart_seen);
   const auto ups = h.of("r");
   ASSERT_EQ(ups.size(), 47u + 17u);
@@ -376,7 +394,7 @@ TEST(Node, TimeoutAndStreamCap) {
   EXPECT_TRUE(h.of("x", true).empty());
   EXPECT_EQ(h.node().counters().streams_refused, 1u);
   EXPECT_EQ(h.drops(ks::DropReason::no_description), 10u);  // x's frames
-  h.poll(600ms);  // both go silent
+  h.poll(600ms);                                            // both go silent
   const auto ended = h.of("a", true);
   ASSERT_FALSE(ended.empty());
   EXPECT_TRUE(ended.back().ended());

@@ -1,9 +1,9 @@
 #include "cli.hpp"
 
-#include <charconv>
-#include <fstream>
 #include <cctype>
+#include <charconv>
 #include <cmath>
+#include <fstream>
 #include <utility>
 
 namespace kinespec::cli {

@@ -46,12 +46,15 @@ std::vector<LabelledClip> list_clips(const std::string& dir) {
   for (const auto& cat : fs::directory_iterator(dir)) {
     if (!cat.is_directory()) continue;
     const std::string category = cat.path().filename().string();
-    if (category == "alt" || category.starts_with(".")) continue;  // ../shared/cmu keeps alternates in alt/
+    if (category == "alt" || category.starts_with("."))
+      continue;  // ../shared/cmu keeps alternates in alt/
     for (const auto& f : fs::directory_iterator(cat.path())) {
       const std::string ext = f.path().extension().string();
       if (ext != ".bvh" && ext != ".amc") continue;
-      LabelledClip c{category, f.path().string(), category + "/" + f.path().filename().string(), std::nullopt};
-      if (auto it = rates.find({category, f.path().stem().string()}); it != rates.end()) c.rate_hz = it->second;
+      LabelledClip c{category, f.path().string(), category + "/" + f.path().filename().string(),
+                     std::nullopt};
+      if (auto it = rates.find({category, f.path().stem().string()}); it != rates.end())
+        c.rate_hz = it->second;
       out.push_back(c);
     }
   }

@@ -9,7 +9,8 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp = R"(usage: kinespec design --filter butterworth|chebyshev1 --order N --cutoff-hz F
+constexpr const char* kHelp =
+    R"(usage: kinespec design --filter butterworth|chebyshev1 --order N --cutoff-hz F
                        --rate-hz R [--ripple-db D] [--json]
 
 Designs a causal low-pass IIR filter as cascaded second-order sections (the same design as

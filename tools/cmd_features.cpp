@@ -10,14 +10,17 @@
 namespace kinespec::tools {
 
 namespace {
-const std::string kHelp = std::string(R"(usage: kinespec features CLIP... [options] [--json] [--dump-speed FILE]
+const std::string kHelp =
+    std::string(R"(usage: kinespec features CLIP... [options] [--json] [--dump-speed FILE]
 
 The offline pipeline of METHOD.md per clip (BVH, or CMU AMC with its ASF beside it): forward
 kinematics, the 16 major joints in the pelvis frame divided by the neutral-pose body height,
 low-pass filter per coordinate, motion speed, stationary trimming (0.75 x mean), Hann-windowed
 PSD, q1 (intensity) and qc (complexity).
 
-)") + ClipOptions::help + OfflineOptions::help + R"(  --no-trim          use the whole speed series (no stationary trimming)
+)") +
+    ClipOptions::help + OfflineOptions::help +
+    R"(  --no-trim          use the whole speed series (no stationary trimming)
   --json             one JSON object per clip per line: clip, q1, qc, frames_used, rate_hz,
                      skeleton, frames, body_height
   --dump-speed FILE  write v(n) of the (last) clip, one value per line (before trimming)
@@ -40,23 +43,30 @@ int cmd_features(cli::Args& args) {
   const auto clips = args.positionals();
   if (clips.empty()) throw cli::UsageError("no clip given");
   int status = 0;
-  if (!json) std::printf("%-40s %-12s %7s %9s %8s %14s %14s\n", "clip", "skeleton", "rate_hz", "frames", "used", "q1", "qc");
+  if (!json)
+    std::printf("%-40s %-12s %7s %9s %8s %14s %14s\n", "clip", "skeleton", "rate_hz", "frames",
+                "used", "q1", "qc");
   for (const auto& path : clips) {
     try {
       const auto lc = mocap::load_clip(path, co.rate_hz, co.profile_file);
       const auto in = mocap::feature_input(lc.clip, lc.profile, co.pelvis);
-      const auto cs = dsp::clip_spectrum(in.channels, dsp::kFeatureChannels, in.rate_hz, oo.filter, !no_trim);
+      const auto cs =
+          dsp::clip_spectrum(in.channels, dsp::kFeatureChannels, in.rate_hz, oo.filter, !no_trim);
       const auto f = cs.features(oo.weights);
       if (!dump.empty()) write_series_file(dump, cs.speed);
       if (json) {
-        nlohmann::json j{{"clip", path},          {"q1", f.q1},
-                         {"qc", f.qc},            {"frames_used", cs.used.size()},
-                         {"frames", in.frames},   {"rate_hz", in.rate_hz},
-                         {"skeleton", in.profile.name}, {"body_height", in.body_height}};
+        nlohmann::json j{{"clip", path},
+                         {"q1", f.q1},
+                         {"qc", f.qc},
+                         {"frames_used", cs.used.size()},
+                         {"frames", in.frames},
+                         {"rate_hz", in.rate_hz},
+                         {"skeleton", in.profile.name},
+                         {"body_height", in.body_height}};
         std::cout << j.dump() << "\n";
       } else {
-        std::printf("%-40s %-12s %7.3g %9zu %8zu %14.9f %14.9f\n", path.c_str(), in.profile.name.c_str(),
-                    in.rate_hz, in.frames, cs.used.size(), f.q1, f.qc);
+        std::printf("%-40s %-12s %7.3g %9zu %8zu %14.9f %14.9f\n", path.c_str(),
+                    in.profile.name.c_str(), in.rate_hz, in.frames, cs.used.size(), f.q1, f.qc);
       }
     } catch (const std::exception& e) {
       std::fprintf(stderr, "kinespec features: %s\n", e.what());

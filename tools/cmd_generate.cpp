@@ -17,7 +17,8 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp = R"(usage: kinespec generate --style STYLE -o FILE.bvh [--duration S] [--rate-hz R] [--seed N]
+constexpr const char* kHelp =
+    R"(usage: kinespec generate --style STYLE -o FILE.bvh [--duration S] [--rate-hz R] [--seed N]
 
 Writes a synthetic BVH clip (20 joints named like the cgspeed MotionBuilder skeleton, metres,
 Y up). Styles:
@@ -41,16 +42,26 @@ struct J {
 
 // Hips first; order = BVH order (depth first).
 const std::vector<J> kJoints = {
-    {"Hips", -1, 0, 0.95, 0},          {"LeftUpLeg", 0, 0.09, -0.05, 0},
-    {"LeftLeg", 1, 0, -0.42, 0},       {"LeftFoot", 2, 0, -0.42, 0},
-    {"LeftToeBase", 3, 0, -0.05, 0.13}, {"RightUpLeg", 0, -0.09, -0.05, 0},
-    {"RightLeg", 5, 0, -0.42, 0},      {"RightFoot", 6, 0, -0.42, 0},
-    {"RightToeBase", 7, 0, -0.05, 0.13}, {"Spine", 0, 0, 0.12, 0},
-    {"Neck", 9, 0, 0.40, 0},           {"Head", 10, 0, 0.10, 0},
-    {"LeftArm", 9, 0.18, 0.36, 0},     {"LeftForeArm", 12, 0.28, 0, 0},
-    {"LeftHand", 13, 0.26, 0, 0},      {"LFingers", 14, 0.08, 0, 0},
-    {"RightArm", 9, -0.18, 0.36, 0},   {"RightForeArm", 16, -0.28, 0, 0},
-    {"RightHand", 17, -0.26, 0, 0},    {"RFingers", 18, -0.08, 0, 0},
+    {"Hips", -1, 0, 0.95, 0},
+    {"LeftUpLeg", 0, 0.09, -0.05, 0},
+    {"LeftLeg", 1, 0, -0.42, 0},
+    {"LeftFoot", 2, 0, -0.42, 0},
+    {"LeftToeBase", 3, 0, -0.05, 0.13},
+    {"RightUpLeg", 0, -0.09, -0.05, 0},
+    {"RightLeg", 5, 0, -0.42, 0},
+    {"RightFoot", 6, 0, -0.42, 0},
+    {"RightToeBase", 7, 0, -0.05, 0.13},
+    {"Spine", 0, 0, 0.12, 0},
+    {"Neck", 9, 0, 0.40, 0},
+    {"Head", 10, 0, 0.10, 0},
+    {"LeftArm", 9, 0.18, 0.36, 0},
+    {"LeftForeArm", 12, 0.28, 0, 0},
+    {"LeftHand", 13, 0.26, 0, 0},
+    {"LFingers", 14, 0.08, 0, 0},
+    {"RightArm", 9, -0.18, 0.36, 0},
+    {"RightForeArm", 16, -0.28, 0, 0},
+    {"RightHand", 17, -0.26, 0, 0},
+    {"RFingers", 18, -0.08, 0, 0},
 };
 // End Sites (offset) after these joints.
 bool has_end(int i) { return i == 4 || i == 8 || i == 11 || i == 15 || i == 19; }
@@ -86,14 +97,20 @@ int cmd_generate(cli::Args& args) {
     const std::string ind(std::size_t(depth), '\t');
     const J& j = kJoints[std::size_t(i)];
     std::fprintf(f, "%s%s %s\n%s{\n", ind.c_str(), i == 0 ? "ROOT" : "JOINT", j.name, ind.c_str());
-    std::fprintf(f, "%s\tOFFSET %.4f %.4f %.4f\n", ind.c_str(), i == 0 ? 0.0 : j.ox, i == 0 ? 0.0 : j.oy, i == 0 ? 0.0 : j.oz);
+    std::fprintf(f, "%s\tOFFSET %.4f %.4f %.4f\n", ind.c_str(), i == 0 ? 0.0 : j.ox,
+                 i == 0 ? 0.0 : j.oy, i == 0 ? 0.0 : j.oz);
     std::fprintf(f, "%s\tCHANNELS %s\n", ind.c_str(),
-                 i == 0 ? "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" : "3 Zrotation Xrotation Yrotation");
+                 i == 0 ? "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+                        : "3 Zrotation Xrotation Yrotation");
     for (std::size_t k = 0; k < kJoints.size(); ++k)
       if (kJoints[k].parent == i) write(int(k), depth + 1);
     if (has_end(i)) {
-      const double ex = (i == 15 ? 0.08 : i == 19 ? -0.08 : 0), ey = (i == 11 ? 0.20 : 0), ez = (i == 4 || i == 8 ? 0.05 : 0);
-      std::fprintf(f, "%s\tEnd Site\n%s\t{\n%s\t\tOFFSET %.4f %.4f %.4f\n%s\t}\n", ind.c_str(), ind.c_str(), ind.c_str(), ex, ey, ez, ind.c_str());
+      const double ex = (i == 15   ? 0.08
+                         : i == 19 ? -0.08
+                                   : 0),
+                   ey = (i == 11 ? 0.20 : 0), ez = (i == 4 || i == 8 ? 0.05 : 0);
+      std::fprintf(f, "%s\tEnd Site\n%s\t{\n%s\t\tOFFSET %.4f %.4f %.4f\n%s\t}\n", ind.c_str(),
+                   ind.c_str(), ind.c_str(), ex, ey, ez, ind.c_str());
     }
     std::fprintf(f, "%s}\n", ind.c_str());
   };

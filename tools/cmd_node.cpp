@@ -11,7 +11,9 @@
 namespace kinespec::tools {
 
 namespace {
-const std::string kHelp = std::string(R"(usage: kinespec node [--udp HOST:PORT]... [--zmq-sub ENDPOINT]... [--zmq-pull ENDPOINT]...
+const std::string kHelp =
+    std::string(
+        R"(usage: kinespec node [--udp HOST:PORT]... [--zmq-sub ENDPOINT]... [--zmq-pull ENDPOINT]...
                      [--pub ENDPOINT] [--model FILE] [pipeline options] [--config FILE]
 
 Receives skeleton frames of many performers (proto/README.md), keeps a causal pipeline per
@@ -28,8 +30,10 @@ Inputs and outputs:
   --print-endpoints     print the bound endpoints on stdout at start (for scripts using port 0)
 
 Model and pipeline:
-  --model FILE          category model (default: the shipped )") + KINESPEC_DEFAULT_MODEL + R"()
-)" + kPipelineHelp + R"(
+  --model FILE          category model (default: the shipped )") +
+    KINESPEC_DEFAULT_MODEL + R"()
+)" + kPipelineHelp +
+    R"(
 Streams:
   --stream-timeout-s T  close a stream silent for T seconds (default 5)
   --max-streams N       refuse streams beyond N (default 1024)
@@ -57,7 +61,8 @@ int cmd_node(cli::Args& args) {
   cfg.udp = args.values("udp");
   cfg.zmq_sub = args.values("zmq-sub");
   cfg.zmq_pull = args.values("zmq-pull");
-  if (cfg.udp.empty() && cfg.zmq_sub.empty() && cfg.zmq_pull.empty()) cfg.udp.push_back("127.0.0.1:45454");
+  if (cfg.udp.empty() && cfg.zmq_sub.empty() && cfg.zmq_pull.empty())
+    cfg.udp.push_back("127.0.0.1:45454");
   cfg.pub = args.value_or("pub", cfg.pub);
   cfg.pub_hwm = int(args.integer_or("pub-hwm", cfg.pub_hwm));
   cfg.stream_timeout_s = args.number_or("stream-timeout-s", cfg.stream_timeout_s);
@@ -89,7 +94,8 @@ int cmd_node(cli::Args& args) {
     std::printf("pub %s\n", node.pub_endpoint().c_str());
     std::fflush(stdout);
   }
-  stream::log(stream::LogLevel::info, "node: listening on" + where + ", publishing on " + node.pub_endpoint() + ", model " + model_path);
+  stream::log(stream::LogLevel::info, "node: listening on" + where + ", publishing on " +
+                                          node.pub_endpoint() + ", model " + model_path);
   std::thread timer;
   if (duration >= 0) {
     timer = std::thread([duration] {
@@ -104,8 +110,9 @@ int cmd_node(cli::Args& args) {
   const auto& c = node.counters();
   std::uint64_t dropped = 0;
   for (auto d : c.drops) dropped += d;
-  stream::log(stream::LogLevel::info, "node: stopped; " + std::to_string(c.frames_in) + " frames in, " +
-                                          std::to_string(c.updates_out) + " updates out, " + std::to_string(dropped) + " dropped");
+  stream::log(stream::LogLevel::info, "node: stopped; " + std::to_string(c.frames_in) +
+                                          " frames in, " + std::to_string(c.updates_out) +
+                                          " updates out, " + std::to_string(dropped) + " dropped");
   return 0;
 }
 

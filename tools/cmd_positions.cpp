@@ -8,7 +8,8 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp = R"(usage: kinespec positions CLIP [--first N] [--count N] [--rate-hz R]
+constexpr const char* kHelp =
+    R"(usage: kinespec positions CLIP [--first N] [--count N] [--rate-hz R]
 
 Forward kinematics of a clip: prints world joint positions (file units), one line per frame and
 joint: `frame joint_index joint_name x y z`, full precision. End Sites are joints named
@@ -39,14 +40,16 @@ int cmd_positions(cli::Args& args) {
               pos[0].c_str(), clip.format.c_str(), clip.frames, clip.rate_hz(), profile.c_str(),
               mocap::neutral_height(clip.skeleton));
   if (first < 0 || std::size_t(first) >= clip.frames) throw cli::UsageError("--first out of range");
-  const std::size_t end = count < 0 ? clip.frames : std::min(clip.frames, std::size_t(first + count));
+  const std::size_t end =
+      count < 0 ? clip.frames : std::min(clip.frames, std::size_t(first + count));
   mocap::Pose pose;
   const std::size_t nch = clip.skeleton.channel_count();
   for (std::size_t f = std::size_t(first); f < end; ++f) {
     mocap::forward_kinematics(clip.skeleton, clip.values.data() + f * nch, pose);
     for (std::size_t j = 0; j < pose.positions.size(); ++j) {
       const auto& p = pose.positions[j];
-      std::printf("%zu %zu %s %.17g %.17g %.17g\n", f, j, clip.skeleton.joints[j].name.c_str(), p.x(), p.y(), p.z());
+      std::printf("%zu %zu %s %.17g %.17g %.17g\n", f, j, clip.skeleton.joints[j].name.c_str(),
+                  p.x(), p.y(), p.z());
     }
   }
   return 0;

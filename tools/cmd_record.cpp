@@ -11,7 +11,8 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp = R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT)... -o FILE
+constexpr const char* kHelp =
+    R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT)... -o FILE
                        [--duration S] [--quiet]
 
 Writes every description and frame received, with its receive time, to FILE: an append-only
@@ -43,7 +44,8 @@ int cmd_record(cli::Args& args) {
   const double duration = args.number_or("duration", -1);
   const bool quiet = args.flag("quiet");
   args.finish();
-  if (udps.empty() && pulls.empty() && subs.empty()) throw cli::UsageError("give --udp, --zmq or --zmq-sub");
+  if (udps.empty() && pulls.empty() && subs.empty())
+    throw cli::UsageError("give --udp, --zmq or --zmq-sub");
 
   install_stop_handlers();
   std::vector<std::unique_ptr<stream::UdpReceiver>> udp;
@@ -86,16 +88,22 @@ int cmd_record(cli::Args& args) {
       return;
     }
     writer.append(t, env);
-    if (env.has_frame()) ++frames; else ++descriptions;
+    if (env.has_frame())
+      ++frames;
+    else
+      ++descriptions;
   };
   const auto start = std::chrono::steady_clock::now();
   while (!stop_requested().load()) {
-    if (duration >= 0 && std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration)) break;
+    if (duration >= 0 &&
+        std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration))
+      break;
     const auto ready = stream::poll_readable(zp, fds, 50);
     for (std::size_t i = 0; i < zp.size(); ++i) {
       if (!ready[i]) continue;
       zmq::message_t m;
-      while (zp[i]->recv(m, zmq::recv_flags::dontwait)) handle(std::string_view(static_cast<const char*>(m.data()), m.size()));
+      while (zp[i]->recv(m, zmq::recv_flags::dontwait))
+        handle(std::string_view(static_cast<const char*>(m.data()), m.size()));
     }
     for (std::size_t i = 0; i < udp.size(); ++i) {
       if (!ready[zp.size() + i]) continue;
@@ -106,10 +114,13 @@ int cmd_record(cli::Args& args) {
   if (!quiet) {
     std::string d;
     for (std::size_t r = 0; r < drops.size(); ++r)
-      if (drops[r]) d += " " + std::string(stream::to_string(stream::DropReason(r))) + "=" + std::to_string(drops[r]);
+      if (drops[r])
+        d += " " + std::string(stream::to_string(stream::DropReason(r))) + "=" +
+             std::to_string(drops[r]);
     std::fprintf(stderr, "record: %llu records (%llu frames, %llu descriptions) -> %s%s%s\n",
-                 (unsigned long long)writer.records(), (unsigned long long)frames, (unsigned long long)descriptions,
-                 out->c_str(), d.empty() ? "" : "; not recorded:", d.c_str());
+                 (unsigned long long)writer.records(), (unsigned long long)frames,
+                 (unsigned long long)descriptions, out->c_str(),
+                 d.empty() ? "" : "; not recorded:", d.c_str());
   }
   return 0;
 }

@@ -10,7 +10,8 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp = R"(usage: kinespec replay FILE... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
+constexpr const char* kHelp =
+    R"(usage: kinespec replay FILE... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
                        [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
 
 Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf beside it) is one
@@ -55,11 +56,13 @@ int cmd_replay(cli::Args& args) {
   for (const auto& f : files) {
     if (std::filesystem::path(f).extension() == ".kspec") {
       auto rec = stream::read_recording(f);
-      if (!rec.tail_problem.empty()) std::fprintf(stderr, "kinespec replay: warning: %s\n", rec.tail_problem.c_str());
+      if (!rec.tail_problem.empty())
+        std::fprintf(stderr, "kinespec replay: warning: %s\n", rec.tail_problem.c_str());
       tracks.push_back(stream::make_recording_track(f, std::move(rec), loop));
     } else {
       const auto lc = mocap::load_clip(f, co.rate_hz, co.profile_file);
-      const std::string id = clip_n < ids.size() ? ids[clip_n] : std::filesystem::path(f).stem().string();
+      const std::string id =
+          clip_n < ids.size() ? ids[clip_n] : std::filesystem::path(f).stem().string();
       ++clip_n;
       tracks.push_back(stream::make_clip_track(lc, id, loop));
     }
@@ -76,19 +79,23 @@ int cmd_replay(cli::Args& args) {
   if (speed > 0) total /= speed;
   auto status = [&](double elapsed) {
     if (quiet) return;
-    std::string line = "replay " + std::to_string(int(elapsed)) + "/" + (loop ? std::string("loop") : std::to_string(int(total + 0.5))) + " s";
+    std::string line = "replay " + std::to_string(int(elapsed)) + "/" +
+                       (loop ? std::string("loop") : std::to_string(int(total + 0.5))) + " s";
     for (const auto& t : tracks) {
-      line += " | " + std::filesystem::path(t->name()).filename().string() + " " + std::to_string(t->frames_sent()) +
-              "/" + std::to_string(t->frames_total());
+      line += " | " + std::filesystem::path(t->name()).filename().string() + " " +
+              std::to_string(t->frames_sent()) + "/" + std::to_string(t->frames_total());
     }
     std::fprintf(stderr, "%s\n", line.c_str());
   };
-  if (!quiet) std::fprintf(stderr, "replay: %zu file(s) -> %s\n", tracks.size(), sink->describe().c_str());
+  if (!quiet)
+    std::fprintf(stderr, "replay: %zu file(s) -> %s\n", tracks.size(), sink->describe().c_str());
   const auto st = stream::run_replay(tracks, *sink, speed, stop_requested(), status);
   if (!quiet) {
-    std::fprintf(stderr, "replay: done, %llu messages (%llu frames) sent, %llu refused by the transport, worst lateness %.3f ms\n",
-                 (unsigned long long)st.sent, (unsigned long long)st.frames, (unsigned long long)st.not_sent,
-                 st.max_lateness_ms);
+    std::fprintf(stderr,
+                 "replay: done, %llu messages (%llu frames) sent, %llu refused by the transport, "
+                 "worst lateness %.3f ms\n",
+                 (unsigned long long)st.sent, (unsigned long long)st.frames,
+                 (unsigned long long)st.not_sent, st.max_lateness_ms);
   }
   return 0;
 }

@@ -12,7 +12,8 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp = R"(usage: kinespec spectrum --speed FILE --rate-hz R [--k1 A] [--k2 B] [--psd] [--json]
+constexpr const char* kHelp =
+    R"(usage: kinespec spectrum --speed FILE --rate-hz R [--k1 A] [--k2 B] [--psd] [--json]
 
 Computes the one-sided power spectrum (Hann window, zero padding to N_ZP = the smallest power
 of two >= max(N, 2048), Heinzel normalisation) of a motion-speed series and its features
@@ -50,23 +51,25 @@ int cmd_spectrum(cli::Args& args) {
   dsp::SpectrumAnalyzer an(v.size(), 1.0 / rate, w);
   const dsp::Features f = an.features(v);
   if (!std::isfinite(f.q1) || !std::isfinite(f.qc)) {
-    throw std::runtime_error(path + ": the series has no motion (its spectrum is zero), so q1 and "
+    throw std::runtime_error(path +
+                             ": the series has no motion (its spectrum is zero), so q1 and "
                              "qc are undefined");
   }
   const auto P = an.psd(v);
   if (json) {
-    nlohmann::json j{{"n", v.size()}, {"n_zp", an.n_zp()}, {"df_hz", an.df_hz()},
-                     {"q1", f.q1},    {"qc", f.qc},        {"k1", w.k1},
-                     {"k2", w.k2}};
+    nlohmann::json j{{"n", v.size()}, {"n_zp", an.n_zp()}, {"df_hz", an.df_hz()}, {"q1", f.q1},
+                     {"qc", f.qc},    {"k1", w.k1},        {"k2", w.k2}};
     if (with_psd) j["psd"] = std::vector<double>(P.begin(), P.end());
     std::cout << j.dump() << "\n";
     return 0;
   }
-  std::printf("n      %zu\nn_zp   %zu\ndf_hz  %.12g\nk1     %g\nk2     %g\nq1     %.15g\nqc     %.15g\n",
-              v.size(), an.n_zp(), an.df_hz(), w.k1, w.k2, f.q1, f.qc);
+  std::printf(
+      "n      %zu\nn_zp   %zu\ndf_hz  %.12g\nk1     %g\nk2     %g\nq1     %.15g\nqc     %.15g\n",
+      v.size(), an.n_zp(), an.df_hz(), w.k1, w.k2, f.q1, f.qc);
   if (with_psd) {
     std::printf("# f_hz P\n");
-    for (std::size_t m = 0; m < P.size(); ++m) std::printf("%.12g %.17g\n", double(m) * an.df_hz(), P[m]);
+    for (std::size_t m = 0; m < P.size(); ++m)
+      std::printf("%.12g %.17g\n", double(m) * an.df_hz(), P[m]);
   }
   return 0;
 }

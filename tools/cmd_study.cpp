@@ -71,7 +71,7 @@ struct Setting {
   double cutoff;
 };
 
-struct ClipFeatures {  // one clip at one setting
+struct ClipFeatures {          // one clip at one setting
   std::vector<double> q1, qc;  // per integer k
   std::size_t frames_used = 0;
   std::string error;
@@ -111,7 +111,8 @@ void parallel_for(std::size_t n, int threads, F&& f, const char* what) {
   const auto start = std::chrono::steady_clock::now();
   while (done < n) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double el =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     std::fprintf(stderr, "\rstudy: %s %zu/%zu (%.1f s)", what, done.load(), n, el);
   }
   for (auto& th : pool) th.join();
@@ -157,8 +158,10 @@ int cmd_study(cli::Args& args) {
   if (resample && *resample <= 0) throw cli::UsageError("--resample-hz must be > 0");
   const std::string pelvis_s = args.value_or("pelvis", "root");
   if (pelvis_s != "root" && pelvis_s != "hips") throw cli::UsageError("--pelvis: root or hips");
-  const auto pelvis = pelvis_s == "root" ? mocap::PelvisOrientation::root_joint : mocap::PelvisOrientation::hips_and_spine;
-  const int threads = int(args.integer_or("threads", std::max(1u, std::thread::hardware_concurrency())));
+  const auto pelvis = pelvis_s == "root" ? mocap::PelvisOrientation::root_joint
+                                         : mocap::PelvisOrientation::hips_and_spine;
+  const int threads =
+      int(args.integer_or("threads", std::max(1u, std::thread::hardware_concurrency())));
   const bool plots = !args.flag("no-plots");
   const std::string python = args.value_or("python", "/usr/bin/python3");
   const auto pos = args.positionals();
@@ -169,39 +172,46 @@ int cmd_study(cli::Args& args) {
   // 1. Clips: read, forward kinematics, feature channels.
   const auto listed = list_clips(dir);
   std::vector<ClipData> clips(listed.size());
-  parallel_for(listed.size(), threads, [&](std::size_t i) {
-    ClipData& c = clips[i];
-    c.meta = listed[i];
-    try {
-      const auto lc = mocap::load_clip(c.meta.path, c.meta.rate_hz);
-      c.file_rate_hz = mocap::read_clip(c.meta.path).rate_hz();
-      auto in = mocap::feature_input(lc.clip, lc.profile, pelvis);
-      c.skeleton = lc.profile.name;
-      c.format = lc.clip.format;
-      c.rate_hz = in.rate_hz;
-      c.frames = in.frames;
-      c.channels = std::move(in.channels);
-      if (resample) {
-        c.channels = dsp::resample_columns(c.channels, dsp::kFeatureChannels, c.rate_hz, *resample);
-        c.frames = c.channels.size() / dsp::kFeatureChannels;
-        c.rate_hz = *resample;
-      }
-      if (c.frames < 16) c.skipped = "only " + std::to_string(c.frames) + " frames (need 16)";
-      for (double cut : cutoffs)
-        if (cut >= c.rate_hz / 2 && c.skipped.empty())
-          c.skipped = "cut-off " + fmt(cut) + " Hz is at or above its Nyquist frequency (" + fmt(c.rate_hz / 2) + " Hz)";
-    } catch (const std::exception& e) {
-      c.skipped = e.what();
-    }
-  }, "reading clips");
+  parallel_for(
+      listed.size(), threads,
+      [&](std::size_t i) {
+        ClipData& c = clips[i];
+        c.meta = listed[i];
+        try {
+          const auto lc = mocap::load_clip(c.meta.path, c.meta.rate_hz);
+          c.file_rate_hz = mocap::read_clip(c.meta.path).rate_hz();
+          auto in = mocap::feature_input(lc.clip, lc.profile, pelvis);
+          c.skeleton = lc.profile.name;
+          c.format = lc.clip.format;
+          c.rate_hz = in.rate_hz;
+          c.frames = in.frames;
+          c.channels = std::move(in.channels);
+          if (resample) {
+            c.channels =
+                dsp::resample_columns(c.channels, dsp::kFeatureChannels, c.rate_hz, *resample);
+            c.frames = c.channels.size() / dsp::kFeatureChannels;
+            c.rate_hz = *resample;
+          }
+          if (c.frames < 16) c.skipped = "only " + std::to_string(c.frames) + " frames (need 16)";
+          for (double cut : cutoffs)
+            if (cut >= c.rate_hz / 2 && c.skipped.empty())
+              c.skipped = "cut-off " + fmt(cut) + " Hz is at or above its Nyquist frequency (" +
+                          fmt(c.rate_hz / 2) + " Hz)";
+        } catch (const std::exception& e) {
+          c.skipped = e.what();
+        }
+      },
+      "reading clips");
   std::vector<std::size_t> used;
   for (std::size_t i = 0; i < clips.size(); ++i)
     if (clips[i].skipped.empty()) used.push_back(i);
   std::map<std::string, int> cat_id;
   std::vector<std::string> cats;
   for (std::size_t i : used)
-    if (cat_id.emplace(clips[i].meta.category, int(cats.size())).second) cats.push_back(clips[i].meta.category);
-  if (cats.size() < 2) throw std::runtime_error(dir + ": fewer than 2 categories with usable clips");
+    if (cat_id.emplace(clips[i].meta.category, int(cats.size())).second)
+      cats.push_back(clips[i].meta.category);
+  if (cats.size() < 2)
+    throw std::runtime_error(dir + ": fewer than 2 categories with usable clips");
 
   // 2. Spectra: one per (clip, family, cut-off). IIR families per (clip, family, cut-off);
   // frequency-domain families per clip (each channel's FFT once for every cut-off).
@@ -213,7 +223,8 @@ int cmd_study(cli::Args& args) {
   auto spec_of = [&](const Setting& s) {
     dsp::OfflineFilterSpec o;
     o.family = s.family;
-    const bool iir = s.family == dsp::FilterFamily::butterworth || s.family == dsp::FilterFamily::chebyshev1;
+    const bool iir =
+        s.family == dsp::FilterFamily::butterworth || s.family == dsp::FilterFamily::chebyshev1;
     o.application = iir ? iir_app : dsp::FilterApplication::frequency_domain;
     o.order = order;
     o.cutoff_hz = s.cutoff;
@@ -237,38 +248,49 @@ int cmd_study(cli::Args& args) {
   for (std::size_t ui = 0; ui < used.size(); ++ui) {
     Task fd{ui, {}, true};
     for (std::size_t si = 0; si < ns; ++si) {
-      if (spec_of(settings[si]).application == dsp::FilterApplication::frequency_domain) fd.settings.push_back(si);
-      else tasks.push_back({ui, {si}, false});
+      if (spec_of(settings[si]).application == dsp::FilterApplication::frequency_domain)
+        fd.settings.push_back(si);
+      else
+        tasks.push_back({ui, {si}, false});
     }
     if (!fd.settings.empty()) tasks.push_back(fd);
   }
   // long clips first, for a balanced pool
   std::stable_sort(tasks.begin(), tasks.end(), [&](const Task& a, const Task& b) {
-    return clips[used[a.ui]].frames * a.settings.size() > clips[used[b.ui]].frames * b.settings.size();
+    return clips[used[a.ui]].frames * a.settings.size() >
+           clips[used[b.ui]].frames * b.settings.size();
   });
-  parallel_for(tasks.size(), threads, [&](std::size_t ti) {
-    const Task& t = tasks[ti];
-    const ClipData& c = clips[used[t.ui]];
-    try {
-      if (t.freq) {
-        std::vector<dsp::OfflineFilterSpec> specs;
-        for (std::size_t si : t.settings) specs.push_back(spec_of(settings[si]));
-        const auto blocks = dsp::filter_frequency_domain_many(c.channels, dsp::kFeatureChannels, c.rate_hz, specs);
-        for (std::size_t k = 0; k < t.settings.size(); ++k)
-          store(t.settings[k], t.ui, dsp::spectrum_of_filtered(blocks[k], dsp::kFeatureChannels, c.rate_hz));
-      } else {
-        const std::size_t si = t.settings[0];
-        store(si, t.ui, dsp::clip_spectrum(c.channels, dsp::kFeatureChannels, c.rate_hz, spec_of(settings[si])));
-      }
-    } catch (const std::exception& e) {
-      for (std::size_t si : t.settings) feat[si][t.ui].error = e.what();
-    }
-  }, "spectra");
+  parallel_for(
+      tasks.size(), threads,
+      [&](std::size_t ti) {
+        const Task& t = tasks[ti];
+        const ClipData& c = clips[used[t.ui]];
+        try {
+          if (t.freq) {
+            std::vector<dsp::OfflineFilterSpec> specs;
+            for (std::size_t si : t.settings) specs.push_back(spec_of(settings[si]));
+            const auto blocks = dsp::filter_frequency_domain_many(c.channels, dsp::kFeatureChannels,
+                                                                  c.rate_hz, specs);
+            for (std::size_t k = 0; k < t.settings.size(); ++k)
+              store(t.settings[k], t.ui,
+                    dsp::spectrum_of_filtered(blocks[k], dsp::kFeatureChannels, c.rate_hz));
+          } else {
+            const std::size_t si = t.settings[0];
+            store(si, t.ui,
+                  dsp::clip_spectrum(c.channels, dsp::kFeatureChannels, c.rate_hz,
+                                     spec_of(settings[si])));
+          }
+        } catch (const std::exception& e) {
+          for (std::size_t si : t.settings) feat[si][t.ui].error = e.what();
+        }
+      },
+      "spectra");
 
   // 3. The grid.
   std::vector<int> labels;
   for (std::size_t i : used) labels.push_back(cat_id.at(clips[i].meta.category));
-  auto points_at = [&](std::size_t si, double k1, double k2, const std::vector<dsp::ClipSpectrum>* spectra) {
+  auto points_at = [&](std::size_t si, double k1, double k2,
+                       const std::vector<dsp::ClipSpectrum>* spectra) {
     Eigen::MatrixXd p(Eigen::Index(used.size()), 2);
     for (std::size_t u = 0; u < used.size(); ++u) {
       if (spectra) {
@@ -290,10 +312,15 @@ int cmd_study(cli::Args& args) {
     return g;
   };
   std::vector<GridPoint> grid(ns * nk * nk);
-  parallel_for(ns, threads, [&](std::size_t si) {
-    for (std::size_t k1 = 0; k1 < nk; ++k1)
-      for (std::size_t k2 = 0; k2 < nk; ++k2) grid[(si * nk + k1) * nk + k2] = evaluate(points_at(si, double(k1), double(k2), nullptr));
-  }, "grid");
+  parallel_for(
+      ns, threads,
+      [&](std::size_t si) {
+        for (std::size_t k1 = 0; k1 < nk; ++k1)
+          for (std::size_t k2 = 0; k2 < nk; ++k2)
+            grid[(si * nk + k1) * nk + k2] =
+                evaluate(points_at(si, double(k1), double(k2), nullptr));
+      },
+      "grid");
 
   // 4. Summary per family, and the real-valued search from the best grid point.
   struct Summary {
@@ -309,7 +336,8 @@ int cmd_study(cli::Args& args) {
   };
   std::vector<Summary> summary;
   for (auto fam : families) {
-    Summary s{fam, dsp::to_string(spec_of({fam, 1}).application), 0, {}, 0, 0, 0, {}, NAN, NAN, {}, 0};
+    Summary s{fam, dsp::to_string(spec_of({fam, 1}).application), 0, {}, 0, 0, 0, {}, NAN, NAN, {},
+              0};
     bool first_u = true, first_b = true;
     for (std::size_t si = 0; si < ns; ++si) {
       if (settings[si].family != fam) continue;
@@ -333,27 +361,31 @@ int cmd_study(cli::Args& args) {
     }
     summary.push_back(s);
   }
-  parallel_for(summary.size(), threads, [&](std::size_t i) {
-    Summary& s = summary[i];
-    if (!std::isfinite(s.best.db)) return;
-    std::vector<dsp::ClipSpectrum> spectra(used.size());
-    const auto spec = spec_of(settings[s.best_si]);
-    for (std::size_t u = 0; u < used.size(); ++u) {
-      const ClipData& c = clips[used[u]];
-      spectra[u] = dsp::clip_spectrum(c.channels, dsp::kFeatureChannels, c.rate_hz, spec);
-    }
-    auto f = [&](const Eigen::VectorXd& k) {
-      const auto p = points_at(s.best_si, k[0], k[1], &spectra);
-      return p.allFinite() ? dsp::davies_bouldin(p, labels) : NAN;
-    };
-    Eigen::VectorXd x0(2), lo = Eigen::VectorXd::Zero(2), hi = Eigen::VectorXd::Constant(2, double(kmax));
-    x0 << double(s.best_k1), double(s.best_k2);
-    const auto r = dsp::minimize_nelder_mead(f, x0, lo, hi, 0.5, 1e-4, 1e-9, 400);
-    s.opt_k1 = r.x[0];
-    s.opt_k2 = r.x[1];
-    s.opt = evaluate(points_at(s.best_si, r.x[0], r.x[1], &spectra));
-    s.evaluations = r.evaluations;
-  }, "real-valued search");
+  parallel_for(
+      summary.size(), threads,
+      [&](std::size_t i) {
+        Summary& s = summary[i];
+        if (!std::isfinite(s.best.db)) return;
+        std::vector<dsp::ClipSpectrum> spectra(used.size());
+        const auto spec = spec_of(settings[s.best_si]);
+        for (std::size_t u = 0; u < used.size(); ++u) {
+          const ClipData& c = clips[used[u]];
+          spectra[u] = dsp::clip_spectrum(c.channels, dsp::kFeatureChannels, c.rate_hz, spec);
+        }
+        auto f = [&](const Eigen::VectorXd& k) {
+          const auto p = points_at(s.best_si, k[0], k[1], &spectra);
+          return p.allFinite() ? dsp::davies_bouldin(p, labels) : NAN;
+        };
+        Eigen::VectorXd x0(2), lo = Eigen::VectorXd::Zero(2),
+                               hi = Eigen::VectorXd::Constant(2, double(kmax));
+        x0 << double(s.best_k1), double(s.best_k2);
+        const auto r = dsp::minimize_nelder_mead(f, x0, lo, hi, 0.5, 1e-4, 1e-9, 400);
+        s.opt_k1 = r.x[0];
+        s.opt_k2 = r.x[1];
+        s.opt = evaluate(points_at(s.best_si, r.x[0], r.x[1], &spectra));
+        s.evaluations = r.evaluations;
+      },
+      "real-valued search");
 
   // 5. Files.
   fs::create_directories(fs::path(outdir) / "figures");
@@ -369,8 +401,9 @@ int cmd_study(cli::Args& args) {
       std::string reason = c.skipped;
       std::replace(reason.begin(), reason.end(), ',', ';');
       std::replace(reason.begin(), reason.end(), '\n', ' ');
-      o << c.meta.name << "," << c.meta.category << "," << (c.skipped.empty() ? "used" : "skipped") << "," << reason << ","
-        << c.format << "," << c.skeleton << "," << fmt(c.file_rate_hz) << "," << fmt(c.rate_hz) << "," << c.frames << "\n";
+      o << c.meta.name << "," << c.meta.category << "," << (c.skipped.empty() ? "used" : "skipped")
+        << "," << reason << "," << c.format << "," << c.skeleton << "," << fmt(c.file_rate_hz)
+        << "," << fmt(c.rate_hz) << "," << c.frames << "\n";
     }
   }
   {
@@ -382,8 +415,10 @@ int cmd_study(cli::Args& args) {
     for (std::size_t si = 0; si < ns; ++si)
       for (std::size_t u = 0; u < used.size(); ++u) {
         const auto& f = feat[si][u];
-        o << dsp::to_string(settings[si].family) << "," << dsp::to_string(spec_of(settings[si]).application) << ","
-          << fmt(settings[si].cutoff) << "," << clips[used[u]].meta.name << "," << clips[used[u]].meta.category << "," << f.frames_used;
+        o << dsp::to_string(settings[si].family) << ","
+          << dsp::to_string(spec_of(settings[si]).application) << "," << fmt(settings[si].cutoff)
+          << "," << clips[used[u]].meta.name << "," << clips[used[u]].meta.category << ","
+          << f.frames_used;
         for (std::size_t k = 0; k < nk; ++k) o << "," << (f.q1.empty() ? "nan" : full(f.q1[k]));
         for (std::size_t k = 0; k < nk; ++k) o << "," << (f.qc.empty() ? "nan" : full(f.qc[k]));
         o << "\n";
@@ -396,25 +431,32 @@ int cmd_study(cli::Args& args) {
       for (std::size_t k1 = 0; k1 < nk; ++k1)
         for (std::size_t k2 = 0; k2 < nk; ++k2) {
           const auto& g = grid[(si * nk + k1) * nk + k2];
-          o << dsp::to_string(settings[si].family) << "," << dsp::to_string(spec_of(settings[si]).application) << ","
-            << fmt(settings[si].cutoff) << "," << k1 << "," << k2 << "," << full(g.db) << "," << full(g.loo) << "\n";
+          o << dsp::to_string(settings[si].family) << ","
+            << dsp::to_string(spec_of(settings[si]).application) << "," << fmt(settings[si].cutoff)
+            << "," << k1 << "," << k2 << "," << full(g.db) << "," << full(g.loo) << "\n";
         }
   }
   {
     auto o = open("summary.csv");
-    o << "filter,application,db_unweighted,cutoff_unweighted_hz,loo_unweighted,db_min,k1,k2,cutoff_hz,loo_at_min\n";
+    o << "filter,application,db_unweighted,cutoff_unweighted_hz,loo_unweighted,db_min,k1,k2,cutoff_"
+         "hz,loo_at_min\n";
     for (const auto& s : summary)
-      o << dsp::to_string(s.family) << "," << s.application << "," << full(s.unw.db) << "," << fmt(settings[s.unw_si].cutoff) << ","
-        << full(s.unw.loo) << "," << full(s.best.db) << "," << s.best_k1 << "," << s.best_k2 << "," << fmt(settings[s.best_si].cutoff)
-        << "," << full(s.best.loo) << "\n";
+      o << dsp::to_string(s.family) << "," << s.application << "," << full(s.unw.db) << ","
+        << fmt(settings[s.unw_si].cutoff) << "," << full(s.unw.loo) << "," << full(s.best.db) << ","
+        << s.best_k1 << "," << s.best_k2 << "," << fmt(settings[s.best_si].cutoff) << ","
+        << full(s.best.loo) << "\n";
     auto p = open("optimized.csv");
-    p << "filter,application,cutoff_hz,start_k1,start_k2,start_db,k1,k2,db,loo_accuracy,gain,evaluations\n";
+    p << "filter,application,cutoff_hz,start_k1,start_k2,start_db,k1,k2,db,loo_accuracy,gain,"
+         "evaluations\n";
     for (const auto& s : summary)
-      p << dsp::to_string(s.family) << "," << s.application << "," << fmt(settings[s.best_si].cutoff) << "," << s.best_k1 << ","
-        << s.best_k2 << "," << full(s.best.db) << "," << full(s.opt_k1) << "," << full(s.opt_k2) << "," << full(s.opt.db) << ","
-        << full(s.opt.loo) << "," << full(s.best.db - s.opt.db) << "," << s.evaluations << "\n";
+      p << dsp::to_string(s.family) << "," << s.application << ","
+        << fmt(settings[s.best_si].cutoff) << "," << s.best_k1 << "," << s.best_k2 << ","
+        << full(s.best.db) << "," << full(s.opt_k1) << "," << full(s.opt_k2) << ","
+        << full(s.opt.db) << "," << full(s.opt.loo) << "," << full(s.best.db - s.opt.db) << ","
+        << s.evaluations << "\n";
   }
-  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  const double took =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 
   // 6. Figures (matplotlib, from the CSVs) and the report.
   std::string plot_error;
@@ -439,58 +481,81 @@ int cmd_study(cli::Args& args) {
     char date[64];
     std::strftime(date, sizeof date, "%Y-%m-%d %H:%M UTC", std::gmtime(&now));
     r << "# kinespec study of `" << dir << "`\n\n"
-      << "Made " << date << " by `kinespec study` in " << fmt(took, 3) << " s (" << threads << " threads). "
-      << used.size() << " clips used in " << cats.size() << " categories, " << clips.size() - used.size() << " skipped. "
-      << "Filters " << families.size() << " x cut-offs " << cutoffs.size() << " (" << fmt(cutoffs.front()) << ".." << fmt(cutoffs.back())
-      << " Hz) x weights (k1, k2) in 0.." << kmax << "; IIR order " << order << ", Chebyshev ripple " << fmt(ripple)
-      << " dB, IIR applied " << dsp::to_string(iir_app) << "; pelvis frame from the " << (pelvis_s == "root" ? "root joint's orientation" : "hips and spine")
-      << "; " << (resample ? "every clip resampled to " + fmt(*resample) + " Hz" : std::string("each clip at its own rate")) << ".\n\n"
-      << "Lower Davies-Bouldin (DB) is better grouping; LOO is the leave-one-out nearest-centroid accuracy (how often the "
-         "nearest category centroid, computed without the clip, is the clip's own category). Every number here comes from "
+      << "Made " << date << " by `kinespec study` in " << fmt(took, 3) << " s (" << threads
+      << " threads). " << used.size() << " clips used in " << cats.size() << " categories, "
+      << clips.size() - used.size() << " skipped. "
+      << "Filters " << families.size() << " x cut-offs " << cutoffs.size() << " ("
+      << fmt(cutoffs.front()) << ".." << fmt(cutoffs.back()) << " Hz) x weights (k1, k2) in 0.."
+      << kmax << "; IIR order " << order << ", Chebyshev ripple " << fmt(ripple)
+      << " dB, IIR applied " << dsp::to_string(iir_app) << "; pelvis frame from the "
+      << (pelvis_s == "root" ? "root joint's orientation" : "hips and spine") << "; "
+      << (resample ? "every clip resampled to " + fmt(*resample) + " Hz"
+                   : std::string("each clip at its own rate"))
+      << ".\n\n"
+      << "Lower Davies-Bouldin (DB) is better grouping; LOO is the leave-one-out nearest-centroid "
+         "accuracy (how often the "
+         "nearest category centroid, computed without the clip, is the clip's own category). Every "
+         "number here comes from "
          "`summary.csv`, `optimized.csv` and `grid.csv`, which `points.csv` regenerates.\n\n"
       << "## Summary\n\n"
-      << "| filter | applied | DB, no weights | at cut-off | LOO | min DB | k1 | k2 | at cut-off | LOO | real-valued k1 | k2 | DB | gain | LOO |\n"
+      << "| filter | applied | DB, no weights | at cut-off | LOO | min DB | k1 | k2 | at cut-off | "
+         "LOO | real-valued k1 | k2 | DB | gain | LOO |\n"
       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const auto& s : summary) {
-      r << "| " << dsp::to_string(s.family) << " | " << s.application << " | " << fmt(s.unw.db, 4) << " | " << fmt(settings[s.unw_si].cutoff)
-        << " Hz | " << fmt(100 * s.unw.loo, 3) << "% | " << fmt(s.best.db, 4) << " | " << s.best_k1 << " | " << s.best_k2 << " | "
-        << fmt(settings[s.best_si].cutoff) << " Hz | " << fmt(100 * s.best.loo, 3) << "% | " << fmt(s.opt_k1, 4) << " | " << fmt(s.opt_k2, 4)
-        << " | " << fmt(s.opt.db, 4) << " | " << fmt(s.best.db - s.opt.db, 3) << " | " << fmt(100 * s.opt.loo, 3) << "% |\n";
+      r << "| " << dsp::to_string(s.family) << " | " << s.application << " | " << fmt(s.unw.db, 4)
+        << " | " << fmt(settings[s.unw_si].cutoff) << " Hz | " << fmt(100 * s.unw.loo, 3) << "% | "
+        << fmt(s.best.db, 4) << " | " << s.best_k1 << " | " << s.best_k2 << " | "
+        << fmt(settings[s.best_si].cutoff) << " Hz | " << fmt(100 * s.best.loo, 3) << "% | "
+        << fmt(s.opt_k1, 4) << " | " << fmt(s.opt_k2, 4) << " | " << fmt(s.opt.db, 4) << " | "
+        << fmt(s.best.db - s.opt.db, 3) << " | " << fmt(100 * s.opt.loo, 3) << "% |\n";
     }
     r << "\n## Figures\n\n";
-    if (!plots) r << "Not drawn (--no-plots).\n\n";
-    else if (!plot_error.empty()) r << "Not drawn: " << plot_error << "\n\n";
+    if (!plots)
+      r << "Not drawn (--no-plots).\n\n";
+    else if (!plot_error.empty())
+      r << "Not drawn: " << plot_error << "\n\n";
     else
       for (const auto& s : summary) {
         const std::string f = dsp::to_string(s.family);
         r << "### " << f << "\n\n"
-          << "![" << f << ": clips in the (q1, qc) plane, without weights and with the best weights](figures/scatter_" << f << ".svg)\n\n"
-          << "![" << f << ": DB over (k1, k2) at the best cut-off](figures/heatmap_" << f << ".svg)\n\n";
+          << "![" << f
+          << ": clips in the (q1, qc) plane, without weights and with the best "
+             "weights](figures/scatter_"
+          << f << ".svg)\n\n"
+          << "![" << f << ": DB over (k1, k2) at the best cut-off](figures/heatmap_" << f
+          << ".svg)\n\n";
       }
-    if (plots && plot_error.empty()) r << "![DB against cut-off, per filter](figures/db_vs_cutoff.svg)\n\n";
-    r << "PNG copies of every figure are beside the SVGs.\n\n## Clips used\n\n| clip | category | format | skeleton | file rate | rate used | frames |\n|---|---|---|---|---|---|---|\n";
+    if (plots && plot_error.empty())
+      r << "![DB against cut-off, per filter](figures/db_vs_cutoff.svg)\n\n";
+    r << "PNG copies of every figure are beside the SVGs.\n\n## Clips used\n\n| clip | category | "
+         "format | skeleton | file rate | rate used | frames |\n|---|---|---|---|---|---|---|\n";
     for (std::size_t i : used) {
       const auto& c = clips[i];
-      r << "| " << c.meta.name << " | " << c.meta.category << " | " << c.format << " | " << c.skeleton << " | " << fmt(c.file_rate_hz)
-        << " Hz | " << fmt(c.rate_hz) << " Hz" << (c.meta.rate_hz && std::abs(*c.meta.rate_hz - c.file_rate_hz) > 1e-6 ? " (manifest)" : "")
+      r << "| " << c.meta.name << " | " << c.meta.category << " | " << c.format << " | "
+        << c.skeleton << " | " << fmt(c.file_rate_hz) << " Hz | " << fmt(c.rate_hz) << " Hz"
+        << (c.meta.rate_hz && std::abs(*c.meta.rate_hz - c.file_rate_hz) > 1e-6 ? " (manifest)"
+                                                                                : "")
         << " | " << c.frames << " |\n";
     }
     r << "\n## Clips skipped\n\n";
-    if (used.size() == clips.size()) r << "None.\n";
+    if (used.size() == clips.size())
+      r << "None.\n";
     else {
       r << "| clip | reason |\n|---|---|\n";
       for (const auto& c : clips)
         if (!c.skipped.empty()) r << "| " << c.meta.name << " | " << c.skipped << " |\n";
     }
   }
-  std::printf("%-12s %-16s %9s %7s %8s %9s %3s %3s %7s %8s %8s %8s %9s\n", "filter", "applied", "DB(k=0)", "cut", "LOO", "DBmin", "k1", "k2",
-              "cut", "LOO", "k1*", "k2*", "DB*");
+  std::printf("%-12s %-16s %9s %7s %8s %9s %3s %3s %7s %8s %8s %8s %9s\n", "filter", "applied",
+              "DB(k=0)", "cut", "LOO", "DBmin", "k1", "k2", "cut", "LOO", "k1*", "k2*", "DB*");
   for (const auto& s : summary)
-    std::printf("%-12s %-16s %9.4f %6.0fHz %7.1f%% %9.4f %3zu %3zu %5.0fHz %7.1f%% %8.3f %8.3f %9.4f\n", dsp::to_string(s.family),
-                s.application.c_str(), s.unw.db, settings[s.unw_si].cutoff, 100 * s.unw.loo, s.best.db, s.best_k1, s.best_k2,
-                settings[s.best_si].cutoff, 100 * s.best.loo, s.opt_k1, s.opt_k2, s.opt.db);
-  std::printf("study: %zu clips used, %zu skipped; %.2f s; report %s/report.md\n", used.size(), clips.size() - used.size(), took,
-              outdir.c_str());
+    std::printf(
+        "%-12s %-16s %9.4f %6.0fHz %7.1f%% %9.4f %3zu %3zu %5.0fHz %7.1f%% %8.3f %8.3f %9.4f\n",
+        dsp::to_string(s.family), s.application.c_str(), s.unw.db, settings[s.unw_si].cutoff,
+        100 * s.unw.loo, s.best.db, s.best_k1, s.best_k2, settings[s.best_si].cutoff,
+        100 * s.best.loo, s.opt_k1, s.opt_k2, s.opt.db);
+  std::printf("study: %zu clips used, %zu skipped; %.2f s; report %s/report.md\n", used.size(),
+              clips.size() - used.size(), took, outdir.c_str());
   return plot_error.empty() ? 0 : 1;
 }
 

@@ -16,7 +16,8 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp = R"(usage: kinespec subscribe [ENDPOINT] [--stream PREFIX] [--json] [--count N] [--duration S]
+constexpr const char* kHelp =
+    R"(usage: kinespec subscribe [ENDPOINT] [--stream PREFIX] [--json] [--count N] [--duration S]
 
 Subscribes to a node's feature updates (default endpoint tcp://127.0.0.1:45455) and shows, per
 performer, the label, q1, qc, window fill and latency (now minus the node's receive time of
@@ -41,17 +42,22 @@ struct Row {
 
 void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::NodeStatus* st) {
   if (tty) std::printf("\033[H\033[2J");
-  std::printf("%-20s %-12s %9s %9s %6s %10s %8s\n", "stream", "label", "q1", "qc", "fill", "latency", "updates");
+  std::printf("%-20s %-12s %9s %9s %6s %10s %8s\n", "stream", "label", "q1", "qc", "fill",
+              "latency", "updates");
   for (const auto& [id, r] : rows) {
-    std::string label = r.ended ? "(ended: " + r.end_reason + ")" : r.label.empty() ? "..." : r.label;
-    std::printf("%-20s %-12s %9.3f %9.3f %5.0f%% %8.0fus %8llu\n", id.c_str(), label.c_str(), r.q1, r.qc, 100 * r.fill,
-                r.latency_us, (unsigned long long)r.updates);
+    std::string label = r.ended           ? "(ended: " + r.end_reason + ")"
+                        : r.label.empty() ? "..."
+                                          : r.label;
+    std::printf("%-20s %-12s %9.3f %9.3f %5.0f%% %8.0fus %8llu\n", id.c_str(), label.c_str(), r.q1,
+                r.qc, 100 * r.fill, r.latency_us, (unsigned long long)r.updates);
   }
   if (st) {
-    std::printf("node: %u streams, %llu frames in, %llu updates out", st->active_streams(), (unsigned long long)st->frames_in(),
-                (unsigned long long)st->updates_out());
+    std::printf("node: %u streams, %llu frames in, %llu updates out", st->active_streams(),
+                (unsigned long long)st->frames_in(), (unsigned long long)st->updates_out());
     // the node's own receive -> publish latency over its last second (none if nothing was sent)
-    if (st->latency_max_us() > 0) std::printf(", node latency p50 %.0f us p99 %.0f us", st->latency_p50_us(), st->latency_p99_us());
+    if (st->latency_max_us() > 0)
+      std::printf(", node latency p50 %.0f us p99 %.0f us", st->latency_p50_us(),
+                  st->latency_p99_us());
     std::printf("\n");
   }
   if (!tty) std::printf("\n");
@@ -114,16 +120,27 @@ int cmd_subscribe(cli::Args& args) {
         continue;
       }
       if (!u.ParseFromArray(body.data(), int(body.size()))) continue;
-      const double lat = u.receive_time_ns() ? (double(stream::now_ns()) - double(u.receive_time_ns())) / 1000.0 : 0.0;
+      const double lat = u.receive_time_ns()
+                             ? (double(stream::now_ns()) - double(u.receive_time_ns())) / 1000.0
+                             : 0.0;
       ++seen;
       if (json) {
-        auto num = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
+        auto num = [](double x) {
+          return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr);
+        };
         nlohmann::json d = nlohmann::json::object();
         for (const auto& c : u.distances()) d[c.name()] = num(c.distance());
-        nlohmann::json j{{"stream_id", u.stream_id()}, {"seq", u.sequence()},       {"label", u.label()},
-                         {"q1", num(u.q1())},          {"qc", num(u.qc())},         {"window_fill", u.window_fill()},
-                         {"latency_us", lat},          {"capture_time_ns", u.capture_time_ns()},
-                         {"ended", u.ended()},         {"end_reason", u.end_reason()}, {"distances", d}};
+        nlohmann::json j{{"stream_id", u.stream_id()},
+                         {"seq", u.sequence()},
+                         {"label", u.label()},
+                         {"q1", num(u.q1())},
+                         {"qc", num(u.qc())},
+                         {"window_fill", u.window_fill()},
+                         {"latency_us", lat},
+                         {"capture_time_ns", u.capture_time_ns()},
+                         {"ended", u.ended()},
+                         {"end_reason", u.end_reason()},
+                         {"distances", d}};
         std::printf("%s\n", j.dump().c_str());
         std::fflush(stdout);
       } else {

@@ -11,7 +11,9 @@
 namespace kinespec::tools {
 
 namespace {
-const std::string kHelp = std::string(R"(usage: kinespec train DIR -o MODEL [pipeline options] [--unknown-factor F] [--still-speed V]
+const std::string kHelp =
+    std::string(
+        R"(usage: kinespec train DIR -o MODEL [pipeline options] [--unknown-factor F] [--still-speed V]
 
 Learns the node's category model from labelled clips DIR/<category>/<clip>.<bvh|amc> (frame
 rates from DIR/MANIFEST.tsv where listed). Every clip is streamed through exactly the pipeline
@@ -21,7 +23,9 @@ points (each clip counts once, however long), its spread the RMS distance of all
 the centroid. MODEL (JSON) records the settings, the clips and this command line; the node
 refuses a model whose settings differ from its own.
 
-)") + kPipelineHelp + R"(  --unknown-factor F   label 'unknown' beyond F x spread of the nearest category (default 3)
+)") +
+    kPipelineHelp +
+    R"(  --unknown-factor F   label 'unknown' beyond F x spread of the nearest category (default 3)
   --still-speed V      label 'still' below a mean speed of V body heights/s (default 0.05)
   --min-spread S       spreads below S count as S for 'unknown' (default 0.05)
 )";
@@ -62,7 +66,9 @@ int cmd_train(cli::Args& args) {
   for (const auto& c : clips) {
     try {
       const auto lc = mocap::load_clip(c.path, c.rate_hz);
-      stream::PerformerPipeline pipe(model.settings, lc.clip.rate_hz(), mocap::neutral_height(lc.clip.skeleton), lc.profile, analyzers);
+      stream::PerformerPipeline pipe(model.settings, lc.clip.rate_hz(),
+                                     mocap::neutral_height(lc.clip.skeleton), lc.profile,
+                                     analyzers);
       ClipPoints cp{cat_index.at(c.category), {}};
       mocap::Pose pose;
       std::vector<float> xyz;
@@ -70,12 +76,14 @@ int cmd_train(cli::Args& args) {
       for (std::size_t f = 0; f < lc.clip.frames; ++f) {
         mocap::world_frame(lc.clip, f, pose, xyz, quat);
         const auto o = pipe.push(xyz, quat.data());
-        if (o.update && o.fill + 1e-12 >= model.settings.min_fill && std::isfinite(o.features.q1) && std::isfinite(o.features.qc))
+        if (o.update && o.fill + 1e-12 >= model.settings.min_fill && std::isfinite(o.features.q1) &&
+            std::isfinite(o.features.qc))
           cp.pts.emplace_back(o.features.q1, o.features.qc);
       }
       if (cp.pts.empty()) {
-        std::fprintf(stderr, "kinespec train: %s: skipped: too short for a %.0f%% full %.2f s window\n", c.name.c_str(),
-                     100 * model.settings.min_fill, model.settings.window_s);
+        std::fprintf(stderr,
+                     "kinespec train: %s: skipped: too short for a %.0f%% full %.2f s window\n",
+                     c.name.c_str(), 100 * model.settings.min_fill, model.settings.window_s);
         continue;
       }
       per_clip.push_back(std::move(cp));
@@ -96,7 +104,8 @@ int cmd_train(cli::Args& args) {
       ++nclips;
     }
     if (nclips == 0) {
-      std::fprintf(stderr, "kinespec train: category %s has no usable clip; left out\n", cat.name.c_str());
+      std::fprintf(stderr, "kinespec train: category %s has no usable clip; left out\n",
+                   cat.name.c_str());
       continue;
     }
     cat.centroid /= double(nclips);
@@ -115,7 +124,8 @@ int cmd_train(cli::Args& args) {
 
   // How often the labelling rule gets the training windows right.
   const auto nc = model.classifier();
-  std::printf("%-12s %6s %8s %10s %10s %8s %9s\n", "category", "clips", "points", "q1", "qc", "spread", "correct");
+  std::printf("%-12s %6s %8s %10s %10s %8s %9s\n", "category", "clips", "points", "q1", "qc",
+              "spread", "correct");
   std::vector<double> dist;
   for (const auto& cat : model.categories) {
     std::size_t clips_n = 0, right = 0, total = 0;
@@ -132,8 +142,9 @@ int cmd_train(cli::Args& args) {
         ++total;
       }
     }
-    std::printf("%-12s %6zu %8zu %10.4f %10.4f %8.4f %8.1f%%\n", cat.name.c_str(), clips_n, total, cat.centroid.x(),
-                cat.centroid.y(), cat.spread, total ? 100.0 * double(right) / double(total) : 0.0);
+    std::printf("%-12s %6zu %8zu %10.4f %10.4f %8.4f %8.1f%%\n", cat.name.c_str(), clips_n, total,
+                cat.centroid.x(), cat.centroid.y(), cat.spread,
+                total ? 100.0 * double(right) / double(total) : 0.0);
   }
   std::printf("model written to %s (%zu clips)\n", out.c_str(), model.clips.size());
   return 0;

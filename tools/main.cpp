@@ -11,10 +11,11 @@ namespace kt = kinespec::tools;
 
 namespace {
 void usage(std::FILE* out) {
-  std::fprintf(out,
-               "usage: kinespec SUBCOMMAND [options]   (kinespec SUBCOMMAND --help for its options)\n\n"
-               "kinespec analyses motion capture live: spectral motion features q1 (intensity) and\n"
-               "qc (complexity) and the nearest motion category, per performer.\n\nsubcommands:\n");
+  std::fprintf(
+      out,
+      "usage: kinespec SUBCOMMAND [options]   (kinespec SUBCOMMAND --help for its options)\n\n"
+      "kinespec analyses motion capture live: spectral motion features q1 (intensity) and\n"
+      "qc (complexity) and the nearest motion category, per performer.\n\nsubcommands:\n");
   for (const auto& c : kt::commands()) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
 }
 }  // namespace
@@ -25,7 +26,8 @@ const std::vector<Command>& commands() {
       {"node", "the live node: ingest frames, publish q1/qc and labels per performer", cmd_node},
       {"subscribe", "show a node's live features and labels (table or JSON lines)", cmd_subscribe},
       {"train", "learn the category model from labelled clips", cmd_train},
-      {"study", "the offline study: filters x cut-offs x weights -> DB index, report, figures", cmd_study},
+      {"study", "the offline study: filters x cut-offs x weights -> DB index, report, figures",
+       cmd_study},
       {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",
        cmd_design},
       {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum},

@@ -8,9 +8,12 @@ ClipOptions ClipOptions::parse(cli::Args& args) {
   if (o.rate_hz && *o.rate_hz <= 0) throw cli::UsageError("--rate-hz must be > 0");
   o.profile_file = args.value_or("profile", "");
   const std::string pelvis = args.value_or("pelvis", "root");
-  if (pelvis == "root") o.pelvis = mocap::PelvisOrientation::root_joint;
-  else if (pelvis == "hips") o.pelvis = mocap::PelvisOrientation::hips_and_spine;
-  else throw cli::UsageError("--pelvis: '" + pelvis + "' (expected root or hips)");
+  if (pelvis == "root")
+    o.pelvis = mocap::PelvisOrientation::root_joint;
+  else if (pelvis == "hips")
+    o.pelvis = mocap::PelvisOrientation::hips_and_spine;
+  else
+    throw cli::UsageError("--pelvis: '" + pelvis + "' (expected root or hips)");
   return o;
 }
 
