@@ -57,6 +57,7 @@ struct Result {
   double node_cpu_s = 0, wall_s = 0;
   double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
+  double node_max_round_us = 0;          // the node's longest processing round (its status)
   bool ok() const {
     return updates == expected && node_drops == 0 && node_in == sent && p99 < 2000;
   }
@@ -110,9 +111,11 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
 
   std::atomic<bool> done{false};
+  std::atomic<bool> measuring{false};  // set a second into the run: start-up rounds do not count
   std::vector<std::uint32_t> lat;
   lat.reserve(std::size_t(double(n) * o.rate * (o.seconds + 2)));
   std::uint64_t updates = 0, node_in = 0, node_drops = 0;
+  double node_max_round_us = 0;
   std::thread reader([&] {
     zmq::message_t topic, body;
     wire::FeatureUpdate u;
@@ -128,6 +131,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         if (topic.size() == 6 && std::memcmp(topic.data(), "status", 6) == 0) {
           st.ParseFromArray(body.data(), int(body.size()));
           node_in = st.frames_in();
+          if (measuring) node_max_round_us = std::max(node_max_round_us, st.max_round_us());
           node_drops = 0;
           for (const auto& d : st.drops()) node_drops += d.count();
           continue;
@@ -205,6 +209,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     }
   };
   for (std::uint64_t k = 0; k < total; ++k) {
+    if (k == std::uint64_t(2 * o.rate)) measuring = true;
     if (k % std::uint64_t(o.rate) == 0 && k > 0)
       for (const auto& d : descs) (void)sink->send(d);
     int group_start = 0;
@@ -269,6 +274,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.wall_s = wall;
   r.sender_late_max_us = sender_late_max_us;
   r.sender_late_groups = sender_late_groups;
+  r.node_max_round_us = node_max_round_us;
   (void)refused;
   return r;
 }
@@ -287,8 +293,9 @@ void print(const Result& r, const Options& o) {
       1e6 * r.node_cpu_s / std::max(1.0, frames_per_s * r.wall_s), r.ok() ? "HOLDS" : "FAILS",
       o.burst ? " (burst)" : "");
   std::printf(
-      "    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late\n",
-      r.sender_late_max_us, (unsigned long long)r.sender_late_groups);
+      "    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late; "
+      "node: longest processing round %.0f us\n",
+      r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us);
   std::fflush(stdout);
 }
 

@@ -341,6 +341,8 @@ void Node::publish_status() {
   st.set_active_streams(std::uint32_t(streams_.size()));
   st.set_streams_refused(counters_.streams_refused);
   st.set_streams_closed(counters_.streams_closed);
+  st.set_max_round_us(max_round_us_);
+  max_round_us_ = 0;
   if (!latencies_us_.empty()) {
     auto pct = [&](double p) {
       const std::size_t k =
@@ -389,6 +391,7 @@ void Node::run(const std::atomic<bool>& stop) {
     // over the last 10 ms): wait up to 1 ms for more, so a batch gathers.
     const int wait_ms = !pending_count_ ? 20 : (busy ? 1 : 0);
     const auto ready = poll_readable(zs, fds, wait_ms);
+    const auto round_start = steady::now();
     // Drain at most a bounded batch per socket and round, so no input starves the others.
     for (std::size_t i = 0; i < zs.size(); ++i) {
       if (!ready[i]) continue;
@@ -405,6 +408,7 @@ void Node::run(const std::atomic<bool>& stop) {
       }
     }
     const auto now = steady::now();
+    max_round_us_ = std::max(max_round_us_, std::chrono::duration<double, std::micro>(now - round_start).count());
     if (now - window_start >= std::chrono::milliseconds(10)) {
       const std::uint64_t total = counters_.frames_in;
       busy = double(total - window_start_count) /

@@ -104,6 +104,7 @@ class Node {
   std::string out_;
   std::vector<double> distances_;
   std::vector<std::uint32_t> latencies_us_;
+  double max_round_us_ = 0;  // longest processing round since the last status
   struct Pending {
     std::string topic, body;
     std::uint64_t receive_ns = 0;
