@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -87,7 +88,9 @@ class NodeHarness {
     zmq::message_t topic, body;
     while (std::chrono::steady_clock::now() < until) {
       zmq::pollitem_t it{sub_.handle(), 0, ZMQ_POLLIN, 0};
-      zmq::poll(&it, 1, 10ms);
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          until - std::chrono::steady_clock::now());
+      zmq::poll(&it, 1, std::clamp(left, 0ms, 10ms));
       while (sub_.recv(topic, zmq::recv_flags::dontwait)) {
         (void)sub_.recv(body);
         const std::string t(static_cast<const char*>(topic.data()), topic.size());
@@ -107,7 +110,12 @@ class NodeHarness {
   /// Polls until `n` updates for `id` arrived or 5 s passed.
   void wait_updates(const std::string& id, std::size_t n) {
     const auto until = std::chrono::steady_clock::now() + 5s;
-    while (std::chrono::steady_clock::now() < until && of(id).size() < n) poll(20ms);
+    auto count = [&] {
+      return std::size_t(std::count_if(updates_.begin(), updates_.end(), [&](const auto& u) {
+        return u.stream_id() == id && !u.ended();
+      }));
+    };
+    while (std::chrono::steady_clock::now() < until && count() < n) poll(20ms);
   }
   std::vector<wire::FeatureUpdate> of(const std::string& id, bool include_ended = false) const {
     std::vector<wire::FeatureUpdate> v;
@@ -454,6 +462,40 @@ TEST(Node, LabelsStillUnknownAndNearest) {
   EXPECT_EQ(ups.back().label(), "still");
   EXPECT_EQ(ups.back().distances_size(), 2);
   EXPECT_EQ(ups.front().label(), "");  // window far from half full
+}
+
+// A stuck subscriber (connected, never reading, tiny buffers) must not slow ingest or the other
+// subscribers: ZeroMQ drops its messages past the high-water mark instead of blocking the node.
+TEST(Node, StuckSubscriberSlowsNobody) {
+  ks::NodeConfig cfg;
+  cfg.pub_hwm = 1000;
+  NodeHarness h(cfg);
+  zmq::context_t ctx(1);
+  zmq::socket_t stuck(ctx, zmq::socket_type::sub);
+  stuck.set(zmq::sockopt::rcvhwm, 10);
+  stuck.set(zmq::sockopt::rcvbuf, 4096);
+  stuck.set(zmq::sockopt::subscribe, "");
+  stuck.connect(h.node().pub_endpoint());
+  std::this_thread::sleep_for(200ms);
+  const SentClip c = sent_clip(cmu("modern/05_04.bvh"), "busy", 9);
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  // 20000 updates of ~330 bytes: far more than the stuck subscriber's high-water mark and the
+  // kernel's socket buffers between the node and it can hold.
+  const std::size_t n = 20000;
+  for (std::size_t k = 0; k < n; ++k) {
+    h.send(frame(c, k % c.positions.size(), k));
+    if (k % 50 == 49) h.poll(2ms);  // the healthy subscriber keeps reading
+  }
+  h.wait_updates("busy", n - 3);
+  EXPECT_EQ(h.of("busy").size(), n - 3);
+  EXPECT_EQ(h.node().counters().frames_in, n);
+  EXPECT_EQ(h.node().counters().updates_out, n - 3);
+  // the stuck one, read now, holds only a fraction of what was published
+  std::size_t got = 0;
+  zmq::message_t m;
+  while (stuck.recv(m, zmq::recv_flags::dontwait)) ++got;
+  EXPECT_LT(got, n);
 }
 
 // The wire budget of issue 3: a frame of a 31-joint skeleton (cgspeed MotionBuilder, 38 joints
