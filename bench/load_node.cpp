@@ -63,6 +63,33 @@ struct Result {
   }
 };
 
+void put_varint(std::string& out, std::uint64_t v) {
+  do {
+    unsigned char b = v & 0x7f;
+    v >>= 7;
+    if (v) b |= 0x80;
+    out.push_back(char(b));
+  } while (v);
+}
+
+// Envelope{frame = 2: SkeletonFrame{1 stream_id, 2 session (in head), 3 sequence, 4 capture
+// time, 5 positions, 6 root orientation (in tail)}}.
+void encode_frame(std::string& out, const std::string& head, std::uint64_t seq, std::uint64_t t_ns,
+                  const std::string& tail) {
+  std::string mid;
+  mid.reserve(24);
+  mid.push_back(char(0x18));
+  put_varint(mid, seq);
+  mid.push_back(char(0x20));
+  put_varint(mid, t_ns);
+  out.clear();
+  out.push_back(char(0x12));
+  put_varint(out, head.size() + mid.size() + tail.size());
+  out += head;
+  out += mid;
+  out += tail;
+}
+
 int free_port(int type) {
   int fd = ::socket(AF_INET, type, 0);
   sockaddr_in a{};
@@ -186,6 +213,43 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   to.sin_port = htons(std::uint16_t(udp_port));
   to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   std::vector<std::string> bufs(static_cast<std::size_t>(n));
+  // The load tool must leave the node its share of the 2 cores: frames are encoded by hand from
+  // pre-encoded parts (stream id and session per performer; positions and orientation per clip
+  // frame) instead of through protobuf, and checked once against protobuf's own encoding.
+  std::vector<std::string> heads(static_cast<std::size_t>(n)), tails(frames);
+  for (int p = 0; p < n; ++p) {
+    std::string& h = heads[std::size_t(p)];
+    h.push_back(char(0x0A));  // field 1, length-delimited: stream_id
+    put_varint(h, ids[std::size_t(p)].size());
+    h += ids[std::size_t(p)];
+    h.push_back(char(0x10));  // field 2, varint: session
+    put_varint(h, std::uint64_t(p + 1));
+  }
+  for (std::size_t f = 0; f < frames; ++f) {
+    std::string& t = tails[f];
+    t.push_back(char(0x2A));  // field 5, packed floats: positions
+    put_varint(t, 4 * pos[f].size());
+    t.append(reinterpret_cast<const char*>(pos[f].data()), 4 * pos[f].size());
+    t.push_back(char(0x32));  // field 6, packed floats: root orientation
+    put_varint(t, 16);
+    t.append(reinterpret_cast<const char*>(quat[f].data()), 16);
+  }
+  {
+    std::string mine;
+    encode_frame(mine, heads[0], 12345, 678901234567ull, tails[3]);
+    auto* fr = env.mutable_frame();
+    fr->set_stream_id(ids[0]);
+    fr->set_session(1);
+    fr->set_sequence(12345);
+    fr->set_capture_time_ns(678901234567ull);
+    fr->mutable_positions()->Add(pos[3].begin(), pos[3].end());
+    fr->mutable_root_orientation()->Add(quat[3].begin(), quat[3].end());
+    wire::Envelope back;
+    if (!back.ParseFromString(mine) || back.SerializeAsString() != env.SerializeAsString()) {
+      std::fprintf(stderr, "load_node: hand-encoded frame differs from protobuf's\n");
+      std::exit(1);
+    }
+  }
   std::vector<mmsghdr> msgs(static_cast<std::size_t>(n));
   std::vector<iovec> iov(static_cast<std::size_t>(n));
   auto flush = [&](int from, int to_p) {
@@ -227,16 +291,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         if (late > 1000) ++sender_late_groups;
       }
       const std::size_t f = (k + std::size_t(p) * 7) % frames;
-      auto* fr = env.mutable_frame();
-      fr->set_stream_id(ids[std::size_t(p)]);
-      fr->set_session(std::uint32_t(p + 1));
-      fr->set_sequence(k);
-      fr->mutable_positions()->Clear();
-      fr->mutable_positions()->Add(pos[f].begin(), pos[f].end());
-      fr->mutable_root_orientation()->Clear();
-      fr->mutable_root_orientation()->Add(quat[f].begin(), quat[f].end());
-      fr->set_capture_time_ns(ks::now_ns());
-      env.SerializeToString(&bufs[std::size_t(p)]);
+      encode_frame(bufs[std::size_t(p)], heads[std::size_t(p)], k, ks::now_ns(), tails[f]);
     }
     flush(group_start, n);
   }
