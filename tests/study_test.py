@@ -94,7 +94,7 @@ class Study(unittest.TestCase):
         for o in opt:
             # the real-valued search starts at the best grid point and never ends worse
             self.assertLessEqual(float(o["db"]), float(o["start_db"]) + 1e-12)
-            self.assertTrue(0 <= float(o["k1"]) <= 3 and 0 <= float(o["k2"]) <= 3)
+            self.assertTrue(0 <= float(o["k1"]) <= 6 and 0 <= float(o["k2"]) <= 6)  # --search-max 2 K
 
     def test_report_lists_used_and_skipped(self):
         with open(os.path.join(self.out, "report.md")) as f:

@@ -35,7 +35,7 @@ filter family, cut-off and integer weight pair (k1, k2) in 0..K x 0..K, the Davi
 index of the clips' (q1, qc) points grouped by category, and next to it the leave-one-out
 nearest-centroid accuracy. Each clip's spectrum is computed once per filter setting; the
 weights only re-weight it. Then, per family, a Nelder-Mead search over real-valued (k1, k2) in
-[0, K]^2, started from the best grid point at its cut-off.
+[0, M]^2 (M = --search-max), started from the best grid point at its cut-off.
 
 Writes to OUTDIR: summary.csv (the table), grid.csv (every DB and accuracy), points.csv
 (q1(k), qc(k) for every clip, filter, cut-off: everything else is computed from it),
@@ -48,6 +48,7 @@ clips.csv (used and skipped clips, with reasons), optimized.csv, report.md and f
                         frequency-domain; gaussian and ideal are always frequency-domain
   --cutoffs A:B:S       cut-offs in Hz from A to B in steps of S (default 1:9:1)
   --k-max K             integer weights 0..K (default 10)
+  --search-max M        the real-valued search may go up to M (default 2 K), beyond the grid
   --order N             IIR order (default 4)
   --ripple-db D         Chebyshev I ripple (default 0.5)
   --resample-hz R       bring every clip to R Hz before the features
@@ -152,6 +153,9 @@ int cmd_study(cli::Args& args) {
   const auto cutoffs = parse_cutoffs(args.value_or("cutoffs", "1:9:1"));
   const int kmax = int(args.integer_or("k-max", 10));
   if (kmax < 0 || kmax > 20) throw cli::UsageError("--k-max must be 0..20");
+  const double search_max = args.number_or("search-max", 2.0 * kmax);
+  if (!(search_max >= kmax) || search_max > 40)
+    throw cli::UsageError("--search-max must be in [k-max, 40]");
   const int order = int(args.integer_or("order", 4));
   const double ripple = args.number_or("ripple-db", 0.5);
   const auto resample = args.number("resample-hz");
@@ -377,7 +381,7 @@ int cmd_study(cli::Args& args) {
           return p.allFinite() ? dsp::davies_bouldin(p, labels) : NAN;
         };
         Eigen::VectorXd x0(2), lo = Eigen::VectorXd::Zero(2),
-                               hi = Eigen::VectorXd::Constant(2, double(kmax));
+                               hi = Eigen::VectorXd::Constant(2, search_max);
         x0 << double(s.best_k1), double(s.best_k2);
         const auto r = dsp::minimize_nelder_mead(f, x0, lo, hi, 0.5, 1e-4, 1e-9, 400);
         s.opt_k1 = r.x[0];
@@ -486,8 +490,9 @@ int cmd_study(cli::Args& args) {
       << clips.size() - used.size() << " skipped. "
       << "Filters " << families.size() << " x cut-offs " << cutoffs.size() << " ("
       << fmt(cutoffs.front()) << ".." << fmt(cutoffs.back()) << " Hz) x weights (k1, k2) in 0.."
-      << kmax << "; IIR order " << order << ", Chebyshev ripple " << fmt(ripple)
-      << " dB, IIR applied " << dsp::to_string(iir_app) << "; pelvis frame from the "
+      << kmax << " (the real-valued search in [0, " << fmt(search_max) << "]^2); IIR order "
+      << order << ", Chebyshev ripple " << fmt(ripple) << " dB, IIR applied "
+      << dsp::to_string(iir_app) << "; pelvis frame from the "
       << (pelvis_s == "root" ? "root joint's orientation" : "hips and spine") << "; "
       << (resample ? "every clip resampled to " + fmt(*resample) + " Hz"
                    : std::string("each clip at its own rate"))
