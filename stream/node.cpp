@@ -223,11 +223,10 @@ void Node::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns) {
       s.seen = shift >= 64 ? 0 : s.seen << shift;
     }
   }
-  if (!s.have_seq || seq > s.last_seq || seq < s.last_seq) {
-    s.last_seq = seq;
-    s.have_seq = true;
-    s.seen |= 1;
-  }
+  // Every path that reaches here accepts the frame as the stream's newest.
+  s.last_seq = seq;
+  s.have_seq = true;
+  s.seen |= 1;
   s.last_heard = steady::now();
   ++counters_.frames_in;
   const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
