@@ -375,6 +375,26 @@ TEST(Node, SenderRestartGetsFreshWindow) {
   EXPECT_EQ(ups.back().window_frames(), 19u);
 }
 
+// Senders repeat their description every second; the node recognises an identical repeat by
+// its bytes. A repeat must keep the stream and its window as they are (not restart them).
+TEST(Node, RepeatedDescriptionKeepsTheWindow) {
+  ks::NodeConfig cfg;
+  NodeHarness h(cfg);
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "rep", 5);
+  const auto d = description(c.info);
+  h.send(d);
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t s = 0; s < 30; ++s) {
+    h.send(frame(c, s, s));
+    if (s % 10 == 9) h.send(d);
+  }
+  h.wait_updates("rep", 27);
+  const auto ups = h.of("rep", true);
+  ASSERT_EQ(ups.size(), 27u);
+  EXPECT_EQ(ups.back().window_frames(), 29u);
+  for (const auto& u : ups) EXPECT_FALSE(u.ended());
+}
+
 // A silent stream is closed after the timeout with an 'ended' update; a cap bounds the number of
 // streams and refuses the one over it without disturbing the others.
 TEST(Node, TimeoutAndStreamCap) {
