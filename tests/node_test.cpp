@@ -488,7 +488,8 @@ TEST(Node, LabelsStillUnknownAndNearest) {
 // subscribers: ZeroMQ drops its messages past the high-water mark instead of blocking the node.
 TEST(Node, StuckSubscriberSlowsNobody) {
   ks::NodeConfig cfg;
-  cfg.pub_hwm = 1000;
+  cfg.pub_hwm = 5000;  // per subscriber: room for the healthy one to fall behind briefly
+  cfg.stream_timeout_s = 30;
   NodeHarness h(cfg);
   zmq::context_t ctx(1);
   zmq::socket_t stuck(ctx, zmq::socket_type::sub);
@@ -500,12 +501,12 @@ TEST(Node, StuckSubscriberSlowsNobody) {
   const SentClip c = sent_clip(cmu("modern/05_04.bvh"), "busy", 9);
   h.send(description(c.info));
   std::this_thread::sleep_for(20ms);
-  // 20000 updates of ~330 bytes: far more than the stuck subscriber's high-water mark and the
-  // kernel's socket buffers between the node and it can hold.
-  const std::size_t n = 20000;
+  // 40000 updates of ~330 bytes (13 MB): far more than the stuck subscriber's high-water mark
+  // and the kernel's socket buffers between the node and it (4 MiB at most) can hold.
+  const std::size_t n = 40000;
   for (std::size_t k = 0; k < n; ++k) {
     h.send(frame(c, k % c.positions.size(), k));
-    if (k % 50 == 49) h.poll(2ms);  // the healthy subscriber keeps reading
+    if (k % 25 == 24) h.poll(1ms);  // the healthy subscriber keeps reading
   }
   h.wait_updates("busy", n - 3);
   EXPECT_EQ(h.of("busy").size(), n - 3);
