@@ -36,8 +36,9 @@ RealFft::RealFft(std::size_t n, bool measure) : impl_(std::make_unique<Impl>()) 
   impl_->out = fftw_alloc_complex(n / 2 + 1);
   if (!impl_->in || !impl_->out) throw std::runtime_error("RealFft: out of memory");
   // FFTW_MEASURE would overwrite the buffers while planning; they hold nothing yet.
-  impl_->plan = fftw_plan_dft_r2c_1d(static_cast<int>(n), impl_->in, impl_->out,
-                                     measure ? FFTW_MEASURE : FFTW_ESTIMATE);
+  impl_->plan =
+      fftw_plan_dft_r2c_1d(static_cast<int>(n), impl_->in, impl_->out,
+                           (measure ? FFTW_MEASURE : FFTW_ESTIMATE) | FFTW_PRESERVE_INPUT);
   if (!impl_->plan)
     throw std::runtime_error("RealFft: FFTW could not plan n = " + std::to_string(n));
   std::fill(impl_->in, impl_->in + n, 0.0);

@@ -27,7 +27,7 @@ class RealFft {
   RealFft& operator=(const RealFft&) = delete;
 
   [[nodiscard]] std::size_t size() const noexcept;
-  /// The n real inputs; fill, then execute().
+  /// The n real inputs; fill, then execute(). execute() leaves them as they are.
   [[nodiscard]] std::span<double> input() noexcept;
   /// The n/2+1 complex outputs of the last execute().
   [[nodiscard]] std::span<const std::complex<double>> output() const noexcept;

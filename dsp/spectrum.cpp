@@ -143,7 +143,9 @@ std::span<const double> SpectrumAnalyzer::psd(std::span<const double> v) {
   double* in = p.fft.input().data();
   const double* w = window_.data();
   for (std::size_t i = 0; i < n; ++i) in[i] = v[i] * w[i];
-  std::fill(in + n, in + p.fft.size(), 0.0);
+  // The zero padding: only what an earlier, longer series left behind needs clearing.
+  if (n < p.zero_from) std::fill(in + n, in + p.zero_from, 0.0);
+  p.zero_from = n;
   p.fft.execute();
   // Interleaved re, im of the n_zp/2 + 1 outputs.
   const double* out = reinterpret_cast<const double*>(p.fft.output().data());

@@ -77,6 +77,7 @@ class SpectrumAnalyzer {
     std::vector<double> w1;  // f_m^k1 df
     std::vector<double> w2;  // f_m^k2 df
     std::vector<double> psd;
+    std::size_t zero_from = 0;  // fft input [zero_from, n_zp) is known to be zero
   };
   Plan& plan_for(std::size_t n);
 

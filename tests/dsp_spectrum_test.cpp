@@ -149,3 +149,22 @@ TEST(Motion, StationaryTrim) {
   // constant motion: nothing is above 0.75 * mean? every sample is (1 > 0.75).
   EXPECT_EQ(kd::stationary_trim(std::vector<double>(5, 1.0)), (kd::IndexRange{0, 5}));
 }
+
+// An analyzer reused for a shorter series after a longer one (a stream's window restarting)
+// must give the PSD of the short series alone: the zero padding is cleared where the long one
+// wrote, not assumed.
+TEST(Spectrum, ReuseAfterALongerSeries) {
+  std::vector<double> lng(1500), shrt(300);
+  for (std::size_t i = 0; i < lng.size(); ++i) lng[i] = 2.0 + std::sin(0.05 * double(i));
+  for (std::size_t i = 0; i < shrt.size(); ++i) shrt[i] = 1.0 + std::cos(0.3 * double(i));
+  kd::SpectrumAnalyzer reused(2000, 1.0 / 120.0, {1, 2});
+  (void)reused.features(lng);
+  const auto a = reused.features(shrt);
+  const std::vector<double> pa(reused.psd(shrt).begin(), reused.psd(shrt).end());
+  kd::SpectrumAnalyzer fresh(2000, 1.0 / 120.0, {1, 2});
+  const auto b = fresh.features(shrt);
+  const auto pb = fresh.psd(shrt);
+  EXPECT_EQ(a.q1, b.q1);
+  EXPECT_EQ(a.qc, b.qc);
+  for (std::size_t m = 0; m < pb.size(); ++m) ASSERT_EQ(pa[m], pb[m]) << m;
+}
