@@ -63,15 +63,6 @@ struct Result {
   }
 };
 
-void put_varint(std::string& out, std::uint64_t v) {
-  do {
-    unsigned char b = v & 0x7f;
-    v >>= 7;
-    if (v) b |= 0x80;
-    out.push_back(char(b));
-  } while (v);
-}
-
 // Envelope{frame = 2: SkeletonFrame{1 stream_id, 2 session (in head), 3 sequence, 4 capture
 // time, 5 positions, 6 root orientation (in tail)}}.
 void encode_frame(std::string& out, const std::string& head, std::uint64_t seq, std::uint64_t t_ns,
@@ -79,12 +70,12 @@ void encode_frame(std::string& out, const std::string& head, std::uint64_t seq, 
   std::string mid;
   mid.reserve(24);
   mid.push_back(char(0x18));
-  put_varint(mid, seq);
+  ks::append_varint(mid, seq);
   mid.push_back(char(0x20));
-  put_varint(mid, t_ns);
+  ks::append_varint(mid, t_ns);
   out.clear();
   out.push_back(char(0x12));
-  put_varint(out, head.size() + mid.size() + tail.size());
+  ks::append_varint(out, head.size() + mid.size() + tail.size());
   out += head;
   out += mid;
   out += tail;
@@ -220,18 +211,18 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   for (int p = 0; p < n; ++p) {
     std::string& h = heads[std::size_t(p)];
     h.push_back(char(0x0A));  // field 1, length-delimited: stream_id
-    put_varint(h, ids[std::size_t(p)].size());
+    ks::append_varint(h, ids[std::size_t(p)].size());
     h += ids[std::size_t(p)];
     h.push_back(char(0x10));  // field 2, varint: session
-    put_varint(h, std::uint64_t(p + 1));
+    ks::append_varint(h, std::uint64_t(p + 1));
   }
   for (std::size_t f = 0; f < frames; ++f) {
     std::string& t = tails[f];
     t.push_back(char(0x2A));  // field 5, packed floats: positions
-    put_varint(t, 4 * pos[f].size());
+    ks::append_varint(t, 4 * pos[f].size());
     t.append(reinterpret_cast<const char*>(pos[f].data()), 4 * pos[f].size());
     t.push_back(char(0x32));  // field 6, packed floats: root orientation
-    put_varint(t, 16);
+    ks::append_varint(t, 16);
     t.append(reinterpret_cast<const char*>(quat[f].data()), 16);
   }
   {

@@ -146,17 +146,9 @@ std::vector<std::vector<double>> filter_frequency_domain_many(
   const double df = rate / double(n_fft);
   std::vector<std::vector<double>> gains(specs.size(), std::vector<double>(n_fft / 2 + 1));
   for (std::size_t k = 0; k < specs.size(); ++k) {
-    const Sos* sos = nullptr;
-    Sos design_sos;
-    if (specs[k].family == FilterFamily::butterworth ||
-        specs[k].family == FilterFamily::chebyshev1) {
-      design_sos = design({specs[k].family == FilterFamily::chebyshev1 ? FilterKind::chebyshev1
-                                                                       : FilterKind::butterworth,
-                           specs[k].order, specs[k].cutoff_hz, rate, specs[k].ripple_db});
-      sos = &design_sos;
-    }
+    // the filters validated the specs and designed the IIR cascades already
     for (std::size_t m = 0; m < gains[k].size(); ++m)
-      gains[k][m] = frequency_domain_gain(specs[k], sos, double(m) * df, rate);
+      gains[k][m] = frequency_domain_gain(specs[k], &filters[k].sos(), double(m) * df, rate);
   }
   std::vector<std::vector<double>> out(specs.size(), std::vector<double>(frames.size()));
   std::vector<std::complex<double>> spectrum(n_fft / 2 + 1);

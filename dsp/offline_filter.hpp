@@ -56,6 +56,8 @@ class OfflineFilter {
   [[nodiscard]] std::vector<double> apply_columns(std::span<const double> frames,
                                                   std::size_t channels) const;
   [[nodiscard]] const OfflineFilterSpec& spec() const noexcept { return spec_; }
+  /// The designed cascade (IIR families; empty for Gaussian and ideal).
+  [[nodiscard]] const Sos& sos() const noexcept { return sos_; }
 
  private:
   OfflineFilterSpec spec_;

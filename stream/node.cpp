@@ -258,19 +258,8 @@ void Node::publish_update(StreamState& s, const PipelineOutput& out, const wire:
   }
   *u.mutable_settings() = settings_msg_;
   u.set_frames_bridged(std::uint32_t(s.pipeline->frames_bridged()));
-  if (config_.coalesce_us <= 0) {
-    const std::uint64_t pub_ns = now_ns();
-    u.set_publish_time_ns(pub_ns);
-    u.SerializeToString(&out_);
-    send_message(s.topic, out_);
-    ++counters_.updates_out;
-    const std::uint64_t lat = pub_ns > receive_ns ? (pub_ns - receive_ns) / 1000 : 0;
-    if (latencies_us_.size() < latencies_us_.capacity())
-      latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
-    return;
-  }
-  // publish_time is stamped when the batch is flushed: serialise now without it, and append
-  // the field (proto3 field 6, fixed... varint) at flush time.
+  // Updates are queued and handed to ZeroMQ by flush_pending(), which stamps publish_time:
+  // serialise now without it, flush_pending() appends the field.
   if (pending_count_ == pending_.size()) pending_.emplace_back();
   Pending& p = pending_[pending_count_++];
   if (pending_count_ == 1) pending_since_ = steady::now();
@@ -278,7 +267,7 @@ void Node::publish_update(StreamState& s, const PipelineOutput& out, const wire:
   u.clear_publish_time_ns();
   u.SerializeToString(&p.body);
   p.receive_ns = receive_ns;
-  if (pending_count_ >= 64) flush_pending();
+  if (pending_count_ >= 64 || config_.coalesce_us <= 0) flush_pending();
 }
 
 void Node::send_message(const std::string& topic, const std::string& body) {
@@ -290,16 +279,10 @@ void Node::flush_pending() {
   const std::uint64_t pub_ns = now_ns();
   for (std::size_t i = 0; i < pending_count_; ++i) {
     Pending& p = pending_[i];
-    // Appending a field to a serialised message is valid protobuf (the last value wins, and
-    // publish_time_ns was cleared before serialising): tag (6 << 3 | varint) then the value.
-    std::uint64_t v = pub_ns;
+    // Appending a field to a serialised message is valid protobuf (publish_time_ns was cleared
+    // before serialising): tag (field 6, varint) then the value.
     p.body.push_back(char(6 << 3));
-    do {
-      unsigned char b = v & 0x7f;
-      v >>= 7;
-      if (v) b |= 0x80;
-      p.body.push_back(char(b));
-    } while (v);
+    append_varint(p.body, pub_ns);
     send_message(p.topic, p.body);
     ++counters_.updates_out;
     const std::uint64_t lat = pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0;
@@ -378,6 +361,7 @@ void Node::run(const std::atomic<bool>& stop) {
   for (auto& s : inputs_) zs.push_back(s.get());
   std::vector<int> fds;
   for (auto& u : udp_) fds.push_back(u->native_handle());
+  Poller poller(zs, fds);
   auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(
                                          std::chrono::duration<double>(config_.status_interval_s));
   auto next_sweep = steady::now() + std::chrono::milliseconds(100);
@@ -389,16 +373,16 @@ void Node::run(const std::atomic<bool>& stop) {
     // Light load: flush as soon as the inputs are idle (poll 0). Heavy load (> 20000 messages/s
     // over the last 10 ms): wait up to 1 ms for more, so a batch gathers.
     const int wait_ms = !pending_count_ ? 20 : (busy ? 1 : 0);
-    const auto ready = poll_readable(zs, fds, wait_ms);
+    const bool idle = !poller.wait(wait_ms);
     const auto round_start = steady::now();
     // Drain at most a bounded batch per socket and round, so no input starves the others.
     for (std::size_t i = 0; i < zs.size(); ++i) {
-      if (!ready[i]) continue;
+      if (!poller.readable(i)) continue;
       for (int n = 0; n < 4096 && zs[i]->recv(msg, zmq::recv_flags::dontwait); ++n)
         handle(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns());
     }
     for (std::size_t i = 0; i < udp_.size(); ++i) {
-      if (!ready[zs.size() + i]) continue;
+      if (!poller.readable(zs.size() + i)) continue;
       for (int n = 0; n < 64; ++n) {  // up to 64 x 64 datagrams per round
         const auto& batch = udp_[i]->receive_batch();
         if (batch.empty()) break;
@@ -407,7 +391,8 @@ void Node::run(const std::atomic<bool>& stop) {
       }
     }
     const auto now = steady::now();
-    max_round_us_ = std::max(max_round_us_, std::chrono::duration<double, std::micro>(now - round_start).count());
+    max_round_us_ = std::max(max_round_us_,
+                             std::chrono::duration<double, std::micro>(now - round_start).count());
     if (now - window_start >= std::chrono::milliseconds(10)) {
       const std::uint64_t total = counters_.frames_in;
       busy = double(total - window_start_count) /
@@ -416,7 +401,6 @@ void Node::run(const std::atomic<bool>& stop) {
       window_start_count = total;
       window_start = now;
     }
-    const bool idle = std::none_of(ready.begin(), ready.end(), [](bool b) { return b; });
     if (pending_count_ &&
         (idle ||
          now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))

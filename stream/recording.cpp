@@ -9,6 +9,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "wire.hpp"
+
 namespace kinespec::stream {
 
 RecordingWriter::RecordingWriter(const std::string& path) : path_(path) {
@@ -33,13 +35,7 @@ void RecordingWriter::append(std::uint64_t t, const wire::Envelope& env) {
   *entry_.mutable_envelope() = env;
   const std::size_t len = entry_.ByteSizeLong();
   buf_.clear();
-  std::size_t v = len;
-  do {
-    unsigned char b = v & 0x7f;
-    v >>= 7;
-    if (v) b |= 0x80;
-    buf_.push_back(static_cast<char>(b));
-  } while (v);
+  append_varint(buf_, len);
   const std::size_t head = buf_.size();
   buf_.resize(head + len);
   entry_.SerializeWithCachedSizesToArray(reinterpret_cast<std::uint8_t*>(buf_.data() + head));

@@ -111,13 +111,6 @@ UdpReceiver::UdpReceiver(const std::string& hp, int rcvbuf) : socket_(io_) {
   socket_.non_blocking(true);
 }
 
-std::optional<std::string_view> UdpReceiver::receive() {
-  boost::system::error_code ec;
-  const std::size_t n = socket_.receive(asio::buffer(buffer_.data(), buffer_.size()), 0, ec);
-  if (ec) return std::nullopt;
-  return std::string_view(buffer_.data(), n);
-}
-
 const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max) {
   constexpr std::size_t kSlot = 65536;  // any UDP datagram fits: 4 MiB for 64 slots
   max = std::min<std::size_t>(max, 64);
@@ -137,36 +130,25 @@ const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max)
   return batch_;
 }
 
-bool UdpReceiver::receive(std::string& buf) {
-  const auto v = receive();
-  if (!v) {
-    buf.clear();
-    return false;
-  }
-  buf.assign(v->data(), v->size());
-  return true;
-}
-
 std::string UdpReceiver::describe() const {
   const auto ep = socket_.local_endpoint();
   return "udp " + ep.address().to_string() + ":" + std::to_string(ep.port());
 }
 
-std::vector<bool> poll_readable(const std::vector<zmq::socket_t*>& zs, const std::vector<int>& fds,
-                                int timeout_ms) {
-  std::vector<zmq::pollitem_t> items;
-  for (auto* s : zs) items.push_back({s->handle(), 0, ZMQ_POLLIN, 0});
-  for (int fd : fds) items.push_back({nullptr, fd, ZMQ_POLLIN, 0});
-  std::vector<bool> out(items.size(), false);
-  if (items.empty()) return out;
+Poller::Poller(const std::vector<zmq::socket_t*>& zs, const std::vector<int>& fds) {
+  for (auto* s : zs) items_.push_back({s->handle(), 0, ZMQ_POLLIN, 0});
+  for (int fd : fds) items_.push_back({nullptr, fd, ZMQ_POLLIN, 0});
+}
+
+bool Poller::wait(int timeout_ms) {
+  for (auto& it : items_) it.revents = 0;
+  if (items_.empty()) return false;
   try {
-    zmq::poll(items.data(), items.size(), std::chrono::milliseconds(timeout_ms));
+    return zmq::poll(items_.data(), items_.size(), std::chrono::milliseconds(timeout_ms)) > 0;
   } catch (const zmq::error_t& e) {
     if (e.num() != EINTR) throw;
-    return out;
+    return false;
   }
-  for (std::size_t i = 0; i < items.size(); ++i) out[i] = (items[i].revents & ZMQ_POLLIN) != 0;
-  return out;
 }
 
 std::string bind_socket(zmq::socket_t& sock, const std::string& ep) {

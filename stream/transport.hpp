@@ -40,11 +40,6 @@ class Sink {
 class UdpReceiver {
  public:
   explicit UdpReceiver(const std::string& host_port, int receive_buffer_bytes = 8 << 20);
-  /// The next datagram into `buf` (resized to its length), or false if none is waiting.
-  [[nodiscard]] bool receive(std::string& buf);
-  /// The next datagram as a view into the receiver's own buffer (valid until the next call),
-  /// or an empty optional if none is waiting. No allocation, no copy.
-  [[nodiscard]] std::optional<std::string_view> receive();
   /// Up to `max` waiting datagrams at once (one recvmmsg system call on the Asio socket's
   /// descriptor), as views valid until the next call. Empty if none is waiting.
   [[nodiscard]] const std::vector<std::string_view>& receive_batch(std::size_t max = 64);
@@ -55,15 +50,23 @@ class UdpReceiver {
  private:
   boost::asio::io_context io_;
   boost::asio::ip::udp::socket socket_;
-  std::vector<char> buffer_ = std::vector<char>(65536);
   std::vector<char> batch_buf_;  // receive_batch(): 64 slots of 64 KiB
   std::vector<std::string_view> batch_;
 };
 
-/// Blocks up to `timeout_ms` until one of `zmq_sockets` or `fds` is readable (zmq_poll).
-/// Returns the readable flags in the same order: zmq sockets first, then fds.
-std::vector<bool> poll_readable(const std::vector<zmq::socket_t*>& zmq_sockets,
-                                const std::vector<int>& fds, int timeout_ms);
+/// zmq_poll over a fixed set of ZeroMQ sockets and file descriptors, its item list built once
+/// (no allocation per wait). Items are numbered zmq sockets first, then fds. One thread.
+class Poller {
+ public:
+  Poller(const std::vector<zmq::socket_t*>& zmq_sockets, const std::vector<int>& fds);
+  /// Blocks up to `timeout_ms` until an item is readable; false if none is (timeout, EINTR).
+  bool wait(int timeout_ms);
+  /// Whether item i was readable at the last wait().
+  [[nodiscard]] bool readable(std::size_t i) const { return (items_[i].revents & ZMQ_POLLIN) != 0; }
+
+ private:
+  std::vector<zmq::pollitem_t> items_;
+};
 
 /// Binds or connects `sock` to `endpoint`; for "tcp://HOST:0" binding picks a free port and the
 /// return value is the endpoint actually bound. Throws std::runtime_error naming the endpoint.

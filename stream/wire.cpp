@@ -145,6 +145,15 @@ std::optional<DropReason> parse_envelope(std::string_view bytes, wire::Envelope&
   return std::nullopt;
 }
 
+void append_varint(std::string& out, std::uint64_t v) {
+  do {
+    unsigned char b = v & 0x7f;
+    v >>= 7;
+    if (v) b |= 0x80;
+    out.push_back(static_cast<char>(b));
+  } while (v);
+}
+
 std::uint64_t now_ns() noexcept {
   return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
                                         std::chrono::system_clock::now().time_since_epoch())

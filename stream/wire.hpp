@@ -87,6 +87,10 @@ void to_wire(const FrameData& f, wire::SkeletonFrame* out);
 [[nodiscard]] std::optional<DropReason> parse_envelope(std::string_view bytes,
                                                        wire::Envelope& env) noexcept;
 
+/// Appends v as a protobuf base-128 varint (used where kinespec writes protobuf framing by hand:
+/// recording length prefixes, the publish time appended to a batched update).
+void append_varint(std::string& out, std::uint64_t v);
+
 /// CLOCK_REALTIME in ns since the epoch (the clock of capture / receive / publish stamps).
 [[nodiscard]] std::uint64_t now_ns() noexcept;
 

@@ -76,9 +76,9 @@ int cmd_record(cli::Args& args) {
   for (auto& s : zs) zp.push_back(s.get());
   std::vector<int> fds;
   for (auto& u : udp) fds.push_back(u->native_handle());
+  stream::Poller poller(zp, fds);
 
   wire::Envelope env;
-  std::string buf;
   std::uint64_t frames = 0, descriptions = 0;
   std::array<std::uint64_t, stream::kDropReasons> drops{};
   auto handle = [&](std::string_view bytes) {
@@ -98,16 +98,20 @@ int cmd_record(cli::Args& args) {
     if (duration >= 0 &&
         std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration))
       break;
-    const auto ready = stream::poll_readable(zp, fds, 50);
+    poller.wait(50);
     for (std::size_t i = 0; i < zp.size(); ++i) {
-      if (!ready[i]) continue;
+      if (!poller.readable(i)) continue;
       zmq::message_t m;
       while (zp[i]->recv(m, zmq::recv_flags::dontwait))
         handle(std::string_view(static_cast<const char*>(m.data()), m.size()));
     }
     for (std::size_t i = 0; i < udp.size(); ++i) {
-      if (!ready[zp.size() + i]) continue;
-      while (udp[i]->receive(buf)) handle(buf);
+      if (!poller.readable(zp.size() + i)) continue;
+      while (true) {
+        const auto& batch = udp[i]->receive_batch();
+        if (batch.empty()) break;
+        for (const auto d : batch) handle(d);
+      }
     }
   }
   writer.sync();

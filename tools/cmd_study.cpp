@@ -182,8 +182,14 @@ int cmd_study(cli::Args& args) {
         ClipData& c = clips[i];
         c.meta = listed[i];
         try {
-          const auto lc = mocap::load_clip(c.meta.path, c.meta.rate_hz);
-          c.file_rate_hz = mocap::read_clip(c.meta.path).rate_hz();
+          auto lc = mocap::load_clip(c.meta.path);
+          c.file_rate_hz = lc.clip.rate_hz();
+          if (c.meta.rate_hz) {  // the manifest's rate
+            if (!(*c.meta.rate_hz > 0 && std::isfinite(*c.meta.rate_hz)))
+              throw std::runtime_error(c.meta.path + ": MANIFEST.tsv rate " + fmt(*c.meta.rate_hz) +
+                                       " Hz must be > 0");
+            lc.clip.frame_time_s = 1.0 / *c.meta.rate_hz;
+          }
           auto in = mocap::feature_input(lc.clip, lc.profile, pelvis);
           c.skeleton = lc.profile.name;
           c.format = lc.clip.format;
