@@ -9,6 +9,7 @@
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
@@ -46,6 +47,7 @@ struct Options {
   int hop = 1;
   bool search = false;
   std::string coalesce_us = "200";  // node --coalesce-us
+  std::string slow_file;            // --slow FILE: every update over 2 ms, for a timeline
   bool burst =
       false;  // all performers' frames at the same instant instead of spread over the period
 };
@@ -58,6 +60,9 @@ struct Result {
   double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
   double node_max_round_us = 0;          // the node's longest processing round (its status)
+  // where the latency goes, p50 / p99 (us): send -> node receive (socket queue, node busy),
+  // node receive -> publish (processing, coalescing), publish -> subscriber (ZeroMQ, TCP, reader)
+  double in_p50 = 0, in_p99 = 0, proc_p50 = 0, proc_p99 = 0, out_p50 = 0, out_p99 = 0;
   bool ok() const {
     return updates == expected && node_drops == 0 && node_in == sent && p99 < 2000;
   }
@@ -110,6 +115,12 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(pub_port);
   const pid_t node = ::fork();
   if (node == 0) {
+    if (const char* c = std::getenv("PIN_NODE")) {
+      cpu_set_t set;
+      CPU_ZERO(&set);
+      CPU_SET(std::atoi(c), &set);
+      sched_setaffinity(0, sizeof set, &set);
+    }
     const std::string hop = std::to_string(o.hop);
     ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub",
             pub.c_str(), "--hop", hop.c_str(), "--log-level", "warn", "--max-streams", "100000",
@@ -118,6 +129,12 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     std::_Exit(127);
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  if (const char* c = std::getenv("PIN_TOOL")) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(std::atoi(c), &set);
+    sched_setaffinity(0, sizeof set, &set);
+  }
 
   zmq::context_t ctx(1);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
@@ -130,8 +147,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
 
   std::atomic<bool> done{false};
   std::atomic<bool> measuring{false};  // set a second into the run: start-up rounds do not count
-  std::vector<std::uint32_t> lat;
-  lat.reserve(std::size_t(double(n) * o.rate * (o.seconds + 2)));
+  std::vector<std::uint32_t> lat, lat_in, lat_proc, lat_out;
+  std::vector<std::array<std::uint64_t, 4>> slow;  // capture, node receive, publish, subscriber
+  for (auto* v : {&lat, &lat_in, &lat_proc, &lat_out})
+    v->reserve(std::size_t(double(n) * o.rate * (o.seconds + 2)));
   std::uint64_t updates = 0, node_in = 0, node_drops = 0;
   double node_max_round_us = 0;
   std::thread reader([&] {
@@ -159,6 +178,14 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         got = true;  // quiet = no updates (the status keeps coming)
         ++updates;
         lat.push_back(std::uint32_t((now - u.capture_time_ns()) / 1000));
+        auto us = [](std::uint64_t a, std::uint64_t b) {
+          return std::uint32_t(b > a ? (b - a) / 1000 : 0);
+        };
+        lat_in.push_back(us(u.capture_time_ns(), u.receive_time_ns()));
+        lat_proc.push_back(us(u.receive_time_ns(), u.publish_time_ns()));
+        lat_out.push_back(us(u.publish_time_ns(), now));
+        if (lat.back() > 2000 && slow.size() < 100000)
+          slow.push_back({u.capture_time_ns(), u.receive_time_ns(), u.publish_time_ns(), now});
       }
       if (got) quiet_since = std::chrono::steady_clock::now();
       if (done && std::chrono::steady_clock::now() - quiet_since > std::chrono::milliseconds(1500))
@@ -194,6 +221,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::uint64_t sent = 0, refused = 0, sender_late_groups = 0;
   double sender_late_max_us = 0;
   const auto start = std::chrono::steady_clock::now();
+  const std::uint64_t start_ns = ks::now_ns();
   // Performers are independent senders: performer p sends frame k at (k + p / n) / rate (with
   // --burst, all at k / rate, as if one capture system sent every performer at once).
   const int groups = o.burst ? 1 : std::min(n, 50);  // wake-ups per period
@@ -297,6 +325,14 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   int status = 0;
   ::waitpid(node, &status, 0);
 
+  if (!o.slow_file.empty()) {
+    std::ofstream out(o.slow_file);
+    out << "# updates over 2 ms: capture time (ms since the first frame), then us spent "
+           "send->node, node->publish, publish->subscriber\n";
+    for (const auto& e : slow)
+      out << double(e[0] - start_ns) / 1e6 << ' ' << (e[1] - e[0]) / 1000 << ' '
+          << (e[2] - e[1]) / 1000 << ' ' << (e[3] - e[2]) / 1000 << '\n';
+  }
   Result r;
   r.performers = n;
   r.sent = sent;
@@ -307,11 +343,17 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.expected = std::uint64_t(n) *
                ((total - 3) / std::uint64_t(o.hop) + ((total - 3) % std::uint64_t(o.hop) ? 1 : 0));
   if (o.hop == 1) r.expected = std::uint64_t(n) * (total - 3);
-  std::sort(lat.begin(), lat.end());
-  auto pct = [&](double q) {
-    return lat.empty() ? 0.0
-                       : double(lat[std::min(lat.size() - 1, std::size_t(q * double(lat.size())))]);
+  for (auto* v : {&lat, &lat_in, &lat_proc, &lat_out}) std::sort(v->begin(), v->end());
+  auto pct_of = [](const std::vector<std::uint32_t>& v, double q) {
+    return v.empty() ? 0.0 : double(v[std::min(v.size() - 1, std::size_t(q * double(v.size())))]);
   };
+  auto pct = [&](double q) { return pct_of(lat, q); };
+  r.in_p50 = pct_of(lat_in, 0.5);
+  r.in_p99 = pct_of(lat_in, 0.99);
+  r.proc_p50 = pct_of(lat_proc, 0.5);
+  r.proc_p99 = pct_of(lat_proc, 0.99);
+  r.out_p50 = pct_of(lat_out, 0.5);
+  r.out_p99 = pct_of(lat_out, 0.99);
   r.p50 = pct(0.5);
   r.p90 = pct(0.9);
   r.p99 = pct(0.99);
@@ -340,8 +382,11 @@ void print(const Result& r, const Options& o) {
       o.burst ? " (burst)" : "");
   std::printf(
       "    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late; "
-      "node: longest processing round %.0f us\n",
-      r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us);
+      "node: longest processing round %.0f us\n"
+      "    latency p50/p99 us: send->node %.0f/%.0f, node receive->publish %.0f/%.0f, "
+      "publish->subscriber %.0f/%.0f\n",
+      r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us, r.in_p50,
+      r.in_p99, r.proc_p50, r.proc_p99, r.out_p50, r.out_p99);
   std::fflush(stdout);
 }
 
@@ -374,10 +419,12 @@ int main(int argc, char** argv) {
       o.burst = true;
     else if (a == "--coalesce-us")
       o.coalesce_us = next();
+    else if (a == "--slow")
+      o.slow_file = next();
     else {
       std::fprintf(stderr,
                    "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] "
-                   "[--hop H] [--coalesce-us U] [--burst] [--search]\n");
+                   "[--hop H] [--coalesce-us U] [--burst] [--search] [--slow FILE]\n");
       return 2;
     }
   }

@@ -82,7 +82,6 @@ Node::Node(NodeConfig config, Model model)
   sm.set_hop_frames(config_.pipeline.hop_frames);
   sm.set_k1(config_.pipeline.weights.k1);
   sm.set_k2(config_.pipeline.weights.k2);
-  latencies_us_.reserve(1 << 20);
 }
 
 Node::~Node() = default;
@@ -103,7 +102,16 @@ void Node::drop(DropReason r, const std::string& id) {
   }
 }
 
-void Node::handle(std::string_view bytes, std::uint64_t receive_ns) {
+void Node::ingest(std::string_view bytes, std::uint64_t receive_ns) {
+  // Senders repeat their description every second (500 of them at once from one capture system):
+  // an identical repeat only says the stream is alive, and costs a hash lookup of its bytes
+  // instead of a parse (~2 us for 38 joints). 0x0A = field 1 (description), length-delimited.
+  if (!bytes.empty() && bytes[0] == 0x0A) {
+    if (auto it = by_description_.find(bytes); it != by_description_.end()) {
+      it->second->last_heard = steady::now();
+      return;
+    }
+  }
   if (auto why = parse_envelope(bytes, env_)) {
     drop(*why, "");
     return;
@@ -114,14 +122,18 @@ void Node::handle(std::string_view bytes, std::uint64_t receive_ns) {
     on_frame(env_.frame(), receive_ns);
 }
 
+void Node::remember_description(StreamState& s, std::string_view bytes) {
+  if (!s.description_bytes.empty()) by_description_.erase(s.description_bytes);
+  s.description_bytes.assign(bytes);
+  by_description_[s.description_bytes] = &s;  // the key views the state's own copy
+}
+
+void Node::erase_stream(Streams::iterator it) {
+  by_description_.erase(it->second->description_bytes);
+  streams_.erase(it);  // frees the stream's memory
+}
+
 void Node::on_description(const wire::StreamDescription& d, std::string_view bytes) {
-  // Senders repeat their description every second: an identical repeat only says the stream is
-  // alive, and must cost a comparison, not a validation (500 of them arrive each second).
-  if (auto it = streams_.find(d.stream_id());
-      it != streams_.end() && it->second->description_bytes == bytes) {
-    it->second->last_heard = steady::now();
-    return;
-  }
   std::string why;
   auto info = from_wire(d, &why);
   if (!info) {
@@ -133,14 +145,14 @@ void Node::on_description(const wire::StreamDescription& d, std::string_view byt
   auto it = streams_.find(info->stream_id);
   if (it != streams_.end()) {
     StreamState& s = *it->second;
-    if (s.info == *info) {
+    if (s.info == *info) {  // the same description in other bytes (e.g. fields reordered)
       s.last_heard = steady::now();
-      s.description_bytes.assign(bytes);
+      remember_description(s, bytes);
       return;
     }
     // A new session (or a changed skeleton): the sender restarted.
     publish_ended(s, "restart");
-    streams_.erase(it);
+    erase_stream(it);
   } else if (streams_.size() >= config_.max_streams) {
     ++counters_.streams_refused;
     drop(DropReason::stream_cap, info->stream_id);
@@ -163,7 +175,7 @@ void Node::on_description(const wire::StreamDescription& d, std::string_view byt
     return;
   }
   st->info = std::move(*info);
-  st->description_bytes.assign(bytes);
+  remember_description(*st, bytes);
   st->profile = *profile;
   st->topic = "f/" + st->info.stream_id;
   st->last_heard = steady::now();
@@ -285,9 +297,7 @@ void Node::flush_pending() {
     append_varint(p.body, pub_ns);
     send_message(p.topic, p.body);
     ++counters_.updates_out;
-    const std::uint64_t lat = pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0;
-    if (latencies_us_.size() < latencies_us_.capacity())
-      latencies_us_.push_back(std::uint32_t(std::min<std::uint64_t>(lat, 0xffffffffu)));
+    latencies_us_.add(pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0);
   }
   pending_count_ = 0;
 }
@@ -325,17 +335,11 @@ void Node::publish_status() {
   st.set_streams_closed(counters_.streams_closed);
   st.set_max_round_us(max_round_us_);
   max_round_us_ = 0;
-  if (!latencies_us_.empty()) {
-    auto pct = [&](double p) {
-      const std::size_t k =
-          std::min(latencies_us_.size() - 1, std::size_t(p * double(latencies_us_.size())));
-      std::nth_element(latencies_us_.begin(), latencies_us_.begin() + long(k), latencies_us_.end());
-      return double(latencies_us_[k]);
-    };
-    st.set_latency_p50_us(pct(0.50));
-    st.set_latency_p90_us(pct(0.90));
-    st.set_latency_p99_us(pct(0.99));
-    st.set_latency_max_us(double(*std::max_element(latencies_us_.begin(), latencies_us_.end())));
+  if (latencies_us_.count()) {
+    st.set_latency_p50_us(latencies_us_.percentile(0.50));
+    st.set_latency_p90_us(latencies_us_.percentile(0.90));
+    st.set_latency_p99_us(latencies_us_.percentile(0.99));
+    st.set_latency_max_us(double(latencies_us_.max()));
     latencies_us_.clear();
   }
   st.SerializeToString(&out_);
@@ -349,7 +353,7 @@ void Node::close_idle_streams() {
   for (auto it = streams_.begin(); it != streams_.end();) {
     if (now - it->second->last_heard > limit) {
       publish_ended(*it->second, "timeout");
-      it = streams_.erase(it);  // frees the stream's memory
+      erase_stream(it++);
     } else {
       ++it;
     }
@@ -379,7 +383,7 @@ void Node::run(const std::atomic<bool>& stop) {
     for (std::size_t i = 0; i < zs.size(); ++i) {
       if (!poller.readable(i)) continue;
       for (int n = 0; n < 4096 && zs[i]->recv(msg, zmq::recv_flags::dontwait); ++n)
-        handle(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns());
+        ingest(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns());
     }
     for (std::size_t i = 0; i < udp_.size(); ++i) {
       if (!poller.readable(zs.size() + i)) continue;
@@ -387,7 +391,7 @@ void Node::run(const std::atomic<bool>& stop) {
         const auto& batch = udp_[i]->receive_batch();
         if (batch.empty()) break;
         const std::uint64_t t = now_ns();
-        for (const auto d : batch) handle(d, t);
+        for (const auto d : batch) ingest(d, t);
       }
     }
     const auto now = steady::now();
@@ -419,6 +423,7 @@ void Node::run(const std::atomic<bool>& stop) {
   flush_pending();
   for (auto& [id, s] : streams_) publish_ended(*s, "shutdown");
   streams_.clear();
+  by_description_.clear();
   publish_status();
 }
 

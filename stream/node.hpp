@@ -15,9 +15,11 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <unordered_map>
 #include <vector>
 
+#include "latency_histogram.hpp"
 #include "model.hpp"
 #include "performer.hpp"
 #include "transport.hpp"
@@ -70,9 +72,16 @@ class Node {
   [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
   [[nodiscard]] const NodeCounters& counters() const { return counters_; }
 
+  /// What run() does with every message it receives (an Envelope's bytes, received at
+  /// receive_ns): public so that benchmarks can measure the work per message without sockets.
+  /// Updates it produces are handed to ZeroMQ by the next flush (run() does that).
+  void ingest(std::string_view bytes, std::uint64_t receive_ns);
+  /// Hands pending updates to ZeroMQ.
+  void flush_pending();
+
  private:
   struct StreamState;
-  void handle(std::string_view bytes, std::uint64_t receive_ns);
+  using Streams = std::unordered_map<std::string, std::unique_ptr<StreamState>>;
   void on_description(const wire::StreamDescription& d, std::string_view bytes);
   void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns);
   void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
@@ -80,8 +89,9 @@ class Node {
   void publish_ended(StreamState& s, const std::string& reason);
   void publish_status();
   void send_message(const std::string& topic, const std::string& body);
-  void flush_pending();
   void close_idle_streams();
+  void remember_description(StreamState& s, std::string_view bytes);
+  void erase_stream(Streams::iterator it);
   void drop(DropReason r, const std::string& stream_id);
 
   NodeConfig config_;
@@ -94,7 +104,9 @@ class Node {
   std::vector<std::unique_ptr<UdpReceiver>> udp_;
   std::string pub_endpoint_;
   std::vector<std::string> pull_endpoints_;
-  std::unordered_map<std::string, std::unique_ptr<StreamState>> streams_;
+  Streams streams_;
+  /// Each stream's description bytes (the key views StreamState::description_bytes) -> stream.
+  std::unordered_map<std::string_view, StreamState*> by_description_;
   NodeCounters counters_;
   std::array<bool, kDropReasons> warned_{};
   wire::Envelope env_;
@@ -103,8 +115,8 @@ class Node {
   wire::PipelineSettings settings_msg_;
   std::string out_;
   std::vector<double> distances_;
-  std::vector<std::uint32_t> latencies_us_;
-  double max_round_us_ = 0;  // longest processing round since the last status
+  LatencyHistogram latencies_us_;  // receive -> publish of the updates since the last status
+  double max_round_us_ = 0;        // longest processing round since the last status
   struct Pending {
     std::string topic, body;
     std::uint64_t receive_ns = 0;

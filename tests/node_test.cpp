@@ -436,6 +436,42 @@ TEST(Node, TimeoutAndStreamCap) {
   for (std::uint64_t s = 0; s < 5; ++s) h.send(frame(x, s, s));
   h.wait_updates("x", 2);
   EXPECT_EQ(h.of("x").size(), 2u);
+  // the closed stream's description, byte for byte again, starts it afresh (the node recognises
+  // repeats by their bytes: a closed stream's bytes must be forgotten with it)
+  h.send(description(a.info));
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t s = 0; s < 5; ++s) h.send(frame(a, s, s));
+  h.wait_updates("a", 7 + 2);
+  const auto again = h.of("a");
+  ASSERT_EQ(again.size(), 7u + 2u);
+  EXPECT_EQ(again.back().window_frames(), 4u);  // 5 frames, 4 speeds: a fresh window
+}
+
+// The node's latency percentiles come from a histogram of whole microseconds: the same values
+// as sorting (index floor(p n) of the sorted values), checked on random data of several scales,
+// including values past the histogram's range (counted at its end; the maximum stays exact).
+TEST(LatencyHistogram, PercentilesEqualSorting) {
+  std::mt19937_64 rng(7);
+  ks::LatencyHistogram h;
+  for (int round = 0; round < 3; ++round) {  // reused after clear()
+    std::vector<std::uint64_t> v;
+    std::lognormal_distribution<double> d(5.0 + round, 1.5);
+    for (int i = 0; i < 20000 + 777 * round; ++i) v.push_back(std::uint64_t(d(rng)));
+    v.push_back(5'000'000);  // 5 s: past the range
+    for (auto x : v) h.add(x);
+    std::vector<std::uint64_t> s = v;
+    for (auto& x : s) x = std::min<std::uint64_t>(x, ks::LatencyHistogram::kMaxUs);
+    std::sort(s.begin(), s.end());
+    ASSERT_EQ(h.count(), v.size());
+    EXPECT_EQ(h.max(), 5'000'000u);
+    for (double p : {0.0, 0.1, 0.5, 0.9, 0.99, 0.999, 1.0}) {
+      const std::size_t k = std::min(s.size() - 1, std::size_t(p * double(s.size())));
+      EXPECT_EQ(h.percentile(p), s[k]) << "p " << p << " round " << round;
+    }
+    h.clear();
+    EXPECT_EQ(h.count(), 0u);
+    EXPECT_EQ(h.percentile(0.5), 0u);
+  }
 }
 
 // Labels: 'still' for a window without motion, 'unknown' far from every category, "" until the

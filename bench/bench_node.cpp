@@ -1,0 +1,121 @@
+// The node's work per message, without sockets on the ingest side: Node::ingest() of frames of
+// N performers (frames of modern/05_04.bvh, 38 joints + root orientation, as the load tool
+// sends them), of repeated descriptions, and the protobuf parse alone. Updates go to the node's
+// PUB socket with no subscriber connected (ZeroMQ discards them at once), so the cost of TCP
+// sends is not in these figures; bench/load_node measures the whole path.
+//   build/bench/bench_node [--benchmark_filter=...]   (KINESPEC_CMU_DIR overrides the folder)
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "mocap/feature_input.hpp"
+#include "stream/log.hpp"
+#include "stream/node.hpp"
+#include "stream/replay.hpp"
+#include "stream/wire.hpp"
+
+namespace ks = kinespec::stream;
+namespace km = kinespec::mocap;
+namespace wire = kinespec::wire;
+
+namespace {
+
+struct Fixture {
+  km::LoadedClip clip;
+  std::vector<std::vector<float>> pos;
+  std::vector<std::array<float, 4>> quat;
+
+  Fixture() {
+    const char* env = std::getenv("KINESPEC_CMU_DIR");
+    clip = km::load_clip(std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/modern/05_04.bvh");
+    pos.resize(clip.clip.frames);
+    quat.resize(clip.clip.frames);
+    km::Pose pose;
+    for (std::size_t f = 0; f < clip.clip.frames; ++f)
+      km::world_frame(clip.clip, f, pose, pos[f], quat[f]);
+  }
+  std::string description(int p) const {
+    ks::StreamInfo info = ks::describe_clip(clip, std::string(1, 'p').append(std::to_string(p)),
+                                            std::uint32_t(p + 1));
+    info.rate_hz = 120;
+    wire::Envelope e;
+    ks::to_wire(info, e.mutable_description());
+    return e.SerializeAsString();
+  }
+  void frame(int p, std::uint64_t seq, std::string& out) const {
+    ks::FrameData f;
+    f.stream_id = std::string(1, 'p').append(std::to_string(p));
+    f.session = std::uint32_t(p + 1);
+    f.sequence = seq;
+    f.capture_time_ns = ks::now_ns();
+    const std::size_t k = (seq + std::size_t(p) * 7) % pos.size();
+    f.positions = pos[k];
+    f.root_orientation = quat[k];
+    wire::Envelope e;
+    ks::to_wire(f, e.mutable_frame());
+    e.SerializeToString(&out);
+  }
+};
+
+const Fixture& fixture() {
+  ks::log_level() = ks::LogLevel::warn;  // no line per stream
+  static const Fixture f;
+  return f;
+}
+
+ks::NodeConfig bench_config() {
+  ks::NodeConfig c;
+  c.pub = "tcp://127.0.0.1:0";
+  c.max_streams = 100000;
+  return c;
+}
+
+// One iteration = one frame period: a frame of each of N performers (hop 1: an update each).
+void BM_NodeFramePeriod(benchmark::State& state) {
+  const Fixture& fx = fixture();
+  const int n = int(state.range(0));
+  ks::Node node(bench_config(), ks::Model::load(KINESPEC_DEFAULT_MODEL));
+  for (int p = 0; p < n; ++p) node.ingest(fx.description(p), ks::now_ns());
+  std::vector<std::string> frames(static_cast<std::size_t>(n));
+  std::uint64_t seq = 0;
+  double total_s = 0;
+  for (auto _ : state) {
+    for (int p = 0; p < n; ++p) fx.frame(p, seq, frames[std::size_t(p)]);
+    ++seq;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (const auto& f : frames) node.ingest(f, ks::now_ns());
+    node.flush_pending();
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    state.SetIterationTime(s);
+    total_s += s;
+  }
+  state.counters["us_per_frame"] = 1e6 * total_s / (double(state.iterations()) * n);
+}
+BENCHMARK(BM_NodeFramePeriod)->Arg(1)->Arg(500)->UseManualTime()->Unit(benchmark::kMicrosecond);
+
+// A sender repeats its description every second: the repeat must be cheap.
+void BM_NodeRepeatedDescription(benchmark::State& state) {
+  const Fixture& fx = fixture();
+  ks::Node node(bench_config(), ks::Model::load(KINESPEC_DEFAULT_MODEL));
+  const std::string d = fx.description(0);
+  node.ingest(d, ks::now_ns());
+  for (auto _ : state) node.ingest(d, ks::now_ns());
+  state.counters["bytes"] = double(d.size());
+}
+BENCHMARK(BM_NodeRepeatedDescription);
+
+void BM_ParseFrameEnvelope(benchmark::State& state) {
+  std::string bytes;
+  fixture().frame(0, 1, bytes);
+  wire::Envelope env;
+  for (auto _ : state) benchmark::DoNotOptimize(ks::parse_envelope(bytes, env));
+  state.counters["bytes"] = double(bytes.size());
+}
+BENCHMARK(BM_ParseFrameEnvelope);
+
+}  // namespace
+
+BENCHMARK_MAIN();
