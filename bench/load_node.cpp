@@ -9,7 +9,6 @@
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
 #include <arpa/inet.h>
 #include <netinet/in.h>
-#include <sched.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
@@ -115,12 +114,6 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(pub_port);
   const pid_t node = ::fork();
   if (node == 0) {
-    if (const char* c = std::getenv("PIN_NODE")) {
-      cpu_set_t set;
-      CPU_ZERO(&set);
-      CPU_SET(std::atoi(c), &set);
-      sched_setaffinity(0, sizeof set, &set);
-    }
     const std::string hop = std::to_string(o.hop);
     ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub",
             pub.c_str(), "--hop", hop.c_str(), "--log-level", "warn", "--max-streams", "100000",
@@ -129,13 +122,6 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     std::_Exit(127);
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  if (const char* c = std::getenv("PIN_TOOL")) {
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    CPU_SET(std::atoi(c), &set);
-    sched_setaffinity(0, sizeof set, &set);
-  }
-
   zmq::context_t ctx(1);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
   sub.set(zmq::sockopt::subscribe, "f/");
