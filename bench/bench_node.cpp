@@ -96,6 +96,36 @@ void BM_NodeFramePeriod(benchmark::State& state) {
 }
 BENCHMARK(BM_NodeFramePeriod)->Arg(1)->Arg(500)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
+// The first frame periods of N streams that start together: the windows fill (and their memory
+// is touched for the first time). Reports the slowest of the first 240 periods (2 s).
+void BM_NodeStartPeriods(benchmark::State& state) {
+  const Fixture& fx = fixture();
+  const int n = int(state.range(0));
+  std::vector<std::string> frames(static_cast<std::size_t>(n));
+  double worst_first = 0, worst = 0, sum = 0;
+  int periods = 0;
+  for (auto _ : state) {
+    ks::Node node(bench_config(), ks::Model::load(KINESPEC_DEFAULT_MODEL));
+    for (int p = 0; p < n; ++p) node.ingest(fx.description(p), ks::now_ns());
+    for (std::uint64_t seq = 0; seq < 240; ++seq) {
+      for (int p = 0; p < n; ++p) fx.frame(p, seq, frames[std::size_t(p)]);
+      const auto t0 = std::chrono::steady_clock::now();
+      for (const auto& f : frames) node.ingest(f, ks::now_ns());
+      node.flush_pending();
+      const double s =
+          std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+      if (seq < 10) worst_first = std::max(worst_first, s);
+      worst = std::max(worst, s);
+      sum += s;
+      ++periods;
+    }
+  }
+  state.counters["first10_worst_us"] = worst_first;
+  state.counters["worst_us"] = worst;
+  state.counters["mean_us"] = sum / periods;
+}
+BENCHMARK(BM_NodeStartPeriods)->Arg(500)->Iterations(3)->Unit(benchmark::kMillisecond);
+
 // A sender repeats its description every second: the repeat must be cheap.
 void BM_NodeRepeatedDescription(benchmark::State& state) {
   const Fixture& fx = fixture();

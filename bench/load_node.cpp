@@ -46,6 +46,7 @@ struct Options {
   int hop = 1;
   bool search = false;
   std::string coalesce_us = "200";  // node --coalesce-us
+  std::string threads = "2";        // node --threads
   std::string slow_file;            // --slow FILE: every update over 2 ms, for a timeline
   bool burst =
       false;  // all performers' frames at the same instant instead of spread over the period
@@ -59,6 +60,7 @@ struct Result {
   double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
   double node_max_round_us = 0;          // the node's longest processing round (its status)
+  double warmup_max_us = 0;              // worst latency in the first 2 s (not in the percentiles)
   // where the latency goes, p50 / p99 (us): send -> node receive (socket queue, node busy),
   // node receive -> publish (processing, coalescing), publish -> subscriber (ZeroMQ, TCP, reader)
   double in_p50 = 0, in_p99 = 0, proc_p50 = 0, proc_p99 = 0, out_p50 = 0, out_p99 = 0;
@@ -117,7 +119,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     const std::string hop = std::to_string(o.hop);
     ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub",
             pub.c_str(), "--hop", hop.c_str(), "--log-level", "warn", "--max-streams", "100000",
-            "--pub-hwm", "1000000", "--coalesce-us", o.coalesce_us.c_str(), nullptr);
+            "--pub-hwm", "1000000", "--coalesce-us", o.coalesce_us.c_str(), "--threads",
+            o.threads.c_str(), nullptr);
     std::perror("exec kinespec");  // the child never returns
     std::_Exit(127);
   }
@@ -132,7 +135,11 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
 
   std::atomic<bool> done{false};
-  std::atomic<bool> measuring{false};  // set a second into the run: start-up rounds do not count
+  // Set 2 s into the run: the start (500 windows filling, connections warming up) is not in the
+  // percentiles; its worst latency is reported on its own.
+  std::atomic<bool> measuring{false};
+  std::atomic<std::uint64_t> measure_from_ns{~0ull};
+  std::uint64_t warmup_max_us = 0;
   std::vector<std::uint32_t> lat, lat_in, lat_proc, lat_out;
   std::vector<std::array<std::uint64_t, 4>> slow;  // capture, node receive, publish, subscriber
   for (auto* v : {&lat, &lat_in, &lat_proc, &lat_out})
@@ -163,7 +170,12 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         if (u.ended()) continue;
         got = true;  // quiet = no updates (the status keeps coming)
         ++updates;
-        lat.push_back(std::uint32_t((now - u.capture_time_ns()) / 1000));
+        const std::uint64_t total_us = (now - u.capture_time_ns()) / 1000;
+        if (u.capture_time_ns() < measure_from_ns.load()) {
+          warmup_max_us = std::max(warmup_max_us, total_us);
+          continue;
+        }
+        lat.push_back(std::uint32_t(total_us));
         auto us = [](std::uint64_t a, std::uint64_t b) {
           return std::uint32_t(b > a ? (b - a) / 1000 : 0);
         };
@@ -278,7 +290,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     }
   };
   for (std::uint64_t k = 0; k < total; ++k) {
-    if (k == std::uint64_t(2 * o.rate)) measuring = true;
+    if (k == std::uint64_t(2 * o.rate)) {
+      measure_from_ns = ks::now_ns();
+      measuring = true;
+    }
     if (k % std::uint64_t(o.rate) == 0 && k > 0)
       for (const auto& d : descs) (void)sink->send(d);
     int group_start = 0;
@@ -349,6 +364,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.sender_late_max_us = sender_late_max_us;
   r.sender_late_groups = sender_late_groups;
   r.node_max_round_us = node_max_round_us;
+  r.warmup_max_us = double(warmup_max_us);
   (void)refused;
   return r;
 }
@@ -368,11 +384,12 @@ void print(const Result& r, const Options& o) {
       o.burst ? " (burst)" : "");
   std::printf(
       "    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late; "
-      "node: longest processing round %.0f us\n"
+      "node: longest processing round %.0f us; first 2 s (not in the percentiles): worst "
+      "latency %.0f us\n"
       "    latency p50/p99 us: send->node %.0f/%.0f, node receive->publish %.0f/%.0f, "
       "publish->subscriber %.0f/%.0f\n",
-      r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us, r.in_p50,
-      r.in_p99, r.proc_p50, r.proc_p99, r.out_p50, r.out_p99);
+      r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us,
+      r.warmup_max_us, r.in_p50, r.in_p99, r.proc_p50, r.proc_p99, r.out_p50, r.out_p99);
   std::fflush(stdout);
 }
 
@@ -405,12 +422,15 @@ int main(int argc, char** argv) {
       o.burst = true;
     else if (a == "--coalesce-us")
       o.coalesce_us = next();
+    else if (a == "--threads")
+      o.threads = next();
     else if (a == "--slow")
       o.slow_file = next();
     else {
-      std::fprintf(stderr,
-                   "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] "
-                   "[--hop H] [--coalesce-us U] [--burst] [--search] [--slow FILE]\n");
+      std::fprintf(
+          stderr,
+          "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] "
+          "[--hop H] [--coalesce-us U] [--burst] [--search] [--threads N] [--slow FILE]\n");
       return 2;
     }
   }

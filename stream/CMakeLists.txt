@@ -5,6 +5,7 @@ add_library(kinespec_stream
   log.cpp
   model.cpp
   node.cpp
+  shard.cpp
   performer.cpp
   recording.cpp
   replay.cpp

@@ -1,7 +1,14 @@
 #include "node.hpp"
 
+#include <sys/eventfd.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
+#include <functional>
+#include <mutex>
+#include <thread>
 
 #include "log.hpp"
 
@@ -9,46 +16,123 @@ namespace kinespec::stream {
 
 using steady = std::chrono::steady_clock;
 
-struct Node::StreamState {
-  StreamInfo info;
-  std::string description_bytes;  // the envelope that described it, to recognise repeats cheaply
-  mocap::ResolvedProfile profile;
-  std::unique_ptr<PerformerPipeline> pipeline;
-  std::string topic;
-  bool have_seq = false;
-  std::uint64_t last_seq = 0;
-  std::uint64_t seen = 0;  // bit k: last_seq - k was seen (k < 64)
-  steady::time_point last_heard;
-  std::size_t max_bridge = 0;
-  std::uint64_t restart_jump = 0;
-};
-
 namespace {
-
-std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
-  for (const auto& p : mocap::builtin_profiles())
-    if (p.name == info.skeleton_profile)
-      if (auto r = mocap::resolve(p, info.joint_names)) return r;
-  try {
-    return mocap::detect_profile(info.joint_names);
-  } catch (const std::exception&) {
-    return std::nullopt;
-  }
-}
-
+constexpr auto kSweepPeriod = std::chrono::milliseconds(100);
+constexpr std::size_t kUdpBatch = 64;  // datagrams per recvmmsg
 }  // namespace
+
+/// One shard of the streams, run by the node's thread (shard 0) or by a thread of its own
+/// (shards 1..threads-1). Messages go in as bytes copied into a buffer (the receive buffers are
+/// reused at once), serialised messages come out; both hand-overs swap whole buffers under the
+/// mutex, once per receive round.
+struct Node::Worker {
+  struct Item {
+    std::size_t offset, size;
+    std::uint64_t receive_ns;
+  };
+  struct Inbox {
+    std::vector<char> bytes;
+    std::vector<Item> items;
+    void add(std::string_view b, std::uint64_t t) {
+      items.push_back({bytes.size(), b.size(), t});
+      bytes.insert(bytes.end(), b.begin(), b.end());
+    }
+    void clear() {
+      bytes.clear();
+      items.clear();
+    }
+  };
+
+  Shard shard;
+  // guarded by m:
+  mutable std::mutex m;
+  std::condition_variable cv;
+  Inbox in;
+  bool stop = false;
+  std::vector<Outgoing> done;
+  std::size_t done_count = 0;
+  NodeCounters snapshot;
+  double max_batch_us = 0;
+  // the node's thread only:
+  Inbox stage;
+  std::thread thread;
+
+  template <class... A>
+  explicit Worker(A&&... a) : shard(std::forward<A>(a)...) {}
+
+  void run_batch(const Inbox& batch) {
+    for (const Item& it : batch.items)
+      shard.ingest(std::string_view(batch.bytes.data() + it.offset, it.size), it.receive_ns);
+  }
+
+  /// The worker thread. Wakes the node's thread (eventfd) only when that thread is asleep or
+  /// about to be: otherwise it collects the output on its next round anyway, and every wake-up
+  /// is a context switch, which is what costs most on a virtual machine.
+  void loop(int wake_fd, const std::atomic<bool>& node_sleeping) {
+    Inbox mine;
+    auto next_sweep = steady::now() + kSweepPeriod;
+    while (true) {
+      bool stopping = false;
+      {
+        std::unique_lock lk(m);
+        cv.wait_until(lk, next_sweep, [&] { return stop || !in.items.empty(); });
+        std::swap(mine, in);
+        stopping = stop;
+      }
+      const auto t0 = steady::now();
+      run_batch(mine);
+      mine.clear();
+      const auto t1 = steady::now();
+      if (t1 >= next_sweep) {
+        shard.close_idle_streams();
+        next_sweep = t1 + kSweepPeriod;
+      }
+      if (stopping) shard.end_all("shutdown");
+      bool any = false;
+      {
+        std::lock_guard lk(m);
+        any = shard.out_count() > 0;
+        shard.take_out(done, done_count);
+        snapshot = shard.counters();
+        max_batch_us =
+            std::max(max_batch_us, std::chrono::duration<double, std::micro>(t1 - t0).count());
+      }
+      if (any && node_sleeping.load()) {
+        const std::uint64_t one = 1;
+        (void)!::write(wake_fd, &one, sizeof one);
+      }
+      if (stopping) return;
+    }
+  }
+};
 
 Node::Node(NodeConfig config, Model model)
     : config_(std::move(config)),
       model_(std::move(model)),
       classifier_(model_.classifier()),
-      analyzers_(config_.pipeline.weights),
       ctx_(1) {
   config_.pipeline.validate();
+  if (config_.threads < 1 || config_.threads > 64)
+    throw std::invalid_argument("threads must be 1..64, not " + std::to_string(config_.threads));
   if (const std::string m = model_.mismatch(config_.pipeline); !m.empty())
     throw std::runtime_error(
         "the model was trained with other settings: " + m +
         " (retrain it with kinespec train, or run the node with the model's settings)");
+  auto& sm = settings_msg_;
+  sm.set_filter(dsp::to_string(config_.pipeline.filter));
+  sm.set_order(config_.pipeline.order);
+  sm.set_cutoff_hz(config_.pipeline.cutoff_hz);
+  sm.set_ripple_db(config_.pipeline.ripple_db);
+  sm.set_window_s(config_.pipeline.window_s);
+  sm.set_hop_frames(config_.pipeline.hop_frames);
+  sm.set_k1(config_.pipeline.weights.k1);
+  sm.set_k2(config_.pipeline.weights.k2);
+  for (int i = 0; i < config_.threads; ++i)
+    workers_.push_back(
+        std::make_unique<Worker>(config_, model_, classifier_, settings_msg_, shared_));
+  wake_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+  if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
+
   pub_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
   pub_->set(zmq::sockopt::sndhwm, config_.pub_hwm);
   pub_->set(zmq::sockopt::linger, 500);
@@ -73,18 +157,12 @@ Node::Node(NodeConfig config, Model model)
     inputs_.push_back(std::move(s));
   }
   for (const auto& ep : config_.udp) udp_.push_back(std::make_unique<UdpReceiver>(ep));
-  auto& sm = settings_msg_;
-  sm.set_filter(dsp::to_string(config_.pipeline.filter));
-  sm.set_order(config_.pipeline.order);
-  sm.set_cutoff_hz(config_.pipeline.cutoff_hz);
-  sm.set_ripple_db(config_.pipeline.ripple_db);
-  sm.set_window_s(config_.pipeline.window_s);
-  sm.set_hop_frames(config_.pipeline.hop_frames);
-  sm.set_k1(config_.pipeline.weights.k1);
-  sm.set_k2(config_.pipeline.weights.k2);
 }
 
-Node::~Node() = default;
+Node::~Node() {
+  stop_workers();
+  if (wake_fd_ >= 0) ::close(wake_fd_);
+}
 
 std::vector<std::string> Node::udp_endpoints() const {
   std::vector<std::string> v;
@@ -92,194 +170,36 @@ std::vector<std::string> Node::udp_endpoints() const {
   return v;
 }
 
-void Node::drop(DropReason r, const std::string& id) {
-  ++counters_.drops[std::size_t(r)];
-  if (!warned_[std::size_t(r)]) {
-    warned_[std::size_t(r)] = true;
-    log(LogLevel::warn, std::string("dropping messages: ") + to_string(r) +
-                            (id.empty() ? "" : " (stream " + id + ")") +
-                            "; further drops are only counted (see the status topic)");
+NodeCounters Node::counters() const {
+  NodeCounters c;
+  for (const auto& w : workers_) {
+    std::lock_guard lk(w->m);
+    c += w->snapshot;
   }
+  c.updates_out = updates_out_.load(std::memory_order_relaxed);
+  return c;
+}
+
+std::size_t Node::shard_of(std::string_view bytes) const {
+  if (workers_.size() == 1) return 0;
+  return std::hash<std::string_view>{}(peek_stream_id(bytes)) % workers_.size();
 }
 
 void Node::ingest(std::string_view bytes, std::uint64_t receive_ns) {
-  // Senders repeat their description every second (500 of them at once from one capture system):
-  // an identical repeat only says the stream is alive, and costs a hash lookup of its bytes
-  // instead of a parse (~2 us for 38 joints). 0x0A = field 1 (description), length-delimited.
-  if (!bytes.empty() && bytes[0] == 0x0A) {
-    if (auto it = by_description_.find(bytes); it != by_description_.end()) {
-      it->second->last_heard = steady::now();
-      return;
-    }
-  }
-  if (auto why = parse_envelope(bytes, env_)) {
-    drop(*why, "");
-    return;
-  }
-  if (env_.has_description())
-    on_description(env_.description(), bytes);
-  else
-    on_frame(env_.frame(), receive_ns);
+  Worker& w = *workers_[shard_of(bytes)];
+  w.shard.ingest(bytes, receive_ns);
+  if (pending_count_ == 0 && w.shard.out_count()) pending_since_ = steady::now();
+  w.shard.take_out(pending_, pending_count_);
+  std::lock_guard lk(w.m);
+  w.snapshot = w.shard.counters();
 }
 
-void Node::remember_description(StreamState& s, std::string_view bytes) {
-  if (!s.description_bytes.empty()) by_description_.erase(s.description_bytes);
-  s.description_bytes.assign(bytes);
-  by_description_[s.description_bytes] = &s;  // the key views the state's own copy
-}
-
-void Node::erase_stream(Streams::iterator it) {
-  by_description_.erase(it->second->description_bytes);
-  streams_.erase(it);  // frees the stream's memory
-}
-
-void Node::on_description(const wire::StreamDescription& d, std::string_view bytes) {
-  std::string why;
-  auto info = from_wire(d, &why);
-  if (!info) {
-    drop(valid_stream_id(d.stream_id()) ? DropReason::bad_description : DropReason::bad_stream_id,
-         "");
-    log(LogLevel::debug, "bad description: " + why);
-    return;
+void Node::collect() {
+  for (auto& w : workers_) {
+    std::lock_guard lk(w->m);
+    if (w->done_count && pending_count_ == 0) pending_since_ = steady::now();
+    move_outgoing(w->done, w->done_count, pending_, pending_count_);
   }
-  auto it = streams_.find(info->stream_id);
-  if (it != streams_.end()) {
-    StreamState& s = *it->second;
-    if (s.info == *info) {  // the same description in other bytes (e.g. fields reordered)
-      s.last_heard = steady::now();
-      remember_description(s, bytes);
-      return;
-    }
-    // A new session (or a changed skeleton): the sender restarted.
-    publish_ended(s, "restart");
-    erase_stream(it);
-  } else if (streams_.size() >= config_.max_streams) {
-    ++counters_.streams_refused;
-    drop(DropReason::stream_cap, info->stream_id);
-    return;
-  }
-  auto profile = profile_for(*info);
-  if (!profile) {
-    drop(DropReason::bad_description, info->stream_id);
-    log(LogLevel::warn,
-        "stream " + info->stream_id + ": its joint names match no skeleton profile; ignored");
-    return;
-  }
-  auto st = std::make_unique<StreamState>();
-  try {
-    st->pipeline = std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz,
-                                                       info->body_height, *profile, analyzers_);
-  } catch (const std::exception& e) {
-    drop(DropReason::bad_description, info->stream_id);
-    log(LogLevel::warn, "stream " + info->stream_id + ": " + e.what() + "; ignored");
-    return;
-  }
-  st->info = std::move(*info);
-  remember_description(*st, bytes);
-  st->profile = *profile;
-  st->topic = "f/" + st->info.stream_id;
-  st->last_heard = steady::now();
-  st->max_bridge =
-      static_cast<std::size_t>(std::floor(config_.pipeline.max_bridge_s * st->info.rate_hz));
-  st->restart_jump = static_cast<std::uint64_t>(std::ceil(2.0 * st->info.rate_hz));
-  log(LogLevel::info, "stream " + st->info.stream_id + " (session " +
-                          std::to_string(st->info.session) +
-                          "): " + std::to_string(st->info.joint_names.size()) + " joints, " +
-                          profile->name + ", " + std::to_string(st->info.rate_hz) + " Hz");
-  const std::string key = st->info.stream_id;
-  streams_.emplace(key, std::move(st));
-}
-
-void Node::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns) {
-  auto it = streams_.find(f.stream_id());
-  if (it == streams_.end() || it->second->info.session != f.session()) {
-    drop(valid_stream_id(f.stream_id()) ? DropReason::no_description : DropReason::bad_stream_id,
-         f.stream_id());
-    return;
-  }
-  StreamState& s = *it->second;
-  if (auto why = validate_frame(f, s.info.joint_names.size())) {
-    drop(*why, s.info.stream_id);
-    return;
-  }
-  unsigned missing = 0;
-  const std::uint64_t seq = f.sequence();
-  if (s.have_seq) {
-    if (seq == s.last_seq) {
-      drop(DropReason::duplicate, s.info.stream_id);
-      return;
-    }
-    if (seq < s.last_seq) {
-      const std::uint64_t back = s.last_seq - seq;
-      if (back > s.restart_jump && seq < s.restart_jump) {
-        // sequence numbers started again without a new session: a restarted sender
-        s.pipeline->reset();
-        s.seen = 0;
-        ++counters_.window_restarts;
-      } else if (back < 64 && ((s.seen >> back) & 1)) {
-        drop(DropReason::duplicate, s.info.stream_id);
-        return;
-      } else {
-        drop(DropReason::late, s.info.stream_id);
-        return;
-      }
-    } else {
-      const std::uint64_t gap = seq - s.last_seq - 1;
-      if (gap > s.max_bridge) {
-        s.pipeline->reset();
-        ++counters_.window_restarts;
-      } else {
-        missing = unsigned(gap);
-      }
-      const std::uint64_t shift = seq - s.last_seq;
-      s.seen = shift >= 64 ? 0 : s.seen << shift;
-    }
-  }
-  // Every path that reaches here accepts the frame as the stream's newest.
-  s.last_seq = seq;
-  s.have_seq = true;
-  s.seen |= 1;
-  s.last_heard = steady::now();
-  ++counters_.frames_in;
-  const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
-  const PipelineOutput out = s.pipeline->push(
-      std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat, missing);
-  if (out.update) publish_update(s, out, f, receive_ns);
-}
-
-void Node::publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
-                          std::uint64_t receive_ns) {
-  auto& u = update_;
-  u.Clear();
-  u.set_stream_id(s.info.stream_id);
-  u.set_session(s.info.session);
-  u.set_sequence(f.sequence());
-  u.set_capture_time_ns(f.capture_time_ns());
-  u.set_receive_time_ns(receive_ns);
-  u.set_window_fill(out.fill);
-  u.set_window_frames(std::uint32_t(out.window_frames));
-  u.set_q1(out.features.q1);
-  u.set_qc(out.features.qc);
-  int nearest = -1;
-  u.set_label(
-      label_point(model_, classifier_, out, config_.pipeline.min_fill, distances_, &nearest));
-  for (std::size_t i = 0; i < distances_.size(); ++i) {
-    auto* d = u.add_distances();
-    d->set_name(model_.categories[i].name);
-    d->set_distance(distances_[i]);
-  }
-  *u.mutable_settings() = settings_msg_;
-  u.set_frames_bridged(std::uint32_t(s.pipeline->frames_bridged()));
-  // Updates are queued and handed to ZeroMQ by flush_pending(), which stamps publish_time:
-  // serialise now without it, flush_pending() appends the field.
-  if (pending_count_ == pending_.size()) pending_.emplace_back();
-  Pending& p = pending_[pending_count_++];
-  if (pending_count_ == 1) pending_since_ = steady::now();
-  p.topic.assign(s.topic);
-  u.clear_publish_time_ns();
-  u.SerializeToString(&p.body);
-  p.receive_ns = receive_ns;
-  if (pending_count_ >= 64 || config_.coalesce_us <= 0) flush_pending();
 }
 
 void Node::send_message(const std::string& topic, const std::string& body) {
@@ -290,51 +210,43 @@ void Node::send_message(const std::string& topic, const std::string& body) {
 void Node::flush_pending() {
   const std::uint64_t pub_ns = now_ns();
   for (std::size_t i = 0; i < pending_count_; ++i) {
-    Pending& p = pending_[i];
-    // Appending a field to a serialised message is valid protobuf (publish_time_ns was cleared
-    // before serialising): tag (field 6, varint) then the value.
-    p.body.push_back(char(6 << 3));
-    append_varint(p.body, pub_ns);
+    Outgoing& p = pending_[i];
+    if (p.is_update) {
+      // Appending a field to a serialised message is valid protobuf (publish_time_ns was
+      // cleared before serialising): tag (field 6, varint) then the value.
+      p.body.push_back(char(6 << 3));
+      append_varint(p.body, pub_ns);
+      updates_out_.fetch_add(1, std::memory_order_relaxed);
+      latencies_us_.add(pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0);
+    }
     send_message(p.topic, p.body);
-    ++counters_.updates_out;
-    latencies_us_.add(pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0);
   }
   pending_count_ = 0;
 }
 
-void Node::publish_ended(StreamState& s, const std::string& reason) {
-  auto& u = update_;
-  u.Clear();
-  u.set_stream_id(s.info.stream_id);
-  u.set_session(s.info.session);
-  u.set_sequence(s.last_seq);
-  u.set_ended(true);
-  u.set_end_reason(reason);
-  u.set_publish_time_ns(now_ns());
-  *u.mutable_settings() = settings_msg_;
-  u.SerializeToString(&out_);
-  flush_pending();  // the stream's last updates go out before its 'ended'
-  send_message(s.topic, out_);
-  ++counters_.streams_closed;
-  log(LogLevel::info, "stream " + s.info.stream_id + " ended (" + reason + ")");
-}
-
 void Node::publish_status() {
+  const NodeCounters c = counters();
+  double max_round = max_round_us_;
+  for (auto& w : workers_) {
+    std::lock_guard lk(w->m);
+    max_round = std::max(max_round, w->max_batch_us);
+    w->max_batch_us = 0;
+  }
+  max_round_us_ = 0;
   auto& st = status_;
   st.Clear();
   st.set_time_ns(now_ns());
-  st.set_frames_in(counters_.frames_in);
-  st.set_updates_out(counters_.updates_out);
+  st.set_frames_in(c.frames_in);
+  st.set_updates_out(c.updates_out);
   for (std::size_t r = 0; r < kDropReasons; ++r) {
     auto* d = st.add_drops();
     d->set_reason(to_string(DropReason(r)));
-    d->set_count(counters_.drops[r]);
+    d->set_count(c.drops[r]);
   }
-  st.set_active_streams(std::uint32_t(streams_.size()));
-  st.set_streams_refused(counters_.streams_refused);
-  st.set_streams_closed(counters_.streams_closed);
-  st.set_max_round_us(max_round_us_);
-  max_round_us_ = 0;
+  st.set_active_streams(std::uint32_t(shared_.active_streams.load(std::memory_order_relaxed)));
+  st.set_streams_refused(c.streams_refused);
+  st.set_streams_closed(c.streams_closed);
+  st.set_max_round_us(max_round);
   if (latencies_us_.count()) {
     st.set_latency_p50_us(latencies_us_.percentile(0.50));
     st.set_latency_p90_us(latencies_us_.percentile(0.90));
@@ -347,17 +259,32 @@ void Node::publish_status() {
   send_message(topic, out_);
 }
 
-void Node::close_idle_streams() {
-  const auto now = steady::now();
-  const auto limit = std::chrono::duration<double>(config_.stream_timeout_s);
-  for (auto it = streams_.begin(); it != streams_.end();) {
-    if (now - it->second->last_heard > limit) {
-      publish_ended(*it->second, "timeout");
-      erase_stream(it++);
-    } else {
-      ++it;
-    }
+void Node::start_workers() {
+  for (std::size_t i = 1; i < workers_.size(); ++i) {
+    Worker* w = workers_[i].get();
+    w->stop = false;
+    w->thread = std::thread([this, w] { w->loop(wake_fd_, sleeping_); });
   }
+}
+
+void Node::stop_workers() {
+  for (auto& w : workers_) {
+    if (!w->thread.joinable()) continue;
+    {
+      std::lock_guard lk(w->m);
+      w->stop = true;
+    }
+    w->cv.notify_one();
+    w->thread.join();
+  }
+}
+
+bool Node::workers_have_output() const {
+  for (std::size_t i = 1; i < workers_.size(); ++i) {
+    std::lock_guard lk(workers_[i]->m);
+    if (workers_[i]->done_count) return true;
+  }
+  return false;
 }
 
 void Node::run(const std::atomic<bool>& stop) {
@@ -365,54 +292,97 @@ void Node::run(const std::atomic<bool>& stop) {
   for (auto& s : inputs_) zs.push_back(s.get());
   std::vector<int> fds;
   for (auto& u : udp_) fds.push_back(u->native_handle());
+  fds.push_back(wake_fd_);
+  const std::size_t wake_item = zs.size() + udp_.size();
   Poller poller(zs, fds);
+  start_workers();
+  Worker& own = *workers_[0];  // the shard this thread runs
   auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(
                                          std::chrono::duration<double>(config_.status_interval_s));
-  auto next_sweep = steady::now() + std::chrono::milliseconds(100);
+  auto next_sweep = steady::now() + kSweepPeriod;
   zmq::message_t msg;
   bool busy = false;
-  std::uint64_t window_start_count = 0;
+  std::uint64_t received = 0, window_start_count = 0;
   auto window_start = steady::now();
+  // Each received message is staged for its stream's shard; the workers get theirs before this
+  // thread runs its own.
+  auto take = [&](std::string_view bytes, std::uint64_t t) {
+    ++received;
+    workers_[shard_of(bytes)]->stage.add(bytes, t);
+  };
   while (!stop.load(std::memory_order_relaxed)) {
     // Light load: flush as soon as the inputs are idle (poll 0). Heavy load (> 20000 messages/s
     // over the last 10 ms): wait up to 1 ms for more, so a batch gathers.
-    const int wait_ms = !pending_count_ ? 20 : (busy ? 1 : 0);
+    int wait_ms = !pending_count_ ? 20 : (busy ? 1 : 0);
+    sleeping_.store(true);  // from here on a worker with output wakes this thread
+    if (workers_have_output()) wait_ms = 0;
     const bool idle = !poller.wait(wait_ms);
+    sleeping_.store(false, std::memory_order_relaxed);
     const auto round_start = steady::now();
+    if (poller.readable(wake_item)) {
+      std::uint64_t n;
+      (void)!::read(wake_fd_, &n, sizeof n);
+    }
     // Drain at most a bounded batch per socket and round, so no input starves the others.
     for (std::size_t i = 0; i < zs.size(); ++i) {
       if (!poller.readable(i)) continue;
       for (int n = 0; n < 4096 && zs[i]->recv(msg, zmq::recv_flags::dontwait); ++n)
-        ingest(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns());
+        take(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns());
     }
     for (std::size_t i = 0; i < udp_.size(); ++i) {
       if (!poller.readable(zs.size() + i)) continue;
       for (int n = 0; n < 64; ++n) {  // up to 64 x 64 datagrams per round
-        const auto& batch = udp_[i]->receive_batch();
-        if (batch.empty()) break;
+        const auto& batch = udp_[i]->receive_batch(kUdpBatch);
         const std::uint64_t t = now_ns();
-        for (const auto d : batch) ingest(d, t);
+        for (const auto d : batch) take(d, t);
+        // A short batch drained the socket: what arrives later wakes the poll (a system call
+        // saved per round; they are what costs most on a virtual machine).
+        if (batch.size() < kUdpBatch) break;
       }
     }
+    for (std::size_t i = 1; i < workers_.size(); ++i) {
+      Worker& w = *workers_[i];
+      if (w.stage.items.empty()) continue;
+      {
+        std::lock_guard lk(w.m);
+        if (w.in.items.empty()) {
+          std::swap(w.in, w.stage);
+        } else {
+          for (const auto& it : w.stage.items)
+            w.in.add(std::string_view(w.stage.bytes.data() + it.offset, it.size), it.receive_ns);
+        }
+      }
+      w.cv.notify_one();
+      w.stage.clear();
+    }
+    own.run_batch(own.stage);
+    own.stage.clear();
+    if (own.shard.out_count() && pending_count_ == 0) pending_since_ = steady::now();
+    own.shard.take_out(pending_, pending_count_);
     const auto now = steady::now();
+    if (now >= next_sweep) {
+      own.shard.close_idle_streams();
+      own.shard.take_out(pending_, pending_count_);
+      next_sweep = now + kSweepPeriod;
+    }
+    {
+      std::lock_guard lk(own.m);
+      own.snapshot = own.shard.counters();
+    }
+    collect();
     max_round_us_ = std::max(max_round_us_,
                              std::chrono::duration<double, std::micro>(now - round_start).count());
     if (now - window_start >= std::chrono::milliseconds(10)) {
-      const std::uint64_t total = counters_.frames_in;
-      busy = double(total - window_start_count) /
+      busy = double(received - window_start_count) /
                  std::chrono::duration<double>(now - window_start).count() >
              20000;
-      window_start_count = total;
+      window_start_count = received;
       window_start = now;
     }
     if (pending_count_ &&
-        (idle ||
+        (idle || pending_count_ >= 64 || config_.coalesce_us <= 0 ||
          now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))
       flush_pending();
-    if (now >= next_sweep) {
-      close_idle_streams();
-      next_sweep = now + std::chrono::milliseconds(100);
-    }
     if (now >= next_status) {
       publish_status();
       next_status += std::chrono::duration_cast<steady::duration>(
@@ -420,10 +390,15 @@ void Node::run(const std::atomic<bool>& stop) {
       if (next_status < now) next_status = now;
     }
   }
+  stop_workers();  // each ends its streams ('ended' after their last updates)
+  own.shard.end_all("shutdown");
+  own.shard.take_out(pending_, pending_count_);
+  {
+    std::lock_guard lk(own.m);
+    own.snapshot = own.shard.counters();
+  }
+  collect();
   flush_pending();
-  for (auto& [id, s] : streams_) publish_ended(*s, "shutdown");
-  streams_.clear();
-  by_description_.clear();
   publish_status();
 }
 

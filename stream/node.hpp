@@ -4,10 +4,13 @@
 /// one PerformerPipeline per stream, feature updates and a status message published over a
 /// ZeroMQ PUB socket.
 ///
-/// Threading: one thread runs everything (run()). Sockets, stream states and the analyzers are
-/// owned by that thread; nothing is shared. A slow subscriber cannot slow ingest: the PUB
-/// socket never blocks; past its high-water mark (--pub-hwm messages queued for that
-/// subscriber) ZeroMQ drops further messages to that subscriber only.
+/// Threading: the node's own thread (run()) owns every socket: it receives, hands each message
+/// to the shard that owns its stream (streams are spread over --threads shards by a hash of
+/// their id), runs shard 0 itself while worker threads run the others, and publishes what they
+/// produce. A stream's messages are handled in arrival order by one thread; its updates are
+/// published in that order. With threads = 1 the node's thread does all. A slow subscriber cannot
+/// slow ingest: the PUB socket never blocks; past its high-water mark (--pub-hwm messages queued
+/// for that subscriber) ZeroMQ drops further messages to that subscriber only.
 
 #include <array>
 #include <atomic>
@@ -16,12 +19,12 @@
 #include <memory>
 #include <string>
 #include <string_view>
-#include <unordered_map>
 #include <vector>
 
 #include "latency_histogram.hpp"
 #include "model.hpp"
 #include "performer.hpp"
+#include "shard.hpp"
 #include "transport.hpp"
 #include "wire.hpp"
 
@@ -41,16 +44,9 @@ struct NodeConfig {
   /// long (0 = each at once). Batching wakes ZeroMQ's I/O thread once per batch instead of once
   /// per update, which under load costs less CPU than it adds latency.
   double coalesce_us = 200;
-};
-
-/// Counters, readable after run() returns (and published in NodeStatus).
-struct NodeCounters {
-  std::uint64_t frames_in = 0;
-  std::uint64_t updates_out = 0;
-  std::uint64_t streams_refused = 0;
-  std::uint64_t streams_closed = 0;
-  std::uint64_t window_restarts = 0;
-  std::array<std::uint64_t, kDropReasons> drops{};
+  /// Threads that share the streams (spread by stream id): the receiving thread runs one share,
+  /// threads - 1 workers the others. 1 = everything on the receiving thread.
+  int threads = 2;
 };
 
 class Node {
@@ -70,58 +66,45 @@ class Node {
   [[nodiscard]] std::string pub_endpoint() const { return pub_endpoint_; }
   [[nodiscard]] std::vector<std::string> udp_endpoints() const;
   [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
-  [[nodiscard]] const NodeCounters& counters() const { return counters_; }
+  /// The counters so far (summed over the workers; safe to call while run() runs).
+  [[nodiscard]] NodeCounters counters() const;
 
-  /// What run() does with every message it receives (an Envelope's bytes, received at
-  /// receive_ns): public so that benchmarks can measure the work per message without sockets.
-  /// Updates it produces are handed to ZeroMQ by the next flush (run() does that).
+  /// The work run() does for one received message (an Envelope's bytes, received at
+  /// receive_ns), done on the calling thread by the shard that owns the stream: for benchmarks,
+  /// and only while run() is not running. flush_pending() hands the updates to ZeroMQ.
   void ingest(std::string_view bytes, std::uint64_t receive_ns);
-  /// Hands pending updates to ZeroMQ.
   void flush_pending();
 
  private:
-  struct StreamState;
-  using Streams = std::unordered_map<std::string, std::unique_ptr<StreamState>>;
-  void on_description(const wire::StreamDescription& d, std::string_view bytes);
-  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns);
-  void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
-                      std::uint64_t receive_ns);
-  void publish_ended(StreamState& s, const std::string& reason);
+  struct Worker;
+  [[nodiscard]] std::size_t shard_of(std::string_view bytes) const;
+  void collect();  // moves what the workers produced into pending_
   void publish_status();
   void send_message(const std::string& topic, const std::string& body);
-  void close_idle_streams();
-  void remember_description(StreamState& s, std::string_view bytes);
-  void erase_stream(Streams::iterator it);
-  void drop(DropReason r, const std::string& stream_id);
+  void start_workers();
+  void stop_workers();
+  [[nodiscard]] bool workers_have_output() const;
 
   NodeConfig config_;
   Model model_;
   dsp::NearestCentroid classifier_;
-  AnalyzerCache analyzers_;
+  wire::PipelineSettings settings_msg_;
+  ShardShared shared_;
+  std::vector<std::unique_ptr<Worker>> workers_;  // max(1, workers) shards; threads in run()
   zmq::context_t ctx_;
   std::unique_ptr<zmq::socket_t> pub_;
   std::vector<std::unique_ptr<zmq::socket_t>> inputs_;
   std::vector<std::unique_ptr<UdpReceiver>> udp_;
+  int wake_fd_ = -1;                   // eventfd: a worker has output for the node's thread
+  std::atomic<bool> sleeping_{false};  // the node's thread is in (or entering) poll
   std::string pub_endpoint_;
   std::vector<std::string> pull_endpoints_;
-  Streams streams_;
-  /// Each stream's description bytes (the key views StreamState::description_bytes) -> stream.
-  std::unordered_map<std::string_view, StreamState*> by_description_;
-  NodeCounters counters_;
-  std::array<bool, kDropReasons> warned_{};
-  wire::Envelope env_;
-  wire::FeatureUpdate update_;
+  std::atomic<std::uint64_t> updates_out_{0};
   wire::NodeStatus status_;
-  wire::PipelineSettings settings_msg_;
   std::string out_;
-  std::vector<double> distances_;
   LatencyHistogram latencies_us_;  // receive -> publish of the updates since the last status
-  double max_round_us_ = 0;        // longest processing round since the last status
-  struct Pending {
-    std::string topic, body;
-    std::uint64_t receive_ns = 0;
-  };
-  std::vector<Pending> pending_;  // slots reused; pending_count_ in use
+  double max_round_us_ = 0;        // longest receive round since the last status
+  std::vector<Outgoing> pending_;  // slots reused; pending_count_ in use
   std::size_t pending_count_ = 0;
   std::chrono::steady_clock::time_point pending_since_;
 };

@@ -145,6 +145,90 @@ std::optional<DropReason> parse_envelope(std::string_view bytes, wire::Envelope&
   return std::nullopt;
 }
 
+namespace {
+
+/// Reads protobuf wire format: varints, length-delimited fields, skips. False on malformed input.
+struct WireReader {
+  std::string_view b;
+  std::size_t i = 0;
+  bool done() const { return i >= b.size(); }
+  bool varint(std::uint64_t& v) {
+    v = 0;
+    for (int shift = 0; shift < 64 && i < b.size(); shift += 7) {
+      const auto c = static_cast<unsigned char>(b[i++]);
+      v |= std::uint64_t(c & 0x7f) << shift;
+      if (!(c & 0x80)) return true;
+    }
+    return false;
+  }
+  bool bytes(std::string_view& out) {
+    std::uint64_t n;
+    if (!varint(n) || n > b.size() - i) return false;
+    out = b.substr(i, n);
+    i += n;
+    return true;
+  }
+  /// Skips the field whose tag was just read (unknown fields are skipped like protobuf does).
+  bool skip(std::uint64_t tag, int depth = 0) {
+    std::uint64_t v;
+    std::string_view s;
+    switch (tag & 7) {
+      case 0:
+        return varint(v);
+      case 1:
+        return (i += 8) <= b.size();
+      case 2:
+        return bytes(s);
+      case 3: {  // a group: fields up to the matching end-group tag
+        if (depth > 32) return false;
+        while (i < b.size()) {
+          std::uint64_t t;
+          if (!varint(t)) return false;
+          if ((t & 7) == 4) return (t >> 3) == (tag >> 3);
+          if (!skip(t, depth + 1)) return false;
+        }
+        return false;
+      }
+      case 5:
+        return (i += 4) <= b.size();
+      default:
+        return false;  // an end-group tag without its start, or wire types 6, 7
+    }
+  }
+};
+
+}  // namespace
+
+std::string_view peek_stream_id(std::string_view bytes) noexcept {
+  WireReader r{bytes};
+  std::string_view id;
+  std::uint64_t last_case = 0;
+  while (!r.done()) {
+    std::uint64_t tag;
+    if (!r.varint(tag)) return {};
+    const std::uint64_t field = tag >> 3;
+    if ((field == 1 || field == 2) && (tag & 7) == 2) {  // description / frame
+      std::string_view body;
+      if (!r.bytes(body)) return {};
+      if (field != last_case) id = {};  // another oneof case replaces the message
+      last_case = field;
+      WireReader s{body};
+      while (!s.done()) {
+        std::uint64_t t;
+        if (!s.varint(t)) return {};
+        if (t == ((1 << 3) | 2)) {
+          if (!s.bytes(id)) return {};
+        } else if (!s.skip(t)) {
+          return {};
+        }
+      }
+    } else if (!r.skip(tag)) {
+      return {};
+    }
+  }
+  return id;
+}
+
 void append_varint(std::string& out, std::uint64_t v) {
   do {
     unsigned char b = v & 0x7f;

@@ -87,6 +87,12 @@ void to_wire(const FrameData& f, wire::SkeletonFrame* out);
 [[nodiscard]] std::optional<DropReason> parse_envelope(std::string_view bytes,
                                                        wire::Envelope& env) noexcept;
 
+/// The stream id of an Envelope's bytes without parsing the whole message (field 1 of its
+/// description or frame), with protobuf's rules for repeated fields (the last oneof case wins,
+/// occurrences of one case merge, the last stream_id wins). Empty if there is none or the bytes
+/// are not protobuf. The node routes messages to workers by it.
+[[nodiscard]] std::string_view peek_stream_id(std::string_view bytes) noexcept;
+
 /// Appends v as a protobuf base-128 varint (used where kinespec writes protobuf framing by hand:
 /// recording length prefixes, the publish time appended to a batched update).
 void append_varint(std::string& out, std::uint64_t v);

@@ -249,6 +249,68 @@ TEST(Node, StreamingEqualsOffline) {
   EXPECT_EQ(h.drops(ks::DropReason::late), 0u);
 }
 
+// Streams spread over threads: with 1 thread and with 3 (shard 0 on the receiving thread, two
+// workers), 12 streams sent interleaved each get every update, in sequence order, equal to the
+// offline pipeline, and the counters summed over the shards add up.
+class NodeThreads : public ::testing::TestWithParam<int> {};
+
+TEST_P(NodeThreads, EveryStreamInOrderAndEqualToOffline) {
+  ks::NodeConfig cfg;
+  cfg.threads = GetParam();
+  cfg.pipeline.window_s = 1.0;
+  NodeHarness h(cfg);
+  const SentClip base = sent_clip(cmu("walk/35_02.bvh"), "s", 1);
+  std::vector<SentClip> clips;
+  for (int i = 0; i < 12; ++i) {
+    SentClip c = base;
+    c.info.stream_id = std::string("s").append(std::to_string(i));
+    c.info.session = std::uint32_t(i + 1);
+    h.send(description(c.info));
+    clips.push_back(std::move(c));
+  }
+  std::this_thread::sleep_for(20ms);
+  constexpr std::size_t kFrames = 60;
+  for (std::size_t f = 0; f < kFrames; ++f)
+    for (std::size_t i = 0; i < clips.size(); ++i)
+      h.send(frame(clips[i], (f + 5 * i) % base.positions.size(), f));
+  const std::size_t window = cfg.pipeline.window_frames(base.info.rate_hz);
+  for (std::size_t i = 0; i < clips.size(); ++i) {
+    const std::string& id = clips[i].info.stream_id;
+    h.wait_updates(id, kFrames - 3);
+    const auto ups = h.of(id);
+    ASSERT_EQ(ups.size(), kFrames - 3) << id;
+    // the reference sees the frames this stream was sent
+    SentClip sent = clips[i];
+    sent.positions.clear();
+    sent.quats.clear();
+    for (std::size_t f = 0; f < kFrames; ++f) {
+      sent.positions.push_back(clips[i].positions[(f + 5 * i) % base.positions.size()]);
+      sent.quats.push_back(clips[i].quats[(f + 5 * i) % base.positions.size()]);
+    }
+    for (std::size_t k = 0; k < ups.size(); ++k) {
+      ASSERT_EQ(ups[k].sequence(), k + 3) << id;
+      const auto ref = offline(sent, ups[k].sequence(), cfg.pipeline, window);
+      ASSERT_NEAR(ups[k].q1(), ref.q1, 1e-9 * std::max(1.0, std::abs(ref.q1))) << id;
+      ASSERT_NEAR(ups[k].qc(), ref.qc, 1e-9 * std::max(1.0, std::abs(ref.qc))) << id;
+    }
+  }
+  h.poll(100ms);
+  const ks::NodeCounters c = h.node().counters();
+  EXPECT_EQ(c.frames_in, clips.size() * kFrames);
+  EXPECT_EQ(c.updates_out, clips.size() * (kFrames - 3));
+  ASSERT_TRUE(h.status());
+  EXPECT_EQ(h.status()->active_streams(), clips.size());
+  h.stop();  // every stream ends, whichever thread ran it
+  for (const auto& cl : clips) {
+    const auto all = h.of(cl.info.stream_id, true);
+    ASSERT_FALSE(all.empty());
+    EXPECT_TRUE(all.back().ended()) << cl.info.stream_id;
+    EXPECT_EQ(all.back().end_reason(), "shutdown");
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Threads, NodeThreads, ::testing::Values(1, 3));
+
 // Duplicates and late frames are dropped and counted; a short gap is bridged by interpolation;
 // a long gap restarts the window.
 TEST(Node, SequenceGapsAndReordering) {
@@ -557,6 +619,52 @@ TEST(Node, StuckSubscriberSlowsNobody) {
 
 // The wire budget of issue 3: a frame of a 31-joint skeleton (cgspeed MotionBuilder, 38 joints
 // with its End Sites, and a root orientation) fits in one 1400-byte datagram.
+// The node routes messages to threads by the stream id it reads without a full parse: that id
+// must be the one protobuf's parser gives, for descriptions, frames, messages concatenated
+// (protobuf merges them: the last oneof case and the last stream id win) and garbage (bit flips
+// make unknown fields of every wire type, groups included, which the parser skips).
+TEST(Wire, PeekStreamIdMatchesTheParser) {
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "peek-me", 3);
+  std::vector<std::string> cases;
+  cases.push_back(description(c.info).SerializeAsString());
+  cases.push_back(frame(c, 4, 4).SerializeAsString());
+  SentClip other = c;
+  other.info.stream_id = "other";
+  const std::string d2 = description(other.info).SerializeAsString();
+  const std::string f2 = frame(other, 1, 1).SerializeAsString();
+  cases.push_back(cases[0] + f2);  // description then another stream's frame: the frame wins
+  cases.push_back(f2 + cases[0]);
+  cases.push_back(cases[1] + f2);  // two frames merge: the last stream id wins
+  {
+    wire::Envelope e;
+    e.mutable_frame()->set_sequence(9);  // a frame without a stream id after one with
+    cases.push_back(cases[1] + e.SerializeAsString());
+  }
+  cases.push_back(d2 + cases[0]);
+  std::mt19937 rng(11);
+  for (int i = 0; i < 20000; ++i) {  // truncated and bit-flipped messages
+    std::string b = cases[std::size_t(i) % 7];
+    if (i % 2) b.resize(rng() % (b.size() + 1));
+    for (int k = 0; k < 1 + i % 3; ++k)
+      if (!b.empty()) b[rng() % b.size()] ^= char(1u << (rng() % 8));
+    cases.push_back(std::move(b));
+  }
+  int parsed = 0;
+  for (const auto& b : cases) {
+    const std::string_view peek = ks::peek_stream_id(b);
+    wire::Envelope e;
+    if (!e.ParseFromString(b)) continue;
+    ++parsed;
+    const std::string& id = e.has_description() ? e.description().stream_id()
+                            : e.has_frame()     ? e.frame().stream_id()
+                                                : std::string();
+    EXPECT_EQ(peek, id) << "case " << parsed;
+  }
+  EXPECT_GT(parsed, 1000);
+  EXPECT_EQ(ks::peek_stream_id(cases[2]), "other");
+  EXPECT_EQ(ks::peek_stream_id(cases[0]), "peek-me");
+}
+
 TEST(Wire, FrameOf31JointsFitsOneDatagram) {
   const SentClip c = sent_clip(cmu("modern/05_04.bvh"), "a_long_performer_name_01", 0xffffffffu);
   EXPECT_EQ(c.info.joint_names.size(), 38u);

@@ -45,6 +45,8 @@ Operation:
   --coalesce-us U       under load (> 20000 frames/s), hand updates to ZeroMQ in batches of up
                         to 64 or U microseconds (default 200; 0 sends each at once)
   --status-interval-s T status message period in seconds (default 1)
+  --threads N           threads that share the streams, spread by stream id: the receiving
+                        thread runs one share, N - 1 workers the others (default 2)
 
 SIGINT/SIGTERM: stops ingest, publishes an 'ended' update for every stream and a last status,
 and exits 0 within a second.
@@ -73,6 +75,9 @@ int cmd_node(cli::Args& args) {
   cfg.status_interval_s = args.number_or("status-interval-s", 1.0);
   if (!(cfg.status_interval_s > 0)) throw cli::UsageError("--status-interval-s must be > 0");
   cfg.coalesce_us = args.number_or("coalesce-us", cfg.coalesce_us);
+  const auto threads = args.integer_or("threads", cfg.threads);
+  if (threads < 1 || threads > 64) throw cli::UsageError("--threads must be 1..64");
+  cfg.threads = int(threads);
   if (cfg.coalesce_us < 0) throw cli::UsageError("--coalesce-us must be >= 0");
   const std::string model_path = args.value_or("model", KINESPEC_DEFAULT_MODEL);
   stream::log_level() = stream::parse_log_level(args.value_or("log-level", "info"));

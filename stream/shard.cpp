@@ -1,0 +1,320 @@
+#include "shard.hpp"
+
+#include <cmath>
+
+#include "log.hpp"
+#include "node.hpp"
+
+namespace kinespec::stream {
+
+using steady = std::chrono::steady_clock;
+
+NodeCounters& NodeCounters::operator+=(const NodeCounters& o) {
+  frames_in += o.frames_in;
+  updates_out += o.updates_out;
+  streams_refused += o.streams_refused;
+  streams_closed += o.streams_closed;
+  window_restarts += o.window_restarts;
+  for (std::size_t r = 0; r < kDropReasons; ++r) drops[r] += o.drops[r];
+  return *this;
+}
+
+void move_outgoing(std::vector<Outgoing>& from, std::size_t& from_count, std::vector<Outgoing>& to,
+                   std::size_t& to_count) {
+  if (to.size() < to_count + from_count) to.resize(to_count + from_count);
+  for (std::size_t i = 0; i < from_count; ++i) {
+    Outgoing& a = from[i];
+    Outgoing& b = to[to_count++];
+    std::swap(a.topic, b.topic);
+    std::swap(a.body, b.body);
+    b.receive_ns = a.receive_ns;
+    b.is_update = a.is_update;
+  }
+  from_count = 0;
+}
+
+struct Shard::StreamState {
+  StreamInfo info;
+  std::string description_bytes;  // the envelope that described it, to recognise repeats cheaply
+  mocap::ResolvedProfile profile;
+  std::unique_ptr<PerformerPipeline> pipeline;
+  std::string topic;
+  bool have_seq = false;
+  std::uint64_t last_seq = 0;
+  std::uint64_t seen = 0;  // bit k: last_seq - k was seen (k < 64)
+  steady::time_point last_heard;
+  std::size_t max_bridge = 0;
+  std::uint64_t restart_jump = 0;
+};
+
+namespace {
+
+std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
+  for (const auto& p : mocap::builtin_profiles())
+    if (p.name == info.skeleton_profile)
+      if (auto r = mocap::resolve(p, info.joint_names)) return r;
+  try {
+    return mocap::detect_profile(info.joint_names);
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+}
+
+}  // namespace
+
+Shard::Shard(const NodeConfig& config, const Model& model, const dsp::NearestCentroid& classifier,
+             const wire::PipelineSettings& settings_msg, ShardShared& shared)
+    : config_(config),
+      model_(model),
+      classifier_(classifier),
+      settings_msg_(settings_msg),
+      shared_(shared),
+      analyzers_(config.pipeline.weights) {}
+
+Shard::~Shard() = default;
+
+void Shard::drop(DropReason r, const std::string& id) {
+  ++counters_.drops[std::size_t(r)];
+  if (!shared_.warned[std::size_t(r)].exchange(true, std::memory_order_relaxed))
+    log(LogLevel::warn, std::string("dropping messages: ") + to_string(r) +
+                            (id.empty() ? "" : " (stream " + id + ")") +
+                            "; further drops are only counted (see the status topic)");
+}
+
+void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns) {
+  // Senders repeat their description every second (500 of them at once from one capture system):
+  // an identical repeat only says the stream is alive, and costs a hash lookup of its bytes
+  // instead of a parse (~2 us for 38 joints). 0x0A = field 1 (description), length-delimited.
+  if (!bytes.empty() && bytes[0] == 0x0A) {
+    if (auto it = by_description_.find(bytes); it != by_description_.end()) {
+      it->second->last_heard = steady::now();
+      return;
+    }
+  }
+  if (auto why = parse_envelope(bytes, env_)) {
+    drop(*why, "");
+    return;
+  }
+  if (env_.has_description())
+    on_description(env_.description(), bytes);
+  else
+    on_frame(env_.frame(), receive_ns);
+}
+
+void Shard::remember_description(StreamState& s, std::string_view bytes) {
+  if (!s.description_bytes.empty()) by_description_.erase(s.description_bytes);
+  s.description_bytes.assign(bytes);
+  by_description_[s.description_bytes] = &s;  // the key views the state's own copy
+}
+
+void Shard::erase_stream(Streams::iterator it) {
+  by_description_.erase(it->second->description_bytes);
+  streams_.erase(it);  // frees the stream's memory
+  shared_.active_streams.fetch_sub(1, std::memory_order_relaxed);
+}
+
+void Shard::on_description(const wire::StreamDescription& d, std::string_view bytes) {
+  std::string why;
+  auto info = from_wire(d, &why);
+  if (!info) {
+    drop(valid_stream_id(d.stream_id()) ? DropReason::bad_description : DropReason::bad_stream_id,
+         "");
+    log(LogLevel::debug, "bad description: " + why);
+    return;
+  }
+  auto it = streams_.find(info->stream_id);
+  if (it != streams_.end()) {
+    StreamState& s = *it->second;
+    if (s.info == *info) {  // the same description in other bytes (e.g. fields reordered)
+      s.last_heard = steady::now();
+      remember_description(s, bytes);
+      return;
+    }
+    // A new session (or a changed skeleton): the sender restarted. Its slot under the cap is
+    // handed on to the new session.
+    publish_ended(s, "restart");
+    erase_stream(it);
+  }
+  // The cap is shared by every shard: take a slot, or refuse.
+  std::size_t n = shared_.active_streams.load(std::memory_order_relaxed);
+  do {
+    if (n >= config_.max_streams) {
+      ++counters_.streams_refused;
+      drop(DropReason::stream_cap, info->stream_id);
+      return;
+    }
+  } while (!shared_.active_streams.compare_exchange_weak(n, n + 1, std::memory_order_relaxed));
+  auto give_back = [&] { shared_.active_streams.fetch_sub(1, std::memory_order_relaxed); };
+  auto profile = profile_for(*info);
+  if (!profile) {
+    give_back();
+    drop(DropReason::bad_description, info->stream_id);
+    log(LogLevel::warn,
+        "stream " + info->stream_id + ": its joint names match no skeleton profile; ignored");
+    return;
+  }
+  auto st = std::make_unique<StreamState>();
+  try {
+    st->pipeline = std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz,
+                                                       info->body_height, *profile, analyzers_);
+  } catch (const std::exception& e) {
+    give_back();
+    drop(DropReason::bad_description, info->stream_id);
+    log(LogLevel::warn, "stream " + info->stream_id + ": " + e.what() + "; ignored");
+    return;
+  }
+  st->info = std::move(*info);
+  remember_description(*st, bytes);
+  st->profile = *profile;
+  st->topic = "f/" + st->info.stream_id;
+  st->last_heard = steady::now();
+  st->max_bridge =
+      static_cast<std::size_t>(std::floor(config_.pipeline.max_bridge_s * st->info.rate_hz));
+  st->restart_jump = static_cast<std::uint64_t>(std::ceil(2.0 * st->info.rate_hz));
+  log(LogLevel::info, "stream " + st->info.stream_id + " (session " +
+                          std::to_string(st->info.session) +
+                          "): " + std::to_string(st->info.joint_names.size()) + " joints, " +
+                          profile->name + ", " + std::to_string(st->info.rate_hz) + " Hz");
+  const std::string key = st->info.stream_id;
+  streams_.emplace(key, std::move(st));
+}
+
+void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns) {
+  auto it = streams_.find(f.stream_id());
+  if (it == streams_.end() || it->second->info.session != f.session()) {
+    drop(valid_stream_id(f.stream_id()) ? DropReason::no_description : DropReason::bad_stream_id,
+         f.stream_id());
+    return;
+  }
+  StreamState& s = *it->second;
+  if (auto why = validate_frame(f, s.info.joint_names.size())) {
+    drop(*why, s.info.stream_id);
+    return;
+  }
+  unsigned missing = 0;
+  const std::uint64_t seq = f.sequence();
+  if (s.have_seq) {
+    if (seq == s.last_seq) {
+      drop(DropReason::duplicate, s.info.stream_id);
+      return;
+    }
+    if (seq < s.last_seq) {
+      const std::uint64_t back = s.last_seq - seq;
+      if (back > s.restart_jump && seq < s.restart_jump) {
+        // sequence numbers started again without a new session: a restarted sender
+        s.pipeline->reset();
+        s.seen = 0;
+        ++counters_.window_restarts;
+      } else if (back < 64 && ((s.seen >> back) & 1)) {
+        drop(DropReason::duplicate, s.info.stream_id);
+        return;
+      } else {
+        drop(DropReason::late, s.info.stream_id);
+        return;
+      }
+    } else {
+      const std::uint64_t gap = seq - s.last_seq - 1;
+      if (gap > s.max_bridge) {
+        s.pipeline->reset();
+        ++counters_.window_restarts;
+      } else {
+        missing = unsigned(gap);
+      }
+      const std::uint64_t shift = seq - s.last_seq;
+      s.seen = shift >= 64 ? 0 : s.seen << shift;
+    }
+  }
+  // Every path that reaches here accepts the frame as the stream's newest.
+  s.last_seq = seq;
+  s.have_seq = true;
+  s.seen |= 1;
+  s.last_heard = steady::now();
+  ++counters_.frames_in;
+  const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
+  const PipelineOutput out = s.pipeline->push(
+      std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat, missing);
+  if (out.update) publish_update(s, out, f, receive_ns);
+}
+
+Outgoing& Shard::next_out() {
+  if (out_count_ == out_.size()) out_.emplace_back();
+  return out_[out_count_++];
+}
+
+void Shard::publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
+                           std::uint64_t receive_ns) {
+  auto& u = update_;
+  u.Clear();
+  u.set_stream_id(s.info.stream_id);
+  u.set_session(s.info.session);
+  u.set_sequence(f.sequence());
+  u.set_capture_time_ns(f.capture_time_ns());
+  u.set_receive_time_ns(receive_ns);
+  u.set_window_fill(out.fill);
+  u.set_window_frames(std::uint32_t(out.window_frames));
+  u.set_q1(out.features.q1);
+  u.set_qc(out.features.qc);
+  int nearest = -1;
+  u.set_label(
+      label_point(model_, classifier_, out, config_.pipeline.min_fill, distances_, &nearest));
+  for (std::size_t i = 0; i < distances_.size(); ++i) {
+    auto* d = u.add_distances();
+    d->set_name(model_.categories[i].name);
+    d->set_distance(distances_[i]);
+  }
+  *u.mutable_settings() = settings_msg_;
+  u.set_frames_bridged(std::uint32_t(s.pipeline->frames_bridged()));
+  // The node stamps publish_time when it hands the update to ZeroMQ: serialise without it, the
+  // node appends the field.
+  Outgoing& o = next_out();
+  o.topic.assign(s.topic);
+  u.clear_publish_time_ns();
+  u.SerializeToString(&o.body);
+  o.receive_ns = receive_ns;
+  o.is_update = true;
+}
+
+void Shard::publish_ended(StreamState& s, const std::string& reason) {
+  auto& u = update_;
+  u.Clear();
+  u.set_stream_id(s.info.stream_id);
+  u.set_session(s.info.session);
+  u.set_sequence(s.last_seq);
+  u.set_ended(true);
+  u.set_end_reason(reason);
+  u.set_publish_time_ns(now_ns());
+  *u.mutable_settings() = settings_msg_;
+  Outgoing& o = next_out();  // after the stream's last updates
+  o.topic.assign(s.topic);
+  u.SerializeToString(&o.body);
+  o.receive_ns = 0;
+  o.is_update = false;
+  ++counters_.streams_closed;
+  log(LogLevel::info, "stream " + s.info.stream_id + " ended (" + reason + ")");
+}
+
+void Shard::close_idle_streams() {
+  const auto now = steady::now();
+  const auto limit = std::chrono::duration<double>(config_.stream_timeout_s);
+  for (auto it = streams_.begin(); it != streams_.end();) {
+    if (now - it->second->last_heard > limit) {
+      publish_ended(*it->second, "timeout");
+      erase_stream(it++);
+    } else {
+      ++it;
+    }
+  }
+}
+
+void Shard::end_all(const std::string& reason) {
+  for (auto& [id, s] : streams_) publish_ended(*s, reason);
+  shared_.active_streams.fetch_sub(streams_.size(), std::memory_order_relaxed);
+  streams_.clear();
+  by_description_.clear();
+}
+
+void Shard::take_out(std::vector<Outgoing>& to, std::size_t& to_count) {
+  move_outgoing(out_, out_count_, to, to_count);
+}
+
+}  // namespace kinespec::stream

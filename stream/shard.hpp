@@ -1,0 +1,107 @@
+#pragma once
+/// \file shard.hpp
+/// The streams of one node worker: per stream its description, sequence state and
+/// PerformerPipeline; what arrives for them (Envelope bytes) in, serialised updates out. No
+/// sockets and no threads of its own: one thread at a time calls it (a node worker, or the
+/// node's own thread with --workers 0). Streams are assigned to shards by stream id, so a
+/// stream's messages are handled in arrival order by one thread.
+
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <vector>
+
+#include "model.hpp"
+#include "performer.hpp"
+#include "wire.hpp"
+
+namespace kinespec::stream {
+
+struct NodeConfig;
+
+/// Counters, readable after run() returns (and published in NodeStatus).
+struct NodeCounters {
+  std::uint64_t frames_in = 0;
+  std::uint64_t updates_out = 0;
+  std::uint64_t streams_refused = 0;
+  std::uint64_t streams_closed = 0;
+  std::uint64_t window_restarts = 0;
+  std::array<std::uint64_t, kDropReasons> drops{};
+  NodeCounters& operator+=(const NodeCounters& o);
+};
+
+/// A message for the PUB socket: topic, serialised body, and for a feature update the receive
+/// time of its frame (the node appends the publish time when it hands the update to ZeroMQ).
+struct Outgoing {
+  std::string topic, body;
+  std::uint64_t receive_ns = 0;
+  bool is_update = false;  ///< publish_time_ns still to append, latency to count
+};
+
+/// What the shards of a node share: the stream cap, and "warned once" flags per drop reason.
+struct ShardShared {
+  std::atomic<std::size_t> active_streams{0};
+  std::array<std::atomic<bool>, kDropReasons> warned{};
+};
+
+class Shard {
+ public:
+  Shard(const NodeConfig& config, const Model& model, const dsp::NearestCentroid& classifier,
+        const wire::PipelineSettings& settings_msg, ShardShared& shared);
+  ~Shard();
+  Shard(const Shard&) = delete;
+  Shard& operator=(const Shard&) = delete;
+
+  /// One received message (Envelope bytes).
+  void ingest(std::string_view bytes, std::uint64_t receive_ns);
+  /// Closes the streams silent for longer than the timeout ('ended', reason "timeout").
+  void close_idle_streams();
+  /// Closes every stream ('ended' with `reason`).
+  void end_all(const std::string& reason);
+
+  /// Messages produced, in order: out()[0, out_count()). take_out() hands them over by swapping
+  /// strings (their buffers circulate, no allocation in steady state).
+  void take_out(std::vector<Outgoing>& to, std::size_t& to_count);
+  [[nodiscard]] std::size_t out_count() const noexcept { return out_count_; }
+  [[nodiscard]] const NodeCounters& counters() const noexcept { return counters_; }
+
+ private:
+  struct StreamState;
+  using Streams = std::unordered_map<std::string, std::unique_ptr<StreamState>>;
+  void on_description(const wire::StreamDescription& d, std::string_view bytes);
+  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns);
+  void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
+                      std::uint64_t receive_ns);
+  void publish_ended(StreamState& s, const std::string& reason);
+  Outgoing& next_out();
+  void remember_description(StreamState& s, std::string_view bytes);
+  void erase_stream(Streams::iterator it);
+  void drop(DropReason r, const std::string& stream_id);
+
+  const NodeConfig& config_;
+  const Model& model_;
+  const dsp::NearestCentroid& classifier_;
+  const wire::PipelineSettings& settings_msg_;
+  ShardShared& shared_;
+  AnalyzerCache analyzers_;  // scratch buffers: one per shard
+  Streams streams_;
+  /// Each stream's description bytes (the key views StreamState::description_bytes) -> stream.
+  std::unordered_map<std::string_view, StreamState*> by_description_;
+  NodeCounters counters_;
+  wire::Envelope env_;
+  wire::FeatureUpdate update_;
+  std::vector<double> distances_;
+  std::vector<Outgoing> out_;  // slots reused; out_count_ in use
+  std::size_t out_count_ = 0;
+};
+
+/// Swaps from[0, from_count) onto the end of to (growing it), and empties from.
+void move_outgoing(std::vector<Outgoing>& from, std::size_t& from_count, std::vector<Outgoing>& to,
+                   std::size_t& to_count);
+
+}  // namespace kinespec::stream
