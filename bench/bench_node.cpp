@@ -126,6 +126,21 @@ void BM_NodeStartPeriods(benchmark::State& state) {
 }
 BENCHMARK(BM_NodeStartPeriods)->Arg(500)->Iterations(3)->Unit(benchmark::kMillisecond);
 
+// A stream's first description: validation, skeleton profile, pipeline (filter design, window);
+// 2000 streams, all open at the end.
+void BM_NodeNewStream(benchmark::State& state) {
+  const Fixture& fx = fixture();
+  ks::NodeConfig c = bench_config();
+  c.threads = 1;
+  ks::Node node(c, ks::Model::load(KINESPEC_DEFAULT_MODEL));
+  std::vector<std::string> d;
+  for (int p = 0; p < 2000; ++p) d.push_back(fx.description(p));
+  node.ingest(fx.description(5000), ks::now_ns());  // the first stream plans the FFT
+  std::size_t i = 0;
+  for (auto _ : state) node.ingest(d[i++], ks::now_ns());
+}
+BENCHMARK(BM_NodeNewStream)->Iterations(2000)->Unit(benchmark::kMicrosecond);
+
 // A sender repeats its description every second: the repeat must be cheap.
 void BM_NodeRepeatedDescription(benchmark::State& state) {
   const Fixture& fx = fixture();

@@ -171,6 +171,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         got = true;  // quiet = no updates (the status keeps coming)
         ++updates;
         const std::uint64_t total_us = (now - u.capture_time_ns()) / 1000;
+        if (total_us > 2000 && slow.size() < 100000)
+          slow.push_back({u.capture_time_ns(), u.receive_time_ns(), u.publish_time_ns(), now});
         if (u.capture_time_ns() < measure_from_ns.load()) {
           warmup_max_us = std::max(warmup_max_us, total_us);
           continue;
@@ -182,8 +184,6 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         lat_in.push_back(us(u.capture_time_ns(), u.receive_time_ns()));
         lat_proc.push_back(us(u.receive_time_ns(), u.publish_time_ns()));
         lat_out.push_back(us(u.publish_time_ns(), now));
-        if (lat.back() > 2000 && slow.size() < 100000)
-          slow.push_back({u.capture_time_ns(), u.receive_time_ns(), u.publish_time_ns(), now});
       }
       if (got) quiet_since = std::chrono::steady_clock::now();
       if (done && std::chrono::steady_clock::now() - quiet_since > std::chrono::milliseconds(1500))

@@ -10,6 +10,7 @@
 #include <mutex>
 #include <thread>
 
+#include "dsp/spectrum.hpp"
 #include "log.hpp"
 
 namespace kinespec::stream {
@@ -118,6 +119,13 @@ Node::Node(NodeConfig config, Model model)
     throw std::runtime_error(
         "the model was trained with other settings: " + m +
         " (retrain it with kinespec train, or run the node with the model's settings)");
+  {
+    // FFTW measures the first plan of a size for ~0.2 s; later plans of that size come from its
+    // wisdom in ~0.1 ms. Measured here, before the sockets open, instead of when the first
+    // performer of each shard arrives (which stalled every frame behind it). 2048 points serve
+    // every window of up to 2048 samples (2 s up to 1024 Hz); longer windows plan on first use.
+    const dsp::RealFft warm(dsp::zero_pad_length(0), true);
+  }
   auto& sm = settings_msg_;
   sm.set_filter(dsp::to_string(config_.pipeline.filter));
   sm.set_order(config_.pipeline.order);
