@@ -54,6 +54,9 @@ struct Node::Worker {
   std::size_t done_count = 0;
   NodeCounters snapshot;
   double max_batch_us = 0;
+  bool claimed = false;          // the node's thread runs the shard (the worker waits)
+  bool busy = false;             // the worker runs the shard
+  bool waits_for_claim = false;  // the worker waits for the node's thread to release it
   // the node's thread only:
   Inbox stage;
   std::thread thread;
@@ -76,9 +79,19 @@ struct Node::Worker {
       bool stopping = false;
       {
         std::unique_lock lk(m);
-        cv.wait_until(lk, next_sweep, [&] { return stop || !in.items.empty(); });
+        // Wait for work, the sweep, or the end, while the node's thread does not hold the shard.
+        while (claimed || !(stop || !in.items.empty() || steady::now() >= next_sweep)) {
+          if (claimed) {
+            waits_for_claim = true;
+            cv.wait(lk);
+            waits_for_claim = false;
+          } else {
+            cv.wait_until(lk, next_sweep);
+          }
+        }
         std::swap(mine, in);
         stopping = stop;
+        busy = true;
       }
       const auto t0 = steady::now();
       run_batch(mine);
@@ -93,6 +106,7 @@ struct Node::Worker {
       {
         std::lock_guard lk(m);
         any = shard.out_count() > 0;
+        busy = false;
         shard.take_out(done, done_count);
         snapshot = shard.counters();
         max_batch_us =
@@ -304,6 +318,7 @@ void Node::run(const std::atomic<bool>& stop) {
   const std::size_t wake_item = zs.size() + udp_.size();
   Poller poller(zs, fds);
   start_workers();
+  inline_ids_.assign(workers_.size(), 0);
   Worker& own = *workers_[0];  // the shard this thread runs
   auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(
                                          std::chrono::duration<double>(config_.status_interval_s));
@@ -348,11 +363,23 @@ void Node::run(const std::atomic<bool>& stop) {
         if (batch.size() < kUdpBatch) break;
       }
     }
+    // A worker is woken only for a big share (a backlog, a burst): a small one, while the
+    // worker is idle, this thread runs itself after its own shard, since a hand-over is a
+    // context switch on each side and costs more than the work.
+    std::size_t inline_shards = 0;
     for (std::size_t i = 1; i < workers_.size(); ++i) {
       Worker& w = *workers_[i];
       if (w.stage.items.empty()) continue;
       {
         std::lock_guard lk(w.m);
+        if (w.stage.items.size() < config_.spill_messages && w.in.items.empty() && !w.busy) {
+          // the worker's earlier output goes out first: the stream's order
+          if (w.done_count && pending_count_ == 0) pending_since_ = steady::now();
+          move_outgoing(w.done, w.done_count, pending_, pending_count_);
+          w.claimed = true;
+          inline_ids_[inline_shards++] = i;
+          continue;
+        }
         if (w.in.items.empty()) {
           std::swap(w.in, w.stage);
         } else {
@@ -363,10 +390,25 @@ void Node::run(const std::atomic<bool>& stop) {
       w.cv.notify_one();
       w.stage.clear();
     }
-    own.run_batch(own.stage);
-    own.stage.clear();
-    if (own.shard.out_count() && pending_count_ == 0) pending_since_ = steady::now();
-    own.shard.take_out(pending_, pending_count_);
+    auto run_here = [&](Worker& w) {
+      w.run_batch(w.stage);
+      w.stage.clear();
+      if (w.shard.out_count() && pending_count_ == 0) pending_since_ = steady::now();
+      w.shard.take_out(pending_, pending_count_);
+    };
+    run_here(own);
+    for (std::size_t k = 0; k < inline_shards; ++k) {
+      Worker& w = *workers_[inline_ids_[k]];
+      run_here(w);
+      bool wake = false;
+      {
+        std::lock_guard lk(w.m);
+        w.snapshot = w.shard.counters();
+        w.claimed = false;
+        wake = w.waits_for_claim;  // (a notification otherwise would wake it for nothing)
+      }
+      if (wake) w.cv.notify_one();
+    }
     const auto now = steady::now();
     if (now >= next_sweep) {
       own.shard.close_idle_streams();

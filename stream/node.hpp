@@ -47,6 +47,10 @@ struct NodeConfig {
   /// Threads that share the streams (spread by stream id): the receiving thread runs one share,
   /// threads - 1 workers the others. 1 = everything on the receiving thread.
   int threads = 2;
+  /// A worker runs its shard's share of a receive round on its own thread from this many
+  /// messages on (a backlog, a burst); a smaller share, while the worker is idle, the receiving
+  /// thread runs itself, since a hand-over costs a context switch on each side.
+  std::size_t spill_messages = 16;
 };
 
 class Node {
@@ -90,7 +94,8 @@ class Node {
   dsp::NearestCentroid classifier_;
   wire::PipelineSettings settings_msg_;
   ShardShared shared_;
-  std::vector<std::unique_ptr<Worker>> workers_;  // max(1, workers) shards; threads in run()
+  std::vector<std::unique_ptr<Worker>> workers_;  // one per shard; threads for 1.. in run()
+  std::vector<std::size_t> inline_ids_;           // shards this thread runs in a round
   zmq::context_t ctx_;
   std::unique_ptr<zmq::socket_t> pub_;
   std::vector<std::unique_ptr<zmq::socket_t>> inputs_;

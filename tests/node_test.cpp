@@ -252,11 +252,12 @@ TEST(Node, StreamingEqualsOffline) {
 // Streams spread over threads: with 1 thread and with 3 (shard 0 on the receiving thread, two
 // workers), 12 streams sent interleaved each get every update, in sequence order, equal to the
 // offline pipeline, and the counters summed over the shards add up.
-class NodeThreads : public ::testing::TestWithParam<int> {};
+class NodeThreads : public ::testing::TestWithParam<std::pair<int, std::size_t>> {};
 
 TEST_P(NodeThreads, EveryStreamInOrderAndEqualToOffline) {
   ks::NodeConfig cfg;
-  cfg.threads = GetParam();
+  cfg.threads = GetParam().first;
+  cfg.spill_messages = GetParam().second;
   cfg.pipeline.window_s = 1.0;
   NodeHarness h(cfg);
   const SentClip base = sent_clip(cmu("walk/35_02.bvh"), "s", 1);
@@ -270,9 +271,12 @@ TEST_P(NodeThreads, EveryStreamInOrderAndEqualToOffline) {
   }
   std::this_thread::sleep_for(20ms);
   constexpr std::size_t kFrames = 60;
-  for (std::size_t f = 0; f < kFrames; ++f)
+  // The first half in one burst, the rest a frame period at a time.
+  for (std::size_t f = 0; f < kFrames; ++f) {
     for (std::size_t i = 0; i < clips.size(); ++i)
       h.send(frame(clips[i], (f + 5 * i) % base.positions.size(), f));
+    if (f >= kFrames / 2) std::this_thread::sleep_for(2ms);
+  }
   const std::size_t window = cfg.pipeline.window_frames(base.info.rate_hz);
   for (std::size_t i = 0; i < clips.size(); ++i) {
     const std::string& id = clips[i].info.stream_id;
@@ -309,7 +313,12 @@ TEST_P(NodeThreads, EveryStreamInOrderAndEqualToOffline) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Threads, NodeThreads, ::testing::Values(1, 3));
+// (threads, spill_messages): one thread; three, the workers woken for big shares only (here
+// mostly the receiving thread runs all); three, the workers woken for every share.
+INSTANTIATE_TEST_SUITE_P(Threads, NodeThreads,
+                         ::testing::Values(std::pair{1, std::size_t(16)},
+                                           std::pair{3, std::size_t(16)},
+                                           std::pair{3, std::size_t(1)}));
 
 // Duplicates and late frames are dropped and counted; a short gap is bridged by interpolation;
 // a long gap restarts the window.
