@@ -179,7 +179,12 @@ class Timing(unittest.TestCase):
             rec.stop()
             frames = frames_of(kspec_file.read(out)[0])
             self.assertEqual(len(frames), 61 * 60)
-            t0 = frames[0].capture_time_ns
+            # The schedule's start, estimated as the median of capture - n / rate over all
+            # frames: the first frame's own stamp would carry its wake-up delay into every error
+            # (beside CPU-heavy tests it once came 3.5 ms late, and every later frame looked 3.5 ms
+            # early).
+            offsets = sorted(f.capture_time_ns - f.sequence * 1e9 / 60 for f in frames)
+            t0 = offsets[len(offsets) // 2]
             errs = [abs(f.capture_time_ns - (t0 + f.sequence * 1e9 / 60)) / 1e6 for f in frames]
             late = sorted(e for f, e in zip(frames, errs) if f.sequence >= 60 * 60)
             print(f"|send - schedule|: max {max(errs):.3f} ms overall, median {late[len(late) // 2]:.3f} ms "
