@@ -70,6 +70,7 @@ ks::NodeConfig bench_config() {
   ks::NodeConfig c;
   c.pub = "tcp://127.0.0.1:0";
   c.max_streams = 100000;
+  c.threads = std::getenv("BENCH_THREADS") ? std::atoi(std::getenv("BENCH_THREADS")) : 2;
   return c;
 }
 

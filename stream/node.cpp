@@ -45,6 +45,7 @@ struct Node::Worker {
   };
 
   Shard shard;
+  AnalyzerCache scratch;  // the worker thread's (shard 0's: the receiving thread's, for all)
   // guarded by m:
   mutable std::mutex m;
   std::condition_variable cv;
@@ -62,11 +63,11 @@ struct Node::Worker {
   std::thread thread;
 
   template <class... A>
-  explicit Worker(A&&... a) : shard(std::forward<A>(a)...) {}
+  Worker(dsp::FeatureWeights w, A&&... a) : shard(std::forward<A>(a)...), scratch(w) {}
 
-  void run_batch(const Inbox& batch) {
+  void run_batch(const Inbox& batch, AnalyzerCache& with) {
     for (const Item& it : batch.items)
-      shard.ingest(std::string_view(batch.bytes.data() + it.offset, it.size), it.receive_ns);
+      shard.ingest(std::string_view(batch.bytes.data() + it.offset, it.size), it.receive_ns, with);
   }
 
   /// The worker thread. Wakes the node's thread (eventfd) only when that thread is asleep or
@@ -94,7 +95,7 @@ struct Node::Worker {
         busy = true;
       }
       const auto t0 = steady::now();
-      run_batch(mine);
+      run_batch(mine, scratch);
       mine.clear();
       const auto t1 = steady::now();
       if (t1 >= next_sweep) {
@@ -150,8 +151,8 @@ Node::Node(NodeConfig config, Model model)
   sm.set_k1(config_.pipeline.weights.k1);
   sm.set_k2(config_.pipeline.weights.k2);
   for (int i = 0; i < config_.threads; ++i)
-    workers_.push_back(
-        std::make_unique<Worker>(config_, model_, classifier_, settings_msg_, shared_));
+    workers_.push_back(std::make_unique<Worker>(config_.pipeline.weights, config_, model_,
+                                                classifier_, settings_msg_, shared_));
   wake_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
 
@@ -209,7 +210,7 @@ std::size_t Node::shard_of(std::string_view bytes) const {
 
 void Node::ingest(std::string_view bytes, std::uint64_t receive_ns) {
   Worker& w = *workers_[shard_of(bytes)];
-  w.shard.ingest(bytes, receive_ns);
+  w.shard.ingest(bytes, receive_ns, workers_[0]->scratch);
   if (pending_count_ == 0 && w.shard.out_count()) pending_since_ = steady::now();
   w.shard.take_out(pending_, pending_count_);
   std::lock_guard lk(w.m);
@@ -390,8 +391,9 @@ void Node::run(const std::atomic<bool>& stop) {
       w.cv.notify_one();
       w.stage.clear();
     }
+    // (with this thread's scratch buffers: one set warm in the cache, not one per shard)
     auto run_here = [&](Worker& w) {
-      w.run_batch(w.stage);
+      w.run_batch(w.stage, own.scratch);
       w.stage.clear();
       if (w.shard.out_count() && pending_count_ == 0) pending_since_ = steady::now();
       w.shard.take_out(pending_, pending_count_);

@@ -48,6 +48,7 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
   if (!(body_height > 0))
     throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
   analyzer_ = &analyzers.get(window_, dt_s_);
+  analyzer_from_ = &analyzers;
   raw_.assign(dsp::kFeatureChannels, 0.0);
   prev_raw_ = raw_;
   tmp_ = raw_;
@@ -84,6 +85,15 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
   }
   prev_filtered_.swap(filtered_);
   have_prev_ = true;
+}
+
+PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,
+                                       unsigned missing, AnalyzerCache& scratch) {
+  if (&scratch != analyzer_from_) {
+    analyzer_ = &scratch.get(window_, dt_s_);
+    analyzer_from_ = &scratch;
+  }
+  return push(world, quat, missing);
 }
 
 PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,

@@ -76,6 +76,11 @@ class PerformerPipeline {
   /// Preconditions (validated by the caller): sizes match, values finite.
   PipelineOutput push(std::span<const float> world, const float* quat,
                       unsigned missing = 0) noexcept;
+  /// The same, computing the features with `scratch`'s analyzer instead of the one of the
+  /// constructor's cache: the scratch buffers belong to the thread that calls, the state to the
+  /// stream (the node's threads run each other's streams).
+  PipelineOutput push(std::span<const float> world, const float* quat, unsigned missing,
+                      AnalyzerCache& scratch);
 
   /// Starts again: filter primed by the next frame, empty window.
   void reset() noexcept;
@@ -94,6 +99,7 @@ class PerformerPipeline {
   mocap::ResolvedProfile profile_;
   dsp::SosFilterBank filter_;
   dsp::SpectrumAnalyzer* analyzer_;
+  AnalyzerCache* analyzer_from_;  // the cache analyzer_ came from
   std::size_t window_;
   std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;
   std::vector<double> ring_;  // speeds, mirrored: ring_[i] == ring_[i + window_]

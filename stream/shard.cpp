@@ -68,8 +68,7 @@ Shard::Shard(const NodeConfig& config, const Model& model, const dsp::NearestCen
       model_(model),
       classifier_(classifier),
       settings_msg_(settings_msg),
-      shared_(shared),
-      analyzers_(config.pipeline.weights) {}
+      shared_(shared) {}
 
 Shard::~Shard() = default;
 
@@ -81,7 +80,7 @@ void Shard::drop(DropReason r, const std::string& id) {
                             "; further drops are only counted (see the status topic)");
 }
 
-void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns) {
+void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch) {
   // Senders repeat their description every second (500 of them at once from one capture system):
   // an identical repeat only says the stream is alive, and costs a hash lookup of its bytes
   // instead of a parse (~2 us for 38 joints). 0x0A = field 1 (description), length-delimited.
@@ -96,9 +95,9 @@ void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns) {
     return;
   }
   if (env_.has_description())
-    on_description(env_.description(), bytes);
+    on_description(env_.description(), bytes, scratch);
   else
-    on_frame(env_.frame(), receive_ns);
+    on_frame(env_.frame(), receive_ns, scratch);
 }
 
 void Shard::remember_description(StreamState& s, std::string_view bytes) {
@@ -113,7 +112,8 @@ void Shard::erase_stream(Streams::iterator it) {
   shared_.active_streams.fetch_sub(1, std::memory_order_relaxed);
 }
 
-void Shard::on_description(const wire::StreamDescription& d, std::string_view bytes) {
+void Shard::on_description(const wire::StreamDescription& d, std::string_view bytes,
+                           AnalyzerCache& scratch) {
   std::string why;
   auto info = from_wire(d, &why);
   if (!info) {
@@ -156,7 +156,7 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   auto st = std::make_unique<StreamState>();
   try {
     st->pipeline = std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz,
-                                                       info->body_height, *profile, analyzers_);
+                                                       info->body_height, *profile, scratch);
   } catch (const std::exception& e) {
     give_back();
     drop(DropReason::bad_description, info->stream_id);
@@ -179,7 +179,8 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   streams_.emplace(key, std::move(st));
 }
 
-void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns) {
+void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns,
+                     AnalyzerCache& scratch) {
   auto it = streams_.find(f.stream_id());
   if (it == streams_.end() || it->second->info.session != f.session()) {
     drop(valid_stream_id(f.stream_id()) ? DropReason::no_description : DropReason::bad_stream_id,
@@ -231,8 +232,16 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns) {
   s.last_heard = steady::now();
   ++counters_.frames_in;
   const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
-  const PipelineOutput out = s.pipeline->push(
-      std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat, missing);
+  PipelineOutput out;
+  try {
+    out = s.pipeline->push(
+        std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat,
+        missing, scratch);
+  } catch (const std::exception& e) {  // only if this thread cannot make the stream's analyzer
+    log(LogLevel::error, "stream " + s.info.stream_id + ": frame " + std::to_string(seq) +
+                             " not analysed: " + e.what());
+    return;
+  }
   if (out.update) publish_update(s, out, f, receive_ns);
 }
 

@@ -1,9 +1,9 @@
 #pragma once
 /// \file shard.hpp
-/// The streams of one node worker: per stream its description, sequence state and
+/// A share of a node's streams: per stream its description, sequence state and
 /// PerformerPipeline; what arrives for them (Envelope bytes) in, serialised updates out. No
-/// sockets and no threads of its own: one thread at a time calls it (a node worker, or the
-/// node's own thread with --workers 0). Streams are assigned to shards by stream id, so a
+/// sockets and no threads of its own: one thread at a time calls it (its worker, or the node's
+/// receiving thread). Streams are assigned to shards by stream id, so a
 /// stream's messages are handled in arrival order by one thread.
 
 #include <array>
@@ -57,8 +57,9 @@ class Shard {
   Shard(const Shard&) = delete;
   Shard& operator=(const Shard&) = delete;
 
-  /// One received message (Envelope bytes).
-  void ingest(std::string_view bytes, std::uint64_t receive_ns);
+  /// One received message (Envelope bytes). `scratch`: the calling thread's analyzers (FFT
+  /// buffers), used for whichever stream the message is for.
+  void ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch);
   /// Closes the streams silent for longer than the timeout ('ended', reason "timeout").
   void close_idle_streams();
   /// Closes every stream ('ended' with `reason`).
@@ -73,8 +74,9 @@ class Shard {
  private:
   struct StreamState;
   using Streams = std::unordered_map<std::string, std::unique_ptr<StreamState>>;
-  void on_description(const wire::StreamDescription& d, std::string_view bytes);
-  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns);
+  void on_description(const wire::StreamDescription& d, std::string_view bytes,
+                      AnalyzerCache& scratch);
+  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, AnalyzerCache& scratch);
   void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
                       std::uint64_t receive_ns);
   void publish_ended(StreamState& s, const std::string& reason);
@@ -88,7 +90,6 @@ class Shard {
   const dsp::NearestCentroid& classifier_;
   const wire::PipelineSettings& settings_msg_;
   ShardShared& shared_;
-  AnalyzerCache analyzers_;  // scratch buffers: one per shard
   Streams streams_;
   /// Each stream's description bytes (the key views StreamState::description_bytes) -> stream.
   std::unordered_map<std::string_view, StreamState*> by_description_;
