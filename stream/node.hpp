@@ -4,13 +4,16 @@
 /// one PerformerPipeline per stream, feature updates and a status message published over a
 /// ZeroMQ PUB socket.
 ///
-/// Threading: the node's own thread (run()) owns every socket: it receives, hands each message
-/// to the shard that owns its stream (streams are spread over --threads shards by a hash of
-/// their id), runs shard 0 itself while worker threads run the others, and publishes what they
-/// produce. A stream's messages are handled in arrival order by one thread; its updates are
-/// published in that order. With threads = 1 the node's thread does all. A slow subscriber cannot
-/// slow ingest: the PUB socket never blocks; past its high-water mark (--pub-hwm messages queued
-/// for that subscriber) ZeroMQ drops further messages to that subscriber only.
+/// Threading: the node's own thread (run()) owns every socket: it receives, stages each message
+/// for the shard that owns its stream (streams are spread over --threads shards by a hash of
+/// their id), runs shard 0, and publishes what all shards produce. Shard i > 0 has a worker
+/// thread that runs its share of a receive round when the share is big (spill_messages); a
+/// small share, while the worker is idle, the node's thread runs itself (it claims the shard
+/// under the worker's mutex). A shard is run by one thread at a time, so a stream's messages
+/// are handled, and its updates published, in arrival order. With threads = 1 the node's thread
+/// does all. A slow subscriber cannot slow ingest: the PUB socket never blocks; past its
+/// high-water mark (--pub-hwm messages queued for that subscriber) ZeroMQ drops further messages
+/// to that subscriber only.
 
 #include <array>
 #include <atomic>
