@@ -179,7 +179,17 @@ Node::Node(NodeConfig config, Model model)
     }
     inputs_.push_back(std::move(s));
   }
-  for (const auto& ep : config_.udp) udp_.push_back(std::make_unique<UdpReceiver>(ep));
+  for (const auto& ep : config_.udp) {
+    udp_.push_back(std::make_unique<UdpReceiver>(ep, config_.udp_buffer_bytes));
+    // Without privilege the kernel sets at most net.core.rmem_max.
+    const int got = udp_.back()->receive_buffer_bytes();
+    if (got < config_.udp_buffer_bytes)
+      log(LogLevel::warn, udp_.back()->describe() + ": receive buffer of " +
+                              std::to_string(got >> 20) + " MiB, not the " +
+                              std::to_string(config_.udp_buffer_bytes >> 20) +
+                              " MiB asked: a stall of the node loses datagrams sooner (raise "
+                              "net.core.rmem_max, or run with CAP_NET_ADMIN)");
+  }
 }
 
 Node::~Node() {

@@ -42,6 +42,7 @@ struct NodeConfig {
   double stream_timeout_s = 5.0;   ///< a stream silent this long is closed
   std::size_t max_streams = 1024;  ///< more concurrent streams are refused
   int pub_hwm = 10000;             ///< messages queued per subscriber before ZeroMQ drops
+  int udp_buffer_bytes = UdpReceiver::kDefaultReceiveBuffer;  ///< per UDP socket
   double status_interval_s = 1.0;
   /// Updates are handed to ZeroMQ in batches: when 64 are pending or the oldest has waited this
   /// long (0 = each at once). Batching wakes ZeroMQ's I/O thread once per batch instead of once

@@ -104,7 +104,13 @@ UdpReceiver::UdpReceiver(const std::string& hp, int rcvbuf) : socket_(io_) {
   const udp::endpoint ep = parse_udp_endpoint(hp);
   socket_.open(ep.protocol());
   socket_.set_option(asio::socket_base::reuse_address(true));
-  socket_.set_option(asio::socket_base::receive_buffer_size(rcvbuf));
+  // SO_RCVBUFFORCE may exceed net.core.rmem_max (with the privilege); SO_RCVBUF may not.
+  if (::setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVBUFFORCE, &rcvbuf, sizeof rcvbuf) !=
+      0)
+    socket_.set_option(asio::socket_base::receive_buffer_size(rcvbuf));
+  asio::socket_base::receive_buffer_size got;
+  socket_.get_option(got);
+  granted_ = got.value();
   boost::system::error_code ec;
   socket_.bind(ep, ec);
   if (ec) throw std::runtime_error("udp " + hp + ": cannot bind: " + ec.message());

@@ -37,9 +37,19 @@ class Sink {
                                                       const std::string& endpoint);
 
 /// A UDP socket bound to HOST:PORT, read without blocking. Port 0 picks a free port.
+/// The receive buffer is what rides out a stall of the reader: 32 MiB hold ~50000 datagrams of
+/// ~500 bytes, 0.85 s of 500 performers at 120 Hz (each takes ~0.65 KiB of kernel memory; 4 MiB,
+/// the old size here, held ~0.1 s, and a 156 ms stall lost frames). The size is asked with
+/// SO_RCVBUFFORCE (root, CAP_NET_ADMIN) and otherwise SO_RCVBUF, which net.core.rmem_max caps;
+/// receive_buffer_bytes() says what the kernel granted.
 class UdpReceiver {
  public:
-  explicit UdpReceiver(const std::string& host_port, int receive_buffer_bytes = 8 << 20);
+  static constexpr int kDefaultReceiveBuffer = 32 << 20;
+  explicit UdpReceiver(const std::string& host_port,
+                       int receive_buffer_bytes = kDefaultReceiveBuffer);
+  /// The buffer the kernel granted (Asio halves Linux's getsockopt figure, which counts the
+  /// kernel's own bookkeeping twice: this is the size that was set).
+  [[nodiscard]] int receive_buffer_bytes() { return granted_; }
   /// Up to `max` waiting datagrams at once (one recvmmsg system call on the Asio socket's
   /// descriptor), as views valid until the next call. Empty if none is waiting.
   [[nodiscard]] const std::vector<std::string_view>& receive_batch(std::size_t max = 64);
@@ -52,6 +62,7 @@ class UdpReceiver {
   boost::asio::ip::udp::socket socket_;
   std::vector<char> batch_buf_;  // receive_batch(): 64 slots of 64 KiB
   std::vector<std::string_view> batch_;
+  int granted_ = 0;
 };
 
 /// zmq_poll over a fixed set of ZeroMQ sockets and file descriptors, its item list built once

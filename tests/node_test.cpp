@@ -4,12 +4,15 @@
 #include "stream/node.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
 #include <random>
 #include <thread>
 
@@ -626,8 +629,6 @@ TEST(Node, StuckSubscriberSlowsNobody) {
   EXPECT_LT(got, n);
 }
 
-// The wire budget of issue 3: a frame of a 31-joint skeleton (cgspeed MotionBuilder, 38 joints
-// with its End Sites, and a root orientation) fits in one 1400-byte datagram.
 // The node routes messages to threads by the stream id it reads without a full parse: that id
 // must be the one protobuf's parser gives, for descriptions, frames, messages concatenated
 // (protobuf merges them: the last oneof case and the last stream id win) and garbage (bit flips
@@ -674,6 +675,63 @@ TEST(Wire, PeekStreamIdMatchesTheParser) {
   EXPECT_EQ(ks::peek_stream_id(cases[0]), "peek-me");
 }
 
+// The UDP receive buffer is the size asked: with SO_RCVBUFFORCE where the process may (root,
+// CAP_NET_ADMIN), else capped by net.core.rmem_max.
+TEST(Transport, UdpReceiveBufferAsAsked) {
+  constexpr int kAsk = 16 << 20;
+  const int probe = ::socket(AF_INET, SOCK_DGRAM, 0);
+  int v = kAsk;
+  const bool can_force = ::setsockopt(probe, SOL_SOCKET, SO_RCVBUFFORCE, &v, sizeof v) == 0;
+  ::close(probe);
+  long rmem_max = 0;
+  std::ifstream("/proc/sys/net/core/rmem_max") >> rmem_max;
+  ASSERT_GT(rmem_max, 0);
+  ks::UdpReceiver r("127.0.0.1:0", kAsk);
+  EXPECT_EQ(r.receive_buffer_bytes(), can_force ? kAsk : int(std::min<long>(kAsk, rmem_max)));
+}
+
+// A node that does not read for a while (descheduled, or busy with a burst) loses nothing its
+// UDP receive buffer holds: frames sent before it starts reading are all analysed once it does.
+// As many as the buffer holds at 2 KiB each (a 500-byte datagram takes ~0.65 KiB of kernel
+// memory: a 2 MiB buffer held 3266 of these), at most 16000 (the default 32 MiB holds ~50000,
+// ~0.85 s of 500 performers at 120 Hz).
+TEST(Node, StallLosesNothingTheBufferHolds) {
+  ks::NodeConfig cfg;
+  cfg.udp = {"127.0.0.1:0"};
+  cfg.pub = "tcp://127.0.0.1:0";
+  cfg.stream_timeout_s = 30;
+  ks::Node node(cfg, test_model(cfg.pipeline));
+  const int granted = ks::UdpReceiver("127.0.0.1:0").receive_buffer_bytes();
+  const std::size_t n = std::min<std::size_t>(16000, std::size_t(granted) / 2048);
+  ASSERT_GE(n, 1000u);
+  auto sink = ks::make_udp_sink(node.udp_endpoints()[0].substr(4));
+  const SentClip base = sent_clip(cmu("walk/35_02.bvh"), "stall", 1);
+  constexpr std::size_t kStreams = 10;
+  std::vector<SentClip> clips(kStreams, base);
+  for (std::size_t i = 0; i < kStreams; ++i) {
+    clips[i].info.stream_id = std::string("stall").append(std::to_string(i));
+    ASSERT_TRUE(sink->send(description(clips[i].info).SerializeAsString()));
+  }
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t i = k % kStreams, f = k / kStreams;
+    ASSERT_TRUE(sink->send(frame(clips[i], f % base.positions.size(), f).SerializeAsString()));
+  }
+  std::atomic<bool> stop{false};
+  std::thread t([&] { node.run(stop); });
+  const auto until = std::chrono::steady_clock::now() + 20s;
+  while (std::chrono::steady_clock::now() < until && node.counters().frames_in < n)
+    std::this_thread::sleep_for(20ms);
+  stop = true;
+  t.join();
+  const ks::NodeCounters c = node.counters();
+  EXPECT_EQ(c.frames_in, n);
+  EXPECT_EQ(c.updates_out, n - 3 * kStreams);
+  for (std::size_t r = 0; r < ks::kDropReasons; ++r) EXPECT_EQ(c.drops[r], 0u) << r;
+  RecordProperty("frames_held", int(n));
+}
+
+// The wire budget of issue 3: a frame of a 31-joint skeleton (cgspeed MotionBuilder, 38 joints
+// with its End Sites, and a root orientation) fits in one 1400-byte datagram.
 TEST(Wire, FrameOf31JointsFitsOneDatagram) {
   const SentClip c = sent_clip(cmu("modern/05_04.bvh"), "a_long_performer_name_01", 0xffffffffu);
   EXPECT_EQ(c.info.joint_names.size(), 38u);

@@ -27,6 +27,9 @@ Inputs and outputs:
   --zmq-pull ENDPOINT   bind a PULL socket for senders' PUSH (repeatable)
   --pub ENDPOINT        bind the PUB socket (default tcp://127.0.0.1:45455)
   --pub-hwm N           updates queued per subscriber before ZeroMQ drops for it (default 10000)
+  --udp-buffer-mb M     kernel receive buffer per UDP socket (default 32: ~0.85 s of 500
+                        performers at 120 Hz, which rides out a stall of the node); beyond
+                        net.core.rmem_max only with CAP_NET_ADMIN (a warning says what it got)
   --print-endpoints     print the bound endpoints on stdout at start (for scripts using port 0)
 
 Model and pipeline:
@@ -67,6 +70,10 @@ int cmd_node(cli::Args& args) {
     cfg.udp.push_back("127.0.0.1:45454");
   cfg.pub = args.value_or("pub", cfg.pub);
   cfg.pub_hwm = int(args.integer_or("pub-hwm", cfg.pub_hwm));
+  const auto udp_buffer_mb = args.integer_or("udp-buffer-mb", cfg.udp_buffer_bytes >> 20);
+  if (udp_buffer_mb < 1 || udp_buffer_mb > 1024)
+    throw cli::UsageError("--udp-buffer-mb must be 1..1024");
+  cfg.udp_buffer_bytes = int(udp_buffer_mb << 20);
   cfg.stream_timeout_s = args.number_or("stream-timeout-s", cfg.stream_timeout_s);
   const auto max_streams = args.integer_or("max-streams", 1024);
   if (max_streams < 1) throw cli::UsageError("--max-streams must be >= 1");
