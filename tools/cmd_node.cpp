@@ -48,8 +48,10 @@ Operation:
   --coalesce-us U       under load (> 20000 frames/s), hand updates to ZeroMQ in batches of up
                         to 64 or U microseconds (default 200; 0 sends each at once)
   --status-interval-s T status message period in seconds (default 1)
-  --threads N           threads that share the streams, spread by stream id: the receiving
-                        thread runs one share, N - 1 workers the others (default 2)
+  --threads N           threads that share the streams, spread by stream id (default 2): the
+                        receiving thread runs one share, and the others too while they are
+                        small; a worker thread runs its share when a round brings 16 or more
+                        messages for it (a backlog, a burst). 1: all on the receiving thread
 
 SIGINT/SIGTERM: stops ingest, publishes an 'ended' update for every stream and a last status,
 and exits 0 within a second.

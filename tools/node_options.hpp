@@ -10,15 +10,17 @@ namespace kinespec::tools {
 stream::PipelineSettings parse_pipeline(cli::Args& args);
 
 inline constexpr const char* kPipelineHelp =
-    "  --filter K         butterworth (default) | chebyshev1: causal IIR low-pass per coordinate\n"
-    "  --order N          1..10 (default 4)\n"
-    "  --cutoff-hz F      cut-off in Hz (default 6): -3 dB point, Chebyshev pass-band edge\n"
-    "  --ripple-db D      Chebyshev I ripple (default 0.5)\n"
-    "  --window-s W       sliding window in seconds (default 2)\n"
-    "  --hop N            a feature update every N frames (default 1: every frame)\n"
-    "  --k1 A --k2 B      frequency weights of q1, qc (default 1 1)\n"
-    "  --max-bridge-s G   interpolate over gaps up to G seconds; longer ones restart the window\n"
-    "                     (default 0.1)\n"
-    "  --min-fill F       no label until the window is F full, 0..1 (default 0.5)\n";
+    "  --filter K            butterworth (default) | chebyshev1: causal IIR low-pass per "
+    "coordinate\n"
+    "  --order N             1..10 (default 4)\n"
+    "  --cutoff-hz F         cut-off in Hz (default 6): -3 dB point, Chebyshev pass-band edge\n"
+    "  --ripple-db D         Chebyshev I ripple (default 0.5)\n"
+    "  --window-s W          sliding window in seconds (default 2)\n"
+    "  --hop N               a feature update every N frames (default 1: every frame)\n"
+    "  --k1 A --k2 B         frequency weights of q1, qc (default 1 1)\n"
+    "  --max-bridge-s G      interpolate over gaps up to G seconds; longer ones restart the "
+    "window\n"
+    "                        (default 0.1)\n"
+    "  --min-fill F          no label until the window is F full, 0..1 (default 0.5)\n";
 
 }  // namespace kinespec::tools
