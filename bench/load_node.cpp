@@ -136,8 +136,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
 
   std::atomic<bool> done{false};
   // Set 2 s into the run: the start (500 windows filling, connections warming up) is not in the
-  // percentiles; its worst latency is reported on its own.
-  std::atomic<bool> measuring{false};
+  // percentiles (nor in the node's longest round); its worst latency is reported on its own.
   std::atomic<std::uint64_t> measure_from_ns{~0ull};
   std::uint64_t warmup_max_us = 0;
   std::vector<std::uint32_t> lat, lat_in, lat_proc, lat_out;
@@ -161,7 +160,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         if (topic.size() == 6 && std::memcmp(topic.data(), "status", 6) == 0) {
           st.ParseFromArray(body.data(), int(body.size()));
           node_in = st.frames_in();
-          if (measuring) node_max_round_us = std::max(node_max_round_us, st.max_round_us());
+          if (st.time_ns() >= measure_from_ns.load())
+            node_max_round_us = std::max(node_max_round_us, st.max_round_us());
           node_drops = 0;
           for (const auto& d : st.drops()) node_drops += d.count();
           continue;
@@ -290,10 +290,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     }
   };
   for (std::uint64_t k = 0; k < total; ++k) {
-    if (k == std::uint64_t(2 * o.rate)) {
-      measure_from_ns = ks::now_ns();
-      measuring = true;
-    }
+    if (k == std::uint64_t(2 * o.rate)) measure_from_ns = ks::now_ns();
     if (k % std::uint64_t(o.rate) == 0 && k > 0)
       for (const auto& d : descs) (void)sink->send(d);
     int group_start = 0;

@@ -65,6 +65,12 @@ struct Node::Worker {
   template <class... A>
   Worker(dsp::FeatureWeights w, A&&... a) : shard(std::forward<A>(a)...), scratch(w) {}
 
+  /// Publishes the shard's counters to the other threads (counters(), the status).
+  void snapshot_counters() {
+    std::lock_guard lk(m);
+    snapshot = shard.counters();
+  }
+
   void run_batch(const Inbox& batch, AnalyzerCache& with) {
     for (const Item& it : batch.items)
       shard.ingest(std::string_view(batch.bytes.data() + it.offset, it.size), it.receive_ns, with);
@@ -221,17 +227,24 @@ std::size_t Node::shard_of(std::string_view bytes) const {
 void Node::ingest(std::string_view bytes, std::uint64_t receive_ns) {
   Worker& w = *workers_[shard_of(bytes)];
   w.shard.ingest(bytes, receive_ns, workers_[0]->scratch);
-  if (pending_count_ == 0 && w.shard.out_count()) pending_since_ = steady::now();
-  w.shard.take_out(pending_, pending_count_);
-  std::lock_guard lk(w.m);
-  w.snapshot = w.shard.counters();
+  queue(w.shard);
+  w.snapshot_counters();
+}
+
+void Node::queue(std::vector<Outgoing>& from, std::size_t& count) {
+  if (count && pending_count_ == 0) pending_since_ = steady::now();
+  move_outgoing(from, count, pending_, pending_count_);
+}
+
+void Node::queue(Shard& shard) {
+  if (shard.out_count() && pending_count_ == 0) pending_since_ = steady::now();
+  shard.take_out(pending_, pending_count_);
 }
 
 void Node::collect() {
   for (auto& w : workers_) {
     std::lock_guard lk(w->m);
-    if (w->done_count && pending_count_ == 0) pending_since_ = steady::now();
-    move_outgoing(w->done, w->done_count, pending_, pending_count_);
+    queue(w->done, w->done_count);
   }
 }
 
@@ -384,9 +397,7 @@ void Node::run(const std::atomic<bool>& stop) {
       {
         std::lock_guard lk(w.m);
         if (w.stage.items.size() < config_.spill_messages && w.in.items.empty() && !w.busy) {
-          // the worker's earlier output goes out first: the stream's order
-          if (w.done_count && pending_count_ == 0) pending_since_ = steady::now();
-          move_outgoing(w.done, w.done_count, pending_, pending_count_);
+          queue(w.done, w.done_count);  // the worker's earlier output first: the streams' order
           w.claimed = true;
           inline_ids_[inline_shards++] = i;
           continue;
@@ -405,8 +416,7 @@ void Node::run(const std::atomic<bool>& stop) {
     auto run_here = [&](Worker& w) {
       w.run_batch(w.stage, own.scratch);
       w.stage.clear();
-      if (w.shard.out_count() && pending_count_ == 0) pending_since_ = steady::now();
-      w.shard.take_out(pending_, pending_count_);
+      queue(w.shard);
     };
     run_here(own);
     for (std::size_t k = 0; k < inline_shards; ++k) {
@@ -424,13 +434,10 @@ void Node::run(const std::atomic<bool>& stop) {
     const auto now = steady::now();
     if (now >= next_sweep) {
       own.shard.close_idle_streams();
-      own.shard.take_out(pending_, pending_count_);
+      queue(own.shard);
       next_sweep = now + kSweepPeriod;
     }
-    {
-      std::lock_guard lk(own.m);
-      own.snapshot = own.shard.counters();
-    }
+    own.snapshot_counters();
     collect();
     max_round_us_ = std::max(max_round_us_,
                              std::chrono::duration<double, std::micro>(now - round_start).count());
@@ -454,11 +461,8 @@ void Node::run(const std::atomic<bool>& stop) {
   }
   stop_workers();  // each ends its streams ('ended' after their last updates)
   own.shard.end_all("shutdown");
-  own.shard.take_out(pending_, pending_count_);
-  {
-    std::lock_guard lk(own.m);
-    own.snapshot = own.shard.counters();
-  }
+  queue(own.shard);
+  own.snapshot_counters();
   collect();
   flush_pending();
   publish_status();

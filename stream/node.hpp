@@ -87,6 +87,9 @@ class Node {
   struct Worker;
   [[nodiscard]] std::size_t shard_of(std::string_view bytes) const;
   void collect();  // moves what the workers produced into pending_
+  /// Appends messages to pending_ (and starts the coalescing clock if it was empty).
+  void queue(std::vector<Outgoing>& from, std::size_t& count);
+  void queue(Shard& shard);
   void publish_status();
   void send_message(const std::string& topic, const std::string& body);
   void start_workers();
