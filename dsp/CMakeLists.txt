@@ -1,7 +1,10 @@
 add_library(kinespec_dsp
+  classifier.cpp
   clip_features.cpp
+  embedding.cpp
   cluster.cpp
   fft.cpp
+  label_smoother.cpp
   filter_design.cpp
   motion.cpp
   offline_filter.cpp
@@ -10,6 +13,7 @@ add_library(kinespec_dsp
   resample.cpp
   sos_filter.cpp
   spectrum.cpp
+  window_stats.cpp
 )
 add_library(kinespec::dsp ALIAS kinespec_dsp)
 target_include_directories(kinespec_dsp PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)

@@ -143,10 +143,22 @@ double neutral_height(const Skeleton& sk, int up_axis) {
   Pose pose;
   forward_kinematics(sk, nullptr, pose);
   double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  for (const auto& p : pose.positions) {
+  std::size_t top = 0;
+  for (std::size_t i = 0; i < pose.positions.size(); ++i) {
+    const auto& p = pose.positions[i];
     lo = std::min(lo, p[up_axis]);
-    hi = std::max(hi, p[up_axis]);
+    if (p[up_axis] >= hi) {  // on a tie the later point: an End Site after its joint
+      hi = p[up_axis];
+      top = i;
+    }
   }
+  // A skeleton whose top End Site has no length ends at its head joint (the SMPL-like files:
+  // the head joint sits mid-head). Its crown is estimated one head-bone length higher (the
+  // head joint's own offset from its parent, the neck): 0.087 m on the SMPL skeleton, which
+  // brings its 1.575 m to 1.662 m, the 6% the other formats of the same takes show.
+  const Joint& j = sk.joints[top];
+  if (j.end_site && j.offset.norm() == 0 && j.parent >= 0 && !pose.positions.empty())
+    hi += std::abs(sk.joints[std::size_t(j.parent)].offset[up_axis]);
   return hi - lo;
 }
 

@@ -48,7 +48,9 @@ struct ResolvedProfile {
 [[nodiscard]] std::vector<std::string> joint_names(const Skeleton& sk);
 
 /// Standing height in the neutral pose (every channel zero): the extent of all joints, End
-/// Sites included, along the up axis (Y for every file here).
+/// Sites included, along the up axis (Y for every file here). Where the highest point is an End
+/// Site of zero length (the SMPL-like skeleton: its head ends at the head joint, mid-head), the
+/// head bone's length along the up axis is added for the crown.
 [[nodiscard]] double neutral_height(const Skeleton& sk, int up_axis = 1);
 
 }  // namespace kinespec::mocap

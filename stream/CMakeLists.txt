@@ -6,6 +6,7 @@ add_library(kinespec_stream
   model.cpp
   node.cpp
   shard.cpp
+  training.cpp
   performer.cpp
   recording.cpp
   replay.cpp

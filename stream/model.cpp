@@ -1,5 +1,6 @@
 #include "model.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -11,9 +12,43 @@ namespace kinespec::stream {
 using nlohmann::json;
 
 namespace {
-const std::string kFormat = "kinespec-model/1";
+const std::string kFormat = "kinespec-model/2";
 const std::string kEmpty, kStill = "still", kUnknown = "unknown";
+
+json matrix_json(const Eigen::MatrixXd& m) {
+  json rows = json::array();
+  for (Eigen::Index r = 0; r < m.rows(); ++r) {
+    std::vector<double> row(std::size_t(m.cols()));
+    for (Eigen::Index c = 0; c < m.cols(); ++c) row[std::size_t(c)] = m(r, c);
+    rows.push_back(row);
+  }
+  return rows;
+}
+Eigen::MatrixXd matrix_from(const json& j, const char* what) {
+  const auto rows = j.get<std::vector<std::vector<double>>>();
+  if (rows.empty() || rows[0].empty()) throw std::runtime_error(std::string(what) + " is empty");
+  Eigen::MatrixXd m(Eigen::Index(rows.size()), Eigen::Index(rows[0].size()));
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    if (rows[r].size() != rows[0].size())
+      throw std::runtime_error(std::string(what) + ": rows of different lengths");
+    for (std::size_t c = 0; c < rows[r].size(); ++c)
+      m(Eigen::Index(r), Eigen::Index(c)) = rows[r][c];
+  }
+  return m;
+}
+Eigen::VectorXd vector_from(const json& j) {
+  const auto v = j.get<std::vector<double>>();
+  return Eigen::Map<const Eigen::VectorXd>(v.data(), Eigen::Index(v.size()));
+}
+std::vector<double> to_std(const Eigen::VectorXd& v) { return {v.data(), v.data() + v.size()}; }
 }  // namespace
+
+const std::string& Model::class_name(int cls) const noexcept {
+  if (cls < 0) return kEmpty;
+  if (cls == still_class()) return kStill;
+  if (cls == unknown_class()) return kUnknown;
+  return classifier.names[std::size_t(cls)];
+}
 
 Model Model::load(const std::string& path) {
   std::ifstream in(path);
@@ -25,9 +60,14 @@ Model Model::load(const std::string& path) {
     throw std::runtime_error(path + ": not valid JSON: " + e.what());
   }
   try {
-    if (j.at("format").get<std::string>() != kFormat)
-      throw std::runtime_error("format is '" + j.at("format").get<std::string>() + "', expected '" +
-                               kFormat + "'");
+    const std::string format = j.at("format").get<std::string>();
+    if (format == "kinespec-model/1")
+      throw std::runtime_error(
+          "format is 'kinespec-model/1', a (q1, qc)-only model of an older kinespec; this one "
+          "reads '" +
+          kFormat + "': retrain it with `kinespec train`");
+    if (format != kFormat)
+      throw std::runtime_error("format is '" + format + "', expected '" + kFormat + "'");
     Model m;
     const json& s = j.at("settings");
     m.settings.filter = dsp::parse_filter_kind(s.at("filter").get<std::string>());
@@ -42,24 +82,35 @@ Model Model::load(const std::string& path) {
     m.settings.validate();
     m.unknown_factor = j.at("unknown_factor").get<double>();
     m.still_speed = j.at("still_speed").get<double>();
+    m.still_spread = j.at("still_spread").get<double>();
     m.min_spread = j.at("min_spread").get<double>();
-    if (!(m.unknown_factor > 0) || !(m.still_speed >= 0) || !(m.min_spread >= 0))
-      throw std::runtime_error("unknown_factor must be > 0, still_speed and min_spread >= 0");
-    for (const json& c : j.at("categories")) {
-      dsp::Category cat;
-      cat.name = c.at("name").get<std::string>();
-      const auto xy = c.at("centroid").get<std::vector<double>>();
-      if (xy.size() != 2)
-        throw std::runtime_error("category '" + cat.name + "': centroid needs [q1, qc]");
-      cat.centroid = {xy[0], xy[1]};
-      cat.spread = c.at("spread").get<double>();
-      cat.count = c.at("count").get<std::size_t>();
-      if (cat.name.empty() || cat.name == kStill || cat.name == kUnknown)
-        throw std::runtime_error("category name '" + cat.name + "' is reserved or empty");
-      m.categories.push_back(cat);
-    }
-    if (m.categories.empty()) throw std::runtime_error("no categories");
-    (void)m.classifier();  // validates centroids and spreads
+    if (!(m.unknown_factor > 0) || !(m.still_speed >= 0) || !(m.min_spread >= 0) ||
+        !(m.still_spread >= 0))
+      throw std::runtime_error(
+          "unknown_factor must be > 0, still_speed, still_spread and min_spread >= 0");
+    const json& sm = j.at("smoothing");
+    m.smoothing.time_constant_s = sm.at("time_constant_s").get<double>();
+    m.smoothing.lead = sm.at("lead").get<double>();
+    m.smoothing.hold_s = sm.at("hold_s").get<double>();
+    m.smoothing.validate();
+    m.parts = dsp::parse_embedding_parts(j.at("embedding").get<std::string>());
+    const json& c = j.at("classifier");
+    auto& k = m.classifier;
+    m.lda = c.at("lda").get<bool>();
+    m.shrinkage = c.at("shrinkage").get<double>();
+    k.names = c.at("categories").get<std::vector<std::string>>();
+    for (const auto& n : k.names)
+      if (n.empty() || n == kStill || n == kUnknown)
+        throw std::runtime_error("category name '" + n + "' is reserved or empty");
+    k.indices = dsp::embedding_indices(m.parts);
+    k.mean = vector_from(c.at("mean"));
+    k.scale = vector_from(c.at("scale"));
+    k.projection = matrix_from(c.at("projection"), "projection");
+    k.centroids = matrix_from(c.at("centroids"), "centroids");
+    k.spreads = vector_from(c.at("spreads"));
+    k.counts = c.at("counts").get<std::vector<std::size_t>>();
+    k.within_var = c.at("within_var").get<double>();
+    k.validate(dsp::kEmbeddingDims);
     if (j.contains("clips")) m.clips = j.at("clips").get<std::vector<std::string>>();
     if (j.contains("trained_with")) m.trained_with = j.at("trained_with").get<std::string>();
     return m;
@@ -71,12 +122,7 @@ Model Model::load(const std::string& path) {
 }
 
 void Model::save(const std::string& path) const {
-  json cats = json::array();
-  for (const auto& c : categories)
-    cats.push_back({{"name", c.name},
-                    {"centroid", {c.centroid.x(), c.centroid.y()}},
-                    {"spread", c.spread},
-                    {"count", c.count}});
+  const auto& k = classifier;
   const json j{
       {"format", kFormat},
       {"settings",
@@ -89,16 +135,32 @@ void Model::save(const std::string& path) const {
         {"k1", settings.weights.k1},
         {"k2", settings.weights.k2},
         {"min_fill", settings.min_fill}}},
+      {"embedding", dsp::to_string(parts)},
       {"unknown_factor", unknown_factor},
       {"still_speed", still_speed},
+      {"still_spread", still_spread},
       {"min_spread", min_spread},
-      {"categories", cats},
+      {"smoothing",
+       {{"time_constant_s", smoothing.time_constant_s},
+        {"lead", smoothing.lead},
+        {"hold_s", smoothing.hold_s}}},
+      {"classifier",
+       {{"lda", lda},
+        {"shrinkage", shrinkage},
+        {"categories", k.names},
+        {"counts", k.counts},
+        {"spreads", to_std(k.spreads)},
+        {"within_var", k.within_var},
+        {"mean", to_std(k.mean)},
+        {"scale", to_std(k.scale)},
+        {"projection", matrix_json(k.projection)},
+        {"centroids", matrix_json(k.centroids)}}},
       {"clips", clips},
       {"trained_with", trained_with},
   };
   std::ofstream out(path);
   if (!out) throw std::runtime_error(path + ": cannot write");
-  out << j.dump(2) << "\n";
+  out << j.dump(1) << "\n";
   if (!out) throw std::runtime_error(path + ": write failed");
 }
 
@@ -120,20 +182,59 @@ std::string Model::mismatch(const PipelineSettings& s) const {
   return os.str();
 }
 
-const std::string& label_point(const Model& m, const dsp::NearestCentroid& nc,
-                               const PipelineOutput& out, double min_fill,
-                               std::vector<double>& distances, int* nearest) {
-  const int i = nc.classify(Eigen::Vector2d(out.features.q1, out.features.qc), distances);
-  if (nearest) *nearest = i;
-  if (out.fill + 1e-12 < min_fill) return kEmpty;
-  if (out.mean_speed < m.still_speed || !std::isfinite(out.features.q1) ||
-      !std::isfinite(out.features.qc))
-    return kStill;
-  if (i < 0) return kUnknown;
-  const auto& cat = m.categories[std::size_t(i)];
-  if (distances[std::size_t(i)] > m.unknown_factor * std::max(cat.spread, m.min_spread))
-    return kUnknown;
-  return cat.name;
+bool is_still(double mean_speed, std::span<const double> embedding, const dsp::Features& f,
+              double still_speed, double still_spread) noexcept {
+  return mean_speed < still_speed || dsp::posture_spread(embedding) < still_spread ||
+         !std::isfinite(f.q1) || !std::isfinite(f.qc);
+}
+
+Labeller::Labeller(const Model& model, double update_interval_s)
+    : model_(&model),
+      distances_(model.categories(), 0.0),
+      posterior_(model.categories(), 0.0),
+      classes_(model.categories() + 2, 0.0),
+      smoother_(model.categories() + 2, model.smoothing, update_interval_s) {
+  scratch_.z.resize(Eigen::Index(model.classifier.indices.size()));
+  scratch_.y.resize(Eigen::Index(model.classifier.dims()));
+  result_.distances = distances_;
+  for (std::size_t c = 0; c < model.categories(); ++c)
+    unknown_radius_.push_back(model.unknown_factor *
+                              std::max({model.classifier.spreads[Eigen::Index(c)],
+                                        model.classifier.pooled_spread(), model.min_spread}));
+}
+
+const WindowLabel& Labeller::label(const PipelineOutput& out, double min_fill) noexcept {
+  const Model& m = *model_;
+  WindowLabel& r = result_;
+  if (!out.update) return r;  // no new window: the labels stand
+  const int nearest = m.classifier.classify(out.embedding, scratch_, distances_);
+  r.raw_confidence = 0;
+  if (out.fill + 1e-12 < min_fill) {
+    smoother_.reset();
+    r.raw = r.smoothed = r.runner_up = -1;
+    r.confidence = 0;
+    return r;
+  }
+  std::fill(classes_.begin(), classes_.end(), 0.0);
+  if (is_still(out.mean_speed, out.embedding, out.features, m.still_speed, m.still_spread)) {
+    r.raw = m.still_class();
+  } else if (nearest < 0 ||
+             distances_[std::size_t(nearest)] > unknown_radius_[std::size_t(nearest)]) {
+    r.raw = m.unknown_class();
+  } else {
+    r.raw = nearest;
+  }
+  if (r.raw == nearest) {
+    m.classifier.posterior(distances_, posterior_);
+    std::copy(posterior_.begin(), posterior_.end(), classes_.begin());
+    r.raw_confidence = posterior_[std::size_t(nearest)];
+  } else {
+    classes_[std::size_t(r.raw)] = 1.0;
+  }
+  r.smoothed = smoother_.push(classes_);
+  r.runner_up = smoother_.runner_up();
+  r.confidence = smoother_.evidence()[std::size_t(r.smoothed)];
+  return r;
 }
 
 }  // namespace kinespec::stream

@@ -1,38 +1,53 @@
 #pragma once
 /// \file model.hpp
-/// The motion-category model: category centroids (and spreads) in the (q1, qc) plane, the
-/// pipeline settings they were trained with, and the labelling rule. Stored as JSON (format
-/// "kinespec-model/1"; README, section "The model file").
+/// The motion-category model: the pipeline settings it was trained with, the label embedding's
+/// parts and the classifier over them (dsp/classifier.hpp), the 'still' / 'unknown' rules and the
+/// temporal smoothing. Stored as JSON (format "kinespec-model/2"; README, "The model file").
 ///
-/// Labelling a feature point p of a window:
+/// Labelling a window (the raw label):
 ///   - ""        the window is less than min_fill full (warming up);
-///   - "still"   the window's mean speed is below still_speed (body heights per second), or the
-///               spectrum is zero (q1 = -inf): nobody moves, whatever the nearest centroid;
+///   - "still"   the window's mean speed is below still_speed (body heights per second), or its
+///               posture spread (dsp::posture_spread: RMS standard deviation of the joint
+///               coordinates over the window) is below still_spread (body heights; marker
+///               jitter keeps the speed of a standing body well above zero), or the spectrum is
+///               zero (q1 = -inf): nobody moves, whatever the nearest centroid;
 ///   - "unknown" the nearest centroid is farther than unknown_factor x that category's spread
-///               (its RMS distance of training points), with the spread taken as at least
-///               min_spread: p is unlike anything the model saw;
+///               (RMS distance of its training windows), the spread taken as at least the
+///               pooled spread of all categories (a tight category such as run would otherwise
+///               call most new takes unknown) and at least min_spread: unlike anything the model
+///               saw;
 ///   - else the nearest category's name.
+/// The published label is the raw label smoothed over time (dsp/label_smoother.hpp) over the
+/// classes categories..., still, unknown; "" resets it.
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include "dsp/cluster.hpp"
+#include "dsp/classifier.hpp"
+#include "dsp/embedding.hpp"
+#include "dsp/label_smoother.hpp"
 #include "performer.hpp"
 
 namespace kinespec::stream {
 
 struct Model {
   PipelineSettings settings;
-  std::vector<dsp::Category> categories;
+  std::vector<dsp::EmbeddingPart> parts;  ///< what the classifier reads of the embedding
+  dsp::EmbeddingClassifier classifier;
+  bool lda = true;
+  double shrinkage = 0.1;
   double unknown_factor = 3.0;
   double still_speed = 0.05;
+  double still_spread = 0.002;
   double min_spread = 0.05;
+  dsp::SmoothingSpec smoothing;
   std::vector<std::string> clips;  ///< "category/file" of every training clip
   std::string trained_with;        ///< the command line that made it
 
-  /// Throws std::runtime_error "FILE: ..." on unreadable JSON, a missing field, a wrong format
-  /// tag or invalid values.
+  /// Throws std::runtime_error "FILE: ..." on unreadable JSON, a missing field, a wrong or old
+  /// format tag (with what to do) or invalid values.
   static Model load(const std::string& path);
   void save(const std::string& path) const;
 
@@ -40,19 +55,46 @@ struct Model {
   /// ripple for Chebyshev, window, k1, k2); else a sentence naming each difference.
   [[nodiscard]] std::string mismatch(const PipelineSettings& s) const;
 
-  [[nodiscard]] dsp::NearestCentroid classifier() const { return dsp::NearestCentroid(categories); }
+  [[nodiscard]] std::size_t categories() const noexcept { return classifier.names.size(); }
+  /// The label classes in smoothing order: the categories, then "still", then "unknown".
+  [[nodiscard]] const std::string& class_name(int cls) const noexcept;
+  [[nodiscard]] int still_class() const noexcept { return int(categories()); }
+  [[nodiscard]] int unknown_class() const noexcept { return int(categories()) + 1; }
 };
 
-struct Label {
-  std::string name;  ///< see the file comment
-  int nearest = -1;  ///< index into categories, -1 if none
+/// The 'still' rule of the file comment.
+[[nodiscard]] bool is_still(double mean_speed, std::span<const double> embedding,
+                            const dsp::Features& f, double still_speed,
+                            double still_spread) noexcept;
+
+/// One window's labels, valid until the Labeller's next call.
+struct WindowLabel {
+  int raw = -1;                       ///< raw class (Model::class_name), -1 = "" (warming up)
+  int smoothed = -1;                  ///< published class, -1 = ""
+  int runner_up = -1;                 ///< the class with the second most evidence, -1 if none
+  double confidence = 0;              ///< smoothed evidence of the published class, [0, 1]
+  double raw_confidence = 0;          ///< posterior of the nearest category for this window alone
+  std::span<const double> distances;  ///< to every category, in the classifier's space
 };
 
-/// The labelling rule (see file comment). `distances` are filled with the distance to every
-/// category (no allocation once sized).
-[[nodiscard]] const std::string& label_point(const Model& m, const dsp::NearestCentroid& nc,
-                                             const PipelineOutput& out, double min_fill,
-                                             std::vector<double>& distances,
-                                             int* nearest = nullptr);
+/// The labelling of one stream: the classifier's scratch and the smoothing state. Owned by the
+/// stream (one thread at a time); label() never allocates. The model must outlive it.
+class Labeller {
+ public:
+  /// `update_interval_s`: hop / rate of the stream (> 0).
+  Labeller(const Model& model, double update_interval_s);
+  /// Labels an update's window (`out.update`; without one the last labels are returned as
+  /// they are). A window below `min_fill` is "" and resets the smoothing.
+  const WindowLabel& label(const PipelineOutput& out, double min_fill) noexcept;
+  void reset() noexcept { smoother_.reset(); }
+
+ private:
+  const Model* model_;
+  dsp::EmbeddingClassifier::Scratch scratch_;
+  std::vector<double> distances_, posterior_, classes_;
+  std::vector<double> unknown_radius_;  // per category
+  dsp::LabelSmoother smoother_;
+  WindowLabel result_;
+};
 
 }  // namespace kinespec::stream

@@ -129,10 +129,7 @@ struct Node::Worker {
 };
 
 Node::Node(NodeConfig config, Model model)
-    : config_(std::move(config)),
-      model_(std::move(model)),
-      classifier_(model_.classifier()),
-      ctx_(1) {
+    : config_(std::move(config)), model_(std::move(model)), ctx_(1) {
   config_.pipeline.validate();
   if (config_.threads < 1 || config_.threads > 64)
     throw std::invalid_argument("threads must be 1..64, not " + std::to_string(config_.threads));
@@ -158,7 +155,7 @@ Node::Node(NodeConfig config, Model model)
   sm.set_k2(config_.pipeline.weights.k2);
   for (int i = 0; i < config_.threads; ++i)
     workers_.push_back(std::make_unique<Worker>(config_.pipeline.weights, config_, model_,
-                                                classifier_, settings_msg_, shared_));
+                                                settings_msg_, shared_));
   wake_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
 

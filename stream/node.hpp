@@ -98,7 +98,6 @@ class Node {
 
   NodeConfig config_;
   Model model_;
-  dsp::NearestCentroid classifier_;
   wire::PipelineSettings settings_msg_;
   ShardShared shared_;
   std::vector<std::unique_ptr<Worker>> workers_;  // one per shard; threads for 1.. in run()

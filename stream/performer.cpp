@@ -1,6 +1,7 @@
 #include "performer.hpp"
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -43,7 +44,8 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
       filter_(dsp::design({s.filter, s.order, s.cutoff_hz, rate_hz, s.ripple_db}),
               dsp::kFeatureChannels),
       analyzer_(nullptr),
-      window_(s.window_frames(rate_hz)) {
+      window_(s.window_frames(rate_hz)),
+      posture_(dsp::kPostureSampleDims, window_) {
   s.validate();
   if (!(body_height > 0))
     throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
@@ -55,12 +57,15 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
   filtered_ = raw_;
   prev_filtered_ = raw_;
   ring_.assign(2 * window_, 0.0);
+  sample_.assign(dsp::kPostureSampleDims, 0.0);
+  embedding_.assign(dsp::kEmbeddingDims, 0.0);
 }
 
 void PerformerPipeline::reset() noexcept {
   filter_.reset();
   head_ = count_ = 0;
   speed_sum_ = 0;
+  posture_.reset();
   have_prev_ = false;
   since_update_ = 0;
 }
@@ -69,10 +74,18 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
   filter_.process(raw, filtered_);
   if (have_prev_) {
     double s = 0;
-    for (std::size_t c = 0; c < dsp::kFeatureChannels; ++c) {
-      const double d = filtered_[c] - prev_filtered_[c];
-      s += d * d;
+    const double inv_dt2 = 1.0 / (dt_s_ * dt_s_);
+    for (std::size_t j = 0; j < dsp::kMajorJoints; ++j) {
+      double sj = 0;
+      for (std::size_t c = 3 * j; c < 3 * j + 3; ++c) {
+        const double d = filtered_[c] - prev_filtered_[c];
+        sj += d * d;
+        sample_[c] = filtered_[c];
+      }
+      sample_[dsp::kFeatureChannels + j] = sj * inv_dt2;
+      s += sj;
     }
+    posture_.push(sample_);
     const double v = std::sqrt(s) / dt_s_;
     if (count_ == window_)
       speed_sum_ -= ring_[head_];
@@ -85,6 +98,22 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
   }
   prev_filtered_.swap(filtered_);
   have_prev_ = true;
+}
+
+void PerformerPipeline::fill_embedding(const dsp::Features& f) noexcept {
+  using dsp::EmbeddingPart;
+  double* e = embedding_.data();
+  e[0] = f.q1;
+  e[1] = f.qc;
+  const std::size_t mean0 = dsp::part_range(EmbeddingPart::posture_mean).offset;
+  const std::size_t std0 = dsp::part_range(EmbeddingPart::posture_std).offset;
+  const std::size_t speed0 = dsp::part_range(EmbeddingPart::joint_speed).offset;
+  for (std::size_t c = 0; c < dsp::kFeatureChannels; ++c) {
+    e[mean0 + c] = posture_.mean(c);
+    e[std0 + c] = std::sqrt(posture_.variance(c));
+  }
+  for (std::size_t j = 0; j < dsp::kMajorJoints; ++j)
+    e[speed0 + j] = 0.5 * std::log(std::max(posture_.mean(dsp::kFeatureChannels + j), 1e-12));
 }
 
 PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,
@@ -132,6 +161,8 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
     const std::size_t start = (head_ + window_ - count_) % window_;
     out.features = analyzer_->features(std::span<const double>(ring_.data() + start, count_));
     out.update = true;
+    fill_embedding(out.features);
+    out.embedding = embedding_;
   }
   return out;
 }

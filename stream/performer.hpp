@@ -15,10 +15,12 @@
 #include <string>
 #include <vector>
 
+#include "dsp/embedding.hpp"
 #include "dsp/filter_design.hpp"
 #include "dsp/pose.hpp"
 #include "dsp/sos_filter.hpp"
 #include "dsp/spectrum.hpp"
+#include "dsp/window_stats.hpp"
 #include "mocap/profile.hpp"
 
 namespace kinespec::stream {
@@ -60,6 +62,9 @@ struct PipelineOutput {
   double fill = 0;         ///< speeds in the window / window length
   std::size_t window_frames = 0;
   double mean_speed = 0;  ///< mean speed in the window, body heights per second
+  /// The window's label embedding (dsp/embedding.hpp layout, kEmbeddingDims values), valid if
+  /// update and until the next push.
+  std::span<const double> embedding;
 };
 
 /// One performer's pipeline. Owned and called by one thread; push() never allocates.
@@ -92,6 +97,7 @@ class PerformerPipeline {
 
  private:
   void feed(std::span<const double> raw) noexcept;
+  void fill_embedding(const dsp::Features& f) noexcept;
 
   PipelineSettings settings_;
   double dt_s_;
@@ -103,6 +109,8 @@ class PerformerPipeline {
   std::size_t window_;
   std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;
   std::vector<double> ring_;  // speeds, mirrored: ring_[i] == ring_[i + window_]
+  dsp::WindowStats posture_;  // per speed sample: the 48 coordinates, 16 squared joint speeds
+  std::vector<double> sample_, embedding_;
   std::size_t head_ = 0, count_ = 0;
   double speed_sum_ = 0;
   bool have_prev_ = false;

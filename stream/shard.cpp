@@ -38,6 +38,7 @@ struct Shard::StreamState {
   std::string description_bytes;  // the envelope that described it, to recognise repeats cheaply
   mocap::ResolvedProfile profile;
   std::unique_ptr<PerformerPipeline> pipeline;
+  std::unique_ptr<Labeller> labeller;
   std::string topic;
   bool have_seq = false;
   std::uint64_t last_seq = 0;
@@ -62,13 +63,9 @@ std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
 
 }  // namespace
 
-Shard::Shard(const NodeConfig& config, const Model& model, const dsp::NearestCentroid& classifier,
+Shard::Shard(const NodeConfig& config, const Model& model,
              const wire::PipelineSettings& settings_msg, ShardShared& shared)
-    : config_(config),
-      model_(model),
-      classifier_(classifier),
-      settings_msg_(settings_msg),
-      shared_(shared) {}
+    : config_(config), model_(model), settings_msg_(settings_msg), shared_(shared) {}
 
 Shard::~Shard() = default;
 
@@ -163,6 +160,8 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
     log(LogLevel::warn, "stream " + info->stream_id + ": " + e.what() + "; ignored");
     return;
   }
+  st->labeller =
+      std::make_unique<Labeller>(model_, double(config_.pipeline.hop_frames) / info->rate_hz);
   st->info = std::move(*info);
   remember_description(*st, bytes);
   st->profile = *profile;
@@ -263,13 +262,15 @@ void Shard::publish_update(StreamState& s, const PipelineOutput& out, const wire
   u.set_window_frames(std::uint32_t(out.window_frames));
   u.set_q1(out.features.q1);
   u.set_qc(out.features.qc);
-  int nearest = -1;
-  u.set_label(
-      label_point(model_, classifier_, out, config_.pipeline.min_fill, distances_, &nearest));
-  for (std::size_t i = 0; i < distances_.size(); ++i) {
+  const WindowLabel& l = s.labeller->label(out, config_.pipeline.min_fill);
+  u.set_label(model_.class_name(l.smoothed));
+  u.set_raw_label(model_.class_name(l.raw));
+  u.set_confidence(l.confidence);
+  u.set_runner_up(model_.class_name(l.runner_up));
+  for (std::size_t i = 0; i < l.distances.size(); ++i) {
     auto* d = u.add_distances();
-    d->set_name(model_.categories[i].name);
-    d->set_distance(distances_[i]);
+    d->set_name(model_.classifier.names[i]);
+    d->set_distance(l.distances[i]);
   }
   *u.mutable_settings() = settings_msg_;
   u.set_frames_bridged(std::uint32_t(s.pipeline->frames_bridged()));

@@ -51,8 +51,8 @@ struct ShardShared {
 
 class Shard {
  public:
-  Shard(const NodeConfig& config, const Model& model, const dsp::NearestCentroid& classifier,
-        const wire::PipelineSettings& settings_msg, ShardShared& shared);
+  Shard(const NodeConfig& config, const Model& model, const wire::PipelineSettings& settings_msg,
+        ShardShared& shared);
   ~Shard();
   Shard(const Shard&) = delete;
   Shard& operator=(const Shard&) = delete;
@@ -87,7 +87,6 @@ class Shard {
 
   const NodeConfig& config_;
   const Model& model_;
-  const dsp::NearestCentroid& classifier_;
   const wire::PipelineSettings& settings_msg_;
   ShardShared& shared_;
   Streams streams_;
@@ -96,7 +95,6 @@ class Shard {
   NodeCounters counters_;
   wire::Envelope env_;
   wire::FeatureUpdate update_;
-  std::vector<double> distances_;
   std::vector<Outgoing> out_;  // slots reused; out_count_ in use
   std::size_t out_count_ = 0;
 };

@@ -1,6 +1,7 @@
 include(GoogleTest)
 
-add_executable(dsp_tests dsp_filter_test.cpp dsp_spectrum_test.cpp dsp_cluster_test.cpp dsp_optimize_test.cpp)
+add_executable(dsp_tests dsp_filter_test.cpp dsp_spectrum_test.cpp dsp_cluster_test.cpp dsp_optimize_test.cpp
+  dsp_label_test.cpp)
 target_link_libraries(dsp_tests PRIVATE kinespec::dsp GTest::gtest_main)
 target_compile_definitions(dsp_tests PRIVATE
   KINESPEC_TEST_REFERENCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/reference")
@@ -28,7 +29,8 @@ set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)
 
 add_executable(node_tests node_test.cpp)
 target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)
-target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")
+target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
+  KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json")
 gtest_discover_tests(node_tests DISCOVERY_TIMEOUT 60)
 add_test(NAME node_e2e COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/node_e2e_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)

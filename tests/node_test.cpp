@@ -21,6 +21,7 @@
 #include "dsp/sos_filter.hpp"
 #include "mocap/feature_input.hpp"
 #include "stream/replay.hpp"
+#include "stream/training.hpp"
 
 namespace ks = kinespec::stream;
 namespace km = kinespec::mocap;
@@ -42,10 +43,35 @@ std::string cmu(const std::string& rel) {
   return std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/" + rel;
 }
 
-ks::Model test_model(const ks::PipelineSettings& s) {
+/// A model in the (q1, qc) plane: nearest centroid of the unscaled features, no smoothing.
+ks::Model plane_model(const ks::PipelineSettings& s, std::vector<std::string> names,
+                      const std::vector<std::array<double, 2>>& centroids, double spread) {
   ks::Model m;
   m.settings = s;
-  m.categories = {{"slow", {0.0, 0.0}, 1.0, 10}, {"fast", {3.0, 3.0}, 1.0, 10}};
+  m.parts = {kd::EmbeddingPart::features};
+  m.lda = false;
+  auto& k = m.classifier;
+  k.names = std::move(names);
+  k.indices = kd::embedding_indices(m.parts);
+  k.mean = Eigen::Vector2d::Zero();
+  k.scale = Eigen::Vector2d::Ones();
+  k.projection = Eigen::Matrix2d::Identity();
+  k.centroids.resize(Eigen::Index(centroids.size()), 2);
+  for (std::size_t i = 0; i < centroids.size(); ++i)
+    k.centroids.row(Eigen::Index(i)) << centroids[i][0], centroids[i][1];
+  k.spreads = Eigen::VectorXd::Constant(Eigen::Index(centroids.size()), spread);
+  k.counts.assign(centroids.size(), 10);
+  k.within_var = spread * spread / 2;  // pooled spread sqrt(within_var * 2) = spread
+  k.validate(kd::kEmbeddingDims);
+  m.smoothing.time_constant_s = 0;
+  m.smoothing.hold_s = 0;
+  m.smoothing.lead = 0;
+  m.still_spread = 0;
+  return m;
+}
+
+ks::Model test_model(const ks::PipelineSettings& s) {
+  ks::Model m = plane_model(s, {"slow", "fast"}, {{0.0, 0.0}, {3.0, 3.0}}, 1.0);
   m.unknown_factor = 1000;  // nothing is 'unknown' unless a test wants it
   m.still_speed = 0.0;
   return m;
@@ -552,30 +578,40 @@ TEST(LatencyHistogram, PercentilesEqualSorting) {
 // window is min_fill full, else the nearest category; distances to every category are sent.
 TEST(Node, LabelsStillUnknownAndNearest) {
   ks::PipelineSettings s;
-  ks::Model m = test_model(s);
+  ks::Model m = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 0.1);
   m.still_speed = 0.05;
   m.unknown_factor = 3;
-  m.categories = {{"near", {0, 0}, 0.1, 1}, {"far", {100, 100}, 0.1, 1}};
+  ks::Labeller labeller(m, 1.0 / 120);
+  std::vector<double> e(kd::kEmbeddingDims, 0.0);
   ks::PipelineOutput o;
+  o.update = true;
   o.fill = 1;
   o.mean_speed = 1;
-  std::vector<double> d;
-  const auto nc = m.classifier();
-  o.features = {0.1, 0.1};
-  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "near");
-  ASSERT_EQ(d.size(), 2u);
-  EXPECT_NEAR(d[0], std::sqrt(0.02), 1e-15);
-  o.features = {0.4, 0.0};  // 0.4 > 3 x 0.1
-  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "unknown");
-  o.features = {0.1, 0.1};
+  o.embedding = e;
+  auto label = [&](double q1, double qc) {
+    o.features = {q1, qc};
+    e[0] = q1;
+    e[1] = qc;
+    return m.class_name(labeller.label(o, 0.5).smoothed);
+  };
+  EXPECT_EQ(label(0.1, 0.1), "near");
+  const auto& l = labeller.label(o, 0.5);
+  ASSERT_EQ(l.distances.size(), 2u);
+  EXPECT_NEAR(l.distances[0], std::sqrt(0.02), 1e-15);
+  EXPECT_EQ(m.class_name(l.raw), "near");
+  EXPECT_NEAR(l.raw_confidence, 1.0, 1e-12);  // the other centroid is 141 spreads away
+  EXPECT_EQ(label(0.4, 0.0), "unknown");      // 0.4 > 3 x 0.1
   o.mean_speed = 0.01;
-  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "still");
+  EXPECT_EQ(label(0.1, 0.1), "still");
   o.mean_speed = 1;
-  o.features = {-INFINITY, -INFINITY};
-  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "still");
-  o.features = {0.1, 0.1};
+  EXPECT_EQ(label(-INFINITY, -INFINITY), "still");
   o.fill = 0.4;
-  EXPECT_EQ(ks::label_point(m, nc, o, 0.5, d), "");
+  EXPECT_EQ(label(0.1, 0.1), "");
+  // 'still' by posture spread: RMS of the 48 coordinate deviations (embedding[50, 98)) 0.001
+  std::fill(e.begin() + 50, e.begin() + 98, 0.001);
+  EXPECT_TRUE(ks::is_still(1.0, e, {0.1, 0.1}, 0.05, 0.002));
+  EXPECT_FALSE(ks::is_still(1.0, e, {0.1, 0.1}, 0.05, 0.0009));
+  EXPECT_TRUE(ks::is_still(0.01, e, {0.1, 0.1}, 0.05, 0.0009));
 
   // and through a live node: a standing performer (kinespec's own 'still' generator style is
   // breathing only) is labelled still
@@ -754,4 +790,117 @@ TEST(Node, RefusesAModelTrainedWithOtherSettings) {
     EXPECT_NE(w.find("cutoff_hz is 6 here but 4 in the model"), std::string::npos) << w;
     EXPECT_NE(w.find("k2 is 1 here but 3 in the model"), std::string::npos) << w;
   }
+}
+
+// Streaming equals offline for the labels: every update of a clip streamed into a live node
+// with the shipped model carries the label, raw label, confidence and runner-up that
+// `kinespec train` / `evaluate` compute for the same frames without sockets (stream_clip +
+// Labeller), and a clip of a category's motion is mostly labelled with it.
+TEST(Node, LabelsStreamingEqualOffline) {
+  const auto model = ks::Model::load(KINESPEC_DEFAULT_MODEL);
+  ks::NodeConfig cfg;
+  cfg.pipeline = model.settings;
+  NodeHarness h(cfg, model);
+  const std::string rel = "punch/144_13.bvh";
+  const SentClip c = sent_clip(cmu(rel), "boxer", 3);
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  for (std::size_t f = 0; f < c.positions.size(); ++f) {
+    h.send(frame(c, f, f));
+    if (f % 50 == 49) std::this_thread::sleep_for(2ms);
+  }
+  const std::size_t expect = c.positions.size() - 3;
+  h.wait_updates("boxer", expect);
+  const auto ups = h.of("boxer");
+  ASSERT_EQ(ups.size(), expect);
+
+  ks::AnalyzerCache cache(model.settings.weights);
+  const auto windows = ks::stream_clip(km::load_clip(cmu(rel)), model.settings, cache);
+  ASSERT_EQ(windows.size(), ups.size());
+  ks::Labeller labeller(model, double(model.settings.hop_frames) / c.info.rate_hz);
+  std::size_t labelled = 0, right = 0;
+  for (std::size_t i = 0; i < ups.size(); ++i) {
+    const auto& l = labeller.label(windows[i].output(), model.settings.min_fill);
+    const auto& u = ups[i];
+    ASSERT_EQ(u.label(), model.class_name(l.smoothed)) << "update " << i;
+    ASSERT_EQ(u.raw_label(), model.class_name(l.raw)) << "update " << i;
+    ASSERT_EQ(u.runner_up(), model.class_name(l.runner_up)) << "update " << i;
+    ASSERT_NEAR(u.confidence(), l.confidence, 1e-12) << "update " << i;
+    ASSERT_EQ(u.distances_size(), int(model.categories()));
+    for (int k = 0; k < u.distances_size(); ++k)
+      ASSERT_NEAR(u.distances(k).distance(), l.distances[std::size_t(k)], 1e-9);
+    if (!u.label().empty()) {
+      ++labelled;
+      right += u.label() == "punch";
+      EXPECT_GE(u.confidence(), 0.0);
+      EXPECT_LE(u.confidence(), 1.0);
+    }
+  }
+  EXPECT_GT(labelled, ups.size() / 2);
+  EXPECT_GT(double(right) / double(labelled), 0.9);  // a training clip of the shipped model
+}
+
+// The pipeline's label embedding equals an independent two-pass computation over the offline
+// channels (same float frames, sosfilt from steady state): the mean and standard deviation of
+// each coordinate and ln RMS speed of each joint over the window, to 1e-9, filling and after.
+TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "w", 1);
+  ks::PipelineSettings s;
+  s.window_s = 1.0;
+  ks::AnalyzerCache cache(s.weights);
+  ks::PerformerPipeline pipe(s, c.info.rate_hz, c.info.body_height, c.profile, cache);
+  // offline channels: pelvis frame -> causal filter from steady state
+  const std::size_t n = c.positions.size(), nc = kd::kFeatureChannels;
+  std::vector<std::vector<double>> ch(nc);
+  std::vector<double> row(nc);
+  for (std::size_t f = 0; f < n; ++f) {
+    const auto& p = c.positions[f];
+    const auto& q = c.quats[f];
+    const Eigen::Matrix3d r =
+        Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+    const std::size_t o = 3 * std::size_t(c.profile.pelvis);
+    kd::to_pelvis_frame(std::span<const float>(p), c.profile.major, r,
+                        Eigen::Vector3d(p[o], p[o + 1], p[o + 2]), c.info.body_height, row);
+    for (std::size_t k = 0; k < nc; ++k) ch[k].push_back(row[k]);
+  }
+  const kd::Sos sos = kd::design({s.filter, s.order, s.cutoff_hz, c.info.rate_hz, s.ripple_db});
+  for (auto& x : ch) x = kd::sosfilt_steady(sos, x);
+  const std::size_t window = s.window_frames(c.info.rate_hz);
+  double worst = 0;
+  std::size_t checked = 0;
+  for (std::size_t f = 0; f < n; ++f) {
+    const auto out = pipe.push(c.positions[f], c.quats[f].data());
+    if (!out.update) continue;
+    // the window holds speed samples 1..f (frame pairs), i.e. frames f-m+1..f
+    const std::size_t m = std::min(f, window);
+    std::vector<double> ref(kd::kEmbeddingDims, 0.0);
+    for (std::size_t k = 0; k < nc; ++k) {
+      double mean = 0, var = 0;
+      for (std::size_t t = f + 1 - m; t <= f; ++t) mean += ch[k][t];
+      mean /= double(m);
+      for (std::size_t t = f + 1 - m; t <= f; ++t) var += (ch[k][t] - mean) * (ch[k][t] - mean);
+      ref[2 + k] = mean;
+      ref[2 + nc + k] = std::sqrt(var / double(m));
+    }
+    const double rate = c.info.rate_hz;
+    for (std::size_t j = 0; j < kd::kMajorJoints; ++j) {
+      double ms = 0;
+      for (std::size_t t = f + 1 - m; t <= f; ++t)
+        for (std::size_t a = 0; a < 3; ++a) {
+          const double d = (ch[3 * j + a][t] - ch[3 * j + a][t - 1]) * rate;
+          ms += d * d;
+        }
+      ref[2 + 2 * nc + j] = 0.5 * std::log(ms / double(m));
+    }
+    for (std::size_t d = 2; d < kd::kEmbeddingDims; ++d) {
+      const double e = std::abs(out.embedding[d] - ref[d]) / std::max(1.0, std::abs(ref[d]));
+      worst = std::max(worst, e);
+      ASSERT_LT(e, 1e-9) << "frame " << f << " dim " << d;
+      ++checked;
+    }
+    EXPECT_EQ(out.embedding[0], out.features.q1);
+    EXPECT_EQ(out.embedding[1], out.features.qc);
+  }
+  EXPECT_GT(checked, 90u * 112u);
+  RecordProperty("worst_relative_error", sci(worst));
 }

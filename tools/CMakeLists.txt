@@ -11,6 +11,8 @@ add_executable(kinespec
   cmd_node.cpp
   cmd_subscribe.cpp
   cmd_train.cpp
+  cmd_evaluate.cpp
+  labelled_set.cpp
   cmd_study.cpp
   clip_set.cpp
   node_options.cpp

@@ -1,8 +1,9 @@
 #pragma once
 /// \file clip_set.hpp
 /// A folder of labelled clips, DIR/<category>/<clip>.<bvh|amc> (the layout of ../shared/cmu),
-/// with frame rates from DIR/MANIFEST.tsv where it has them (its frame_rate_hz column; the
-/// cgspeed salsa BVH headers say 120 Hz, the manifest the true 60 Hz), else from the files.
+/// optionally with its alternates DIR/alt/<source>/<category>/<clip>, and frame rates from the
+/// manifests beside them (DIR/MANIFEST.tsv, DIR/ALT_MANIFEST.tsv; their frame_rate_hz column:
+/// the cgspeed salsa BVH headers say 120 Hz, the manifest the true 60 Hz; AMC has no rate).
 
 #include <optional>
 #include <string>
@@ -13,12 +14,38 @@ namespace kinespec::tools {
 struct LabelledClip {
   std::string category;
   std::string path;
-  std::string name;               ///< "<category>/<file name>"
+  std::string name;     ///< "<category>/<file>", alternates "alt/<source>/<category>/<file>"
+  std::string take;     ///< the file name without extension, e.g. "35_01"
+  std::string subject;  ///< the take's prefix before '_', e.g. "35"
   std::optional<double> rate_hz;  ///< from the manifest, if it lists the clip
 };
 
-/// Every clip, sorted by category then name. Throws std::runtime_error if DIR has no category
-/// folder with a clip.
-[[nodiscard]] std::vector<LabelledClip> list_clips(const std::string& dir);
+/// Every clip, sorted by name (primary clips first, then alternates when asked for). Throws
+/// std::runtime_error if DIR has no category folder with a clip.
+[[nodiscard]] std::vector<LabelledClip> list_clips(const std::string& dir,
+                                                   bool with_alternates = false);
+
+/// The frame rate a manifest beside a clip gives for it: DIR/MANIFEST.tsv for
+/// DIR/<category>/<clip>, DIR/ALT_MANIFEST.tsv for DIR/alt/<source>/<category>/<clip> (the row
+/// whose format names the source). std::nullopt if there is no such manifest or row.
+[[nodiscard]] std::optional<double> manifest_rate_hz(const std::string& clip_path);
+
+}  // namespace kinespec::tools
+
+namespace kinespec::tools {
+
+/// A clip named on the command line, `FILE` or `FILE@RATE` (RATE in Hz, > 0).
+struct ClipArg {
+  std::string path;
+  std::optional<double> rate_hz;  ///< from @RATE
+};
+/// Splits `FILE@RATE` (when FILE@RATE is not itself an existing file). Throws
+/// std::invalid_argument naming the argument on a RATE that is not a positive number.
+[[nodiscard]] ClipArg parse_clip_arg(const std::string& arg);
+
+/// The frame rate to use for a clip: `@RATE`, else `--rate-hz`, else its manifest's, else
+/// std::nullopt (the file's own).
+[[nodiscard]] std::optional<double> clip_rate_hz(const ClipArg& clip,
+                                                 std::optional<double> rate_option);
 
 }  // namespace kinespec::tools

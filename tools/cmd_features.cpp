@@ -2,6 +2,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "clip_set.hpp"
 #include "commands.hpp"
 #include "dsp/clip_features.hpp"
 #include "pipeline_options.hpp"
@@ -11,12 +12,13 @@ namespace kinespec::tools {
 
 namespace {
 const std::string kHelp =
-    std::string(R"(usage: kinespec features CLIP... [options] [--json] [--dump-speed FILE]
+    std::string(R"(usage: kinespec features CLIP[@RATE]... [options] [--json] [--dump-speed FILE]
 
 The offline pipeline of METHOD.md per clip (BVH, or CMU AMC with its ASF beside it): forward
 kinematics, the 16 major joints in the pelvis frame divided by the neutral-pose body height,
 low-pass filter per coordinate, motion speed, stationary trimming (0.75 x mean), Hann-windowed
-PSD, q1 (intensity) and qc (complexity).
+PSD, q1 (intensity) and qc (complexity). A clip's frame rate is CLIP@RATE's, else --rate-hz,
+else the one a MANIFEST.tsv beside its category folder lists for it, else the file's.
 
 )") +
     ClipOptions::help + OfflineOptions::help +
@@ -46,9 +48,11 @@ int cmd_features(cli::Args& args) {
   if (!json)
     std::printf("%-40s %-12s %7s %9s %8s %14s %14s\n", "clip", "skeleton", "rate_hz", "frames",
                 "used", "q1", "qc");
-  for (const auto& path : clips) {
+  for (const auto& arg : clips) {
+    const std::string& path = arg;
     try {
-      const auto lc = mocap::load_clip(path, co.rate_hz, co.profile_file);
+      const ClipArg ca = parse_clip_arg(arg);
+      const auto lc = mocap::load_clip(ca.path, clip_rate_hz(ca, co.rate_hz), co.profile_file);
       const auto in = mocap::feature_input(lc.clip, lc.profile, co.pelvis);
       const auto cs =
           dsp::clip_spectrum(in.channels, dsp::kFeatureChannels, in.rate_hz, oo.filter, !no_trim);

@@ -2,6 +2,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "clip_set.hpp"
 #include "commands.hpp"
 #include "pipeline_options.hpp"
 #include "signals.hpp"
@@ -11,7 +12,7 @@ namespace kinespec::tools {
 
 namespace {
 constexpr const char* kHelp =
-    R"(usage: kinespec replay FILE... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
+    R"(usage: kinespec replay FILE[@RATE]... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
                        [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
 
 Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf beside it) is one
@@ -19,13 +20,16 @@ performer; a .kspec recording (from kinespec record) replays every stream in it.
 concurrently at their own rates on an absolute schedule (start + n / rate, no drift); clips get
 sequence numbers from 0 and capture time = send time, and their description is sent at the start
 and every second. Recordings are sent as recorded (same payloads, same relative timing).
+A clip's frame rate is FILE@RATE's, else --rate-hz, else the one a MANIFEST.tsv beside its
+category folder lists for it (../shared/cmu: the cgspeed salsa BVH files say 120 Hz and are 60 Hz;
+AMC files have no rate), else the file's (AMC: 120 Hz).
 
   --udp HOST:PORT     send UDP datagrams (e.g. to a node's --udp)
   --zmq ENDPOINT      ZeroMQ PUSH, connecting to ENDPOINT (a node's --zmq-pull or kinespec record --zmq)
   --zmq-pub ENDPOINT  ZeroMQ PUB, bound to ENDPOINT (a node's --zmq-sub connects to it)
   --speed X           time scale: 2 = twice as fast; 0 = as fast as possible (default 1)
   --loop              start every file again when it ends (until SIGINT/SIGTERM)
-  --rate-hz R         frame rate for clips instead of the file's
+  --rate-hz R         frame rate for every clip without @RATE
   --id ID             stream id of the n-th clip (repeat per clip; default: the file name stem)
   --profile FILE      joint mapping file for clips of an unknown skeleton
   --quiet             no status line
@@ -60,9 +64,10 @@ int cmd_replay(cli::Args& args) {
         std::fprintf(stderr, "kinespec replay: warning: %s\n", rec.tail_problem.c_str());
       tracks.push_back(stream::make_recording_track(f, std::move(rec), loop));
     } else {
-      const auto lc = mocap::load_clip(f, co.rate_hz, co.profile_file);
+      const ClipArg ca = parse_clip_arg(f);
+      const auto lc = mocap::load_clip(ca.path, clip_rate_hz(ca, co.rate_hz), co.profile_file);
       const std::string id =
-          clip_n < ids.size() ? ids[clip_n] : std::filesystem::path(f).stem().string();
+          clip_n < ids.size() ? ids[clip_n] : std::filesystem::path(ca.path).stem().string();
       ++clip_n;
       tracks.push_back(stream::make_clip_track(lc, id, loop));
     }

@@ -26,6 +26,8 @@ const std::vector<Command>& commands() {
       {"node", "the live node: ingest frames, publish q1/qc and labels per performer", cmd_node},
       {"subscribe", "show a node's live features and labels (table or JSON lines)", cmd_subscribe},
       {"train", "learn the category model from labelled clips", cmd_train},
+      {"evaluate", "score the labels on labelled clips (a model, or cross-validation)",
+       cmd_evaluate},
       {"study", "the offline study: filters x cut-offs x weights -> DB index, report, figures",
        cmd_study},
       {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",

@@ -1,0 +1,180 @@
+#include "classifier.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <stdexcept>
+
+namespace kinespec::dsp {
+
+namespace {
+[[noreturn]] void bad(const std::string& what) {
+  throw std::invalid_argument("classifier: " + what);
+}
+}  // namespace
+
+void EmbeddingClassifier::validate(std::size_t full_dims) const {
+  const auto k = Eigen::Index(indices.size());
+  const auto c = Eigen::Index(names.size());
+  if (k == 0) bad("no embedding dimensions");
+  if (c < 1) bad("no categories");
+  for (int i : indices)
+    if (i < 0 || std::size_t(i) >= full_dims)
+      bad("embedding index " + std::to_string(i) + " is outside 0.." +
+          std::to_string(full_dims - 1));
+  if (mean.size() != k || scale.size() != k) bad("mean/scale need one value per index");
+  if (projection.rows() != k || projection.cols() < 1) bad("projection has the wrong shape");
+  if (centroids.rows() != c || centroids.cols() != projection.cols())
+    bad("centroids have the wrong shape");
+  if (spreads.size() != c || counts.size() != std::size_t(c))
+    bad("one spread and count per category");
+  if (!mean.allFinite() || !scale.allFinite() || !projection.allFinite() ||
+      !centroids.allFinite() || !spreads.allFinite())
+    bad("non-finite value");
+  if ((scale.array() <= 0).any()) bad("scale must be > 0");
+  if ((spreads.array() < 0).any()) bad("spread must be >= 0");
+  if (!(within_var > 0) || !std::isfinite(within_var)) bad("within_var must be > 0");
+}
+
+double EmbeddingClassifier::pooled_spread() const noexcept {
+  return std::sqrt(within_var * double(dims()));
+}
+
+int EmbeddingClassifier::classify(std::span<const double> e, Scratch& s,
+                                  std::span<double> distances) const noexcept {
+  const auto k = Eigen::Index(indices.size());
+  if (s.z.size() != k) s.z.resize(k);  // only on the first call with this scratch
+  if (s.y.size() != projection.cols()) s.y.resize(projection.cols());
+  for (Eigen::Index i = 0; i < k; ++i) {
+    const double x = e[std::size_t(indices[std::size_t(i)])];
+    if (!std::isfinite(x)) {
+      std::fill(distances.begin(), distances.end(), std::numeric_limits<double>::infinity());
+      return -1;
+    }
+    s.z[i] = (x - mean[i]) / scale[i];
+  }
+  s.y.noalias() = projection.transpose() * s.z;
+  int best = -1;
+  for (Eigen::Index c = 0; c < centroids.rows(); ++c) {
+    const double d = (centroids.row(c).transpose() - s.y).norm();
+    distances[std::size_t(c)] = d;
+    if (best < 0 || d < distances[std::size_t(best)]) best = int(c);
+  }
+  return best;
+}
+
+void EmbeddingClassifier::posterior(std::span<const double> d, std::span<double> p) const noexcept {
+  double dmin = std::numeric_limits<double>::infinity();
+  for (double x : d) dmin = std::min(dmin, x);
+  if (!std::isfinite(dmin)) {
+    std::fill(p.begin(), p.end(), 1.0 / double(p.size()));
+    return;
+  }
+  double sum = 0;
+  for (std::size_t c = 0; c < d.size(); ++c) {
+    // relative to the nearest, so the largest term is exp(0) = 1 and nothing underflows to 0/0
+    p[c] = std::exp(-(d[c] * d[c] - dmin * dmin) / (2 * within_var));
+    sum += p[c];
+  }
+  for (double& x : p) x /= sum;
+}
+
+EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<const int> labels,
+                                               std::span<const int> groups,
+                                               const std::vector<std::string>& names,
+                                               const ClassifierSpec& spec) {
+  const Eigen::Index n = z.rows();
+  const auto c = Eigen::Index(names.size());
+  if (std::size_t(n) != labels.size() || std::size_t(n) != groups.size())
+    bad("one label and group per row");
+  if (c < 2) bad("at least 2 categories are needed");
+  if (spec.indices.empty()) bad("no embedding dimensions");
+  if (!(spec.shrinkage >= 0 && spec.shrinkage <= 1)) bad("shrinkage must be in [0, 1]");
+  const auto k = Eigen::Index(spec.indices.size());
+  if (z.cols() != k) bad("x needs one column per index");
+  if (!z.allFinite()) bad("non-finite training value");
+  for (int l : labels)
+    if (l < 0 || l >= c) bad("label " + std::to_string(l) + " out of range");
+
+  EmbeddingClassifier m;
+  m.names = names;
+  m.indices = spec.indices;
+  m.mean = z.colwise().mean().transpose();
+  z.rowwise() -= m.mean.transpose();
+  m.scale = (z.array().square().colwise().sum() / double(n)).sqrt().transpose();
+  for (Eigen::Index j = 0; j < k; ++j)
+    if (!(m.scale[j] > 1e-12)) m.scale[j] = 1.0;  // a constant dimension carries nothing
+  z.array().rowwise() /= m.scale.transpose().array();
+
+  // Category centroids in the standardised space: the mean of the clips' means.
+  std::map<int, std::pair<Eigen::VectorXd, std::size_t>> per_group;
+  std::map<int, int> label_of;
+  Eigen::MatrixXd class_sum = Eigen::MatrixXd::Zero(c, k);
+  Eigen::VectorXd class_n = Eigen::VectorXd::Zero(c);
+  for (Eigen::Index r = 0; r < n; ++r) {
+    const int g = groups[std::size_t(r)], l = labels[std::size_t(r)];
+    auto [it, fresh] = per_group.try_emplace(g, Eigen::VectorXd::Zero(k), 0);
+    it->second.first += z.row(r).transpose();
+    ++it->second.second;
+    label_of[g] = l;
+    class_sum.row(l) += z.row(r);
+    class_n[l] += 1;
+  }
+  Eigen::MatrixXd cen = Eigen::MatrixXd::Zero(c, k);
+  Eigen::VectorXd clips = Eigen::VectorXd::Zero(c);
+  for (const auto& [g, sum] : per_group) {
+    cen.row(label_of[g]) += (sum.first / double(sum.second)).transpose();
+    clips[label_of[g]] += 1;
+  }
+  for (Eigen::Index i = 0; i < c; ++i) {
+    if (clips[i] == 0) bad("category '" + names[std::size_t(i)] + "' has no training window");
+    cen.row(i) /= clips[i];
+  }
+
+  if (spec.lda) {
+    // S_w = sum_r (z_r - c_l)(z_r - c_l)^T = Z^T Z - sum_l (S_l c_l^T + c_l S_l^T - n_l c_l c_l^T),
+    // S_l the sum of category l's rows: no n x k residual matrix.
+    Eigen::MatrixXd sw = Eigen::MatrixXd::Zero(k, k);
+    sw.selfadjointView<Eigen::Lower>().rankUpdate(z.transpose());
+    sw = sw.selfadjointView<Eigen::Lower>();
+    for (Eigen::Index i = 0; i < c; ++i) {
+      const Eigen::VectorXd s = class_sum.row(i).transpose(), ci = cen.row(i).transpose();
+      sw -= s * ci.transpose() + ci * s.transpose() - class_n[i] * ci * ci.transpose();
+    }
+    sw /= double(n);
+    const double mu = sw.trace() / double(k);
+    sw = (1 - spec.shrinkage) * sw + spec.shrinkage * mu * Eigen::MatrixXd::Identity(k, k);
+    const Eigen::MatrixXd cc = cen.rowwise() - cen.colwise().mean();
+    const Eigen::MatrixXd sb = (cc.transpose() * cc) / double(c);
+    Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> es(sb, sw);
+    if (es.info() != Eigen::Success) bad("LDA eigen decomposition failed (singular scatter?)");
+    const Eigen::Index p = std::min<Eigen::Index>(c - 1, k);
+    // eigenvalues ascending: the leading ones are the last columns
+    m.projection = es.eigenvectors().rightCols(p).rowwise().reverse();
+  } else {
+    m.projection = Eigen::MatrixXd::Identity(k, k);
+  }
+  const Eigen::MatrixXd y = z * m.projection;
+  m.centroids = cen * m.projection;
+  m.spreads = Eigen::VectorXd::Zero(c);
+  m.counts.assign(std::size_t(c), 0);
+  double ss = 0;
+  for (Eigen::Index r = 0; r < n; ++r) {
+    const int l = labels[std::size_t(r)];
+    const double d2 = (y.row(r) - m.centroids.row(l)).squaredNorm();
+    m.spreads[l] += d2;
+    ss += d2;
+    ++m.counts[std::size_t(l)];
+  }
+  for (Eigen::Index i = 0; i < c; ++i)
+    m.spreads[i] = std::sqrt(m.spreads[i] / double(m.counts[std::size_t(i)]));
+  m.within_var = std::max(ss / double(n) / double(y.cols()), 1e-12);
+  int max_index = 0;
+  for (int i : spec.indices) max_index = std::max(max_index, i);
+  m.validate(std::size_t(max_index) + 1);
+  return m;
+}
+
+}  // namespace kinespec::dsp

@@ -1,0 +1,74 @@
+#pragma once
+/// \file classifier.hpp
+/// The category classifier of the label embedding: nearest centroid in a standardised space,
+/// optionally after a shrinkage-LDA projection, with a posterior for the confidence.
+///
+/// From a full embedding x (embedding.hpp), the classifier takes the dimensions `indices`,
+/// standardises them, z_i = (x_i - mean_i) / scale_i (training mean and standard deviation),
+/// projects y = W^T z (W = identity without LDA) and measures the Euclidean distance d_c from y
+/// to each category centroid. Posterior: p_c proportional to exp(-d_c^2 / (2 within_var)),
+/// within_var the mean per-dimension within-category variance of the training windows in that
+/// space (1 after LDA, whose W whitens the within-category scatter).
+///
+/// Training (train()): a category's centroid is the mean of its groups' (clips') mean points,
+/// so each clip counts once however long; its spread is the RMS distance of all its windows to
+/// the centroid. Shrinkage LDA: S_w the pooled within-category covariance of the windows about
+/// their centroids, shrunk towards a multiple of the identity,
+/// S = (1 - a) S_w + a (trace(S_w) / d) I; S_b the covariance of the centroids about their mean
+/// (categories weighted equally); W the C - 1 leading generalised eigenvectors of
+/// S_b w = lambda S w, normalised to w^T S w = 1.
+
+#include <Eigen/Core>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace kinespec::dsp {
+
+struct ClassifierSpec {
+  std::vector<int> indices;  ///< dimensions of the full embedding used (non-empty)
+  bool lda = true;           ///< project with shrinkage LDA before the nearest centroid
+  double shrinkage = 0.1;    ///< a in [0, 1]
+};
+
+/// A trained classifier: a copyable value, classify() is const and thread-safe.
+struct EmbeddingClassifier {
+  std::vector<std::string> names;   ///< categories
+  std::vector<int> indices;         ///< into the full embedding
+  Eigen::VectorXd mean, scale;      ///< standardisation, one per index (scale > 0)
+  Eigen::MatrixXd projection;       ///< indices x dims; identity without LDA
+  Eigen::MatrixXd centroids;        ///< categories x dims
+  Eigen::VectorXd spreads;          ///< per category, RMS distance of its training windows
+  std::vector<std::size_t> counts;  ///< training windows per category
+  double within_var = 1.0;          ///< posterior temperature (see file comment), > 0
+
+  /// Throws std::invalid_argument on sizes that do not fit together, non-finite values,
+  /// scale <= 0, within_var <= 0 or an index outside [0, full_dims).
+  void validate(std::size_t full_dims) const;
+  [[nodiscard]] std::size_t categories() const noexcept { return names.size(); }
+  [[nodiscard]] std::size_t dims() const noexcept { return std::size_t(projection.cols()); }
+  /// RMS distance of every training window to its category's centroid: sqrt(within_var dims).
+  [[nodiscard]] double pooled_spread() const noexcept;
+
+  /// Scratch for classify(): sized once by the caller (no allocation per call).
+  struct Scratch {
+    Eigen::VectorXd z, y;
+  };
+  /// Nearest category of a full embedding, -1 if a used value is not finite (then every
+  /// distance is +inf). `distances` must have categories() elements.
+  int classify(std::span<const double> embedding, Scratch& scratch,
+               std::span<double> distances) const noexcept;
+  /// The posterior of each category from classify()'s distances (sums to 1).
+  void posterior(std::span<const double> distances, std::span<double> p) const noexcept;
+
+  /// Learns from the rows of `x`: column j holds embedding dimension spec.indices[j] (x is
+  /// taken by value and standardised in place); labels[r] in [0, names.size()) and every
+  /// category present; groups[r] the clip of row r. Throws std::invalid_argument on mismatched
+  /// sizes, non-finite values, a missing category or fewer than 2 categories.
+  static EmbeddingClassifier train(Eigen::MatrixXd x, std::span<const int> labels,
+                                   std::span<const int> groups,
+                                   const std::vector<std::string>& names,
+                                   const ClassifierSpec& spec);
+};
+
+}  // namespace kinespec::dsp

@@ -1,0 +1,66 @@
+#pragma once
+/// \file embedding.hpp
+/// The label embedding of a window (README, "The label embedding"): what the category label is
+/// computed from. q1 and qc stay the published features; the embedding holds them and adds what
+/// separates categories that overlap in the (q1, qc) plane. Layout of the full vector:
+///
+///   [0, 2)     features      q1, qc of the window
+///   [2, 50)    posture_mean  mean of each of the 48 pelvis-frame, height-normalised, low-passed
+///                            joint coordinates over the window (channel order of pose.hpp)
+///   [50, 98)   posture_std   their standard deviation over the window (population)
+///   [98, 114)  joint_speed   ln of the RMS speed of each of the 16 major joints over the
+///                            window (body heights per second), ln(max(ms, 1e-12)) / 2
+///
+/// A model uses a subset of the parts (recorded in the model file).
+
+#include <array>
+#include <cstddef>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "pose.hpp"
+
+namespace kinespec::dsp {
+
+enum class EmbeddingPart { features, posture_mean, posture_std, joint_speed };
+
+inline constexpr std::size_t kEmbeddingParts = 4;
+inline constexpr std::size_t kEmbeddingDims = 2 + 2 * kFeatureChannels + kMajorJoints;
+/// Per frame the pipeline keeps 48 coordinates and 16 squared joint speeds in its WindowStats.
+inline constexpr std::size_t kPostureSampleDims = kFeatureChannels + kMajorJoints;
+
+struct PartRange {
+  std::size_t offset, size;
+};
+[[nodiscard]] constexpr PartRange part_range(EmbeddingPart p) noexcept {
+  switch (p) {
+    case EmbeddingPart::features:
+      return {0, 2};
+    case EmbeddingPart::posture_mean:
+      return {2, kFeatureChannels};
+    case EmbeddingPart::posture_std:
+      return {2 + kFeatureChannels, kFeatureChannels};
+    case EmbeddingPart::joint_speed:
+      return {2 + 2 * kFeatureChannels, kMajorJoints};
+  }
+  return {0, 0};
+}
+
+[[nodiscard]] std::string_view to_string(EmbeddingPart p) noexcept;
+/// "features", "posture_mean", "posture_std", "joint_speed". Throws std::invalid_argument
+/// naming the value and the choices.
+[[nodiscard]] EmbeddingPart parse_embedding_part(std::string_view s);
+/// A comma-separated list of parts, e.g. "features,posture_mean". Throws std::invalid_argument
+/// on an empty list, an unknown or a repeated part.
+[[nodiscard]] std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list);
+[[nodiscard]] std::string to_string(const std::vector<EmbeddingPart>& parts);
+/// The RMS over the 48 coordinates of their standard deviation over the window (posture_std),
+/// in body heights: how far the body moves about its mean posture. A full embedding.
+[[nodiscard]] double posture_spread(std::span<const double> embedding) noexcept;
+
+/// The indices into the full embedding that `parts` select, in the order given.
+[[nodiscard]] std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts);
+
+}  // namespace kinespec::dsp

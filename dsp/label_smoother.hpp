@@ -1,0 +1,55 @@
+#pragma once
+/// \file label_smoother.hpp
+/// Temporal smoothing of per-window labels, so that a published label does not flicker.
+///
+/// Evidence per class e (the categories, then 'still' and 'unknown') is an exponential moving
+/// average of each window's class probabilities p with time constant tau:
+///     e <- e + a (p - e),   a = 1 - exp(-dt / tau),   dt = the time between updates.
+/// The first window after a reset sets e = p and the label to argmax p. Afterwards the label
+/// changes to the class j with the most evidence only once e_j - e_label >= lead has held for
+/// hold_s without a break (hysteresis). For a clean switch (p jumps from one class to another
+/// and stays) the smoothed label follows after tau ln(2 / (1 - lead)) + hold_s: 1.22 s with the
+/// defaults (tau 1 s, lead 0.2, hold 0.3 s).
+
+#include <cstddef>
+#include <span>
+#include <vector>
+
+namespace kinespec::dsp {
+
+struct SmoothingSpec {
+  double time_constant_s = 1.0;  ///< tau > 0 (0 disables smoothing: the label is argmax p)
+  double lead = 0.2;             ///< in [0, 1)
+  double hold_s = 0.3;           ///< >= 0
+  /// Throws std::invalid_argument naming the parameter.
+  void validate() const;
+  /// The delay of a clean switch (file comment), in seconds.
+  [[nodiscard]] double switch_delay_s() const noexcept;
+};
+
+/// One stream's smoothing state. A plain value owned by the stream; push() never allocates.
+class LabelSmoother {
+ public:
+  LabelSmoother() = default;
+  /// `classes` >= 1; `dt_s` the time between two updates (> 0). Throws std::invalid_argument.
+  LabelSmoother(std::size_t classes, const SmoothingSpec& spec, double dt_s);
+
+  /// One window's class probabilities (size classes(), sum 1). Returns the smoothed class.
+  int push(std::span<const double> p) noexcept;
+  /// Forgets all evidence (the next push starts afresh).
+  void reset() noexcept;
+
+  [[nodiscard]] std::size_t classes() const noexcept { return evidence_.size(); }
+  [[nodiscard]] int label() const noexcept { return label_; }
+  /// The class with the most evidence other than label() (-1 with one class or after reset).
+  [[nodiscard]] int runner_up() const noexcept;
+  [[nodiscard]] std::span<const double> evidence() const noexcept { return evidence_; }
+
+ private:
+  std::vector<double> evidence_;
+  double alpha_ = 1.0, lead_ = 0.0, hold_s_ = 0.0, dt_s_ = 0.0;
+  double leading_s_ = 0.0;  // how long the current challenger has led by `lead`
+  int label_ = -1, challenger_ = -1;
+};
+
+}  // namespace kinespec::dsp

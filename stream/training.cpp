@@ -1,0 +1,114 @@
+#include "training.hpp"
+
+#include <cmath>
+#include <map>
+#include <stdexcept>
+
+namespace kinespec::stream {
+
+PipelineOutput ClipWindow::output() const noexcept {
+  PipelineOutput o;
+  o.update = true;
+  o.features = features;
+  o.fill = fill;
+  o.mean_speed = mean_speed;
+  o.embedding = embedding;
+  return o;
+}
+
+std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineSettings& settings,
+                                    AnalyzerCache& analyzers) {
+  PerformerPipeline pipe(settings, lc.clip.rate_hz(), mocap::neutral_height(lc.clip.skeleton),
+                         lc.profile, analyzers);
+  std::vector<ClipWindow> out;
+  mocap::Pose pose;
+  std::vector<float> xyz;
+  std::array<float, 4> quat{};
+  for (std::size_t f = 0; f < lc.clip.frames; ++f) {
+    mocap::world_frame(lc.clip, f, pose, xyz, quat);
+    const auto o = pipe.push(xyz, quat.data());
+    if (!o.update) continue;
+    ClipWindow w;
+    w.frame = f;
+    w.fill = o.fill;
+    w.mean_speed = o.mean_speed;
+    w.features = o.features;
+    w.embedding.assign(o.embedding.begin(), o.embedding.end());
+    out.push_back(std::move(w));
+  }
+  return out;
+}
+
+bool is_training_window(const ClipWindow& w, const PipelineSettings& s, double still_speed,
+                        double still_spread) noexcept {
+  return w.fill + 1e-12 >= s.min_fill &&
+         !is_still(w.mean_speed, w.embedding, w.features, still_speed, still_spread);
+}
+
+Model train_model(const std::vector<LabelledWindows>& clips, const TrainOptions& o) {
+  std::vector<const LabelledWindows*> all;
+  for (const auto& c : clips) all.push_back(&c);
+  return train_model(all, o);
+}
+
+Model train_model(const std::vector<const LabelledWindows*>& clips, const TrainOptions& o) {
+  std::map<std::string, int> cat_index;
+  std::vector<std::string> names;
+  std::size_t rows = 0;
+  for (const auto* c : clips)
+    for (const auto& w : c->windows)
+      if (is_training_window(w, o.settings, o.still_speed, o.still_spread)) {
+        if (cat_index.emplace(c->category, int(names.size())).second) names.push_back(c->category);
+        ++rows;
+      }
+  if (names.size() < 2) throw std::runtime_error("fewer than 2 categories have a training window");
+  const auto indices = dsp::embedding_indices(o.parts);
+  Eigen::MatrixXd x(Eigen::Index(rows), Eigen::Index(indices.size()));
+  std::vector<int> labels, groups;
+  labels.reserve(rows);
+  groups.reserve(rows);
+  Model m;
+  for (std::size_t ci = 0; ci < clips.size(); ++ci) {
+    bool used = false;
+    for (const auto& w : clips[ci]->windows) {
+      if (!is_training_window(w, o.settings, o.still_speed, o.still_spread)) continue;
+      const auto r = Eigen::Index(labels.size());
+      for (std::size_t d = 0; d < indices.size(); ++d)
+        x(r, Eigen::Index(d)) = w.embedding[std::size_t(indices[d])];
+      labels.push_back(cat_index.at(clips[ci]->category));
+      groups.push_back(int(ci));
+      used = true;
+    }
+    if (used) m.clips.push_back(clips[ci]->name);
+  }
+  m.settings = o.settings;
+  m.parts = o.parts;
+  m.lda = o.lda;
+  m.shrinkage = o.shrinkage;
+  m.unknown_factor = o.unknown_factor;
+  m.still_speed = o.still_speed;
+  m.still_spread = o.still_spread;
+  m.min_spread = o.min_spread;
+  m.smoothing = o.smoothing;
+  m.classifier = dsp::EmbeddingClassifier::train(std::move(x), labels, groups, names,
+                                                 {indices, o.lda, o.shrinkage});
+  return m;
+}
+
+ClipLabels label_clip(const Model& model, const LabelledWindows& clip) {
+  ClipLabels out;
+  const double dt = double(model.settings.hop_frames) / clip.rate_hz;
+  Labeller labeller(model, dt);
+  for (const auto& w : clip.windows) {
+    const auto& l = labeller.label(w.output(), model.settings.min_fill);
+    if (l.raw < 0) continue;
+    if (out.raw.empty()) out.first_frame = w.frame;
+    out.raw.push_back(l.raw);
+    out.smoothed.push_back(l.smoothed);
+    out.confidence.push_back(l.confidence);
+    out.labelled_s += dt;
+  }
+  return out;
+}
+
+}  // namespace kinespec::stream

@@ -1,0 +1,74 @@
+#pragma once
+/// \file training.hpp
+/// Training and evaluating the category model on labelled clips, with exactly the node's
+/// per-stream code: PerformerPipeline for the windows, Labeller for the labels.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mocap/feature_input.hpp"
+#include "model.hpp"
+
+namespace kinespec::stream {
+
+/// One update of a clip streamed through the pipeline.
+struct ClipWindow {
+  std::uint64_t frame = 0;  ///< index of the newest frame in the window
+  double fill = 0, mean_speed = 0;
+  dsp::Features features;
+  std::vector<double> embedding;  ///< kEmbeddingDims values
+  /// The same as the pipeline's output (for a Labeller).
+  [[nodiscard]] PipelineOutput output() const noexcept;
+};
+
+/// A labelled clip and its windows.
+struct LabelledWindows {
+  std::string name;  ///< "category/file" (alternates: "alt/<source>/category/file")
+  std::string category;
+  std::string take;     ///< the CMU trial, e.g. "35_01": every copy of a take shares it
+  std::string subject;  ///< the take's prefix before '_', e.g. "35"
+  double rate_hz = 0;
+  std::vector<ClipWindow> windows;  ///< every update, warming up included
+};
+
+/// Streams every frame of `clip` through a PerformerPipeline (root orientation streamed, as
+/// replay does) and keeps every update.
+[[nodiscard]] std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& clip,
+                                                  const PipelineSettings& settings,
+                                                  AnalyzerCache& analyzers);
+
+/// Whether a window is a training example: at least min_fill full and not 'still' (is_still).
+[[nodiscard]] bool is_training_window(const ClipWindow& w, const PipelineSettings& s,
+                                      double still_speed, double still_spread) noexcept;
+
+struct TrainOptions {
+  PipelineSettings settings;
+  std::vector<dsp::EmbeddingPart> parts = {dsp::EmbeddingPart::features};
+  bool lda = true;
+  double shrinkage = 0.1;
+  double unknown_factor = 3.0;
+  double still_speed = 0.05;
+  double still_spread = 0.002;
+  double min_spread = 0.05;
+  dsp::SmoothingSpec smoothing;
+};
+
+/// Trains a model from the training windows of `clips` (categories in order of first
+/// appearance; a category without a training window is left out). Throws std::runtime_error if
+/// fewer than 2 categories remain.
+[[nodiscard]] Model train_model(const std::vector<const LabelledWindows*>& clips,
+                                const TrainOptions& options);
+[[nodiscard]] Model train_model(const std::vector<LabelledWindows>& clips,
+                                const TrainOptions& options);
+
+/// The labels of one clip's updates under `model`, as the node publishes them.
+struct ClipLabels {
+  std::vector<int> raw, smoothed;  ///< per labelled window (fill >= min_fill), Model classes
+  std::vector<double> confidence;
+  std::uint64_t first_frame = 0;  ///< newest frame of the first labelled window
+  double labelled_s = 0;          ///< time covered by the labelled windows
+};
+[[nodiscard]] ClipLabels label_clip(const Model& model, const LabelledWindows& clip);
+
+}  // namespace kinespec::stream

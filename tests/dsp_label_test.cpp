@@ -1,0 +1,255 @@
+// The label embedding's window statistics against numpy, the classifier (standardisation,
+// shrinkage LDA, nearest centroid, posterior) on data with a known answer, and the label
+// smoothing on synthetic label streams.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "dsp/classifier.hpp"
+#include "dsp/embedding.hpp"
+#include "dsp/label_smoother.hpp"
+#include "dsp/window_stats.hpp"
+#include "reference_file.hpp"
+
+namespace kd = kinespec::dsp;
+
+// Running sums (with their periodic exact re-sum) equal numpy's two-pass mean and variance of
+// every window to 1e-9 relative, while the window fills and after, at three scales.
+TEST(WindowStats, EqualsNumpy) {
+  const auto ref = kinespec::test::read_reference("window_stats.txt");
+  std::size_t i = 0, checked = 0;
+  double worst = 0;
+  while (i < ref.size()) {
+    ASSERT_EQ(ref[i].tag, "series");
+    const auto window = std::size_t(ref[i].num(0)), n = std::size_t(ref[i].num(1)),
+               dims = std::size_t(ref[i].num(2));
+    const auto x = ref[i + 1].nums();
+    i += 2;
+    kd::WindowStats ws(dims, window);
+    for (std::size_t t = 0; t < n; ++t, i += 2) {
+      ws.push(std::span<const double>(x).subspan(t * dims, dims));
+      const auto mean = ref[i].nums(), var = ref[i + 1].nums();
+      EXPECT_EQ(ws.count(), std::min(t + 1, window));
+      for (std::size_t d = 0; d < dims; ++d) {
+        const double em = std::abs(ws.mean(d) - mean[d]) / std::max(1.0, std::abs(mean[d]));
+        const double ev = std::abs(ws.variance(d) - var[d]) / std::max(1e-6, var[d]);
+        worst = std::max({worst, em, ev});
+        ASSERT_LT(em, 1e-9) << "window " << window << " t " << t << " d " << d;
+        ASSERT_LT(ev, 1e-9) << "window " << window << " t " << t << " d " << d;
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 2000u);
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", worst);
+  RecordProperty("worst_relative_error", b);
+}
+
+TEST(WindowStats, ResetAndValidation) {
+  kd::WindowStats ws(2, 3);
+  const double a[] = {1, 2}, b[] = {3, 6};
+  ws.push(a);
+  ws.push(b);
+  EXPECT_DOUBLE_EQ(ws.mean(1), 4.0);
+  EXPECT_DOUBLE_EQ(ws.variance(0), 1.0);
+  ws.reset();
+  EXPECT_EQ(ws.count(), 0u);
+  EXPECT_EQ(ws.mean(0), 0.0);
+  ws.push(b);
+  EXPECT_DOUBLE_EQ(ws.mean(0), 3.0);
+  EXPECT_EQ(ws.variance(0), 0.0);
+  EXPECT_THROW(kd::WindowStats(0, 3), std::invalid_argument);
+  EXPECT_THROW(kd::WindowStats(2, 0), std::invalid_argument);
+}
+
+TEST(Embedding, PartsParseAndIndex) {
+  const auto parts = kd::parse_embedding_parts("posture_std,features");
+  ASSERT_EQ(parts.size(), 2u);
+  const auto idx = kd::embedding_indices(parts);
+  ASSERT_EQ(idx.size(), 50u);
+  EXPECT_EQ(idx[0], 50);  // posture_std starts after q1, qc and the 48 means
+  EXPECT_EQ(idx[48], 0);
+  EXPECT_EQ(kd::to_string(parts), "posture_std,features");
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::joint_speed).offset + 16, kd::kEmbeddingDims);
+  EXPECT_THROW((void)kd::parse_embedding_parts("features,features"), std::invalid_argument);
+  EXPECT_THROW((void)kd::parse_embedding_parts("posture"), std::invalid_argument);
+  EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);
+}
+
+namespace {
+/// Three Gaussian categories in 6 dimensions whose means differ only along dimension 0, which
+/// also carries a large nuisance shared with dimensions 2..5: nearest centroid of the
+/// standardised data is fooled by the nuisance, LDA (which can subtract it) is not.
+struct Synthetic {
+  Eigen::MatrixXd x;
+  std::vector<int> labels, groups;
+};
+Synthetic synthetic(unsigned seed, int per_clip) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n01;
+  Synthetic s;
+  const int clips = 4;
+  s.x.resize(3 * clips * per_clip, 6);
+  int r = 0;
+  for (int c = 0; c < 3; ++c)
+    for (int g = 0; g < clips; ++g)
+      for (int k = 0; k < per_clip; ++k, ++r) {
+        const double common = n01(rng);
+        s.x(r, 0) = 1.0 * c + 2.0 * common + 0.1 * n01(rng);
+        s.x(r, 1) = 20.0 * n01(rng);
+        for (int d = 2; d < 6; ++d) s.x(r, d) = 2.0 * common + 0.1 * n01(rng);
+        s.labels.push_back(c);
+        s.groups.push_back(c * clips + g);
+      }
+  return s;
+}
+}  // namespace
+
+TEST(EmbeddingClassifier, LdaWhitensAndClassifies) {
+  const auto train = synthetic(1, 200), test = synthetic(2, 100);
+  const std::vector<std::string> names = {"a", "b", "c"};
+  const kd::ClassifierSpec spec{{0, 1, 2, 3, 4, 5}, true, 0.0};
+  const auto m = kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, names, spec);
+  EXPECT_EQ(m.dims(), 2u);  // C - 1 discriminants
+  // w^T S_w w = I: the within-category scatter of the projected training data is white.
+  Eigen::MatrixXd z =
+      (train.x.rowwise() - m.mean.transpose()).array().rowwise() / m.scale.transpose().array();
+  Eigen::MatrixXd y = z * m.projection;
+  for (Eigen::Index r = 0; r < y.rows(); ++r)
+    y.row(r) -= m.centroids.row(train.labels[std::size_t(r)]);
+  const Eigen::MatrixXd cov = y.transpose() * y / double(y.rows());
+  EXPECT_LT((cov - Eigen::MatrixXd::Identity(2, 2)).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_NEAR(m.within_var, 1.0, 1e-9);
+
+  auto accuracy = [&](const kd::EmbeddingClassifier& k) {
+    kd::EmbeddingClassifier::Scratch s;
+    std::vector<double> d(3), p(3);
+    int right = 0;
+    for (Eigen::Index r = 0; r < test.x.rows(); ++r) {
+      const Eigen::VectorXd row = test.x.row(r).transpose();
+      const int c = k.classify(std::span<const double>(row.data(), 6), s, d);
+      k.posterior(d, p);
+      EXPECT_NEAR(p[0] + p[1] + p[2], 1.0, 1e-12);
+      EXPECT_EQ(std::max_element(p.begin(), p.end()) - p.begin(), c);
+      right += c == test.labels[std::size_t(r)];
+    }
+    return double(right) / double(test.x.rows());
+  };
+  const double lda = accuracy(m);
+  const auto nc = kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, names,
+                                                 {{0, 1, 2, 3, 4, 5}, false, 0.0});
+  const double centroid = accuracy(nc);
+  EXPECT_GT(lda, 0.98);       // x0 - mean(x2..x5): noise ~0.11 on a spacing of 1
+  EXPECT_LT(centroid, 0.90);  // the standardised nuisance dimension swamps the signal
+  RecordProperty("lda_accuracy", std::to_string(lda));
+  RecordProperty("centroid_accuracy", std::to_string(centroid));
+
+  // A non-finite used value gives no category and infinite distances.
+  std::vector<double> e(6, 0.0), d(3);
+  e[3] = NAN;
+  kd::EmbeddingClassifier::Scratch s;
+  EXPECT_EQ(m.classify(e, s, d), -1);
+  EXPECT_TRUE(std::isinf(d[0]));
+  // Centroids are means of clip means: one long clip does not outweigh three short ones.
+  EXPECT_THROW(
+      (void)kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, {"a"}, spec),
+      std::invalid_argument);
+}
+
+TEST(EmbeddingClassifier, CentroidIsMeanOfClipMeans) {
+  // category 0: one clip of 1 window at 0 and one clip of 9 windows at 10 -> centroid 5
+  Eigen::MatrixXd x(11, 1);
+  std::vector<int> labels, groups;
+  x(0, 0) = 0;
+  labels.push_back(0), groups.push_back(0);
+  for (int k = 0; k < 9; ++k) x(1 + k, 0) = 10, labels.push_back(0), groups.push_back(1);
+  x(10, 0) = 100;
+  labels.push_back(1), groups.push_back(2);
+  const auto m = kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, {{0}, false, 0});
+  const double c0 = m.centroids(0, 0) * m.scale[0] + m.mean[0];
+  EXPECT_NEAR(c0, 5.0, 1e-12);
+  EXPECT_EQ(m.counts[0], 10u);
+}
+
+// A clean switch: one-hot evidence for class 0 for 5 s, then class 1. The smoothed label
+// changes exactly once, tau ln(2 / (1 - lead)) + hold after the switch (to one update).
+TEST(LabelSmoother, FollowsACleanSwitchWithinTheDocumentedDelay) {
+  const double dt = 1.0 / 120;
+  kd::SmoothingSpec spec;  // defaults: tau 1 s, lead 0.2, hold 0.3 s
+  kd::LabelSmoother sm(3, spec, dt);
+  const double a[] = {1, 0, 0}, b[] = {0, 1, 0};
+  int changes = 0, last = -1;
+  double switched_at = -1;
+  for (int k = 0; k < 120 * 10; ++k) {
+    const double t = k * dt;
+    const int l = sm.push(t < 5 ? std::span<const double>(a) : std::span<const double>(b));
+    if (last >= 0 && l != last) {
+      ++changes;
+      switched_at = t - 5;
+    }
+    last = l;
+  }
+  EXPECT_EQ(changes, 1);
+  EXPECT_EQ(last, 1);
+  EXPECT_NEAR(spec.switch_delay_s(), std::log(2.5) + 0.3, 1e-12);
+  EXPECT_NEAR(switched_at, spec.switch_delay_s(), 1.5 * dt);
+  RecordProperty("switch_delay_s", std::to_string(switched_at));
+}
+
+// Flicker: a per-window label that is right 70% of the time and otherwise one of two wrong
+// classes at random must not flicker the published label.
+TEST(LabelSmoother, DoesNotFlickerOnNoisyWindows) {
+  const double dt = 1.0 / 120;
+  kd::LabelSmoother sm(3, {}, dt);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  int changes = 0, last = -1, right = 0;
+  const int n = 120 * 60;
+  for (int k = 0; k < n; ++k) {
+    double p[3] = {0, 0, 0};
+    const double r = u(rng);
+    p[r < 0.7 ? 0 : (r < 0.85 ? 1 : 2)] = 1;
+    const int l = sm.push(p);
+    if (last >= 0 && l != last) ++changes;
+    last = l;
+    right += l == 0;
+  }
+  EXPECT_EQ(changes, 0);
+  EXPECT_EQ(right, n - 0);
+  // and without smoothing the same stream changes label about every other window
+  kd::SmoothingSpec none;
+  none.time_constant_s = 0;
+  none.lead = 0;
+  none.hold_s = 0;
+  kd::LabelSmoother raw(3, none, dt);
+  std::mt19937 rng2(7);
+  changes = 0;
+  last = -1;
+  for (int k = 0; k < n; ++k) {
+    double p[3] = {0, 0, 0};
+    const double r = std::uniform_real_distribution<double>(0, 1)(rng2);
+    p[r < 0.7 ? 0 : (r < 0.85 ? 1 : 2)] = 1;
+    const int l = raw.push(p);
+    if (last >= 0 && l != last) ++changes;
+    last = l;
+  }
+  EXPECT_GT(changes, n / 3);
+}
+
+TEST(LabelSmoother, ResetStartsFromTheNextWindowAndValidates) {
+  kd::LabelSmoother sm(2, {}, 0.01);
+  const double a[] = {0.9, 0.1}, b[] = {0.2, 0.8};
+  EXPECT_EQ(sm.push(a), 0);
+  EXPECT_EQ(sm.runner_up(), 1);
+  EXPECT_EQ(sm.push(b), 0);  // one window is not enough
+  sm.reset();
+  EXPECT_EQ(sm.label(), -1);
+  EXPECT_EQ(sm.push(b), 1);  // after a reset the first window decides
+  EXPECT_THROW(kd::LabelSmoother(0, {}, 0.01), std::invalid_argument);
+  EXPECT_THROW(kd::LabelSmoother(2, {}, 0), std::invalid_argument);
+  kd::SmoothingSpec bad;
+  bad.lead = 1;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+}

@@ -1,0 +1,65 @@
+#include "labelled_set.hpp"
+
+#include <cstdio>
+
+#include "clip_set.hpp"
+#include "node_options.hpp"
+
+namespace kinespec::tools {
+
+std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, bool with_alternates,
+                                                     const stream::PipelineSettings& settings,
+                                                     const char* who) {
+  std::vector<stream::LabelledWindows> out;
+  stream::AnalyzerCache analyzers(settings.weights);
+  for (const auto& c : list_clips(dir, with_alternates)) {
+    try {
+      const auto lc = mocap::load_clip(c.path, c.rate_hz);
+      stream::LabelledWindows lw{c.name, c.category, c.take, c.subject, lc.clip.rate_hz(), {}};
+      lw.windows = stream::stream_clip(lc, settings, analyzers);
+      out.push_back(std::move(lw));
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "kinespec %s: %s: skipped: %s\n", who, c.name.c_str(), e.what());
+    }
+  }
+  return out;
+}
+
+const char* const kTrainHelp =
+    "  --embedding LIST      parts of the label embedding, comma-separated, from features,\n"
+    "                        posture_mean, posture_std, joint_speed (default: all four)\n"
+    "  --classifier C        lda (shrinkage LDA, then nearest centroid; default) | centroid\n"
+    "                        (nearest centroid of the standardised embedding)\n"
+    "  --shrinkage A         LDA shrinkage towards the identity, 0..1 (default 0.1)\n"
+    "  --unknown-factor F    'unknown' beyond F x spread of the nearest category (default 3)\n"
+    "  --still-speed V       'still' below a mean speed of V body heights/s (default 0.05)\n"
+    "  --still-spread P      ... or below a posture spread of P body heights (default 0.002)\n"
+    "  --min-spread S        spreads below S count as S for 'unknown' (default 0.05)\n"
+    "  --smooth-s T          time constant of the label smoothing, s (default 1; 0 = none)\n"
+    "  --lead L              evidence lead a new label needs, 0..1 (default 0.2)\n"
+    "  --hold-s H            ... held for H s before the label changes (default 0.3)\n";
+
+stream::TrainOptions parse_train_options(cli::Args& args) {
+  stream::TrainOptions o;
+  o.settings = parse_pipeline(args);
+  o.parts = dsp::parse_embedding_parts(
+      args.value_or("embedding", "features,posture_mean,posture_std,joint_speed"));
+  const std::string c = args.value_or("classifier", "lda");
+  if (c != "lda" && c != "centroid")
+    throw cli::UsageError("--classifier is '" + c + "'; expected lda or centroid");
+  o.lda = c == "lda";
+  o.shrinkage = args.number_or("shrinkage", o.shrinkage);
+  if (!(o.shrinkage >= 0 && o.shrinkage <= 1))
+    throw cli::UsageError("--shrinkage must be in [0, 1]");
+  o.unknown_factor = args.number_or("unknown-factor", o.unknown_factor);
+  o.still_speed = args.number_or("still-speed", o.still_speed);
+  o.still_spread = args.number_or("still-spread", o.still_spread);
+  o.min_spread = args.number_or("min-spread", o.min_spread);
+  o.smoothing.time_constant_s = args.number_or("smooth-s", o.smoothing.time_constant_s);
+  o.smoothing.lead = args.number_or("lead", o.smoothing.lead);
+  o.smoothing.hold_s = args.number_or("hold-s", o.smoothing.hold_s);
+  o.smoothing.validate();
+  return o;
+}
+
+}  // namespace kinespec::tools
