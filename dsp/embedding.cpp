@@ -37,7 +37,10 @@ std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list) {
 
 std::string to_string(const std::vector<EmbeddingPart>& parts) {
   std::string s;
-  for (const auto p : parts) s += (s.empty() ? "" : ",") + std::string(to_string(p));
+  for (const auto p : parts) {
+    if (!s.empty()) s += ',';
+    s += to_string(p);
+  }
   return s;
 }
 
