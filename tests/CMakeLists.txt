@@ -37,3 +37,6 @@ add_test(NAME node_e2e COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/no
 set_tests_properties(node_e2e PROPERTIES TIMEOUT 240)
 add_test(NAME study COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/study_test.py $<TARGET_FILE:kinespec>)
 set_tests_properties(study PROPERTIES TIMEOUT 300)
+add_test(NAME labels COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/labels_test.py
+         $<TARGET_FILE:kinespec> ${CMAKE_SOURCE_DIR}/models/cmu_default.json)
+set_tests_properties(labels PROPERTIES TIMEOUT 300)

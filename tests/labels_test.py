@@ -1,0 +1,170 @@
+#!/usr/bin/python3
+"""The labels as `kinespec evaluate` measures them, checked from outside: its figures against
+scikit-learn (balanced_accuracy_score, confusion_matrix) on the per-window labels of its own
+JSON; the floors of leave-one-take-out cross-validation on ../shared/cmu (KINESPEC_CMU_DIR) with
+its alternates; one take in two formats labelled alike; a synthetic standing clip labelled
+'still'; frame rates from the manifests and FILE@RATE; the old model format refused.
+
+usage: /usr/bin/python3 tests/labels_test.py PATH/TO/kinespec PATH/TO/default_model.json
+"""
+import bisect
+import collections
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+
+import numpy as np
+from sklearn.metrics import balanced_accuracy_score, confusion_matrix
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from loopback import CMU  # noqa: E402
+
+KINESPEC = None
+MODEL = None
+_CV = None
+
+
+def run(*args, timeout=600):
+    r = subprocess.run([KINESPEC, *args], capture_output=True, text=True, timeout=timeout)
+    return r
+
+
+def cross_validation():
+    """One leave-one-take-out run shared by the tests (about 20 s on 2 cores)."""
+    global _CV
+    if _CV is None:
+        r = run("evaluate", CMU, "--cv", "take", "--json")
+        assert r.returncode == 0, r.stderr
+        _CV = json.loads(r.stdout)
+    return _CV
+
+
+def window_times(c):
+    return [(c["first_frame"] + k * c["hop_frames"]) / c["rate_hz"] for k in range(len(c["label"]))]
+
+
+def agreement(a, b):
+    """Fraction of a's labelled windows whose label equals b's window nearest in time (within
+    half a window step of the slower clip), and how many were compared."""
+    ta, tb = window_times(a), window_times(b)
+    tol = 0.5 / min(a["rate_hz"], b["rate_hz"]) + 1e-9
+    same = n = 0
+    for t, lab in zip(ta, a["label"]):
+        i = bisect.bisect_left(tb, t)
+        best = min((j for j in (i - 1, i) if 0 <= j < len(tb)), key=lambda j: abs(tb[j] - t), default=None)
+        if best is None or abs(tb[best] - t) > tol:
+            continue
+        n += 1
+        same += lab == b["label"][best]
+    return same / n, n
+
+
+class Evaluate(unittest.TestCase):
+    def test_figures_equal_scikit_learn(self):
+        j = cross_validation()
+        y_true, y_pred = [], []
+        for c in j["clips"]:
+            y_true += [c["category"]] * len(c["label"])
+            y_pred += c["label"]
+        # balanced accuracy over the categories present; predictions may also be still/unknown
+        cats = j["categories"]
+        recall = [np.mean([p == t for p, t in zip(y_pred, y_true) if t == cat]) for cat in cats]
+        self.assertAlmostEqual(j["balanced_accuracy"], float(np.mean(recall)), places=12)
+        if set(y_pred) <= set(cats):
+            self.assertAlmostEqual(j["balanced_accuracy"], balanced_accuracy_score(y_true, y_pred), places=12)
+        cm = confusion_matrix(y_true, y_pred, labels=j["columns"])
+        np.testing.assert_array_equal(np.array(j["confusion"]), cm[:len(cats)])
+        # recall per category is the confusion matrix's diagonal over its row
+        for i, cat in enumerate(cats):
+            self.assertAlmostEqual(j["per_category"][cat]["recall"], cm[i, i] / cm[i].sum(), places=12)
+        # clip majority and label changes per minute from the per-clip lists
+        right = changes = 0
+        minutes = 0.0
+        for c in j["clips"]:
+            top = collections.Counter(c["label"]).most_common(1)[0][0]
+            right += top == c["category"]
+            changes += sum(1 for a, b in zip(c["label"], c["label"][1:]) if a != b)
+            minutes += c["labelled_s"] / 60
+        self.assertAlmostEqual(j["clip_majority_accuracy"], right / len(j["clips"]), places=12)
+        self.assertAlmostEqual(j["label_changes_per_minute"], changes / minutes, places=9)
+
+    def test_leave_one_take_out_floors(self):
+        """Issue floors: balanced window accuracy >= 0.80, clip majority >= 0.90, <= 6 label
+        changes per minute, every copy of a take held out together."""
+        j = cross_validation()
+        report = {k: j[k] for k in ("balanced_accuracy", "clip_majority_accuracy", "label_changes_per_minute")}
+        print("\nleave-one-take-out:", report, file=sys.stderr)
+        self.assertGreaterEqual(j["balanced_accuracy"], 0.80, report)
+        self.assertGreaterEqual(j["clip_majority_accuracy"], 0.90, report)
+        self.assertLessEqual(j["label_changes_per_minute"], 6.0, report)
+        self.assertEqual(j["clips_trained_on"], 0)
+        # the alternates were scored too (107 clips: 54 primary, 53 alternates)
+        self.assertGreater(sum(1 for c in j["clips"] if c["clip"].startswith("alt/")), 40)
+
+    def test_one_take_in_two_formats_labelled_alike(self):
+        """The same held-out take from two sources (skeleton, rate, units) gets the same label
+        in at least 90% of windows."""
+        by = {c["clip"]: c for c in cross_validation()["clips"]}
+        for a, b in (("salsa/60_01.amc", "alt/cgspeed/salsa/60_01.bvh"),   # ASF 60 Hz vs Daz BVH
+                     ("salsa/60_01.amc", "alt/amass/salsa/60_01.bvh"),     # ASF vs SMPL 30 Hz
+                     ("modern/05_04.bvh", "alt/amass/modern/05_04.bvh"),   # MotionBuilder vs SMPL
+                     ("walk/35_01.amc", "alt/amass/walk/35_01.bvh")):      # ASF 120 Hz vs SMPL
+            share, n = agreement(by[a], by[b])
+            print(f"\n{a} ~ {b}: {share:.3f} of {n} windows", file=sys.stderr)
+            self.assertGreater(n, 50)
+            self.assertGreaterEqual(share, 0.90, (a, b))
+
+    def test_still_and_training_note(self):
+        with tempfile.TemporaryDirectory() as d:
+            for style in ("still", "walk"):
+                os.makedirs(os.path.join(d, style))
+                r = run("generate", "--style", style, "--duration", "8", "-o", os.path.join(d, style, "gen.bvh"))
+                self.assertEqual(r.returncode, 0, r.stderr)
+            r = run("evaluate", d, "--model", MODEL, "--json")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            j = json.loads(r.stdout)
+            labels = {c["category"]: collections.Counter(c["label"]) for c in j["clips"]}
+            self.assertEqual(set(labels["still"]), {"still"}, labels)
+            # the generator's walk (its own 20-joint skeleton, never trained on) is a walk
+            self.assertGreater(labels["walk"]["walk"], 0.9 * sum(labels["walk"].values()), labels)
+            # a model scored on its own training clips says so
+            r = run("evaluate", CMU, "--model", MODEL, "--no-alt")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertIn("trained the model", r.stdout)
+
+    def test_rates_from_manifest_and_at_rate(self):
+        salsa = os.path.join(CMU, "salsa", "60_02.bvh")  # header 120 Hz, MANIFEST.tsv 60 Hz
+        r = run("features", salsa, salsa + "@120", os.path.join(CMU, "alt", "cgspeed", "salsa", "60_01.bvh"), "--json")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        rates = [json.loads(l)["rate_hz"] for l in r.stdout.splitlines()]
+        self.assertEqual(rates, [60, 120, 60])
+        r = run("features", salsa + "@fast")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("the rate after @ must be a positive number", r.stderr)
+
+    def test_old_model_and_bad_options_refused(self):
+        with tempfile.TemporaryDirectory() as d:
+            old = os.path.join(d, "old.json")
+            with open(old, "w") as f:
+                f.write('{"format": "kinespec-model/1", "settings": {}}')
+            r = run("node", "--model", old, "--duration", "0.1")
+            self.assertEqual(r.returncode, 1)
+            self.assertIn("old.json", r.stderr)
+            self.assertIn("retrain", r.stderr)
+        r = run("evaluate", CMU, "--cv", "subject")
+        self.assertEqual(r.returncode, 1)  # every category here is one subject
+        self.assertIn("more than one subject", r.stderr)
+        r = run("train", CMU, "-o", "/dev/null", "--embedding", "posture")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("posture", r.stderr)
+
+
+if __name__ == "__main__":
+    KINESPEC = sys.argv.pop(1)
+    MODEL = sys.argv.pop(1)
+    if not os.path.isdir(CMU):
+        sys.exit(f"CMU clips not found at {CMU}; set KINESPEC_CMU_DIR")
+    unittest.main(verbosity=2)
