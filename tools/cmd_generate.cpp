@@ -142,10 +142,13 @@ int cmd_generate(cli::Args& args) {
       rot(5, 0, leg * std::sin(w), 0);
       rot(2, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2)), 0);
       rot(6, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2 + std::numbers::pi)), 0);
-      rot(12, 0, arm * std::sin(w), 0);
-      rot(16, 0, -arm * std::sin(w), 0);
-      rot(13, 0, -(run ? 80 : 20) - 10 * std::sin(w), 0);
-      rot(17, 0, -(run ? 80 : 20) + 10 * std::sin(w), 0);
+      // Arms swing against the legs and elbows bend forward. The arms hang by Z (applied last:
+      // R = Rz Rx Ry), so a swing about the body's lateral axis is a Y rotation (an X rotation
+      // would only twist the arm about itself).
+      rot(12, 0, 0, arm * std::sin(w));
+      rot(16, 0, 0, arm * std::sin(w));
+      rot(13, 0, 0, -(run ? 80 : 20) - 10 * std::sin(w));
+      rot(17, 0, 0, (run ? 80 : 20) - 10 * std::sin(w));
       py += (run ? 0.05 : 0.02) * std::sin(2 * w);
       yaw = 10 * t;  // turning slowly on a circle
       pz = (run ? 3.0 : 1.2) * t;
@@ -162,10 +165,13 @@ int cmd_generate(cli::Args& args) {
     } else if (style == "punch") {
       const double w = tau * 1.4 * t + ph0;
       const double pl = pulse(w), pr = pulse(w + std::numbers::pi);
-      rot(12, 75 - 10, -70 * pl, 0);  // left arm raised forward as it punches
-      rot(13, 0, -90 * (1 - pl), 0);
-      rot(16, -75 + 10, -70 * pr, 0);
-      rot(17, 0, -90 * (1 - pr), 0);
+      // A boxer's guard: upper arms turned forward (Y, the T pose's arms lie along x) and
+      // lowered 45 degrees (X), forearms bent up to the chin (Z); a punch straightens the arm
+      // forward. R = Rz Rx Ry (channel order), so Y turns the arm first.
+      rot(12, 75, 45 * (1 - pl), -80);
+      rot(13, 110 * (1 - pl), 0, 0);
+      rot(16, -75, 45 * (1 - pr), 80);
+      rot(17, -110 * (1 - pr), 0, 0);
       rot(9, 0, 5, 15 * (pl - pr));
       py += 0.03 * std::sin(2 * tau * 1.4 * t);
       rot(2, 0, 15 + 5 * std::sin(2 * tau * 1.4 * t), 0);

@@ -20,12 +20,14 @@ constexpr const char* kHelp =
     R"(usage: kinespec subscribe [ENDPOINT] [--stream PREFIX] [--json] [--count N] [--duration S]
 
 Subscribes to a node's feature updates (default endpoint tcp://127.0.0.1:45455) and shows, per
-performer, the label, q1, qc, window fill and latency (now minus the node's receive time of
+performer, the label (smoothed) with its confidence, the runner-up, q1, qc, window fill and
+latency (now minus the node's receive time of
 the frame, so sender clocks do not matter). On a terminal the table is redrawn twice a second;
 otherwise it is printed once a second.
 
   --stream PREFIX  only streams whose id starts with PREFIX
-  --json           one JSON object per update per line: stream_id, seq, label, q1, qc (null
+  --json           one JSON object per update per line: stream_id, seq, label, confidence,
+                   runner_up, raw_label (the window's own label), q1, qc (null
                    when the spectrum is zero), window_fill, latency_us, capture_time_ns,
                    ended, end_reason, distances {category: distance}
   --count N        exit after N updates
@@ -33,7 +35,8 @@ otherwise it is printed once a second.
 )";
 
 struct Row {
-  std::string label;
+  std::string label, runner_up;
+  double confidence = 0;
   double q1 = 0, qc = 0, fill = 0, latency_us = 0;
   std::uint64_t updates = 0, seq = 0;
   bool ended = false;
@@ -42,14 +45,15 @@ struct Row {
 
 void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::NodeStatus* st) {
   if (tty) std::printf("\033[H\033[2J");
-  std::printf("%-20s %-12s %9s %9s %6s %10s %8s\n", "stream", "label", "q1", "qc", "fill",
-              "latency", "updates");
+  std::printf("%-20s %-12s %5s %-12s %9s %9s %6s %10s %8s\n", "stream", "label", "conf",
+              "runner-up", "q1", "qc", "fill", "latency", "updates");
   for (const auto& [id, r] : rows) {
     std::string label = r.ended           ? "(ended: " + r.end_reason + ")"
                         : r.label.empty() ? "..."
                                           : r.label;
-    std::printf("%-20s %-12s %9.3f %9.3f %5.0f%% %8.0fus %8llu\n", id.c_str(), label.c_str(), r.q1,
-                r.qc, 100 * r.fill, r.latency_us, (unsigned long long)r.updates);
+    std::printf("%-20s %-12s %4.0f%% %-12s %9.3f %9.3f %5.0f%% %8.0fus %8llu\n", id.c_str(),
+                label.c_str(), 100 * r.confidence, r.runner_up.c_str(), r.q1, r.qc, 100 * r.fill,
+                r.latency_us, (unsigned long long)r.updates);
   }
   if (st) {
     std::printf("node: %u streams, %llu frames in, %llu updates out", st->active_streams(),
@@ -133,6 +137,9 @@ int cmd_subscribe(cli::Args& args) {
         nlohmann::json j{{"stream_id", u.stream_id()},
                          {"seq", u.sequence()},
                          {"label", u.label()},
+                         {"confidence", u.confidence()},
+                         {"runner_up", u.runner_up()},
+                         {"raw_label", u.raw_label()},
                          {"q1", num(u.q1())},
                          {"qc", num(u.qc())},
                          {"window_fill", u.window_fill()},
@@ -149,6 +156,8 @@ int cmd_subscribe(cli::Args& args) {
         r.end_reason = u.end_reason();
         if (!u.ended()) {
           r.label = u.label();
+          r.confidence = u.confidence();
+          r.runner_up = u.runner_up();
           r.q1 = u.q1();
           r.qc = u.qc();
           r.fill = u.window_fill();

@@ -7,7 +7,8 @@ build (build/python/kinespec_pb2.py):
     /usr/bin/python3 tools/python_subscriber.py --proto-dir build/python \
         [--endpoint tcp://127.0.0.1:45455] [--stream PREFIX] [--count N] [--seconds S]
 
-Prints one line per update: `stream_id seq label q1 qc fill`, and `stream_id ended REASON`.
+Prints one line per update: `stream_id seq label q1 qc fill confidence`, and
+`stream_id ended REASON`.
 """
 import argparse
 import math
@@ -45,7 +46,8 @@ def main():
         if u.ended:
             print(f"{u.stream_id} ended {u.end_reason}", flush=True)
         else:
-            print(f"{u.stream_id} {u.sequence} {u.label or '-'} {u.q1:.4f} {u.qc:.4f} {u.window_fill:.2f}", flush=True)
+            print(f"{u.stream_id} {u.sequence} {u.label or '-'} {u.q1:.4f} {u.qc:.4f} {u.window_fill:.2f} "
+                  f"{u.confidence:.2f}", flush=True)
     sub.close(linger=0)
     ctx.term()
 
