@@ -44,11 +44,30 @@ std::string to_string(const std::vector<EmbeddingPart>& parts) {
   return s;
 }
 
-double posture_spread(std::span<const double> e) noexcept {
-  const auto r = part_range(EmbeddingPart::posture_std);
-  double s = 0;
-  for (std::size_t i = r.offset; i < r.offset + r.size; ++i) s += e[i] * e[i];
-  return std::sqrt(s / double(r.size));
+PartMask PartMask::of(const std::vector<EmbeddingPart>& parts) noexcept {
+  PartMask m;
+  m.on.fill(false);
+  for (const auto p : parts) m.on[std::size_t(p)] = true;
+  return m;
+}
+
+void window_embedding(double q1, double qc, std::span<const double> mean,
+                      std::span<const double> variance, const PartMask& mask,
+                      std::span<double> out) noexcept {
+  out[0] = q1;
+  out[1] = qc;
+  if (mask[EmbeddingPart::posture_mean])
+    std::copy(mean.begin(), mean.begin() + kFeatureChannels,
+              out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::posture_mean).offset));
+  if (mask[EmbeddingPart::posture_std]) {
+    double* s = out.data() + part_range(EmbeddingPart::posture_std).offset;
+    for (std::size_t c = 0; c < kFeatureChannels; ++c) s[c] = std::sqrt(variance[c]);
+  }
+  if (mask[EmbeddingPart::joint_speed]) {
+    double* v = out.data() + part_range(EmbeddingPart::joint_speed).offset;
+    for (std::size_t j = 0; j < kMajorJoints; ++j)
+      v[j] = 0.5 * std::log(std::max(mean[kFeatureChannels + j], 1e-12));
+  }
 }
 
 std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts) {

@@ -6,10 +6,13 @@
 ///
 ///   [0, 2)     features      q1, qc of the window
 ///   [2, 50)    posture_mean  mean of each of the 48 pelvis-frame, height-normalised, low-passed
-///                            joint coordinates over the window (channel order of pose.hpp)
-///   [50, 98)   posture_std   their standard deviation over the window (population)
-///   [98, 114)  joint_speed   ln of the RMS speed of each of the 16 major joints over the
-///                            window (body heights per second), ln(max(ms, 1e-12)) / 2
+///                            joint coordinates over the posture window (channel order of
+///                            pose.hpp)
+///   [50, 98)   posture_std   their standard deviation over it (population)
+///   [98, 114)  joint_speed   ln of the RMS speed of each of the 16 major joints over it (body
+///                            heights per second), ln(max(ms, 1e-12)) / 2
+/// The posture window is the speed window's latest whole eighths (dsp::WindowStats with 8
+/// blocks): 7/8 to all of it.
 ///
 /// A model uses a subset of the parts (recorded in the model file).
 
@@ -56,9 +59,19 @@ struct PartRange {
 /// on an empty list, an unknown or a repeated part.
 [[nodiscard]] std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list);
 [[nodiscard]] std::string to_string(const std::vector<EmbeddingPart>& parts);
-/// The RMS over the 48 coordinates of their standard deviation over the window (posture_std),
-/// in body heights: how far the body moves about its mean posture. A full embedding.
-[[nodiscard]] double posture_spread(std::span<const double> embedding) noexcept;
+/// Which parts of the embedding are computed (the others are left as they are).
+struct PartMask {
+  std::array<bool, kEmbeddingParts> on{true, true, true, true};
+  [[nodiscard]] static PartMask of(const std::vector<EmbeddingPart>& parts) noexcept;
+  [[nodiscard]] bool operator[](EmbeddingPart p) const noexcept { return on[std::size_t(p)]; }
+};
+
+/// Writes the embedding of a window (file comment) from its features and the mean and variance
+/// of its per-frame posture samples (kPostureSampleDims values: the 48 coordinates, then the 16
+/// squared joint speeds), for the parts in `mask`. Never allocates.
+void window_embedding(double q1, double qc, std::span<const double> mean,
+                      std::span<const double> variance, const PartMask& mask,
+                      std::span<double> out) noexcept;
 
 /// The indices into the full embedding that `parts` select, in the order given.
 [[nodiscard]] std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts);

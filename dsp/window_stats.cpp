@@ -6,60 +6,80 @@
 
 namespace kinespec::dsp {
 
-WindowStats::WindowStats(std::size_t dims, std::size_t window) : dims_(dims), window_(window) {
+WindowStats::WindowStats(std::size_t dims, std::size_t window, std::size_t blocks)
+    : dims_(dims), window_(window) {
   if (dims == 0) throw std::invalid_argument("WindowStats: dims must be >= 1");
   if (window == 0) throw std::invalid_argument("WindowStats: window must be >= 1");
-  ring_.assign(dims * window, 0.0);
-  sum_.assign(dims, 0.0);
-  sum_sq_.assign(dims, 0.0);
+  if (blocks == 0) throw std::invalid_argument("WindowStats: blocks must be >= 1");
+  blocks_ = std::min(blocks, window);
+  block_ = (window + blocks_ - 1) / blocks_;
+  blocks_ = window / block_;  // complete blocks that fit in the window
+  sums_.assign((blocks_ + 2) * 2 * dims, 0.0);
 }
 
 void WindowStats::reset() noexcept {
-  head_ = count_ = since_resum_ = 0;
-  std::fill(sum_.begin(), sum_.end(), 0.0);
-  std::fill(sum_sq_.begin(), sum_sq_.end(), 0.0);
+  head_ = complete_ = partial_ = 0;
+  std::fill(sums_.begin(), sums_.end(), 0.0);
 }
 
 void WindowStats::push(std::span<const double> sample) noexcept {
-  double* slot = ring_.data() + head_ * dims_;
-  const bool full = count_ == window_;
+  double* s = sums_.data() + blocks_ * 2 * dims_;  // the partial block
+  double* q = s + dims_;
   for (std::size_t d = 0; d < dims_; ++d) {
-    const double x = sample[d];
-    if (full) {
-      sum_[d] -= slot[d];
-      sum_sq_[d] -= slot[d] * slot[d];
-    }
-    sum_[d] += x;
-    sum_sq_[d] += x * x;
-    slot[d] = x;
+    s[d] += sample[d];
+    q[d] += sample[d] * sample[d];
   }
-  if (!full) ++count_;
-  head_ = (head_ + 1) % window_;
-  if (++since_resum_ >= window_) resum();
-}
-
-void WindowStats::resum() noexcept {
-  since_resum_ = 0;
-  std::fill(sum_.begin(), sum_.end(), 0.0);
-  std::fill(sum_sq_.begin(), sum_sq_.end(), 0.0);
-  // the samples in the window are the slots [head_ - count_, head_) modulo window_
-  for (std::size_t k = 0; k < count_; ++k) {
-    const double* s = ring_.data() + ((head_ + window_ - count_ + k) % window_) * dims_;
-    for (std::size_t d = 0; d < dims_; ++d) {
-      sum_[d] += s[d];
-      sum_sq_[d] += s[d] * s[d];
+  if (++partial_ < block_) return;
+  // the block is complete: into the ring (over the oldest) and the total, a new partial block
+  double* slot = sums_.data() + head_ * 2 * dims_;
+  double* total = s + 2 * dims_;
+  head_ = (head_ + 1) % blocks_;
+  if (head_ == 0) {  // the ring wraps: the total afresh from the blocks it holds
+    std::copy(s, s + 2 * dims_, slot);
+    std::fill(total, total + 2 * dims_, 0.0);
+    for (std::size_t k = 0; k < blocks_; ++k)
+      for (std::size_t i = 0; i < 2 * dims_; ++i) total[i] += sums_[k * 2 * dims_ + i];
+  } else {
+    const bool evict = complete_ == blocks_;
+    for (std::size_t i = 0; i < 2 * dims_; ++i) {
+      total[i] += s[i] - (evict ? slot[i] : 0.0);
+      slot[i] = s[i];
     }
   }
+  std::fill(s, s + 2 * dims_, 0.0);
+  complete_ = std::min(complete_ + 1, blocks_);
+  partial_ = 0;
 }
 
-double WindowStats::mean(std::size_t d) const noexcept {
-  return count_ ? sum_[d] / double(count_) : 0.0;
+std::size_t WindowStats::count() const noexcept {
+  // the partial block and the latest complete blocks that fit beside it in the window
+  const std::size_t fit = std::min(complete_, (window_ - partial_) / block_);
+  return partial_ + fit * block_;
 }
 
-double WindowStats::variance(std::size_t d) const noexcept {
-  if (!count_) return 0.0;
-  const double m = sum_[d] / double(count_);
-  return std::max(0.0, sum_sq_[d] / double(count_) - m * m);
+void WindowStats::compute(std::span<double> mean, std::span<double> variance) const noexcept {
+  const std::size_t n = count();
+  if (n == 0) {
+    std::fill(mean.begin(), mean.end(), 0.0);
+    std::fill(variance.begin(), variance.end(), 0.0);
+    return;
+  }
+  const std::size_t fit = (n - partial_) / block_;
+  const double* p = sums_.data() + blocks_ * 2 * dims_;  // partial, then the total
+  const double* total = p + 2 * dims_;
+  // the total of the complete blocks, less the oldest when it does not fit beside the partial
+  const double* oldest = fit < complete_ ? sums_.data() + head_ * 2 * dims_ : nullptr;
+  if (complete_ < blocks_) oldest = nullptr;  // nothing evicted yet: fit == complete_
+  for (std::size_t d = 0; d < dims_; ++d) {
+    mean[d] = p[d] + total[d] - (oldest ? oldest[d] : 0.0);
+    variance[d] = p[dims_ + d] + total[dims_ + d] - (oldest ? oldest[dims_ + d] : 0.0);
+  }
+  const double inv = 1.0 / double(n);
+  for (std::size_t d = 0; d < dims_; ++d) {
+    const double m = mean[d] * inv;
+    mean[d] = m;
+    variance[d] = std::max(0.0, variance[d] * inv - m * m);
+  }
 }
 
 }  // namespace kinespec::dsp

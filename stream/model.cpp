@@ -182,10 +182,10 @@ std::string Model::mismatch(const PipelineSettings& s) const {
   return os.str();
 }
 
-bool is_still(double mean_speed, std::span<const double> embedding, const dsp::Features& f,
-              double still_speed, double still_spread) noexcept {
-  return mean_speed < still_speed || dsp::posture_spread(embedding) < still_spread ||
-         !std::isfinite(f.q1) || !std::isfinite(f.qc);
+bool is_still(double mean_speed, double posture_spread, const dsp::Features& f, double still_speed,
+              double still_spread) noexcept {
+  return mean_speed < still_speed || posture_spread < still_spread || !std::isfinite(f.q1) ||
+         !std::isfinite(f.qc);
 }
 
 Labeller::Labeller(const Model& model, double update_interval_s)
@@ -216,7 +216,7 @@ const WindowLabel& Labeller::label(const PipelineOutput& out, double min_fill) n
     return r;
   }
   std::fill(classes_.begin(), classes_.end(), 0.0);
-  if (is_still(out.mean_speed, out.embedding, out.features, m.still_speed, m.still_spread)) {
+  if (is_still(out.mean_speed, out.posture_spread, out.features, m.still_speed, m.still_spread)) {
     r.raw = m.still_class();
   } else if (nearest < 0 ||
              distances_[std::size_t(nearest)] > unknown_radius_[std::size_t(nearest)]) {

@@ -7,8 +7,8 @@
 /// Labelling a window (the raw label):
 ///   - ""        the window is less than min_fill full (warming up);
 ///   - "still"   the window's mean speed is below still_speed (body heights per second), or its
-///               posture spread (dsp::posture_spread: RMS standard deviation of the joint
-///               coordinates over the window) is below still_spread (body heights; marker
+///               posture spread (PipelineOutput::posture_spread: RMS standard deviation of
+///               the joint coordinates over the window) is below still_spread (body heights; marker
 ///               jitter keeps the speed of a standing body well above zero), or the spectrum is
 ///               zero (q1 = -inf): nobody moves, whatever the nearest centroid;
 ///   - "unknown" the nearest centroid is farther than unknown_factor x that category's spread
@@ -56,6 +56,8 @@ struct Model {
   [[nodiscard]] std::string mismatch(const PipelineSettings& s) const;
 
   [[nodiscard]] std::size_t categories() const noexcept { return classifier.names.size(); }
+  /// The embedding parts a pipeline must compute for this model.
+  [[nodiscard]] dsp::PartMask needed_parts() const noexcept { return dsp::PartMask::of(parts); }
   /// The label classes in smoothing order: the categories, then "still", then "unknown".
   [[nodiscard]] const std::string& class_name(int cls) const noexcept;
   [[nodiscard]] int still_class() const noexcept { return int(categories()); }
@@ -63,9 +65,8 @@ struct Model {
 };
 
 /// The 'still' rule of the file comment.
-[[nodiscard]] bool is_still(double mean_speed, std::span<const double> embedding,
-                            const dsp::Features& f, double still_speed,
-                            double still_spread) noexcept;
+[[nodiscard]] bool is_still(double mean_speed, double posture_spread, const dsp::Features& f,
+                            double still_speed, double still_spread) noexcept;
 
 /// One window's labels, valid until the Labeller's next call.
 struct WindowLabel {

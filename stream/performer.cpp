@@ -36,8 +36,9 @@ dsp::SpectrumAnalyzer& AnalyzerCache::get(std::size_t window, double dt_s) {
 
 PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
                                      const mocap::ResolvedProfile& profile,
-                                     AnalyzerCache& analyzers)
+                                     AnalyzerCache& analyzers, dsp::PartMask parts)
     : settings_(s),
+      parts_(parts),
       dt_s_(1.0 / rate_hz),
       height_(body_height),
       profile_(profile),
@@ -59,6 +60,8 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
   ring_.assign(2 * window_, 0.0);
   sample_.assign(dsp::kPostureSampleDims, 0.0);
   embedding_.assign(dsp::kEmbeddingDims, 0.0);
+  stat_mean_.assign(dsp::kPostureSampleDims, 0.0);
+  stat_var_.assign(dsp::kPostureSampleDims, 0.0);
 }
 
 void PerformerPipeline::reset() noexcept {
@@ -98,22 +101,6 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
   }
   prev_filtered_.swap(filtered_);
   have_prev_ = true;
-}
-
-void PerformerPipeline::fill_embedding(const dsp::Features& f) noexcept {
-  using dsp::EmbeddingPart;
-  double* e = embedding_.data();
-  e[0] = f.q1;
-  e[1] = f.qc;
-  const std::size_t mean0 = dsp::part_range(EmbeddingPart::posture_mean).offset;
-  const std::size_t std0 = dsp::part_range(EmbeddingPart::posture_std).offset;
-  const std::size_t speed0 = dsp::part_range(EmbeddingPart::joint_speed).offset;
-  for (std::size_t c = 0; c < dsp::kFeatureChannels; ++c) {
-    e[mean0 + c] = posture_.mean(c);
-    e[std0 + c] = std::sqrt(posture_.variance(c));
-  }
-  for (std::size_t j = 0; j < dsp::kMajorJoints; ++j)
-    e[speed0 + j] = 0.5 * std::log(std::max(posture_.mean(dsp::kFeatureChannels + j), 1e-12));
 }
 
 PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,
@@ -161,7 +148,12 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
     const std::size_t start = (head_ + window_ - count_) % window_;
     out.features = analyzer_->features(std::span<const double>(ring_.data() + start, count_));
     out.update = true;
-    fill_embedding(out.features);
+    posture_.compute(stat_mean_, stat_var_);
+    double var = 0;
+    for (std::size_t c = 0; c < dsp::kFeatureChannels; ++c) var += stat_var_[c];
+    out.posture_spread = std::sqrt(var / double(dsp::kFeatureChannels));
+    dsp::window_embedding(out.features.q1, out.features.qc, stat_mean_, stat_var_, parts_,
+                          embedding_);
     out.embedding = embedding_;
   }
   return out;

@@ -62,6 +62,9 @@ struct PipelineOutput {
   double fill = 0;         ///< speeds in the window / window length
   std::size_t window_frames = 0;
   double mean_speed = 0;  ///< mean speed in the window, body heights per second
+  /// RMS over the 48 coordinates of their standard deviation over the posture window, body
+  /// heights: how far the body moves about its mean posture (valid if update)
+  double posture_spread = 0;
   /// The window's label embedding (dsp/embedding.hpp layout, kEmbeddingDims values), valid if
   /// update and until the next push.
   std::span<const double> embedding;
@@ -72,8 +75,11 @@ class PerformerPipeline {
  public:
   /// `profile` indexes the stream's joints. Throws std::invalid_argument if the filter cannot be
   /// designed at `rate_hz` (e.g. cut-off at or above Nyquist) or body_height <= 0.
+  /// `parts`: which parts of the label embedding to compute per update (the others stay 0):
+  /// the node computes only what its model reads.
   PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
-                    const mocap::ResolvedProfile& profile, AnalyzerCache& analyzers);
+                    const mocap::ResolvedProfile& profile, AnalyzerCache& analyzers,
+                    dsp::PartMask parts = {});
 
   /// Feeds the next frame: world positions (3 per stream joint) and optionally the root
   /// orientation quaternion (w, x, y, z; nullptr if the stream sends none). `missing` frames
@@ -97,9 +103,9 @@ class PerformerPipeline {
 
  private:
   void feed(std::span<const double> raw) noexcept;
-  void fill_embedding(const dsp::Features& f) noexcept;
 
   PipelineSettings settings_;
+  dsp::PartMask parts_;
   double dt_s_;
   double height_;
   mocap::ResolvedProfile profile_;
@@ -110,7 +116,8 @@ class PerformerPipeline {
   std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;
   std::vector<double> ring_;  // speeds, mirrored: ring_[i] == ring_[i + window_]
   dsp::WindowStats posture_;  // per speed sample: the 48 coordinates, 16 squared joint speeds
-  std::vector<double> sample_, embedding_;
+                              // (block sums: eighths of the window)
+  std::vector<double> sample_, embedding_, stat_mean_, stat_var_;
   std::size_t head_ = 0, count_ = 0;
   double speed_sum_ = 0;
   bool have_prev_ = false;

@@ -152,8 +152,9 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   }
   auto st = std::make_unique<StreamState>();
   try {
-    st->pipeline = std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz,
-                                                       info->body_height, *profile, scratch);
+    st->pipeline =
+        std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz, info->body_height,
+                                            *profile, scratch, model_.needed_parts());
   } catch (const std::exception& e) {
     give_back();
     drop(DropReason::bad_description, info->stream_id);

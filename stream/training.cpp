@@ -12,6 +12,7 @@ PipelineOutput ClipWindow::output() const noexcept {
   o.features = features;
   o.fill = fill;
   o.mean_speed = mean_speed;
+  o.posture_spread = posture_spread;
   o.embedding = embedding;
   return o;
 }
@@ -32,6 +33,7 @@ std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineS
     w.frame = f;
     w.fill = o.fill;
     w.mean_speed = o.mean_speed;
+    w.posture_spread = o.posture_spread;
     w.features = o.features;
     w.embedding.assign(o.embedding.begin(), o.embedding.end());
     out.push_back(std::move(w));
@@ -42,7 +44,7 @@ std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineS
 bool is_training_window(const ClipWindow& w, const PipelineSettings& s, double still_speed,
                         double still_spread) noexcept {
   return w.fill + 1e-12 >= s.min_fill &&
-         !is_still(w.mean_speed, w.embedding, w.features, still_speed, still_spread);
+         !is_still(w.mean_speed, w.posture_spread, w.features, still_speed, still_spread);
 }
 
 Model train_model(const std::vector<LabelledWindows>& clips, const TrainOptions& o) {

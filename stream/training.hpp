@@ -15,7 +15,7 @@ namespace kinespec::stream {
 /// One update of a clip streamed through the pipeline.
 struct ClipWindow {
   std::uint64_t frame = 0;  ///< index of the newest frame in the window
-  double fill = 0, mean_speed = 0;
+  double fill = 0, mean_speed = 0, posture_spread = 0;
   dsp::Features features;
   std::vector<double> embedding;  ///< kEmbeddingDims values
   /// The same as the pipeline's output (for a Labeller).
@@ -44,7 +44,9 @@ struct LabelledWindows {
 
 struct TrainOptions {
   PipelineSettings settings;
-  std::vector<dsp::EmbeddingPart> parts = {dsp::EmbeddingPart::features};
+  std::vector<dsp::EmbeddingPart> parts = {dsp::EmbeddingPart::features,
+                                           dsp::EmbeddingPart::posture_mean,
+                                           dsp::EmbeddingPart::joint_speed};
   bool lda = true;
   double shrinkage = 0.1;
   double unknown_factor = 3.0;

@@ -14,8 +14,9 @@
 
 namespace kd = kinespec::dsp;
 
-// Running sums (with their periodic exact re-sum) equal numpy's two-pass mean and variance of
-// every window to 1e-9 relative, while the window fills and after, at three scales.
+// Block sums equal numpy's two-pass mean and variance over the samples the window covers (the
+// block being filled and the latest complete blocks that fit) to 1e-9 relative, while the
+// window fills and after, at four scales.
 TEST(WindowStats, EqualsNumpy) {
   const auto ref = kinespec::test::read_reference("window_stats.txt");
   std::size_t i = 0, checked = 0;
@@ -27,13 +28,16 @@ TEST(WindowStats, EqualsNumpy) {
     const auto x = ref[i + 1].nums();
     i += 2;
     kd::WindowStats ws(dims, window);
+    std::vector<double> m(dims), v(dims);
     for (std::size_t t = 0; t < n; ++t, i += 2) {
       ws.push(std::span<const double>(x).subspan(t * dims, dims));
       const auto mean = ref[i].nums(), var = ref[i + 1].nums();
-      EXPECT_EQ(ws.count(), std::min(t + 1, window));
+      EXPECT_LE(ws.count(), std::min(t + 1, window));
+      EXPECT_GT(ws.count() + ws.block_size(), std::min(t + 1, window));
+      ws.compute(m, v);
       for (std::size_t d = 0; d < dims; ++d) {
-        const double em = std::abs(ws.mean(d) - mean[d]) / std::max(1.0, std::abs(mean[d]));
-        const double ev = std::abs(ws.variance(d) - var[d]) / std::max(1e-6, var[d]);
+        const double em = std::abs(m[d] - mean[d]) / std::max(1.0, std::abs(mean[d]));
+        const double ev = std::abs(v[d] - var[d]) / std::max(1e-6, var[d]);
         worst = std::max({worst, em, ev});
         ASSERT_LT(em, 1e-9) << "window " << window << " t " << t << " d " << d;
         ASSERT_LT(ev, 1e-9) << "window " << window << " t " << t << " d " << d;
@@ -48,18 +52,23 @@ TEST(WindowStats, EqualsNumpy) {
 }
 
 TEST(WindowStats, ResetAndValidation) {
-  kd::WindowStats ws(2, 3);
+  kd::WindowStats ws(2, 3);  // blocks of one sample
   const double a[] = {1, 2}, b[] = {3, 6};
+  double m[2], v[2];
   ws.push(a);
   ws.push(b);
-  EXPECT_DOUBLE_EQ(ws.mean(1), 4.0);
-  EXPECT_DOUBLE_EQ(ws.variance(0), 1.0);
+  ws.compute(m, v);
+  EXPECT_DOUBLE_EQ(m[1], 4.0);
+  EXPECT_DOUBLE_EQ(v[0], 1.0);
   ws.reset();
   EXPECT_EQ(ws.count(), 0u);
-  EXPECT_EQ(ws.mean(0), 0.0);
+  ws.compute(m, v);
+  EXPECT_EQ(m[0], 0.0);
   ws.push(b);
-  EXPECT_DOUBLE_EQ(ws.mean(0), 3.0);
-  EXPECT_EQ(ws.variance(0), 0.0);
+  ws.compute(m, v);
+  EXPECT_DOUBLE_EQ(m[0], 3.0);
+  EXPECT_EQ(v[0], 0.0);
+  EXPECT_EQ(kd::WindowStats(64, 240).block_size(), 30u);  // 2 s at 120 Hz: eighths of 0.25 s
   EXPECT_THROW(kd::WindowStats(0, 3), std::invalid_argument);
   EXPECT_THROW(kd::WindowStats(2, 0), std::invalid_argument);
 }

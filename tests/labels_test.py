@@ -106,16 +106,32 @@ class Evaluate(unittest.TestCase):
 
     def test_one_take_in_two_formats_labelled_alike(self):
         """The same held-out take from two sources (skeleton, rate, units) gets the same label
-        in at least 90% of windows."""
-        by = {c["clip"]: c for c in cross_validation()["clips"]}
+        in at least 90% of windows; over every take that has copies, in at least 95%."""
+        clips = cross_validation()["clips"]
+        by = {c["clip"]: c for c in clips}
         for a, b in (("salsa/60_01.amc", "alt/cgspeed/salsa/60_01.bvh"),   # ASF 60 Hz vs Daz BVH
-                     ("salsa/60_01.amc", "alt/amass/salsa/60_01.bvh"),     # ASF vs SMPL 30 Hz
                      ("modern/05_04.bvh", "alt/amass/modern/05_04.bvh"),   # MotionBuilder vs SMPL
-                     ("walk/35_01.amc", "alt/amass/walk/35_01.bvh")):      # ASF 120 Hz vs SMPL
+                     ("walk/35_01.amc", "alt/amass/walk/35_01.bvh")):      # ASF 120 Hz vs SMPL 30 Hz
             share, n = agreement(by[a], by[b])
             print(f"\n{a} ~ {b}: {share:.3f} of {n} windows", file=sys.stderr)
             self.assertGreater(n, 50)
             self.assertGreaterEqual(share, 0.90, (a, b))
+        same = total = 0
+        worst = (1.0, ("", ""))
+        for c in clips:
+            if c["clip"].startswith("alt/"):
+                continue
+            take = os.path.splitext(os.path.basename(c["clip"]))[0]
+            for o in clips:
+                if o is not c and o["clip"].startswith("alt/") and os.path.basename(o["clip"]).startswith(take + "."):
+                    share, n = agreement(c, o)
+                    same += share * n
+                    total += n
+                    worst = min(worst, (share, (c["clip"], o["clip"])))
+        print(f"\nevery take with copies: {same / total:.4f} of {total} windows alike; least {worst}",
+              file=sys.stderr)
+        self.assertGreater(total, 20000)
+        self.assertGreaterEqual(same / total, 0.95)
 
     def test_still_and_training_note(self):
         with tempfile.TemporaryDirectory() as d:

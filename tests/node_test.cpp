@@ -607,11 +607,13 @@ TEST(Node, LabelsStillUnknownAndNearest) {
   EXPECT_EQ(label(-INFINITY, -INFINITY), "still");
   o.fill = 0.4;
   EXPECT_EQ(label(0.1, 0.1), "");
-  // 'still' by posture spread: RMS of the 48 coordinate deviations (embedding[50, 98)) 0.001
-  std::fill(e.begin() + 50, e.begin() + 98, 0.001);
-  EXPECT_TRUE(ks::is_still(1.0, e, {0.1, 0.1}, 0.05, 0.002));
-  EXPECT_FALSE(ks::is_still(1.0, e, {0.1, 0.1}, 0.05, 0.0009));
-  EXPECT_TRUE(ks::is_still(0.01, e, {0.1, 0.1}, 0.05, 0.0009));
+  // 'still' by posture spread (RMS standard deviation of the 48 coordinates) below 0.002
+  o.fill = 1;
+  o.posture_spread = 0.001;
+  m.still_spread = 0.002;
+  EXPECT_EQ(label(0.1, 0.1), "still");
+  EXPECT_FALSE(ks::is_still(1.0, 0.001, {0.1, 0.1}, 0.05, 0.0009));
+  EXPECT_TRUE(ks::is_still(0.01, 0.001, {0.1, 0.1}, 0.05, 0.0009));
 
   // and through a live node: a standing performer (kinespec's own 'still' generator style is
   // breathing only) is labelled still
@@ -842,7 +844,8 @@ TEST(Node, LabelsStreamingEqualOffline) {
 
 // The pipeline's label embedding equals an independent two-pass computation over the offline
 // channels (same float frames, sosfilt from steady state): the mean and standard deviation of
-// each coordinate and ln RMS speed of each joint over the window, to 1e-9, filling and after.
+// each coordinate and ln RMS speed of each joint over the frames the posture window covers (the
+// latest whole eighths of the window, README), to 1e-9, filling and after.
 TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "w", 1);
   ks::PipelineSettings s;
@@ -871,8 +874,10 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   for (std::size_t f = 0; f < n; ++f) {
     const auto out = pipe.push(c.positions[f], c.quats[f].data());
     if (!out.update) continue;
-    // the window holds speed samples 1..f (frame pairs), i.e. frames f-m+1..f
-    const std::size_t m = std::min(f, window);
+    // f speed samples so far (one per frame pair); blocks of B = window / 8 (rounded up): the
+    // partial block and the complete ones that fit in the window -> frames f-m+1..f
+    const std::size_t b = (window + 7) / 8, partial = f % b;
+    const std::size_t m = partial + std::min(f / b, (window - partial) / b) * b;
     std::vector<double> ref(kd::kEmbeddingDims, 0.0);
     for (std::size_t k = 0; k < nc; ++k) {
       double mean = 0, var = 0;
@@ -898,6 +903,9 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
       ASSERT_LT(e, 1e-9) << "frame " << f << " dim " << d;
       ++checked;
     }
+    double var = 0;
+    for (std::size_t k = 0; k < nc; ++k) var += ref[2 + nc + k] * ref[2 + nc + k];
+    EXPECT_NEAR(out.posture_spread, std::sqrt(var / double(nc)), 1e-12);
     EXPECT_EQ(out.embedding[0], out.features.q1);
     EXPECT_EQ(out.embedding[1], out.features.qc);
   }

@@ -27,7 +27,8 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, boo
 
 const char* const kTrainHelp =
     "  --embedding LIST      parts of the label embedding, comma-separated, from features,\n"
-    "                        posture_mean, posture_std, joint_speed (default: all four)\n"
+    "                        posture_mean, posture_std, joint_speed (default:\n"
+    "                        features,posture_mean,joint_speed)\n"
     "  --classifier C        lda (shrinkage LDA, then nearest centroid; default) | centroid\n"
     "                        (nearest centroid of the standardised embedding)\n"
     "  --shrinkage A         LDA shrinkage towards the identity, 0..1 (default 0.1)\n"
@@ -42,8 +43,8 @@ const char* const kTrainHelp =
 stream::TrainOptions parse_train_options(cli::Args& args) {
   stream::TrainOptions o;
   o.settings = parse_pipeline(args);
-  o.parts = dsp::parse_embedding_parts(
-      args.value_or("embedding", "features,posture_mean,posture_std,joint_speed"));
+  o.parts =
+      dsp::parse_embedding_parts(args.value_or("embedding", "features,posture_mean,joint_speed"));
   const std::string c = args.value_or("classifier", "lda");
   if (c != "lda" && c != "centroid")
     throw cli::UsageError("--classifier is '" + c + "'; expected lda or centroid");

@@ -173,16 +173,23 @@ def db_cases():
 
 
 def window_stats_cases():
-    """Sliding-window mean and population variance (numpy, two passes over each window) of
-    random 5-dimensional series, for dsp::WindowStats (running sums, exact re-sum each window)."""
+    """Mean and population variance (numpy, two passes) of random 5-dimensional series over the
+    window dsp::WindowStats covers: blocks of B = ceil(window / min(8, window)) samples, the
+    block being filled plus as many of the latest complete blocks as fit in `window` samples."""
     rng = np.random.default_rng(2013)
     out = []
-    for window, n, scale, offset in ((1, 20, 1.0, 0.0), (7, 60, 0.01, 0.3), (37, 500, 0.05, -1.2)):
+    for window, n, scale, offset in ((1, 20, 1.0, 0.0), (7, 60, 0.01, 0.3), (37, 500, 0.05, -1.2),
+                                     (240, 700, 0.02, 0.4)):
         x = offset + scale * rng.standard_normal((n, 5))
+        b = -(-window // min(8, window))
         out.append(f"series {window} {n} 5")
         out.append("x " + fmt(x))
         for t in range(n):
-            w = x[max(0, t + 1 - window):t + 1]
+            pushed = t + 1
+            partial = pushed % b
+            fit = min(pushed // b, (window - partial) // b)
+            covered = partial + fit * b
+            w = x[pushed - covered:pushed]
             out.append("mean " + fmt(w.mean(axis=0)))
             out.append("var " + fmt(w.var(axis=0)))
     return out
