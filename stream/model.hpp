@@ -32,17 +32,24 @@
 
 namespace kinespec::stream {
 
-struct Model {
+/// How a model is made and applied: what `kinespec train` is told, what the model file keeps.
+struct ModelOptions {
   PipelineSettings settings;
-  std::vector<dsp::EmbeddingPart> parts;  ///< what the classifier reads of the embedding
-  dsp::EmbeddingClassifier classifier;
-  bool lda = true;
-  double shrinkage = 0.1;
+  /// what the classifier reads of the embedding (README, "The label embedding")
+  std::vector<dsp::EmbeddingPart> parts = {dsp::EmbeddingPart::features,
+                                           dsp::EmbeddingPart::posture_mean,
+                                           dsp::EmbeddingPart::joint_speed};
+  bool lda = true;         ///< shrinkage LDA before the nearest centroid
+  double shrinkage = 0.1;  ///< [0, 1]
   double unknown_factor = 3.0;
-  double still_speed = 0.05;
-  double still_spread = 0.002;
+  double still_speed = 0.05;    ///< body heights per second
+  double still_spread = 0.002;  ///< body heights
   double min_spread = 0.05;
   dsp::SmoothingSpec smoothing;
+};
+
+struct Model : ModelOptions {
+  dsp::EmbeddingClassifier classifier;
   std::vector<std::string> clips;  ///< "category/file" of every training clip
   std::string trained_with;        ///< the command line that made it
 

@@ -83,15 +83,7 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const TrainO
     }
     if (used) m.clips.push_back(clips[ci]->name);
   }
-  m.settings = o.settings;
-  m.parts = o.parts;
-  m.lda = o.lda;
-  m.shrinkage = o.shrinkage;
-  m.unknown_factor = o.unknown_factor;
-  m.still_speed = o.still_speed;
-  m.still_spread = o.still_spread;
-  m.min_spread = o.min_spread;
-  m.smoothing = o.smoothing;
+  static_cast<ModelOptions&>(m) = o;
   m.classifier = dsp::EmbeddingClassifier::train(std::move(x), labels, groups, names,
                                                  {indices, o.lda, o.shrinkage});
   return m;

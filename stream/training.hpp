@@ -42,19 +42,7 @@ struct LabelledWindows {
 [[nodiscard]] bool is_training_window(const ClipWindow& w, const PipelineSettings& s,
                                       double still_speed, double still_spread) noexcept;
 
-struct TrainOptions {
-  PipelineSettings settings;
-  std::vector<dsp::EmbeddingPart> parts = {dsp::EmbeddingPart::features,
-                                           dsp::EmbeddingPart::posture_mean,
-                                           dsp::EmbeddingPart::joint_speed};
-  bool lda = true;
-  double shrinkage = 0.1;
-  double unknown_factor = 3.0;
-  double still_speed = 0.05;
-  double still_spread = 0.002;
-  double min_spread = 0.05;
-  dsp::SmoothingSpec smoothing;
-};
+using TrainOptions = ModelOptions;
 
 /// Trains a model from the training windows of `clips` (categories in order of first
 /// appearance; a category without a training window is left out). Throws std::runtime_error if

@@ -208,10 +208,10 @@ wire::Envelope frame(const SentClip& c, std::size_t f, std::uint64_t seq, bool q
   return e;
 }
 
-/// The offline reference: the same float frames -> pelvis frame -> causal filter from steady
-/// state over every frame -> speeds -> the last `window` speeds -> features.
-kd::Features offline(const SentClip& c, std::size_t last_frame, const ks::PipelineSettings& s,
-                     std::size_t window) {
+/// The offline channels of frames 0..last_frame: the same float frames -> pelvis frame ->
+/// causal filter from steady state, one series per channel.
+std::vector<std::vector<double>> offline_channels(const SentClip& c, std::size_t last_frame,
+                                                  const ks::PipelineSettings& s) {
   std::vector<std::vector<double>> ch(kd::kFeatureChannels);
   std::vector<double> row(kd::kFeatureChannels);
   for (std::size_t f = 0; f <= last_frame; ++f) {
@@ -225,12 +225,18 @@ kd::Features offline(const SentClip& c, std::size_t last_frame, const ks::Pipeli
     for (std::size_t k = 0; k < row.size(); ++k) ch[k].push_back(row[k]);
   }
   const kd::Sos sos = kd::design({s.filter, s.order, s.cutoff_hz, c.info.rate_hz, s.ripple_db});
+  for (auto& x : ch) x = kd::sosfilt_steady(sos, x);
+  return ch;
+}
+
+/// The offline reference: offline_channels -> speeds -> the last `window` speeds -> features.
+kd::Features offline(const SentClip& c, std::size_t last_frame, const ks::PipelineSettings& s,
+                     std::size_t window) {
+  const auto ch = offline_channels(c, last_frame, s);
   const std::size_t n = last_frame + 1;
   std::vector<double> flat(n * kd::kFeatureChannels);
-  for (std::size_t k = 0; k < ch.size(); ++k) {
-    const auto y = kd::sosfilt_steady(sos, ch[k]);
-    for (std::size_t f = 0; f < n; ++f) flat[f * kd::kFeatureChannels + k] = y[f];
-  }
+  for (std::size_t k = 0; k < ch.size(); ++k)
+    for (std::size_t f = 0; f < n; ++f) flat[f * kd::kFeatureChannels + k] = ch[k][f];
   const auto v = kd::motion_speed(flat, kd::kFeatureChannels, 1.0 / c.info.rate_hz);
   const std::size_t m = std::min(window, v.size());
   kd::SpectrumAnalyzer an(m, 1.0 / c.info.rate_hz, s.weights);
@@ -853,22 +859,8 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   s.window_s = 1.0;
   ks::AnalyzerCache cache(s.weights);
   ks::PerformerPipeline pipe(s, c.info.rate_hz, c.info.body_height, c.profile, cache);
-  // offline channels: pelvis frame -> causal filter from steady state
   const std::size_t n = c.positions.size(), nc = kd::kFeatureChannels;
-  std::vector<std::vector<double>> ch(nc);
-  std::vector<double> row(nc);
-  for (std::size_t f = 0; f < n; ++f) {
-    const auto& p = c.positions[f];
-    const auto& q = c.quats[f];
-    const Eigen::Matrix3d r =
-        Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
-    const std::size_t o = 3 * std::size_t(c.profile.pelvis);
-    kd::to_pelvis_frame(std::span<const float>(p), c.profile.major, r,
-                        Eigen::Vector3d(p[o], p[o + 1], p[o + 2]), c.info.body_height, row);
-    for (std::size_t k = 0; k < nc; ++k) ch[k].push_back(row[k]);
-  }
-  const kd::Sos sos = kd::design({s.filter, s.order, s.cutoff_hz, c.info.rate_hz, s.ripple_db});
-  for (auto& x : ch) x = kd::sosfilt_steady(sos, x);
+  const auto ch = offline_channels(c, n - 1, s);
   const std::size_t window = s.window_frames(c.info.rate_hz);
   double worst = 0;
   std::size_t checked = 0;

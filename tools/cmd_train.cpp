@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 
@@ -49,7 +50,9 @@ int cmd_train(cli::Args& args) {
   const auto& k = model.classifier;
   for (std::size_t c = 0; c < k.names.size(); ++c) {
     std::size_t n = 0;
-    for (const auto& name : model.clips) n += name.find(k.names[c] + "/") != std::string::npos;
+    for (const auto& clip : clips)
+      n += clip.category == k.names[c] &&
+           std::find(model.clips.begin(), model.clips.end(), clip.name) != model.clips.end();
     std::printf("%-12s %6zu %8zu %8.3f\n", k.names[c].c_str(), n, k.counts[c],
                 k.spreads[Eigen::Index(c)]);
   }
