@@ -146,6 +146,11 @@ TEST(Bvh, RealClipsOfEveryConventionAndProfiles) {
     EXPECT_GT(h, c.height_lo) << c.file;
     EXPECT_LT(h, c.height_hi) << c.file;
   }
+  // The SMPL-like skeleton ends at its head joint (a zero-length End Site, mid-head): its height
+  // reached only that joint, 1.575318 m, 6% short; the crown is one head bone (upperneck's
+  // offset, 0.088937 m up) higher.
+  EXPECT_NEAR(km::neutral_height(km::load_clip(cmu_dir() + "/walk/35_02.bvh").clip.skeleton),
+              1.575318 + 0.088937, 1e-6);
   // --rate-hz replaces the header's rate (the cgspeed salsa files say 120 Hz, captured at 60)
   EXPECT_NEAR(km::read_clip(cmu_dir() + "/salsa/60_02.bvh", 60.0).rate_hz(), 60.0, 1e-12);
 }
