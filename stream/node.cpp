@@ -163,6 +163,8 @@ Node::Node(NodeConfig config, Model model)
   pub_->set(zmq::sockopt::sndhwm, config_.pub_hwm);
   pub_->set(zmq::sockopt::linger, 500);
   pub_endpoint_ = bind_socket(*pub_, config_.pub);
+  if (!config_.record_path.empty())
+    recorder_ = std::make_unique<RecordingWriter>(config_.record_path);
   for (const auto& ep : config_.zmq_pull) {
     auto s = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pull);
     s->set(zmq::sockopt::rcvhwm, 100000);
@@ -175,11 +177,7 @@ Node::Node(NodeConfig config, Model model)
     s->set(zmq::sockopt::rcvhwm, 100000);
     s->set(zmq::sockopt::linger, 0);
     s->set(zmq::sockopt::subscribe, "");
-    try {
-      s->connect(ep);
-    } catch (const zmq::error_t& e) {
-      throw std::runtime_error("zmq " + ep + ": cannot connect: " + e.what());
-    }
+    connect_socket(*s, ep);
     inputs_.push_back(std::move(s));
   }
   for (const auto& ep : config_.udp) {
@@ -352,6 +350,15 @@ void Node::run(const std::atomic<bool>& stop) {
   // thread runs its own.
   auto take = [&](std::string_view bytes, std::uint64_t t) {
     ++received;
+    if (recorder_) {
+      if (record_check_.ParseFromArray(bytes.data(), int(bytes.size())) &&
+          (record_check_.has_frame() || record_check_.has_description())) {
+        recorder_->add(t, bytes);
+        recorded_.fetch_add(1, std::memory_order_relaxed);
+      } else {
+        not_recorded_.fetch_add(1, std::memory_order_relaxed);
+      }
+    }
     workers_[shard_of(bytes)]->stage.add(bytes, t);
   };
   while (!stop.load(std::memory_order_relaxed)) {
@@ -384,6 +391,7 @@ void Node::run(const std::atomic<bool>& stop) {
         if (batch.size() < kUdpBatch) break;
       }
     }
+    if (recorder_) recorder_->flush();  // this round's records: one write()
     // A worker is woken only for a big share (a backlog, a burst): a small one, while the
     // worker is idle, this thread runs itself after its own shard, since a hand-over is a
     // context switch on each side and costs more than the work.
@@ -463,6 +471,10 @@ void Node::run(const std::atomic<bool>& stop) {
   collect();
   flush_pending();
   publish_status();
+  if (recorder_) {
+    recorder_->flush();
+    recorder_->sync();
+  }
 }
 
 }  // namespace kinespec::stream

@@ -27,6 +27,7 @@
 #include "latency_histogram.hpp"
 #include "model.hpp"
 #include "performer.hpp"
+#include "recording.hpp"
 #include "shard.hpp"
 #include "transport.hpp"
 #include "wire.hpp"
@@ -55,6 +56,9 @@ struct NodeConfig {
   /// messages on (a backlog, a burst); a smaller share, while the worker is idle, the receiving
   /// thread runs itself, since a hand-over costs a context switch on each side.
   std::size_t spill_messages = 16;
+  /// If set, every message the node takes in that is an Envelope is recorded to this .kspec
+  /// file exactly as received (kinespec record's format), written once per receive round.
+  std::string record_path;
 };
 
 class Node {
@@ -74,6 +78,9 @@ class Node {
   [[nodiscard]] std::string pub_endpoint() const { return pub_endpoint_; }
   [[nodiscard]] std::vector<std::string> udp_endpoints() const;
   [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
+  /// Messages recorded to config.record_path, and those not (not an Envelope). Any thread.
+  [[nodiscard]] std::uint64_t recorded() const noexcept { return recorded_.load(); }
+  [[nodiscard]] std::uint64_t not_recorded() const noexcept { return not_recorded_.load(); }
   /// The counters so far (summed over the workers; safe to call while run() runs).
   [[nodiscard]] NodeCounters counters() const;
 
@@ -109,6 +116,9 @@ class Node {
   int wake_fd_ = -1;                   // eventfd: a worker has output for the node's thread
   std::atomic<bool> sleeping_{false};  // the node's thread is in (or entering) poll
   std::string pub_endpoint_;
+  std::unique_ptr<RecordingWriter> recorder_;  // --record
+  wire::Envelope record_check_;                // what is recorded must parse as an Envelope
+  std::atomic<std::uint64_t> recorded_{0}, not_recorded_{0};
   std::vector<std::string> pull_endpoints_;
   std::atomic<std::uint64_t> updates_out_{0};
   wire::NodeStatus status_;

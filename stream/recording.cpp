@@ -51,6 +51,33 @@ void RecordingWriter::append(std::uint64_t t, const wire::Envelope& env) {
   ++records_;
 }
 
+void RecordingWriter::add(std::uint64_t t, std::string_view envelope) {
+  // RecordEntry by hand: field 1 (varint) receive_time_ns, field 2 (bytes) the envelope as is
+  std::string& head = buf_;  // reused: no allocation in steady state
+  head.clear();
+  head.push_back(0x08);
+  append_varint(head, t);
+  head.push_back(0x12);
+  append_varint(head, envelope.size());
+  append_varint(pending_, head.size() + envelope.size());
+  pending_ += head;
+  pending_.append(envelope.data(), envelope.size());
+  ++records_;
+}
+
+void RecordingWriter::flush() {
+  std::size_t done = 0;
+  while (done < pending_.size()) {
+    const ssize_t n = ::write(fd_, pending_.data() + done, pending_.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw std::runtime_error(path_ + ": write failed: " + std::strerror(errno));
+    }
+    done += std::size_t(n);
+  }
+  pending_.clear();
+}
+
 void RecordingWriter::sync() {
   if (fd_ >= 0) ::fsync(fd_);
 }

@@ -8,6 +8,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "kinespec.pb.h"
@@ -29,6 +30,11 @@ class RecordingWriter {
 
   /// Appends one record (one write() call). Throws std::runtime_error on an I/O error.
   void append(std::uint64_t receive_time_ns, const wire::Envelope& env);
+  /// Adds one record holding `envelope` (the serialised Envelope exactly as received) to a
+  /// buffer that flush() writes with one write() call.
+  void add(std::uint64_t receive_time_ns, std::string_view envelope);
+  /// Writes what add() buffered. Throws std::runtime_error on an I/O error.
+  void flush();
   /// fsync()s the file.
   void sync();
   [[nodiscard]] std::uint64_t records() const noexcept { return records_; }
@@ -36,7 +42,7 @@ class RecordingWriter {
  private:
   int fd_ = -1;
   std::string path_;
-  std::string buf_;
+  std::string buf_, pending_;
   wire::RecordEntry entry_;
   std::uint64_t records_ = 0;
 };

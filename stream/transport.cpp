@@ -1,10 +1,16 @@
 #include "transport.hpp"
 
+#include <dirent.h>
 #include <sys/socket.h>
+#include <unistd.h>
 
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/ip/udp.hpp>
 #include <boost/system/error_code.hpp>
+#include <cerrno>
+#include <fstream>
+#include <regex>
+#include <sstream>
 #include <stdexcept>
 
 namespace kinespec::stream {
@@ -42,6 +48,62 @@ udp::endpoint parse_udp_endpoint(const std::string& hp) {
   return {addr, static_cast<unsigned short>(port)};
 }
 
+void check_zmq_endpoint(const std::string& ep) {
+  static const std::regex tcp(R"(tcp://(\*|\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):[0-9]{1,5})");
+  static const std::regex other(R"((ipc|inproc)://.+)");
+  if (!std::regex_match(ep, tcp) && !std::regex_match(ep, other))
+    throw std::invalid_argument("zmq endpoint '" + ep +
+                                "' is not tcp://HOST:PORT (e.g. tcp://127.0.0.1:45455), "
+                                "ipc://PATH or inproc://NAME");
+}
+
+std::string udp_port_holder(unsigned port) {
+  // /proc/net/udp{,6}: "sl local_address rem_address st ... uid timeout inode", ports in hex
+  std::vector<std::string> inodes;
+  for (const char* table : {"/proc/net/udp", "/proc/net/udp6"}) {
+    std::ifstream in(table);
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      std::istringstream ls(line);
+      std::string sl, local, remote, st, queues, tr, retr, uid, timeout, inode;
+      if (!(ls >> sl >> local >> remote >> st >> queues >> tr >> retr >> uid >> timeout >> inode))
+        continue;
+      const auto colon = local.rfind(':');
+      if (colon != std::string::npos && std::stoul(local.substr(colon + 1), nullptr, 16) == port)
+        inodes.push_back("socket:[" + inode + "]");
+    }
+  }
+  if (inodes.empty()) return "";
+  DIR* proc = ::opendir("/proc");
+  if (!proc) return "";
+  std::string who;
+  while (dirent* e = ::readdir(proc)) {
+    const std::string pid = e->d_name;
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    const std::string fd_dir = "/proc/" + pid + "/fd";
+    DIR* fds = ::opendir(fd_dir.c_str());
+    if (!fds) continue;
+    while (dirent* f = ::readdir(fds)) {
+      char target[64] = {};
+      const std::string link = fd_dir + "/" + f->d_name;
+      const auto n = ::readlink(link.c_str(), target, sizeof target - 1);
+      if (n <= 0) continue;
+      if (std::find(inodes.begin(), inodes.end(), std::string(target, std::size_t(n))) ==
+          inodes.end())
+        continue;
+      std::string comm;
+      std::ifstream("/proc/" + pid + "/comm") >> comm;
+      who = "process " + pid + " (" + comm + ")";
+      break;
+    }
+    ::closedir(fds);
+    if (!who.empty()) break;
+  }
+  ::closedir(proc);
+  return who;
+}
+
 namespace {
 
 class UdpSink final : public Sink {
@@ -50,11 +112,14 @@ class UdpSink final : public Sink {
     socket_.open(to_.protocol());
     socket_.non_blocking(true);
     socket_.set_option(asio::socket_base::send_buffer_size(4 << 20));
+    // Connected, so that the kernel reports "port unreachable" (nothing listens there) to us
+    // as a refused send instead of dropping the news.
+    socket_.connect(to_);
     text_ = "udp " + hp;
   }
   bool send(std::string_view bytes) override {
     boost::system::error_code ec;
-    socket_.send_to(asio::buffer(bytes.data(), bytes.size()), to_, 0, ec);
+    socket_.send(asio::buffer(bytes.data(), bytes.size()), 0, ec);
     return !ec;
   }
   std::string describe() const override { return text_; }
@@ -75,7 +140,7 @@ class ZmqSink final : public Sink {
     if (bind) {
       text_ = "zmq " + bind_socket(socket_, ep);
     } else {
-      socket_.connect(ep);
+      connect_socket(socket_, ep);
       text_ = "zmq " + ep;
     }
   }
@@ -103,7 +168,8 @@ std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx, const std::string& 
 UdpReceiver::UdpReceiver(const std::string& hp, int rcvbuf) : socket_(io_) {
   const udp::endpoint ep = parse_udp_endpoint(hp);
   socket_.open(ep.protocol());
-  socket_.set_option(asio::socket_base::reuse_address(true));
+  // No SO_REUSEADDR: on Linux it lets a second unicast socket bind the same port and take the
+  // traffic from the first (a second node started by mistake, silently).
   // SO_RCVBUFFORCE may exceed net.core.rmem_max (with the privilege); SO_RCVBUF may not.
   if (::setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVBUFFORCE, &rcvbuf, sizeof rcvbuf) !=
       0)
@@ -113,6 +179,13 @@ UdpReceiver::UdpReceiver(const std::string& hp, int rcvbuf) : socket_(io_) {
   granted_ = got.value();
   boost::system::error_code ec;
   socket_.bind(ep, ec);
+  if (ec == boost::system::errc::address_in_use) {
+    const std::string who = udp_port_holder(ep.port());
+    throw std::runtime_error("udp " + hp + ": cannot bind: port " + std::to_string(ep.port()) +
+                             " is already in use" + (who.empty() ? "" : " by " + who) +
+                             "; stop that process or choose another port (kinespec node "
+                             "--record FILE records while it analyses)");
+  }
   if (ec) throw std::runtime_error("udp " + hp + ": cannot bind: " + ec.message());
   socket_.non_blocking(true);
 }
@@ -157,11 +230,25 @@ bool Poller::wait(int timeout_ms) {
   }
 }
 
+void connect_socket(zmq::socket_t& sock, const std::string& ep) {
+  check_zmq_endpoint(ep);
+  try {
+    sock.connect(ep);
+  } catch (const zmq::error_t& e) {
+    throw std::runtime_error("zmq " + ep + ": cannot connect: " + e.what());
+  }
+}
+
 std::string bind_socket(zmq::socket_t& sock, const std::string& ep) {
+  check_zmq_endpoint(ep);
   try {
     sock.bind(ep);
   } catch (const zmq::error_t& e) {
-    throw std::runtime_error("zmq " + ep + ": cannot bind: " + e.what());
+    throw std::runtime_error("zmq " + ep + ": cannot bind: " + e.what() +
+                             (e.num() == EADDRINUSE
+                                  ? " (another kinespec node? `ss -ltnp` shows who holds the "
+                                    "port; choose another one)"
+                                  : ""));
   }
   return sock.get(zmq::sockopt::last_endpoint);
 }

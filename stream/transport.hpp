@@ -79,6 +79,17 @@ class Poller {
   std::vector<zmq::pollitem_t> items_;
 };
 
+/// Throws std::invalid_argument saying what is expected unless `endpoint` is tcp://HOST:PORT,
+/// ipc://PATH or inproc://NAME.
+void check_zmq_endpoint(const std::string& endpoint);
+
+/// "process PID (NAME)" holding a UDP socket on `port` (from /proc), "" if none is found.
+[[nodiscard]] std::string udp_port_holder(unsigned port);
+
+/// Connects `sock` to `endpoint` (checked as check_zmq_endpoint does). Throws
+/// std::runtime_error / std::invalid_argument naming the endpoint.
+void connect_socket(zmq::socket_t& sock, const std::string& endpoint);
+
 /// Binds or connects `sock` to `endpoint`; for "tcp://HOST:0" binding picks a free port and the
 /// return value is the endpoint actually bound. Throws std::runtime_error naming the endpoint.
 std::string bind_socket(zmq::socket_t& sock, const std::string& endpoint);

@@ -40,3 +40,5 @@ set_tests_properties(study PROPERTIES TIMEOUT 300)
 add_test(NAME labels COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/labels_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_SOURCE_DIR}/models/cmu_default.json)
 set_tests_properties(labels PROPERTIES TIMEOUT 300)
+add_test(NAME operations COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/operations_test.py $<TARGET_FILE:kinespec>)
+set_tests_properties(operations PROPERTIES TIMEOUT 180)

@@ -23,4 +23,5 @@ target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream nlohmann_json::nlohmann_json)
 target_compile_definitions(kinespec PRIVATE
   KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json"
-  KINESPEC_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  KINESPEC_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  KINESPEC_VERSION="${PROJECT_VERSION}")

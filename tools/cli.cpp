@@ -34,6 +34,7 @@ void Args::load_config() {
     if (key.empty() || key[0] == '-' || val.empty())
       throw UsageError(*path + ":" + std::to_string(n) + ": expected 'key = value'");
     pre.push_back("--" + key);
+    origin_["--" + key] = *path + ":" + std::to_string(n);
     if (val != "true") pre.push_back(val);
   }
   tokens_.insert(tokens_.begin(), pre.begin(), pre.end());
@@ -111,10 +112,15 @@ long long parse_integer(const std::string& token, const std::string& what) {
   return v;
 }
 
+std::string Args::where(const std::string& key) const {
+  const auto it = origin_.find(key);
+  return it == origin_.end() ? "" : it->second + ": ";
+}
+
 std::optional<double> Args::number(const std::string& name) {
   auto v = value(name);
   if (!v) return std::nullopt;
-  return parse_double(*v, "--" + name);
+  return parse_double(*v, where("--" + name) + "--" + name);
 }
 
 double Args::number_or(const std::string& name, double fallback) {
@@ -124,7 +130,7 @@ double Args::number_or(const std::string& name, double fallback) {
 std::optional<long long> Args::integer(const std::string& name) {
   auto v = value(name);
   if (!v) return std::nullopt;
-  return parse_integer(*v, "--" + name);
+  return parse_integer(*v, where("--" + name) + "--" + name);
 }
 
 long long Args::integer_or(const std::string& name, long long fallback) {
@@ -134,7 +140,7 @@ long long Args::integer_or(const std::string& name, long long fallback) {
 std::vector<std::string> Args::positionals() {
   for (const std::string& t : tokens_) {
     if (t.size() > 1 && t[0] == '-' && !(t.size() > 1 && (std::isdigit(t[1]) || t[1] == '.'))) {
-      throw UsageError("unknown option '" + t + "'");
+      throw UsageError(where(t) + "unknown option '" + t + "'");
     }
   }
   return std::exchange(tokens_, {});
@@ -143,7 +149,7 @@ std::vector<std::string> Args::positionals() {
 void Args::finish() {
   if (!tokens_.empty()) {
     const std::string& t = tokens_.front();
-    throw UsageError(t.rfind("-", 0) == 0 ? "unknown option '" + t + "'"
+    throw UsageError(t.rfind("-", 0) == 0 ? where(t) + "unknown option '" + t + "'"
                                           : "unexpected argument '" + t + "'");
   }
 }

@@ -4,6 +4,7 @@
 /// flags and positionals. Options are looked up by the command; anything left unclaimed is a
 /// usage error.
 
+#include <map>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -49,9 +50,12 @@ class Args {
   [[nodiscard]] const std::vector<std::string>& positionals_raw() const { return tokens_; }
   /// Throws UsageError if anything is left.
   void finish();
+  /// "FILE:LINE: " if option `key` ("--name") came from the --config file, else "".
+  [[nodiscard]] std::string where(const std::string& key) const;
 
  private:
   std::vector<std::string> tokens_;
+  std::map<std::string, std::string> origin_;  // config option -> "FILE:LINE"
 };
 
 /// Parses a whole token as a double / integer, or throws UsageError naming `what`.

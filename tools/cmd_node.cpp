@@ -31,6 +31,9 @@ Inputs and outputs:
                         performers at 120 Hz, which rides out a stall of the node); beyond
                         net.core.rmem_max only with CAP_NET_ADMIN (a warning says what it got)
   --print-endpoints     print the bound endpoints on stdout at start (for scripts using port 0)
+  --record FILE.kspec   also record every message taken in, exactly as received, in the format
+                        of kinespec record (replayable with kinespec replay): monitor and record
+                        a rehearsal on one port
 
 Model and pipeline:
   --model FILE          category model (default: the shipped )") +
@@ -71,6 +74,7 @@ int cmd_node(cli::Args& args) {
   if (cfg.udp.empty() && cfg.zmq_sub.empty() && cfg.zmq_pull.empty())
     cfg.udp.push_back("127.0.0.1:45454");
   cfg.pub = args.value_or("pub", cfg.pub);
+  cfg.record_path = args.value_or("record", "");
   cfg.pub_hwm = int(args.integer_or("pub-hwm", cfg.pub_hwm));
   const auto udp_buffer_mb = args.integer_or("udp-buffer-mb", cfg.udp_buffer_bytes >> 20);
   if (udp_buffer_mb < 1 || udp_buffer_mb > 1024)
@@ -108,8 +112,10 @@ int cmd_node(cli::Args& args) {
     std::printf("pub %s\n", node.pub_endpoint().c_str());
     std::fflush(stdout);
   }
-  stream::log(stream::LogLevel::info, "node: listening on" + where + ", publishing on " +
-                                          node.pub_endpoint() + ", model " + model_path);
+  stream::log(stream::LogLevel::info,
+              "node: listening on" + where + ", publishing on " + node.pub_endpoint() + ", model " +
+                  model_path +
+                  (cfg.record_path.empty() ? "" : ", recording to " + cfg.record_path));
   std::thread timer;
   if (duration >= 0) {
     timer = std::thread([duration] {
@@ -127,6 +133,13 @@ int cmd_node(cli::Args& args) {
   stream::log(stream::LogLevel::info, "node: stopped; " + std::to_string(c.frames_in) +
                                           " frames in, " + std::to_string(c.updates_out) +
                                           " updates out, " + std::to_string(dropped) + " dropped");
+  if (!cfg.record_path.empty())
+    stream::log(stream::LogLevel::info,
+                "node: recorded " + std::to_string(node.recorded()) + " messages to " +
+                    cfg.record_path +
+                    (node.not_recorded() ? " (" + std::to_string(node.not_recorded()) +
+                                               " that were no Envelope not recorded)"
+                                         : ""));
   return 0;
 }
 

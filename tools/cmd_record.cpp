@@ -63,7 +63,7 @@ int cmd_record(cli::Args& args) {
     zs.push_back(std::make_unique<zmq::socket_t>(ctx, zmq::socket_type::sub));
     zs.back()->set(zmq::sockopt::subscribe, "");
     zs.back()->set(zmq::sockopt::rcvhwm, 1000000);
-    zs.back()->connect(s);
+    stream::connect_socket(*zs.back(), s);
     where.push_back("zmq sub " + s);
   }
   stream::RecordingWriter writer(*out);

@@ -33,6 +33,9 @@ AMC files have no rate), else the file's (AMC: 120 Hz).
   --id ID             stream id of the n-th clip (repeat per clip; default: the file name stem)
   --profile FILE      joint mapping file for clips of an unknown skeleton
   --quiet             no status line
+
+Exit status 1 when at least a quarter of the messages were refused (over UDP: nothing listens at
+HOST:PORT). ZeroMQ PUSH queues messages until a receiver connects and cannot tell.
 )";
 }  // namespace
 
@@ -101,6 +104,17 @@ int cmd_replay(cli::Args& args) {
                  "worst lateness %.3f ms\n",
                  (unsigned long long)st.sent, (unsigned long long)st.frames,
                  (unsigned long long)st.not_sent, st.max_lateness_ms);
+  }
+  // Over UDP the kernel refuses sends to a port nothing listens on (every other datagram, as the
+  // "port unreachable" answers come back); with a receiver none is refused.
+  const std::uint64_t messages = st.sent + st.not_sent;
+  if (messages > 0 && st.not_sent * 4 >= messages) {
+    std::fprintf(stderr,
+                 "kinespec replay: %llu of %llu messages were refused by %s: nothing is "
+                 "receiving there (start kinespec node or kinespec record on it first)\n",
+                 (unsigned long long)st.not_sent, (unsigned long long)messages,
+                 sink->describe().c_str());
+    return 1;
   }
   return 0;
 }

@@ -11,6 +11,7 @@
 #include "commands.hpp"
 #include "kinespec.pb.h"
 #include "signals.hpp"
+#include "stream/transport.hpp"
 #include "stream/wire.hpp"
 
 namespace kinespec::tools {
@@ -32,6 +33,8 @@ otherwise it is printed once a second.
                    ended, end_reason, distances {category: distance}
   --count N        exit after N updates
   --duration S     exit after S seconds
+
+Says on stderr when nothing has arrived for 2 s; exits 1 if nothing ever arrived.
 )";
 
 struct Row {
@@ -88,11 +91,7 @@ int cmd_subscribe(cli::Args& args) {
   sub.set(zmq::sockopt::subscribe, "f/" + prefix);
   if (!json) sub.set(zmq::sockopt::subscribe, "status");
   sub.set(zmq::sockopt::rcvhwm, 100000);
-  try {
-    sub.connect(ep);
-  } catch (const zmq::error_t& e) {
-    throw std::runtime_error(ep + ": cannot connect: " + e.what());
-  }
+  stream::connect_socket(sub, ep);
   const bool tty = !json && ::isatty(STDOUT_FILENO);
   std::map<std::string, Row> rows;
   wire::FeatureUpdate u;
@@ -102,8 +101,18 @@ int cmd_subscribe(cli::Args& args) {
   const auto start = std::chrono::steady_clock::now();
   auto next_draw = start;
   zmq::message_t topic, body;
+  auto last_heard = start;
+  bool warned = false, heard = false;
   while (!stop_requested().load()) {
     const auto now = std::chrono::steady_clock::now();
+    if (!warned && now - last_heard > std::chrono::seconds(2)) {
+      // ZeroMQ connects in the background and says nothing when no node is there
+      std::fprintf(stderr,
+                   "kinespec subscribe: nothing from %s for 2 s: is a node publishing there "
+                   "(kinespec node --pub %s) and is anything streaming to it?\n",
+                   ep.c_str(), ep.c_str());
+      warned = true;
+    }
     if (duration >= 0 && now - start >= std::chrono::duration<double>(duration)) break;
     if (count >= 0 && seen >= count) break;
     if (!json && now >= next_draw) {
@@ -117,6 +126,9 @@ int cmd_subscribe(cli::Args& args) {
       continue;
     }
     while (sub.recv(topic, zmq::recv_flags::dontwait)) {
+      last_heard = std::chrono::steady_clock::now();
+      warned = false;
+      heard = true;
       if (!topic.more() || !sub.recv(body, zmq::recv_flags::none)) continue;
       const std::string_view t(static_cast<const char*>(topic.data()), topic.size());
       if (t == "status") {
@@ -170,7 +182,7 @@ int cmd_subscribe(cli::Args& args) {
     }
   }
   if (!json) print_table(rows, false, have_status ? &status : nullptr);
-  return 0;
+  return heard ? 0 : 1;  // nothing ever arrived: the endpoint is wrong or the node is not there
 }
 
 }  // namespace kinespec::tools

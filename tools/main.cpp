@@ -15,7 +15,9 @@ void usage(std::FILE* out) {
       out,
       "usage: kinespec SUBCOMMAND [options]   (kinespec SUBCOMMAND --help for its options)\n\n"
       "kinespec analyses motion capture live: spectral motion features q1 (intensity) and\n"
-      "qc (complexity) and the nearest motion category, per performer.\n\nsubcommands:\n");
+      "qc (complexity) and the nearest motion category, per performer.\n"
+      "kinespec --version (or kinespec SUBCOMMAND --version) prints the version.\n\n"
+      "subcommands:\n");
   for (const auto& c : kt::commands()) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
 }
 }  // namespace
@@ -53,9 +55,17 @@ int main(int argc, char** argv) {
     usage(stdout);
     return 0;
   }
+  if (sub == "--version") {
+    std::printf("kinespec %s\n", KINESPEC_VERSION);
+    return 0;
+  }
   for (const auto& c : kt::commands()) {
     if (sub != c.name) continue;
     kinespec::cli::Args args(std::vector<std::string>(argv + 2, argv + argc));
+    if (args.flag("version")) {
+      std::printf("kinespec %s %s\n", c.name, KINESPEC_VERSION);
+      return 0;
+    }
     try {
       return c.run(args);
     } catch (const kinespec::cli::UsageError& e) {

@@ -1,0 +1,150 @@
+#!/usr/bin/python3
+"""Mistakes a user makes with the tools, run as real processes on loopback: each must end with
+a message that says what is wrong and what to do, and an exit status that is not 0. And
+recording while monitoring: `kinespec node --record` keeps everything it takes in, and the
+recording replays to the same labels.
+
+usage: /usr/bin/python3 tests/operations_test.py KINESPEC
+"""
+import collections
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from loopback import free_port  # noqa: E402
+
+KINESPEC = None
+HERE = os.path.dirname(os.path.abspath(__file__))
+REHEARSAL = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
+
+
+def run(*args, timeout=60):
+    return subprocess.run([KINESPEC, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def start_node(*extra):
+    udp = free_port(socket.SOCK_DGRAM)
+    pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    p = subprocess.Popen([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--print-endpoints", *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = [p.stdout.readline() for _ in range(2)]
+    assert any(l.startswith("pub ") for l in lines), (lines, p.stderr.read() if p.poll() is not None else "")
+    return p, udp, pub
+
+
+def stop(p):
+    p.send_signal(2)
+    out, err = p.communicate(timeout=10)
+    return p.returncode, err
+
+
+class SilentTraps(unittest.TestCase):
+    def test_second_node_on_the_same_udp_port(self):
+        node, udp, _ = start_node()
+        try:
+            r = run("node", "--udp", f"127.0.0.1:{udp}", "--pub", "tcp://127.0.0.1:0", "--duration", "0.2")
+            self.assertEqual(r.returncode, 1, r.stderr)
+            self.assertIn(f"port {udp} is already in use by process {node.pid} (kinespec)", r.stderr)
+            self.assertIn("--record", r.stderr)  # what to do instead when you wanted to record
+        finally:
+            self.assertEqual(stop(node)[0], 0)
+
+    def test_pub_endpoint_syntax_and_port_in_use(self):
+        r = run("node", "--pub", "127.0.0.1:45480", "--duration", "0.1")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("is not tcp://HOST:PORT", r.stderr)
+        r = run("subscribe", "localhost:45455", "--duration", "0.1")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("is not tcp://HOST:PORT", r.stderr)
+        node, _, pub = start_node()
+        try:
+            r = run("node", "--udp", "127.0.0.1:0", "--pub", pub, "--duration", "0.2")
+            self.assertEqual(r.returncode, 1)
+            self.assertIn("Address already in use", r.stderr)
+            self.assertIn("choose another", r.stderr)
+        finally:
+            stop(node)
+
+    def test_config_errors_name_file_and_line(self):
+        with tempfile.TemporaryDirectory() as d:
+            cfg = os.path.join(d, "node.conf")
+            with open(cfg, "w") as f:
+                f.write("# studio\nudp = 127.0.0.1:0\npub = tcp://127.0.0.1:0\nwindow-sec = 2\n")
+            r = run("node", "--config", cfg)
+            self.assertEqual(r.returncode, 2)
+            self.assertIn(f"{cfg}:4: unknown option '--window-sec'", r.stderr)
+            with open(cfg, "w") as f:
+                f.write("udp = 127.0.0.1:0\npub = tcp://127.0.0.1:0\ncutoff-hz = six\n")
+            r = run("node", "--config", cfg)
+            self.assertEqual(r.returncode, 2)
+            self.assertIn(f"{cfg}:3: --cutoff-hz: 'six' is not a finite number", r.stderr)
+
+    def test_subscribe_to_nothing_says_so(self):
+        ep = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+        r = run("subscribe", ep, "--duration", "2.6")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn(f"nothing from {ep} for 2 s", r.stderr)
+
+    def test_replay_to_nothing_fails(self):
+        port = free_port(socket.SOCK_DGRAM)
+        r = run("replay", REHEARSAL, "--udp", f"127.0.0.1:{port}", "--speed", "10", "--quiet")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("nothing is receiving there", r.stderr)
+
+    def test_version_everywhere(self):
+        r = run("--version")
+        self.assertEqual(r.returncode, 0)
+        version = r.stdout.split()[-1]
+        self.assertRegex(version, r"^\d+\.\d+\.\d+$")
+        help_text = run("--help").stdout
+        subs = [l.split()[0] for l in help_text.splitlines() if l.startswith("  ")]
+        self.assertGreater(len(subs), 10)
+        for s in subs:
+            r = run(s, "--version")
+            self.assertEqual((r.returncode, r.stdout.strip()), (0, f"kinespec {s} {version}"), s)
+
+
+class RecordWhileMonitoring(unittest.TestCase):
+    def labels(self, node_args, replay_file, speed):
+        node, udp, pub = start_node(*node_args)
+        sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+        time.sleep(1.0)
+        r = run("replay", replay_file, "--udp", f"127.0.0.1:{udp}", "--speed", str(speed), "--quiet", timeout=120)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        time.sleep(1.0)
+        code, err = stop(node)
+        self.assertEqual(code, 0, err)
+        sub.send_signal(2)
+        out, _ = sub.communicate(timeout=10)
+        got = {}
+        for line in out.splitlines():
+            u = json.loads(line)
+            if not u["ended"]:
+                got[(u["stream_id"], u["seq"])] = (u["label"], u["raw_label"], u["confidence"])
+        return got, err
+
+    def test_node_record_replays_to_the_same_labels(self):
+        with tempfile.TemporaryDirectory() as d:
+            rec = os.path.join(d, "rehearsal.kspec")
+            first, err = self.labels(["--record", rec], REHEARSAL, 2)
+            self.assertIn(f"recorded 3660 messages to {rec}", err)  # 3600 frames, 60 descriptions
+            again, _ = self.labels([], rec, 2)
+        self.assertGreater(len(first), 3500)
+        common = set(first) & set(again)
+        self.assertGreater(len(common), 0.99 * len(first))
+        same = sum(first[k] == again[k] for k in common)
+        self.assertEqual(same, len(common))
+        per = collections.Counter(v[0] for v in first.values())
+        print("\nlabels of the recorded rehearsal:", dict(per), file=sys.stderr)
+
+
+if __name__ == "__main__":
+    KINESPEC = sys.argv.pop(1)
+    unittest.main(verbosity=2)
