@@ -25,6 +25,7 @@ add_subdirectory(dsp)
 add_subdirectory(mocap)
 add_subdirectory(proto)
 add_subdirectory(stream)
+add_subdirectory(room)
 add_subdirectory(tools)
 
 if(KINESPEC_BUILD_TESTS)

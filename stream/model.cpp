@@ -111,6 +111,11 @@ Model Model::load(const std::string& path) {
     k.counts = c.at("counts").get<std::vector<std::size_t>>();
     k.within_var = c.at("within_var").get<double>();
     k.validate(dsp::kEmbeddingDims);
+    if (j.contains("feature_centroids")) {
+      m.feature_centroids = j.at("feature_centroids").get<std::vector<std::array<double, 2>>>();
+      if (m.feature_centroids.size() != m.categories())
+        throw std::runtime_error("feature_centroids needs one [q1, qc] per category");
+    }
     if (j.contains("clips")) m.clips = j.at("clips").get<std::vector<std::string>>();
     if (j.contains("trained_with")) m.trained_with = j.at("trained_with").get<std::string>();
     return m;
@@ -155,6 +160,7 @@ void Model::save(const std::string& path) const {
         {"scale", to_std(k.scale)},
         {"projection", matrix_json(k.projection)},
         {"centroids", matrix_json(k.centroids)}}},
+      {"feature_centroids", feature_centroids},
       {"clips", clips},
       {"trained_with", trained_with},
   };

@@ -20,6 +20,7 @@
 /// The published label is the raw label smoothed over time (dsp/label_smoother.hpp) over the
 /// classes categories..., still, unknown; "" resets it.
 
+#include <array>
 #include <memory>
 #include <optional>
 #include <string>
@@ -50,6 +51,9 @@ struct ModelOptions {
 
 struct Model : ModelOptions {
   dsp::EmbeddingClassifier classifier;
+  /// Per category (classifier order) the mean of its clips' mean (q1, qc): where it lies in the
+  /// feature plane the study and the dashboard draw. Empty in a model without them.
+  std::vector<std::array<double, 2>> feature_centroids;
   std::vector<std::string> clips;  ///< "category/file" of every training clip
   std::string trained_with;        ///< the command line that made it
 

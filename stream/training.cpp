@@ -84,6 +84,23 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const TrainO
     if (used) m.clips.push_back(clips[ci]->name);
   }
   static_cast<ModelOptions&>(m) = o;
+  // (q1, qc) per category: the mean of its clips' mean points
+  std::vector<std::array<double, 3>> sum(names.size(), {0, 0, 0});
+  for (const auto* c : clips) {
+    double q1 = 0, qc = 0, n = 0;
+    for (const auto& w : c->windows)
+      if (is_training_window(w, o.settings, o.still_speed, o.still_spread)) {
+        q1 += w.features.q1;
+        qc += w.features.qc;
+        ++n;
+      }
+    if (n == 0) continue;
+    auto& s = sum[std::size_t(cat_index.at(c->category))];
+    s[0] += q1 / n;
+    s[1] += qc / n;
+    s[2] += 1;
+  }
+  for (const auto& s : sum) m.feature_centroids.push_back({s[0] / s[2], s[1] / s[2]});
   m.classifier = dsp::EmbeddingClassifier::train(std::move(x), labels, groups, names,
                                                  {indices, o.lda, o.shrinkage});
   return m;

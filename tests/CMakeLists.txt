@@ -42,3 +42,6 @@ add_test(NAME labels COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/labe
 set_tests_properties(labels PROPERTIES TIMEOUT 300)
 add_test(NAME operations COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/operations_test.py $<TARGET_FILE:kinespec>)
 set_tests_properties(operations PROPERTIES TIMEOUT 180)
+add_test(NAME dashboard COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_test.py $<TARGET_FILE:kinespec>
+         ${CMAKE_BINARY_DIR}/dashboard.png)
+set_tests_properties(dashboard PROPERTIES TIMEOUT 180)

@@ -12,6 +12,7 @@ add_executable(kinespec
   cmd_subscribe.cpp
   cmd_train.cpp
   cmd_evaluate.cpp
+  cmd_dashboard.cpp
   labelled_set.cpp
   cmd_study.cpp
   clip_set.cpp
@@ -20,8 +21,10 @@ add_executable(kinespec
   series_file.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream nlohmann_json::nlohmann_json)
+target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream kinespec::room
+                      nlohmann_json::nlohmann_json)
 target_compile_definitions(kinespec PRIVATE
   KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json"
   KINESPEC_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-  KINESPEC_VERSION="${PROJECT_VERSION}")
+  KINESPEC_VERSION="${PROJECT_VERSION}"
+  KINESPEC_DASHBOARD_DIR="${CMAKE_SOURCE_DIR}/dashboard")

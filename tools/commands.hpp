@@ -27,6 +27,7 @@ int cmd_generate(cli::Args& args);
 int cmd_node(cli::Args& args);
 int cmd_train(cli::Args& args);
 int cmd_evaluate(cli::Args& args);
+int cmd_dashboard(cli::Args& args);
 int cmd_subscribe(cli::Args& args);
 int cmd_study(cli::Args& args);
 

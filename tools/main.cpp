@@ -27,6 +27,7 @@ const std::vector<Command>& commands() {
   static const std::vector<Command> all = {
       {"node", "the live node: ingest frames, publish q1/qc and labels per performer", cmd_node},
       {"subscribe", "show a node's live features and labels (table or JSON lines)", cmd_subscribe},
+      {"dashboard", "live browser dashboard and OSC out for a node's performers", cmd_dashboard},
       {"train", "learn the category model from labelled clips", cmd_train},
       {"evaluate", "score the labels on labelled clips (a model, or cross-validation)",
        cmd_evaluate},

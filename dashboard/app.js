@@ -1,0 +1,207 @@
+// kinespec dashboard: one WebSocket from the dashboard process (kinespec dashboard), a snapshot
+// ten times a second; every trace is plotted with uPlot. No build step.
+"use strict";
+
+const COLORS = ["#4fc3f7", "#ffb74d", "#81c784", "#e57373", "#ba68c8", "#fff176", "#4db6ac",
+                "#f06292", "#aed581", "#7986cb", "#ff8a65", "#90a4ae"];
+const TRAIL_S = 10;
+let history_s = 60;
+let categories = [];
+const performers = new Map();  // id -> {card, plot, t, q1, qc, color, lastT}
+let plane = null, planeKey = "";
+let colorNext = 0;
+let clockOffset = 0;  // dashboard time of the newest tick
+
+const $ = (sel, el = document) => el.querySelector(sel);
+
+function el(tag, cls, text) {
+  const e = document.createElement(tag);
+  if (cls) e.className = cls;
+  if (text !== undefined) e.textContent = text;
+  return e;
+}
+
+function traceOpts(width) {
+  return {
+    width, height: 110,
+    legend: { show: true, live: false },
+    cursor: { show: false },
+    scales: { x: { time: false } },
+    axes: [
+      { stroke: "#8a949e", grid: { stroke: "#2a323b" }, size: 28, values: (u, v) => v.map(x => x.toFixed(0) + "s") },
+      { stroke: "#8a949e", grid: { stroke: "#2a323b" }, size: 36 },
+    ],
+    series: [{}, { label: "q1", stroke: "#4fc3f7", width: 1.5 }, { label: "qc", stroke: "#ffb74d", width: 1.5 }],
+  };
+}
+
+function performer(id) {
+  let p = performers.get(id);
+  if (p) return p;
+  const color = COLORS[colorNext++ % COLORS.length];
+  const card = el("div", "card");
+  card.dataset.performer = id;
+  card.style.setProperty("--c", color);
+  const top = el("div", "top");
+  top.append(el("span", "name", id), el("span", "state", ""));
+  const label = el("div", "label none", "…");
+  const conf = el("div", "bar conf"); conf.append(el("div"));
+  const meta = el("div", "meta");
+  meta.append(el("span", "confidence", ""), el("span", "runner", ""));
+  const fill = el("div", "bar fill"); fill.append(el("div"));
+  const fillMeta = el("div", "meta"); fillMeta.append(el("span", "fillText", ""), el("span", "feat", ""));
+  const chart = el("div", "chart");
+  card.append(top, label, conf, meta, fill, fillMeta, chart);
+  insertSorted(card, id);
+  p = { id, card, color, t: [], q1: [], qc: [], plot: null };
+  p.plot = new uPlot(traceOpts(Math.max(280, card.clientWidth - 24)), [[], [], []], chart);
+  performers.set(id, p);
+  planeKey = "";  // the plane's series change
+  return p;
+}
+
+function insertSorted(card, id) {
+  const list = $("#performers");
+  for (const c of list.children) if (c.dataset.performer > id) { list.insertBefore(card, c); return; }
+  list.append(card);
+}
+
+function addSamples(p, samples) {
+  for (const [t, q1, qc] of samples) { p.t.push(t); p.q1.push(q1); p.qc.push(qc); }
+  const from = p.t.length ? p.t[p.t.length - 1] - history_s : 0;
+  let k = 0;
+  while (k < p.t.length && p.t[k] < from) k++;
+  if (k) { p.t.splice(0, k); p.q1.splice(0, k); p.qc.splice(0, k); }
+  p.card.dataset.samples = String(p.t.length);
+}
+
+function drawTrace(p, now) {
+  const x = p.t.map(t => t - now);
+  p.plot.setData([x, p.q1, p.qc]);
+}
+
+// The (q1, qc) plane: uPlot's scatter mode, one series for the category centroids (named by a
+// draw hook) and one trail per performer.
+function buildPlane() {
+  const ids = [...performers.keys()].sort();
+  const key = ids.join(",") + "|" + categories.length;
+  if (key === planeKey && plane) return;
+  planeKey = key;
+  if (plane) plane.destroy();
+  const facets = [{ scale: "x", auto: true }, { scale: "y", auto: true }];
+  const series = [{}, { label: "categories", stroke: "#cfd8dc", fill: "#cfd8dc", facets,
+                       paths: uPlot.paths.points(), points: { show: true, size: 9 } }];
+  for (const id of ids) {
+    const c = performers.get(id).color;
+    series.push({ label: id, stroke: c, fill: c, facets, paths: uPlot.paths.points(), points: { show: true, size: 5 } });
+  }
+  plane = new uPlot({
+    mode: 2, width: 410, height: 330,
+    legend: { show: true, live: false },
+    cursor: { show: false },
+    scales: { x: { time: false, auto: true }, y: { auto: true } },
+    axes: [
+      { label: "q1", stroke: "#8a949e", grid: { stroke: "#2a323b" } },
+      { label: "qc", stroke: "#8a949e", grid: { stroke: "#2a323b" } },
+    ],
+    series,
+    hooks: {
+      draw: [u => {
+        const ctx = u.ctx;
+        ctx.save();
+        ctx.fillStyle = "#cfd8dc";
+        ctx.font = `${11 * devicePixelRatio}px system-ui`;
+        for (const c of categories) {
+          const x = u.valToPos(c.q1, "x", true), y = u.valToPos(c.qc, "y", true);
+          if (isFinite(x) && isFinite(y)) ctx.fillText(c.name, x + 6 * devicePixelRatio, y - 4 * devicePixelRatio);
+        }
+        ctx.restore();
+      }],
+    },
+  }, planeData(ids, 0), $("#plane"));
+}
+
+function planeData(ids, now) {
+  const data = [null, [categories.map(c => c.q1), categories.map(c => c.qc)]];
+  for (const id of ids) {
+    const p = performers.get(id);
+    const xs = [], ys = [];
+    for (let k = 0; k < p.t.length; k++)
+      if (p.t[k] >= now - TRAIL_S && p.q1[k] !== null && p.qc[k] !== null) { xs.push(p.q1[k]); ys.push(p.qc[k]); }
+    data.push([xs, ys]);
+  }
+  return data;
+}
+
+function setText(node, text) { if (node.textContent !== text) node.textContent = text; }
+
+function onTick(m) {
+  clockOffset = m.t;
+  for (const [id, s] of Object.entries(m.samples)) addSamples(performer(id), s);
+  const seen = new Set();
+  for (const s of m.performers) {
+    const p = performer(s.id);
+    seen.add(s.id);
+    const lab = $(".label", p.card);
+    const name = s.label || "…";
+    setText(lab, name);
+    lab.className = "label " + (s.label === "still" || s.label === "unknown" ? s.label : s.label ? "" : "none");
+    $(".conf > div", p.card).style.width = (100 * s.confidence).toFixed(0) + "%";
+    setText($(".confidence", p.card), s.label ? `confidence ${(100 * s.confidence).toFixed(0)}%` : "warming up");
+    setText($(".runner", p.card), s.runner_up ? `then ${s.runner_up}` : "");
+    $(".fill > div", p.card).style.width = (100 * s.fill).toFixed(0) + "%";
+    setText($(".fillText", p.card), `window ${(100 * s.fill).toFixed(0)}%`);
+    setText($(".feat", p.card), s.q1 === null ? "no motion" : `q1 ${s.q1.toFixed(2)} · qc ${s.qc.toFixed(2)}`);
+    setText($(".state", p.card), s.ended ? `ended (${s.end_reason})` : `${s.updates} updates`);
+    p.card.classList.toggle("ended", s.ended);
+    p.card.dataset.label = s.label;
+    drawTrace(p, m.t);
+  }
+  for (const [id, p] of performers)
+    if (!seen.has(id)) { p.plot.destroy(); p.card.remove(); performers.delete(id); planeKey = ""; }
+  buildPlane();
+  plane.setData(planeData([...performers.keys()].sort(), m.t));
+  if (m.status) showStatus(m.status, m.node_silent_s);
+  const conn = $("#conn");
+  if (m.node_silent_s > 2) { conn.className = "conn bad"; conn.textContent = `node silent ${m.node_silent_s.toFixed(0)} s`; conn.dataset.state = "silent"; }
+  else { conn.className = "conn ok"; conn.textContent = "live"; conn.dataset.state = "live"; }
+}
+
+function showStatus(s, silent) {
+  const rows = [
+    ["streams", s.active_streams],
+    ["frames / s", s.frames_per_s.toFixed(0)],
+    ["latency p50 / p99", `${(s.latency_p50_us / 1000).toFixed(2)} / ${(s.latency_p99_us / 1000).toFixed(2)} ms`],
+    ["frames in", s.frames_in], ["updates out", s.updates_out],
+    ["streams closed / refused", `${s.streams_closed} / ${s.streams_refused}`],
+  ];
+  for (const [r, n] of Object.entries(s.drops)) if (n) rows.push([`dropped: ${r}`, n]);
+  const body = $("#status tbody");
+  body.replaceChildren(...rows.map(([k, v]) => { const tr = el("tr"); tr.append(el("td", "", k), el("td", "", String(v))); return tr; }));
+}
+
+function onHello(m) {
+  history_s = m.history_s;
+  categories = m.categories;
+  for (const p of performers.values()) { p.plot.destroy(); p.card.remove(); }
+  performers.clear();
+  planeKey = "";
+  for (const p of m.performers) addSamples(performer(p.id), p.samples);
+}
+
+let backoff = 250;
+function connect() {
+  const ws = new WebSocket(`ws://${location.host}/ws`);
+  ws.onopen = () => { backoff = 250; };
+  ws.onmessage = ev => {
+    const m = JSON.parse(ev.data);
+    if (m.type === "hello") onHello(m); else if (m.type === "tick") onTick(m);
+  };
+  ws.onclose = () => {
+    const conn = $("#conn");
+    conn.className = "conn bad"; conn.textContent = "dashboard unreachable, reconnecting…"; conn.dataset.state = "reconnecting";
+    setTimeout(connect, backoff);
+    backoff = Math.min(2000, backoff * 2);
+  };
+}
+connect();

@@ -1,0 +1,14 @@
+find_package(Boost 1.74 REQUIRED)
+pkg_check_modules(LIBLO REQUIRED IMPORTED_TARGET liblo)
+
+# The rehearsal room: the dashboard server (Boost.Beast) and OSC out (liblo), a subscriber of
+# the node like any other client.
+add_library(kinespec_room
+  dashboard.cpp
+  osc.cpp
+)
+add_library(kinespec::room ALIAS kinespec_room)
+target_include_directories(kinespec_room PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
+target_link_libraries(kinespec_room PUBLIC kinespec::stream PRIVATE PkgConfig::LIBLO Boost::headers
+                      nlohmann_json::nlohmann_json)
+target_compile_definitions(kinespec_room PRIVATE KINESPEC_VERSION="${PROJECT_VERSION}")

@@ -1,0 +1,439 @@
+#include "dashboard.hpp"
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <utility>  // before Asio: boost 1.74 uses std::exchange without it
+#include <zmq.hpp>
+
+#include "kinespec.pb.h"
+#include "osc.hpp"
+#include "stream/model.hpp"
+#include "stream/transport.hpp"
+
+namespace kinespec::room {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+using nlohmann::json;
+using clock = std::chrono::steady_clock;
+
+namespace {
+
+json num(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
+struct Sample {
+  double t, q1, qc;
+};
+
+struct Performer {
+  wire::FeatureUpdate last;
+  bool ended = false;
+  double last_t = 0, ended_t = 0;
+  std::uint64_t updates = 0;
+  std::deque<Sample> samples;  // <= 10 a second over history_s
+  std::vector<Sample> fresh;   // since the last tick
+};
+
+class WsSession;
+
+/// What the sessions share: the state, the file table, the set of browsers. One thread.
+struct Hub {
+  std::map<std::string, std::pair<std::string, std::string>> files;  // path -> (body, mime)
+  std::set<std::shared_ptr<WsSession>> sessions;
+  std::function<std::string()> hello;
+  DashboardCounters* counters = nullptr;
+  void join(const std::shared_ptr<WsSession>& s);
+  void leave(const std::shared_ptr<WsSession>& s) {
+    sessions.erase(s);
+    counters->clients = sessions.size();
+  }
+  void broadcast(const std::string& text);
+};
+
+class WsSession : public std::enable_shared_from_this<WsSession> {
+ public:
+  WsSession(tcp::socket&& s, Hub& hub) : ws_(std::move(s)), hub_(hub) {}
+  void start(http::request<http::string_body> req) {
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
+      if (ec) return;
+      self->hub_.join(self);
+      self->read();
+    });
+  }
+  void send(std::shared_ptr<const std::string> m) {
+    // A browser that cannot keep up loses its older queued snapshots, never the newest (the
+    // one being written stays).
+    while (queue_.size() >= 4) queue_.erase(queue_.begin() + 1);
+    queue_.push_back(std::move(m));
+    if (!writing_) write();
+  }
+
+ private:
+  void read() {
+    ws_.async_read(buf_, [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+      if (ec) {
+        self->hub_.leave(self);
+        return;
+      }
+      self->buf_.consume(n);  // the page sends nothing that matters
+      self->read();
+    });
+  }
+  void write() {
+    writing_ = true;
+    ws_.text(true);
+    ws_.async_write(asio::buffer(*queue_.front()),
+                    [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                      self->queue_.pop_front();
+                      if (ec) {
+                        self->hub_.leave(self);
+                        return;
+                      }
+                      if (!self->queue_.empty())
+                        self->write();
+                      else
+                        self->writing_ = false;
+                    });
+  }
+  websocket::stream<beast::tcp_stream> ws_;
+  beast::flat_buffer buf_;
+  std::deque<std::shared_ptr<const std::string>> queue_;
+  bool writing_ = false;
+  Hub& hub_;
+};
+
+void Hub::join(const std::shared_ptr<WsSession>& s) {
+  sessions.insert(s);
+  counters->clients = sessions.size();
+  s->send(std::make_shared<const std::string>(hello()));
+}
+
+void Hub::broadcast(const std::string& text) {
+  auto m = std::make_shared<const std::string>(text);
+  for (const auto& s : std::vector<std::shared_ptr<WsSession>>(sessions.begin(), sessions.end()))
+    s->send(m);
+}
+
+class HttpSession : public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(tcp::socket&& s, Hub& hub) : stream_(std::move(s)), hub_(hub) {}
+  void read() {
+    req_ = {};
+    stream_.expires_after(std::chrono::seconds(60));
+    http::async_read(stream_, buf_, req_,
+                     [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                       if (!ec) self->on_request();
+                     });
+  }
+
+ private:
+  void on_request() {
+    if (websocket::is_upgrade(req_)) {
+      stream_.expires_never();
+      std::make_shared<WsSession>(stream_.release_socket(), hub_)->start(std::move(req_));
+      return;
+    }
+    auto res = std::make_shared<http::response<http::string_body>>();
+    res->version(req_.version());
+    res->keep_alive(req_.keep_alive());
+    res->set(http::field::server, "kinespec dashboard");
+    std::string path(req_.target());
+    if (const auto q = path.find('?'); q != std::string::npos) path.resize(q);
+    if (path == "/") path = "/index.html";
+    const auto it = hub_.files.find(path);
+    if (req_.method() != http::verb::get && req_.method() != http::verb::head) {
+      res->result(http::status::method_not_allowed);
+      res->body() = "GET only\n";
+    } else if (it == hub_.files.end()) {
+      res->result(http::status::not_found);
+      res->set(http::field::content_type, "text/plain");
+      res->body() = "not found: " + path + "\n";
+    } else {
+      res->result(http::status::ok);
+      res->set(http::field::content_type, it->second.second);
+      res->set(http::field::cache_control, "no-cache");
+      if (req_.method() == http::verb::get) res->body() = it->second.first;
+    }
+    res->prepare_payload();
+    http::async_write(stream_, *res,
+                      [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+                        if (ec || !res->keep_alive()) {
+                          beast::error_code ignore;
+                          self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignore);
+                          return;
+                        }
+                        self->read();
+                      });
+  }
+  beast::tcp_stream stream_;
+  beast::flat_buffer buf_;
+  http::request<http::string_body> req_;
+  Hub& hub_;
+};
+
+std::string mime_of(const std::filesystem::path& p) {
+  const auto e = p.extension().string();
+  if (e == ".html") return "text/html; charset=utf-8";
+  if (e == ".js") return "text/javascript; charset=utf-8";
+  if (e == ".css") return "text/css; charset=utf-8";
+  if (e == ".png") return "image/png";
+  if (e == ".svg") return "image/svg+xml";
+  return "text/plain; charset=utf-8";
+}
+
+}  // namespace
+
+struct Dashboard::Impl {
+  DashboardConfig cfg;
+  asio::io_context io{1};
+  std::unique_ptr<tcp::acceptor> acceptor;
+  zmq::context_t zctx{1};
+  zmq::socket_t sub{zctx, zmq::socket_type::sub};
+  std::vector<OscOut> osc;
+  Hub hub;
+  DashboardCounters counters;
+  std::vector<std::pair<std::string, std::array<double, 2>>> categories;
+  std::map<std::string, Performer> performers;
+  wire::FeatureUpdate u;
+  wire::NodeStatus status;
+  bool fresh_status = false;
+  std::uint64_t last_frames_in = 0;
+  double last_status_t = -1, frames_per_s = 0, last_heard_t = 0;
+  clock::time_point start = clock::now();
+
+  double now_s() const { return std::chrono::duration<double>(clock::now() - start).count(); }
+
+  void load_assets() {
+    namespace fs = std::filesystem;
+    if (!fs::is_regular_file(fs::path(cfg.assets) / "index.html"))
+      throw std::runtime_error("dashboard assets: " + cfg.assets +
+                               "/index.html not found (--assets DIR)");
+    for (const auto& e : fs::recursive_directory_iterator(cfg.assets)) {
+      if (!e.is_regular_file()) continue;
+      std::ifstream in(e.path(), std::ios::binary);
+      std::ostringstream ss;
+      ss << in.rdbuf();
+      const std::string rel = "/" + fs::relative(e.path(), cfg.assets).generic_string();
+      hub.files[rel] = {ss.str(), mime_of(e.path())};
+    }
+  }
+
+  void drain() {
+    zmq::message_t topic, body;
+    const auto now = clock::now();
+    const double t = now_s();
+    for (int n = 0; n < 100000 && sub.recv(topic, zmq::recv_flags::dontwait); ++n) {
+      if (!topic.more() || !sub.recv(body, zmq::recv_flags::none)) continue;
+      last_heard_t = t;
+      const std::string_view tp(static_cast<const char*>(topic.data()), topic.size());
+      if (tp == "status") {
+        if (status.ParseFromArray(body.data(), int(body.size()))) {
+          if (last_status_t >= 0 && t > last_status_t)
+            frames_per_s = double(status.frames_in() - last_frames_in) / (t - last_status_t);
+          last_frames_in = status.frames_in();
+          last_status_t = t;
+          fresh_status = true;
+        }
+        continue;
+      }
+      if (!u.ParseFromArray(body.data(), int(body.size()))) continue;
+      ++counters.updates;
+      for (auto& o : osc) {
+        o.send(u, now);
+        counters.osc_sent = o.sent();
+        counters.osc_errors = o.errors();
+      }
+      Performer& p = performers[u.stream_id()];
+      if (u.ended()) {
+        p.ended = true;
+        p.ended_t = t;
+        p.last.set_end_reason(u.end_reason());
+        continue;
+      }
+      if (p.ended) {  // a new session of the same stream
+        p = Performer{};
+      }
+      p.last.Swap(&u);
+      p.last_t = t;
+      ++p.updates;
+      if (p.samples.empty() || t - p.samples.back().t >= 0.1) {
+        const Sample s{t, p.last.q1(), p.last.qc()};
+        p.samples.push_back(s);
+        p.fresh.push_back(s);
+        while (!p.samples.empty() && t - p.samples.front().t > cfg.history_s) p.samples.pop_front();
+      }
+    }
+  }
+
+  static json sample_list(const auto& samples) {
+    json a = json::array();
+    for (const auto& s : samples)
+      a.push_back({std::round(s.t * 1000) / 1000, num(s.q1), num(s.qc)});
+    return a;
+  }
+
+  std::string hello() const {
+    json cats = json::array();
+    for (const auto& [n, c] : categories) cats.push_back({{"name", n}, {"q1", c[0]}, {"qc", c[1]}});
+    json ps = json::array();
+    for (const auto& [id, p] : performers)
+      ps.push_back({{"id", id}, {"samples", sample_list(p.samples)}});
+    return json{{"type", "hello"},    {"version", KINESPEC_VERSION},
+                {"node", cfg.node},   {"history_s", cfg.history_s},
+                {"categories", cats}, {"performers", ps}}
+        .dump();
+  }
+
+  void tick() {
+    const double t = now_s();
+    // ended streams stay (greyed) for the history, then go
+    for (auto it = performers.begin(); it != performers.end();)
+      if (it->second.ended && t - it->second.ended_t > cfg.history_s)
+        it = performers.erase(it);
+      else
+        ++it;
+    if (hub.sessions.empty()) {
+      for (auto& [id, p] : performers) p.fresh.clear();
+      fresh_status = false;
+      return;
+    }
+    json ps = json::array(), samples = json::object();
+    for (auto& [id, p] : performers) {
+      const auto& l = p.last;
+      ps.push_back({{"id", id},
+                    {"label", l.label()},
+                    {"confidence", l.confidence()},
+                    {"runner_up", l.runner_up()},
+                    {"raw_label", l.raw_label()},
+                    {"fill", l.window_fill()},
+                    {"q1", num(l.q1())},
+                    {"qc", num(l.qc())},
+                    {"ended", p.ended},
+                    {"end_reason", l.end_reason()},
+                    {"updates", p.updates},
+                    {"age_s", t - p.last_t}});
+      if (!p.fresh.empty()) samples[id] = sample_list(p.fresh);
+      p.fresh.clear();
+    }
+    json st = nullptr;
+    if (fresh_status) {
+      json drops = json::object();
+      for (const auto& d : status.drops()) drops[d.reason()] = d.count();
+      st = {{"active_streams", status.active_streams()},
+            {"frames_in", status.frames_in()},
+            {"updates_out", status.updates_out()},
+            {"frames_per_s", frames_per_s},
+            {"latency_p50_us", status.latency_p50_us()},
+            {"latency_p90_us", status.latency_p90_us()},
+            {"latency_p99_us", status.latency_p99_us()},
+            {"latency_max_us", status.latency_max_us()},
+            {"streams_refused", status.streams_refused()},
+            {"streams_closed", status.streams_closed()},
+            {"drops", drops}};
+      fresh_status = false;
+    }
+    ++counters.ticks;
+    hub.broadcast(json{
+        {"type", "tick"},
+        {"t", t},
+        {"node_silent_s", t - last_heard_t},
+        {"performers", ps},
+        {"samples", samples},
+        {"status",
+         st}}.dump());
+  }
+
+  void accept() {
+    acceptor->async_accept([this](beast::error_code ec, tcp::socket s) {
+      if (!ec) std::make_shared<HttpSession>(std::move(s), hub)->read();
+      accept();
+    });
+  }
+};
+
+Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  m.cfg = std::move(cfg);
+  m.hub.counters = &m.counters;
+  m.hub.hello = [&m] { return m.hello(); };
+  if (!m.cfg.model.empty()) {
+    const auto model = stream::Model::load(m.cfg.model);
+    for (std::size_t i = 0; i < model.categories(); ++i)
+      if (i < model.feature_centroids.size())
+        m.categories.push_back({model.classifier.names[i], model.feature_centroids[i]});
+  }
+  for (const auto& o : m.cfg.osc) m.osc.emplace_back(o, m.cfg.osc_hz);
+  m.sub.set(zmq::sockopt::subscribe, "f/");
+  m.sub.set(zmq::sockopt::subscribe, "status");
+  m.sub.set(zmq::sockopt::rcvhwm, 200000);
+  m.sub.set(zmq::sockopt::linger, 0);
+  stream::connect_socket(m.sub, m.cfg.node);
+  if (!m.cfg.http.empty()) {
+    m.load_assets();
+    const auto ep = stream::parse_udp_endpoint(m.cfg.http);  // HOST:PORT, resolved
+    m.acceptor = std::make_unique<tcp::acceptor>(m.io);
+    const tcp::endpoint tep(ep.address(), ep.port());
+    m.acceptor->open(tep.protocol());
+    m.acceptor->set_option(asio::socket_base::reuse_address(true));  // TCP TIME_WAIT only
+    beast::error_code ec;
+    m.acceptor->bind(tep, ec);
+    if (ec)
+      throw std::runtime_error("--http " + m.cfg.http + ": cannot bind: " + ec.message() +
+                               (ec == beast::errc::address_in_use ? " (choose another port)" : ""));
+    m.acceptor->listen();
+  }
+}
+
+Dashboard::~Dashboard() = default;
+
+std::string Dashboard::http_endpoint() const {
+  if (!impl_->acceptor) return "";
+  const auto ep = impl_->acceptor->local_endpoint();
+  return ep.address().to_string() + ":" + std::to_string(ep.port());
+}
+
+const DashboardCounters& Dashboard::counters() const noexcept { return impl_->counters; }
+
+void Dashboard::run(const std::atomic<bool>& stop) {
+  Impl& m = *impl_;
+  if (m.acceptor) m.accept();
+  asio::steady_timer drain_timer(m.io), tick_timer(m.io);
+  std::function<void()> drain = [&] {
+    m.drain();
+    if (stop.load()) {
+      m.io.stop();
+      return;
+    }
+    drain_timer.expires_after(std::chrono::milliseconds(20));
+    drain_timer.async_wait([&](beast::error_code ec) {
+      if (!ec) drain();
+    });
+  };
+  std::function<void()> tick = [&] {
+    m.tick();
+    tick_timer.expires_after(std::chrono::milliseconds(100));
+    tick_timer.async_wait([&](beast::error_code ec) {
+      if (!ec) tick();
+    });
+  };
+  drain();
+  tick();
+  m.io.run();
+}
+
+}  // namespace kinespec::room

@@ -1,0 +1,60 @@
+#pragma once
+/// \file dashboard.hpp
+/// The rehearsal room's bridge: a subscriber of a node (ZeroMQ SUB, like any client) that
+/// serves a live browser dashboard (HTTP + WebSocket, Boost.Beast) and sends OSC to creative
+/// tools. It costs the node nothing but one more subscriber. Threading: one thread runs
+/// everything (Asio's io_context): the SUB socket is drained on a 20 ms timer, the browsers get
+/// a snapshot 10 times a second (downsampled to the screen, never one message per update).
+///
+/// WebSocket protocol (JSON text frames, server to browser):
+///   {"type":"hello","version","node","history_s","categories":[{"name","q1","qc"}],
+///    "performers":[{"id","samples":[[t,q1,qc],...]}]}            on connect: the last 60 s
+///   {"type":"tick","t","node_silent_s","performers":[{"id","label","confidence","runner_up",
+///    "raw_label","fill","q1","qc","ended","end_reason","updates","age_s"}],
+///    "samples":{"id":[[t,q1,qc],...]},"status":{...}|null}        10 times a second
+/// t in seconds since the dashboard started; q1 / qc are null when nobody moves (-inf).
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <utility>  // (Boost 1.74 Asio, included after this, uses std::exchange without it)
+#include <vector>
+
+namespace kinespec::room {
+
+struct DashboardConfig {
+  std::string node = "tcp://127.0.0.1:45455";  ///< the node's PUB endpoint
+  std::string http = "127.0.0.1:8080";         ///< HOST:PORT to serve on; "" = no HTTP
+  std::string assets;                          ///< folder with index.html, app.js, vendor/
+  std::string model;                           ///< model file: category centroids in (q1, qc)
+  std::vector<std::string> osc;                ///< OSC destinations HOST:PORT
+  double osc_hz = 30;                          ///< per stream; 0 = every update
+  double history_s = 60;                       ///< traces kept for the page
+};
+
+/// Counters of a running dashboard (any thread).
+struct DashboardCounters {
+  std::atomic<std::uint64_t> updates{0}, osc_sent{0}, osc_errors{0}, ticks{0}, clients{0};
+};
+
+class Dashboard {
+ public:
+  /// Binds the HTTP port, connects to the node, opens the OSC destinations, reads the assets
+  /// and the model. Throws std::runtime_error / std::invalid_argument naming what is wrong.
+  explicit Dashboard(DashboardConfig config);
+  ~Dashboard();
+  Dashboard(const Dashboard&) = delete;
+  Dashboard& operator=(const Dashboard&) = delete;
+
+  /// The HTTP endpoint actually bound (port 0 picks one), "" without HTTP.
+  [[nodiscard]] std::string http_endpoint() const;
+  /// Serves until `stop` is true.
+  void run(const std::atomic<bool>& stop);
+  [[nodiscard]] const DashboardCounters& counters() const noexcept;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace kinespec::room

@@ -1,0 +1,73 @@
+#include "osc.hpp"
+
+#include <lo/lo.h>
+
+#include <cmath>
+#include <stdexcept>
+#include <utility>
+
+namespace kinespec::room {
+
+OscOut::OscOut(const std::string& hp, double max_hz) : where_(hp) {
+  const auto colon = hp.rfind(':');
+  if (colon == std::string::npos || colon == 0 || colon + 1 >= hp.size() ||
+      hp.find_first_not_of("0123456789", colon + 1) != std::string::npos)
+    throw std::invalid_argument("--osc '" + hp + "' is not HOST:PORT (e.g. 127.0.0.1:7000)");
+  if (!(max_hz >= 0) || !std::isfinite(max_hz))
+    throw std::invalid_argument("--osc-hz must be >= 0");
+  if (max_hz > 0)
+    min_gap_ = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+        std::chrono::duration<double>(1.0 / max_hz));
+  address_ = lo_address_new(hp.substr(0, colon).c_str(), hp.substr(colon + 1).c_str());
+  if (!address_) throw std::invalid_argument("--osc '" + hp + "': cannot resolve");
+}
+
+OscOut::~OscOut() {
+  if (address_) lo_address_free(static_cast<lo_address>(address_));
+}
+
+OscOut::OscOut(OscOut&& o) noexcept
+    : address_(std::exchange(o.address_, nullptr)),
+      where_(std::move(o.where_)),
+      min_gap_(o.min_gap_),
+      last_(std::move(o.last_)),
+      sent_(o.sent_),
+      errors_(o.errors_) {}
+
+bool OscOut::send(const wire::FeatureUpdate& u, std::chrono::steady_clock::time_point now) {
+  const std::string base = "/kinespec/" + u.stream_id();
+  lo_bundle b = lo_bundle_new(LO_TT_IMMEDIATE);
+  if (u.ended()) {
+    last_.erase(u.stream_id());
+    lo_message m = lo_message_new();
+    lo_message_add_string(m, u.end_reason().c_str());
+    lo_bundle_add_message(b, (base + "/ended").c_str(), m);
+  } else {
+    auto [it, fresh] = last_.try_emplace(u.stream_id(), now);
+    if (!fresh && now - it->second < min_gap_) {
+      lo_bundle_free_recursive(b);
+      return true;
+    }
+    it->second = now;
+    lo_message f = lo_message_new();
+    lo_message_add_float(f, float(u.q1()));
+    lo_message_add_float(f, float(u.qc()));
+    lo_message_add_float(f, float(u.window_fill()));
+    lo_bundle_add_message(b, (base + "/features").c_str(), f);
+    lo_message l = lo_message_new();
+    lo_message_add_string(l, u.label().c_str());
+    lo_message_add_float(l, float(u.confidence()));
+    lo_message_add_string(l, u.runner_up().c_str());
+    lo_bundle_add_message(b, (base + "/label").c_str(), l);
+  }
+  const int r = lo_send_bundle(static_cast<lo_address>(address_), b);
+  lo_bundle_free_recursive(b);
+  if (r < 0) {
+    ++errors_;
+    return false;
+  }
+  ++sent_;
+  return true;
+}
+
+}  // namespace kinespec::room

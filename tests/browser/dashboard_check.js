@@ -1,0 +1,49 @@
+// Opens the dashboard in Debian's headless Chromium (puppeteer-core over the DevTools
+// protocol; no browser download) and reports what its DOM shows, as JSON on stdout.
+// usage: node dashboard_check.js URL SCREENSHOT.png WAIT_S
+"use strict";
+const puppeteer = require("puppeteer-core");
+
+(async () => {
+  const [url, shot, waitS] = process.argv.slice(2);
+  const browser = await puppeteer.launch({
+    executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+    headless: true,
+    args: ["--no-sandbox", "--disable-gpu", "--window-size=1400,900"],
+  });
+  const out = { errors: [] };
+  try {
+    const page = await browser.newPage();
+    page.on("pageerror", e => out.errors.push(String(e)));
+    page.on("console", m => { if (m.type() === "error") out.errors.push(m.text()); });
+    await page.setViewport({ width: 1400, height: 900 });
+    await page.goto(url, { waitUntil: "load", timeout: 20000 });
+    const read = () => page.evaluate(() => ({
+      conn: document.querySelector("#conn").dataset.state,
+      performers: [...document.querySelectorAll(".card")].map(c => ({
+        id: c.dataset.performer, label: c.dataset.label || "", samples: Number(c.dataset.samples || 0),
+        ended: c.classList.contains("ended"),
+        confidence: c.querySelector(".confidence").textContent,
+      })),
+      status_rows: document.querySelectorAll("#status tr").length,
+      plane_canvas: !!document.querySelector("#plane canvas"),
+    }));
+    await new Promise(r => setTimeout(r, 1000 * Number(waitS)));
+    out.first = await read();
+    await new Promise(r => setTimeout(r, 2000));
+    out.second = await read();
+    await page.screenshot({ path: shot });
+    // the dashboard may now be restarted by the caller: watch the page reconnect
+    out.states = [];
+    const until = Date.now() + 1000 * Number(process.env.WATCH_S || 0);
+    while (Date.now() < until) {
+      const s = await page.evaluate(() => document.querySelector("#conn").dataset.state);
+      if (out.states[out.states.length - 1] !== s) out.states.push(s);
+      await new Promise(r => setTimeout(r, 100));
+    }
+    out.last = await read();
+  } finally {
+    await browser.close();
+  }
+  console.log(JSON.stringify(out));
+})().catch(e => { console.error(e); process.exit(1); });

@@ -1,0 +1,242 @@
+#!/usr/bin/python3
+"""The rehearsal room in a real browser and over OSC, real processes on loopback: node +
+replay of replay_data/ + `kinespec dashboard`, the page opened in Debian's headless Chromium
+(tests/browser/dashboard_check.js, puppeteer-core over the DevTools protocol). From the DOM:
+every replayed performer appears with its label, its trace grows, the node's status shows,
+the page reconnects by itself when the dashboard restarts, and ended streams are greyed out. A
+screenshot is saved in the build directory. OSC: a receiver written here from the OSC 1.0
+specification (not liblo) gets one bundle per update whose values equal the ZeroMQ ones.
+
+usage: /usr/bin/python3 tests/dashboard_test.py KINESPEC SCREENSHOT.png
+"""
+import json
+import os
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from loopback import free_port  # noqa: E402
+
+KINESPEC = None
+SHOT = None
+HERE = os.path.dirname(os.path.abspath(__file__))
+REHEARSAL = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
+BROWSER_DIR = os.path.join(HERE, "browser")
+DANCES = {"modern", "indian", "salsa", "charleston"}
+
+
+def start(*args):
+    return subprocess.Popen([KINESPEC, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def start_node(*extra):
+    udp = free_port(socket.SOCK_DGRAM)
+    pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    p = start("node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--print-endpoints", *extra)
+    lines = [p.stdout.readline() for _ in range(2)]
+    assert any(l.startswith("pub ") for l in lines), lines
+    return p, udp, pub
+
+
+def start_dashboard(*args):
+    p = start("dashboard", *args)
+    line = p.stdout.readline()
+    return p, line
+
+
+def interrupt(p):
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        return p.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate()
+
+
+def osc_string(b, i):
+    end = b.index(b"\0", i)
+    s = b[i:end].decode()
+    return s, (end + 4) & ~3
+
+
+def osc_message(b):
+    address, i = osc_string(b, 0)
+    tags, i = osc_string(b, i)
+    args = []
+    for t in tags[1:]:
+        if t == "f":
+            args.append(struct.unpack(">f", b[i:i + 4])[0]); i += 4
+        elif t == "i":
+            args.append(struct.unpack(">i", b[i:i + 4])[0]); i += 4
+        elif t == "s":
+            s, i = osc_string(b, i); args.append(s)
+        else:
+            raise AssertionError(f"unexpected OSC type tag {t}")
+    return address, args
+
+
+def osc_bundle(b):
+    assert b.startswith(b"#bundle\0"), b[:16]
+    i = 16  # "#bundle\0" + 8-byte timetag
+    out = []
+    while i < len(b):
+        n = struct.unpack(">i", b[i:i + 4])[0]
+        out.append(osc_message(b[i + 4:i + 4 + n]))
+        i += 4 + n
+    return out
+
+
+class Dashboard(unittest.TestCase):
+    def test_page_in_a_real_browser(self):
+        if not shutil.which("node") or not os.path.isdir(os.path.join(BROWSER_DIR, "node_modules")):
+            self.fail("node and tests/browser/node_modules are needed (scripts/setup.sh installs them)")
+        node, udp, pub = start_node("--stream-timeout-s", "1")
+        port = free_port(socket.SOCK_STREAM)
+        dash, line = start_dashboard("--node", pub, "--http", f"127.0.0.1:{port}")
+        self.assertEqual(line.strip(), f"dashboard http://127.0.0.1:{port}/")
+        replay = start("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--loop", "--quiet")
+        env = dict(os.environ, WATCH_S="9")
+        check = subprocess.Popen(["node", "dashboard_check.js", f"http://127.0.0.1:{port}/", SHOT, "3"],
+                                 cwd=BROWSER_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        try:
+            time.sleep(7.5)  # the page is loaded, read twice and photographed by now
+            interrupt(dash)  # the dashboard restarts on the same port
+            time.sleep(0.8)
+            dash, _ = start_dashboard("--node", pub, "--http", f"127.0.0.1:{port}")
+            time.sleep(2.5)
+            interrupt(replay)  # the performers stop: after 1 s their streams end
+            out, err = check.communicate(timeout=60)
+        finally:
+            for p in (replay, dash, node):
+                interrupt(p)
+        self.assertEqual(check.returncode, 0, err)
+        r = json.loads(out)
+        print("\nbrowser saw:", json.dumps(r["first"]), "\nstates:", r["states"], file=sys.stderr)
+        # the only errors: the browser's own reports of reconnection attempts while the
+        # dashboard was down
+        others = [e for e in r["errors"] if "ERR_CONNECTION_REFUSED" not in e]
+        self.assertEqual(others, [])
+        self.assertLessEqual(len(r["errors"]), 5)
+        first = {p["id"]: p for p in r["first"]["performers"]}
+        second = {p["id"]: p for p in r["second"]["performers"]}
+        self.assertEqual(set(first), {"boxer_b", "dancer_a", "walker_c"})
+        self.assertEqual(first["boxer_b"]["label"], "punch")
+        self.assertEqual(first["walker_c"]["label"], "walk")
+        self.assertIn(first["dancer_a"]["label"], DANCES)
+        for pid in first:
+            self.assertGreater(second[pid]["samples"], first[pid]["samples"] + 10, pid)  # ~10 a second
+            self.assertFalse(first[pid]["ended"])
+        self.assertEqual(r["first"]["conn"], "live")
+        self.assertGreaterEqual(r["second"]["status_rows"], 5)
+        self.assertTrue(r["first"]["plane_canvas"])
+        self.assertIn("reconnecting", r["states"])
+        self.assertEqual(r["states"][-1], "live")
+        last = r["last"]["performers"]
+        self.assertTrue(last and all(p["ended"] for p in last), last)
+        self.assertGreater(os.path.getsize(SHOT), 10000)
+
+    def test_osc_values_equal_zeromq(self):
+        node, udp, pub = start_node()
+        rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(0.2)
+        osc_port = rx.getsockname()[1]
+        dash, line = start_dashboard("--node", pub, "--no-http", "--osc", f"127.0.0.1:{osc_port}", "--osc-hz", "0")
+        self.assertEqual(line.strip(), f"osc 127.0.0.1:{osc_port}")
+        sub = start("subscribe", pub, "--json")
+        bundles = []
+        stop = threading.Event()
+
+        def receive():
+            while not stop.is_set():
+                try:
+                    bundles.append(osc_bundle(rx.recv(65536)))
+                except socket.timeout:
+                    pass
+        t = threading.Thread(target=receive)
+        t.start()
+        time.sleep(1.0)
+        r = subprocess.run([KINESPEC, "replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--speed", "4", "--quiet"],
+                           capture_output=True, text=True, timeout=60)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        time.sleep(1.0)
+        interrupt(node)
+        time.sleep(1.0)
+        stop.set()
+        t.join()
+        interrupt(dash)
+        zout, _ = interrupt(sub)
+        zmq_updates = {}
+        for l in zout.splitlines():
+            u = json.loads(l)
+            zmq_updates.setdefault(u["stream_id"], []).append(u)
+        osc = {}
+        for b in bundles:
+            stream = b[0][0].split("/")[2]
+            osc.setdefault(stream, []).append(b)
+        self.assertEqual(set(osc), {"boxer_b", "dancer_a", "walker_c"})
+        f32 = lambda x: struct.unpack(">f", struct.pack(">f", x))[0]
+        for sid, zs in zmq_updates.items():
+            os_ = osc[sid]
+            self.assertEqual(len(os_), len(zs), sid)  # one bundle per update (ended included)
+            for z, b in zip(zs, os_):
+                if z["ended"]:
+                    self.assertEqual(b, [(f"/kinespec/{sid}/ended", [z["end_reason"]])])
+                    continue
+                (fa, fv), (la, lv) = b
+                self.assertEqual((fa, la), (f"/kinespec/{sid}/features", f"/kinespec/{sid}/label"))
+                want = [f32(z["q1"]) if z["q1"] is not None else float("-inf"),
+                        f32(z["qc"]) if z["qc"] is not None else float("-inf"), f32(z["window_fill"])]
+                self.assertEqual(fv, want)
+                self.assertEqual(lv, [z["label"], f32(z["confidence"]), z["runner_up"]])
+        print("\nOSC bundles checked:", {k: len(v) for k, v in osc.items()}, file=sys.stderr)
+
+    def test_osc_thinning(self):
+        node, udp, pub = start_node()
+        rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(0.5)
+        dash, _ = start_dashboard("--node", pub, "--no-http", "--osc", f"127.0.0.1:{rx.getsockname()[1]}",
+                                  "--osc-hz", "10")
+        time.sleep(0.5)
+        replay = start("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--quiet")
+        n = 0
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 5:
+            try:
+                b = osc_bundle(rx.recv(65536))
+                n += b[0][0].endswith("/features")
+            except socket.timeout:
+                pass
+        for p in (replay, dash, node):
+            interrupt(p)
+        # 3 performers x 10 Hz x 5 s = 150 at most (60 Hz each unthinned: 900)
+        self.assertGreater(n, 100)
+        self.assertLessEqual(n, 160)
+
+    def test_mistakes(self):
+        r = subprocess.run([KINESPEC, "dashboard", "--no-http"], capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("nothing to do", r.stderr)
+        r = subprocess.run([KINESPEC, "dashboard", "--osc", "localhost", "--no-http"], capture_output=True,
+                           text=True, timeout=30)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("is not HOST:PORT", r.stderr)
+        r = subprocess.run([KINESPEC, "dashboard", "--node", "127.0.0.1:45455", "--duration", "0.1"],
+                           capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("tcp://HOST:PORT", r.stderr)
+
+
+if __name__ == "__main__":
+    KINESPEC = sys.argv.pop(1)
+    SHOT = sys.argv.pop(1)
+    unittest.main(verbosity=2)

@@ -1,0 +1,85 @@
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <thread>
+
+#include "commands.hpp"
+#include "room/dashboard.hpp"
+#include "signals.hpp"
+
+namespace kinespec::tools {
+
+namespace {
+const std::string kHelp =
+    std::string(R"(usage: kinespec dashboard [--node ENDPOINT] [--http HOST:PORT | --no-http]
+                          [--osc HOST:PORT]... [--osc-hz R] [--model FILE] [--assets DIR]
+
+The rehearsal room's bridge to a running node: subscribes to it like any client and
+  - serves a live dashboard to browsers (--http, default 127.0.0.1:8080; open http://HOST:PORT/):
+    every performer's label (smoothed) with its confidence and runner-up, window fill, q1 and qc
+    over the last 60 s, the (q1, qc) plane with the model's category centroids and each
+    performer's trail, the node's status (rates, drops by reason, latency); ended streams are
+    greyed. The page needs no build step, redraws 10 times a second whatever the update rate,
+    and reconnects by itself when the node or the dashboard restarts;
+  - sends OSC to creative tools (--osc, repeatable), per update one bundle:
+      /kinespec/<stream>/features  f q1  f qc  f window_fill
+      /kinespec/<stream>/label     s label  f confidence  s runner_up
+      /kinespec/<stream>/ended     s reason        (when the stream closes)
+    thinned to --osc-hz bundles per second and stream (default 30; 0 = every update).
+
+Both live here, not in the node, because a subscriber costs the node nothing more than one
+more subscriber, and the node keeps doing one thing.
+
+  --node ENDPOINT   the node's PUB (default tcp://127.0.0.1:45455)
+  --http HOST:PORT  where to serve the page (port 0 picks one; printed at start)
+  --no-http         OSC only
+  --model FILE      the model whose category centroids the plane shows (default: the shipped)
+  --assets DIR      the page's files (default: )") +
+    KINESPEC_DASHBOARD_DIR + R"()
+  --duration S      stop by itself after S seconds
+)";
+}  // namespace
+
+int cmd_dashboard(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  args.load_config();
+  room::DashboardConfig cfg;
+  cfg.node = args.value_or("node", cfg.node);
+  cfg.http = args.value_or("http", cfg.http);
+  if (args.flag("no-http")) cfg.http.clear();
+  cfg.osc = args.values("osc");
+  cfg.osc_hz = args.number_or("osc-hz", cfg.osc_hz);
+  cfg.model = args.value_or("model", KINESPEC_DEFAULT_MODEL);
+  cfg.assets = args.value_or("assets", KINESPEC_DASHBOARD_DIR);
+  const double duration = args.number_or("duration", -1);
+  args.finish();
+  if (cfg.http.empty() && cfg.osc.empty())
+    throw cli::UsageError("--no-http and no --osc: nothing to do");
+  room::Dashboard d(cfg);
+  install_stop_handlers();
+  if (!d.http_endpoint().empty()) std::printf("dashboard http://%s/\n", d.http_endpoint().c_str());
+  for (const auto& o : cfg.osc) std::printf("osc %s\n", o.c_str());
+  std::fflush(stdout);
+  std::fprintf(stderr, "kinespec dashboard: following %s\n", cfg.node.c_str());
+  std::thread timer;
+  if (duration >= 0)
+    timer = std::thread([duration] {
+      const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
+      while (!stop_requested().load() && std::chrono::steady_clock::now() < end)
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      stop_requested() = true;
+    });
+  d.run(stop_requested());
+  if (timer.joinable()) timer.join();
+  const auto& c = d.counters();
+  std::fprintf(stderr,
+               "kinespec dashboard: stopped; %llu updates, %llu OSC bundles sent (%llu errors)\n",
+               (unsigned long long)c.updates.load(), (unsigned long long)c.osc_sent.load(),
+               (unsigned long long)c.osc_errors.load());
+  return 0;
+}
+
+}  // namespace kinespec::tools
