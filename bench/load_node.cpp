@@ -48,6 +48,7 @@ struct Options {
   std::string coalesce_us = "200";  // node --coalesce-us
   std::string threads = "2";        // node --threads
   std::string slow_file;            // --slow FILE: every update over 2 ms, for a timeline
+  bool dashboard = false;  // --dashboard: a kinespec dashboard (HTTP + OSC) follows the node too
   bool burst =
       false;  // all performers' frames at the same instant instead of spread over the period
 };
@@ -56,7 +57,7 @@ struct Result {
   int performers = 0;
   std::uint64_t sent = 0, node_in = 0, updates = 0, expected = 0, node_drops = 0;
   double p50 = 0, p90 = 0, p99 = 0, max = 0;
-  double node_cpu_s = 0, wall_s = 0;
+  double node_cpu_s = 0, wall_s = 0, dashboard_cpu_s = -1;
   double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
   double node_max_round_us = 0;          // the node's longest processing round (its status)
@@ -123,6 +124,18 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
             o.threads.c_str(), nullptr);
     std::perror("exec kinespec");  // the child never returns
     std::_Exit(127);
+  }
+  pid_t dash = -1;
+  if (o.dashboard) {
+    dash = ::fork();
+    if (dash == 0) {
+      // OSC to a port nobody reads: the datagrams are built and sent all the same
+      const std::string osc = "127.0.0.1:" + std::to_string(free_port(SOCK_DGRAM));
+      ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "dashboard", "--node", pub.c_str(), "--http",
+              "127.0.0.1:0", "--osc", osc.c_str(), nullptr);
+      std::perror("exec kinespec dashboard");
+      std::_Exit(127);
+    }
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   zmq::context_t ctx(1);
@@ -214,6 +227,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
 
   const double cpu0 = cpu_seconds(node);
+  const double dash0 = dash > 0 ? cpu_seconds(dash) : 0;
   const auto total = static_cast<std::uint64_t>(o.seconds * o.rate);
   wire::Envelope env;
   std::uint64_t sent = 0, refused = 0, sender_late_groups = 0;
@@ -317,11 +331,16 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
   const double cpu1 = cpu_seconds(node);
+  const double dash1 = dash > 0 ? cpu_seconds(dash) : 0;
   done = true;
   reader.join();
   ::kill(node, SIGINT);
   int status = 0;
   ::waitpid(node, &status, 0);
+  if (dash > 0) {
+    ::kill(dash, SIGINT);
+    ::waitpid(dash, &status, 0);
+  }
 
   if (!o.slow_file.empty()) {
     std::ofstream out(o.slow_file);
@@ -357,6 +376,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.p99 = pct(0.99);
   r.max = lat.empty() ? 0 : double(lat.back());
   r.node_cpu_s = cpu1 - cpu0;
+  if (dash > 0) r.dashboard_cpu_s = dash1 - dash0;
   r.wall_s = wall;
   r.sender_late_max_us = sender_late_max_us;
   r.sender_late_groups = sender_late_groups;
@@ -387,6 +407,9 @@ void print(const Result& r, const Options& o) {
       "publish->subscriber %.0f/%.0f\n",
       r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us,
       r.warmup_max_us, r.in_p50, r.in_p99, r.proc_p50, r.proc_p99, r.out_p50, r.out_p99);
+  if (r.dashboard_cpu_s >= 0)
+    std::printf("    dashboard (HTTP + OSC at 30 Hz per stream) cpu %.2f s = %.1f%% of a core\n",
+                r.dashboard_cpu_s, 100 * r.dashboard_cpu_s / r.wall_s);
   std::fflush(stdout);
 }
 
@@ -423,10 +446,13 @@ int main(int argc, char** argv) {
       o.threads = next();
     else if (a == "--slow")
       o.slow_file = next();
+    else if (a == "--dashboard")
+      o.dashboard = true;
     else {
       std::fprintf(
           stderr,
-          "usage: load_node --kinespec PATH [--performers N] [--rate-hz R] [--seconds S] "
+          "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
+          "[--seconds S] "
           "[--hop H] [--coalesce-us U] [--burst] [--search] [--threads N] [--slow FILE]\n");
       return 2;
     }

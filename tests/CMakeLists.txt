@@ -45,3 +45,5 @@ set_tests_properties(operations PROPERTIES TIMEOUT 180)
 add_test(NAME dashboard COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_test.py $<TARGET_FILE:kinespec>
          ${CMAKE_BINARY_DIR}/dashboard.png)
 set_tests_properties(dashboard PROPERTIES TIMEOUT 180)
+add_test(NAME install COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/install_test.py ${CMAKE_BINARY_DIR})
+set_tests_properties(install PROPERTIES TIMEOUT 120)

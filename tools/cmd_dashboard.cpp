@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "resources.hpp"
 #include "room/dashboard.hpp"
 #include "signals.hpp"
 
@@ -35,7 +36,7 @@ more subscriber, and the node keeps doing one thing.
   --no-http         OSC only
   --model FILE      the model whose category centroids the plane shows (default: the shipped)
   --assets DIR      the page's files (default: )") +
-    KINESPEC_DASHBOARD_DIR + R"()
+    dashboard_dir() + R"()
   --duration S      stop by itself after S seconds
 )";
 }  // namespace
@@ -52,8 +53,8 @@ int cmd_dashboard(cli::Args& args) {
   if (args.flag("no-http")) cfg.http.clear();
   cfg.osc = args.values("osc");
   cfg.osc_hz = args.number_or("osc-hz", cfg.osc_hz);
-  cfg.model = args.value_or("model", KINESPEC_DEFAULT_MODEL);
-  cfg.assets = args.value_or("assets", KINESPEC_DASHBOARD_DIR);
+  cfg.model = args.value_or("model", default_model_path());
+  cfg.assets = args.value_or("assets", dashboard_dir());
   const double duration = args.number_or("duration", -1);
   args.finish();
   if (cfg.http.empty() && cfg.osc.empty())

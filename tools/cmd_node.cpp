@@ -4,6 +4,7 @@
 
 #include "commands.hpp"
 #include "node_options.hpp"
+#include "resources.hpp"
 #include "signals.hpp"
 #include "stream/log.hpp"
 #include "stream/node.hpp"
@@ -37,7 +38,7 @@ Inputs and outputs:
 
 Model and pipeline:
   --model FILE          category model (default: the shipped )") +
-    KINESPEC_DEFAULT_MODEL + R"()
+    default_model_path() + R"()
 )" + kPipelineHelp +
     R"(
 Streams:
@@ -92,7 +93,7 @@ int cmd_node(cli::Args& args) {
   if (threads < 1 || threads > 64) throw cli::UsageError("--threads must be 1..64");
   cfg.threads = int(threads);
   if (cfg.coalesce_us < 0) throw cli::UsageError("--coalesce-us must be >= 0");
-  const std::string model_path = args.value_or("model", KINESPEC_DEFAULT_MODEL);
+  const std::string model_path = args.value_or("model", default_model_path());
   stream::log_level() = stream::parse_log_level(args.value_or("log-level", "info"));
   const double duration = args.number_or("duration", -1);
   const bool print_endpoints = args.flag("print-endpoints");

@@ -21,6 +21,7 @@
 #include "dsp/resample.hpp"
 #include "mocap/feature_input.hpp"
 #include "pipeline_options.hpp"
+#include "resources.hpp"
 
 namespace kinespec::tools {
 
@@ -471,7 +472,7 @@ int cmd_study(cli::Args& args) {
   // 6. Figures (matplotlib, from the CSVs) and the report.
   std::string plot_error;
   if (plots) {
-    const std::string script = std::string(KINESPEC_SOURCE_DIR) + "/tools/study_plots.py";
+    const std::string script = study_plot_script();
     const std::string cmd = "'" + python + "' '" + script + "' '" + outdir + "' 2>&1";
     std::FILE* pipe = ::popen(cmd.c_str(), "r");
     std::string outp;

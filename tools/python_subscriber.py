@@ -1,17 +1,19 @@
 #!/usr/bin/python3
 """A kinespec client in Python: subscribes to a node and prints each performer's label.
 
-Uses Debian's python3-zmq and python3-protobuf and the module generated from proto/ by the
-build (build/python/kinespec_pb2.py):
+Uses Debian's python3-zmq and python3-protobuf and the module generated from proto/
+(kinespec_pb2.py), found with --proto-dir, else beside this script (as `cmake --install` puts
+them: PREFIX/share/kinespec/python/), else in the build tree (build/python/):
 
-    /usr/bin/python3 tools/python_subscriber.py --proto-dir build/python \
-        [--endpoint tcp://127.0.0.1:45455] [--stream PREFIX] [--count N] [--seconds S]
+    /usr/bin/python3 python_subscriber.py [--endpoint tcp://127.0.0.1:45455] [--stream PREFIX]
+        [--count N] [--seconds S] [--proto-dir DIR]
 
 Prints one line per update: `stream_id seq label q1 qc fill confidence`, and
 `stream_id ended REASON`.
 """
 import argparse
 import math
+import os
 import sys
 
 
@@ -19,11 +21,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--endpoint", default="tcp://127.0.0.1:45455")
     ap.add_argument("--stream", default="", help="stream id prefix")
-    ap.add_argument("--proto-dir", default="build/python", help="where kinespec_pb2.py is")
+    ap.add_argument("--proto-dir", default="", help="where kinespec_pb2.py is")
     ap.add_argument("--count", type=int, default=0, help="exit after N updates (0: never)")
     ap.add_argument("--seconds", type=float, default=0, help="exit after S seconds (0: never)")
     args = ap.parse_args()
-    sys.path.insert(0, args.proto_dir)
+    here = os.path.dirname(os.path.abspath(__file__))
+    for d in [args.proto_dir] if args.proto_dir else [here, os.path.join(here, "..", "build", "python")]:
+        if os.path.exists(os.path.join(d, "kinespec_pb2.py")):
+            sys.path.insert(0, d)
+            break
+    else:
+        sys.exit("python_subscriber.py: kinespec_pb2.py not found (--proto-dir DIR; the build makes "
+                 "build/python/kinespec_pb2.py, cmake --install puts it beside this script)")
     import zmq
     import kinespec_pb2 as pb
 
