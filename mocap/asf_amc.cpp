@@ -3,6 +3,7 @@
 #include <map>
 #include <numbers>
 #include <sstream>
+#include <unordered_set>
 
 #include "readers.hpp"
 #include "text_scanner.hpp"
@@ -117,6 +118,7 @@ Eigen::Matrix3d ordered_rotation(const std::string& order, const Eigen::Vector3d
 Asf parse_asf(const std::string& text, const std::string& name) {
   Lines L = split_lines(text, name);
   Asf asf;
+  std::unordered_set<std::string> bone_names;
   std::string section;
   bool have_root = false, have_hierarchy = false, in_bone = false, in_limits = false;
   for (L.at = 0; L.at < L.lines.size(); ++L.at) {
@@ -181,9 +183,9 @@ Asf parse_asf(const std::string& text, const std::string& name) {
       } else if (w[0] == "name") {
         if (w.size() != 2) L.fail("expected 'name NAME'");
         b.name = std::string(w[1]);
-        for (std::size_t i = 0; i + 1 < asf.bones.size(); ++i)
-          if (asf.bones[i].name == b.name || b.name == "root")
-            L.fail("bone name '" + b.name + "' is used twice");
+        // a hash set of the names so far (a pairwise check is quadratic in the bones)
+        if (b.name == "root" || !bone_names.insert(b.name).second)
+          L.fail("bone name '" + b.name + "' is used twice");
       } else if (w[0] == "direction") {
         if (w.size() != 4) L.fail("expected 'direction X Y Z'");
         for (int a = 0; a < 3; ++a) b.direction[a] = L.number(w[std::size_t(a) + 1], "a number");
@@ -378,6 +380,9 @@ Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, doub
       continue;
     }
     if (w.size() == 1 && std::all_of(w[0].begin(), w[0].end(), ::isdigit)) {
+      // a frame number is counted in a long: more than 18 digits cannot be one (std::stol
+      // threw a bare "stol"; LONG_MAX overflowed the + 1 below)
+      if (w[0].size() > 18) L.fail("frame number '" + std::string(w[0]) + "' is out of range");
       const long n = std::stol(std::string(w[0]));
       if (expected_frame >= 0 && n != expected_frame + 1)
         L.fail("frame number " + std::to_string(n) + " after frame " +

@@ -1,5 +1,9 @@
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <sstream>
+#include <string_view>
+#include <unordered_set>
 
 #include "readers.hpp"
 #include "text_scanner.hpp"
@@ -92,17 +96,25 @@ Clip parse_bvh(const std::string& text, const std::string& name) {
       Joint{std::string(root), -1, {}, Eigen::Matrix3d::Identity(), {}, false});
   parse_joint_body(s, clip.skeleton, 0, 0);
   {
-    // names must be unique: profiles and streams address joints by name
-    const auto& js = clip.skeleton.joints;
-    for (std::size_t i = 0; i < js.size(); ++i)
-      for (std::size_t k = i + 1; k < js.size(); ++k)
-        if (js[i].name == js[k].name) s.fail("joint name '" + js[i].name + "' appears twice");
+    // names must be unique: profiles and streams address joints by name (a hash set: a
+    // pairwise check took 15 s for 100000 joints)
+    std::unordered_set<std::string_view> seen;
+    for (const auto& j : clip.skeleton.joints)
+      if (!seen.insert(j.name).second) s.fail("joint name '" + j.name + "' appears twice");
   }
   s.expect("MOTION");
   s.expect("Frames:");
   const auto ft = s.next();
   const double frames = s.number(ft, "a frame count");
   if (frames < 1 || frames != std::floor(frames)) s.fail_token(ft, "a frame count >= 1");
+  // Every channel value takes at least two bytes ("0 "): a count the rest of the file cannot
+  // hold is refused before anything is allocated (a 208-byte file claiming 10^8 frames took
+  // 4.7 GB; 2^62 frames overflowed frames x channels and wrote past the buffer).
+  const std::size_t nch_check = std::max<std::size_t>(1, clip.skeleton.channel_count());
+  if (frames > double(s.remaining() / 2 / nch_check) + 1)
+    s.fail("Frames: " + std::string(ft) + " cannot fit in the " + std::to_string(s.remaining()) +
+           " bytes left for " + std::to_string(nch_check) +
+           " channel values per frame (truncated file or wrong count?)");
   s.expect("Frame");
   s.expect("Time:");
   const auto tt = s.next();

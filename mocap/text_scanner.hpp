@@ -46,6 +46,8 @@ class Scanner {
     while (pos_ < text_.size() && text_[pos_] != '\n') ++pos_;
   }
   [[nodiscard]] std::size_t line() const { return token_line_; }
+  /// Bytes not read yet: what bounds the work a count in the file may ask for.
+  [[nodiscard]] std::size_t remaining() const { return text_.size() - pos_; }
   [[nodiscard]] std::size_t current_line() const { return line_; }
   [[nodiscard]] const std::string& name() const { return name_; }
 

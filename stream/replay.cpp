@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <random>
+#include <stdexcept>
 #include <thread>
 
 namespace kinespec::stream {
@@ -108,6 +109,18 @@ class RecordingTrack final : public Track {
       }
       std::uint64_t t1 = t0_;
       for (const auto& e : rec_.entries) t1 = std::max<std::uint64_t>(t1, e.receive_time_ns());
+      // A recording spans hours, not years: a receive time a week from the others is damage,
+      // and its offset would overflow the schedule (start + offset in int64 nanoseconds).
+      constexpr std::uint64_t kMaxSpan = 7ull * 24 * 3600 * 1'000'000'000ull;
+      if (t1 - t0_ > kMaxSpan) {
+        for (std::size_t k = 0; k < rec_.entries.size(); ++k)
+          if (rec_.entries[k].receive_time_ns() - t0_ > kMaxSpan)
+            throw std::runtime_error(
+                path + ": record " + std::to_string(k + 1) + " was received " +
+                std::to_string((rec_.entries[k].receive_time_ns() - t0_) / 1'000'000'000ull) +
+                " s after the first: more than a week apart, a damaged "
+                "receive time");
+      }
       // one pass lasts until the last record plus one mean record interval
       span_ =
           t1 - t0_ + (rec_.entries.size() > 1 ? (t1 - t0_) / (rec_.entries.size() - 1) : 1'000'000);
@@ -186,8 +199,9 @@ ReplayStats run_replay(std::vector<std::unique_ptr<Track>>& tracks, Sink& sink, 
     }
     if (!best) break;
     if (speed > 0) {
-      const auto due =
-          start + std::chrono::nanoseconds(static_cast<std::int64_t>(double(best_t) / speed));
+      // (offsets are at most a week per pass, speed > 0 tiny only by choice: clamp to ~100 years)
+      const double ns = std::min(double(best_t) / speed, 3e18);
+      const auto due = start + std::chrono::nanoseconds(static_cast<std::int64_t>(ns));
       // Long waits in 50 ms slices so a stop request is seen; the last one to the exact time.
       for (auto now = clock::now();
            due - now > std::chrono::milliseconds(50) && !stop.load(std::memory_order_relaxed);

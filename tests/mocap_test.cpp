@@ -264,3 +264,50 @@ TEST(Features, SameClipTwoSkeletonsAgree) {
   EXPECT_NEAR(a.q1, b.q1, 0.1);
   EXPECT_NEAR(a.qc, b.qc, 0.3);
 }
+
+// Reproducers of issue 11's reader defects, each found by hostile input.
+TEST(Bvh, CountsAreBoundedByTheBytesPresent) {
+  const std::string good = kSmallBvh;
+  // 2^62 frames: frames x channels wrapped to a small allocation and the reader wrote past it
+  std::string s = good;
+  s.replace(s.find("Frames:\t2"), 9, "Frames:\t4611686018427388928");
+  expect_error([&] { (void)km::parse_bvh(s, "w.bvh"); },
+               {"w.bvh:", "Frames: 4611686018427388928 cannot fit", "bytes left"});
+  // a frame count beyond any integer type (converting it to size_t was undefined)
+  s = good;
+  s.replace(s.find("Frames:\t2"), 9, "Frames:\t1e300");
+  expect_error([&] { (void)km::parse_bvh(s, "f.bvh"); }, {"f.bvh:", "cannot fit"});
+  // a small file claiming 10^8 frames allocated 4.7 GB before it found the data missing
+  s = good;
+  s.replace(s.find("Frames:\t2"), 9, "Frames:\t100000000");
+  expect_error([&] { (void)km::parse_bvh(s, "a.bvh"); }, {"a.bvh:", "100000000 cannot fit"});
+  // a count the data holds exactly is still read
+  EXPECT_EQ(km::parse_bvh(good, "ok.bvh").frames, 2u);
+}
+
+// Joint names are checked for duplicates with a hash set: many joints, one repeated at the end.
+TEST(Bvh, DuplicateNameAmongManyJoints) {
+  std::string h = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n";
+  for (int i = 0; i < 20000; ++i) h += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\n}\n";
+  std::string dup =
+      h + "JOINT j7\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0\n";
+  expect_error([&] { (void)km::parse_bvh(dup, "m.bvh"); }, {"'j7' appears twice"});
+  const std::string ok = h + "}\nMOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0\n";
+  EXPECT_EQ(km::parse_bvh(ok, "m.bvh").skeleton.joints.size(), 20001u);
+}
+
+// AMC frame numbers: LONG_MAX overflowed `expected + 1`; 20 digits failed as a bare "stol"
+// without file or line.
+TEST(AsfAmc, FrameNumbersOutOfRange) {
+  TempDir tmp;
+  tmp.write("35.asf", slurp(cmu_dir() + "/walk/35.asf"));
+  const std::string amc = slurp(cmu_dir() + "/walk/35_01.amc");
+  for (const std::string n : {"9223372036854775807", "12345678901234567890"}) {
+    std::string a = amc;
+    const auto at = a.find("\n1\r\n");
+    ASSERT_NE(at, std::string::npos);
+    a.replace(at, 4, "\n" + n + "\r\n");
+    expect_error([&] { (void)km::read_clip(tmp.write("35_80.amc", a)); },
+                 {"35_80.amc:", "frame number '" + n + "' is out of range"});
+  }
+}

@@ -20,6 +20,7 @@
 #include "dsp/pose.hpp"
 #include "dsp/sos_filter.hpp"
 #include "mocap/feature_input.hpp"
+#include "stream/recording.hpp"
 #include "stream/replay.hpp"
 #include "stream/training.hpp"
 
@@ -904,4 +905,30 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   }
   EXPECT_GT(checked, 90u * 112u);
   RecordProperty("worst_relative_error", sci(worst));
+}
+
+// A .kspec whose receive times lie years apart (a damaged record) made the replay schedule's
+// start + offset overflow (undefined behaviour); it is refused, naming the record.
+TEST(Replay, ARecordYearsFromTheOthersIsRefused) {
+  const std::string path = ::testing::TempDir() + "gap.kspec";
+  {
+    ks::RecordingWriter w(path);
+    wire::Envelope e;
+    ks::FrameData d;
+    d.stream_id = "s";
+    d.positions = {0, 0, 0};
+    ks::to_wire(d, e.mutable_frame());
+    const std::string bytes = e.SerializeAsString();
+    w.add(1'000'000'000ull, bytes);
+    w.add(1'000'000'000ull + 8'333'333ull, bytes);
+    w.add(1ull << 63, bytes);
+    w.flush();
+  }
+  try {
+    (void)ks::make_recording_track(path, ks::read_recording(path), false);
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("record 3 was received"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("more than a week"), std::string::npos) << e.what();
+  }
 }
