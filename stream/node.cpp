@@ -159,6 +159,7 @@ Node::Node(NodeConfig config, Model model)
   wake_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
 
+  route_protobuf_log();  // before any thread parses
   pub_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
   pub_->set(zmq::sockopt::sndhwm, config_.pub_hwm);
   pub_->set(zmq::sockopt::linger, 500);
@@ -168,6 +169,9 @@ Node::Node(NodeConfig config, Model model)
   for (const auto& ep : config_.zmq_pull) {
     auto s = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pull);
     s->set(zmq::sockopt::rcvhwm, 100000);
+    // a peer sending bigger messages is disconnected by ZeroMQ before they are buffered (one
+    // PUSH peer's 300 MiB messages took the node to 730 MiB)
+    s->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxMessageBytes));
     s->set(zmq::sockopt::linger, 0);
     pull_endpoints_.push_back(bind_socket(*s, ep));
     inputs_.push_back(std::move(s));
@@ -175,6 +179,7 @@ Node::Node(NodeConfig config, Model model)
   for (const auto& ep : config_.zmq_sub) {
     auto s = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::sub);
     s->set(zmq::sockopt::rcvhwm, 100000);
+    s->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxMessageBytes));
     s->set(zmq::sockopt::linger, 0);
     s->set(zmq::sockopt::subscribe, "");
     connect_socket(*s, ep);

@@ -28,10 +28,22 @@ std::size_t PipelineSettings::window_frames(double rate_hz) const {
   return std::max<std::size_t>(2, static_cast<std::size_t>(std::llround(window_s * rate_hz)));
 }
 
-dsp::SpectrumAnalyzer& AnalyzerCache::get(std::size_t window, double dt_s) {
-  auto& slot = cache_[{window, dt_s}];
-  if (!slot) slot = std::make_unique<dsp::SpectrumAnalyzer>(window, dt_s, weights_);
-  return *slot;
+std::shared_ptr<dsp::SpectrumAnalyzer> AnalyzerCache::get(std::size_t window, double dt_s) {
+  ++clock_;
+  for (auto& e : entries_)
+    if (e.window == window && e.dt_s == dt_s) {
+      e.used = clock_;
+      return e.analyzer;
+    }
+  auto a = std::make_shared<dsp::SpectrumAnalyzer>(window, dt_s, weights_);
+  if (entries_.size() >= capacity_) {
+    auto oldest = std::min_element(entries_.begin(), entries_.end(),
+                                   [](const Entry& x, const Entry& y) { return x.used < y.used; });
+    *oldest = {window, dt_s, a, clock_};
+  } else {
+    entries_.push_back({window, dt_s, a, clock_});
+  }
+  return a;
 }
 
 PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
@@ -50,7 +62,7 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
   s.validate();
   if (!(body_height > 0))
     throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
-  analyzer_ = &analyzers.get(window_, dt_s_);
+  analyzer_ = analyzers.get(window_, dt_s_);
   analyzer_from_ = &analyzers;
   raw_.assign(dsp::kFeatureChannels, 0.0);
   prev_raw_ = raw_;
@@ -106,7 +118,7 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
 PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,
                                        unsigned missing, AnalyzerCache& scratch) {
   if (&scratch != analyzer_from_) {
-    analyzer_ = &scratch.get(window_, dt_s_);
+    analyzer_ = scratch.get(window_, dt_s_);
     analyzer_from_ = &scratch;
   }
   return push(world, quat, missing);

@@ -42,16 +42,32 @@ struct PipelineSettings {
   [[nodiscard]] std::size_t window_frames(double rate_hz) const;
 };
 
-/// SpectrumAnalyzers shared by every pipeline of one thread, one per (window length, dt).
-/// Not thread-safe.
+/// SpectrumAnalyzers (FFT plans and buffers) shared by the pipelines one thread runs, one per
+/// (window length, dt), at most `capacity` of them: beyond that the least recently asked for
+/// is dropped from the cache. A pipeline holds a shared reference to its analyzer, so one in
+/// use lives on until its last stream is gone. Memory is bounded by the configuration (a
+/// sender announcing a new rate every second once grew one thread's cache without limit:
+/// 300 rates, 220 MB that stayed). Not thread-safe.
 class AnalyzerCache {
  public:
-  explicit AnalyzerCache(dsp::FeatureWeights w) : weights_(w) {}
-  dsp::SpectrumAnalyzer& get(std::size_t window, double dt_s);
+  explicit AnalyzerCache(dsp::FeatureWeights w, std::size_t capacity = 8)
+      : weights_(w), capacity_(capacity < 1 ? 1 : capacity) {}
+  /// Throws what SpectrumAnalyzer's constructor throws (and std::bad_alloc).
+  std::shared_ptr<dsp::SpectrumAnalyzer> get(std::size_t window, double dt_s);
+  [[nodiscard]] std::size_t size() const noexcept { return entries_.size(); }
+  [[nodiscard]] std::size_t capacity() const noexcept { return capacity_; }
 
  private:
+  struct Entry {
+    std::size_t window;
+    double dt_s;
+    std::shared_ptr<dsp::SpectrumAnalyzer> analyzer;
+    std::uint64_t used;
+  };
   dsp::FeatureWeights weights_;
-  std::map<std::pair<std::size_t, double>, std::unique_ptr<dsp::SpectrumAnalyzer>> cache_;
+  std::size_t capacity_;
+  std::vector<Entry> entries_;
+  std::uint64_t clock_ = 0;
 };
 
 /// The result of one pushed frame.
@@ -110,7 +126,7 @@ class PerformerPipeline {
   double height_;
   mocap::ResolvedProfile profile_;
   dsp::SosFilterBank filter_;
-  dsp::SpectrumAnalyzer* analyzer_;
+  std::shared_ptr<dsp::SpectrumAnalyzer> analyzer_;
   AnalyzerCache* analyzer_from_;  // the cache analyzer_ came from
   std::size_t window_;
   std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;

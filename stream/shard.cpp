@@ -91,6 +91,15 @@ void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCac
     drop(*why, "");
     return;
   }
+  // Streams are routed to shards by peek_stream_id: a message whose parsed id differs from
+  // what routing read (peek gives up where protobuf does not) could reach another shard than
+  // its stream's; it is refused, so one stream is always one shard.
+  const std::string& parsed =
+      env_.has_description() ? env_.description().stream_id() : env_.frame().stream_id();
+  if (peek_stream_id(bytes) != parsed) {
+    drop(DropReason::unroutable, "");
+    return;
+  }
   if (env_.has_description())
     on_description(env_.description(), bytes, scratch);
   else

@@ -35,6 +35,8 @@ enum class DropReason : int {
   duplicate,        ///< a sequence number seen already
   late,             ///< older than the newest frame of the stream (out of order)
   stream_cap,       ///< a new stream beyond --max-streams
+  unroutable,       ///< the stream id protobuf parses is not the one read for routing
+                    ///< (peek_stream_id gave up, e.g. on deeply nested unknown groups)
   count_            ///< number of reasons
 };
 inline constexpr std::size_t kDropReasons = static_cast<std::size_t>(DropReason::count_);

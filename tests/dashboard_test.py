@@ -103,11 +103,15 @@ class Dashboard(unittest.TestCase):
         dash, line = start_dashboard("--node", pub, "--http", f"127.0.0.1:{port}")
         self.assertEqual(line.strip(), f"dashboard http://127.0.0.1:{port}/")
         replay = start("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--loop", "--quiet")
-        env = dict(os.environ, WATCH_S="9")
+        env = dict(os.environ, WATCH_S="8")
         check = subprocess.Popen(["node", "dashboard_check.js", f"http://127.0.0.1:{port}/", SHOT, "3"],
                                  cwd=BROWSER_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         try:
-            time.sleep(7.5)  # the page is loaded, read twice and photographed by now
+            # the page is loaded, read twice and photographed when the script says PHASE1
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and check.stderr.readline().strip() != "PHASE1":
+                if check.poll() is not None:
+                    break
             interrupt(dash)  # the dashboard restarts on the same port
             time.sleep(0.8)
             dash, _ = start_dashboard("--node", pub, "--http", f"127.0.0.1:{port}")

@@ -932,3 +932,78 @@ TEST(Replay, ARecordYearsFromTheOthersIsRefused) {
     EXPECT_NE(std::string(e.what()).find("more than a week"), std::string::npos) << e.what();
   }
 }
+
+// Routing reads the stream id without a full parse (peek_stream_id) and gives up on unknown
+// groups nested deeper than 32 levels, which protobuf parses: such a frame was routed as if it
+// had no id and analysed in another shard than its stream's (two streams with one id were
+// published). Now a message whose parsed id differs from the routed one is refused.
+TEST(Node, MessagesRoutingCannotReadAreRefused) {
+  ks::NodeConfig cfg;
+  cfg.threads = 2;
+  cfg.udp = {"127.0.0.1:0"};
+  cfg.pub = "tcp://127.0.0.1:0";
+  ks::Node node(cfg, test_model(cfg.pipeline));
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
+  node.ingest(description(c.info).SerializeAsString(), ks::now_ns());
+  const std::string good = frame(c, 0, 0).SerializeAsString();
+  node.ingest(good, ks::now_ns());
+  // the same frame with 40 nested unknown groups (field 15) before its fields
+  const wire::Envelope e = frame(c, 1, 1);
+  std::string inner;
+  for (int k = 0; k < 40; ++k) inner.push_back(char((15 << 3) | 3));
+  for (int k = 0; k < 40; ++k) inner.push_back(char((15 << 3) | 4));
+  inner += e.frame().SerializeAsString();
+  std::string forged;
+  forged.push_back(char((2 << 3) | 2));
+  ks::append_varint(forged, inner.size());
+  forged += inner;
+  wire::Envelope check;
+  ASSERT_TRUE(check.ParseFromString(forged));  // protobuf reads it, with the real id
+  ASSERT_EQ(check.frame().stream_id(), "victim");
+  EXPECT_EQ(ks::peek_stream_id(forged), "");  // routing cannot
+  node.ingest(forged, ks::now_ns());
+  const auto n = node.counters();
+  EXPECT_EQ(n.drops[std::size_t(ks::DropReason::unroutable)], 1u);
+  EXPECT_EQ(n.frames_in, 1u);  // only the plain frame
+}
+
+namespace {
+double rss_mb() {
+  std::ifstream in("/proc/self/statm");
+  double pages_total = 0, pages_rss = 0;
+  in >> pages_total >> pages_rss;
+  return pages_rss * double(::sysconf(_SC_PAGESIZE)) / (1 << 20);
+}
+}  // namespace
+
+// A sender announcing a new rate for its stream again and again grew each thread's analyzer
+// cache (one FFT set per (window, rate), never freed): 300 rates took 220 MB that stayed after
+// the stream closed. The cache is bounded; a stream's analyzer lives as long as the stream.
+TEST(Node, AnalyzerMemoryIsBoundedWhateverTheRates) {
+  ks::AnalyzerCache cache(kd::FeatureWeights{1, 1}, 4);
+  const auto kept = cache.get(240, 1.0 / 120);
+  for (int r = 0; r < 20; ++r) (void)cache.get(240, 1.0 / (30 + r));
+  EXPECT_EQ(cache.size(), 4u);
+  std::vector<double> v(240, 1.0);
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::sin(0.3 * double(i));
+  EXPECT_TRUE(std::isfinite(kept->features(v).q1));  // evicted from the cache, still alive
+
+  ks::NodeConfig cfg;
+  cfg.threads = 1;
+  cfg.udp = {"127.0.0.1:0"};
+  cfg.pub = "tcp://127.0.0.1:0";
+  ks::Node node(cfg, test_model(cfg.pipeline));
+  SentClip c = sent_clip(cmu("walk/35_02.bvh"), "shifty", 1);
+  const double before = rss_mb();
+  for (int k = 0; k < 300; ++k) {
+    c.info.rate_hz = 30.0 + k;  // each a new session: a restart of the stream at another rate
+    c.info.session = std::uint32_t(k + 1);
+    node.ingest(description(c.info).SerializeAsString(), ks::now_ns());
+    for (std::uint64_t f = 0; f < 4; ++f)
+      node.ingest(frame(c, f, f).SerializeAsString(), ks::now_ns());
+  }
+  const double grown = rss_mb() - before;
+  RecordProperty("rss_growth_mb", sci(grown));
+  EXPECT_LT(grown, 6.0);  // measured: 0.7 MB bounded, 18.6 MB with an unbounded cache
+  EXPECT_EQ(node.counters().streams_closed, 299u);  // every new rate restarted the stream
+}

@@ -33,8 +33,10 @@ def start_node(*extra):
     pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     p = subprocess.Popen([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--print-endpoints", *extra],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = [p.stdout.readline() for _ in range(2)]
-    assert any(l.startswith("pub ") for l in lines), (lines, p.stderr.read() if p.poll() is not None else "")
+    lines = []
+    while not any(l.startswith("pub ") for l in lines):  # udp, pull..., then pub
+        lines.append(p.stdout.readline())
+        assert lines[-1], (lines, p.stderr.read() if p.poll() is not None else "")
     return p, udp, pub
 
 
@@ -144,6 +146,55 @@ class RecordWhileMonitoring(unittest.TestCase):
         self.assertEqual(same, len(common))
         per = collections.Counter(v[0] for v in first.values())
         print("\nlabels of the recorded rehearsal:", dict(per), file=sys.stderr)
+
+
+
+class HostileSenders(unittest.TestCase):
+    def test_protobuf_log_lines_do_not_flood(self):
+        """Datagrams with invalid UTF-8 in a string field: protobuf logged a line for each (2081
+        in one run); now the first is logged and the rest counted."""
+        node, udp, _ = start_node()
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        bad = bytes([0x12, 4, 0x0A, 2, 0xFF, 0xFE])  # Envelope.frame.stream_id = b"\xff\xfe"
+        for _ in range(300):
+            s.sendto(bad, ("127.0.0.1", udp))
+            time.sleep(0.0005)
+        time.sleep(0.5)
+        code, err = stop(node)
+        self.assertEqual(code, 0, err)
+        lines = [l for l in err.splitlines() if "protobuf" in l.lower()]
+        self.assertLessEqual(len(lines), 2, lines[:5])
+        self.assertTrue(any("further messages of this kind are only counted" in l for l in lines), err[-2000:])
+
+    def test_huge_zeromq_messages_are_refused(self):
+        """A PUSH peer sending 96 MiB messages: ZeroMQ buffered them whole (300 MiB messages took
+        the node to 730 MiB); with ZMQ_MAXMSGSIZE the peer is dropped, the node stays small and
+        keeps serving."""
+        import zmq
+        pull = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+        node, udp, pub = start_node("--zmq-pull", pull)
+        ctx = zmq.Context()
+        push = ctx.socket(zmq.PUSH)
+        push.setsockopt(zmq.LINGER, 0)
+        push.connect(pull)
+        big = b"\x12" + b"\xff" * (96 << 20)
+        for _ in range(3):
+            push.send(big)
+        time.sleep(1.5)
+        with open(f"/proc/{node.pid}/status") as f:
+            rss_kb = int(next(l for l in f if l.startswith("VmRSS:")).split()[1])
+        push.close()
+        ctx.term()
+        # the node still analyses an honest stream
+        sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--count", "20", "--duration", "15"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(0.5)
+        r = run("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--speed", "4", "--quiet")
+        out, _ = sub.communicate(timeout=30)
+        code, err = stop(node)
+        self.assertEqual(code, 0, err)
+        self.assertLess(rss_kb, 90 * 1024, f"node RSS {rss_kb} kB after 3 x 96 MiB messages")
+        self.assertEqual(len(out.splitlines()), 20)
 
 
 if __name__ == "__main__":

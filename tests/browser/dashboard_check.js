@@ -33,6 +33,7 @@ const puppeteer = require("puppeteer-core");
     await new Promise(r => setTimeout(r, 2000));
     out.second = await read();
     await page.screenshot({ path: shot });
+    console.error("PHASE1");  // the caller may now restart the dashboard
     // the dashboard may now be restarted by the caller: watch the page reconnect
     out.states = [];
     const until = Date.now() + 1000 * Number(process.env.WATCH_S || 0);
