@@ -1,5 +1,6 @@
 #include "shard.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "log.hpp"
@@ -46,6 +47,8 @@ struct Shard::StreamState {
   steady::time_point last_heard;
   std::size_t max_bridge = 0;
   std::uint64_t restart_jump = 0;
+  std::uint64_t max_jump =
+      0;  // the furthest ahead a frame may be: as long as a stream may be silent
 };
 
 namespace {
@@ -180,6 +183,11 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   st->max_bridge =
       static_cast<std::size_t>(std::floor(config_.pipeline.max_bridge_s * st->info.rate_hz));
   st->restart_jump = static_cast<std::uint64_t>(std::ceil(2.0 * st->info.rate_hz));
+  // A stream silent longer than the timeout is closed, so no honest frame is further ahead
+  // than that many frames (plus a second of slack). One forged frame with sequence 2^63 made
+  // every later honest frame 'late' and froze the stream.
+  st->max_jump = static_cast<std::uint64_t>(
+      std::ceil((std::max(config_.stream_timeout_s, 1.0) + 1.0) * st->info.rate_hz));
   log(LogLevel::info, "stream " + st->info.stream_id + " (session " +
                           std::to_string(st->info.session) +
                           "): " + std::to_string(st->info.joint_names.size()) + " joints, " +
@@ -222,6 +230,9 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns,
         drop(DropReason::late, s.info.stream_id);
         return;
       }
+    } else if (seq - s.last_seq > s.max_jump) {
+      drop(DropReason::sequence_jump, s.info.stream_id);
+      return;
     } else {
       const std::uint64_t gap = seq - s.last_seq - 1;
       if (gap > s.max_bridge) {

@@ -34,6 +34,7 @@ enum class DropReason : int {
   absurd_value,     ///< |coordinate| > 1e6 units, or an orientation that is not a unit quaternion
   duplicate,        ///< a sequence number seen already
   late,             ///< older than the newest frame of the stream (out of order)
+  sequence_jump,    ///< further ahead of the stream's newest frame than it can have been silent
   stream_cap,       ///< a new stream beyond --max-streams
   unroutable,       ///< the stream id protobuf parses is not the one read for routing
                     ///< (peek_stream_id gave up, e.g. on deeply nested unknown groups)

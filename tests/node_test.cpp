@@ -1007,3 +1007,30 @@ TEST(Node, AnalyzerMemoryIsBoundedWhateverTheRates) {
   EXPECT_LT(grown, 6.0);  // measured: 0.7 MB bounded, 18.6 MB with an unbounded cache
   EXPECT_EQ(node.counters().streams_closed, 299u);  // every new rate restarted the stream
 }
+
+// One forged frame with sequence 2^63 was adopted as the stream's newest, and every later
+// honest frame was then 'late': the stream froze until its sender restarted. A jump further
+// than the stream can have been silent is dropped and never adopted.
+TEST(Node, AnAbsurdSequenceJumpIsNotAdopted) {
+  ks::NodeConfig cfg;
+  cfg.threads = 1;
+  cfg.udp = {"127.0.0.1:0"};
+  cfg.pub = "tcp://127.0.0.1:0";
+  ks::Node node(cfg, test_model(cfg.pipeline));
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
+  node.ingest(description(c.info).SerializeAsString(), ks::now_ns());
+  for (std::uint64_t f = 0; f < 10; ++f)
+    node.ingest(frame(c, f, f).SerializeAsString(), ks::now_ns());
+  node.ingest(frame(c, 10, std::uint64_t(1) << 63).SerializeAsString(), ks::now_ns());
+  // 200 frames later (6.7 s at 30 Hz: longer than the 5 s timeout allows) is absurd as well
+  node.ingest(frame(c, 10, 9 + 200).SerializeAsString(), ks::now_ns());
+  for (std::uint64_t f = 10; f < 20; ++f)
+    node.ingest(frame(c, f, f).SerializeAsString(), ks::now_ns());
+  const auto n = node.counters();
+  EXPECT_EQ(n.drops[std::size_t(ks::DropReason::sequence_jump)], 2u);
+  EXPECT_EQ(n.drops[std::size_t(ks::DropReason::late)], 0u);
+  EXPECT_EQ(n.frames_in, 20u);  // the honest frames all analysed
+  // a real gap of 3 s (90 frames) within the timeout is taken (the window restarts)
+  node.ingest(frame(c, 20, 19 + 90).SerializeAsString(), ks::now_ns());
+  EXPECT_EQ(node.counters().frames_in, 21u);
+}
