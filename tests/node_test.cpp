@@ -78,6 +78,15 @@ ks::Model test_model(const ks::PipelineSettings& s) {
   return m;
 }
 
+/// A node with `threads` shards on ephemeral loopback ports, fed by Node::ingest() (no thread).
+ks::Node bare_node(int threads) {
+  ks::NodeConfig cfg;
+  cfg.threads = threads;
+  cfg.udp = {"127.0.0.1:0"};
+  cfg.pub = "tcp://127.0.0.1:0";
+  return ks::Node(cfg, test_model(cfg.pipeline));
+}
+
 /// A node on a thread, a UDP sender and a SUB subscriber, all on 127.0.0.1.
 class NodeHarness {
  public:
@@ -938,11 +947,7 @@ TEST(Replay, ARecordYearsFromTheOthersIsRefused) {
 // had no id and analysed in another shard than its stream's (two streams with one id were
 // published). Now a message whose parsed id differs from the routed one is refused.
 TEST(Node, MessagesRoutingCannotReadAreRefused) {
-  ks::NodeConfig cfg;
-  cfg.threads = 2;
-  cfg.udp = {"127.0.0.1:0"};
-  cfg.pub = "tcp://127.0.0.1:0";
-  ks::Node node(cfg, test_model(cfg.pipeline));
+  ks::Node node = bare_node(2);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
   node.ingest(description(c.info).SerializeAsString(), ks::now_ns());
   const std::string good = frame(c, 0, 0).SerializeAsString();
@@ -988,11 +993,7 @@ TEST(Node, AnalyzerMemoryIsBoundedWhateverTheRates) {
   for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::sin(0.3 * double(i));
   EXPECT_TRUE(std::isfinite(kept->features(v).q1));  // evicted from the cache, still alive
 
-  ks::NodeConfig cfg;
-  cfg.threads = 1;
-  cfg.udp = {"127.0.0.1:0"};
-  cfg.pub = "tcp://127.0.0.1:0";
-  ks::Node node(cfg, test_model(cfg.pipeline));
+  ks::Node node = bare_node(1);
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "shifty", 1);
   const double before = rss_mb();
   for (int k = 0; k < 300; ++k) {
@@ -1012,11 +1013,7 @@ TEST(Node, AnalyzerMemoryIsBoundedWhateverTheRates) {
 // honest frame was then 'late': the stream froze until its sender restarted. A jump further
 // than the stream can have been silent is dropped and never adopted.
 TEST(Node, AnAbsurdSequenceJumpIsNotAdopted) {
-  ks::NodeConfig cfg;
-  cfg.threads = 1;
-  cfg.udp = {"127.0.0.1:0"};
-  cfg.pub = "tcp://127.0.0.1:0";
-  ks::Node node(cfg, test_model(cfg.pipeline));
+  ks::Node node = bare_node(1);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
   node.ingest(description(c.info).SerializeAsString(), ks::now_ns());
   for (std::uint64_t f = 0; f < 10; ++f)
