@@ -204,7 +204,16 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     }
   });
 
-  auto sink = ks::make_udp_sink(udp);
+  // One socket sends every performer's descriptions and frames: the node binds a stream to the
+  // address and port its description came from.
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(std::uint16_t(udp_port));
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  auto send_desc = [&](const std::string& d) {
+    (void)::sendto(fd, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+  };
   // per performer: description, frames from the clip at an offset
   const std::size_t frames = clip.clip.frames;
   std::vector<std::vector<float>> pos(frames);
@@ -223,7 +232,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     ks::to_wire(info, e.mutable_description());
     e.SerializeToString(&descs[std::size_t(p)]);
   }
-  for (const auto& d : descs) (void)sink->send(d);
+  for (const auto& d : descs) send_desc(d);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
 
   const double cpu0 = cpu_seconds(node);
@@ -238,11 +247,6 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   // --burst, all at k / rate, as if one capture system sent every performer at once).
   const int groups = o.burst ? 1 : std::min(n, 50);  // wake-ups per period
   // One sendmmsg per group: the load tool itself must leave the node its share of 2 cores.
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(std::uint16_t(udp_port));
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   std::vector<std::string> bufs(static_cast<std::size_t>(n));
   // The load tool must leave the node its share of the 2 cores: frames are encoded by hand from
   // pre-encoded parts (stream id and session per performer; positions and orientation per clip
@@ -306,7 +310,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   for (std::uint64_t k = 0; k < total; ++k) {
     if (k == std::uint64_t(2 * o.rate)) measure_from_ns = ks::now_ns();
     if (k % std::uint64_t(o.rate) == 0 && k > 0)
-      for (const auto& d : descs) (void)sink->send(d);
+      for (const auto& d : descs) send_desc(d);
     int group_start = 0;
     for (int p = 0; p < n; ++p) {
       if (p * groups % n < groups) {  // first performer of a group: send the previous group, wait

@@ -30,12 +30,13 @@ struct Node::Worker {
   struct Item {
     std::size_t offset, size;
     std::uint64_t receive_ns;
+    std::uint64_t source;  // the sender (UdpReceiver source_key), 0 for ZeroMQ
   };
   struct Inbox {
     std::vector<char> bytes;
     std::vector<Item> items;
-    void add(std::string_view b, std::uint64_t t) {
-      items.push_back({bytes.size(), b.size(), t});
+    void add(std::string_view b, std::uint64_t t, std::uint64_t source) {
+      items.push_back({bytes.size(), b.size(), t, source});
       bytes.insert(bytes.end(), b.begin(), b.end());
     }
     void clear() {
@@ -73,7 +74,8 @@ struct Node::Worker {
 
   void run_batch(const Inbox& batch, AnalyzerCache& with) {
     for (const Item& it : batch.items)
-      shard.ingest(std::string_view(batch.bytes.data() + it.offset, it.size), it.receive_ns, with);
+      shard.ingest(std::string_view(batch.bytes.data() + it.offset, it.size), it.receive_ns, with,
+                   it.source);
   }
 
   /// The worker thread. Wakes the node's thread (eventfd) only when that thread is asleep or
@@ -224,9 +226,9 @@ std::size_t Node::shard_of(std::string_view bytes) const {
   return std::hash<std::string_view>{}(peek_stream_id(bytes)) % workers_.size();
 }
 
-void Node::ingest(std::string_view bytes, std::uint64_t receive_ns) {
+void Node::ingest(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source) {
   Worker& w = *workers_[shard_of(bytes)];
-  w.shard.ingest(bytes, receive_ns, workers_[0]->scratch);
+  w.shard.ingest(bytes, receive_ns, workers_[0]->scratch, source);
   queue(w.shard);
   w.snapshot_counters();
 }
@@ -353,7 +355,7 @@ void Node::run(const std::atomic<bool>& stop) {
   auto window_start = steady::now();
   // Each received message is staged for its stream's shard; the workers get theirs before this
   // thread runs its own.
-  auto take = [&](std::string_view bytes, std::uint64_t t) {
+  auto take = [&](std::string_view bytes, std::uint64_t t, std::uint64_t source) {
     ++received;
     if (recorder_) {
       if (record_check_.ParseFromArray(bytes.data(), int(bytes.size())) &&
@@ -364,7 +366,7 @@ void Node::run(const std::atomic<bool>& stop) {
         not_recorded_.fetch_add(1, std::memory_order_relaxed);
       }
     }
-    workers_[shard_of(bytes)]->stage.add(bytes, t);
+    workers_[shard_of(bytes)]->stage.add(bytes, t, source);
   };
   while (!stop.load(std::memory_order_relaxed)) {
     // Light load: flush as soon as the inputs are idle (poll 0). Heavy load (> 20000 messages/s
@@ -383,14 +385,15 @@ void Node::run(const std::atomic<bool>& stop) {
     for (std::size_t i = 0; i < zs.size(); ++i) {
       if (!poller.readable(i)) continue;
       for (int n = 0; n < 4096 && zs[i]->recv(msg, zmq::recv_flags::dontwait); ++n)
-        take(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns());
+        take(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns(), 0);
     }
     for (std::size_t i = 0; i < udp_.size(); ++i) {
       if (!poller.readable(zs.size() + i)) continue;
       for (int n = 0; n < 64; ++n) {  // up to 64 x 64 datagrams per round
         const auto& batch = udp_[i]->receive_batch(kUdpBatch);
         const std::uint64_t t = now_ns();
-        for (const auto d : batch) take(d, t);
+        const auto& from = udp_[i]->batch_sources();
+        for (std::size_t k = 0; k < batch.size(); ++k) take(batch[k], t, from[k]);
         // A short batch drained the socket: what arrives later wakes the poll (a system call
         // saved per round; they are what costs most on a virtual machine).
         if (batch.size() < kUdpBatch) break;
@@ -416,7 +419,8 @@ void Node::run(const std::atomic<bool>& stop) {
           std::swap(w.in, w.stage);
         } else {
           for (const auto& it : w.stage.items)
-            w.in.add(std::string_view(w.stage.bytes.data() + it.offset, it.size), it.receive_ns);
+            w.in.add(std::string_view(w.stage.bytes.data() + it.offset, it.size), it.receive_ns,
+                     it.source);
         }
       }
       w.cv.notify_one();

@@ -87,7 +87,7 @@ class Node {
   /// The work run() does for one received message (an Envelope's bytes, received at
   /// receive_ns), done on the calling thread by the shard that owns the stream: for benchmarks,
   /// and only while run() is not running. flush_pending() hands the updates to ZeroMQ.
-  void ingest(std::string_view bytes, std::uint64_t receive_ns);
+  void ingest(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source = 0);
   void flush_pending();
 
  private:

@@ -47,6 +47,7 @@ struct Shard::StreamState {
   steady::time_point last_heard;
   std::size_t max_bridge = 0;
   std::uint64_t restart_jump = 0;
+  std::uint64_t source = 0;  // the sender it is bound to
   std::uint64_t max_jump =
       0;  // the furthest ahead a frame may be: as long as a stream may be silent
 };
@@ -80,14 +81,17 @@ void Shard::drop(DropReason r, const std::string& id) {
                             "; further drops are only counted (see the status topic)");
 }
 
-void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch) {
+void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch,
+                   std::uint64_t source) {
   // Senders repeat their description every second (500 of them at once from one capture system):
   // an identical repeat only says the stream is alive, and costs a hash lookup of its bytes
   // instead of a parse (~2 us for 38 joints). 0x0A = field 1 (description), length-delimited.
   if (!bytes.empty() && bytes[0] == 0x0A) {
     if (auto it = by_description_.find(bytes); it != by_description_.end()) {
-      it->second->last_heard = steady::now();
-      return;
+      if (it->second->source == source) {
+        it->second->last_heard = steady::now();
+        return;
+      }  // from another sender: the full path decides
     }
   }
   if (auto why = parse_envelope(bytes, env_)) {
@@ -104,9 +108,9 @@ void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCac
     return;
   }
   if (env_.has_description())
-    on_description(env_.description(), bytes, scratch);
+    on_description(env_.description(), bytes, scratch, source);
   else
-    on_frame(env_.frame(), receive_ns, scratch);
+    on_frame(env_.frame(), receive_ns, scratch, source);
 }
 
 void Shard::remember_description(StreamState& s, std::string_view bytes) {
@@ -122,7 +126,7 @@ void Shard::erase_stream(Streams::iterator it) {
 }
 
 void Shard::on_description(const wire::StreamDescription& d, std::string_view bytes,
-                           AnalyzerCache& scratch) {
+                           AnalyzerCache& scratch, std::uint64_t source) {
   std::string why;
   auto info = from_wire(d, &why);
   if (!info) {
@@ -134,7 +138,20 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   auto it = streams_.find(info->stream_id);
   if (it != streams_.end()) {
     StreamState& s = *it->second;
-    if (s.info == *info) {  // the same description in other bytes (e.g. fields reordered)
+    if (s.source != source) {
+      // Another sender for a live stream: a forger, or the real sender restarted on another
+      // port. Its own source silent for a second decides: then the new one takes over.
+      if (steady::now() - s.last_heard < std::chrono::seconds(1)) {
+        drop(DropReason::foreign_source, s.info.stream_id);
+        return;
+      }
+      if (s.info == *info) {  // the same session from a new port: rebind, keep the window
+        s.source = source;
+        s.last_heard = steady::now();
+        remember_description(s, bytes);
+        return;
+      }
+    } else if (s.info == *info) {  // the same description in other bytes (e.g. reordered)
       s.last_heard = steady::now();
       remember_description(s, bytes);
       return;
@@ -175,6 +192,7 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   }
   st->labeller =
       std::make_unique<Labeller>(model_, double(config_.pipeline.hop_frames) / info->rate_hz);
+  st->source = source;
   st->info = std::move(*info);
   remember_description(*st, bytes);
   st->profile = *profile;
@@ -196,8 +214,8 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   streams_.emplace(key, std::move(st));
 }
 
-void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns,
-                     AnalyzerCache& scratch) {
+void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, AnalyzerCache& scratch,
+                     std::uint64_t source) {
   auto it = streams_.find(f.stream_id());
   if (it == streams_.end() || it->second->info.session != f.session()) {
     drop(valid_stream_id(f.stream_id()) ? DropReason::no_description : DropReason::bad_stream_id,
@@ -205,6 +223,10 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns,
     return;
   }
   StreamState& s = *it->second;
+  if (s.source != source) {
+    drop(DropReason::foreign_source, s.info.stream_id);
+    return;
+  }
   if (auto why = validate_frame(f, s.info.joint_names.size())) {
     drop(*why, s.info.stream_id);
     return;

@@ -59,7 +59,12 @@ class Shard {
 
   /// One received message (Envelope bytes). `scratch`: the calling thread's analyzers (FFT
   /// buffers), used for whichever stream the message is for.
-  void ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch);
+  /// `source`: the sender (UdpReceiver::batch_sources(); 0 for ZeroMQ). A stream is bound to
+  /// the source of its description: messages for it from another source are dropped
+  /// (foreign_source) unless its own source has been silent for a second, when a description
+  /// from the new one takes the stream over (a sender restarted on another port).
+  void ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch,
+              std::uint64_t source = 0);
   /// Closes the streams silent for longer than the timeout ('ended', reason "timeout").
   void close_idle_streams();
   /// Closes every stream ('ended' with `reason`).
@@ -75,8 +80,9 @@ class Shard {
   struct StreamState;
   using Streams = std::unordered_map<std::string, std::unique_ptr<StreamState>>;
   void on_description(const wire::StreamDescription& d, std::string_view bytes,
-                      AnalyzerCache& scratch);
-  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, AnalyzerCache& scratch);
+                      AnalyzerCache& scratch, std::uint64_t source);
+  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, AnalyzerCache& scratch,
+                std::uint64_t source);
   void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
                       std::uint64_t receive_ns);
   void publish_ended(StreamState& s, const std::string& reason);

@@ -1,6 +1,8 @@
 #include "transport.hpp"
 
+#include <arpa/inet.h>
 #include <dirent.h>
+#include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -46,6 +48,22 @@ udp::endpoint parse_udp_endpoint(const std::string& hp) {
     return *res.begin();
   }
   return {addr, static_cast<unsigned short>(port)};
+}
+
+std::uint64_t source_key(const sockaddr_storage& a) noexcept {
+  if (a.ss_family == AF_INET) {
+    const auto& v4 = reinterpret_cast<const sockaddr_in&>(a);
+    return (std::uint64_t(1) << 48) | (std::uint64_t(ntohl(v4.sin_addr.s_addr)) << 16) |
+           ntohs(v4.sin_port);
+  }
+  if (a.ss_family == AF_INET6) {
+    const auto& v6 = reinterpret_cast<const sockaddr_in6&>(a);
+    std::uint64_t h = 1469598103934665603ull;  // FNV-1a over address and port
+    for (unsigned char c : v6.sin6_addr.s6_addr) h = (h ^ c) * 1099511628211ull;
+    h = (h ^ v6.sin6_port) * 1099511628211ull;
+    return h | (std::uint64_t(1) << 63);
+  }
+  return 2;  // some other family: one key for all of them
 }
 
 void check_zmq_endpoint(const std::string& ep) {
@@ -195,17 +213,23 @@ const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max)
   max = std::min<std::size_t>(max, 64);
   batch_buf_.resize(64 * kSlot);
   batch_.clear();
+  sources_.clear();
   mmsghdr msgs[64];
   iovec iov[64];
+  sockaddr_storage from[64];
   for (std::size_t i = 0; i < max; ++i) {
     iov[i] = {batch_buf_.data() + i * kSlot, kSlot};
     msgs[i] = {};
     msgs[i].msg_hdr.msg_iov = &iov[i];
     msgs[i].msg_hdr.msg_iovlen = 1;
+    msgs[i].msg_hdr.msg_name = &from[i];
+    msgs[i].msg_hdr.msg_namelen = sizeof from[i];
   }
   const int n = ::recvmmsg(socket_.native_handle(), msgs, unsigned(max), MSG_DONTWAIT, nullptr);
-  for (int i = 0; i < n; ++i)
+  for (int i = 0; i < n; ++i) {
     batch_.emplace_back(batch_buf_.data() + std::size_t(i) * kSlot, msgs[i].msg_len);
+    sources_.push_back(source_key(from[i]));
+  }
   return batch_;
 }
 

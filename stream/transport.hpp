@@ -1,4 +1,5 @@
 #pragma once
+#include <sys/socket.h>
 /// \file transport.hpp
 /// Sending and receiving datagrams / messages: UDP through Boost.Asio, ZeroMQ through cppzmq.
 /// Every class is a move-only RAII owner; sockets are used by the thread that owns them.
@@ -36,6 +37,10 @@ class Sink {
 [[nodiscard]] std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx,
                                                       const std::string& endpoint);
 
+/// A sender's address and port as one key: IPv4 (1 << 48 | address << 16 | port), IPv6 a hash
+/// of both with the top bit set; 0 is kept for "unknown" (ZeroMQ inputs).
+[[nodiscard]] std::uint64_t source_key(const sockaddr_storage& a) noexcept;
+
 /// A UDP socket bound to HOST:PORT, read without blocking. Port 0 picks a free port.
 /// The receive buffer is what rides out a stall of the reader: 32 MiB hold ~50000 datagrams of
 /// ~500 bytes, 0.85 s of 500 performers at 120 Hz (each takes ~0.65 KiB of kernel memory; 4 MiB,
@@ -53,6 +58,9 @@ class UdpReceiver {
   /// Up to `max` waiting datagrams at once (one recvmmsg system call on the Asio socket's
   /// descriptor), as views valid until the next call. Empty if none is waiting.
   [[nodiscard]] const std::vector<std::string_view>& receive_batch(std::size_t max = 64);
+  /// The sender of each datagram of the last receive_batch() (address and port as one key,
+  /// source_key(); never 0).
+  [[nodiscard]] const std::vector<std::uint64_t>& batch_sources() const { return sources_; }
   [[nodiscard]] int native_handle() { return socket_.native_handle(); }
   [[nodiscard]] unsigned short port() const { return socket_.local_endpoint().port(); }
   [[nodiscard]] std::string describe() const;
@@ -62,6 +70,7 @@ class UdpReceiver {
   boost::asio::ip::udp::socket socket_;
   std::vector<char> batch_buf_;  // receive_batch(): 64 slots of 64 KiB
   std::vector<std::string_view> batch_;
+  std::vector<std::uint64_t> sources_;
   int granted_ = 0;
 };
 

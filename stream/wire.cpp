@@ -30,6 +30,8 @@ const char* to_string(DropReason r) noexcept {
       return "duplicate";
     case DropReason::late:
       return "late";
+    case DropReason::foreign_source:
+      return "foreign_source";
     case DropReason::sequence_jump:
       return "sequence_jump";
     case DropReason::unroutable:

@@ -35,6 +35,7 @@ enum class DropReason : int {
   duplicate,        ///< a sequence number seen already
   late,             ///< older than the newest frame of the stream (out of order)
   sequence_jump,    ///< further ahead of the stream's newest frame than it can have been silent
+  foreign_source,   ///< for a stream bound to another sender (address and port)
   stream_cap,       ///< a new stream beyond --max-streams
   unroutable,       ///< the stream id protobuf parses is not the one read for routing
                     ///< (peek_stream_id gave up, e.g. on deeply nested unknown groups)

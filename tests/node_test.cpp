@@ -1031,3 +1031,55 @@ TEST(Node, AnAbsurdSequenceJumpIsNotAdopted) {
   node.ingest(frame(c, 20, 19 + 90).SerializeAsString(), ks::now_ns());
   EXPECT_EQ(node.counters().frames_in, 21u);
 }
+
+// Anyone who reached the UDP port could take over a performer: a forged description with the
+// victim's id and a new session restarted the stream (10 forged in 2 s: 6 restarts). A stream
+// is now bound to the sender of its description: other senders are refused while it is alive,
+// and a sender that really restarts on a new port is taken back once its old port is quiet.
+TEST(Node, AStreamIsBoundToItsSender) {
+  ks::NodeConfig cfg;
+  cfg.pipeline.window_s = 1.0;
+  NodeHarness h(cfg);
+  const std::string where = h.node().udp_endpoints()[0].substr(4);
+  auto forger = ks::make_udp_sink(where);
+  SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
+  h.send(description(c.info));
+  std::this_thread::sleep_for(20ms);
+  SentClip forged = c;
+  forged.info.session = 666;
+  for (std::uint64_t f = 0; f < 60; ++f) {
+    h.send(frame(c, f, f));
+    if (f % 6 == 0) {  // forged descriptions, and frames with the victim's session
+      std::string b;
+      description(forged.info).SerializeToString(&b);
+      ASSERT_TRUE(forger->send(b));
+      frame(c, f, f + 1000).SerializeToString(&b);
+      ASSERT_TRUE(forger->send(b));
+    }
+    std::this_thread::sleep_for(1ms);
+  }
+  h.wait_updates("victim", 57);
+  EXPECT_EQ(h.of("victim").size(), 57u);  // every honest frame analysed, in one session
+  EXPECT_EQ(h.drops(ks::DropReason::foreign_source), 20u);
+  EXPECT_EQ(h.node().counters().streams_closed, 0u);
+  for (const auto& u : h.of("victim")) EXPECT_EQ(u.session(), 1u);
+
+  // The real sender restarts on another port after 1.2 s of silence: taken back.
+  std::this_thread::sleep_for(1200ms);
+  auto restarted = ks::make_udp_sink(where);
+  SentClip again = c;
+  again.info.session = 2;
+  std::string b;
+  description(again.info).SerializeToString(&b);
+  ASSERT_TRUE(restarted->send(b));
+  std::this_thread::sleep_for(20ms);
+  for (std::uint64_t f = 0; f < 10; ++f) {
+    frame(again, f, f).SerializeToString(&b);
+    ASSERT_TRUE(restarted->send(b));
+  }
+  h.wait_updates("victim", 57 + 7);
+  const auto ups = h.of("victim");
+  ASSERT_EQ(ups.size(), 64u);
+  EXPECT_EQ(ups.back().session(), 2u);
+  EXPECT_EQ(h.node().counters().streams_closed, 1u);  // the old session ended (restart)
+}
