@@ -65,14 +65,7 @@ int cmd_dashboard(cli::Args& args) {
   for (const auto& o : cfg.osc) std::printf("osc %s\n", o.c_str());
   std::fflush(stdout);
   std::fprintf(stderr, "kinespec dashboard: following %s\n", cfg.node.c_str());
-  std::thread timer;
-  if (duration >= 0)
-    timer = std::thread([duration] {
-      const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
-      while (!stop_requested().load() && std::chrono::steady_clock::now() < end)
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      stop_requested() = true;
-    });
+  std::thread timer = stop_after(duration);
   d.run(stop_requested());
   if (timer.joinable()) timer.join();
   const auto& c = d.counters();

@@ -117,15 +117,7 @@ int cmd_node(cli::Args& args) {
               "node: listening on" + where + ", publishing on " + node.pub_endpoint() + ", model " +
                   model_path +
                   (cfg.record_path.empty() ? "" : ", recording to " + cfg.record_path));
-  std::thread timer;
-  if (duration >= 0) {
-    timer = std::thread([duration] {
-      const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration);
-      while (!stop_requested().load() && std::chrono::steady_clock::now() < end)
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      stop_requested() = true;
-    });
-  }
+  std::thread timer = stop_after(duration);
   node.run(stop_requested());
   if (timer.joinable()) timer.join();
   const auto& c = node.counters();

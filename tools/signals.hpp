@@ -1,7 +1,9 @@
 #pragma once
 // SIGINT / SIGTERM -> a stop flag that long-running subcommands poll.
 #include <atomic>
+#include <chrono>
 #include <csignal>
+#include <thread>
 
 namespace kinespec::tools {
 
@@ -17,6 +19,18 @@ inline void install_stop_handlers() {
   };
   std::signal(SIGINT, handler);
   std::signal(SIGTERM, handler);
+}
+
+/// --duration S: a thread that sets stop_requested() after `duration_s` seconds (none if < 0).
+/// Join it after the work stopped (it ends at once when the stop came from elsewhere).
+[[nodiscard]] inline std::thread stop_after(double duration_s) {
+  if (duration_s < 0) return {};
+  return std::thread([duration_s] {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration_s);
+    while (!stop_requested().load() && std::chrono::steady_clock::now() < end)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    stop_requested() = true;
+  });
 }
 
 }  // namespace kinespec::tools
