@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import unittest
 
@@ -195,6 +196,46 @@ class HostileSenders(unittest.TestCase):
         self.assertEqual(code, 0, err)
         self.assertLess(rss_kb, 90 * 1024, f"node RSS {rss_kb} kB after 3 x 96 MiB messages")
         self.assertEqual(len(out.splitlines()), 20)
+
+
+class Recorder(unittest.TestCase):
+    def test_bytes_as_received_and_sigint_under_a_flood(self):
+        """The recorder re-serialised what it got (an unknown field a newer sender adds was
+        lost) and, under a continuous flood, never left its drain loop to see SIGINT."""
+        with tempfile.TemporaryDirectory() as d:
+            out = os.path.join(d, "flood.kspec")
+            port = free_port(socket.SOCK_DGRAM)
+            rec = subprocess.Popen([KINESPEC, "record", "--udp", f"127.0.0.1:{port}", "-o", out],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            time.sleep(0.5)
+            # a frame envelope with an unknown field 99 (varint 7) inside the frame
+            frame = bytes([0x0A, 1, ord("s"), 0x18, 5]) + bytes([0x98, 0x06, 7])
+            env = bytes([0x12, len(frame)]) + frame
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            stop_flood = threading.Event()
+
+            def flood():
+                while not stop_flood.is_set():
+                    for _ in range(200):
+                        s.sendto(env, ("127.0.0.1", port))
+            threads = [threading.Thread(target=flood) for _ in range(2)]
+            for t in threads:
+                t.start()
+            time.sleep(1.0)
+            t0 = time.monotonic()
+            rec.send_signal(2)
+            try:
+                rec.communicate(timeout=5)
+                took = time.monotonic() - t0
+            finally:
+                stop_flood.set()
+                for t in threads:
+                    t.join()
+            self.assertEqual(rec.returncode, 0)
+            self.assertLess(took, 0.5)
+            with open(out, "rb") as f:
+                data = f.read()
+            self.assertGreater(data.count(env), 1000)  # every record holds the bytes as sent
 
 
 if __name__ == "__main__":

@@ -16,9 +16,10 @@ constexpr const char* kHelp =
                        [--duration S] [--quiet]
 
 Writes every description and frame received, with its receive time, to FILE: an append-only
-.kspec file of length-delimited protobuf records (proto/README.md). Each record is written as it
-arrives, so SIGINT/SIGTERM leave a complete recording up to the last frame received, and a crash
-leaves one readable up to its last whole record. `kinespec replay FILE` plays it back with the
+.kspec file of length-delimited protobuf records (proto/README.md), each holding a message's
+bytes exactly as received. What arrives is written once per receive round (at most 50 ms
+after it arrived), so SIGINT/SIGTERM, answered within that round even under a flood, leave a
+complete recording, and a crash one readable up to its last whole record. `kinespec replay FILE` plays it back with the
 recorded timing. Messages that are not kinespec envelopes are counted and not recorded.
 
   --udp HOST:PORT     receive UDP datagrams on HOST:PORT (bind)
@@ -87,7 +88,7 @@ int cmd_record(cli::Args& args) {
       ++drops[std::size_t(*why)];
       return;
     }
-    writer.append(t, env);
+    writer.add(t, bytes);  // the bytes as received (re-serialising dropped unknown fields)
     if (env.has_frame())
       ++frames;
     else
@@ -99,21 +100,25 @@ int cmd_record(cli::Args& args) {
         std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration))
       break;
     poller.wait(50);
+    // Bounded batches per round (a continuous flood kept the old drain-until-empty loop from
+    // ever seeing SIGINT), written with one write() a round.
     for (std::size_t i = 0; i < zp.size(); ++i) {
       if (!poller.readable(i)) continue;
       zmq::message_t m;
-      while (zp[i]->recv(m, zmq::recv_flags::dontwait))
+      for (int n = 0; n < 4096 && zp[i]->recv(m, zmq::recv_flags::dontwait); ++n)
         handle(std::string_view(static_cast<const char*>(m.data()), m.size()));
     }
     for (std::size_t i = 0; i < udp.size(); ++i) {
       if (!poller.readable(zp.size() + i)) continue;
-      while (true) {
+      for (int n = 0; n < 64; ++n) {
         const auto& batch = udp[i]->receive_batch();
-        if (batch.empty()) break;
         for (const auto d : batch) handle(d);
+        if (batch.size() < 64) break;
       }
     }
+    writer.flush();
   }
+  writer.flush();
   writer.sync();
   if (!quiet) {
     std::string d;
