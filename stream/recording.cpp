@@ -48,6 +48,7 @@ void RecordingWriter::append(std::uint64_t t, const wire::Envelope& env) {
     }
     done += std::size_t(n);
   }
+  bytes_ += buf_.size();
   ++records_;
 }
 
@@ -66,6 +67,7 @@ void RecordingWriter::add(std::uint64_t t, std::string_view envelope) {
 }
 
 void RecordingWriter::flush() {
+  bytes_ += pending_.size();
   std::size_t done = 0;
   while (done < pending_.size()) {
     const ssize_t n = ::write(fd_, pending_.data() + done, pending_.size() - done);

@@ -38,6 +38,8 @@ class RecordingWriter {
   /// fsync()s the file.
   void sync();
   [[nodiscard]] std::uint64_t records() const noexcept { return records_; }
+  /// The file's size once everything added is flushed (magic included).
+  [[nodiscard]] std::uint64_t bytes() const noexcept { return bytes_ + pending_.size(); }
 
  private:
   int fd_ = -1;
@@ -45,6 +47,7 @@ class RecordingWriter {
   std::string buf_, pending_;
   wire::RecordEntry entry_;
   std::uint64_t records_ = 0;
+  std::uint64_t bytes_ = sizeof kRecordingMagic;  // written so far
 };
 
 struct Recording {

@@ -238,6 +238,45 @@ class Recorder(unittest.TestCase):
             self.assertGreater(data.count(env), 1000)  # every record holds the bytes as sent
 
 
+    def test_max_bytes_rotates_and_keeps_everything(self):
+        def records(path):
+            with open(path, "rb") as f:
+                b = f.read()
+            self.assertEqual(b[:8], b"KSPECRC1")
+            i, n = 8, 0
+            while i < len(b):
+                length, shift = 0, 0
+                while True:
+                    c = b[i]; i += 1
+                    length |= (c & 0x7F) << shift; shift += 7
+                    if not c & 0x80:
+                        break
+                i += length
+                n += 1
+            self.assertEqual(i, len(b))
+            return n, len(b)
+        with tempfile.TemporaryDirectory() as d:
+            out = os.path.join(d, "r.kspec")
+            port = free_port(socket.SOCK_DGRAM)
+            rec = subprocess.Popen([KINESPEC, "record", "--udp", f"127.0.0.1:{port}", "-o", out, "--max-bytes", "300000"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            time.sleep(0.5)
+            r = run("replay", REHEARSAL, "--udp", f"127.0.0.1:{port}", "--speed", "8", "--quiet")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            time.sleep(0.3)
+            rec.send_signal(2)
+            _, err = rec.communicate(timeout=10)
+            files = sorted(f for f in os.listdir(d))
+            self.assertGreaterEqual(len(files), 4, files)  # 1.35 MB in files of ~300 kB
+            total = 0
+            for f in files:
+                n, size = records(os.path.join(d, f))
+                total += n
+                self.assertLess(size, 300000 + 64 * 1024, f)  # at most one round past the limit
+            self.assertEqual(total, 3660, err)
+            self.assertIn("3660 records", err)
+
+
 if __name__ == "__main__":
     KINESPEC = sys.argv.pop(1)
     unittest.main(verbosity=2)

@@ -26,6 +26,8 @@ recorded timing. Messages that are not kinespec envelopes are counted and not re
   --zmq ENDPOINT      ZeroMQ PULL bound to ENDPOINT (senders: kinespec replay --zmq)
   --zmq-sub ENDPOINT  ZeroMQ SUB connected to ENDPOINT (a sender's PUB)
   -o, --output FILE   the recording to write (replaced if it exists)
+  --max-bytes N       start a new file when one reaches N bytes: FILE, then FILE.1, FILE.2, ...
+                      (each a complete recording; none is ever deleted)
   --duration S        stop after S seconds (default: until SIGINT/SIGTERM)
   --quiet             no start/summary lines
 )";
@@ -43,6 +45,9 @@ int cmd_record(cli::Args& args) {
   const auto out = args.value("output");
   if (!out) throw cli::UsageError("-o FILE is required");
   const double duration = args.number_or("duration", -1);
+  const long long max_bytes = args.integer_or("max-bytes", 0);
+  if (max_bytes < 0 || (max_bytes > 0 && max_bytes < 4096))
+    throw cli::UsageError("--max-bytes must be at least 4096");
   const bool quiet = args.flag("quiet");
   args.finish();
   if (udps.empty() && pulls.empty() && subs.empty())
@@ -67,7 +72,16 @@ int cmd_record(cli::Args& args) {
     stream::connect_socket(*zs.back(), s);
     where.push_back("zmq sub " + s);
   }
-  stream::RecordingWriter writer(*out);
+  auto writer_ptr = std::make_unique<stream::RecordingWriter>(*out);
+  std::uint64_t records_before = 0;  // in the files already closed
+  int file_no = 0;
+  auto rotate = [&] {
+    if (max_bytes <= 0 || writer_ptr->bytes() < std::uint64_t(max_bytes)) return;
+    writer_ptr->flush();
+    writer_ptr->sync();
+    records_before += writer_ptr->records();
+    writer_ptr = std::make_unique<stream::RecordingWriter>(*out + "." + std::to_string(++file_no));
+  };
   if (!quiet) {
     std::string w;
     for (const auto& x : where) w += (w.empty() ? "" : ", ") + x;
@@ -88,7 +102,7 @@ int cmd_record(cli::Args& args) {
       ++drops[std::size_t(*why)];
       return;
     }
-    writer.add(t, bytes);  // the bytes as received (re-serialising dropped unknown fields)
+    writer_ptr->add(t, bytes);  // the bytes as received (re-serialising dropped unknown fields)
     if (env.has_frame())
       ++frames;
     else
@@ -116,10 +130,11 @@ int cmd_record(cli::Args& args) {
         if (batch.size() < 64) break;
       }
     }
-    writer.flush();
+    writer_ptr->flush();
+    rotate();
   }
-  writer.flush();
-  writer.sync();
+  writer_ptr->flush();
+  writer_ptr->sync();
   if (!quiet) {
     std::string d;
     for (std::size_t r = 0; r < drops.size(); ++r)
@@ -127,8 +142,9 @@ int cmd_record(cli::Args& args) {
         d += " " + std::string(stream::to_string(stream::DropReason(r))) + "=" +
              std::to_string(drops[r]);
     std::fprintf(stderr, "record: %llu records (%llu frames, %llu descriptions) -> %s%s%s\n",
-                 (unsigned long long)writer.records(), (unsigned long long)frames,
-                 (unsigned long long)descriptions, out->c_str(),
+                 (unsigned long long)(records_before + writer_ptr->records()),
+                 (unsigned long long)frames, (unsigned long long)descriptions,
+                 (file_no ? *out + " .. " + *out + "." + std::to_string(file_no) : *out).c_str(),
                  d.empty() ? "" : "; not recorded:", d.c_str());
   }
   return 0;
