@@ -27,34 +27,15 @@ RecordingWriter::~RecordingWriter() {
 }
 
 RecordingWriter::RecordingWriter(RecordingWriter&& o) noexcept
-    : fd_(std::exchange(o.fd_, -1)), path_(std::move(o.path_)), records_(o.records_) {}
-
-void RecordingWriter::append(std::uint64_t t, const wire::Envelope& env) {
-  entry_.Clear();
-  entry_.set_receive_time_ns(t);
-  *entry_.mutable_envelope() = env;
-  const std::size_t len = entry_.ByteSizeLong();
-  buf_.clear();
-  append_varint(buf_, len);
-  const std::size_t head = buf_.size();
-  buf_.resize(head + len);
-  entry_.SerializeWithCachedSizesToArray(reinterpret_cast<std::uint8_t*>(buf_.data() + head));
-  std::size_t done = 0;
-  while (done < buf_.size()) {
-    const ssize_t n = ::write(fd_, buf_.data() + done, buf_.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw std::runtime_error(path_ + ": write failed: " + std::strerror(errno));
-    }
-    done += std::size_t(n);
-  }
-  bytes_ += buf_.size();
-  ++records_;
-}
+    : fd_(std::exchange(o.fd_, -1)),
+      path_(std::move(o.path_)),
+      pending_(std::move(o.pending_)),
+      records_(o.records_),
+      bytes_(o.bytes_) {}
 
 void RecordingWriter::add(std::uint64_t t, std::string_view envelope) {
   // RecordEntry by hand: field 1 (varint) receive_time_ns, field 2 (bytes) the envelope as is
-  std::string& head = buf_;  // reused: no allocation in steady state
+  std::string& head = head_;  // reused: no allocation in steady state
   head.clear();
   head.push_back(0x08);
   append_varint(head, t);

@@ -2,9 +2,10 @@
 /// \file recording.hpp
 /// .kspec recordings: the 8-byte magic "KSPECRC1", then records, each a varint length followed
 /// by that many bytes of a wire::RecordEntry (receive time + the envelope as received).
-/// Append-only; each record is handed to the kernel with one write() as it arrives, so a
-/// recorder killed at any point leaves every record received before the last one intact, and at
-/// worst a torn last record, which the reader reports and skips.
+/// Append-only; the records added are handed to the kernel with one write() per flush() (the
+/// node and the recorder flush once per receive round), so a recorder killed at any point
+/// leaves every record of the rounds before intact, and at worst a torn last record, which the
+/// reader reports and skips.
 
 #include <cstdint>
 #include <string>
@@ -28,8 +29,6 @@ class RecordingWriter {
   RecordingWriter(const RecordingWriter&) = delete;
   RecordingWriter& operator=(const RecordingWriter&) = delete;
 
-  /// Appends one record (one write() call). Throws std::runtime_error on an I/O error.
-  void append(std::uint64_t receive_time_ns, const wire::Envelope& env);
   /// Adds one record holding `envelope` (the serialised Envelope exactly as received) to a
   /// buffer that flush() writes with one write() call.
   void add(std::uint64_t receive_time_ns, std::string_view envelope);
@@ -44,8 +43,7 @@ class RecordingWriter {
  private:
   int fd_ = -1;
   std::string path_;
-  std::string buf_, pending_;
-  wire::RecordEntry entry_;
+  std::string head_, pending_;
   std::uint64_t records_ = 0;
   std::uint64_t bytes_ = sizeof kRecordingMagic;  // written so far
 };
