@@ -31,7 +31,9 @@ void to_frame(std::span<const T> world, const std::array<int, kMajorJoints>& idx
   const Eigen::Matrix3d rt = rotation.transpose() / height;
   for (std::size_t i = 0; i < kMajorJoints; ++i) {
     const std::size_t j = 3 * static_cast<std::size_t>(idx[i]);
-    const Eigen::Vector3d p(double(world[j]), double(world[j + 1]), double(world[j + 2]));
+    // (static_cast, not double(x): `p(double(world[j]), ...)` declares a function to clang)
+    const Eigen::Vector3d p(static_cast<double>(world[j]), static_cast<double>(world[j + 1]),
+                            static_cast<double>(world[j + 2]));
     const Eigen::Vector3d l = rt * (p - origin);
     out[3 * i] = l.x();
     out[3 * i + 1] = l.y();
