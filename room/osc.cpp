@@ -36,7 +36,8 @@ OscOut::OscOut(OscOut&& o) noexcept
 
 bool OscOut::send(const wire::FeatureUpdate& u, std::chrono::steady_clock::time_point now) {
   const std::string base = "/kinespec/" + u.stream_id();
-  lo_bundle b = lo_bundle_new(LO_TT_IMMEDIATE);
+  lo_timetag immediately{0, 1};  // LO_TT_IMMEDIATE, a C compound literal C++ lacks
+  lo_bundle b = lo_bundle_new(immediately);
   if (u.ended()) {
     last_.erase(u.stream_id());
     lo_message m = lo_message_new();
