@@ -8,6 +8,7 @@ add_library(kinespec_stream
   shard.cpp
   training.cpp
   performer.cpp
+  crc32c.cpp
   recording.cpp
   replay.cpp
   transport.cpp

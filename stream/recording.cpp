@@ -9,9 +9,92 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "crc32c.hpp"
 #include "wire.hpp"
 
 namespace kinespec::stream {
+namespace {
+
+void put_u32(std::string& out, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+}
+
+std::uint32_t get_u32(const char* p) {
+  std::uint32_t v = 0;
+  for (int i = 0; i < 4; ++i) v |= std::uint32_t(static_cast<unsigned char>(p[i])) << (8 * i);
+  return v;
+}
+
+std::string_view marker() { return {kRecordMarker, sizeof kRecordMarker}; }
+
+/// Version 2: what is wrong with the record at `pos` (empty if it is whole, then `len` is its
+/// payload length and `e` holds it).
+std::string check_record(std::string_view d, std::size_t pos, std::uint32_t& len,
+                         wire::RecordEntry& e) {
+  const std::size_t left = d.size() - pos;
+  if (left < kRecordHeaderBytes) return "torn record header (" + std::to_string(left) + " bytes)";
+  if (d.substr(pos, 4) != marker()) return "no record marker";
+  len = get_u32(d.data() + pos + 4);
+  if (len > kMaxRecordPayload)
+    return "length " + std::to_string(len) + " over the limit of " +
+           std::to_string(kMaxRecordPayload);
+  if (len > left - kRecordHeaderBytes)
+    return "torn record (" + std::to_string(len) + " bytes announced, " +
+           std::to_string(left - kRecordHeaderBytes) + " left)";
+  const std::uint32_t crc = crc32c(d.substr(pos + 12, len), crc32c(d.substr(pos + 4, 4)));
+  if (crc != get_u32(d.data() + pos + 8)) return "checksum mismatch";
+  if (!e.ParseFromArray(d.data() + pos + 12, static_cast<int>(len)))
+    return "checksum right but not a RecordEntry";
+  return {};
+}
+
+void parse_v2(std::string_view d, Recording& rec) {
+  std::size_t pos = sizeof kRecordingMagic;
+  while (pos < d.size()) {
+    std::uint32_t len = 0;
+    wire::RecordEntry e;
+    std::string what = check_record(d, pos, len, e);
+    if (what.empty()) {
+      rec.entries.push_back(std::move(e));
+      pos += kRecordHeaderBytes + len;
+      continue;
+    }
+    // Resynchronise: the next place where a marker starts a whole record.
+    DamagedRange r{pos, d.size(), rec.entries.size(), std::move(what)};
+    for (std::size_t at = d.find(marker(), pos + 1); at != std::string_view::npos;
+         at = d.find(marker(), at + 1)) {
+      if (check_record(d, at, len, e).empty()) {
+        r.end = at;
+        break;
+      }
+    }
+    pos = r.end;
+    rec.damaged.push_back(std::move(r));
+  }
+}
+
+void parse_v1(std::string_view d, Recording& rec) {
+  std::size_t pos = sizeof kRecordingMagicV1;
+  while (pos < d.size()) {
+    const std::size_t start = pos;
+    std::uint64_t len = 0;
+    auto fail = [&](std::string what) {
+      rec.damaged.push_back({start, d.size(), rec.entries.size(),
+                             std::move(what) + " (version 1 has no record markers: nothing "
+                                               "after it can be found)"});
+    };
+    if (!read_varint(d, pos, len)) return fail("torn length prefix");
+    if (len > d.size() - pos)
+      return fail("torn record (" + std::to_string(len) + " bytes announced, " +
+                  std::to_string(d.size() - pos) + " left)");
+    wire::RecordEntry e;
+    if (!e.ParseFromArray(d.data() + pos, static_cast<int>(len))) return fail("does not parse");
+    rec.entries.push_back(std::move(e));
+    pos += len;
+  }
+}
+
+}  // namespace
 
 RecordingWriter::RecordingWriter(const std::string& path) : path_(path) {
   fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -41,7 +124,13 @@ void RecordingWriter::add(std::uint64_t t, std::string_view envelope) {
   append_varint(head, t);
   head.push_back(0x12);
   append_varint(head, envelope.size());
-  append_varint(pending_, head.size() + envelope.size());
+  const auto n = static_cast<std::uint32_t>(head.size() + envelope.size());
+  const std::size_t at = pending_.size();
+  pending_.append(kRecordMarker, sizeof kRecordMarker);
+  put_u32(pending_, n);
+  const std::string_view length_bytes = std::string_view(pending_).substr(at + 4, 4);
+  const std::uint32_t crc = crc32c(envelope, crc32c(head, crc32c(length_bytes)));
+  put_u32(pending_, crc);
   pending_ += head;
   pending_.append(envelope.data(), envelope.size());
   ++records_;
@@ -65,54 +154,48 @@ void RecordingWriter::sync() {
   if (fd_ >= 0) ::fsync(fd_);
 }
 
+std::vector<std::string> Recording::problems(const std::string& name) const {
+  std::vector<std::string> out;
+  std::uint64_t skipped = 0;
+  for (const auto& r : damaged) {
+    skipped += r.end - r.begin;
+    out.push_back(name + ": bytes " + std::to_string(r.begin) + ".." + std::to_string(r.end) +
+                  " damaged (" + std::to_string(r.end - r.begin) + " bytes, after record " +
+                  std::to_string(r.records_before) + "): " + r.what +
+                  (r.end < file_bytes ? "; resumed at the next whole record"
+                                      : "; nothing readable after it"));
+  }
+  if (!damaged.empty())
+    out.push_back(name + ": " + std::to_string(damaged.size()) + " damaged range(s), " +
+                  std::to_string(skipped) + " bytes skipped; " + std::to_string(entries.size()) +
+                  " whole records read");
+  return out;
+}
+
+Recording parse_recording(std::string_view d, const std::string& name) {
+  Recording rec;
+  rec.file_bytes = d.size();
+  if (d.size() >= 8 && d.substr(0, 8) == std::string_view(kRecordingMagic, 8)) {
+    rec.version = 2;
+    parse_v2(d, rec);
+  } else if (d.size() >= 8 && d.substr(0, 8) == std::string_view(kRecordingMagicV1, 8)) {
+    rec.version = 1;
+    parse_v1(d, rec);
+  } else if (d.size() >= 8 && d.substr(0, 7) == "KSPECRC") {
+    throw std::runtime_error(name + ": kinespec recording of unknown version '" +
+                             std::string(1, d[7]) + "' (this build reads 1 and 2)");
+  } else {
+    throw std::runtime_error(name + ": not a kinespec recording (no KSPECRC header)");
+  }
+  return rec;
+}
+
 Recording read_recording(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot open");
   std::stringstream ss;
   ss << in.rdbuf();
-  const std::string data = ss.str();
-  if (data.size() < sizeof kRecordingMagic ||
-      std::memcmp(data.data(), kRecordingMagic, sizeof kRecordingMagic) != 0)
-    throw std::runtime_error(path + ": not a kinespec recording (no KSPECRC1 magic)");
-  Recording rec;
-  std::size_t pos = sizeof kRecordingMagic;
-  while (pos < data.size()) {
-    const std::size_t start = pos;
-    std::uint64_t len = 0;
-    int shift = 0;
-    bool ok = false;
-    while (pos < data.size() && shift < 64) {
-      const auto b = static_cast<unsigned char>(data[pos++]);
-      len |= std::uint64_t(b & 0x7f) << shift;
-      shift += 7;
-      if (!(b & 0x80)) {
-        ok = true;
-        break;
-      }
-    }
-    auto problem = [&](const std::string& what) {
-      rec.tail_problem = path + ": record " + std::to_string(rec.entries.size() + 1) + " at byte " +
-                         std::to_string(start) + ": " + what + "; " +
-                         std::to_string(rec.entries.size()) + " whole records before it were read";
-    };
-    if (!ok) {
-      problem("torn length prefix");
-      break;
-    }
-    if (len > data.size() - pos) {
-      problem("torn record (" + std::to_string(len) + " bytes announced, " +
-              std::to_string(data.size() - pos) + " left)");
-      break;
-    }
-    wire::RecordEntry e;
-    if (!e.ParseFromArray(data.data() + pos, static_cast<int>(len))) {
-      problem("does not parse");
-      break;
-    }
-    rec.entries.push_back(std::move(e));
-    pos += len;
-  }
-  return rec;
+  return parse_recording(ss.str(), path);
 }
 
 }  // namespace kinespec::stream

@@ -1,11 +1,20 @@
 #pragma once
 /// \file recording.hpp
-/// .kspec recordings: the 8-byte magic "KSPECRC1", then records, each a varint length followed
-/// by that many bytes of a wire::RecordEntry (receive time + the envelope as received).
+/// .kspec recordings. A file is an 8-byte header, "KSPECRC" followed by the format version as
+/// one ASCII digit, then records.
+///
+/// Version 2 (written since 0.3): each record is
+///   marker "\xE5kR\x1D" (4 bytes) | payload length (u32 LE) | CRC-32C of length+payload (u32 LE)
+///   | payload: a wire::RecordEntry (receive time + the envelope exactly as received).
+/// The marker and checksum let a reader step over a damaged record: it reports the damaged byte
+/// range and resumes at the next record whose marker, length and checksum agree.
+///
+/// Version 1: each record a base-128 varint length and the RecordEntry; no checksum, so a reader
+/// stops at the first record that does not parse. Still read (old recordings replay).
+///
 /// Append-only; the records added are handed to the kernel with one write() per flush() (the
 /// node and the recorder flush once per receive round), so a recorder killed at any point
-/// leaves every record of the rounds before intact, and at worst a torn last record, which the
-/// reader reports and skips.
+/// leaves every record of the rounds before intact, and at worst a torn last record.
 
 #include <cstdint>
 #include <string>
@@ -16,12 +25,17 @@
 
 namespace kinespec::stream {
 
-inline constexpr char kRecordingMagic[8] = {'K', 'S', 'P', 'E', 'C', 'R', 'C', '1'};
+inline constexpr char kRecordingMagicV1[8] = {'K', 'S', 'P', 'E', 'C', 'R', 'C', '1'};
+inline constexpr char kRecordingMagic[8] = {'K', 'S', 'P', 'E', 'C', 'R', 'C', '2'};
+inline constexpr char kRecordMarker[4] = {'\xE5', 'k', 'R', '\x1D'};
+inline constexpr std::size_t kRecordHeaderBytes = 12;  ///< marker, length, checksum
+/// A record longer than this is damage (an envelope is at most wire::kMaxMessageBytes).
+inline constexpr std::uint32_t kMaxRecordPayload = 1u << 20;
 
 /// Owns the file descriptor (move-only). Not thread-safe.
 class RecordingWriter {
  public:
-  /// Creates or truncates `path` and writes the magic. Throws std::runtime_error naming the path.
+  /// Creates or truncates `path` and writes the header. Throws std::runtime_error naming the path.
   explicit RecordingWriter(const std::string& path);
   ~RecordingWriter();
   RecordingWriter(RecordingWriter&& o) noexcept;
@@ -37,7 +51,7 @@ class RecordingWriter {
   /// fsync()s the file.
   void sync();
   [[nodiscard]] std::uint64_t records() const noexcept { return records_; }
-  /// The file's size once everything added is flushed (magic included).
+  /// The file's size once everything added is flushed (header included).
   [[nodiscard]] std::uint64_t bytes() const noexcept { return bytes_ + pending_.size(); }
 
  private:
@@ -48,15 +62,30 @@ class RecordingWriter {
   std::uint64_t bytes_ = sizeof kRecordingMagic;  // written so far
 };
 
-struct Recording {
-  std::vector<wire::RecordEntry> entries;
-  /// Empty if the file ended cleanly; otherwise what was wrong at the end ("torn record at byte
-  /// N: ..."). The entries before it are complete.
-  std::string tail_problem;
+/// A byte range [begin, end) of a recording that held no readable record.
+struct DamagedRange {
+  std::uint64_t begin = 0, end = 0;
+  std::size_t records_before = 0;  ///< whole records read before it
+  std::string what;                ///< why the record at `begin` was refused
 };
 
-/// Reads a whole recording. Throws std::runtime_error if the file cannot be opened or does not
-/// start with the magic; a torn or corrupt tail is reported in tail_problem, not thrown.
+struct Recording {
+  int version = 0;
+  std::uint64_t file_bytes = 0;
+  std::vector<wire::RecordEntry> entries;
+  /// Every damaged range, in file order (empty for an intact file). In version 1 only the last
+  /// can be damaged: the reader cannot find records after it.
+  std::vector<DamagedRange> damaged;
+  /// One line per damaged range and a summary, each starting with `name` (empty if intact).
+  [[nodiscard]] std::vector<std::string> problems(const std::string& name) const;
+};
+
+/// Parses a recording held in memory; `name` (the file's path) only names it in errors. Throws
+/// std::runtime_error if the header is not a kinespec recording of a known version; damage after
+/// the header is reported in `damaged`, never thrown.
+[[nodiscard]] Recording parse_recording(std::string_view bytes, const std::string& name);
+
+/// Reads and parses a whole file. Throws std::runtime_error if it cannot be opened.
 [[nodiscard]] Recording read_recording(const std::string& path);
 
 }  // namespace kinespec::stream

@@ -158,15 +158,7 @@ struct WireReader {
   std::string_view b;
   std::size_t i = 0;
   bool done() const { return i >= b.size(); }
-  bool varint(std::uint64_t& v) {
-    v = 0;
-    for (int shift = 0; shift < 64 && i < b.size(); shift += 7) {
-      const auto c = static_cast<unsigned char>(b[i++]);
-      v |= std::uint64_t(c & 0x7f) << shift;
-      if (!(c & 0x80)) return true;
-    }
-    return false;
-  }
+  bool varint(std::uint64_t& v) { return read_varint(b, i, v); }
   bool bytes(std::string_view& out) {
     std::uint64_t n;
     if (!varint(n) || n > b.size() - i) return false;
@@ -233,6 +225,16 @@ std::string_view peek_stream_id(std::string_view bytes) noexcept {
     }
   }
   return id;
+}
+
+bool read_varint(std::string_view b, std::size_t& pos, std::uint64_t& v) noexcept {
+  v = 0;
+  for (int shift = 0; shift < 64 && pos < b.size(); shift += 7) {
+    const auto c = static_cast<unsigned char>(b[pos++]);
+    v |= std::uint64_t(c & 0x7f) << shift;
+    if (!(c & 0x80)) return true;
+  }
+  return false;
 }
 
 void append_varint(std::string& out, std::uint64_t v) {

@@ -101,6 +101,10 @@ void to_wire(const FrameData& f, wire::SkeletonFrame* out);
 /// recording length prefixes, the publish time appended to a batched update).
 void append_varint(std::string& out, std::uint64_t v);
 
+/// Reads a base-128 varint at b[pos], advancing pos. False (pos unspecified) if b ends first or
+/// the varint is longer than 10 bytes.
+[[nodiscard]] bool read_varint(std::string_view b, std::size_t& pos, std::uint64_t& v) noexcept;
+
 /// CLOCK_REALTIME in ns since the epoch (the clock of capture / receive / publish stamps).
 [[nodiscard]] std::uint64_t now_ns() noexcept;
 

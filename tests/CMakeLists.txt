@@ -47,3 +47,7 @@ add_test(NAME dashboard COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/d
 set_tests_properties(dashboard PROPERTIES TIMEOUT 180)
 add_test(NAME install COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/install_test.py ${CMAKE_BINARY_DIR})
 set_tests_properties(install PROPERTIES TIMEOUT 120)
+
+add_executable(recording_tests recording_test.cpp)
+target_link_libraries(recording_tests PRIVATE kinespec::stream GTest::gtest_main)
+gtest_discover_tests(recording_tests DISCOVERY_TIMEOUT 60)

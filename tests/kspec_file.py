@@ -1,16 +1,67 @@
-"""Reads .kspec recordings independently of the C++ reader (magic, varint length, RecordEntry),
-for the tests. Needs the generated module kinespec_pb2 on sys.path."""
-import kinespec_pb2 as pb
+"""Reads and writes .kspec recordings independently of the C++ code, for the tests. Version 2:
+header KSPECRC2, records of marker | u32 LE length | u32 LE CRC-32C(length + payload) | payload
+(a RecordEntry). Version 1: header KSPECRC1, records of varint length | RecordEntry. Needs the
+generated module kinespec_pb2 on sys.path for read()."""
+import struct
 
-MAGIC = b"KSPECRC1"
+MAGIC_V1 = b"KSPECRC1"
+MAGIC_V2 = b"KSPECRC2"
+MARKER = b"\xe5kR\x1d"
+
+
+def _crc_table():
+    table = []
+    for i in range(256):
+        c = i
+        for _ in range(8):
+            c = (c >> 1) ^ 0x82F63B78 if c & 1 else c >> 1
+        table.append(c)
+    return table
+
+
+_TABLE = _crc_table()
+
+
+def crc32c(data, crc=0):
+    crc ^= 0xFFFFFFFF
+    for b in data:
+        crc = (crc >> 8) ^ _TABLE[(crc ^ b) & 0xFF]
+    return crc ^ 0xFFFFFFFF
+
+
+def records(data):
+    """Version 2: [(start, end, payload)] of the records from the header on, stopping at the first
+    one that is not whole (marker, length, checksum); and that offset or None."""
+    assert data[:8] == MAGIC_V2
+    pos, out = 8, []
+    while pos < len(data):
+        if len(data) - pos < 12 or data[pos:pos + 4] != MARKER:
+            return out, pos
+        (length,) = struct.unpack_from("<I", data, pos + 4)
+        (crc,) = struct.unpack_from("<I", data, pos + 8)
+        payload = data[pos + 12:pos + 12 + length]
+        if len(payload) != length or crc32c(data[pos + 4:pos + 8] + payload) != crc:
+            return out, pos
+        out.append((pos, pos + 12 + length, payload))
+        pos += 12 + length
+    return out, None
 
 
 def read(path):
-    """Returns (entries, tail) where tail is None for a clean end or the byte offset of a torn
-    record."""
+    """Returns (entries, tail) where tail is None for a clean end or the byte offset of the first
+    record that is not whole."""
+    import kinespec_pb2 as pb
     with open(path, "rb") as fh:
         data = fh.read()
-    assert data[:8] == MAGIC, path
+    if data[:8] == MAGIC_V2:
+        recs, tail = records(data)
+        out = []
+        for _, _, payload in recs:
+            e = pb.RecordEntry()
+            e.ParseFromString(payload)
+            out.append(e)
+        return out, tail
+    assert data[:8] == MAGIC_V1, path
     pos, out = 8, []
     while pos < len(data):
         start, shift, length = pos, 0, 0
@@ -30,3 +81,19 @@ def read(path):
         out.append(e)
         pos += length
     return out, None
+
+
+def write_v1(path, entries):
+    """Writes entries as a version-1 recording (the format before checksums)."""
+    with open(path, "wb") as fh:
+        fh.write(MAGIC_V1)
+        for e in entries:
+            b = e.SerializeToString()
+            n = len(b)
+            while True:
+                byte = n & 0x7F
+                n >>= 7
+                fh.write(bytes([byte | (0x80 if n else 0)]))
+                if not n:
+                    break
+            fh.write(b)

@@ -19,6 +19,7 @@ import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from loopback import free_port  # noqa: E402
+import kspec_file  # noqa: E402
 
 KINESPEC = None
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -242,19 +243,9 @@ class Recorder(unittest.TestCase):
         def records(path):
             with open(path, "rb") as f:
                 b = f.read()
-            self.assertEqual(b[:8], b"KSPECRC1")
-            i, n = 8, 0
-            while i < len(b):
-                length, shift = 0, 0
-                while True:
-                    c = b[i]; i += 1
-                    length |= (c & 0x7F) << shift; shift += 7
-                    if not c & 0x80:
-                        break
-                i += length
-                n += 1
-            self.assertEqual(i, len(b))
-            return n, len(b)
+            recs, tail = kspec_file.records(b)
+            self.assertIsNone(tail)
+            return len(recs), len(b)
         with tempfile.TemporaryDirectory() as d:
             out = os.path.join(d, "r.kspec")
             port = free_port(socket.SOCK_DGRAM)

@@ -121,12 +121,7 @@ class ReplayRecord(unittest.TestCase):
 
     def test_torn_tail_is_reported_and_skipped(self):
         import kspec_file
-        src = os.path.join(self.d, "src.kspec")
-        port = free_port()
-        rec = Recorder(["--udp", f"127.0.0.1:{port}"], src)
-        replay(os.path.join(CMU, "run", "09_01.bvh"), "--udp", f"127.0.0.1:{port}", "--speed", "0", "--quiet")
-        time.sleep(0.3)
-        rec.stop()
+        src = self._record_clip(os.path.join(CMU, "run", "09_01.bvh"))
         with open(src, "rb") as fh:
             data = fh.read()
         torn = os.path.join(self.d, "torn.kspec")
@@ -134,17 +129,70 @@ class ReplayRecord(unittest.TestCase):
             fh.write(data[:-7])  # cut the last record short
         whole, tail = kspec_file.read(torn)
         self.assertIsNotNone(tail)
+        r, again = self._replay_and_record(torn)
+        self.assertIn("torn record", r.stderr)
+        self.assertIn(f"{len(whole)} whole records", r.stderr)
+        self.assertEqual(len(again), len(whole))
+
+    def _record_clip(self, clip):
+        src = os.path.join(self.d, "src.kspec")
+        port = free_port()
+        rec = Recorder(["--udp", f"127.0.0.1:{port}"], src)
+        replay(clip, "--udp", f"127.0.0.1:{port}", "--speed", "10", "--quiet")
+        time.sleep(0.3)
+        rec.stop()
+        return src
+
+    def _replay_and_record(self, path):
         out = os.path.join(self.d, "again.kspec")
         port = free_port()
         rec = Recorder(["--udp", f"127.0.0.1:{port}"], out)
-        r = replay(torn, "--udp", f"127.0.0.1:{port}", "--speed", "0")
+        r = replay(path, "--udp", f"127.0.0.1:{port}", "--speed", "10")
         time.sleep(0.3)
         rec.stop()
-        self.assertIn("torn record", r.stderr)
-        self.assertIn(f"{len(whole)} whole records", r.stderr)
+        import kspec_file
         again, tail = kspec_file.read(out)
         self.assertIsNone(tail)
-        self.assertEqual(len(again), len(whole))
+        return r, again
+
+    def test_damage_in_the_middle_loses_only_the_damaged_records(self):
+        """A bit flip in record 40 and 300 junk bytes before record 120: replay names both byte
+        ranges and sends every other record (before this, everything after the first damaged
+        record was lost, reported as a tail problem)."""
+        import kspec_file
+        src = self._record_clip(os.path.join(CMU, "walk", "35_01.amc"))
+        with open(src, "rb") as fh:
+            data = bytearray(fh.read())
+        recs, tail = kspec_file.records(bytes(data))
+        self.assertIsNone(tail)
+        n = len(recs)
+        self.assertGreater(n, 130)
+        s40, e40, _ = recs[40]
+        s120 = recs[120][0]
+        data[s40 + 30] ^= 0x01
+        data[s120:s120] = os.urandom(300)
+        damaged = os.path.join(self.d, "damaged.kspec")
+        with open(damaged, "wb") as fh:
+            fh.write(data)
+        r, again = self._replay_and_record(damaged)
+        self.assertIn(f"bytes {s40}..{e40} damaged", r.stderr)
+        self.assertIn("checksum mismatch", r.stderr)
+        self.assertIn(f"bytes {s120}..{s120 + 300} damaged", r.stderr)
+        self.assertIn(f"2 damaged range(s), {e40 - s40 + 300} bytes skipped; {n - 1} whole records", r.stderr)
+        src_entries = kspec_file.read(src)[0]
+        want = [e.envelope.SerializeToString() for k, e in enumerate(src_entries) if k != 40]
+        self.assertEqual([e.envelope.SerializeToString() for e in again], want)
+
+    def test_version_1_recording_still_replays(self):
+        import kspec_file
+        src = self._record_clip(os.path.join(CMU, "walk", "35_02.bvh"))
+        entries, _ = kspec_file.read(src)
+        old = os.path.join(self.d, "old.kspec")
+        kspec_file.write_v1(old, entries)
+        r, again = self._replay_and_record(old)
+        self.assertNotIn("warning", r.stderr)
+        self.assertEqual([e.envelope.SerializeToString() for e in again],
+                         [e.envelope.SerializeToString() for e in entries])
 
     def test_bad_input_is_a_clear_error(self):
         bad = os.path.join(self.d, "bad.kspec")

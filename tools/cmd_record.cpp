@@ -16,8 +16,8 @@ constexpr const char* kHelp =
                        [--duration S] [--quiet]
 
 Writes every description and frame received, with its receive time, to FILE: an append-only
-.kspec file of length-delimited protobuf records (proto/README.md), each holding a message's
-bytes exactly as received. What arrives is written once per receive round (at most 50 ms
+.kspec file (format 2, proto/README.md): records that each hold a message's bytes exactly as
+received and carry a CRC-32C, so a reader can step over a damaged one. What arrives is written once per receive round (at most 50 ms
 after it arrived), so SIGINT/SIGTERM, answered within that round even under a flood, leave a
 complete recording, and a crash one readable up to its last whole record. `kinespec replay FILE` plays it back with the
 recorded timing. Messages that are not kinespec envelopes are counted and not recorded.

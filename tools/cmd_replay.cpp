@@ -19,7 +19,8 @@ Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf besid
 performer; a .kspec recording (from kinespec record) replays every stream in it. All files run
 concurrently at their own rates on an absolute schedule (start + n / rate, no drift); clips get
 sequence numbers from 0 and capture time = send time, and their description is sent at the start
-and every second. Recordings are sent as recorded (same payloads, same relative timing).
+and every second. Recordings are sent as recorded (same payloads, same relative timing); a damaged record is
+skipped with a warning naming its byte range, and everything else is sent (format 1 and 2).
 A clip's frame rate is FILE@RATE's, else --rate-hz, else the one a MANIFEST.tsv beside its
 category folder lists for it (../shared/cmu: the cgspeed salsa BVH files say 120 Hz and are 60 Hz;
 AMC files have no rate), else the file's (AMC: 120 Hz).
@@ -63,8 +64,8 @@ int cmd_replay(cli::Args& args) {
   for (const auto& f : files) {
     if (std::filesystem::path(f).extension() == ".kspec") {
       auto rec = stream::read_recording(f);
-      if (!rec.tail_problem.empty())
-        std::fprintf(stderr, "kinespec replay: warning: %s\n", rec.tail_problem.c_str());
+      for (const auto& p : rec.problems(f))
+        std::fprintf(stderr, "kinespec replay: warning: %s\n", p.c_str());
       tracks.push_back(stream::make_recording_track(f, std::move(rec), loop));
     } else {
       const ClipArg ca = parse_clip_arg(f);
