@@ -5,6 +5,7 @@
 // sends is not in these figures; bench/load_node measures the whole path.
 //   build/bench/bench_node [--benchmark_filter=...]   (KINESPEC_CMU_DIR overrides the folder)
 #include <benchmark/benchmark.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cstdlib>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include "mocap/feature_input.hpp"
+#include "stream/datagram_keys.hpp"
 #include "stream/log.hpp"
 #include "stream/node.hpp"
 #include "stream/replay.hpp"
@@ -161,6 +163,36 @@ void BM_ParseFrameEnvelope(benchmark::State& state) {
   state.counters["bytes"] = double(bytes.size());
 }
 BENCHMARK(BM_ParseFrameEnvelope);
+
+// node --udp-key: what checking one frame's signature costs (the receiving thread does it before
+// routing), with 1 and 8 keys in the node's file.
+void BM_CheckDatagramSignature(benchmark::State& state) {
+  const std::string base = "/tmp/kinespec_bench_" + std::to_string(::getpid());
+  std::string last_line;
+  {
+    std::FILE* f = std::fopen((base + ".keys").c_str(), "w");
+    for (int k = 0; k < state.range(0); ++k) {
+      last_line = ks::DatagramKeys::generate_line(std::string(1, 'k').append(std::to_string(k)));
+      std::fputs(last_line.c_str(), f);
+    }
+    std::fclose(f);
+    f = std::fopen((base + ".key").c_str(), "w");  // the sender's: the last key only
+    std::fputs(last_line.c_str(), f);
+    std::fclose(f);
+  }
+  const auto keys = ks::DatagramKeys::load(base + ".keys");
+  const auto sender = ks::DatagramKeys::load(base + ".key");
+  std::remove((base + ".keys").c_str());
+  std::remove((base + ".key").c_str());
+  std::string bytes;
+  fixture().frame(0, 1, bytes);
+  const std::size_t envelope = bytes.size();
+  sender.sign(bytes);
+  if (!keys.open(bytes)) state.SkipWithError("signature not accepted");
+  for (auto _ : state) benchmark::DoNotOptimize(keys.open(bytes));
+  state.counters["bytes"] = double(envelope);
+}
+BENCHMARK(BM_CheckDatagramSignature)->Arg(1)->Arg(8);
 
 }  // namespace
 

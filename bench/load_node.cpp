@@ -48,6 +48,7 @@ struct Options {
   std::string coalesce_us = "200";  // node --coalesce-us
   std::string threads = "2";        // node --threads
   std::string slow_file;            // --slow FILE: every update over 2 ms, for a timeline
+  std::string udp_key;     // --udp-key FILE: the node checks, the load tool signs every datagram
   bool dashboard = false;  // --dashboard: a kinespec dashboard (HTTP + OSC) follows the node too
   bool burst =
       false;  // all performers' frames at the same instant instead of spread over the period
@@ -118,10 +119,17 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const pid_t node = ::fork();
   if (node == 0) {
     const std::string hop = std::to_string(o.hop);
-    ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "node", "--udp", udp.c_str(), "--pub",
-            pub.c_str(), "--hop", hop.c_str(), "--log-level", "warn", "--max-streams", "100000",
-            "--pub-hwm", "1000000", "--coalesce-us", o.coalesce_us.c_str(), "--threads",
-            o.threads.c_str(), nullptr);
+    std::vector<const char*> argv{
+        o.kinespec.c_str(),    "node",      "--udp",          udp.c_str(),   "--pub",
+        pub.c_str(),           "--hop",     hop.c_str(),      "--log-level", "warn",
+        "--max-streams",       "100000",    "--pub-hwm",      "1000000",     "--coalesce-us",
+        o.coalesce_us.c_str(), "--threads", o.threads.c_str()};
+    if (!o.udp_key.empty()) {
+      argv.push_back("--udp-key");
+      argv.push_back(o.udp_key.c_str());
+    }
+    argv.push_back(nullptr);
+    ::execv(o.kinespec.c_str(), const_cast<char* const*>(argv.data()));
     std::perror("exec kinespec");  // the child never returns
     std::_Exit(127);
   }
@@ -211,7 +219,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   to.sin_family = AF_INET;
   to.sin_port = htons(std::uint16_t(udp_port));
   to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  auto send_desc = [&](const std::string& d) {
+  ks::DatagramKeys keys;
+  if (!o.udp_key.empty()) keys = ks::DatagramKeys::load(o.udp_key);
+  auto send_desc = [&](std::string d) {
+    if (!keys.empty()) keys.sign(d);
     (void)::sendto(fd, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
   };
   // per performer: description, frames from the clip at an offset
@@ -327,6 +338,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       }
       const std::size_t f = (k + std::size_t(p) * 7) % frames;
       encode_frame(bufs[std::size_t(p)], heads[std::size_t(p)], k, ks::now_ns(), tails[f]);
+      if (!keys.empty()) keys.sign(bufs[std::size_t(p)]);
     }
     flush(group_start, n);
   }
@@ -450,14 +462,16 @@ int main(int argc, char** argv) {
       o.threads = next();
     else if (a == "--slow")
       o.slow_file = next();
+    else if (a == "--udp-key")
+      o.udp_key = next();
     else if (a == "--dashboard")
       o.dashboard = true;
     else {
-      std::fprintf(
-          stderr,
-          "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
-          "[--seconds S] "
-          "[--hop H] [--coalesce-us U] [--burst] [--search] [--threads N] [--slow FILE]\n");
+      std::fprintf(stderr,
+                   "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
+                   "[--seconds S] "
+                   "[--hop H] [--coalesce-us U] [--burst] [--search] [--threads N] [--slow FILE] "
+                   "[--udp-key FILE]\n");
       return 2;
     }
   }

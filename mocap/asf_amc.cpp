@@ -256,7 +256,14 @@ ChannelLayout layout(const std::vector<Channel>& dofs, const std::string& order)
 Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, double rate_hz) {
   if (!(rate_hz > 0) || !std::isfinite(rate_hz))
     throw ParseError(amc_path + ": frame rate " + std::to_string(rate_hz) + " must be > 0");
-  const std::string asf_text = detail::read_file(asf_path);
+  return parse_asf_amc(detail::read_file(asf_path), asf_path, detail::read_file(amc_path),
+                       amc_path, rate_hz);
+}
+
+Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_path,
+                   const std::string& amc_text, const std::string& amc_path, double rate_hz) {
+  if (!(rate_hz > 0) || !std::isfinite(rate_hz))
+    throw ParseError(amc_path + ": frame rate " + std::to_string(rate_hz) + " must be > 0");
   const Asf asf = parse_asf(asf_text, asf_path);
 
   Clip clip;
@@ -360,7 +367,6 @@ Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, doub
     if (!sk.joints[i].end_site) joint_by_name[sk.joints[i].name] = int(i);
 
   // AMC
-  const std::string amc_text = detail::read_file(amc_path);
   Lines L = split_lines(amc_text, amc_path);
   bool radians = asf.radians;
   long expected_frame = -1;

@@ -28,6 +28,10 @@ struct ParseError : std::runtime_error {
 /// Throws ParseError.
 [[nodiscard]] Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path,
                                 double rate_hz = 120.0);
+/// The same from texts in memory; the names only name them in errors.
+[[nodiscard]] Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_name,
+                                 const std::string& amc_text, const std::string& amc_name,
+                                 double rate_hz = 120.0);
 
 /// Reads a clip by extension: .bvh, or .amc with the subject's .asf beside it (`<subject>.asf`
 /// for `<subject>_<trial>.amc`, else the only .asf in the folder). `rate_hz`, if given, replaces

@@ -382,6 +382,7 @@ Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>()) {
   m.sub.set(zmq::sockopt::subscribe, "status");
   m.sub.set(zmq::sockopt::rcvhwm, 200000);
   m.sub.set(zmq::sockopt::linger, 0);
+  stream::make_curve_client(m.sub, m.cfg.curve);
   stream::connect_socket(m.sub, m.cfg.node);
   if (!m.cfg.http.empty()) {
     m.load_assets();

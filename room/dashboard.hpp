@@ -20,6 +20,8 @@
 #include <utility>  // (Boost 1.74 Asio, included after this, uses std::exchange without it)
 #include <vector>
 
+#include "stream/curve.hpp"
+
 namespace kinespec::room {
 
 struct DashboardConfig {
@@ -30,6 +32,7 @@ struct DashboardConfig {
   std::vector<std::string> osc;                ///< OSC destinations HOST:PORT
   double osc_hz = 30;                          ///< per stream; 0 = every update
   double history_s = 60;                       ///< traces kept for the page
+  stream::CurveClient curve;                   ///< for a node run with --curve-key
 };
 
 /// Counters of a running dashboard (any thread).

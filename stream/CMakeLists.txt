@@ -1,5 +1,6 @@
 find_package(cppzmq REQUIRED)
 find_package(Boost 1.74 REQUIRED)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 
 add_library(kinespec_stream
   log.cpp
@@ -9,6 +10,8 @@ add_library(kinespec_stream
   training.cpp
   performer.cpp
   crc32c.cpp
+  curve.cpp
+  datagram_keys.cpp
   recording.cpp
   replay.cpp
   transport.cpp
@@ -17,4 +20,4 @@ add_library(kinespec_stream
 add_library(kinespec::stream ALIAS kinespec_stream)
 target_include_directories(kinespec_stream PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(kinespec_stream PUBLIC kinespec::dsp kinespec::mocap kinespec::proto
-                      cppzmq Boost::headers Threads::Threads PRIVATE nlohmann_json::nlohmann_json)
+                      cppzmq Boost::headers Threads::Threads PRIVATE nlohmann_json::nlohmann_json PkgConfig::SODIUM)

@@ -162,10 +162,30 @@ Node::Node(NodeConfig config, Model model)
   if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
 
   route_protobuf_log();  // before any thread parses
+  CurveKeyPair curve;
+  if (!config_.curve_key_file.empty()) {
+    if (config_.curve_allow.empty())
+      throw std::runtime_error(
+          "--curve-key needs --curve-allow FILE: the client public keys "
+          "that may connect");
+    if (!config_.zmq_sub.empty())
+      throw std::runtime_error(
+          "--zmq-sub cannot be combined with --curve-key (the node would be "
+          "a CURVE client there); senders connect to --zmq-pull instead");
+    curve = load_curve_secret(config_.curve_key_file);
+    zap_ = std::make_unique<ZapAllowList>(ctx_, load_curve_allow(config_.curve_allow));
+  }
+  const auto open_to_all = [&](const std::string& where, const std::string& what) {
+    if (!is_local_endpoint(where))
+      log(LogLevel::warn, where + " can be reached from other machines and " + what);
+  };
   pub_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
   pub_->set(zmq::sockopt::sndhwm, config_.pub_hwm);
   pub_->set(zmq::sockopt::linger, 500);
+  if (zap_) make_curve_server(*pub_, curve);
   pub_endpoint_ = bind_socket(*pub_, config_.pub);
+  if (!zap_)
+    open_to_all(pub_endpoint_, "has no --curve-key: anyone who reaches it reads every performer");
   if (!config_.record_path.empty())
     recorder_ = std::make_unique<RecordingWriter>(config_.record_path);
   for (const auto& ep : config_.zmq_pull) {
@@ -175,7 +195,11 @@ Node::Node(NodeConfig config, Model model)
     // PUSH peer's 300 MiB messages took the node to 730 MiB)
     s->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxMessageBytes));
     s->set(zmq::sockopt::linger, 0);
+    if (zap_) make_curve_server(*s, curve);
     pull_endpoints_.push_back(bind_socket(*s, ep));
+    if (!zap_)
+      open_to_all(pull_endpoints_.back(),
+                  "has no --curve-key: anyone who reaches it can send frames");
     inputs_.push_back(std::move(s));
   }
   for (const auto& ep : config_.zmq_sub) {
@@ -187,8 +211,14 @@ Node::Node(NodeConfig config, Model model)
     connect_socket(*s, ep);
     inputs_.push_back(std::move(s));
   }
+  if (!config_.udp_key_file.empty()) {
+    udp_keys_ = DatagramKeys::load(config_.udp_key_file);
+    if (const auto w = key_file_warning(config_.udp_key_file); !w.empty()) log(LogLevel::warn, w);
+  }
   for (const auto& ep : config_.udp) {
     udp_.push_back(std::make_unique<UdpReceiver>(ep, config_.udp_buffer_bytes));
+    if (udp_keys_.empty())
+      open_to_all(ep, "has no --udp-key: anyone who reaches it can send frames");
     // Without privilege the kernel sets at most net.core.rmem_max.
     const int got = udp_.back()->receive_buffer_bytes();
     if (got < config_.udp_buffer_bytes)
@@ -218,6 +248,8 @@ NodeCounters Node::counters() const {
     c += w->snapshot;
   }
   c.updates_out = updates_out_.load(std::memory_order_relaxed);
+  c.drops[std::size_t(DropReason::unauthenticated)] +=
+      unauthenticated_.load(std::memory_order_relaxed);
   return c;
 }
 
@@ -393,7 +425,21 @@ void Node::run(const std::atomic<bool>& stop) {
         const auto& batch = udp_[i]->receive_batch(kUdpBatch);
         const std::uint64_t t = now_ns();
         const auto& from = udp_[i]->batch_sources();
-        for (std::size_t k = 0; k < batch.size(); ++k) take(batch[k], t, from[k]);
+        for (std::size_t k = 0; k < batch.size(); ++k) {
+          if (udp_keys_.empty()) {
+            take(batch[k], t, from[k]);
+          } else if (const auto envelope = udp_keys_.open(batch[k])) {
+            take(*envelope, t, from[k]);
+          } else {
+            unauthenticated_.fetch_add(1, std::memory_order_relaxed);
+            constexpr auto r = std::size_t(DropReason::unauthenticated);
+            if (!shared_.warned[r].exchange(true, std::memory_order_relaxed))
+              log(LogLevel::warn, udp_[i]->describe() +
+                                      ": dropping datagrams that are not signed with a key of " +
+                                      config_.udp_key_file +
+                                      "; further drops are only counted (see the status topic)");
+          }
+        }
         // A short batch drained the socket: what arrives later wakes the poll (a system call
         // saved per round; they are what costs most on a virtual machine).
         if (batch.size() < kUdpBatch) break;

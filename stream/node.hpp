@@ -24,6 +24,8 @@
 #include <string_view>
 #include <vector>
 
+#include "curve.hpp"
+#include "datagram_keys.hpp"
 #include "latency_histogram.hpp"
 #include "model.hpp"
 #include "performer.hpp"
@@ -59,6 +61,13 @@ struct NodeConfig {
   /// If set, every message the node takes in that is an Envelope is recorded to this .kspec
   /// file exactly as received (kinespec record's format), written once per receive round.
   std::string record_path;
+  /// If set, a key file (DatagramKeys): UDP datagrams must be signed with one of its keys;
+  /// the rest are dropped as `unauthenticated`. ZeroMQ inputs are not affected (CURVE).
+  std::string udp_key_file;
+  /// If set, the node's CURVE secret key (kinespec keygen --curve): the PUB output and the PULL
+  /// inputs are CURVE servers and take only clients whose public key is in curve_allow.
+  std::string curve_key_file;
+  std::vector<std::string> curve_allow;  ///< allow-list files of client public keys
 };
 
 class Node {
@@ -81,6 +90,10 @@ class Node {
   /// Messages recorded to config.record_path, and those not (not an Envelope). Any thread.
   [[nodiscard]] std::uint64_t recorded() const noexcept { return recorded_.load(); }
   [[nodiscard]] std::uint64_t not_recorded() const noexcept { return not_recorded_.load(); }
+  /// ZeroMQ clients the CURVE allow-list refused (0 without --curve-key).
+  [[nodiscard]] std::uint64_t clients_refused() const noexcept {
+    return zap_ ? zap_->refused() : 0;
+  }
   /// The counters so far (summed over the workers; safe to call while run() runs).
   [[nodiscard]] NodeCounters counters() const;
 
@@ -110,9 +123,12 @@ class Node {
   std::vector<std::unique_ptr<Worker>> workers_;  // one per shard; threads for 1.. in run()
   std::vector<std::size_t> inline_ids_;           // shards this thread runs in a round
   zmq::context_t ctx_;
+  std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
   std::unique_ptr<zmq::socket_t> pub_;
   std::vector<std::unique_ptr<zmq::socket_t>> inputs_;
   std::vector<std::unique_ptr<UdpReceiver>> udp_;
+  DatagramKeys udp_keys_;                          // --udp-key (empty: datagrams taken as they are)
+  std::atomic<std::uint64_t> unauthenticated_{0};  // datagrams udp_keys_ refused
   int wake_fd_ = -1;                   // eventfd: a worker has output for the node's thread
   std::atomic<bool> sleeping_{false};  // the node's thread is in (or entering) poll
   std::string pub_endpoint_;

@@ -126,16 +126,22 @@ namespace {
 
 class UdpSink final : public Sink {
  public:
-  explicit UdpSink(const std::string& hp) : to_(parse_udp_endpoint(hp)), socket_(io_) {
+  UdpSink(const std::string& hp, DatagramKeys keys)
+      : to_(parse_udp_endpoint(hp)), socket_(io_), keys_(std::move(keys)) {
     socket_.open(to_.protocol());
     socket_.non_blocking(true);
     socket_.set_option(asio::socket_base::send_buffer_size(4 << 20));
     // Connected, so that the kernel reports "port unreachable" (nothing listens there) to us
     // as a refused send instead of dropping the news.
     socket_.connect(to_);
-    text_ = "udp " + hp;
+    text_ = "udp " + hp + (keys_.empty() ? "" : " (signed with key " + keys_.name(0) + ")");
   }
   bool send(std::string_view bytes) override {
+    if (!keys_.empty()) {
+      signed_.assign(bytes.data(), bytes.size());
+      keys_.sign(signed_);
+      bytes = signed_;
+    }
     boost::system::error_code ec;
     socket_.send(asio::buffer(bytes.data(), bytes.size()), 0, ec);
     return !ec;
@@ -146,15 +152,19 @@ class UdpSink final : public Sink {
   asio::io_context io_;
   udp::endpoint to_;
   udp::socket socket_;
+  DatagramKeys keys_;
+  std::string signed_;
   std::string text_;
 };
 
 class ZmqSink final : public Sink {
  public:
-  ZmqSink(zmq::context_t& ctx, const std::string& ep, zmq::socket_type type, bool bind)
+  ZmqSink(zmq::context_t& ctx, const std::string& ep, zmq::socket_type type, bool bind,
+          const CurveClient& curve = {})
       : socket_(ctx, type) {
     socket_.set(zmq::sockopt::linger, 1000);
     socket_.set(zmq::sockopt::sndhwm, 100000);
+    make_curve_client(socket_, curve);
     if (bind) {
       text_ = "zmq " + bind_socket(socket_, ep);
     } else {
@@ -175,9 +185,12 @@ class ZmqSink final : public Sink {
 
 }  // namespace
 
-std::unique_ptr<Sink> make_udp_sink(const std::string& hp) { return std::make_unique<UdpSink>(hp); }
-std::unique_ptr<Sink> make_zmq_push_sink(zmq::context_t& ctx, const std::string& ep) {
-  return std::make_unique<ZmqSink>(ctx, ep, zmq::socket_type::push, false);
+std::unique_ptr<Sink> make_udp_sink(const std::string& hp, DatagramKeys keys) {
+  return std::make_unique<UdpSink>(hp, std::move(keys));
+}
+std::unique_ptr<Sink> make_zmq_push_sink(zmq::context_t& ctx, const std::string& ep,
+                                         const CurveClient& curve) {
+  return std::make_unique<ZmqSink>(ctx, ep, zmq::socket_type::push, false, curve);
 }
 std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx, const std::string& ep) {
   return std::make_unique<ZmqSink>(ctx, ep, zmq::socket_type::pub, true);

@@ -13,6 +13,9 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "curve.hpp"
+#include "datagram_keys.hpp"
+
 namespace kinespec::stream {
 
 /// "HOST:PORT" -> endpoint (numeric IPv4/IPv6 or a name that resolves). Throws
@@ -28,11 +31,14 @@ class Sink {
   [[nodiscard]] virtual std::string describe() const = 0;
 };
 
-/// UDP datagrams to HOST:PORT.
-[[nodiscard]] std::unique_ptr<Sink> make_udp_sink(const std::string& host_port);
-/// ZeroMQ PUSH socket connected to `endpoint` (a node's or recorder's PULL).
+/// UDP datagrams to HOST:PORT, each signed with the first of `keys` unless they are empty.
+[[nodiscard]] std::unique_ptr<Sink> make_udp_sink(const std::string& host_port,
+                                                  DatagramKeys keys = {});
+/// ZeroMQ PUSH socket connected to `endpoint` (a node's or recorder's PULL), a CURVE client if
+/// `curve` is enabled.
 [[nodiscard]] std::unique_ptr<Sink> make_zmq_push_sink(zmq::context_t& ctx,
-                                                       const std::string& endpoint);
+                                                       const std::string& endpoint,
+                                                       const CurveClient& curve = {});
 /// ZeroMQ PUB socket bound to `endpoint` (a node's SUB connects).
 [[nodiscard]] std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx,
                                                       const std::string& endpoint);

@@ -36,6 +36,8 @@ const char* to_string(DropReason r) noexcept {
       return "sequence_jump";
     case DropReason::unroutable:
       return "unroutable";
+    case DropReason::unauthenticated:
+      return "unauthenticated";
     case DropReason::stream_cap:
       return "stream_cap";
     case DropReason::count_:

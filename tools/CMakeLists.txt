@@ -7,6 +7,7 @@ add_executable(kinespec
   cmd_positions.cpp
   cmd_replay.cpp
   cmd_record.cpp
+  cmd_keygen.cpp
   cmd_generate.cpp
   cmd_node.cpp
   cmd_subscribe.cpp

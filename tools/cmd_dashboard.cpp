@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "node_options.hpp"
 #include "resources.hpp"
 #include "room/dashboard.hpp"
 #include "signals.hpp"
@@ -14,6 +15,7 @@ namespace {
 const std::string kHelp =
     std::string(R"(usage: kinespec dashboard [--node ENDPOINT] [--http HOST:PORT | --no-http]
                           [--osc HOST:PORT]... [--osc-hz R] [--model FILE] [--assets DIR]
+                          [--curve-server FILE --curve-key FILE]
 
 The rehearsal room's bridge to a running node: subscribes to it like any client and
   - serves a live dashboard to browsers (--http, default 127.0.0.1:8080; open http://HOST:PORT/):
@@ -38,7 +40,7 @@ more subscriber, and the node keeps doing one thing.
   --assets DIR      the page's files (default: )") +
     dashboard_dir() + R"()
   --duration S      stop by itself after S seconds
-)";
+)" + kCurveClientHelp;
 }  // namespace
 
 int cmd_dashboard(cli::Args& args) {
@@ -56,6 +58,7 @@ int cmd_dashboard(cli::Args& args) {
   cfg.model = args.value_or("model", default_model_path());
   cfg.assets = args.value_or("assets", dashboard_dir());
   const double duration = args.number_or("duration", -1);
+  cfg.curve = parse_curve_client(args);
   args.finish();
   if (cfg.http.empty() && cfg.osc.empty())
     throw cli::UsageError("--no-http and no --osc: nothing to do");

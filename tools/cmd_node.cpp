@@ -36,6 +36,17 @@ Inputs and outputs:
                         of kinespec record (replayable with kinespec replay): monitor and record
                         a rehearsal on one port
 
+Access (docs/security.md):
+  --udp-key FILE        take only UDP datagrams signed with a key of FILE (kinespec keygen
+                        --udp-key; senders: kinespec replay --udp-key); others are dropped and
+                        counted as unauthenticated
+  --curve-key FILE      encrypt and authenticate the PUB output and the --zmq-pull inputs with
+                        ZeroMQ CURVE, this node's secret key (kinespec keygen --curve); needs
+                        --curve-allow. Clients: --curve-server BASE.pub --curve-key THEIRS.key
+  --curve-allow FILE    client public keys that may connect, one per line (repeatable); any
+                        other client is refused in the handshake and logged
+A node on an address other machines can reach, without these, warns at start.
+
 Model and pipeline:
   --model FILE          category model (default: the shipped )") +
     default_model_path() + R"()
@@ -76,6 +87,11 @@ int cmd_node(cli::Args& args) {
     cfg.udp.push_back("127.0.0.1:45454");
   cfg.pub = args.value_or("pub", cfg.pub);
   cfg.record_path = args.value_or("record", "");
+  cfg.udp_key_file = args.value_or("udp-key", "");
+  cfg.curve_key_file = args.value_or("curve-key", "");
+  cfg.curve_allow = args.values("curve-allow");
+  if (!cfg.curve_allow.empty() && cfg.curve_key_file.empty())
+    throw cli::UsageError("--curve-allow needs --curve-key");
   cfg.pub_hwm = int(args.integer_or("pub-hwm", cfg.pub_hwm));
   const auto udp_buffer_mb = args.integer_or("udp-buffer-mb", cfg.udp_buffer_bytes >> 20);
   if (udp_buffer_mb < 1 || udp_buffer_mb > 1024)
@@ -123,9 +139,13 @@ int cmd_node(cli::Args& args) {
   const auto& c = node.counters();
   std::uint64_t dropped = 0;
   for (auto d : c.drops) dropped += d;
-  stream::log(stream::LogLevel::info, "node: stopped; " + std::to_string(c.frames_in) +
-                                          " frames in, " + std::to_string(c.updates_out) +
-                                          " updates out, " + std::to_string(dropped) + " dropped");
+  stream::log(
+      stream::LogLevel::info,
+      "node: stopped; " + std::to_string(c.frames_in) + " frames in, " +
+          std::to_string(c.updates_out) + " updates out, " + std::to_string(dropped) + " dropped" +
+          (cfg.curve_key_file.empty()
+               ? ""
+               : ", " + std::to_string(node.clients_refused()) + " ZeroMQ clients refused"));
   if (!cfg.record_path.empty())
     stream::log(stream::LogLevel::info,
                 "node: recorded " + std::to_string(node.recorded()) + " messages to " +

@@ -13,19 +13,21 @@ namespace kinespec::tools {
 namespace {
 constexpr const char* kHelp =
     R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT)... -o FILE
-                       [--duration S] [--quiet]
+                       [--udp-key FILE] [--max-bytes N] [--duration S] [--quiet]
 
 Writes every description and frame received, with its receive time, to FILE: an append-only
 .kspec file (format 2, proto/README.md): records that each hold a message's bytes exactly as
-received and carry a CRC-32C, so a reader can step over a damaged one. What arrives is written once per receive round (at most 50 ms
-after it arrived), so SIGINT/SIGTERM, answered within that round even under a flood, leave a
-complete recording, and a crash one readable up to its last whole record. `kinespec replay FILE` plays it back with the
-recorded timing. Messages that are not kinespec envelopes are counted and not recorded.
+received and carry a CRC-32C, so a reader can step over a damaged one. What arrives is written
+once per receive round (at most 50 ms after it arrived), so SIGINT/SIGTERM, answered within that
+round even under a flood, leave a complete recording, and a crash one readable up to its last
+whole record. `kinespec replay FILE` plays it back with the recorded timing. Messages that are not kinespec envelopes are counted and not recorded.
 
   --udp HOST:PORT     receive UDP datagrams on HOST:PORT (bind)
   --zmq ENDPOINT      ZeroMQ PULL bound to ENDPOINT (senders: kinespec replay --zmq)
   --zmq-sub ENDPOINT  ZeroMQ SUB connected to ENDPOINT (a sender's PUB)
   -o, --output FILE   the recording to write (replaced if it exists)
+  --udp-key FILE      record only UDP datagrams signed with a key of FILE (as a node's
+                      --udp-key); the envelope is recorded, without its signature
   --max-bytes N       start a new file when one reaches N bytes: FILE, then FILE.1, FILE.2, ...
                       (each a complete recording; none is ever deleted)
   --duration S        stop after S seconds (default: until SIGINT/SIGTERM)
@@ -49,7 +51,11 @@ int cmd_record(cli::Args& args) {
   if (max_bytes < 0 || (max_bytes > 0 && max_bytes < 4096))
     throw cli::UsageError("--max-bytes must be at least 4096");
   const bool quiet = args.flag("quiet");
+  const auto key_file = args.value("udp-key");
   args.finish();
+  if (key_file && udps.empty()) throw cli::UsageError("--udp-key checks UDP datagrams: give --udp");
+  stream::DatagramKeys keys;
+  if (key_file) keys = stream::DatagramKeys::load(*key_file);
   if (udps.empty() && pulls.empty() && subs.empty())
     throw cli::UsageError("give --udp, --zmq or --zmq-sub");
 
@@ -126,7 +132,15 @@ int cmd_record(cli::Args& args) {
       if (!poller.readable(zp.size() + i)) continue;
       for (int n = 0; n < 64; ++n) {
         const auto& batch = udp[i]->receive_batch();
-        for (const auto d : batch) handle(d);
+        for (const auto d : batch) {
+          if (keys.empty()) {
+            handle(d);
+          } else if (const auto envelope = keys.open(d)) {
+            handle(*envelope);
+          } else {
+            ++drops[std::size_t(stream::DropReason::unauthenticated)];
+          }
+        }
         if (batch.size() < 64) break;
       }
     }

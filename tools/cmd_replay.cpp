@@ -4,6 +4,7 @@
 
 #include "clip_set.hpp"
 #include "commands.hpp"
+#include "node_options.hpp"
 #include "pipeline_options.hpp"
 #include "signals.hpp"
 #include "stream/replay.hpp"
@@ -13,7 +14,7 @@ namespace kinespec::tools {
 namespace {
 constexpr const char* kHelp =
     R"(usage: kinespec replay FILE[@RATE]... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
-                       [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
+                       [--udp-key FILE | --curve-server FILE --curve-key FILE] [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
 
 Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf beside it) is one
 performer; a .kspec recording (from kinespec record) replays every stream in it. All files run
@@ -28,6 +29,10 @@ AMC files have no rate), else the file's (AMC: 120 Hz).
   --udp HOST:PORT     send UDP datagrams (e.g. to a node's --udp)
   --zmq ENDPOINT      ZeroMQ PUSH, connecting to ENDPOINT (a node's --zmq-pull or kinespec record --zmq)
   --zmq-pub ENDPOINT  ZeroMQ PUB, bound to ENDPOINT (a node's --zmq-sub connects to it)
+  --udp-key FILE      sign every datagram with the first key of FILE (for a node's --udp-key)
+  --curve-server FILE --curve-key FILE
+                      with --zmq: connect with CURVE to a node run with --curve-key (FILE.pub
+                      of the node, this sender's secret key; its .pub on the node's allow-list)
   --speed X           time scale: 2 = twice as fast; 0 = as fast as possible (default 1)
   --loop              start every file again when it ends (until SIGINT/SIGTERM)
   --rate-hz R         frame rate for every clip without @RATE
@@ -48,6 +53,9 @@ int cmd_replay(cli::Args& args) {
   const auto udp = args.value("udp");
   const auto zmq_push = args.value("zmq");
   const auto zmq_pub = args.value("zmq-pub");
+  const auto key_file = args.value("udp-key");
+  const stream::CurveClient curve = parse_curve_client(args);
+  if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
   const double speed = args.number_or("speed", 1.0);
   if (speed < 0) throw cli::UsageError("--speed must be >= 0");
   const bool loop = args.flag("loop");
@@ -79,9 +87,13 @@ int cmd_replay(cli::Args& args) {
   if (ids.size() > clip_n) throw cli::UsageError("more --id than clips");
 
   zmq::context_t ctx(1);
-  std::unique_ptr<stream::Sink> sink = udp        ? stream::make_udp_sink(*udp)
-                                       : zmq_push ? stream::make_zmq_push_sink(ctx, *zmq_push)
-                                                  : stream::make_zmq_pub_sink(ctx, *zmq_pub);
+  if (key_file && !udp) throw cli::UsageError("--udp-key signs UDP datagrams: give --udp");
+  stream::DatagramKeys keys;
+  if (key_file) keys = stream::DatagramKeys::load(*key_file);
+  std::unique_ptr<stream::Sink> sink = udp ? stream::make_udp_sink(*udp, std::move(keys))
+                                       : zmq_push
+                                           ? stream::make_zmq_push_sink(ctx, *zmq_push, curve)
+                                           : stream::make_zmq_pub_sink(ctx, *zmq_pub);
   install_stop_handlers();
   double total = 0;
   for (const auto& t : tracks) total = std::max(total, t->duration_s());
@@ -110,11 +122,12 @@ int cmd_replay(cli::Args& args) {
   // "port unreachable" answers come back); with a receiver none is refused.
   const std::uint64_t messages = st.sent + st.not_sent;
   if (messages > 0 && st.not_sent * 4 >= messages) {
-    std::fprintf(stderr,
-                 "kinespec replay: %llu of %llu messages were refused by %s: nothing is "
-                 "receiving there (start kinespec node or kinespec record on it first)\n",
-                 (unsigned long long)st.not_sent, (unsigned long long)messages,
-                 sink->describe().c_str());
+    std::fprintf(
+        stderr,
+        "kinespec replay: %llu of %llu messages were refused by %s: nothing is "
+        "receiving there (start kinespec node or kinespec record on it first)%s\n",
+        (unsigned long long)st.not_sent, (unsigned long long)messages, sink->describe().c_str(),
+        curve.enabled() ? ", or the node refused this sender's CURVE key (see its log)" : "");
     return 1;
   }
   return 0;

@@ -10,6 +10,7 @@
 
 #include "commands.hpp"
 #include "kinespec.pb.h"
+#include "node_options.hpp"
 #include "signals.hpp"
 #include "stream/transport.hpp"
 #include "stream/wire.hpp"
@@ -17,8 +18,9 @@
 namespace kinespec::tools {
 
 namespace {
-constexpr const char* kHelp =
+const std::string kHelp =
     R"(usage: kinespec subscribe [ENDPOINT] [--stream PREFIX] [--json] [--count N] [--duration S]
+                          [--curve-server FILE --curve-key FILE]
 
 Subscribes to a node's feature updates (default endpoint tcp://127.0.0.1:45455) and shows, per
 performer, the label (smoothed) with its confidence, the runner-up, q1, qc, window fill and
@@ -33,7 +35,8 @@ otherwise it is printed once a second.
                    ended, end_reason, distances {category: distance}
   --count N        exit after N updates
   --duration S     exit after S seconds
-
+)" + std::string(kCurveClientHelp) +
+    R"(
 Says on stderr when nothing has arrived for 2 s; exits 1 if nothing ever arrived.
 )";
 
@@ -81,6 +84,7 @@ int cmd_subscribe(cli::Args& args) {
   const bool json = args.flag("json");
   const auto count = args.integer_or("count", -1);
   const double duration = args.number_or("duration", -1);
+  const stream::CurveClient curve = parse_curve_client(args);
   auto pos = args.positionals();
   if (pos.size() > 1) throw cli::UsageError("expected at most one ENDPOINT");
   const std::string ep = pos.empty() ? "tcp://127.0.0.1:45455" : pos[0];
@@ -88,6 +92,7 @@ int cmd_subscribe(cli::Args& args) {
   install_stop_handlers();
   zmq::context_t ctx(1);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
+  stream::make_curve_client(sub, curve);
   sub.set(zmq::sockopt::subscribe, "f/" + prefix);
   if (!json) sub.set(zmq::sockopt::subscribe, "status");
   sub.set(zmq::sockopt::rcvhwm, 100000);
@@ -109,8 +114,11 @@ int cmd_subscribe(cli::Args& args) {
       // ZeroMQ connects in the background and says nothing when no node is there
       std::fprintf(stderr,
                    "kinespec subscribe: nothing from %s for 2 s: is a node publishing there "
-                   "(kinespec node --pub %s) and is anything streaming to it?\n",
-                   ep.c_str(), ep.c_str());
+                   "(kinespec node --pub %s) and is anything streaming to it?%s\n",
+                   ep.c_str(), ep.c_str(),
+                   curve.enabled() ? " (with CURVE: is this client's key on the node's "
+                                     "--curve-allow list, and the server key the node's?)"
+                                   : "");
       warned = true;
     }
     if (duration >= 0 && now - start >= std::chrono::duration<double>(duration)) break;

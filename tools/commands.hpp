@@ -30,6 +30,7 @@ int cmd_evaluate(cli::Args& args);
 int cmd_dashboard(cli::Args& args);
 int cmd_subscribe(cli::Args& args);
 int cmd_study(cli::Args& args);
+int cmd_keygen(cli::Args& args);
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

@@ -40,6 +40,7 @@ const std::vector<Command>& commands() {
       {"positions", "world joint positions of a clip (forward kinematics)", cmd_positions},
       {"replay", "stream clips / recordings as if live (UDP or ZeroMQ)", cmd_replay},
       {"record", "record received streams to a .kspec file", cmd_record},
+      {"keygen", "keys for signed UDP (--udp-key) and ZeroMQ CURVE (--curve)", cmd_keygen},
       {"generate", "write a synthetic BVH clip (walk, sway, punch, run, still)", cmd_generate},
   };
   return all;

@@ -19,4 +19,13 @@ stream::PipelineSettings parse_pipeline(cli::Args& args) {
   return s;
 }
 
+stream::CurveClient parse_curve_client(cli::Args& args) {
+  const auto server = args.value("curve-server");
+  const auto key = args.value("curve-key");
+  if (bool(server) != bool(key))
+    throw cli::UsageError("--curve-server and --curve-key go together");
+  if (!server) return {};
+  return stream::CurveClient::load(*server, *key);
+}
+
 }  // namespace kinespec::tools

@@ -3,11 +3,22 @@
 /// The live pipeline's command-line options, shared by `node` and `train` so that a model and
 /// the node that uses it are configured with the same words.
 #include "cli.hpp"
+#include "stream/curve.hpp"
 #include "stream/performer.hpp"
 
 namespace kinespec::tools {
 
 stream::PipelineSettings parse_pipeline(cli::Args& args);
+
+/// --curve-server FILE.pub --curve-key FILE.key of the tools that connect to a node's ZeroMQ
+/// sockets (subscribe, dashboard, replay --zmq): both or neither.
+stream::CurveClient parse_curve_client(cli::Args& args);
+
+inline constexpr const char* kCurveClientHelp =
+    "  --curve-server FILE   the node's CURVE public key (its BASE.pub), for a node run with\n"
+    "                        --curve-key; needs --curve-key\n"
+    "  --curve-key FILE      this client's secret key (kinespec keygen --curve); its .pub must\n"
+    "                        be on the node's --curve-allow list\n";
 
 inline constexpr const char* kPipelineHelp =
     "  --filter K            butterworth (default) | chebyshev1: causal IIR low-pass per "

@@ -1,0 +1,161 @@
+#include "curve.hpp"
+
+#include <fstream>
+#include <set>
+#include <stdexcept>
+#include <zmq_addon.hpp>
+
+#include "log.hpp"
+
+namespace kinespec::stream {
+namespace {
+
+/// A key line's key: its first word; "" for a blank line or a comment (a line starting with
+/// '#': Z85 itself uses '#', so a comment cannot follow a key on its line, a name can).
+std::string key_word(const std::string& line) {
+  std::size_t b = 0;
+  while (b < line.size() && std::isspace(static_cast<unsigned char>(line[b]))) ++b;
+  if (b == line.size() || line[b] == '#') return {};
+  std::size_t e = b;
+  while (e < line.size() && !std::isspace(static_cast<unsigned char>(line[e]))) ++e;
+  return line.substr(b, e - b);
+}
+
+bool is_z85_key(const std::string& k) {
+  std::uint8_t raw[32];
+  return k.size() == 40 && zmq_z85_decode(raw, k.c_str()) != nullptr;
+}
+
+/// Every key of a key file (secret or public: the field is named for the allow-list's use) with
+/// the FILE:LINE it is on.
+std::vector<AllowedKey> read_keys(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open the key file");
+  std::vector<AllowedKey> out;
+  std::string line;
+  for (int no = 1; std::getline(in, line); ++no) {
+    const std::string k = key_word(line);
+    if (k.empty()) continue;
+    const std::string where = path + ":" + std::to_string(no);
+    if (!is_z85_key(k))
+      throw std::runtime_error(where +
+                               ": not a CURVE key (40 Z85 characters, kinespec keygen --curve)");
+    out.push_back({k, where});
+  }
+  if (out.empty()) throw std::runtime_error(path + ": no key in the file");
+  return out;
+}
+
+/// The one key of a key file: the first line that is not empty or a comment.
+std::string read_z85(const std::string& path) { return read_keys(path).front().public_key; }
+
+}  // namespace
+
+CurveKeyPair load_curve_secret(const std::string& path) {
+  CurveKeyPair k;
+  k.secret_key = read_z85(path);
+  char pub[41];
+  if (zmq_curve_public(pub, k.secret_key.c_str()) != 0)
+    throw std::runtime_error(path + ": libzmq cannot derive the public key (built without CURVE?)");
+  k.public_key = pub;
+  return k;
+}
+
+std::string load_curve_public(const std::string& path) { return read_z85(path); }
+
+std::vector<AllowedKey> load_curve_allow(const std::vector<std::string>& files) {
+  std::vector<AllowedKey> out;
+  for (const auto& path : files) {
+    auto keys = read_keys(path);
+    out.insert(out.end(), keys.begin(), keys.end());
+  }
+  if (out.empty()) throw std::runtime_error("the CURVE allow-list has no key");
+  return out;
+}
+
+void make_curve_server(zmq::socket_t& s, const CurveKeyPair& mine) {
+  s.set(zmq::sockopt::curve_server, true);
+  s.set(zmq::sockopt::curve_secretkey, mine.secret_key);
+  s.set(zmq::sockopt::zap_domain, "kinespec");
+}
+
+CurveClient CurveClient::load(const std::string& server_pub_file, const std::string& key_file) {
+  return {load_curve_secret(key_file), load_curve_public(server_pub_file)};
+}
+
+void make_curve_client(zmq::socket_t& s, const CurveClient& c) {
+  if (!c.enabled()) return;
+  s.set(zmq::sockopt::curve_serverkey, c.server_public);
+  s.set(zmq::sockopt::curve_publickey, c.mine.public_key);
+  s.set(zmq::sockopt::curve_secretkey, c.mine.secret_key);
+}
+
+ZapAllowList::ZapAllowList(zmq::context_t& ctx, std::vector<AllowedKey> allowed)
+    : allowed_(std::move(allowed)) {
+  for (auto& k : allowed_) {
+    std::uint8_t raw[32];
+    (void)zmq_z85_decode(raw, k.public_key.c_str());
+    k.public_key.assign(reinterpret_cast<const char*>(raw), 32);
+  }
+  // Bound here, before any CURVE server of the context binds: libzmq lets every client with
+  // the server's key in while no handler is bound.
+  auto rep = std::make_shared<zmq::socket_t>(ctx, zmq::socket_type::rep);
+  rep->set(zmq::sockopt::linger, 0);
+  rep->bind("inproc://zeromq.zap.01");
+  thread_ = std::thread([this, rep] { serve(*rep); });
+}
+
+ZapAllowList::~ZapAllowList() {
+  stop_ = true;
+  thread_.join();
+}
+
+void ZapAllowList::serve(zmq::socket_t& rep) {
+  std::set<std::string> logged;  // clients (address and key) whose refusal was logged
+  while (!stop_.load()) {
+    zmq::pollitem_t it{rep.handle(), 0, ZMQ_POLLIN, 0};
+    if (zmq::poll(&it, 1, std::chrono::milliseconds(100)) <= 0) continue;
+    std::vector<zmq::message_t> req;
+    if (!zmq::recv_multipart(rep, std::back_inserter(req), zmq::recv_flags::dontwait)) continue;
+    // RFC 27: version, request id, domain, address, identity, mechanism, credentials...
+    if (req.size() < 6) continue;  // not a ZAP request: nothing sensible to answer
+    const std::string address = req[3].to_string();
+    const bool curve = req[5].to_string_view() == "CURVE" && req.size() >= 7 && req[6].size() == 32;
+    const AllowedKey* who = nullptr;
+    if (curve)
+      for (const auto& k : allowed_)
+        if (req[6].to_string_view() == k.public_key) who = &k;
+    if (who)
+      ++accepted_;
+    else
+      ++refused_;
+    if (!who) {
+      char z85[41] = "";
+      if (curve) (void)zmq_z85_encode(z85, static_cast<const std::uint8_t*>(req[6].data()), 32);
+      if (logged.size() < 1000 && logged.insert(address + z85).second)
+        log(LogLevel::warn,
+            "refused a ZeroMQ client from " + address +
+                (curve ? " with CURVE key " + std::string(z85) + ", which is not on the allow-list"
+                       : ": it does not use CURVE") +
+                " (further refusals of this client are only counted)");
+    }
+    std::array<zmq::const_buffer, 6> reply{
+        zmq::buffer(std::string_view("1.0")),
+        zmq::buffer(req[1].data(), req[1].size()),
+        zmq::buffer(std::string_view(who ? "200" : "400")),
+        zmq::buffer(std::string_view(who ? "OK" : "not allowed")),
+        zmq::buffer(who ? std::string_view(who->where) : std::string_view()),
+        zmq::buffer(std::string_view())};
+    (void)zmq::send_multipart(rep, reply);
+  }
+}
+
+bool is_local_endpoint(const std::string& e) {
+  if (e.rfind("ipc://", 0) == 0 || e.rfind("inproc://", 0) == 0) return true;
+  std::string host = e.rfind("tcp://", 0) == 0 ? e.substr(6) : e;
+  if (host.rfind("[::1]", 0) == 0) return true;
+  host = host.substr(0, host.rfind(':'));
+  return host == "localhost" || host.rfind("127.", 0) == 0;
+}
+
+}  // namespace kinespec::stream

@@ -1,0 +1,286 @@
+#!/usr/bin/python3
+"""Access control, tested from outside with real processes on loopback: UDP datagrams signed
+with keys (node --udp-key; the tags checked against Python's own BLAKE2b), and ZeroMQ CURVE.
+
+usage: /usr/bin/python3 tests/security_test.py KINESPEC PYTHON_PROTO_DIR
+"""
+import hashlib
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from loopback import CMU, free_port  # noqa: E402
+
+KINESPEC = None
+
+
+def run(*args, timeout=60):
+    return subprocess.run([KINESPEC, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def capture(args, count_at_least, seconds=20):
+    """Datagrams `kinespec replay ARGS --udp` sends, caught by a plain UDP socket."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+    s.bind(("127.0.0.1", 0))
+    s.settimeout(0.5)
+    p = subprocess.Popen([KINESPEC, "replay", *args, "--udp", f"127.0.0.1:{s.getsockname()[1]}", "--quiet",
+                          "--speed", "4"])
+    out, deadline = [], time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            out.append(s.recv(70000))
+        except socket.timeout:
+            if p.poll() is not None:
+                break
+    p.wait(timeout=10)
+    s.close()
+    assert len(out) >= count_at_least, len(out)
+    return out
+
+
+def key_of(line):
+    name, hexkey = line.split()
+    return name, bytes.fromhex(hexkey)
+
+
+def sign(envelope, key):
+    """The trailer by the layout in stream/datagram_keys.hpp, computed with hashlib."""
+    kid = hashlib.blake2b(key, digest_size=8).digest()
+    return envelope + kid + hashlib.blake2b(envelope + kid, key=key, digest_size=16).digest()
+
+
+class UdpKeys(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.d = self.tmp.name
+        self.keys = os.path.join(self.d, "node.keys")
+        for name in ("studio-a", "studio-b"):
+            r = run("keygen", "--udp-key", self.keys, name)
+            self.assertEqual(r.returncode, 0, r.stderr)
+        with open(self.keys) as f:
+            self.lines = [l for l in f.read().splitlines() if l.strip()]
+        self.a = os.path.join(self.d, "a.key")
+        with open(self.a, "w") as f:
+            f.write(self.lines[0] + "\n")
+        os.chmod(self.a, 0o600)
+
+    def tearDown(self):
+        self.tmp.cleanup()
+
+    def test_keygen_files(self):
+        self.assertEqual(os.stat(self.keys).st_mode & 0o777, 0o600)
+        self.assertEqual([key_of(l)[0] for l in self.lines], ["studio-a", "studio-b"])
+        self.assertNotEqual(key_of(self.lines[0])[1], key_of(self.lines[1])[1])
+        self.assertEqual(len(key_of(self.lines[0])[1]), 32)
+        r = run("keygen", "--udp-key", self.keys, "studio-a")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("has a key named 'studio-a' already", r.stderr)
+        bad = os.path.join(self.d, "bad.keys")
+        with open(bad, "w") as f:
+            f.write("# comment\nok " + "00" * 32 + "\nshort 1234\n")
+        r = run("node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0", "--udp-key", bad, "--duration", "1")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn(f"{bad}:3: key of 'short' is not 64 hex digits", r.stderr)
+
+    def test_replay_signs_as_the_layout_says(self):
+        """replay --udp-key: every datagram is the unsigned one plus the trailer Python computes."""
+        plain = capture([os.path.join(CMU, "walk", "35_02.bvh")], 100)
+        signed = capture([os.path.join(CMU, "walk", "35_02.bvh"), "--udp-key", self.a], 100)
+        _, key = key_of(self.lines[0])
+        self.assertEqual(len(signed), len(plain))
+        import kinespec_pb2 as pb
+        for s in signed:
+            env = s[:-24]
+            self.assertEqual(s, sign(env, key))
+            e = pb.Envelope()
+            e.ParseFromString(env)  # what is signed is the envelope itself
+            self.assertTrue(e.HasField("frame") or e.HasField("description"))
+
+    def test_only_signed_datagrams_are_taken(self):
+        """A node with --udp-key: a stream signed with a known key is served; an unsigned one, a
+        tampered one and one signed with a key it does not know are dropped, each datagram
+        counted as unauthenticated, and none of them is published."""
+        import zmq
+        import kinespec_pb2 as pb
+        clip = os.path.join(CMU, "walk", "35_02.bvh")
+        streams = {sid: capture([clip, "--id", sid], 100) for sid in ("good", "plain", "tampered", "stranger")}
+        _, key_a = key_of(self.lines[0])
+        _, key_b = key_of(self.lines[1])
+        stranger = os.urandom(32)
+        udp = free_port()
+        pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+        node = subprocess.Popen([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--udp-key", self.keys,
+                                 "--status-interval-s", "0.2"], stderr=subprocess.PIPE, text=True)
+        ctx = zmq.Context()
+        sub = ctx.socket(zmq.SUB)
+        sub.setsockopt(zmq.SUBSCRIBE, b"")
+        sub.connect(pub)
+        time.sleep(1.0)
+        out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sent_bad = 0
+        n = max(len(v) for v in streams.values())
+        for k in range(n):
+            for sid, dgrams in streams.items():
+                if k >= len(dgrams):
+                    continue
+                d = dgrams[k]
+                if sid == "good":
+                    d = sign(d, key_a if k % 2 else key_b)  # both keys of the node's file
+                elif sid == "tampered":
+                    d = bytearray(sign(d, key_a))
+                    d[len(d) // 3] ^= 1
+                    d = bytes(d)
+                elif sid == "stranger":
+                    d = sign(d, stranger)
+                if sid != "good":
+                    sent_bad += 1
+                out.sendto(d, ("127.0.0.1", udp))
+            time.sleep(0.002)
+        published, last_status = set(), None
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            if sub.poll(200):
+                topic, body = sub.recv_multipart()
+                if topic == b"status":
+                    st = pb.NodeStatus()
+                    st.ParseFromString(body)
+                    last_status = st
+                    drops = {d.reason: d.count for d in st.drops}
+                    if drops.get("unauthenticated") == sent_bad and "good" in published:
+                        break
+                else:
+                    published.add(topic.decode()[2:])
+        out.close()
+        node.send_signal(2)
+        _, err = node.communicate(timeout=10)
+        sub.close(0)
+        ctx.term()
+        self.assertEqual(published, {"good"})
+        drops = {d.reason: d.count for d in last_status.drops}
+        self.assertEqual(drops["unauthenticated"], sent_bad)
+        self.assertEqual(sum(drops.values()), sent_bad)
+        self.assertEqual(err.count("not signed with a key of"), 1, err)
+
+
+def z85_file(path):
+    with open(path) as f:
+        return f.read().strip().encode()
+
+
+class Curve(unittest.TestCase):
+    """node --curve-key/--curve-allow: a client on the allow-list gets every update, one with
+    another key or without CURVE gets nothing; the same for senders on --zmq-pull."""
+
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.d = self.tmp.name
+        for base in ("node", "client", "sender", "stranger"):
+            r = run("keygen", "--curve", os.path.join(self.d, base))
+            self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertEqual(os.stat(os.path.join(self.d, "node.key")).st_mode & 0o777, 0o600)
+        self.allow = os.path.join(self.d, "allow.txt")
+        with open(self.allow, "w") as f:
+            f.write("# who may connect\n")
+            f.write(z85_file(os.path.join(self.d, "client.pub")).decode() + " the dashboard\n")
+            f.write(z85_file(os.path.join(self.d, "sender.pub")).decode() + " studio sender\n")
+
+    def tearDown(self):
+        self.tmp.cleanup()
+
+    def key(self, base):
+        return os.path.join(self.d, base)
+
+    def test_only_allowed_keys_connect(self):
+        import zmq
+        udp = free_port()
+        pull = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+        pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+        node = subprocess.Popen([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--zmq-pull", pull, "--pub", pub,
+                                 "--curve-key", self.key("node.key"), "--curve-allow", self.allow,
+                                 "--status-interval-s", "0.2"], stderr=subprocess.PIPE, text=True)
+        ctx = zmq.Context()
+        server = z85_file(self.key("node.pub"))
+
+        def sub_with(base):
+            s = ctx.socket(zmq.SUB)
+            if base:
+                s.curve_serverkey = server
+                s.curve_publickey = z85_file(self.key(base + ".pub"))
+                with open(self.key(base + ".key")) as f:
+                    s.curve_secretkey = f.read().strip().encode()
+            s.setsockopt(zmq.SUBSCRIBE, b"")
+            s.connect(pub)
+            return s
+
+        subs = {"client": sub_with("client"), "stranger": sub_with("stranger"), "plain": sub_with(None)}
+        # the CLI subscriber with the client's key, as a user runs it
+        cli = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--curve-server", self.key("node.pub"),
+                                "--curve-key", self.key("client.key"), "--duration", "12"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(1.0)
+        clip = os.path.join(CMU, "walk", "35_02.bvh")
+        ok = run("replay", clip, "--zmq", pull, "--curve-server", self.key("node.pub"), "--curve-key",
+                 self.key("sender.key"), "--id", "allowed", "--speed", "4", "--quiet")
+        self.assertEqual(ok.returncode, 0, ok.stderr)
+        bad = run("replay", clip, "--zmq", pull, "--curve-server", self.key("node.pub"), "--curve-key",
+                  self.key("stranger.key"), "--id", "intruder", "--speed", "4", "--quiet")
+        self.assertEqual(bad.returncode, 1)
+        self.assertIn("refused this sender's CURVE key", bad.stderr)
+        got = {name: [] for name in subs}
+        deadline = time.monotonic() + 4
+        while time.monotonic() < deadline:
+            for name, s in subs.items():
+                while s.poll(0):
+                    got[name].append(s.recv_multipart())
+            time.sleep(0.05)
+        cli.send_signal(2)
+        cli_out, _ = cli.communicate(timeout=10)
+        node.send_signal(2)
+        _, err = node.communicate(timeout=10)
+        for s in subs.values():
+            s.close(0)
+        ctx.term()
+        topics = {m[0] for m in got["client"]}
+        self.assertIn(b"status", topics)
+        self.assertIn(b"f/allowed", topics)
+        self.assertNotIn(b"f/intruder", topics)  # the refused sender's frames never got in
+        self.assertGreaterEqual(sum(1 for m in got["client"] if m[0] == b"f/allowed"), 90)
+        self.assertEqual(got["stranger"], [])
+        self.assertEqual(got["plain"], [])
+        self.assertGreaterEqual(cli_out.count('"stream_id":"allowed"'), 90)
+        self.assertIn("102 frames in", err)
+        self.assertIn("not on the allow-list", err)
+        self.assertIn(z85_file(self.key("stranger.pub")).decode(), err)
+        self.assertRegex(err, r"[2-9] ZeroMQ clients refused")
+
+    def test_setup_errors_and_the_open_port_warning(self):
+        r = run("node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0", "--curve-key", self.key("node.key"),
+                "--duration", "0.5")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("--curve-key needs --curve-allow", r.stderr)
+        r = run("node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0", "--curve-key", self.key("node.pub") + "x",
+                "--curve-allow", self.allow, "--duration", "0.5")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("node.pubx: cannot open", r.stderr)
+        r = run("subscribe", "--curve-server", self.key("node.pub"), "--count", "1")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("--curve-server and --curve-key go together", r.stderr)
+        # every address: warned, for the PUB and the UDP port (on a port no test uses)
+        r = run("node", "--udp", "0.0.0.0:0", "--pub", "tcp://0.0.0.0:0", "--duration", "0.5")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertIn("has no --curve-key: anyone who reaches it reads every performer", r.stderr)
+        self.assertIn("has no --udp-key: anyone who reaches it can send frames", r.stderr)
+        r = run("node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0", "--duration", "0.5")
+        self.assertNotIn("can be reached from other machines", r.stderr)
+
+
+if __name__ == "__main__":
+    KINESPEC = sys.argv[1]
+    sys.path.insert(0, sys.argv[2])
+    unittest.main(argv=sys.argv[:1], verbosity=2)

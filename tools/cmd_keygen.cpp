@@ -1,0 +1,82 @@
+// kinespec keygen: keys for UDP datagram signatures and ZeroMQ CURVE (docs/security.md).
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zmq.h>
+
+#include <cerrno>
+#include <cstring>
+#include <iostream>
+#include <stdexcept>
+#include <string>
+
+#include "commands.hpp"
+#include "stream/datagram_keys.hpp"
+
+namespace kinespec::tools {
+namespace {
+
+constexpr const char* kHelp =
+    R"(usage: kinespec keygen --udp-key FILE NAME
+       kinespec keygen --curve BASE
+
+--udp-key FILE NAME  append a new random 32-byte key named NAME to the key file FILE (created
+                     with mode 600). The node takes the whole file (--udp-key FILE: every
+                     sender's key); give each sender a file with its own line only
+                     (kinespec replay --udp-key).
+--curve BASE         a ZeroMQ CURVE key pair: BASE.key (the secret key, mode 600) and BASE.pub
+                     (the public key), 40 Z85 characters each. A node uses its BASE.key with
+                     --curve-key; its clients need the node's BASE.pub (--curve-server) and a
+                     pair of their own, whose .pub goes into the node's --curve-allow file.
+
+Keys come from the kernel's random source (libsodium randombytes / libzmq). Neither file is
+ever overwritten: --curve refuses an existing BASE.key.
+)";
+
+void write_new(const std::string& path, const std::string& text, int flags, mode_t mode) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC | flags, mode);
+  if (fd < 0) throw std::runtime_error(path + ": cannot create: " + std::strerror(errno));
+  const bool ok = ::write(fd, text.data(), text.size()) == ssize_t(text.size());
+  ::close(fd);
+  if (!ok) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+}
+
+}  // namespace
+
+int cmd_keygen(cli::Args& args) {
+  if (args.help()) {
+    std::cout << kHelp;
+    return 0;
+  }
+  const auto udp = args.value("udp-key");
+  const auto curve = args.value("curve");
+  const auto names = args.positionals();
+  args.finish();
+  if (bool(udp) == bool(curve))
+    throw cli::UsageError("give one of --udp-key FILE NAME, --curve BASE");
+  if (udp) {
+    if (names.size() != 1) throw cli::UsageError("--udp-key FILE NAME: one NAME");
+    const std::string& name = names[0];
+    if (name.empty() || name.find_first_of(" \t#") != std::string::npos)
+      throw cli::UsageError("the key NAME must be one word without '#'");
+    if (::access(udp->c_str(), F_OK) == 0) {  // an existing file must stay valid
+      const auto keys = stream::DatagramKeys::load(*udp);
+      for (std::size_t i = 0; i < keys.size(); ++i)
+        if (keys.name(i) == name)
+          throw std::runtime_error(*udp + ": has a key named '" + name + "' already");
+    }
+    write_new(*udp, stream::DatagramKeys::generate_line(name), O_APPEND, 0600);
+    std::cerr << "keygen: key '" << name << "' added to " << *udp << "\n";
+    return 0;
+  }
+  if (!names.empty()) throw cli::UsageError("--curve BASE takes no other argument");
+  char pub[41], sec[41];
+  if (zmq_curve_keypair(pub, sec) != 0)
+    throw std::runtime_error("libzmq was built without CURVE support");
+  write_new(*curve + ".key", std::string(sec) + "\n", O_EXCL, 0600);
+  write_new(*curve + ".pub", std::string(pub) + "\n", O_TRUNC, 0644);
+  std::cerr << "keygen: " << *curve << ".key (secret) and " << *curve << ".pub (public)\n";
+  return 0;
+}
+
+}  // namespace kinespec::tools
