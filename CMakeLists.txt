@@ -8,12 +8,21 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(KINESPEC_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(KINESPEC_BUILD_BENCH "Build the benchmarks in bench/ (not run by ctest)" OFF)
+option(KINESPEC_FUZZ "Build the libFuzzer targets in tests/fuzz/ and everything with ASan+UBSan (clang)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   message(STATUS "No CMAKE_BUILD_TYPE given; pass -DCMAKE_BUILD_TYPE=Release for an optimised build")
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+if(KINESPEC_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "KINESPEC_FUZZ needs clang (CXX=clang++): libFuzzer is clang's")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(PkgConfig REQUIRED)
@@ -32,6 +41,9 @@ if(KINESPEC_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+if(KINESPEC_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 
 if(KINESPEC_BUILD_BENCH)

@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -145,6 +146,9 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       std::_Exit(127);
     }
   }
+  // for a soak script that adds senders of its own (scripts/soak.py)
+  std::fprintf(stderr, "load_node: node pid %d udp %s pub %s\n", int(node), udp.c_str(),
+               pub.c_str());
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   zmq::context_t ctx(1);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
@@ -188,7 +192,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
           continue;
         }
         u.ParseFromArray(body.data(), int(body.size()));
-        if (u.ended()) continue;
+        // only the load's own performers p0..pN (a soak adds other senders of its own)
+        if (u.ended() || u.stream_id().size() < 2 || u.stream_id()[0] != 'p' ||
+            !std::isdigit(static_cast<unsigned char>(u.stream_id()[1])))
+          continue;
         got = true;  // quiet = no updates (the status keeps coming)
         ++updates;
         const std::uint64_t total_us = (now - u.capture_time_ns()) / 1000;

@@ -11,6 +11,7 @@ PACKAGES=(
   python3 python3-numpy python3-scipy python3-sklearn python3-zmq python3-protobuf
   python3-matplotlib
   chromium nodejs npm
+  clang libclang-rt-14-dev
 )
 
 missing=()

@@ -190,7 +190,9 @@ Node::Node(NodeConfig config, Model model)
     recorder_ = std::make_unique<RecordingWriter>(config_.record_path);
   for (const auto& ep : config_.zmq_pull) {
     auto s = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pull);
-    s->set(zmq::sockopt::rcvhwm, 100000);
+    // per connected peer: PUSH waits when it is reached (nothing is lost), and it bounds what a
+    // peer can make the node hold to 10000 x kMaxMessageBytes
+    s->set(zmq::sockopt::rcvhwm, 10000);
     // a peer sending bigger messages is disconnected by ZeroMQ before they are buffered (one
     // PUSH peer's 300 MiB messages took the node to 730 MiB)
     s->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxMessageBytes));
@@ -255,7 +257,7 @@ NodeCounters Node::counters() const {
 
 std::size_t Node::shard_of(std::string_view bytes) const {
   if (workers_.size() == 1) return 0;
-  return std::hash<std::string_view>{}(peek_stream_id(bytes)) % workers_.size();
+  return shard_of_stream(peek_stream_id(bytes), workers_.size());
 }
 
 void Node::ingest(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source) {

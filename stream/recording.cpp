@@ -57,6 +57,7 @@ void parse_v2(std::string_view d, Recording& rec) {
     if (what.empty()) {
       rec.entries.push_back(std::move(e));
       pos += kRecordHeaderBytes + len;
+      rec.record_bytes += kRecordHeaderBytes + len;
       continue;
     }
     // Resynchronise: the next place where a marker starts a whole record.
@@ -90,6 +91,7 @@ void parse_v1(std::string_view d, Recording& rec) {
     wire::RecordEntry e;
     if (!e.ParseFromArray(d.data() + pos, static_cast<int>(len))) return fail("does not parse");
     rec.entries.push_back(std::move(e));
+    rec.record_bytes += pos + len - start;
     pos += len;
   }
 }

@@ -76,6 +76,9 @@ struct Recording {
   /// Every damaged range, in file order (empty for an intact file). In version 1 only the last
   /// can be damaged: the reader cannot find records after it.
   std::vector<DamagedRange> damaged;
+  /// Bytes of the whole records read (headers included): with the damaged ranges and the
+  /// file header they add up to file_bytes.
+  std::uint64_t record_bytes = 0;
   /// One line per damaged range and a summary, each starting with `name` (empty if intact).
   [[nodiscard]] std::vector<std::string> problems(const std::string& name) const;
 };

@@ -73,6 +73,12 @@ Shard::Shard(const NodeConfig& config, const Model& model,
 
 Shard::~Shard() = default;
 
+std::vector<std::string> Shard::stream_ids() const {
+  std::vector<std::string> out;
+  for (const auto& [id, st] : streams_) out.push_back(id);
+  return out;
+}
+
 void Shard::drop(DropReason r, const std::string& id) {
   ++counters_.drops[std::size_t(r)];
   if (!shared_.warned[std::size_t(r)].exchange(true, std::memory_order_relaxed))

@@ -75,6 +75,8 @@ class Shard {
   void take_out(std::vector<Outgoing>& to, std::size_t& to_count);
   [[nodiscard]] std::size_t out_count() const noexcept { return out_count_; }
   [[nodiscard]] const NodeCounters& counters() const noexcept { return counters_; }
+  /// The ids of the streams open in this shard (for checks: allocates).
+  [[nodiscard]] std::vector<std::string> stream_ids() const;
 
  private:
   struct StreamState;
@@ -104,6 +106,13 @@ class Shard {
   std::vector<Outgoing> out_;  // slots reused; out_count_ in use
   std::size_t out_count_ = 0;
 };
+
+/// The shard of `shards` that serves the stream `stream_id` (the node routes every message by
+/// the id peek_stream_id reads; a shard refuses a message whose parsed id routes elsewhere).
+[[nodiscard]] inline std::size_t shard_of_stream(std::string_view stream_id,
+                                                 std::size_t shards) noexcept {
+  return shards <= 1 ? 0 : std::hash<std::string_view>{}(stream_id) % shards;
+}
 
 /// Swaps from[0, from_count) onto the end of to (growing it), and empties from.
 void move_outgoing(std::vector<Outgoing>& from, std::size_t& from_count, std::vector<Outgoing>& to,

@@ -1083,3 +1083,52 @@ TEST(Node, AStreamIsBoundToItsSender) {
   EXPECT_EQ(ups.back().session(), 2u);
   EXPECT_EQ(h.node().counters().streams_closed, 1u);  // the old session ended (restart)
 }
+
+// README, "Memory": the worst case the configuration allows, driven. --max-streams streams, each
+// with the biggest description a datagram carries (512 joints, long names) at the highest rate
+// (10000 Hz: the longest window, 20000 samples), each at another rate (every stream its own
+// analyzer: the cache holds its 8 and each stream keeps its own alive).
+TEST(Node, WorstCaseMemoryWithinTheReadmeFormula) {
+  ks::NodeConfig cfg;
+  cfg.threads = 1;
+  cfg.udp = {"127.0.0.1:0"};
+  cfg.pub = "tcp://127.0.0.1:0";
+  cfg.max_streams = 64;
+  ks::Node node(cfg, test_model(cfg.pipeline));
+  SentClip c = sent_clip(cmu("walk/35_02.bvh"), "big", 1);
+  const std::size_t real = c.info.joint_names.size();
+  while (c.info.joint_names.size() < ks::kMaxJoints) {
+    c.info.joint_names.push_back("padding_joint_with_a_long_name_" +
+                                 std::to_string(c.info.joint_names.size()) + std::string(60, 'x'));
+    c.info.parents.push_back(0);
+  }
+  for (auto& p : c.positions)
+    for (std::size_t j = real; j < ks::kMaxJoints; ++j) p.insert(p.end(), {p[0], p[1], p[2]});
+  const double before = rss_mb();
+  std::size_t description_bytes = 0;
+  for (std::size_t k = 0; k < cfg.max_streams; ++k) {
+    c.info.stream_id = "big" + std::to_string(k);
+    c.info.rate_hz = 10000.0 - double(k);
+    const std::string d = description(c.info).SerializeAsString();
+    description_bytes = d.size();
+    node.ingest(d, ks::now_ns());
+    for (std::uint64_t f = 0; f < 3; ++f)
+      node.ingest(frame(c, f, f).SerializeAsString(), ks::now_ns());
+  }
+  ASSERT_EQ(node.counters().frames_in, 3 * cfg.max_streams);  // every stream was taken
+  ASSERT_LT(description_bytes, ks::kMaxMessageBytes);
+  const double grown = rss_mb() - before;
+  // README: per stream 2 D + 16 W + 256 J + 64 KB; per analyzer (here one per stream, at most
+  // 8 more in the thread's cache) 56 F + 8 W + 16 KB.
+  const double window = 2.0 * 10000, fft = 32768, joints = double(ks::kMaxJoints);
+  const double per_stream = 2.0 * double(description_bytes) + 16 * window + 256 * joints + 64e3;
+  const double per_analyzer = 56 * fft + 8 * window + 16e3;
+  const double bound_mb =
+      (double(cfg.max_streams) * (per_stream + per_analyzer) + 8 * per_analyzer) / (1 << 20);
+  RecordProperty("rss_growth_mb", sci(grown));
+  RecordProperty("bound_mb", sci(bound_mb));
+  std::printf("worst case: %zu streams, RSS +%.1f MB, formula %.1f MB (%.0f KB a stream)\n",
+              cfg.max_streams, grown, bound_mb, grown * 1024 / double(cfg.max_streams));
+  EXPECT_LT(grown, bound_mb);
+  EXPECT_GT(grown, 0.3 * bound_mb);  // the formula is a bound, not a guess far above it
+}

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The sanitizer pass of CI: everything built with clang, AddressSanitizer and
+# UndefinedBehaviorSanitizer (build-fuzz/, -DKINESPEC_FUZZ=ON), the test suite run under them,
+# and a short run of every fuzz target (KINESPEC_FUZZ_SECONDS each, default 30).
+# Left out of the sanitized test run, and run in the Release build by scripts/test.sh: the 60 s
+# replay timing test (timing), and the tests that bound the node's RSS (an ASan binary idles at
+# ~170 MB and keeps freed memory in quarantine, so their bounds do not apply to it).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+B=${KINESPEC_FUZZ_BUILD:-build-fuzz}
+export KINESPEC_FUZZ_BUILD=$B
+CXX=clang++ cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKINESPEC_FUZZ=ON >/dev/null
+cmake --build "$B" -j "$(nproc)" 2>&1 | grep -E "error|warning" || true
+cmake --build "$B" -j "$(nproc)" >/dev/null  # fails the script if the build failed
+export ASAN_OPTIONS=abort_on_error=1:detect_leaks=1
+export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+ctest --test-dir "$B" --output-on-failure -j "$(nproc)" --timeout 900 \
+  -E '^(replay_timing_60s|operations|Node\.AnalyzerMemoryIsBoundedWhateverTheRates|Node\.WorstCaseMemoryWithinTheReadmeFormula)$'
+# operations, but for its RSS bound (HostileSenders.test_huge_zeromq_messages_are_refused)
+/usr/bin/python3 tests/operations_test.py "$B/tools/kinespec" SilentTraps RecordWhileMonitoring \
+  HostileSenders.test_protobuf_log_lines_do_not_flood Recorder
+scripts/fuzz.sh "${KINESPEC_FUZZ_SECONDS:-30}"

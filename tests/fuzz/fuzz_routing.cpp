@@ -1,0 +1,104 @@
+// libFuzzer target: a sequence of datagrams -> the node's routing -> its shards, as the node's
+// receiving thread does it (peek_stream_id, shard_of_stream, Shard::ingest), with three shards
+// and three senders. Checked after every message: every open stream lives in the shard its id
+// routes to (one shard per stream), no more streams than --max-streams, the shared stream count
+// equals the streams open, and no message is counted twice (frames in + drops <= messages).
+//
+// Input: records of [flags: u8][length: u16 LE][bytes]; flags & 3 picks the sender (1..3),
+// flags >> 2 advances the receive clock by that many milliseconds.
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <string_view>
+
+#include "stream/log.hpp"
+#include "stream/model.hpp"
+#include "stream/node.hpp"
+#include "stream/shard.hpp"
+#include "stream/wire.hpp"
+
+namespace ks = kinespec::stream;
+
+namespace {
+
+constexpr std::size_t kShards = 3;
+
+struct World {
+  ks::NodeConfig config;
+  ks::Model model;
+  kinespec::wire::PipelineSettings settings;
+  // shared by every input, as a thread's cache is shared by its streams (bounded; FFT plans are
+  // what costs to make)
+  ks::AnalyzerCache cache{config.pipeline.weights};
+  World() : model(ks::Model::load(KINESPEC_DEFAULT_MODEL)) {
+    config.max_streams = 16;
+    // a short window: the routing is the subject here, and a 2 s window at the 10000 Hz a
+    // description may claim made every new stream allocate and plan a 32768-point FFT (4500
+    // executions/s instead of ~20000)
+    config.pipeline.window_s = 0.25;
+    config.stream_timeout_s = 5;
+    ks::log_level() = ks::LogLevel::error;
+    ks::route_protobuf_log();  // as the node does
+  }
+};
+
+World& world() {
+  static World w;
+  return w;
+}
+
+void check(bool ok, const char* what) {
+  if (!ok) {
+    std::fprintf(stderr, "invariant broken: %s\n", what);
+    std::abort();
+  }
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  World& w = world();
+  ks::ShardShared shared;
+  std::unique_ptr<ks::Shard> shards[kShards];
+  for (auto& s : shards) s = std::make_unique<ks::Shard>(w.config, w.model, w.settings, shared);
+  ks::AnalyzerCache& cache = w.cache;
+  std::vector<ks::Outgoing> out;
+  std::size_t out_count = 0;
+  std::uint64_t t = 1'700'000'000'000'000'000ull, messages = 0;
+  std::size_t pos = 0;
+  while (pos + 3 <= size) {
+    const std::uint8_t flags = data[pos];
+    std::size_t len = data[pos + 1] | (std::size_t(data[pos + 2]) << 8);
+    pos += 3;
+    if (len > size - pos) len = size - pos;
+    const std::string_view msg(reinterpret_cast<const char*>(data + pos), len);
+    pos += len;
+    t += std::uint64_t(flags >> 2) * 1'000'000ull;
+    const std::size_t s = ks::shard_of_stream(ks::peek_stream_id(msg), kShards);
+    shards[s]->ingest(msg, t, cache, 1 + (flags & 3));
+    ++messages;
+    shards[s]->take_out(out, out_count);
+    out_count = 0;
+
+    std::uint64_t counted = 0;
+    std::size_t open = 0;
+    for (std::size_t k = 0; k < kShards; ++k) {
+      const auto& c = shards[k]->counters();
+      counted += c.frames_in;
+      for (const auto d : c.drops) counted += d;
+      for (const auto& id : shards[k]->stream_ids()) {
+        check(ks::shard_of_stream(id, kShards) == k,
+              "a stream in a shard its id does not route to");
+        ++open;
+      }
+    }
+    check(counted <= messages, "a message counted twice");
+    check(open <= w.config.max_streams, "more streams than --max-streams");
+    check(open == shared.active_streams.load(),
+          "shared stream count differs from the streams open");
+    check(cache.size() <= cache.capacity(), "analyzer cache beyond its capacity");
+  }
+  for (auto& s : shards) s->end_all("fuzz");
+  return 0;
+}

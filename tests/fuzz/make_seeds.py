@@ -1,0 +1,78 @@
+#!/usr/bin/python3
+"""Writes the fuzz targets' seed corpora from what kinespec itself makes: two short generated
+clips, replayed over loopback UDP and recorded by `kinespec record`.
+
+usage: /usr/bin/python3 tests/fuzz/make_seeds.py KINESPEC OUTDIR
+"""
+import os
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, ".."))
+import kspec_file  # noqa: E402
+
+
+def main(kinespec, out):
+    for t in ("routing", "peek", "bvh", "asf_amc", "kspec"):
+        os.makedirs(os.path.join(out, t), exist_ok=True)
+    with tempfile.TemporaryDirectory() as d:
+        clips = []
+        for style, seed in (("walk", 1), ("punch", 2)):
+            clip = os.path.join(d, f"{style}.bvh")
+            subprocess.run([kinespec, "generate", "--style", style, "--duration", "0.25", "--seed", str(seed),
+                            "-o", clip], check=True)
+            clips.append(clip)
+            shutil.copy(clip, os.path.join(out, "bvh", f"{style}.bvh"))
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        s.close()
+        rec_path = os.path.join(d, "r.kspec")
+        rec = subprocess.Popen([kinespec, "record", "--udp", f"127.0.0.1:{port}", "-o", rec_path],
+                               stderr=subprocess.PIPE, text=True)
+        assert "recording on" in rec.stderr.readline()
+        subprocess.run([kinespec, "replay", *clips, "--udp", f"127.0.0.1:{port}", "--quiet"], check=True)
+        time.sleep(0.3)
+        rec.send_signal(signal.SIGINT)
+        rec.communicate(timeout=30)
+        with open(rec_path, "rb") as f:
+            data = f.read()
+    recs, tail = kspec_file.records(data)
+    assert tail is None and len(recs) > 20, (tail, len(recs))
+    envelopes = [p[p.index(b"\x12") + 1:] for _, _, p in recs]  # RecordEntry field 2 follows field 1
+    # (the field-2 length varint still leads each; strip it)
+    stripped = []
+    for e in envelopes:
+        n, shift, i = 0, 0, 0
+        while True:
+            b = e[i]
+            i += 1
+            n |= (b & 0x7F) << shift
+            shift += 7
+            if not b & 0x80:
+                break
+        stripped.append(e[i:i + n])
+    with open(os.path.join(out, "kspec", "recording.kspec"), "wb") as f:
+        f.write(data[:recs[min(40, len(recs) - 1)][1]])
+    for k, e in enumerate(stripped[:24]):
+        with open(os.path.join(out, "peek", f"envelope{k:02d}"), "wb") as f:
+            f.write(e)
+    # routing: the session in the target's framing, one seed from each sender
+    for sender in range(3):
+        with open(os.path.join(out, "routing", f"session{sender}"), "wb") as f:
+            for e in stripped[:60]:
+                f.write(struct.pack("<BH", (8 << 2) | sender, len(e)) + e)
+    for name in os.listdir(os.path.join(HERE, "seeds", "asf_amc")):
+        shutil.copy(os.path.join(HERE, "seeds", "asf_amc", name), os.path.join(out, "asf_amc", name))
+    print(f"seeds: {len(recs)} records recorded -> {out}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])
