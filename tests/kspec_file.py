@@ -47,6 +47,32 @@ def records(data):
     return out, None
 
 
+def _varint(data, pos):
+    """(value, position after it) of the base-128 varint at data[pos]."""
+    shift, value = 0, 0
+    while True:
+        if pos >= len(data):
+            return None, pos
+        b = data[pos]
+        pos += 1
+        value |= (b & 0x7F) << shift
+        shift += 7
+        if not b & 0x80:
+            return value, pos
+
+
+def envelope_bytes(payload):
+    """The Envelope bytes inside a RecordEntry payload, as received (field 2), without parsing."""
+    pos = 0
+    while pos < len(payload):
+        tag, pos = _varint(payload, pos)
+        if tag == (2 << 3) | 2:
+            n, pos = _varint(payload, pos)
+            return payload[pos:pos + n]
+        _, pos = _varint(payload, pos)  # field 1, receive_time_ns (varint)
+    return None
+
+
 def read(path):
     """Returns (entries, tail) where tail is None for a clean end or the byte offset of the first
     record that is not whole."""
@@ -64,17 +90,9 @@ def read(path):
     assert data[:8] == MAGIC_V1, path
     pos, out = 8, []
     while pos < len(data):
-        start, shift, length = pos, 0, 0
-        while True:
-            if pos >= len(data):
-                return out, start
-            b = data[pos]
-            pos += 1
-            length |= (b & 0x7F) << shift
-            shift += 7
-            if not b & 0x80:
-                break
-        if pos + length > len(data):
+        start = pos
+        length, pos = _varint(data, pos)
+        if length is None or pos + length > len(data):
             return out, start
         e = pb.RecordEntry()
         e.ParseFromString(data[pos:pos + length])

@@ -3,23 +3,13 @@
 // damaged ranges are in order, do not overlap, lie inside the file, and with the whole records
 // they cover the file exactly.
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <stdexcept>
 #include <string_view>
 
+#include "check.hpp"
 #include "stream/recording.hpp"
 
 namespace ks = kinespec::stream;
-
-namespace {
-void check(bool ok, const char* what) {
-  if (!ok) {
-    std::fprintf(stderr, "invariant broken: %s\n", what);
-    std::abort();
-  }
-}
-}  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string_view bytes(reinterpret_cast<const char*>(data), size);

@@ -12,6 +12,7 @@
 #include <memory>
 #include <string_view>
 
+#include "check.hpp"
 #include "stream/log.hpp"
 #include "stream/model.hpp"
 #include "stream/node.hpp"
@@ -46,13 +47,6 @@ struct World {
 World& world() {
   static World w;
   return w;
-}
-
-void check(bool ok, const char* what) {
-  if (!ok) {
-    std::fprintf(stderr, "invariant broken: %s\n", what);
-    std::abort();
-  }
 }
 
 }  // namespace

@@ -46,19 +46,7 @@ def main(kinespec, out):
             data = f.read()
     recs, tail = kspec_file.records(data)
     assert tail is None and len(recs) > 20, (tail, len(recs))
-    envelopes = [p[p.index(b"\x12") + 1:] for _, _, p in recs]  # RecordEntry field 2 follows field 1
-    # (the field-2 length varint still leads each; strip it)
-    stripped = []
-    for e in envelopes:
-        n, shift, i = 0, 0, 0
-        while True:
-            b = e[i]
-            i += 1
-            n |= (b & 0x7F) << shift
-            shift += 7
-            if not b & 0x80:
-                break
-        stripped.append(e[i:i + n])
+    stripped = [kspec_file.envelope_bytes(p) for _, _, p in recs]
     with open(os.path.join(out, "kspec", "recording.kspec"), "wb") as f:
         f.write(data[:recs[min(40, len(recs) - 1)][1]])
     for k, e in enumerate(stripped[:24]):
