@@ -146,18 +146,16 @@ Node::Node(NodeConfig config, Model model)
     // every window of up to 2048 samples (2 s up to 1024 Hz); longer windows plan on first use.
     const dsp::RealFft warm(dsp::zero_pad_length(0), true);
   }
-  auto& sm = settings_msg_;
-  sm.set_filter(dsp::to_string(config_.pipeline.filter));
-  sm.set_order(config_.pipeline.order);
-  sm.set_cutoff_hz(config_.pipeline.cutoff_hz);
-  sm.set_ripple_db(config_.pipeline.ripple_db);
-  sm.set_window_s(config_.pipeline.window_s);
-  sm.set_hop_frames(config_.pipeline.hop_frames);
-  sm.set_k1(config_.pipeline.weights.k1);
-  sm.set_k2(config_.pipeline.weights.k2);
+  const auto& pl = config_.pipeline;
+  shard_context_.pipeline = pl;
+  shard_context_.stream_timeout_s = config_.stream_timeout_s;
+  shard_context_.max_streams = config_.max_streams;
+  shard_context_.model = &model_;
+  shard_context_.settings_msg =
+      encode_settings({dsp::to_string(pl.filter), pl.order, pl.cutoff_hz, pl.ripple_db, pl.window_s,
+                       pl.hop_frames, pl.weights.k1, pl.weights.k2});
   for (int i = 0; i < config_.threads; ++i)
-    workers_.push_back(std::make_unique<Worker>(config_.pipeline.weights, config_, model_,
-                                                settings_msg_, shared_));
+    workers_.push_back(std::make_unique<Worker>(config_.pipeline.weights, shard_context_, shared_));
   wake_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
 
@@ -294,10 +292,7 @@ void Node::flush_pending() {
   for (std::size_t i = 0; i < pending_count_; ++i) {
     Outgoing& p = pending_[i];
     if (p.is_update) {
-      // Appending a field to a serialised message is valid protobuf (publish_time_ns was
-      // cleared before serialising): tag (field 6, varint) then the value.
-      p.body.push_back(char(6 << 3));
-      append_varint(p.body, pub_ns);
+      append_publish_time(p.body, pub_ns);
       updates_out_.fetch_add(1, std::memory_order_relaxed);
       latencies_us_.add(pub_ns > p.receive_ns ? (pub_ns - p.receive_ns) / 1000 : 0);
     }
@@ -315,28 +310,24 @@ void Node::publish_status() {
     w->max_batch_us = 0;
   }
   max_round_us_ = 0;
-  auto& st = status_;
-  st.Clear();
-  st.set_time_ns(now_ns());
-  st.set_frames_in(c.frames_in);
-  st.set_updates_out(c.updates_out);
-  for (std::size_t r = 0; r < kDropReasons; ++r) {
-    auto* d = st.add_drops();
-    d->set_reason(to_string(DropReason(r)));
-    d->set_count(c.drops[r]);
-  }
-  st.set_active_streams(std::uint32_t(shared_.active_streams.load(std::memory_order_relaxed)));
-  st.set_streams_refused(c.streams_refused);
-  st.set_streams_closed(c.streams_closed);
-  st.set_max_round_us(max_round);
+  StatusContent sc;
+  sc.time_ns = now_ns();
+  sc.frames_in = c.frames_in;
+  sc.updates_out = c.updates_out;
+  sc.drops = c.drops;
+  sc.active_streams = std::uint32_t(shared_.active_streams.load(std::memory_order_relaxed));
+  sc.streams_refused = c.streams_refused;
+  sc.streams_closed = c.streams_closed;
+  sc.max_round_us = max_round;
   if (latencies_us_.count()) {
-    st.set_latency_p50_us(latencies_us_.percentile(0.50));
-    st.set_latency_p90_us(latencies_us_.percentile(0.90));
-    st.set_latency_p99_us(latencies_us_.percentile(0.99));
-    st.set_latency_max_us(double(latencies_us_.max()));
+    sc.has_latency = true;
+    sc.latency_p50_us = latencies_us_.percentile(0.50);
+    sc.latency_p90_us = latencies_us_.percentile(0.90);
+    sc.latency_p99_us = latencies_us_.percentile(0.99);
+    sc.latency_max_us = double(latencies_us_.max());
     latencies_us_.clear();
   }
-  st.SerializeToString(&out_);
+  encode_status(sc, status_, out_);
   static const std::string topic = "status";
   send_message(topic, out_);
 }

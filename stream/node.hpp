@@ -118,7 +118,7 @@ class Node {
 
   NodeConfig config_;
   Model model_;
-  wire::PipelineSettings settings_msg_;
+  ShardContext shard_context_;  // read by every shard; outlives them (workers_ come after)
   ShardShared shared_;
   std::vector<std::unique_ptr<Worker>> workers_;  // one per shard; threads for 1.. in run()
   std::vector<std::size_t> inline_ids_;           // shards this thread runs in a round

@@ -47,8 +47,7 @@ std::shared_ptr<dsp::SpectrumAnalyzer> AnalyzerCache::get(std::size_t window, do
 }
 
 PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
-                                     const mocap::ResolvedProfile& profile,
-                                     AnalyzerCache& analyzers, dsp::PartMask parts)
+                                     const mocap::ResolvedProfile& profile, dsp::PartMask parts)
     : settings_(s),
       parts_(parts),
       dt_s_(1.0 / rate_hz),
@@ -56,14 +55,11 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
       profile_(profile),
       filter_(dsp::design({s.filter, s.order, s.cutoff_hz, rate_hz, s.ripple_db}),
               dsp::kFeatureChannels),
-      analyzer_(nullptr),
       window_(s.window_frames(rate_hz)),
       posture_(dsp::kPostureSampleDims, window_) {
   s.validate();
   if (!(body_height > 0))
     throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
-  analyzer_ = analyzers.get(window_, dt_s_);
-  analyzer_from_ = &analyzers;
   raw_.assign(dsp::kFeatureChannels, 0.0);
   prev_raw_ = raw_;
   tmp_ = raw_;
@@ -116,16 +112,7 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
 }
 
 PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,
-                                       unsigned missing, AnalyzerCache& scratch) {
-  if (&scratch != analyzer_from_) {
-    analyzer_ = scratch.get(window_, dt_s_);
-    analyzer_from_ = &scratch;
-  }
-  return push(world, quat, missing);
-}
-
-PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,
-                                       unsigned missing) noexcept {
+                                       unsigned missing, dsp::SpectrumAnalyzer& analyzer) noexcept {
   const auto& pj = profile_;
   auto point = [&](int j) {
     const std::size_t k = 3 * std::size_t(j);
@@ -158,7 +145,7 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
     since_update_ = 0;
     // the window: the last count_ speeds, contiguous thanks to the mirror
     const std::size_t start = (head_ + window_ - count_) % window_;
-    out.features = analyzer_->features(std::span<const double>(ring_.data() + start, count_));
+    out.features = analyzer.features(std::span<const double>(ring_.data() + start, count_));
     out.update = true;
     posture_.compute(stat_mean_, stat_var_);
     double var = 0;

@@ -86,7 +86,9 @@ struct PipelineOutput {
   std::span<const double> embedding;
 };
 
-/// One performer's pipeline. Owned and called by one thread; push() never allocates.
+/// One performer's pipeline: the stream's state (filter, window, statistics). The spectrum
+/// analyzer, whose FFT buffers are scratch, is the caller's: one per thread and (window, rate),
+/// from an AnalyzerCache (the node's threads run each other's streams). push() never allocates.
 class PerformerPipeline {
  public:
   /// `profile` indexes the stream's joints. Throws std::invalid_argument if the filter cannot be
@@ -94,28 +96,23 @@ class PerformerPipeline {
   /// `parts`: which parts of the label embedding to compute per update (the others stay 0):
   /// the node computes only what its model reads.
   PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
-                    const mocap::ResolvedProfile& profile, AnalyzerCache& analyzers,
-                    dsp::PartMask parts = {});
+                    const mocap::ResolvedProfile& profile, dsp::PartMask parts = {});
 
   /// Feeds the next frame: world positions (3 per stream joint) and optionally the root
   /// orientation quaternion (w, x, y, z; nullptr if the stream sends none). `missing` frames
   /// before it were lost: they are bridged by linear interpolation of the feature channels.
-  /// Preconditions (validated by the caller): sizes match, values finite.
-  PipelineOutput push(std::span<const float> world, const float* quat,
-                      unsigned missing = 0) noexcept;
-  /// The same, computing the features with `scratch`'s analyzer instead of the one of the
-  /// constructor's cache: the scratch buffers belong to the thread that calls, the state to the
-  /// stream (the node's threads run each other's streams).
+  /// `analyzer`: one made for (window_length(), dt_s()) (AnalyzerCache::get), owned by the
+  /// calling thread. Preconditions (validated by the caller): sizes match, values finite.
   PipelineOutput push(std::span<const float> world, const float* quat, unsigned missing,
-                      AnalyzerCache& scratch);
+                      dsp::SpectrumAnalyzer& analyzer) noexcept;
 
   /// Starts again: filter primed by the next frame, empty window.
   void reset() noexcept;
 
   [[nodiscard]] std::uint64_t frames_bridged() const noexcept { return bridged_; }
+  /// The analyzer push() needs: AnalyzerCache::get(window_length(), dt_s()).
   [[nodiscard]] std::size_t window_length() const noexcept { return window_; }
-  /// The feature channels of the last frame pushed (for tests).
-  [[nodiscard]] std::span<const double> last_channels() const noexcept { return prev_raw_; }
+  [[nodiscard]] double dt_s() const noexcept { return dt_s_; }
 
  private:
   void feed(std::span<const double> raw) noexcept;
@@ -126,8 +123,6 @@ class PerformerPipeline {
   double height_;
   mocap::ResolvedProfile profile_;
   dsp::SosFilterBank filter_;
-  std::shared_ptr<dsp::SpectrumAnalyzer> analyzer_;
-  AnalyzerCache* analyzer_from_;  // the cache analyzer_ came from
   std::size_t window_;
   std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;
   std::vector<double> ring_;  // speeds, mirrored: ring_[i] == ring_[i + window_]

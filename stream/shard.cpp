@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "log.hpp"
-#include "node.hpp"
+#include "sequence_tracker.hpp"
 
 namespace kinespec::stream {
 
@@ -37,19 +37,16 @@ void move_outgoing(std::vector<Outgoing>& from, std::size_t& from_count, std::ve
 struct Shard::StreamState {
   StreamInfo info;
   std::string description_bytes;  // the envelope that described it, to recognise repeats cheaply
-  mocap::ResolvedProfile profile;
   std::unique_ptr<PerformerPipeline> pipeline;
+  /// The stream's analyzer on the thread that ran it last (kept alive beyond that thread's
+  /// cache, so more rates than a cache holds do not re-plan an FFT per frame), and its cache.
+  std::shared_ptr<dsp::SpectrumAnalyzer> analyzer;
+  const AnalyzerCache* analyzer_from = nullptr;
   std::unique_ptr<Labeller> labeller;
   std::string topic;
-  bool have_seq = false;
-  std::uint64_t last_seq = 0;
-  std::uint64_t seen = 0;  // bit k: last_seq - k was seen (k < 64)
+  SequenceTracker sequence;
   steady::time_point last_heard;
-  std::size_t max_bridge = 0;
-  std::uint64_t restart_jump = 0;
   std::uint64_t source = 0;  // the sender it is bound to
-  std::uint64_t max_jump =
-      0;  // the furthest ahead a frame may be: as long as a stream may be silent
 };
 
 namespace {
@@ -67,9 +64,8 @@ std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
 
 }  // namespace
 
-Shard::Shard(const NodeConfig& config, const Model& model,
-             const wire::PipelineSettings& settings_msg, ShardShared& shared)
-    : config_(config), model_(model), settings_msg_(settings_msg), shared_(shared) {}
+Shard::Shard(const ShardContext& context, ShardShared& shared)
+    : context_(context), model_(*context.model), shared_(shared) {}
 
 Shard::~Shard() = default;
 
@@ -91,8 +87,8 @@ void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCac
                    std::uint64_t source) {
   // Senders repeat their description every second (500 of them at once from one capture system):
   // an identical repeat only says the stream is alive, and costs a hash lookup of its bytes
-  // instead of a parse (~2 us for 38 joints). 0x0A = field 1 (description), length-delimited.
-  if (!bytes.empty() && bytes[0] == 0x0A) {
+  // instead of a parse (~2 us for 38 joints).
+  if (is_description(bytes)) {
     if (auto it = by_description_.find(bytes); it != by_description_.end()) {
       if (it->second->source == source) {
         it->second->last_heard = steady::now();
@@ -170,7 +166,7 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   // The cap is shared by every shard: take a slot, or refuse.
   std::size_t n = shared_.active_streams.load(std::memory_order_relaxed);
   do {
-    if (n >= config_.max_streams) {
+    if (n >= context_.max_streams) {
       ++counters_.streams_refused;
       drop(DropReason::stream_cap, info->stream_id);
       return;
@@ -187,9 +183,10 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   }
   auto st = std::make_unique<StreamState>();
   try {
-    st->pipeline =
-        std::make_unique<PerformerPipeline>(config_.pipeline, info->rate_hz, info->body_height,
-                                            *profile, scratch, model_.needed_parts());
+    st->pipeline = std::make_unique<PerformerPipeline>(
+        context_.pipeline, info->rate_hz, info->body_height, *profile, model_.needed_parts());
+    st->analyzer = scratch.get(st->pipeline->window_length(), st->pipeline->dt_s());
+    st->analyzer_from = &scratch;
   } catch (const std::exception& e) {
     give_back();
     drop(DropReason::bad_description, info->stream_id);
@@ -197,21 +194,17 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
     return;
   }
   st->labeller =
-      std::make_unique<Labeller>(model_, double(config_.pipeline.hop_frames) / info->rate_hz);
+      std::make_unique<Labeller>(model_, double(context_.pipeline.hop_frames) / info->rate_hz);
   st->source = source;
   st->info = std::move(*info);
   remember_description(*st, bytes);
-  st->profile = *profile;
   st->topic = "f/" + st->info.stream_id;
   st->last_heard = steady::now();
-  st->max_bridge =
-      static_cast<std::size_t>(std::floor(config_.pipeline.max_bridge_s * st->info.rate_hz));
-  st->restart_jump = static_cast<std::uint64_t>(std::ceil(2.0 * st->info.rate_hz));
   // A stream silent longer than the timeout is closed, so no honest frame is further ahead
   // than that many frames (plus a second of slack). One forged frame with sequence 2^63 made
   // every later honest frame 'late' and froze the stream.
-  st->max_jump = static_cast<std::uint64_t>(
-      std::ceil((std::max(config_.stream_timeout_s, 1.0) + 1.0) * st->info.rate_hz));
+  st->sequence = SequenceTracker(SequenceTracker::Limits::for_stream(
+      st->info.rate_hz, context_.pipeline.max_bridge_s, context_.stream_timeout_s));
   log(LogLevel::info, "stream " + st->info.stream_id + " (session " +
                           std::to_string(st->info.session) +
                           "): " + std::to_string(st->info.joint_names.size()) + " joints, " +
@@ -237,59 +230,32 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, Ana
     drop(*why, s.info.stream_id);
     return;
   }
-  unsigned missing = 0;
   const std::uint64_t seq = f.sequence();
-  if (s.have_seq) {
-    if (seq == s.last_seq) {
-      drop(DropReason::duplicate, s.info.stream_id);
+  const SequenceTracker::Verdict v = s.sequence.next(seq);
+  if (v.drop) {
+    drop(*v.drop, s.info.stream_id);
+    return;
+  }
+  if (v.restart_window) {
+    s.pipeline->reset();
+    ++counters_.window_restarts;
+  }
+  if (s.analyzer_from != &scratch) {  // this thread's analyzer: the only step that may allocate
+    try {
+      s.analyzer = scratch.get(s.pipeline->window_length(), s.pipeline->dt_s());
+      s.analyzer_from = &scratch;
+    } catch (const std::exception& e) {
+      log(LogLevel::error, "stream " + s.info.stream_id + ": frame " + std::to_string(seq) +
+                               " not analysed: " + e.what());
       return;
-    }
-    if (seq < s.last_seq) {
-      const std::uint64_t back = s.last_seq - seq;
-      if (back > s.restart_jump && seq < s.restart_jump) {
-        // sequence numbers started again without a new session: a restarted sender
-        s.pipeline->reset();
-        s.seen = 0;
-        ++counters_.window_restarts;
-      } else if (back < 64 && ((s.seen >> back) & 1)) {
-        drop(DropReason::duplicate, s.info.stream_id);
-        return;
-      } else {
-        drop(DropReason::late, s.info.stream_id);
-        return;
-      }
-    } else if (seq - s.last_seq > s.max_jump) {
-      drop(DropReason::sequence_jump, s.info.stream_id);
-      return;
-    } else {
-      const std::uint64_t gap = seq - s.last_seq - 1;
-      if (gap > s.max_bridge) {
-        s.pipeline->reset();
-        ++counters_.window_restarts;
-      } else {
-        missing = unsigned(gap);
-      }
-      const std::uint64_t shift = seq - s.last_seq;
-      s.seen = shift >= 64 ? 0 : s.seen << shift;
     }
   }
-  // Every path that reaches here accepts the frame as the stream's newest.
-  s.last_seq = seq;
-  s.have_seq = true;
-  s.seen |= 1;
   s.last_heard = steady::now();
   ++counters_.frames_in;
   const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
-  PipelineOutput out;
-  try {
-    out = s.pipeline->push(
-        std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat,
-        missing, scratch);
-  } catch (const std::exception& e) {  // only if this thread cannot make the stream's analyzer
-    log(LogLevel::error, "stream " + s.info.stream_id + ": frame " + std::to_string(seq) +
-                             " not analysed: " + e.what());
-    return;
-  }
+  const PipelineOutput out = s.pipeline->push(
+      std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat,
+      v.missing, *s.analyzer);
   if (out.update) publish_update(s, out, f, receive_ns);
 }
 
@@ -300,52 +266,36 @@ Outgoing& Shard::next_out() {
 
 void Shard::publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
                            std::uint64_t receive_ns) {
-  auto& u = update_;
-  u.Clear();
-  u.set_stream_id(s.info.stream_id);
-  u.set_session(s.info.session);
-  u.set_sequence(f.sequence());
-  u.set_capture_time_ns(f.capture_time_ns());
-  u.set_receive_time_ns(receive_ns);
-  u.set_window_fill(out.fill);
-  u.set_window_frames(std::uint32_t(out.window_frames));
-  u.set_q1(out.features.q1);
-  u.set_qc(out.features.qc);
-  const WindowLabel& l = s.labeller->label(out, config_.pipeline.min_fill);
-  u.set_label(model_.class_name(l.smoothed));
-  u.set_raw_label(model_.class_name(l.raw));
-  u.set_confidence(l.confidence);
-  u.set_runner_up(model_.class_name(l.runner_up));
-  for (std::size_t i = 0; i < l.distances.size(); ++i) {
-    auto* d = u.add_distances();
-    d->set_name(model_.classifier.names[i]);
-    d->set_distance(l.distances[i]);
-  }
-  *u.mutable_settings() = settings_msg_;
-  u.set_frames_bridged(std::uint32_t(s.pipeline->frames_bridged()));
-  // The node stamps publish_time when it hands the update to ZeroMQ: serialise without it, the
-  // node appends the field.
+  const WindowLabel& l = s.labeller->label(out, context_.pipeline.min_fill);
+  UpdateContent c;
+  c.stream_id = s.info.stream_id;
+  c.session = s.info.session;
+  c.sequence = f.sequence();
+  c.capture_time_ns = f.capture_time_ns();
+  c.receive_time_ns = receive_ns;
+  c.window_fill = out.fill;
+  c.window_frames = std::uint32_t(out.window_frames);
+  c.q1 = out.features.q1;
+  c.qc = out.features.qc;
+  c.label = model_.class_name(l.smoothed);
+  c.raw_label = model_.class_name(l.raw);
+  c.runner_up = model_.class_name(l.runner_up);
+  c.confidence = l.confidence;
+  c.distance_names = model_.classifier.names;
+  c.distances = l.distances;
+  c.frames_bridged = std::uint32_t(s.pipeline->frames_bridged());
   Outgoing& o = next_out();
   o.topic.assign(s.topic);
-  u.clear_publish_time_ns();
-  u.SerializeToString(&o.body);
+  encode_update(c, context_.settings_msg, update_, o.body);  // the node appends the publish time
   o.receive_ns = receive_ns;
   o.is_update = true;
 }
 
 void Shard::publish_ended(StreamState& s, const std::string& reason) {
-  auto& u = update_;
-  u.Clear();
-  u.set_stream_id(s.info.stream_id);
-  u.set_session(s.info.session);
-  u.set_sequence(s.last_seq);
-  u.set_ended(true);
-  u.set_end_reason(reason);
-  u.set_publish_time_ns(now_ns());
-  *u.mutable_settings() = settings_msg_;
   Outgoing& o = next_out();  // after the stream's last updates
   o.topic.assign(s.topic);
-  u.SerializeToString(&o.body);
+  encode_ended(s.info.stream_id, s.info.session, s.sequence.last(), reason, now_ns(),
+               context_.settings_msg, update_, o.body);
   o.receive_ns = 0;
   o.is_update = false;
   ++counters_.streams_closed;
@@ -354,7 +304,7 @@ void Shard::publish_ended(StreamState& s, const std::string& reason) {
 
 void Shard::close_idle_streams() {
   const auto now = steady::now();
-  const auto limit = std::chrono::duration<double>(config_.stream_timeout_s);
+  const auto limit = std::chrono::duration<double>(context_.stream_timeout_s);
   for (auto it = streams_.begin(); it != streams_.end();) {
     if (now - it->second->last_heard > limit) {
       publish_ended(*it->second, "timeout");

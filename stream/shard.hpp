@@ -16,24 +16,12 @@
 #include <unordered_map>
 #include <vector>
 
+#include "counters.hpp"
 #include "model.hpp"
 #include "performer.hpp"
 #include "wire.hpp"
 
 namespace kinespec::stream {
-
-struct NodeConfig;
-
-/// Counters, readable after run() returns (and published in NodeStatus).
-struct NodeCounters {
-  std::uint64_t frames_in = 0;
-  std::uint64_t updates_out = 0;
-  std::uint64_t streams_refused = 0;
-  std::uint64_t streams_closed = 0;
-  std::uint64_t window_restarts = 0;
-  std::array<std::uint64_t, kDropReasons> drops{};
-  NodeCounters& operator+=(const NodeCounters& o);
-};
 
 /// A message for the PUB socket: topic, serialised body, and for a feature update the receive
 /// time of its frame (the node appends the publish time when it hands the update to ZeroMQ).
@@ -43,7 +31,18 @@ struct Outgoing {
   bool is_update = false;  ///< publish_time_ns still to append, latency to count
 };
 
-/// What the shards of a node share: the stream cap, and "warned once" flags per drop reason.
+/// What the shards of a node read: made by the node before its shards, from its configuration
+/// and model, and outliving them (the node owns it; nothing in it changes while they run).
+struct ShardContext {
+  PipelineSettings pipeline;
+  double stream_timeout_s = 5.0;   ///< a stream silent this long is closed
+  std::size_t max_streams = 1024;  ///< more concurrent streams are refused (across shards)
+  const Model* model = nullptr;
+  wire::PipelineSettings settings_msg;  ///< `pipeline` as every update carries it
+};
+
+/// What the shards of a node share and change: the stream count (for the cap), and "warned
+/// once" flags per drop reason. Owned by the node, like the context.
 struct ShardShared {
   std::atomic<std::size_t> active_streams{0};
   std::array<std::atomic<bool>, kDropReasons> warned{};
@@ -51,8 +50,7 @@ struct ShardShared {
 
 class Shard {
  public:
-  Shard(const NodeConfig& config, const Model& model, const wire::PipelineSettings& settings_msg,
-        ShardShared& shared);
+  Shard(const ShardContext& context, ShardShared& shared);
   ~Shard();
   Shard(const Shard&) = delete;
   Shard& operator=(const Shard&) = delete;
@@ -93,9 +91,8 @@ class Shard {
   void erase_stream(Streams::iterator it);
   void drop(DropReason r, const std::string& stream_id);
 
-  const NodeConfig& config_;
-  const Model& model_;
-  const wire::PipelineSettings& settings_msg_;
+  const ShardContext& context_;
+  const Model& model_;  // *context_.model
   ShardShared& shared_;
   Streams streams_;
   /// Each stream's description bytes (the key views StreamState::description_bytes) -> stream.

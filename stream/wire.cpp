@@ -229,6 +229,88 @@ std::string_view peek_stream_id(std::string_view bytes) noexcept {
   return id;
 }
 
+wire::PipelineSettings encode_settings(const SettingsContent& c) {
+  wire::PipelineSettings m;
+  m.set_filter(c.filter.data(), c.filter.size());
+  m.set_order(c.order);
+  m.set_cutoff_hz(c.cutoff_hz);
+  m.set_ripple_db(c.ripple_db);
+  m.set_window_s(c.window_s);
+  m.set_hop_frames(c.hop_frames);
+  m.set_k1(c.k1);
+  m.set_k2(c.k2);
+  return m;
+}
+
+void encode_update(const UpdateContent& c, const wire::PipelineSettings& settings,
+                   wire::FeatureUpdate& u, std::string& out) {
+  u.Clear();
+  u.set_stream_id(c.stream_id.data(), c.stream_id.size());
+  u.set_session(c.session);
+  u.set_sequence(c.sequence);
+  u.set_capture_time_ns(c.capture_time_ns);
+  u.set_receive_time_ns(c.receive_time_ns);
+  u.set_window_fill(c.window_fill);
+  u.set_window_frames(c.window_frames);
+  u.set_q1(c.q1);
+  u.set_qc(c.qc);
+  u.set_label(c.label.data(), c.label.size());
+  u.set_raw_label(c.raw_label.data(), c.raw_label.size());
+  u.set_confidence(c.confidence);
+  u.set_runner_up(c.runner_up.data(), c.runner_up.size());
+  for (std::size_t i = 0; i < c.distances.size(); ++i) {
+    auto* d = u.add_distances();
+    d->set_name(c.distance_names[i]);
+    d->set_distance(c.distances[i]);
+  }
+  *u.mutable_settings() = settings;
+  u.set_frames_bridged(c.frames_bridged);
+  u.SerializeToString(&out);  // publish_time_ns unset: append_publish_time() adds it
+}
+
+void append_publish_time(std::string& update, std::uint64_t publish_ns) {
+  update.push_back(char(6 << 3));  // field 6 (publish_time_ns), varint
+  append_varint(update, publish_ns);
+}
+
+void encode_ended(std::string_view stream_id, std::uint32_t session, std::uint64_t last_sequence,
+                  std::string_view reason, std::uint64_t publish_ns,
+                  const wire::PipelineSettings& settings, wire::FeatureUpdate& u,
+                  std::string& out) {
+  u.Clear();
+  u.set_stream_id(stream_id.data(), stream_id.size());
+  u.set_session(session);
+  u.set_sequence(last_sequence);
+  u.set_ended(true);
+  u.set_end_reason(reason.data(), reason.size());
+  u.set_publish_time_ns(publish_ns);
+  *u.mutable_settings() = settings;
+  u.SerializeToString(&out);
+}
+
+void encode_status(const StatusContent& c, wire::NodeStatus& st, std::string& out) {
+  st.Clear();
+  st.set_time_ns(c.time_ns);
+  st.set_frames_in(c.frames_in);
+  st.set_updates_out(c.updates_out);
+  for (std::size_t r = 0; r < kDropReasons; ++r) {
+    auto* d = st.add_drops();
+    d->set_reason(to_string(DropReason(r)));
+    d->set_count(c.drops[r]);
+  }
+  st.set_active_streams(c.active_streams);
+  st.set_streams_refused(c.streams_refused);
+  st.set_streams_closed(c.streams_closed);
+  st.set_max_round_us(c.max_round_us);
+  if (c.has_latency) {
+    st.set_latency_p50_us(c.latency_p50_us);
+    st.set_latency_p90_us(c.latency_p90_us);
+    st.set_latency_p99_us(c.latency_p99_us);
+    st.set_latency_max_us(c.latency_max_us);
+  }
+  st.SerializeToString(&out);
+}
+
 bool read_varint(std::string_view b, std::size_t& pos, std::uint64_t& v) noexcept {
   v = 0;
   for (int shift = 0; shift < 64 && pos < b.size(); shift += 7) {

@@ -98,8 +98,63 @@ void to_wire(const FrameData& f, wire::SkeletonFrame* out);
 /// are not protobuf. The node routes messages to workers by it.
 [[nodiscard]] std::string_view peek_stream_id(std::string_view bytes) noexcept;
 
+/// Whether an Envelope's bytes start with a description (field 1, length-delimited): a cheap
+/// test for the repeats senders send every second (the full parse decides the rest).
+[[nodiscard]] inline bool is_description(std::string_view bytes) noexcept {
+  return !bytes.empty() && bytes[0] == 0x0A;
+}
+
+/// The node's pipeline settings as the message every update carries.
+struct SettingsContent {
+  std::string_view filter;
+  int order = 0;
+  double cutoff_hz = 0, ripple_db = 0, window_s = 0;
+  unsigned hop_frames = 0;
+  double k1 = 0, k2 = 0;
+};
+[[nodiscard]] wire::PipelineSettings encode_settings(const SettingsContent& c);
+
+/// What a feature update says (FeatureUpdate but for its settings and publish time).
+struct UpdateContent {
+  std::string_view stream_id;
+  std::uint32_t session = 0;
+  std::uint64_t sequence = 0, capture_time_ns = 0, receive_time_ns = 0;
+  double window_fill = 0;
+  std::uint32_t window_frames = 0;
+  double q1 = 0, qc = 0;
+  std::string_view label, raw_label, runner_up;
+  double confidence = 0;
+  std::span<const std::string> distance_names;  ///< one per distance
+  std::span<const double> distances;
+  std::uint32_t frames_bridged = 0;
+};
+/// Serialises an update into `out` without publish_time_ns, which append_publish_time() adds
+/// when the update leaves the node. `scratch` is reused (no allocation once warm).
+void encode_update(const UpdateContent& c, const wire::PipelineSettings& settings,
+                   wire::FeatureUpdate& scratch, std::string& out);
+/// Appends publish_time_ns (field 6) to a serialised update: appending a field to a message is
+/// valid protobuf, and the update was serialised without it.
+void append_publish_time(std::string& update, std::uint64_t publish_ns);
+/// Serialises the 'ended' update of a stream.
+void encode_ended(std::string_view stream_id, std::uint32_t session, std::uint64_t last_sequence,
+                  std::string_view reason, std::uint64_t publish_ns,
+                  const wire::PipelineSettings& settings, wire::FeatureUpdate& scratch,
+                  std::string& out);
+
+/// What the status message says.
+struct StatusContent {
+  std::uint64_t time_ns = 0, frames_in = 0, updates_out = 0, streams_refused = 0,
+                streams_closed = 0;
+  std::array<std::uint64_t, kDropReasons> drops{};
+  std::uint32_t active_streams = 0;
+  double max_round_us = 0;
+  bool has_latency = false;  ///< the latencies are set (some update left since the last status)
+  double latency_p50_us = 0, latency_p90_us = 0, latency_p99_us = 0, latency_max_us = 0;
+};
+void encode_status(const StatusContent& c, wire::NodeStatus& scratch, std::string& out);
+
 /// Appends v as a protobuf base-128 varint (used where kinespec writes protobuf framing by hand:
-/// recording length prefixes, the publish time appended to a batched update).
+/// recording entries, the publish time appended to a batched update).
 void append_varint(std::string& out, std::uint64_t v);
 
 /// Reads a base-128 varint at b[pos], advancing pos. False (pos unspecified) if b ends first or

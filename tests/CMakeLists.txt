@@ -48,9 +48,10 @@ set_tests_properties(dashboard PROPERTIES TIMEOUT 180)
 add_test(NAME install COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/install_test.py ${CMAKE_BINARY_DIR})
 set_tests_properties(install PROPERTIES TIMEOUT 120)
 
-add_executable(recording_tests recording_test.cpp)
-target_link_libraries(recording_tests PRIVATE kinespec::stream GTest::gtest_main)
-gtest_discover_tests(recording_tests DISCOVERY_TIMEOUT 60)
+# stream/ parts without sockets: recordings, sequence numbers
+add_executable(stream_tests recording_test.cpp sequence_test.cpp)
+target_link_libraries(stream_tests PRIVATE kinespec::stream GTest::gtest_main)
+gtest_discover_tests(stream_tests DISCOVERY_TIMEOUT 60)
 add_test(NAME security COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/security_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
 set_tests_properties(security PROPERTIES TIMEOUT 180)

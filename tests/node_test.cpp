@@ -868,14 +868,15 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   ks::PipelineSettings s;
   s.window_s = 1.0;
   ks::AnalyzerCache cache(s.weights);
-  ks::PerformerPipeline pipe(s, c.info.rate_hz, c.info.body_height, c.profile, cache);
+  ks::PerformerPipeline pipe(s, c.info.rate_hz, c.info.body_height, c.profile);
+  const auto analyzer = cache.get(pipe.window_length(), pipe.dt_s());
   const std::size_t n = c.positions.size(), nc = kd::kFeatureChannels;
   const auto ch = offline_channels(c, n - 1, s);
   const std::size_t window = s.window_frames(c.info.rate_hz);
   double worst = 0;
   std::size_t checked = 0;
   for (std::size_t f = 0; f < n; ++f) {
-    const auto out = pipe.push(c.positions[f], c.quats[f].data());
+    const auto out = pipe.push(c.positions[f], c.quats[f].data(), 0, *analyzer);
     if (!out.update) continue;
     // f speed samples so far (one per frame pair); blocks of B = window / 8 (rounded up): the
     // partial block and the complete ones that fit in the window -> frames f-m+1..f

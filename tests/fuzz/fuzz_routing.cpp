@@ -15,7 +15,6 @@
 #include "check.hpp"
 #include "stream/log.hpp"
 #include "stream/model.hpp"
-#include "stream/node.hpp"
 #include "stream/shard.hpp"
 #include "stream/wire.hpp"
 
@@ -26,19 +25,17 @@ namespace {
 constexpr std::size_t kShards = 3;
 
 struct World {
-  ks::NodeConfig config;
   ks::Model model;
-  kinespec::wire::PipelineSettings settings;
+  ks::ShardContext context;
   // shared by every input, as a thread's cache is shared by its streams (bounded; FFT plans are
   // what costs to make)
-  ks::AnalyzerCache cache{config.pipeline.weights};
+  ks::AnalyzerCache cache{context.pipeline.weights};
   World() : model(ks::Model::load(KINESPEC_DEFAULT_MODEL)) {
-    config.max_streams = 16;
-    // a short window: the routing is the subject here, and a 2 s window at the 10000 Hz a
-    // description may claim made every new stream allocate and plan a 32768-point FFT (4500
-    // executions/s instead of ~20000)
-    config.pipeline.window_s = 0.25;
-    config.stream_timeout_s = 5;
+    context.max_streams = 16;
+    // a short window: the routing is the subject here (a 2 s window at the 10000 Hz a
+    // description may claim makes each new stream allocate a 32768-point FFT)
+    context.pipeline.window_s = 0.25;
+    context.model = &model;
     ks::log_level() = ks::LogLevel::error;
     ks::route_protobuf_log();  // as the node does
   }
@@ -55,7 +52,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   World& w = world();
   ks::ShardShared shared;
   std::unique_ptr<ks::Shard> shards[kShards];
-  for (auto& s : shards) s = std::make_unique<ks::Shard>(w.config, w.model, w.settings, shared);
+  for (auto& s : shards) s = std::make_unique<ks::Shard>(w.context, shared);
   ks::AnalyzerCache& cache = w.cache;
   std::vector<ks::Outgoing> out;
   std::size_t out_count = 0;
@@ -88,7 +85,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       }
     }
     check(counted <= messages, "a message counted twice");
-    check(open <= w.config.max_streams, "more streams than --max-streams");
+    check(open <= w.context.max_streams, "more streams than --max-streams");
     check(open == shared.active_streams.load(),
           "shared stream count differs from the streams open");
     check(cache.size() <= cache.capacity(), "analyzer cache beyond its capacity");

@@ -1,0 +1,91 @@
+#pragma once
+/// \file sequence_tracker.hpp
+/// The sequence numbers of one stream (one session): which frame is new, which a duplicate, late,
+/// an absurd jump, or the sign of a sender that started counting again. A value type with no
+/// I/O; the shard asks it about every frame before the pipeline sees it.
+
+#include <cmath>
+#include <cstdint>
+#include <optional>
+
+#include "wire.hpp"
+
+namespace kinespec::stream {
+
+class SequenceTracker {
+ public:
+  struct Limits {
+    /// Missing frames up to this many are bridged (interpolated); more restart the window.
+    std::uint64_t max_bridge = 0;
+    /// A number this far back, while itself below it, is a sender that started again at 0
+    /// without a new session: accepted, and the window restarts.
+    std::uint64_t restart_jump = 0;
+    /// The furthest ahead a frame may be: as many frames as a stream may be silent before it is
+    /// closed. Further is refused (sequence_jump) and never adopted.
+    std::uint64_t max_jump = 0;
+    /// The limits of a stream at `rate_hz` (README, "The live pipeline").
+    static Limits for_stream(double rate_hz, double max_bridge_s, double stream_timeout_s) {
+      Limits l;
+      l.max_bridge = static_cast<std::uint64_t>(std::floor(max_bridge_s * rate_hz));
+      l.restart_jump = static_cast<std::uint64_t>(std::ceil(2.0 * rate_hz));
+      l.max_jump =
+          static_cast<std::uint64_t>(std::ceil((std::max(stream_timeout_s, 1.0) + 1.0) * rate_hz));
+      return l;
+    }
+  };
+
+  /// What to do with a frame.
+  struct Verdict {
+    std::optional<DropReason> drop;  ///< set: refuse the frame (duplicate, late, sequence_jump)
+    bool restart_window = false;     ///< accepted, but the window starts again
+    unsigned missing = 0;            ///< accepted after this many missing frames (to bridge)
+  };
+
+  SequenceTracker() = default;
+  explicit SequenceTracker(Limits l) : limits_(l) {}
+
+  /// Judges frame `seq` and, unless it is dropped, takes it as the stream's newest.
+  [[nodiscard]] Verdict next(std::uint64_t seq) noexcept {
+    Verdict v;
+    if (have_) {
+      if (seq == last_) return {DropReason::duplicate};
+      if (seq < last_) {
+        const std::uint64_t back = last_ - seq;
+        if (back > limits_.restart_jump && seq < limits_.restart_jump) {
+          v.restart_window = true;  // counting started again without a new session
+          seen_ = 0;
+        } else if (back < 64 && ((seen_ >> back) & 1)) {
+          return {DropReason::duplicate};
+        } else {
+          return {DropReason::late};
+        }
+      } else if (seq - last_ > limits_.max_jump) {
+        return {DropReason::sequence_jump};
+      } else {
+        const std::uint64_t gap = seq - last_ - 1;
+        if (gap > limits_.max_bridge)
+          v.restart_window = true;
+        else
+          v.missing = static_cast<unsigned>(gap);
+        const std::uint64_t shift = seq - last_;
+        seen_ = shift >= 64 ? 0 : seen_ << shift;
+      }
+    }
+    last_ = seq;
+    have_ = true;
+    seen_ |= 1;
+    return v;
+  }
+
+  /// The newest frame accepted (0 before any).
+  [[nodiscard]] std::uint64_t last() const noexcept { return last_; }
+  [[nodiscard]] const Limits& limits() const noexcept { return limits_; }
+
+ private:
+  Limits limits_;
+  bool have_ = false;
+  std::uint64_t last_ = 0;
+  std::uint64_t seen_ = 0;  // bit k: last_ - k was accepted (k < 64)
+};
+
+}  // namespace kinespec::stream

@@ -1,0 +1,109 @@
+// SequenceTracker: the verdict on every frame number of one stream, without a node.
+#include <gtest/gtest.h>
+
+#include "stream/sequence_tracker.hpp"
+
+namespace ks = kinespec::stream;
+using Tracker = ks::SequenceTracker;
+
+namespace {
+
+Tracker at_120hz() {
+  return Tracker(Tracker::Limits::for_stream(120.0, /*max_bridge_s=*/0.1, /*timeout_s=*/5.0));
+}
+
+bool accepted(const Tracker::Verdict& v) { return !v.drop; }
+
+}  // namespace
+
+TEST(SequenceTracker, LimitsFollowTheRate) {
+  const auto l = Tracker::Limits::for_stream(120.0, 0.1, 5.0);
+  EXPECT_EQ(l.max_bridge, 12u);                                            // 0.1 s
+  EXPECT_EQ(l.restart_jump, 240u);                                         // 2 s
+  EXPECT_EQ(l.max_jump, 720u);                                             // timeout + 1 s
+  EXPECT_EQ(Tracker::Limits::for_stream(120.0, 0.1, 0.2).max_jump, 240u);  // at least 1 s + 1 s
+}
+
+TEST(SequenceTracker, InOrderFramesAreAccepted) {
+  Tracker t = at_120hz();
+  for (std::uint64_t s = 100; s < 200; ++s) {
+    const auto v = t.next(s);
+    ASSERT_TRUE(accepted(v)) << s;
+    EXPECT_FALSE(v.restart_window);
+    EXPECT_EQ(v.missing, 0u);
+  }
+  EXPECT_EQ(t.last(), 199u);
+}
+
+TEST(SequenceTracker, DuplicatesNewestAndRecent) {
+  Tracker t = at_120hz();
+  for (std::uint64_t s = 0; s < 100; ++s) ASSERT_TRUE(accepted(t.next(s)));
+  EXPECT_EQ(t.next(99).drop, ks::DropReason::duplicate);  // the newest again
+  EXPECT_EQ(t.next(50).drop, ks::DropReason::duplicate);  // seen, within the last 64
+  EXPECT_EQ(t.next(30).drop, ks::DropReason::late);       // older than 64 back: late
+  EXPECT_EQ(t.last(), 99u);
+}
+
+TEST(SequenceTracker, AFrameThatNeverCameIsLateNotDuplicate) {
+  Tracker t = at_120hz();
+  ASSERT_TRUE(accepted(t.next(10)));
+  const auto v = t.next(13);  // 11 and 12 missing
+  ASSERT_TRUE(accepted(v));
+  EXPECT_EQ(v.missing, 2u);
+  EXPECT_EQ(t.next(12).drop, ks::DropReason::late);  // out of order, never seen
+  EXPECT_EQ(t.next(10).drop, ks::DropReason::duplicate);
+}
+
+TEST(SequenceTracker, GapsAreBridgedUpToTheLimitThenRestart) {
+  Tracker t = at_120hz();
+  ASSERT_TRUE(accepted(t.next(0)));
+  auto v = t.next(13);  // 12 missing: bridged
+  EXPECT_FALSE(v.restart_window);
+  EXPECT_EQ(v.missing, 12u);
+  v = t.next(27);  // 13 missing: window restarts
+  ASSERT_TRUE(accepted(v));
+  EXPECT_TRUE(v.restart_window);
+  EXPECT_EQ(v.missing, 0u);
+}
+
+// A sender that starts counting at 0 again within one session (no test of the node covered it).
+TEST(SequenceTracker, AJumpBackToTheStartIsARestart) {
+  Tracker t = at_120hz();
+  for (std::uint64_t s = 0; s < 1000; ++s) ASSERT_TRUE(accepted(t.next(s)));
+  const auto v = t.next(3);  // far back and near 0
+  ASSERT_TRUE(accepted(v));
+  EXPECT_TRUE(v.restart_window);
+  EXPECT_EQ(t.last(), 3u);
+  EXPECT_TRUE(accepted(t.next(4)));
+  EXPECT_EQ(t.next(3).drop, ks::DropReason::duplicate);  // the old history is forgotten
+  // far back but not near 0: late, not a restart
+  Tracker u = at_120hz();
+  for (std::uint64_t s = 0; s < 1000; ++s) ASSERT_TRUE(accepted(u.next(s)));
+  EXPECT_EQ(u.next(500).drop, ks::DropReason::late);
+  // near 0 but not far back (the stream is young): late
+  Tracker w = at_120hz();
+  for (std::uint64_t s = 0; s < 100; ++s) ASSERT_TRUE(accepted(w.next(s)));
+  EXPECT_EQ(w.next(3).drop, ks::DropReason::late);
+}
+
+TEST(SequenceTracker, AbsurdJumpsAreRefusedAndNeverAdopted) {
+  Tracker t = at_120hz();
+  ASSERT_TRUE(accepted(t.next(10)));
+  EXPECT_EQ(t.next(std::uint64_t(1) << 63).drop, ks::DropReason::sequence_jump);
+  EXPECT_EQ(t.next(10 + 721).drop, ks::DropReason::sequence_jump);  // one past max_jump
+  EXPECT_EQ(t.last(), 10u);
+  const auto v = t.next(11);  // the honest stream goes on
+  ASSERT_TRUE(accepted(v));
+  EXPECT_FALSE(v.restart_window);
+  const auto far = t.next(11 + 720);  // exactly max_jump ahead: accepted, window restarts
+  ASSERT_TRUE(accepted(far));
+  EXPECT_TRUE(far.restart_window);
+}
+
+TEST(SequenceTracker, TheFirstFrameIsAcceptedWhateverItsNumber) {
+  Tracker t = at_120hz();
+  const auto v = t.next(std::uint64_t(1) << 62);
+  ASSERT_TRUE(accepted(v));
+  EXPECT_FALSE(v.restart_window);
+  EXPECT_EQ(v.missing, 0u);
+}
