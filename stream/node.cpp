@@ -18,8 +18,16 @@ namespace kinespec::stream {
 using steady = std::chrono::steady_clock;
 
 namespace {
-constexpr auto kSweepPeriod = std::chrono::milliseconds(100);
-constexpr std::size_t kUdpBatch = 64;  // datagrams per recvmmsg
+constexpr auto kSweepPeriod = std::chrono::milliseconds(100);  // idle streams are closed
+constexpr std::size_t kUdpBatch = 64;                          // datagrams per recvmmsg
+constexpr int kUdpBatchesPerRound = 64;             // recvmmsg calls per UDP socket and round
+constexpr std::size_t kZmqMessagesPerRound = 4096;  // per ZeroMQ socket and round
+/// Heavy load: more messages a second than this over the last kLoadWindow.
+constexpr double kBusyMessagesPerSecond = 20000;
+constexpr auto kLoadWindow = std::chrono::milliseconds(10);
+constexpr int kIdleWaitMs = 20;                  // poll timeout with nothing pending
+constexpr int kBusyWaitMs = 1;                   // under heavy load, for a batch to gather
+constexpr std::size_t kCoalesceMaxUpdates = 64;  // pending updates that are flushed at once
 }  // namespace
 
 /// One shard of the streams, run by the node's thread (shard 0) or by a thread of its own
@@ -360,6 +368,149 @@ bool Node::workers_have_output() const {
   return false;
 }
 
+void Node::take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source) {
+  ++loop_.received;
+  if (recorder_) {
+    if (record_check_.ParseFromArray(bytes.data(), int(bytes.size())) &&
+        (record_check_.has_frame() || record_check_.has_description())) {
+      recorder_->add(receive_ns, bytes);
+      recorded_.fetch_add(1, std::memory_order_relaxed);
+    } else {
+      not_recorded_.fetch_add(1, std::memory_order_relaxed);
+    }
+  }
+  workers_[shard_of(bytes)]->stage.add(bytes, receive_ns, source);
+}
+
+void Node::take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
+                         std::uint64_t source) {
+  if (udp_keys_.empty()) return take(datagram, receive_ns, source);
+  if (const auto envelope = udp_keys_.open(datagram)) return take(*envelope, receive_ns, source);
+  unauthenticated_.fetch_add(1, std::memory_order_relaxed);
+  constexpr auto r = std::size_t(DropReason::unauthenticated);
+  if (!shared_.warned[r].exchange(true, std::memory_order_relaxed))
+    log(LogLevel::warn,
+        from.describe() + ": dropping datagrams that are not signed with a key of " +
+            config_.udp_key_file + "; further drops are only counted (see the status topic)");
+}
+
+void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zs) {
+  // At most a bounded batch per socket and round, so no input starves the others.
+  for (std::size_t i = 0; i < zs.size(); ++i) {
+    if (!poller.readable(i)) continue;
+    for (std::size_t n = 0;
+         n < kZmqMessagesPerRound && zs[i]->recv(loop_.msg, zmq::recv_flags::dontwait); ++n)
+      take(std::string_view(static_cast<const char*>(loop_.msg.data()), loop_.msg.size()), now_ns(),
+           0);
+  }
+  for (std::size_t i = 0; i < udp_.size(); ++i) {
+    if (!poller.readable(zs.size() + i)) continue;
+    for (int n = 0; n < kUdpBatchesPerRound; ++n) {
+      const auto& batch = udp_[i]->receive_batch(kUdpBatch);
+      const std::uint64_t t = now_ns();
+      const auto& from = udp_[i]->batch_sources();
+      for (std::size_t k = 0; k < batch.size(); ++k) take_datagram(*udp_[i], batch[k], t, from[k]);
+      // A short batch drained the socket: what arrives later wakes the poll (a system call
+      // saved per round; they are what costs most on a virtual machine).
+      if (batch.size() < kUdpBatch) break;
+    }
+  }
+  if (recorder_) recorder_->flush();  // this round's records: one write()
+}
+
+std::size_t Node::hand_out_shares() {
+  // A worker is woken only for a big share (a backlog, a burst): a small one, while the worker
+  // is idle, this thread claims and runs itself after its own shard, since a hand-over is a
+  // context switch on each side and costs more than the work.
+  std::size_t claimed = 0;
+  for (std::size_t i = 1; i < workers_.size(); ++i) {
+    Worker& w = *workers_[i];
+    if (w.stage.items.empty()) continue;
+    {
+      std::lock_guard lk(w.m);
+      if (w.stage.items.size() < config_.spill_messages && w.in.items.empty() && !w.busy) {
+        queue(w.done, w.done_count);  // the worker's earlier output first: the streams' order
+        w.claimed = true;
+        inline_ids_[claimed++] = i;
+        continue;
+      }
+      if (w.in.items.empty()) {
+        std::swap(w.in, w.stage);
+      } else {
+        for (const auto& it : w.stage.items)
+          w.in.add(std::string_view(w.stage.bytes.data() + it.offset, it.size), it.receive_ns,
+                   it.source);
+      }
+    }
+    w.cv.notify_one();
+    w.stage.clear();
+  }
+  return claimed;
+}
+
+void Node::run_shares_here(std::size_t claimed) {
+  Worker& own = *workers_[0];
+  // (with this thread's scratch buffers: one set warm in the cache, not one per shard)
+  auto run_here = [&](Worker& w) {
+    w.run_batch(w.stage, own.scratch);
+    w.stage.clear();
+    queue(w.shard);
+  };
+  run_here(own);
+  for (std::size_t k = 0; k < claimed; ++k) {
+    Worker& w = *workers_[inline_ids_[k]];
+    run_here(w);
+    bool wake = false;
+    {
+      std::lock_guard lk(w.m);
+      w.snapshot = w.shard.counters();
+      w.claimed = false;         // released: the worker may run its shard again
+      wake = w.waits_for_claim;  // (a notification otherwise would wake it for nothing)
+    }
+    if (wake) w.cv.notify_one();
+  }
+}
+
+bool Node::LoadEstimate::update(std::uint64_t received_now, steady::time_point now) {
+  if (now - window_start >= kLoadWindow) {
+    busy = double(received_now - window_start_count) /
+               std::chrono::duration<double>(now - window_start).count() >
+           kBusyMessagesPerSecond;
+    window_start_count = received_now;
+    window_start = now;
+  }
+  return busy;
+}
+
+void Node::end_of_round(steady::time_point round_start, bool idle) {
+  Worker& own = *workers_[0];
+  const auto now = steady::now();
+  if (now >= loop_.next_sweep) {
+    own.shard.close_idle_streams();
+    queue(own.shard);
+    loop_.next_sweep = now + kSweepPeriod;
+  }
+  own.snapshot_counters();
+  collect();
+  max_round_us_ =
+      std::max(max_round_us_, std::chrono::duration<double, std::micro>(now - round_start).count());
+  loop_.load.update(loop_.received, now);
+  if (pending_count_ &&
+      (idle || pending_count_ >= kCoalesceMaxUpdates || config_.coalesce_us <= 0 ||
+       now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))
+    flush_pending();
+  if (now >= loop_.next_status) {
+    publish_status();
+    loop_.next_status += status_period();
+    if (loop_.next_status < now) loop_.next_status = now;
+  }
+}
+
+steady::duration Node::status_period() const {
+  return std::chrono::duration_cast<steady::duration>(
+      std::chrono::duration<double>(config_.status_interval_s));
+}
+
 void Node::run(const std::atomic<bool>& stop) {
   std::vector<zmq::socket_t*> zs;
   for (auto& s : inputs_) zs.push_back(s.get());
@@ -370,33 +521,13 @@ void Node::run(const std::atomic<bool>& stop) {
   Poller poller(zs, fds);
   start_workers();
   inline_ids_.assign(workers_.size(), 0);
-  Worker& own = *workers_[0];  // the shard this thread runs
-  auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(
-                                         std::chrono::duration<double>(config_.status_interval_s));
-  auto next_sweep = steady::now() + kSweepPeriod;
-  zmq::message_t msg;
-  bool busy = false;
-  std::uint64_t received = 0, window_start_count = 0;
-  auto window_start = steady::now();
-  // Each received message is staged for its stream's shard; the workers get theirs before this
-  // thread runs its own.
-  auto take = [&](std::string_view bytes, std::uint64_t t, std::uint64_t source) {
-    ++received;
-    if (recorder_) {
-      if (record_check_.ParseFromArray(bytes.data(), int(bytes.size())) &&
-          (record_check_.has_frame() || record_check_.has_description())) {
-        recorder_->add(t, bytes);
-        recorded_.fetch_add(1, std::memory_order_relaxed);
-      } else {
-        not_recorded_.fetch_add(1, std::memory_order_relaxed);
-      }
-    }
-    workers_[shard_of(bytes)]->stage.add(bytes, t, source);
-  };
+  loop_.next_status = steady::now() + status_period();
+  loop_.next_sweep = steady::now() + kSweepPeriod;
+  loop_.load.window_start = steady::now();
   while (!stop.load(std::memory_order_relaxed)) {
-    // Light load: flush as soon as the inputs are idle (poll 0). Heavy load (> 20000 messages/s
-    // over the last 10 ms): wait up to 1 ms for more, so a batch gathers.
-    int wait_ms = !pending_count_ ? 20 : (busy ? 1 : 0);
+    // Light load: flush as soon as the inputs are idle (poll 0). Heavy load: wait up to 1 ms
+    // for more, so a batch gathers. Nothing pending: sleep until something arrives.
+    int wait_ms = !pending_count_ ? kIdleWaitMs : (loop_.load.busy ? kBusyWaitMs : 0);
     sleeping_.store(true);  // from here on a worker with output wakes this thread
     if (workers_have_output()) wait_ms = 0;
     const bool idle = !poller.wait(wait_ms);
@@ -406,112 +537,11 @@ void Node::run(const std::atomic<bool>& stop) {
       std::uint64_t n;
       (void)!::read(wake_fd_, &n, sizeof n);
     }
-    // Drain at most a bounded batch per socket and round, so no input starves the others.
-    for (std::size_t i = 0; i < zs.size(); ++i) {
-      if (!poller.readable(i)) continue;
-      for (int n = 0; n < 4096 && zs[i]->recv(msg, zmq::recv_flags::dontwait); ++n)
-        take(std::string_view(static_cast<const char*>(msg.data()), msg.size()), now_ns(), 0);
-    }
-    for (std::size_t i = 0; i < udp_.size(); ++i) {
-      if (!poller.readable(zs.size() + i)) continue;
-      for (int n = 0; n < 64; ++n) {  // up to 64 x 64 datagrams per round
-        const auto& batch = udp_[i]->receive_batch(kUdpBatch);
-        const std::uint64_t t = now_ns();
-        const auto& from = udp_[i]->batch_sources();
-        for (std::size_t k = 0; k < batch.size(); ++k) {
-          if (udp_keys_.empty()) {
-            take(batch[k], t, from[k]);
-          } else if (const auto envelope = udp_keys_.open(batch[k])) {
-            take(*envelope, t, from[k]);
-          } else {
-            unauthenticated_.fetch_add(1, std::memory_order_relaxed);
-            constexpr auto r = std::size_t(DropReason::unauthenticated);
-            if (!shared_.warned[r].exchange(true, std::memory_order_relaxed))
-              log(LogLevel::warn, udp_[i]->describe() +
-                                      ": dropping datagrams that are not signed with a key of " +
-                                      config_.udp_key_file +
-                                      "; further drops are only counted (see the status topic)");
-          }
-        }
-        // A short batch drained the socket: what arrives later wakes the poll (a system call
-        // saved per round; they are what costs most on a virtual machine).
-        if (batch.size() < kUdpBatch) break;
-      }
-    }
-    if (recorder_) recorder_->flush();  // this round's records: one write()
-    // A worker is woken only for a big share (a backlog, a burst): a small one, while the
-    // worker is idle, this thread runs itself after its own shard, since a hand-over is a
-    // context switch on each side and costs more than the work.
-    std::size_t inline_shards = 0;
-    for (std::size_t i = 1; i < workers_.size(); ++i) {
-      Worker& w = *workers_[i];
-      if (w.stage.items.empty()) continue;
-      {
-        std::lock_guard lk(w.m);
-        if (w.stage.items.size() < config_.spill_messages && w.in.items.empty() && !w.busy) {
-          queue(w.done, w.done_count);  // the worker's earlier output first: the streams' order
-          w.claimed = true;
-          inline_ids_[inline_shards++] = i;
-          continue;
-        }
-        if (w.in.items.empty()) {
-          std::swap(w.in, w.stage);
-        } else {
-          for (const auto& it : w.stage.items)
-            w.in.add(std::string_view(w.stage.bytes.data() + it.offset, it.size), it.receive_ns,
-                     it.source);
-        }
-      }
-      w.cv.notify_one();
-      w.stage.clear();
-    }
-    // (with this thread's scratch buffers: one set warm in the cache, not one per shard)
-    auto run_here = [&](Worker& w) {
-      w.run_batch(w.stage, own.scratch);
-      w.stage.clear();
-      queue(w.shard);
-    };
-    run_here(own);
-    for (std::size_t k = 0; k < inline_shards; ++k) {
-      Worker& w = *workers_[inline_ids_[k]];
-      run_here(w);
-      bool wake = false;
-      {
-        std::lock_guard lk(w.m);
-        w.snapshot = w.shard.counters();
-        w.claimed = false;
-        wake = w.waits_for_claim;  // (a notification otherwise would wake it for nothing)
-      }
-      if (wake) w.cv.notify_one();
-    }
-    const auto now = steady::now();
-    if (now >= next_sweep) {
-      own.shard.close_idle_streams();
-      queue(own.shard);
-      next_sweep = now + kSweepPeriod;
-    }
-    own.snapshot_counters();
-    collect();
-    max_round_us_ = std::max(max_round_us_,
-                             std::chrono::duration<double, std::micro>(now - round_start).count());
-    if (now - window_start >= std::chrono::milliseconds(10)) {
-      busy = double(received - window_start_count) /
-                 std::chrono::duration<double>(now - window_start).count() >
-             20000;
-      window_start_count = received;
-      window_start = now;
-    }
-    if (pending_count_ &&
-        (idle || pending_count_ >= 64 || config_.coalesce_us <= 0 ||
-         now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))
-      flush_pending();
-    if (now >= next_status) {
-      publish_status();
-      next_status += std::chrono::duration_cast<steady::duration>(
-          std::chrono::duration<double>(config_.status_interval_s));
-      if (next_status < now) next_status = now;
-    }
+    receive_round(poller, zs);
+    run_shares_here(hand_out_shares());
+    end_of_round(round_start, idle);
   }
+  Worker& own = *workers_[0];
   stop_workers();  // each ends its streams ('ended' after their last updates)
   own.shard.end_all("shutdown");
   queue(own.shard);

@@ -115,13 +115,44 @@ class Node {
   void start_workers();
   void stop_workers();
   [[nodiscard]] bool workers_have_output() const;
+  // The steps of a run() round, in order (all on the receiving thread):
+  /// Drains the inputs (a bounded batch per socket), staging each message for its shard.
+  void receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zmq_inputs);
+  void take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source);
+  void take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
+                     std::uint64_t source);  // checks the signature with --udp-key
+  /// Hands each worker its staged share, or claims it (inline_ids_) to run here when it is small
+  /// and the worker idle. Returns how many were claimed.
+  std::size_t hand_out_shares();
+  /// Runs shard 0 and the claimed shares on this thread, then releases the claimed workers.
+  void run_shares_here(std::size_t claimed);
+  /// Idle-stream sweep, counters, the output of the workers, load estimate, coalesced flush,
+  /// status.
+  void end_of_round(std::chrono::steady_clock::time_point round_start, bool idle);
+  [[nodiscard]] std::chrono::steady_clock::duration status_period() const;
+
+  /// Messages a second over the last 10 ms, against the heavy-load threshold.
+  struct LoadEstimate {
+    std::uint64_t window_start_count = 0;
+    std::chrono::steady_clock::time_point window_start;
+    bool busy = false;
+    bool update(std::uint64_t received_now, std::chrono::steady_clock::time_point now);
+  };
+  /// run()'s state between rounds.
+  struct LoopState {
+    std::uint64_t received = 0;
+    LoadEstimate load;
+    std::chrono::steady_clock::time_point next_status, next_sweep;
+    zmq::message_t msg;
+  };
+  LoopState loop_;
 
   NodeConfig config_;
   Model model_;
   ShardContext shard_context_;  // read by every shard; outlives them (workers_ come after)
   ShardShared shared_;
   std::vector<std::unique_ptr<Worker>> workers_;  // one per shard; threads for 1.. in run()
-  std::vector<std::size_t> inline_ids_;           // shards this thread runs in a round
+  std::vector<std::size_t> inline_ids_;           // shards this thread claimed in a round
   zmq::context_t ctx_;
   std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
   std::unique_ptr<zmq::socket_t> pub_;

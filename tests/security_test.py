@@ -44,6 +44,19 @@ def capture(args, count_at_least, seconds=20):
     return out
 
 
+def wait_for_status(sub, seconds=20):
+    """Receives until the node's status arrives (the subscription, and any CURVE handshake, is
+    then complete); returns what came before it."""
+    got, deadline = [], time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if sub.poll(100):
+            m = sub.recv_multipart()
+            got.append(m)
+            if m[0] == b"status":
+                return got
+    raise AssertionError("no status from the node within %d s" % seconds)
+
+
 def key_of(line):
     name, hexkey = line.split()
     return name, bytes.fromhex(hexkey)
@@ -93,14 +106,21 @@ class UdpKeys(unittest.TestCase):
         plain = capture([os.path.join(CMU, "walk", "35_02.bvh")], 100)
         signed = capture([os.path.join(CMU, "walk", "35_02.bvh"), "--udp-key", self.a], 100)
         _, key = key_of(self.lines[0])
-        self.assertEqual(len(signed), len(plain))
         import kinespec_pb2 as pb
+
+        def frames(envelopes):
+            out = []
+            for env in envelopes:
+                e = pb.Envelope()
+                e.ParseFromString(env)  # what is signed is the envelope itself
+                self.assertTrue(e.HasField("frame") or e.HasField("description"))
+                if e.HasField("frame"):
+                    out.append(list(e.frame.positions))
+            return out
         for s in signed:
-            env = s[:-24]
-            self.assertEqual(s, sign(env, key))
-            e = pb.Envelope()
-            e.ParseFromString(env)  # what is signed is the envelope itself
-            self.assertTrue(e.HasField("frame") or e.HasField("description"))
+            self.assertEqual(s, sign(s[:-24], key))
+        # the same frames (descriptions repeat every second, so their count depends on timing)
+        self.assertEqual(frames(s[:-24] for s in signed), frames(plain))
 
     def test_only_signed_datagrams_are_taken(self):
         """A node with --udp-key: a stream signed with a known key is served; an unsigned one, a
@@ -121,7 +141,7 @@ class UdpKeys(unittest.TestCase):
         sub = ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.SUBSCRIBE, b"")
         sub.connect(pub)
-        time.sleep(1.0)
+        wait_for_status(sub)
         out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sent_bad = 0
         n = max(len(v) for v in streams.values())
@@ -143,7 +163,7 @@ class UdpKeys(unittest.TestCase):
                 out.sendto(d, ("127.0.0.1", udp))
             time.sleep(0.002)
         published, last_status = set(), None
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             if sub.poll(200):
                 topic, body = sub.recv_multipart()
@@ -221,9 +241,11 @@ class Curve(unittest.TestCase):
         subs = {"client": sub_with("client"), "stranger": sub_with("stranger"), "plain": sub_with(None)}
         # the CLI subscriber with the client's key, as a user runs it
         cli = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--curve-server", self.key("node.pub"),
-                                "--curve-key", self.key("client.key"), "--duration", "12"],
+                                "--curve-key", self.key("client.key"), "--duration", "60"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(1.0)
+        got = {name: [] for name in subs}
+        got["client"] += wait_for_status(subs["client"])  # connected, handshake done
+        time.sleep(0.5)  # the CLI subscriber, which says nothing when it is connected
         clip = os.path.join(CMU, "walk", "35_02.bvh")
         ok = run("replay", clip, "--zmq", pull, "--curve-server", self.key("node.pub"), "--curve-key",
                  self.key("sender.key"), "--id", "allowed", "--speed", "4", "--quiet")
@@ -232,7 +254,6 @@ class Curve(unittest.TestCase):
                   self.key("stranger.key"), "--id", "intruder", "--speed", "4", "--quiet")
         self.assertEqual(bad.returncode, 1)
         self.assertIn("refused this sender's CURVE key", bad.stderr)
-        got = {name: [] for name in subs}
         deadline = time.monotonic() + 4
         while time.monotonic() < deadline:
             for name, s in subs.items():
