@@ -29,8 +29,10 @@ inline constexpr char kRecordingMagicV1[8] = {'K', 'S', 'P', 'E', 'C', 'R', 'C',
 inline constexpr char kRecordingMagic[8] = {'K', 'S', 'P', 'E', 'C', 'R', 'C', '2'};
 inline constexpr char kRecordMarker[4] = {'\xE5', 'k', 'R', '\x1D'};
 inline constexpr std::size_t kRecordHeaderBytes = 12;  ///< marker, length, checksum
-/// A record longer than this is damage (an envelope is at most wire::kMaxMessageBytes).
-inline constexpr std::uint32_t kMaxRecordPayload = 1u << 20;
+/// A record longer than this is damage: an envelope is at most kMaxMessageBytes (65000; what
+/// is longer is never recorded) plus the RecordEntry framing. The bound also bounds the work of
+/// resynchronising: each candidate marker costs at most one checksum of this many bytes.
+inline constexpr std::uint32_t kMaxRecordPayload = 65536;
 
 /// Owns the file descriptor (move-only). Not thread-safe.
 class RecordingWriter {

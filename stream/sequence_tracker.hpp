@@ -4,6 +4,7 @@
 /// an absurd jump, or the sign of a sender that started counting again. A value type with no
 /// I/O; the shard asks it about every frame before the pipeline sees it.
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <optional>
