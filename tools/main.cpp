@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "stream/log.hpp"
 
 namespace kt = kinespec::tools;
 
@@ -48,6 +49,9 @@ const std::vector<Command>& commands() {
 }  // namespace kinespec::tools
 
 int main(int argc, char** argv) {
+  // protobuf's own log lines (one per bad string in a damaged recording or datagram) go through
+  // kinespec's once-per-kind log, for every command, not only the node
+  kinespec::stream::route_protobuf_log();
   if (argc < 2) {
     usage(stderr);
     return 2;

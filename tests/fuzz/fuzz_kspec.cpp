@@ -7,11 +7,18 @@
 #include <string_view>
 
 #include "check.hpp"
+#include "stream/log.hpp"
 #include "stream/recording.hpp"
 
 namespace ks = kinespec::stream;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  static const bool quiet = [] {
+    ks::route_protobuf_log();  // as kinespec does
+    ks::log_level() = ks::LogLevel::error;
+    return true;
+  }();
+  (void)quiet;
   const std::string_view bytes(reinterpret_cast<const char*>(data), size);
   ks::Recording r;
   try {
