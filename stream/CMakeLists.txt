@@ -7,6 +7,7 @@ add_library(kinespec_stream
   model.cpp
   node.cpp
   shard.cpp
+  shard_runner.cpp
   training.cpp
   performer.cpp
   crc32c.cpp

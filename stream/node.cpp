@@ -5,10 +5,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <condition_variable>
-#include <functional>
-#include <mutex>
-#include <thread>
 
 #include "dsp/spectrum.hpp"
 #include "log.hpp"
@@ -18,8 +14,7 @@ namespace kinespec::stream {
 using steady = std::chrono::steady_clock;
 
 namespace {
-constexpr auto kSweepPeriod = std::chrono::milliseconds(100);  // idle streams are closed
-constexpr std::size_t kUdpBatch = 64;                          // datagrams per recvmmsg
+constexpr std::size_t kUdpBatch = 64;               // datagrams per recvmmsg
 constexpr int kUdpBatchesPerRound = 64;             // recvmmsg calls per UDP socket and round
 constexpr std::size_t kZmqMessagesPerRound = 4096;  // per ZeroMQ socket and round
 /// Heavy load: more messages a second than this over the last kLoadWindow.
@@ -29,114 +24,6 @@ constexpr int kIdleWaitMs = 20;                  // poll timeout with nothing pe
 constexpr int kBusyWaitMs = 1;                   // under heavy load, for a batch to gather
 constexpr std::size_t kCoalesceMaxUpdates = 64;  // pending updates that are flushed at once
 }  // namespace
-
-/// One shard of the streams, run by the node's thread (shard 0) or by a thread of its own
-/// (shards 1..threads-1). Messages go in as bytes copied into a buffer (the receive buffers are
-/// reused at once), serialised messages come out; both hand-overs swap whole buffers under the
-/// mutex, once per receive round.
-struct Node::Worker {
-  struct Item {
-    std::size_t offset, size;
-    std::uint64_t receive_ns;
-    std::uint64_t source;  // the sender (UdpReceiver source_key), 0 for ZeroMQ
-  };
-  struct Inbox {
-    std::vector<char> bytes;
-    std::vector<Item> items;
-    void add(std::string_view b, std::uint64_t t, std::uint64_t source) {
-      items.push_back({bytes.size(), b.size(), t, source});
-      bytes.insert(bytes.end(), b.begin(), b.end());
-    }
-    void clear() {
-      bytes.clear();
-      items.clear();
-    }
-  };
-
-  Shard shard;
-  AnalyzerCache scratch;  // the worker thread's (shard 0's: the receiving thread's, for all)
-  // guarded by m:
-  mutable std::mutex m;
-  std::condition_variable cv;
-  Inbox in;
-  bool stop = false;
-  std::vector<Outgoing> done;
-  std::size_t done_count = 0;
-  NodeCounters snapshot;
-  double max_batch_us = 0;
-  bool claimed = false;          // the node's thread runs the shard (the worker waits)
-  bool busy = false;             // the worker runs the shard
-  bool waits_for_claim = false;  // the worker waits for the node's thread to release it
-  // the node's thread only:
-  Inbox stage;
-  std::thread thread;
-
-  template <class... A>
-  Worker(dsp::FeatureWeights w, A&&... a) : shard(std::forward<A>(a)...), scratch(w) {}
-
-  /// Publishes the shard's counters to the other threads (counters(), the status).
-  void snapshot_counters() {
-    std::lock_guard lk(m);
-    snapshot = shard.counters();
-  }
-
-  void run_batch(const Inbox& batch, AnalyzerCache& with) {
-    for (const Item& it : batch.items)
-      shard.ingest(std::string_view(batch.bytes.data() + it.offset, it.size), it.receive_ns, with,
-                   it.source);
-  }
-
-  /// The worker thread. Wakes the node's thread (eventfd) only when that thread is asleep or
-  /// about to be: otherwise it collects the output on its next round anyway, and every wake-up
-  /// is a context switch, which is what costs most on a virtual machine.
-  void loop(int wake_fd, const std::atomic<bool>& node_sleeping) {
-    Inbox mine;
-    auto next_sweep = steady::now() + kSweepPeriod;
-    while (true) {
-      bool stopping = false;
-      {
-        std::unique_lock lk(m);
-        // Wait for work, the sweep, or the end, while the node's thread does not hold the shard.
-        while (claimed || !(stop || !in.items.empty() || steady::now() >= next_sweep)) {
-          if (claimed) {
-            waits_for_claim = true;
-            cv.wait(lk);
-            waits_for_claim = false;
-          } else {
-            cv.wait_until(lk, next_sweep);
-          }
-        }
-        std::swap(mine, in);
-        stopping = stop;
-        busy = true;
-      }
-      const auto t0 = steady::now();
-      run_batch(mine, scratch);
-      mine.clear();
-      const auto t1 = steady::now();
-      if (t1 >= next_sweep) {
-        shard.close_idle_streams();
-        next_sweep = t1 + kSweepPeriod;
-      }
-      if (stopping) shard.end_all("shutdown");
-      bool any = false;
-      {
-        std::lock_guard lk(m);
-        any = shard.out_count() > 0;
-        busy = false;
-        shard.take_out(done, done_count);
-        snapshot = shard.counters();
-        max_batch_us =
-            std::max(max_batch_us, std::chrono::duration<double, std::micro>(t1 - t0).count());
-      }
-      if (any && node_sleeping.load()) {
-        const std::uint64_t one = 1;
-        (void)!::write(wake_fd, &one, sizeof one);
-      }
-      if (stopping) return;
-    }
-  }
-};
 
 Node::Node(NodeConfig config, Model model)
     : config_(std::move(config)), model_(std::move(model)), ctx_(1) {
@@ -163,7 +50,8 @@ Node::Node(NodeConfig config, Model model)
       encode_settings({dsp::to_string(pl.filter), pl.order, pl.cutoff_hz, pl.ripple_db, pl.window_s,
                        pl.hop_frames, pl.weights.k1, pl.weights.k2});
   for (int i = 0; i < config_.threads; ++i)
-    workers_.push_back(std::make_unique<Worker>(config_.pipeline.weights, shard_context_, shared_));
+    shards_.push_back(
+        std::make_unique<ShardRunner>(config_.pipeline.weights, shard_context_, shared_));
   wake_fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
 
@@ -239,7 +127,7 @@ Node::Node(NodeConfig config, Model model)
 }
 
 Node::~Node() {
-  stop_workers();
+  stop_workers();  // before the eventfd they write to closes
   if (wake_fd_ >= 0) ::close(wake_fd_);
 }
 
@@ -251,10 +139,7 @@ std::vector<std::string> Node::udp_endpoints() const {
 
 NodeCounters Node::counters() const {
   NodeCounters c;
-  for (const auto& w : workers_) {
-    std::lock_guard lk(w->m);
-    c += w->snapshot;
-  }
+  for (const auto& r : shards_) c += r->counters();
   c.updates_out = updates_out_.load(std::memory_order_relaxed);
   c.drops[std::size_t(DropReason::unauthenticated)] +=
       unauthenticated_.load(std::memory_order_relaxed);
@@ -262,32 +147,31 @@ NodeCounters Node::counters() const {
 }
 
 std::size_t Node::shard_of(std::string_view bytes) const {
-  if (workers_.size() == 1) return 0;
-  return shard_of_stream(peek_stream_id(bytes), workers_.size());
+  if (shards_.size() == 1) return 0;
+  return shard_of_stream(peek_stream_id(bytes), shards_.size());
 }
 
 void Node::ingest(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source) {
-  Worker& w = *workers_[shard_of(bytes)];
-  w.shard.ingest(bytes, receive_ns, workers_[0]->scratch, source);
-  queue(w.shard);
-  w.snapshot_counters();
+  ShardRunner& r = *shards_[shard_of(bytes)];
+  r.shard().ingest(bytes, receive_ns, receivers_shard().scratch(), source);
+  queue(r.shard());
+  r.publish_counters();
 }
 
-void Node::queue(std::vector<Outgoing>& from, std::size_t& count) {
-  if (count && pending_count_ == 0) pending_since_ = steady::now();
-  move_outgoing(from, count, pending_, pending_count_);
+void Node::started_pending(std::size_t before) {
+  if (before == 0 && pending_count_ > 0) pending_since_ = steady::now();
 }
 
 void Node::queue(Shard& shard) {
-  if (shard.out_count() && pending_count_ == 0) pending_since_ = steady::now();
+  const std::size_t before = pending_count_;
   shard.take_out(pending_, pending_count_);
+  started_pending(before);
 }
 
 void Node::collect() {
-  for (auto& w : workers_) {
-    std::lock_guard lk(w->m);
-    queue(w->done, w->done_count);
-  }
+  const std::size_t before = pending_count_;
+  for (std::size_t i = 1; i < shards_.size(); ++i) shards_[i]->take_done(pending_, pending_count_);
+  started_pending(before);
 }
 
 void Node::send_message(const std::string& topic, const std::string& body) {
@@ -312,11 +196,7 @@ void Node::flush_pending() {
 void Node::publish_status() {
   const NodeCounters c = counters();
   double max_round = max_round_us_;
-  for (auto& w : workers_) {
-    std::lock_guard lk(w->m);
-    max_round = std::max(max_round, w->max_batch_us);
-    w->max_batch_us = 0;
-  }
+  for (auto& r : shards_) max_round = std::max(max_round, r->take_max_batch_us());
   max_round_us_ = 0;
   StatusContent sc;
   sc.time_ns = now_ns();
@@ -341,30 +221,16 @@ void Node::publish_status() {
 }
 
 void Node::start_workers() {
-  for (std::size_t i = 1; i < workers_.size(); ++i) {
-    Worker* w = workers_[i].get();
-    w->stop = false;
-    w->thread = std::thread([this, w] { w->loop(wake_fd_, sleeping_); });
-  }
+  for (std::size_t i = 1; i < shards_.size(); ++i) shards_[i]->start(wake_fd_, sleeping_);
 }
 
 void Node::stop_workers() {
-  for (auto& w : workers_) {
-    if (!w->thread.joinable()) continue;
-    {
-      std::lock_guard lk(w->m);
-      w->stop = true;
-    }
-    w->cv.notify_one();
-    w->thread.join();
-  }
+  for (std::size_t i = 1; i < shards_.size(); ++i) shards_[i]->stop();
 }
 
 bool Node::workers_have_output() const {
-  for (std::size_t i = 1; i < workers_.size(); ++i) {
-    std::lock_guard lk(workers_[i]->m);
-    if (workers_[i]->done_count) return true;
-  }
+  for (std::size_t i = 1; i < shards_.size(); ++i)
+    if (shards_[i]->has_done()) return true;
   return false;
 }
 
@@ -379,7 +245,7 @@ void Node::take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t 
       not_recorded_.fetch_add(1, std::memory_order_relaxed);
     }
   }
-  workers_[shard_of(bytes)]->stage.add(bytes, receive_ns, source);
+  shards_[shard_of(bytes)]->stage(bytes, receive_ns, source);
 }
 
 void Node::take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
@@ -423,51 +289,29 @@ std::size_t Node::hand_out_shares() {
   // is idle, this thread claims and runs itself after its own shard, since a hand-over is a
   // context switch on each side and costs more than the work.
   std::size_t claimed = 0;
-  for (std::size_t i = 1; i < workers_.size(); ++i) {
-    Worker& w = *workers_[i];
-    if (w.stage.items.empty()) continue;
-    {
-      std::lock_guard lk(w.m);
-      if (w.stage.items.size() < config_.spill_messages && w.in.items.empty() && !w.busy) {
-        queue(w.done, w.done_count);  // the worker's earlier output first: the streams' order
-        w.claimed = true;
-        inline_ids_[claimed++] = i;
-        continue;
-      }
-      if (w.in.items.empty()) {
-        std::swap(w.in, w.stage);
-      } else {
-        for (const auto& it : w.stage.items)
-          w.in.add(std::string_view(w.stage.bytes.data() + it.offset, it.size), it.receive_ns,
-                   it.source);
-      }
-    }
-    w.cv.notify_one();
-    w.stage.clear();
+  const std::size_t before = pending_count_;
+  for (std::size_t i = 1; i < shards_.size(); ++i) {
+    ShardRunner& r = *shards_[i];
+    if (!r.staged()) continue;
+    if (r.try_claim(config_.spill_messages, pending_, pending_count_))
+      claimed_ids_[claimed++] = i;
+    else
+      r.hand_over();
   }
+  started_pending(before);
   return claimed;
 }
 
 void Node::run_shares_here(std::size_t claimed) {
-  Worker& own = *workers_[0];
-  // (with this thread's scratch buffers: one set warm in the cache, not one per shard)
-  auto run_here = [&](Worker& w) {
-    w.run_batch(w.stage, own.scratch);
-    w.stage.clear();
-    queue(w.shard);
-  };
-  run_here(own);
+  // (with this thread's analyzers: one set warm in the cache, not one per shard)
+  ShardRunner& own = receivers_shard();
+  own.run_staged(own.scratch());
+  queue(own.shard());
   for (std::size_t k = 0; k < claimed; ++k) {
-    Worker& w = *workers_[inline_ids_[k]];
-    run_here(w);
-    bool wake = false;
-    {
-      std::lock_guard lk(w.m);
-      w.snapshot = w.shard.counters();
-      w.claimed = false;         // released: the worker may run its shard again
-      wake = w.waits_for_claim;  // (a notification otherwise would wake it for nothing)
-    }
-    if (wake) w.cv.notify_one();
+    ShardRunner& r = *shards_[claimed_ids_[k]];
+    r.run_staged(own.scratch());
+    queue(r.shard());
+    r.release();
   }
 }
 
@@ -483,14 +327,14 @@ bool Node::LoadEstimate::update(std::uint64_t received_now, steady::time_point n
 }
 
 void Node::end_of_round(steady::time_point round_start, bool idle) {
-  Worker& own = *workers_[0];
+  ShardRunner& own = receivers_shard();
   const auto now = steady::now();
   if (now >= loop_.next_sweep) {
-    own.shard.close_idle_streams();
-    queue(own.shard);
-    loop_.next_sweep = now + kSweepPeriod;
+    own.shard().close_idle_streams();
+    queue(own.shard());
+    loop_.next_sweep = now + kIdleSweepPeriod;
   }
-  own.snapshot_counters();
+  own.publish_counters();
   collect();
   max_round_us_ =
       std::max(max_round_us_, std::chrono::duration<double, std::micro>(now - round_start).count());
@@ -520,9 +364,9 @@ void Node::run(const std::atomic<bool>& stop) {
   const std::size_t wake_item = zs.size() + udp_.size();
   Poller poller(zs, fds);
   start_workers();
-  inline_ids_.assign(workers_.size(), 0);
+  claimed_ids_.assign(shards_.size(), 0);
   loop_.next_status = steady::now() + status_period();
-  loop_.next_sweep = steady::now() + kSweepPeriod;
+  loop_.next_sweep = steady::now() + kIdleSweepPeriod;
   loop_.load.window_start = steady::now();
   while (!stop.load(std::memory_order_relaxed)) {
     // Light load: flush as soon as the inputs are idle (poll 0). Heavy load: wait up to 1 ms
@@ -541,11 +385,11 @@ void Node::run(const std::atomic<bool>& stop) {
     run_shares_here(hand_out_shares());
     end_of_round(round_start, idle);
   }
-  Worker& own = *workers_[0];
+  ShardRunner& own = receivers_shard();
   stop_workers();  // each ends its streams ('ended' after their last updates)
-  own.shard.end_all("shutdown");
-  queue(own.shard);
-  own.snapshot_counters();
+  own.shard().end_all("shutdown");
+  queue(own.shard());
+  own.publish_counters();
   collect();
   flush_pending();
   publish_status();

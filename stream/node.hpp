@@ -8,9 +8,9 @@
 /// for the shard that owns its stream (streams are spread over --threads shards by a hash of
 /// their id), runs shard 0, and publishes what all shards produce. Shard i > 0 has a worker
 /// thread that runs its share of a receive round when the share is big (spill_messages); a
-/// small share, while the worker is idle, the node's thread runs itself (it claims the shard
-/// under the worker's mutex). A shard is run by one thread at a time, so a stream's messages
-/// are handled, and its updates published, in arrival order. With threads = 1 the node's thread
+/// small share, while the worker is idle, the node's thread runs itself (ShardRunner: the claim).
+/// A shard is run by one thread at a time, so a stream's messages are handled, and its updates
+/// published, in arrival order. With threads = 1 the node's thread
 /// does all. A slow subscriber cannot slow ingest: the PUB socket never blocks; past its
 /// high-water mark (--pub-hwm messages queued for that subscriber) ZeroMQ drops further messages
 /// to that subscriber only.
@@ -31,6 +31,7 @@
 #include "performer.hpp"
 #include "recording.hpp"
 #include "shard.hpp"
+#include "shard_runner.hpp"
 #include "transport.hpp"
 #include "wire.hpp"
 
@@ -104,12 +105,14 @@ class Node {
   void flush_pending();
 
  private:
-  struct Worker;
   [[nodiscard]] std::size_t shard_of(std::string_view bytes) const;
   void collect();  // moves what the workers produced into pending_
-  /// Appends messages to pending_ (and starts the coalescing clock if it was empty).
-  void queue(std::vector<Outgoing>& from, std::size_t& count);
+  /// Appends the shard's output to pending_.
   void queue(Shard& shard);
+  /// Starts the coalescing clock if pending_ was empty (`before`) and is not now.
+  void started_pending(std::size_t before);
+  /// Shard 0: the receiving thread's own, run by it every round (its runner has no worker).
+  [[nodiscard]] ShardRunner& receivers_shard() noexcept { return *shards_[0]; }
   void publish_status();
   void send_message(const std::string& topic, const std::string& body);
   void start_workers();
@@ -121,8 +124,8 @@ class Node {
   void take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source);
   void take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
                      std::uint64_t source);  // checks the signature with --udp-key
-  /// Hands each worker its staged share, or claims it (inline_ids_) to run here when it is small
-  /// and the worker idle. Returns how many were claimed.
+  /// Hands each worker its staged share, or claims the shard (claimed_ids_) to run the share
+  /// here when it is small and the worker idle. Returns how many were claimed.
   std::size_t hand_out_shares();
   /// Runs shard 0 and the claimed shares on this thread, then releases the claimed workers.
   void run_shares_here(std::size_t claimed);
@@ -149,10 +152,11 @@ class Node {
 
   NodeConfig config_;
   Model model_;
-  ShardContext shard_context_;  // read by every shard; outlives them (workers_ come after)
+  ShardContext shard_context_;  // read by every shard; outlives them (shards_ come after)
   ShardShared shared_;
-  std::vector<std::unique_ptr<Worker>> workers_;  // one per shard; threads for 1.. in run()
-  std::vector<std::size_t> inline_ids_;           // shards this thread claimed in a round
+  /// One per shard; shard 0 is the receiving thread's, 1.. have worker threads while run() runs.
+  std::vector<std::unique_ptr<ShardRunner>> shards_;
+  std::vector<std::size_t> claimed_ids_;  // the shards this thread claimed in a round
   zmq::context_t ctx_;
   std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
   std::unique_ptr<zmq::socket_t> pub_;
