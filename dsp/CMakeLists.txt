@@ -3,6 +3,7 @@ add_library(kinespec_dsp
   clip_features.cpp
   embedding.cpp
   cluster.cpp
+  bootstrap.cpp
   fft.cpp
   label_smoother.cpp
   filter_design.cpp

@@ -85,7 +85,8 @@ double davies_bouldin(const Eigen::MatrixXd& points, std::span<const int> labels
   return sum / k;
 }
 
-double leave_one_out_accuracy(const Eigen::MatrixXd& points, std::span<const int> labels) {
+std::vector<char> leave_one_out_outcomes(const Eigen::MatrixXd& points,
+                                         std::span<const int> labels) {
   const int k = check_labels(points, labels);
   Eigen::MatrixXd sums = Eigen::MatrixXd::Zero(k, points.cols());
   std::vector<double> count(static_cast<std::size_t>(k), 0.0);
@@ -93,7 +94,7 @@ double leave_one_out_accuracy(const Eigen::MatrixXd& points, std::span<const int
     sums.row(labels[std::size_t(r)]) += points.row(r);
     count[std::size_t(labels[std::size_t(r)])] += 1;
   }
-  std::size_t right = 0;
+  std::vector<char> right(std::size_t(points.rows()), 0);
   for (Eigen::Index r = 0; r < points.rows(); ++r) {
     const int own = labels[std::size_t(r)];
     int best = -1;
@@ -110,63 +111,14 @@ double leave_one_out_accuracy(const Eigen::MatrixXd& points, std::span<const int
         best = c;
       }
     }
-    right += best == own;
+    right[std::size_t(r)] = best == own;
   }
-  return double(right) / double(points.rows());
+  return right;
 }
 
-NearestCentroid::NearestCentroid(std::vector<Category> categories)
-    : categories_(std::move(categories)) {
-  for (const Category& c : categories_) {
-    if (!c.centroid.allFinite() || !std::isfinite(c.spread) || c.spread < 0) {
-      throw std::invalid_argument("NearestCentroid: category '" + c.name +
-                                  "' has a non-finite centroid or invalid spread");
-    }
-  }
-}
-
-NearestCentroid NearestCentroid::train(const Eigen::MatrixXd& points, std::span<const int> labels,
-                                       const std::vector<std::string>& names) {
-  if (points.cols() != 2)
-    throw std::invalid_argument("NearestCentroid::train: points need 2 columns");
-  const Eigen::MatrixXd c = cluster_centroids(points, labels);
-  if (static_cast<std::size_t>(c.rows()) != names.size()) {
-    throw std::invalid_argument("NearestCentroid::train: " + std::to_string(c.rows()) +
-                                " label ids but " + std::to_string(names.size()) + " names");
-  }
-  std::vector<Category> cats(names.size());
-  for (std::size_t i = 0; i < names.size(); ++i) {
-    cats[i].name = names[i];
-    cats[i].centroid = c.row(static_cast<Eigen::Index>(i)).transpose();
-  }
-  for (Eigen::Index r = 0; r < points.rows(); ++r) {
-    Category& cat = cats[static_cast<std::size_t>(labels[static_cast<std::size_t>(r)])];
-    cat.spread += (points.row(r).transpose() - cat.centroid).squaredNorm();
-    cat.count += 1;
-  }
-  for (Category& cat : cats) cat.spread = std::sqrt(cat.spread / double(cat.count));
-  return NearestCentroid(std::move(cats));
-}
-
-int NearestCentroid::classify(const Eigen::Vector2d& point,
-                              std::vector<double>& distances) const noexcept {
-  if (distances.size() != categories_.size()) distances.resize(categories_.size());
-  if (!point.allFinite()) {
-    std::fill(distances.begin(), distances.end(), std::numeric_limits<double>::infinity());
-    return -1;
-  }
-  int best = -1;
-  for (std::size_t i = 0; i < categories_.size(); ++i) {
-    distances[i] = (point - categories_[i].centroid).norm();
-    if (best < 0 || distances[i] < distances[static_cast<std::size_t>(best)]) best = int(i);
-  }
-  return best;
-}
-
-Classification NearestCentroid::classify(const Eigen::Vector2d& point) const {
-  Classification c;
-  c.index = classify(point, c.distances);
-  return c;
+double leave_one_out_accuracy(const Eigen::MatrixXd& points, std::span<const int> labels) {
+  const auto right = leave_one_out_outcomes(points, labels);
+  return double(std::count(right.begin(), right.end(), 1)) / double(right.size());
 }
 
 }  // namespace kinespec::dsp

@@ -1,6 +1,7 @@
 #pragma once
 /// \file cluster.hpp
-/// Davies-Bouldin index and the nearest-centroid classifier over feature points.
+/// Davies-Bouldin index and the leave-one-out nearest-centroid rule over feature points (the
+/// study's measures; the node's classifier is classifier.hpp).
 
 #include <Eigen/Core>
 #include <cstddef>
@@ -32,41 +33,8 @@ namespace kinespec::dsp {
 /// cluster has no centroid without it). Same validation as cluster_centroids.
 [[nodiscard]] double leave_one_out_accuracy(const Eigen::MatrixXd& points,
                                             std::span<const int> labels);
-
-/// A category of the nearest-centroid model: its centroid in the (q1, qc) plane and its spread
-/// (root-mean-square distance of its training points to the centroid).
-struct Category {
-  std::string name;
-  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
-  double spread = 0.0;
-  std::size_t count = 0;
-};
-
-/// The result of classifying one point.
-struct Classification {
-  int index = -1;                 ///< nearest category, -1 if there is none
-  std::vector<double> distances;  ///< Euclidean distance to every category, in model order
-};
-
-/// Nearest-centroid classifier. Copyable value; classify() is const and thread-safe.
-class NearestCentroid {
- public:
-  NearestCentroid() = default;
-  explicit NearestCentroid(std::vector<Category> categories);
-
-  /// Learns one centroid and spread per label id; names[i] names id i.
-  static NearestCentroid train(const Eigen::MatrixXd& points, std::span<const int> labels,
-                               const std::vector<std::string>& names);
-
-  [[nodiscard]] Classification classify(const Eigen::Vector2d& point) const;
-  /// Same, writing distances into `distances` (resized only if its size differs: no allocation
-  /// on the steady path). Returns the nearest index, -1 for an empty model or a non-finite point.
-  int classify(const Eigen::Vector2d& point, std::vector<double>& distances) const noexcept;
-
-  [[nodiscard]] const std::vector<Category>& categories() const noexcept { return categories_; }
-
- private:
-  std::vector<Category> categories_;
-};
+/// The same rule's outcome per point (1: classified into its own cluster), in row order.
+[[nodiscard]] std::vector<char> leave_one_out_outcomes(const Eigen::MatrixXd& points,
+                                                       std::span<const int> labels);
 
 }  // namespace kinespec::dsp

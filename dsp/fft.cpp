@@ -13,20 +13,29 @@ std::mutex& planner_mutex() {
   static std::mutex m;
   return m;
 }
-}  // namespace
 
-struct RealFft::Impl {
+// An FFTW plan with its input and output buffers (FFTW-aligned), freed together under the
+// planner lock.
+template <class In, class Out>
+struct PlanAndBuffers {
   std::size_t n = 0;
-  double* in = nullptr;
-  fftw_complex* out = nullptr;
+  In* in = nullptr;
+  Out* out = nullptr;
   fftw_plan plan = nullptr;
-  ~Impl() {
+  PlanAndBuffers() = default;
+  PlanAndBuffers(const PlanAndBuffers&) = delete;
+  PlanAndBuffers& operator=(const PlanAndBuffers&) = delete;
+  ~PlanAndBuffers() {
     std::lock_guard lock(planner_mutex());
     if (plan) fftw_destroy_plan(plan);
     fftw_free(in);
     fftw_free(out);
   }
 };
+}  // namespace
+
+struct RealFft::Impl : PlanAndBuffers<double, fftw_complex> {};
+struct InverseRealFft::Impl : PlanAndBuffers<fftw_complex, double> {};
 
 RealFft::RealFft(std::size_t n, bool measure) : impl_(std::make_unique<Impl>()) {
   if (n < 2) throw std::invalid_argument("RealFft: n = " + std::to_string(n) + ", need >= 2");
@@ -52,19 +61,6 @@ std::span<const std::complex<double>> RealFft::output() const noexcept {
   return {reinterpret_cast<const std::complex<double>*>(impl_->out), impl_->n / 2 + 1};
 }
 void RealFft::execute() noexcept { fftw_execute(impl_->plan); }
-
-struct InverseRealFft::Impl {
-  std::size_t n = 0;
-  fftw_complex* in = nullptr;
-  double* out = nullptr;
-  fftw_plan plan = nullptr;
-  ~Impl() {
-    std::lock_guard lock(planner_mutex());
-    if (plan) fftw_destroy_plan(plan);
-    fftw_free(in);
-    fftw_free(out);
-  }
-};
 
 InverseRealFft::InverseRealFft(std::size_t n) : impl_(std::make_unique<Impl>()) {
   if (n < 2)

@@ -53,11 +53,9 @@ const char* to_string(FilterApplication a) noexcept {
   return "?";
 }
 
-namespace {
-bool is_iir(FilterFamily f) {
+bool is_iir(FilterFamily f) noexcept {
   return f == FilterFamily::butterworth || f == FilterFamily::chebyshev1;
 }
-}  // namespace
 
 double frequency_domain_gain(const OfflineFilterSpec& spec, const Sos* sos, double f_hz,
                              double sample_rate_hz) {

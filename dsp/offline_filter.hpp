@@ -26,6 +26,8 @@ enum class FilterApplication { causal, zero_phase, frequency_domain };
 [[nodiscard]] FilterFamily parse_filter_family(const std::string& name);
 [[nodiscard]] const char* to_string(FilterFamily f) noexcept;
 [[nodiscard]] FilterApplication parse_filter_application(const std::string& name);
+/// Butterworth and Chebyshev I (IIR: any application); the others are frequency-domain only.
+[[nodiscard]] bool is_iir(FilterFamily f) noexcept;
 [[nodiscard]] const char* to_string(FilterApplication a) noexcept;
 
 /// A fully specified offline filter. order / ripple_db are used by the IIR families only.

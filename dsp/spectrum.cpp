@@ -17,6 +17,21 @@ void check_weight(double k, const char* name) {
   }
 }
 
+// The curvature of the PSD at bin m, METHOD.md's c(m) = |P''| / (1 + P'^2)^(3/2) with central
+// differences (inv_2df = 1 / (2 df), inv_df2 = 1 / df^2). Inlined into the vectorised loop below.
+[[gnu::always_inline]] inline double curvature_at(const double* P, std::size_t m, double inv_2df,
+                                                  double inv_df2) {
+  const double c1 = (P[m + 1] - P[m - 1]) * inv_2df;
+  const double c2 = (P[m + 1] - 2.0 * P[m] + P[m - 1]) * inv_df2;
+  const double s = 1.0 + c1 * c1;
+  return std::abs(c2) / (s * std::sqrt(s));
+}
+
+// The Hann window's sample i of n (symmetric: w(0) = w(n-1) = 0).
+double hann(std::size_t i, std::size_t n) {
+  return 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * double(i) / double(n - 1)));
+}
+
 // The two weighted sums of features(): s1 = sum P w1, sc = sum |c2| w2 / (1 + c1^2)^1.5.
 // Four partial sums each, so the loops vectorise without reassociating floating point; built for
 // AVX-512, AVX2 and baseline x86-64, picked at load time (the sqrt and division dominate).
@@ -34,20 +49,9 @@ void feature_sums(const double* P, const double* w1, const double* w2, std::size
   double sc[4] = {0, 0, 0, 0};
   m = 1;
   for (; m + 4 < bins; m += 4) {
-    for (int k = 0; k < 4; ++k) {
-      const std::size_t j = m + k;
-      const double c1 = (P[j + 1] - P[j - 1]) * inv_2df;
-      const double c2 = (P[j + 1] - 2.0 * P[j] + P[j - 1]) * inv_df2;
-      const double s = 1.0 + c1 * c1;
-      sc[k] += std::abs(c2) * w2[j] / (s * std::sqrt(s));
-    }
+    for (int k = 0; k < 4; ++k) sc[k] += curvature_at(P, m + k, inv_2df, inv_df2) * w2[m + k];
   }
-  for (; m + 1 < bins; ++m) {
-    const double c1 = (P[m + 1] - P[m - 1]) * inv_2df;
-    const double c2 = (P[m + 1] - 2.0 * P[m] + P[m - 1]) * inv_df2;
-    const double s = 1.0 + c1 * c1;
-    sc[0] += std::abs(c2) * w2[m] / (s * std::sqrt(s));
-  }
+  for (; m + 1 < bins; ++m) sc[0] += curvature_at(P, m, inv_2df, inv_df2) * w2[m];
   s1_out = (s1[0] + s1[1]) + (s1[2] + s1[3]);
   sc_out = (sc[0] + sc[1]) + (sc[2] + sc[3]);
 }
@@ -65,9 +69,7 @@ std::size_t zero_pad_length(std::size_t n) noexcept {
 std::vector<double> hann_window(std::size_t n) {
   if (n < 2) throw std::invalid_argument("hann_window: n = " + std::to_string(n) + ", need >= 2");
   std::vector<double> w(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    w[i] = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * double(i) / double(n - 1)));
-  }
+  for (std::size_t i = 0; i < n; ++i) w[i] = hann(i, n);
   return w;
 }
 
@@ -82,12 +84,8 @@ double weighted_log_integral(std::span<const double> density, double df_hz, doub
 
 std::vector<double> curvature_density(std::span<const double> psd, double df_hz) {
   std::vector<double> c(psd.size(), 0.0);
-  for (std::size_t m = 1; m + 1 < psd.size(); ++m) {
-    const double c1 = (psd[m + 1] - psd[m - 1]) / (2.0 * df_hz);
-    const double c2 = (psd[m + 1] - 2.0 * psd[m] + psd[m - 1]) / (df_hz * df_hz);
-    const double s = 1.0 + c1 * c1;
-    c[m] = std::abs(c2) / (s * std::sqrt(s));
-  }
+  for (std::size_t m = 1; m + 1 < psd.size(); ++m)
+    c[m] = curvature_at(psd.data(), m, 0.5 / df_hz, 1.0 / (df_hz * df_hz));
   return c;
 }
 
@@ -135,7 +133,7 @@ std::span<const double> SpectrumAnalyzer::psd(std::span<const double> v) {
     window_.resize(n);
     s2_ = 0.0;
     for (std::size_t i = 0; i < n; ++i) {
-      window_[i] = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * double(i) / double(n - 1)));
+      window_[i] = hann(i, n);
       s2_ += window_[i] * window_[i];
     }
   }

@@ -20,9 +20,8 @@ constexpr std::size_t kZmqMessagesPerRound = 4096;  // per ZeroMQ socket and rou
 /// Heavy load: more messages a second than this over the last kLoadWindow.
 constexpr double kBusyMessagesPerSecond = 20000;
 constexpr auto kLoadWindow = std::chrono::milliseconds(10);
-constexpr int kIdleWaitMs = 20;                  // poll timeout with nothing pending
-constexpr int kBusyWaitMs = 1;                   // under heavy load, for a batch to gather
-constexpr std::size_t kCoalesceMaxUpdates = 64;  // pending updates that are flushed at once
+constexpr int kIdleWaitMs = 20;  // poll timeout with nothing pending
+constexpr int kBusyWaitMs = 1;   // under heavy load, for a batch to gather
 }  // namespace
 
 Node::Node(NodeConfig config, Model model)
@@ -339,9 +338,7 @@ void Node::end_of_round(steady::time_point round_start, bool idle) {
   max_round_us_ =
       std::max(max_round_us_, std::chrono::duration<double, std::micro>(now - round_start).count());
   loop_.load.update(loop_.received, now);
-  if (pending_count_ &&
-      (idle || pending_count_ >= kCoalesceMaxUpdates || config_.coalesce_us <= 0 ||
-       now - pending_since_ >= std::chrono::duration<double, std::micro>(config_.coalesce_us)))
+  if (coalesced_flush_due(pending_count_, idle, now - pending_since_, config_.coalesce_us))
     flush_pending();
   if (now >= loop_.next_status) {
     publish_status();

@@ -37,6 +37,19 @@
 
 namespace kinespec::stream {
 
+/// Pending updates that are handed to ZeroMQ at once (NodeConfig::coalesce_us).
+inline constexpr std::size_t kCoalesceMaxUpdates = 64;
+
+/// Whether the node hands its `pending` updates to ZeroMQ now: when the inputs are idle (poll
+/// found nothing), when kCoalesceMaxUpdates are pending, when coalescing is off
+/// (coalesce_us <= 0), or when the oldest has waited coalesce_us.
+[[nodiscard]] inline bool coalesced_flush_due(std::size_t pending, bool inputs_idle,
+                                              std::chrono::steady_clock::duration oldest_waited,
+                                              double coalesce_us) noexcept {
+  return pending > 0 && (inputs_idle || pending >= kCoalesceMaxUpdates || coalesce_us <= 0 ||
+                         oldest_waited >= std::chrono::duration<double, std::micro>(coalesce_us));
+}
+
 struct NodeConfig {
   std::vector<std::string> udp;       ///< HOST:PORT to bind
   std::vector<std::string> zmq_sub;   ///< endpoints to connect a SUB to (all topics)
@@ -46,11 +59,12 @@ struct NodeConfig {
   double stream_timeout_s = 5.0;   ///< a stream silent this long is closed
   std::size_t max_streams = 1024;  ///< more concurrent streams are refused
   int pub_hwm = 10000;             ///< messages queued per subscriber before ZeroMQ drops
-  int udp_buffer_bytes = UdpReceiver::kDefaultReceiveBuffer;  ///< per UDP socket
+  int udp_buffer_bytes = UdpReceiver::kDefaultReceiveBufferBytes;  ///< per UDP socket
   double status_interval_s = 1.0;
-  /// Updates are handed to ZeroMQ in batches: when 64 are pending or the oldest has waited this
-  /// long (0 = each at once). Batching wakes ZeroMQ's I/O thread once per batch instead of once
-  /// per update, which under load costs less CPU than it adds latency.
+  /// Updates are handed to ZeroMQ in batches (coalesced_flush_due): when 64 are pending, the
+  /// inputs are idle, or the oldest has waited this long (0 = each at once). Batching wakes
+  /// ZeroMQ's I/O thread once per batch instead of once per update, which under load costs less CPU
+  /// than it adds latency.
   double coalesce_us = 200;
   /// Threads that share the streams (spread by stream id): the receiving thread runs one share,
   /// threads - 1 workers the others. 1 = everything on the receiving thread.

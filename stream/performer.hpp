@@ -42,6 +42,13 @@ struct PipelineSettings {
   [[nodiscard]] std::size_t window_frames(double rate_hz) const;
 };
 
+/// Whether a window this full (0..1) may carry a label under PipelineSettings::min_fill. The fill
+/// is a ratio of sample counts, so a window exactly at min_fill may come out a rounding error
+/// below it: 1e-12 of slack.
+[[nodiscard]] inline bool full_enough(double fill, double min_fill) noexcept {
+  return fill + 1e-12 >= min_fill;
+}
+
 /// SpectrumAnalyzers (FFT plans and buffers) shared by the pipelines one thread runs, one per
 /// (window length, dt), at most `capacity` of them: beyond that the least recently asked for
 /// is dropped from the cache. A pipeline holds a shared reference to its analyzer, so one in

@@ -20,7 +20,7 @@ StreamInfo describe_clip(const mocap::LoadedClip& lc, const std::string& id,
     s.parents.push_back(j.parent);
   }
   s.units = lc.clip.units;
-  s.up_axis = 1;
+  s.up_axis = wire::UP_Y;
   s.rate_hz = lc.clip.rate_hz();
   s.source = lc.clip.source;
   s.body_height = mocap::neutral_height(lc.clip.skeleton);

@@ -44,7 +44,7 @@ std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineS
 
 bool is_training_window(const ClipWindow& w, const PipelineSettings& s, double still_speed,
                         double still_spread) noexcept {
-  return w.fill + 1e-12 >= s.min_fill &&
+  return full_enough(w.fill, s.min_fill) &&
          !is_still(w.mean_speed, w.posture_spread, w.features, still_speed, still_spread);
 }
 

@@ -49,15 +49,15 @@ class Sink {
 
 /// A UDP socket bound to HOST:PORT, read without blocking. Port 0 picks a free port.
 /// The receive buffer is what rides out a stall of the reader: 32 MiB hold ~50000 datagrams of
-/// ~500 bytes, 0.85 s of 500 performers at 120 Hz (each takes ~0.65 KiB of kernel memory; 4 MiB,
-/// the old size here, held ~0.1 s, and a 156 ms stall lost frames). The size is asked with
-/// SO_RCVBUFFORCE (root, CAP_NET_ADMIN) and otherwise SO_RCVBUF, which net.core.rmem_max caps;
+/// ~500 bytes, 0.85 s of 500 performers at 120 Hz (each takes ~0.65 KiB of kernel memory), more
+/// than the longest stalls measured (~160 ms: a page fault storm, a busy VM). The size is asked
+/// with SO_RCVBUFFORCE (root, CAP_NET_ADMIN) and otherwise SO_RCVBUF, which net.core.rmem_max caps;
 /// receive_buffer_bytes() says what the kernel granted.
 class UdpReceiver {
  public:
-  static constexpr int kDefaultReceiveBuffer = 32 << 20;
+  static constexpr int kDefaultReceiveBufferBytes = 32 << 20;
   explicit UdpReceiver(const std::string& host_port,
-                       int receive_buffer_bytes = kDefaultReceiveBuffer);
+                       int receive_buffer_bytes = kDefaultReceiveBufferBytes);
   /// The buffer the kernel granted (Asio halves Linux's getsockopt figure, which counts the
   /// kernel's own bookkeeping twice: this is the size that was set).
   [[nodiscard]] int receive_buffer_bytes() { return granted_; }

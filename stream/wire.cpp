@@ -22,6 +22,8 @@ const char* to_string(DropReason r) noexcept {
       return "no_description";
     case DropReason::joint_count:
       return "joint_count";
+    case DropReason::orientation_size:
+      return "orientation_size";
     case DropReason::non_finite:
       return "non_finite";
     case DropReason::absurd_value:
@@ -93,7 +95,10 @@ std::optional<StreamInfo> from_wire(const wire::StreamDescription& d, std::strin
     return fail("stream " + d.stream_id() + ": body_height " + std::to_string(d.body_height()) +
                 " must be > 0");
   s.units = d.units();
-  s.up_axis = d.up_axis() == wire::UP_Y ? 1 : d.up_axis() == wire::UP_Z ? 2 : 0;
+  if (!wire::UpAxis_IsValid(d.up_axis()))  // (proto3 enums are open: any number arrives)
+    return fail("stream " + d.stream_id() + ": up_axis " + std::to_string(int(d.up_axis())) +
+                " is none of UP_Y, UP_Z, UP_X");
+  s.up_axis = d.up_axis();
   s.rate_hz = d.nominal_rate_hz();
   s.source = d.source();
   s.body_height = d.body_height();
@@ -108,7 +113,7 @@ void to_wire(const StreamInfo& s, wire::StreamDescription* d) {
   for (const auto& n : s.joint_names) d->add_joint_names(n);
   for (int p : s.parents) d->add_parent_indices(p);
   d->set_units(s.units);
-  d->set_up_axis(s.up_axis == 1 ? wire::UP_Y : s.up_axis == 2 ? wire::UP_Z : wire::UP_X);
+  d->set_up_axis(s.up_axis);
   d->set_nominal_rate_hz(s.rate_hz);
   d->set_source(s.source);
   d->set_body_height(s.body_height);
@@ -134,7 +139,7 @@ std::optional<DropReason> validate_frame(const wire::SkeletonFrame& f,
     if (std::abs(x) > 1e6f) return DropReason::absurd_value;
   }
   if (f.root_orientation_size() != 0) {
-    if (f.root_orientation_size() != 4) return DropReason::absurd_value;
+    if (f.root_orientation_size() != 4) return DropReason::orientation_size;
     double n2 = 0;
     for (float q : f.root_orientation()) {
       if (!std::isfinite(q)) return DropReason::non_finite;

@@ -23,18 +23,19 @@ inline constexpr std::size_t kMaxJoints = 512;
 
 /// Why an incoming message was dropped. Counted per reason by the node and the recorder.
 enum class DropReason : int {
-  not_protobuf,     ///< bytes do not parse as an Envelope
-  oversize,         ///< longer than kMaxMessageBytes
-  empty_envelope,   ///< parses, but carries neither a description nor a frame
-  bad_description,  ///< a description that fails validation (see validate_description)
-  bad_stream_id,    ///< stream id empty, too long or with characters outside [A-Za-z0-9_.:-]
-  no_description,   ///< a frame whose stream (and session) has no description yet
-  joint_count,      ///< positions.size() != 3 * joints of the description
-  non_finite,       ///< NaN or Inf in positions or orientation
-  absurd_value,     ///< |coordinate| > 1e6 units, or an orientation that is not a unit quaternion
-  duplicate,        ///< a sequence number seen already
-  late,             ///< older than the newest frame of the stream (out of order)
-  sequence_jump,    ///< further ahead of the stream's newest frame than it can have been silent
+  not_protobuf,      ///< bytes do not parse as an Envelope
+  oversize,          ///< longer than kMaxMessageBytes
+  empty_envelope,    ///< parses, but carries neither a description nor a frame
+  bad_description,   ///< a description that fails validation (see validate_description)
+  bad_stream_id,     ///< stream id empty, too long or with characters outside [A-Za-z0-9_.:-]
+  no_description,    ///< a frame whose stream (and session) has no description yet
+  joint_count,       ///< positions.size() != 3 * joints of the description
+  orientation_size,  ///< a root orientation with other than 4 components (x, y, z, w)
+  non_finite,        ///< NaN or Inf in positions or orientation
+  absurd_value,   ///< |coordinate| > 1e6 units, or a root orientation that is not a unit quaternion
+  duplicate,      ///< a sequence number seen already
+  late,           ///< older than the newest frame of the stream (out of order)
+  sequence_jump,  ///< further ahead of the stream's newest frame than it can have been silent
   foreign_source,   ///< for a stream bound to another sender (address and port)
   stream_cap,       ///< a new stream beyond --max-streams
   unroutable,       ///< the stream id protobuf parses is not the one read for routing
@@ -52,7 +53,7 @@ struct StreamInfo {
   std::vector<std::string> joint_names;
   std::vector<int> parents;
   std::string units;
-  int up_axis = 1;  ///< 0 = x, 1 = y, 2 = z
+  wire::UpAxis up_axis = wire::UP_Y;
   double rate_hz = 0;
   std::string source;
   double body_height = 0;

@@ -27,7 +27,7 @@ add_test(NAME replay_timing_60s COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURC
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python --timing)
 set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)
 
-add_executable(node_tests node_test.cpp)
+add_executable(node_tests node_test.cpp shard_test.cpp)
 target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)
 target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
   KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json")

@@ -1,6 +1,8 @@
 """Helpers shared by the process-level tests: free loopback ports and the CMU clip folder."""
 import os
+import selectors
 import socket
+import time
 
 CMU = os.environ.get("KINESPEC_CMU_DIR",
                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "cmu"))
@@ -13,3 +15,22 @@ def free_port(kind=socket.SOCK_DGRAM):
     p = s.getsockname()[1]
     s.close()
     return p
+
+
+def wait_for_line(stream, text, timeout):
+    """Reads lines from a process's pipe (text mode) until one contains `text`, or `timeout`
+    seconds pass, or the pipe closes. Returns the lines read if it came, else None."""
+    sel = selectors.DefaultSelector()
+    sel.register(stream, selectors.EVENT_READ)
+    end = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < end:
+        if not sel.select(timeout=max(0.0, end - time.monotonic())):
+            continue
+        line = stream.readline()
+        if not line:
+            break
+        seen.append(line)
+        if text in line:
+            return seen
+    return None

@@ -16,7 +16,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import CMU, free_port  # noqa: E402
+from loopback import CMU, free_port, wait_for_line  # noqa: E402
 
 KINESPEC = None
 PROTO = None
@@ -52,7 +52,7 @@ class NodeEndToEnd(unittest.TestCase):
         most frequent label of each clip's labelled updates is its category."""
         node = NodeProcess()
         sub = subscriber(node.pub, "--duration", "25")
-        time.sleep(0.5)
+        self.assertIsNotNone(wait_for_line(sub.stderr, "receiving from", 10), "the subscriber never connected")
         clips = {"punch": "punch/144_13.bvh", "run": "run/09_02.bvh", "salsa": "salsa/60_03.bvh",
                  "walk": "walk/35_01.amc", "indian": "indian/94_07.bvh"}
         udp = [os.path.join(CMU, clips[c]) for c in ("punch", "run", "walk")]
@@ -89,7 +89,7 @@ class NodeEndToEnd(unittest.TestCase):
         client = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "..", "tools", "python_subscriber.py"),
                                    "--endpoint", node.pub, "--proto-dir", PROTO, "--seconds", "20"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(1.0)
+        self.assertIsNotNone(wait_for_line(client.stderr, "receiving from", 10), "the Python client never connected")
         rp = subprocess.Popen([KINESPEC, "replay", os.path.join(HERE, "..", "replay_data", "rehearsal.kspec"),
                                "--udp", f"127.0.0.1:{node.udp}", "--loop", "--quiet"])
         time.sleep(3.0)

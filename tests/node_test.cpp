@@ -20,6 +20,7 @@
 #include "dsp/pose.hpp"
 #include "dsp/sos_filter.hpp"
 #include "mocap/feature_input.hpp"
+#include "node_helpers.hpp"
 #include "stream/recording.hpp"
 #include "stream/replay.hpp"
 #include "stream/training.hpp"
@@ -29,6 +30,7 @@ namespace km = kinespec::mocap;
 namespace kd = kinespec::dsp;
 using namespace std::chrono_literals;
 namespace wire = kinespec::wire;
+using namespace kinespec::test;
 
 namespace {
 
@@ -37,45 +39,6 @@ std::string sci(double v) {
   char b[32];
   std::snprintf(b, sizeof b, "%.3g", v);
   return b;
-}
-
-std::string cmu(const std::string& rel) {
-  const char* env = std::getenv("KINESPEC_CMU_DIR");
-  return std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/" + rel;
-}
-
-/// A model in the (q1, qc) plane: nearest centroid of the unscaled features, no smoothing.
-ks::Model plane_model(const ks::PipelineSettings& s, std::vector<std::string> names,
-                      const std::vector<std::array<double, 2>>& centroids, double spread) {
-  ks::Model m;
-  m.settings = s;
-  m.parts = {kd::EmbeddingPart::features};
-  m.lda = false;
-  auto& k = m.classifier;
-  k.names = std::move(names);
-  k.indices = kd::embedding_indices(m.parts);
-  k.mean = Eigen::Vector2d::Zero();
-  k.scale = Eigen::Vector2d::Ones();
-  k.projection = Eigen::Matrix2d::Identity();
-  k.centroids.resize(Eigen::Index(centroids.size()), 2);
-  for (std::size_t i = 0; i < centroids.size(); ++i)
-    k.centroids.row(Eigen::Index(i)) << centroids[i][0], centroids[i][1];
-  k.spreads = Eigen::VectorXd::Constant(Eigen::Index(centroids.size()), spread);
-  k.counts.assign(centroids.size(), 10);
-  k.within_var = spread * spread / 2;  // pooled spread sqrt(within_var * 2) = spread
-  k.validate(kd::kEmbeddingDims);
-  m.smoothing.time_constant_s = 0;
-  m.smoothing.hold_s = 0;
-  m.smoothing.lead = 0;
-  m.still_spread = 0;
-  return m;
-}
-
-ks::Model test_model(const ks::PipelineSettings& s) {
-  ks::Model m = plane_model(s, {"slow", "fast"}, {{0.0, 0.0}, {3.0, 3.0}}, 1.0);
-  m.unknown_factor = 1000;  // nothing is 'unknown' unless a test wants it
-  m.still_speed = 0.0;
-  return m;
 }
 
 /// A node with `threads` shards on ephemeral loopback ports, fed by Node::ingest() (no thread).
@@ -176,47 +139,6 @@ class NodeHarness {
   std::vector<wire::FeatureUpdate> updates_;
   std::optional<wire::NodeStatus> last_status_;
 };
-
-/// Frames of a clip as replay sends them: world positions and root quaternion, floats.
-struct SentClip {
-  ks::StreamInfo info;
-  std::vector<std::vector<float>> positions;
-  std::vector<std::array<float, 4>> quats;
-  km::ResolvedProfile profile;
-};
-
-SentClip sent_clip(const std::string& path, const std::string& id, std::uint32_t session) {
-  const auto lc = km::load_clip(path);
-  SentClip s{ks::describe_clip(lc, id, session), {}, {}, lc.profile};
-  km::Pose pose;
-  std::vector<float> xyz;
-  std::array<float, 4> q{};
-  for (std::size_t f = 0; f < lc.clip.frames; ++f) {
-    km::world_frame(lc.clip, f, pose, xyz, q);
-    s.positions.push_back(xyz);
-    s.quats.push_back(q);
-  }
-  return s;
-}
-
-wire::Envelope description(const ks::StreamInfo& info) {
-  wire::Envelope e;
-  ks::to_wire(info, e.mutable_description());
-  return e;
-}
-
-wire::Envelope frame(const SentClip& c, std::size_t f, std::uint64_t seq, bool quat = true) {
-  ks::FrameData d;
-  d.stream_id = c.info.stream_id;
-  d.session = c.info.session;
-  d.sequence = seq;
-  d.capture_time_ns = ks::now_ns();
-  d.positions = c.positions[f];
-  if (quat) d.root_orientation = c.quats[f];
-  wire::Envelope e;
-  ks::to_wire(d, e.mutable_frame());
-  return e;
-}
 
 /// The offline channels of frames 0..last_frame: the same float frames -> pelvis frame ->
 /// causal filter from steady state, one series per channel.
@@ -440,6 +362,11 @@ TEST(Node, MalformedInputIsCountedAndDropped) {
     }
     h.send(bad);
   }
+  {
+    auto three = frame(c, 0, 5000);  // a root orientation of 3 numbers, not a quaternion's 4
+    three.mutable_frame()->mutable_root_orientation()->RemoveLast();
+    h.send(three);
+  }
   h.send_raw(std::string(65400, 'x'));  // over kMaxMessageBytes, under the UDP limit
   auto bad_desc = description(c.info);
   bad_desc.mutable_description()->set_stream_id("d2");
@@ -453,15 +380,31 @@ TEST(Node, MalformedInputIsCountedAndDropped) {
   EXPECT_EQ(h.drops(ks::DropReason::joint_count), per(0));
   EXPECT_EQ(h.drops(ks::DropReason::non_finite), per(1));
   EXPECT_EQ(h.drops(ks::DropReason::absurd_value), per(2) + per(3));
+  EXPECT_EQ(h.drops(ks::DropReason::orientation_size), 1u);
   EXPECT_EQ(h.drops(ks::DropReason::bad_stream_id), per(4));
   EXPECT_EQ(h.drops(ks::DropReason::no_description), per(5) + 1);
   EXPECT_EQ(h.drops(ks::DropReason::oversize), 1u);
   EXPECT_EQ(h.drops(ks::DropReason::bad_description), 1u);
   EXPECT_EQ(h.drops(ks::DropReason::not_protobuf) + h.drops(ks::DropReason::empty_envelope), n);
-  ASSERT_TRUE(h.status());
-  std::uint64_t total = 0;
-  for (const auto& d : h.status()->drops()) total += d.count();
-  EXPECT_GT(total, 0u);
+  // and nothing else was dropped, for any other reason
+  for (std::size_t r = 0; r < ks::kDropReasons; ++r) {
+    const auto reason = ks::DropReason(r);
+    switch (reason) {
+      case ks::DropReason::joint_count:
+      case ks::DropReason::non_finite:
+      case ks::DropReason::absurd_value:
+      case ks::DropReason::orientation_size:
+      case ks::DropReason::bad_stream_id:
+      case ks::DropReason::no_description:
+      case ks::DropReason::oversize:
+      case ks::DropReason::bad_description:
+      case ks::DropReason::not_protobuf:
+      case ks::DropReason::empty_envelope:
+        break;
+      default:
+        EXPECT_EQ(h.drops(reason), 0u) << ks::to_string(reason);
+    }
+  }
 }
 
 // A sender that restarts (new session, sequence from 0) gets a fresh window, not 'late' drops;
@@ -592,7 +535,7 @@ TEST(LatencyHistogram, PercentilesEqualSorting) {
 
 // Labels: 'still' for a window without motion, 'unknown' far from every category, "" until the
 // window is min_fill full, else the nearest category; distances to every category are sent.
-TEST(Node, LabelsStillUnknownAndNearest) {
+TEST(Labeller, StillUnknownAndNearest) {
   ks::PipelineSettings s;
   ks::Model m = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 0.1);
   m.still_speed = 0.05;
@@ -630,9 +573,14 @@ TEST(Node, LabelsStillUnknownAndNearest) {
   EXPECT_EQ(label(0.1, 0.1), "still");
   EXPECT_FALSE(ks::is_still(1.0, 0.001, {0.1, 0.1}, 0.05, 0.0009));
   EXPECT_TRUE(ks::is_still(0.01, 0.001, {0.1, 0.1}, 0.05, 0.0009));
+}
 
-  // and through a live node: a standing performer (kinespec's own 'still' generator style is
-  // breathing only) is labelled still
+// Through a live node: a performer who stands (the same pose every frame) is labelled still,
+// with a distance to every category, and "" while the window is far from half full.
+TEST(Node, AStandingPerformerIsStill) {
+  ks::PipelineSettings s;
+  ks::Model m = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 0.1);
+  m.still_speed = 0.05;
   ks::NodeConfig cfg;
   cfg.pipeline = s;
   NodeHarness h(cfg, m);
@@ -661,7 +609,16 @@ TEST(Node, StuckSubscriberSlowsNobody) {
   stuck.set(zmq::sockopt::rcvbuf, 4096);
   stuck.set(zmq::sockopt::subscribe, "");
   stuck.connect(h.node().pub_endpoint());
-  std::this_thread::sleep_for(200ms);
+  // connected and subscribed: a status arrives (read, then the subscriber stops reading)
+  bool heard = false;
+  zmq::message_t m;
+  for (int i = 0; i < 250 && !heard; ++i) {
+    zmq::pollitem_t it{stuck.handle(), 0, ZMQ_POLLIN, 0};
+    zmq::poll(&it, 1, 20ms);
+    while (stuck.recv(m, zmq::recv_flags::dontwait)) heard = true;
+  }
+  ASSERT_TRUE(heard)
+      << "the stuck subscriber never received anything: the test would prove nothing";
   const SentClip c = sent_clip(cmu("modern/05_04.bvh"), "busy", 9);
   h.send(description(c.info));
   std::this_thread::sleep_for(20ms);
@@ -678,7 +635,6 @@ TEST(Node, StuckSubscriberSlowsNobody) {
   EXPECT_EQ(h.node().counters().updates_out, n - 3);
   // the stuck one, read now, holds only a fraction of what was published
   std::size_t got = 0;
-  zmq::message_t m;
   while (stuck.recv(m, zmq::recv_flags::dontwait)) ++got;
   EXPECT_LT(got, n);
 }
@@ -1132,4 +1088,35 @@ TEST(Node, WorstCaseMemoryWithinTheReadmeFormula) {
               cfg.max_streams, grown, bound_mb, grown * 1024 / double(cfg.max_streams));
   EXPECT_LT(grown, bound_mb);
   EXPECT_GT(grown, 0.3 * bound_mb);  // the formula is a bound, not a guess far above it
+}
+
+// The SUB input (--zmq-sub): the node connects to a sender's PUB and takes its messages like
+// datagrams. PUB/SUB drops what is sent before the subscription reaches the sender, so the
+// description is repeated (as senders do) until the stream is open; then every frame counts.
+TEST(Node, TakesFramesFromAZeroMqPublisher) {
+  zmq::context_t ctx(1);
+  zmq::socket_t pub(ctx, zmq::socket_type::pub);
+  pub.set(zmq::sockopt::sndhwm, 100000);
+  pub.bind("tcp://127.0.0.1:*");
+  ks::NodeConfig cfg;
+  cfg.zmq_sub = {pub.get(zmq::sockopt::last_endpoint)};
+  NodeHarness h(cfg);
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "over-zmq", 2);
+  auto send = [&](const wire::Envelope& e) {
+    const std::string b = e.SerializeAsString();
+    ASSERT_TRUE(pub.send(zmq::buffer(b), zmq::send_flags::none));
+  };
+  const auto until = std::chrono::steady_clock::now() + 5s;
+  while (std::chrono::steady_clock::now() < until &&
+         !(h.status() && h.status()->active_streams() == 1)) {
+    send(description(c.info));
+    h.poll(50ms);
+  }
+  ASSERT_TRUE(h.status() && h.status()->active_streams() == 1) << "the stream never opened";
+  const std::size_t n = c.positions.size();
+  for (std::size_t f = 0; f < n; ++f) send(frame(c, f, f));
+  h.wait_updates("over-zmq", n - 3);
+  EXPECT_EQ(h.of("over-zmq").size(), n - 3);
+  EXPECT_EQ(h.node().counters().frames_in, n);
+  EXPECT_EQ(h.drops(ks::DropReason::no_description), 0u);
 }

@@ -2,8 +2,9 @@
 """`kinespec study` on a small labelled set made here (kinespec generate: three styles at mixed
 frame rates, plus a corrupted clip), checked against scikit-learn: every Davies-Bouldin value of
 grid.csv equals davies_bouldin_score of the points in points.csv, every accuracy equals
-scikit-learn's leave-one-out NearestCentroid, summary.csv follows from grid.csv, and the report
-lists every clip used and skipped. Figures exist and decode.
+scikit-learn's leave-one-out NearestCentroid, summary.csv follows from grid.csv, the bootstrap
+intervals agree with an independent numpy bootstrap of the same scheme, and the report defines its
+terms, concludes, and lists every clip used and skipped. Figures exist and decode.
 
 usage: /usr/bin/python3 tests/study_test.py KINESPEC
 """
@@ -55,6 +56,7 @@ class Study(unittest.TestCase):
     def test_ran(self):
         self.assertEqual(self.proc.returncode, 0, self.proc.stderr)
         self.assertIn("spectra", self.proc.stderr)  # progress was shown
+        self.assertNotIn("\r", self.proc.stderr)  # stderr is a pipe here: no carriage returns
 
     def points(self):
         P = {}
@@ -95,6 +97,52 @@ class Study(unittest.TestCase):
             # the real-valued search starts at the best grid point and never ends worse
             self.assertLessEqual(float(o["db"]), float(o["start_db"]) + 1e-12)
             self.assertTrue(0 <= float(o["k1"]) <= 6 and 0 <= float(o["k2"]) <= 6)  # --search-max 2 K
+
+    def test_bootstrap_intervals_match_numpy(self):
+        """Each category's clips drawn with replacement (count kept). With 3 clips a category the
+        resampled DB and accuracy take few values (gaps between them), so a quantile is checked by
+        its rank: the share of 4000 numpy resamples below kinespec's bound is 2.5% (97.5%) within
+        2 points (Monte-Carlo error of kinespec's 1000 resamples and ours: ~0.55 points)."""
+        P = self.points()
+        rng = np.random.default_rng(3)
+
+        def check_rank(samples, value, q, what):
+            below = float(np.mean(samples < value - 1e-12))
+            at_or_below = float(np.mean(samples <= value + 1e-12))
+            self.assertLessEqual(below, q + 0.02, what)
+            self.assertGreaterEqual(at_or_below, q - 0.02, what)
+
+        for s in rows(os.path.join(self.out, "summary.csv")):
+            sel = P[(s["filter"], float(s["cutoff_hz"]))]
+            X = np.array([[float(r["q1_k" + s["k1"]]), float(r["qc_k" + s["k2"]])] for r in sel])
+            y = np.array([r["category"] for r in sel])
+            groups = [np.flatnonzero(y == c) for c in sorted(set(y))]
+            right = np.array([NearestCentroid().fit(X[tr], y[tr]).predict(X[te])[0] == y[te][0]
+                              for tr, te in LeaveOneOut().split(X)], float)
+            dbs, accs = [], []
+            for _ in range(4000):
+                idx = np.concatenate([rng.choice(g, size=len(g), replace=True) for g in groups])
+                dbs.append(davies_bouldin_score(X[idx], y[idx]))
+                accs.append(right[idx].mean())
+            dbs, accs = np.array(dbs), np.array(accs)
+            f = s["filter"]
+            self.assertLessEqual(float(s["db_min_lo"]), float(s["db_min_hi"]))
+            check_rank(dbs, float(s["db_min_lo"]), 0.025, f + " DB lo")
+            check_rank(dbs, float(s["db_min_hi"]), 0.975, f + " DB hi")
+            check_rank(accs, float(s["loo_at_min_lo"]), 0.025, f + " accuracy lo")
+            check_rank(accs, float(s["loo_at_min_hi"]), 0.975, f + " accuracy hi")
+            self.assertLessEqual(float(s["loo_at_min_lo"]), float(s["loo_at_min"]) + 1e-12)
+
+    def test_report_defines_its_terms_and_concludes(self):
+        with open(os.path.join(self.out, "report.md")) as f:
+            report = f.read()
+        self.assertIn("## Conclusion", report)
+        self.assertIn("*Weights' gain*", report)
+        self.assertIn("*Search gain*", report)
+        self.assertIn("95% bootstrap intervals over the clips", report)
+        best = min(rows(os.path.join(self.out, "summary.csv")), key=lambda s: float(s["db_min"]))
+        self.assertIn(f"The categories group best with **{best['filter']}**", report)
+        self.assertNotIn("| at cut-off |", report)  # no column name repeated for two things
 
     def test_report_lists_used_and_skipped(self):
         with open(os.path.join(self.out, "report.md")) as f:

@@ -17,8 +17,8 @@ add_executable(kinespec
   labelled_set.cpp
   cmd_study.cpp
   clip_set.cpp
-  node_options.cpp
-  pipeline_options.cpp
+  live_options.cpp
+  offline_options.cpp
   series_file.cpp
   resources.cpp
 )

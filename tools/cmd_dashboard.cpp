@@ -4,15 +4,14 @@
 #include <thread>
 
 #include "commands.hpp"
-#include "node_options.hpp"
+#include "live_options.hpp"
 #include "resources.hpp"
 #include "room/dashboard.hpp"
 #include "signals.hpp"
 
 namespace kinespec::tools {
 
-namespace {
-const std::string kHelp =
+const std::string kDashboardUsage =
     std::string(R"(usage: kinespec dashboard [--node ENDPOINT] [--http HOST:PORT | --no-http]
                           [--osc HOST:PORT]... [--osc-hz R] [--model FILE] [--assets DIR]
                           [--curve-server FILE --curve-key FILE]
@@ -41,13 +40,8 @@ more subscriber, and the node keeps doing one thing.
     dashboard_dir() + R"()
   --duration S      stop by itself after S seconds
 )" + kCurveClientHelp;
-}  // namespace
 
 int cmd_dashboard(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   args.load_config();
   room::DashboardConfig cfg;
   cfg.node = args.value_or("node", cfg.node);

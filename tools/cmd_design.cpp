@@ -8,8 +8,7 @@
 
 namespace kinespec::tools {
 
-namespace {
-constexpr const char* kHelp =
+const std::string kDesignUsage =
     R"(usage: kinespec design --filter butterworth|chebyshev1 --order N --cutoff-hz F
                        --rate-hz R [--ripple-db D] [--json]
 
@@ -24,13 +23,8 @@ layout b0 b1 b2 a0 a1 a2, and the gain at the cut-off.
   --ripple-db D   Chebyshev I pass-band ripple in dB, (0, 40] (default 0.5)
   --json          print one JSON object {"sos": [[b0,b1,b2,a0,a1,a2],...], "gain_at_cutoff": g}
 )";
-}  // namespace
 
 int cmd_design(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   dsp::FilterSpec spec;
   spec.kind = dsp::parse_filter_kind(args.required("filter"));
   spec.order = static_cast<int>(args.integer_or("order", 4));

@@ -10,12 +10,11 @@
 
 #include "commands.hpp"
 #include "labelled_set.hpp"
-#include "node_options.hpp"
+#include "live_options.hpp"
 
 namespace kinespec::tools {
 
-namespace {
-const std::string kHelp =
+const std::string kEvaluateUsage =
     std::string(
         R"(usage: kinespec evaluate DIR (--model MODEL | --cv take|subject [training options])
                         [--no-alt] [--json] [--windows FILE.csv]
@@ -46,6 +45,7 @@ training options (with --cv; the defaults of `kinespec train`):
 )") +
     kPipelineHelp + kTrainHelp;
 
+namespace {
 using nlohmann::json;
 
 struct Fold {
@@ -56,10 +56,6 @@ struct Fold {
 }  // namespace
 
 int cmd_evaluate(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const auto model_path = args.value("model");
   const auto cv = args.value("cv");
   const bool no_alt = args.flag("no-alt");
@@ -141,7 +137,7 @@ int cmd_evaluate(cli::Args& args) {
     wcsv.precision(17);
     for (const auto& c : clips)
       for (const auto& w : c.windows) {
-        if (w.fill + 1e-12 < opts.settings.min_fill) continue;
+        if (!stream::full_enough(w.fill, opts.settings.min_fill)) continue;
         wcsv << c.name << "," << c.category << "," << c.take << "," << c.subject << "," << w.frame
              << "," << w.fill << "," << w.mean_speed;
         for (double x : w.embedding) wcsv << "," << x;

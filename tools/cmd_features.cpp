@@ -5,13 +5,12 @@
 #include "clip_set.hpp"
 #include "commands.hpp"
 #include "dsp/clip_features.hpp"
-#include "pipeline_options.hpp"
+#include "offline_options.hpp"
 #include "series_file.hpp"
 
 namespace kinespec::tools {
 
-namespace {
-const std::string kHelp =
+const std::string kFeaturesUsage =
     std::string(R"(usage: kinespec features CLIP[@RATE]... [options] [--json] [--dump-speed FILE]
 
 The offline pipeline of METHOD.md per clip (BVH, or CMU AMC with its ASF beside it): forward
@@ -30,13 +29,8 @@ else the one a MANIFEST.tsv beside its category folder lists for it, else the fi
 A clip that cannot be read is reported on stderr and the others are still processed; the exit
 status is then 1.
 )";
-}  // namespace
 
 int cmd_features(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const ClipOptions co = ClipOptions::parse(args);
   const OfflineOptions oo = OfflineOptions::parse(args);
   const bool json = args.flag("json");

@@ -16,8 +16,7 @@
 
 namespace kinespec::tools {
 
-namespace {
-constexpr const char* kHelp =
+const std::string kGenerateUsage =
     R"(usage: kinespec generate --style STYLE -o FILE.bvh [--duration S] [--rate-hz R] [--seed N]
 
 Writes a synthetic BVH clip (20 joints named like the cgspeed MotionBuilder skeleton, metres,
@@ -34,6 +33,7 @@ Measurement jitter (0.3 degrees, white) is added to every angle.
   --seed N       random seed for phases and jitter (default 1)
 )";
 
+namespace {
 struct J {
   const char* name;
   int parent;
@@ -74,10 +74,6 @@ double pulse(double phase) {  // sharp periodic pulse in [0, 1]
 }  // namespace
 
 int cmd_generate(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   args.alias("-o", "output");
   const std::string style = args.required("style");
   const std::string out = args.required("output");

@@ -14,9 +14,7 @@
 #include "stream/datagram_keys.hpp"
 
 namespace kinespec::tools {
-namespace {
-
-constexpr const char* kHelp =
+const std::string kKeygenUsage =
     R"(usage: kinespec keygen --udp-key FILE NAME
        kinespec keygen --curve BASE
 
@@ -33,6 +31,8 @@ Keys come from the kernel's random source (libsodium randombytes / libzmq). Neit
 ever overwritten: --curve refuses an existing BASE.key.
 )";
 
+namespace {
+
 void write_new(const std::string& path, const std::string& text, int flags, mode_t mode) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC | flags, mode);
   if (fd < 0) throw std::runtime_error(path + ": cannot create: " + std::strerror(errno));
@@ -44,10 +44,6 @@ void write_new(const std::string& path, const std::string& text, int flags, mode
 }  // namespace
 
 int cmd_keygen(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const auto udp = args.value("udp-key");
   const auto curve = args.value("curve");
   const auto names = args.positionals();

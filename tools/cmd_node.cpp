@@ -3,7 +3,7 @@
 #include <thread>
 
 #include "commands.hpp"
-#include "node_options.hpp"
+#include "live_options.hpp"
 #include "resources.hpp"
 #include "signals.hpp"
 #include "stream/log.hpp"
@@ -11,8 +11,7 @@
 
 namespace kinespec::tools {
 
-namespace {
-const std::string kHelp =
+const std::string kNodeUsage =
     std::string(
         R"(usage: kinespec node [--udp HOST:PORT]... [--zmq-sub ENDPOINT]... [--zmq-pull ENDPOINT]...
                      [--pub ENDPOINT] [--model FILE] [pipeline options] [--config FILE]
@@ -71,13 +70,8 @@ Operation:
 SIGINT/SIGTERM: stops ingest, publishes an 'ended' update for every stream and a last status,
 and exits 0 within a second.
 )";
-}  // namespace
 
 int cmd_node(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   args.load_config();
   stream::NodeConfig cfg;
   cfg.udp = args.values("udp");

@@ -3,12 +3,11 @@
 
 #include "commands.hpp"
 #include "mocap/feature_input.hpp"
-#include "pipeline_options.hpp"
+#include "offline_options.hpp"
 
 namespace kinespec::tools {
 
-namespace {
-constexpr const char* kHelp =
+const std::string kPositionsUsage =
     R"(usage: kinespec positions CLIP [--first N] [--count N] [--rate-hz R]
 
 Forward kinematics of a clip: prints world joint positions (file units), one line per frame and
@@ -18,13 +17,8 @@ joint: `frame joint_index joint_name x y z`, full precision. End Sites are joint
   --first N   first frame (0-based, default 0)
   --count N   number of frames (default: all)
 )";
-}  // namespace
 
 int cmd_positions(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const auto first = args.integer_or("first", 0);
   const auto count = args.integer_or("count", -1);
   const auto rate = args.number("rate-hz");

@@ -10,8 +10,7 @@
 
 namespace kinespec::tools {
 
-namespace {
-constexpr const char* kHelp =
+const std::string kRecordUsage =
     R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT)... -o FILE
                        [--udp-key FILE] [--max-bytes N] [--duration S] [--quiet]
 
@@ -33,13 +32,8 @@ whole record. `kinespec replay FILE` plays it back with the recorded timing. Mes
   --duration S        stop after S seconds (default: until SIGINT/SIGTERM)
   --quiet             no start/summary lines
 )";
-}  // namespace
 
 int cmd_record(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const auto udps = args.values("udp");
   const auto pulls = args.values("zmq");
   const auto subs = args.values("zmq-sub");
@@ -120,8 +114,8 @@ int cmd_record(cli::Args& args) {
         std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration))
       break;
     poller.wait(50);
-    // Bounded batches per round (a continuous flood kept the old drain-until-empty loop from
-    // ever seeing SIGINT), written with one write() a round.
+    // Bounded batches per round, so that under a continuous flood the loop still comes round
+    // to the stop check (SIGINT); written with one write() a round.
     for (std::size_t i = 0; i < zp.size(); ++i) {
       if (!poller.readable(i)) continue;
       zmq::message_t m;

@@ -4,15 +4,14 @@
 
 #include "clip_set.hpp"
 #include "commands.hpp"
-#include "node_options.hpp"
-#include "pipeline_options.hpp"
+#include "live_options.hpp"
+#include "offline_options.hpp"
 #include "signals.hpp"
 #include "stream/replay.hpp"
 
 namespace kinespec::tools {
 
-namespace {
-constexpr const char* kHelp =
+const std::string kReplayUsage =
     R"(usage: kinespec replay FILE[@RATE]... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
                        [--udp-key FILE | --curve-server FILE --curve-key FILE] [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
 
@@ -43,13 +42,8 @@ AMC files have no rate), else the file's (AMC: 120 Hz).
 Exit status 1 when at least a quarter of the messages were refused (over UDP: nothing listens at
 HOST:PORT). ZeroMQ PUSH queues messages until a receiver connects and cannot tell.
 )";
-}  // namespace
 
 int cmd_replay(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const auto udp = args.value("udp");
   const auto zmq_push = args.value("zmq");
   const auto zmq_pub = args.value("zmq-pub");

@@ -11,8 +11,7 @@
 
 namespace kinespec::tools {
 
-namespace {
-constexpr const char* kHelp =
+const std::string kSpectrumUsage =
     R"(usage: kinespec spectrum --speed FILE --rate-hz R [--k1 A] [--k2 B] [--psd] [--json]
 
 Computes the one-sided power spectrum (Hann window, zero padding to N_ZP = the smallest power
@@ -27,13 +26,8 @@ as METHOD.md defines them. The series is used as given (no trimming, no filterin
   --psd          also print P(m) per bin (f_hz and P)
   --json         one JSON object with keys n, n_zp, df_hz, q1, qc (and psd with --psd)
 )";
-}  // namespace
 
 int cmd_spectrum(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const std::string path = args.required("speed");
   const double rate = cli::parse_double(args.required("rate-hz"), "--rate-hz");
   if (rate <= 0) throw cli::UsageError("--rate-hz must be > 0");

@@ -10,15 +10,14 @@
 
 #include "commands.hpp"
 #include "kinespec.pb.h"
-#include "node_options.hpp"
+#include "live_options.hpp"
 #include "signals.hpp"
 #include "stream/transport.hpp"
 #include "stream/wire.hpp"
 
 namespace kinespec::tools {
 
-namespace {
-const std::string kHelp =
+const std::string kSubscribeUsage =
     R"(usage: kinespec subscribe [ENDPOINT] [--stream PREFIX] [--json] [--count N] [--duration S]
                           [--curve-server FILE --curve-key FILE]
 
@@ -40,6 +39,7 @@ otherwise it is printed once a second.
 Says on stderr when nothing has arrived for 2 s; exits 1 if nothing ever arrived.
 )";
 
+namespace {
 struct Row {
   std::string label, runner_up;
   double confidence = 0;
@@ -76,10 +76,6 @@ void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::N
 }  // namespace
 
 int cmd_subscribe(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   const std::string prefix = args.value_or("stream", "");
   const bool json = args.flag("json");
   const auto count = args.integer_or("count", -1);
@@ -94,7 +90,7 @@ int cmd_subscribe(cli::Args& args) {
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
   stream::make_curve_client(sub, curve);
   sub.set(zmq::sockopt::subscribe, "f/" + prefix);
-  if (!json) sub.set(zmq::sockopt::subscribe, "status");
+  sub.set(zmq::sockopt::subscribe, "status");  // the table's footer; and the sign we are connected
   sub.set(zmq::sockopt::rcvhwm, 100000);
   stream::connect_socket(sub, ep);
   const bool tty = !json && ::isatty(STDOUT_FILENO);
@@ -136,6 +132,8 @@ int cmd_subscribe(cli::Args& args) {
     while (sub.recv(topic, zmq::recv_flags::dontwait)) {
       last_heard = std::chrono::steady_clock::now();
       warned = false;
+      if (!heard)  // (scripts wait for this line instead of guessing how long connecting takes)
+        std::fprintf(stderr, "kinespec subscribe: receiving from %s\n", ep.c_str());
       heard = true;
       if (!topic.more() || !sub.recv(body, zmq::recv_flags::none)) continue;
       const std::string_view t(static_cast<const char*>(topic.data()), topic.size());

@@ -4,12 +4,11 @@
 
 #include "commands.hpp"
 #include "labelled_set.hpp"
-#include "node_options.hpp"
+#include "live_options.hpp"
 
 namespace kinespec::tools {
 
-namespace {
-const std::string kHelp =
+const std::string kTrainUsage =
     std::string(
         R"(usage: kinespec train DIR -o MODEL [--no-alt] [pipeline options] [model options]
 
@@ -25,13 +24,8 @@ Measure what a model is worth on takes it did not see with `kinespec evaluate DI
 
 )") +
     kPipelineHelp + kTrainHelp;
-}  // namespace
 
 int cmd_train(cli::Args& args) {
-  if (args.help()) {
-    std::cout << kHelp;
-    return 0;
-  }
   std::string cmdline = "kinespec train";
   for (const auto& t : args.positionals_raw()) cmdline += " " + t;
   args.alias("-o", "output");

@@ -15,6 +15,7 @@ struct Command {
   const char* name;
   const char* summary;
   int (*run)(cli::Args&);
+  const std::string* help;  ///< what `kinespec NAME --help` prints (main() handles --help)
 };
 
 int cmd_design(cli::Args& args);
@@ -31,6 +32,22 @@ int cmd_dashboard(cli::Args& args);
 int cmd_subscribe(cli::Args& args);
 int cmd_study(cli::Args& args);
 int cmd_keygen(cli::Args& args);
+
+/// Each subcommand's --help text.
+extern const std::string kDashboardUsage;
+extern const std::string kDesignUsage;
+extern const std::string kEvaluateUsage;
+extern const std::string kFeaturesUsage;
+extern const std::string kGenerateUsage;
+extern const std::string kKeygenUsage;
+extern const std::string kNodeUsage;
+extern const std::string kPositionsUsage;
+extern const std::string kRecordUsage;
+extern const std::string kReplayUsage;
+extern const std::string kSpectrumUsage;
+extern const std::string kSubscribeUsage;
+extern const std::string kTrainUsage;
+extern const std::string kStudyUsage;
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

@@ -3,7 +3,7 @@
 #include <cstdio>
 
 #include "clip_set.hpp"
-#include "node_options.hpp"
+#include "live_options.hpp"
 
 namespace kinespec::tools {
 

@@ -26,23 +26,30 @@ void usage(std::FILE* out) {
 namespace kinespec::tools {
 const std::vector<Command>& commands() {
   static const std::vector<Command> all = {
-      {"node", "the live node: ingest frames, publish q1/qc and labels per performer", cmd_node},
-      {"subscribe", "show a node's live features and labels (table or JSON lines)", cmd_subscribe},
-      {"dashboard", "live browser dashboard and OSC out for a node's performers", cmd_dashboard},
-      {"train", "learn the category model from labelled clips", cmd_train},
+      {"node", "the live node: ingest frames, publish q1/qc and labels per performer", cmd_node,
+       &kNodeUsage},
+      {"subscribe", "show a node's live features and labels (table or JSON lines)", cmd_subscribe,
+       &kSubscribeUsage},
+      {"dashboard", "live browser dashboard and OSC out for a node's performers", cmd_dashboard,
+       &kDashboardUsage},
+      {"train", "learn the category model from labelled clips", cmd_train, &kTrainUsage},
       {"evaluate", "score the labels on labelled clips (a model, or cross-validation)",
-       cmd_evaluate},
+       cmd_evaluate, &kEvaluateUsage},
       {"study", "the offline study: filters x cut-offs x weights -> DB index, report, figures",
-       cmd_study},
+       cmd_study, &kStudyUsage},
       {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",
-       cmd_design},
-      {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum},
-      {"features", "q1 and qc of mocap clips (BVH, ASF/AMC), offline", cmd_features},
-      {"positions", "world joint positions of a clip (forward kinematics)", cmd_positions},
-      {"replay", "stream clips / recordings as if live (UDP or ZeroMQ)", cmd_replay},
-      {"record", "record received streams to a .kspec file", cmd_record},
-      {"keygen", "keys for signed UDP (--udp-key) and ZeroMQ CURVE (--curve)", cmd_keygen},
-      {"generate", "write a synthetic BVH clip (walk, sway, punch, run, still)", cmd_generate},
+       cmd_design, &kDesignUsage},
+      {"spectrum", "PSD, q1 and qc of a motion-speed series", cmd_spectrum, &kSpectrumUsage},
+      {"features", "q1 and qc of mocap clips (BVH, ASF/AMC), offline", cmd_features,
+       &kFeaturesUsage},
+      {"positions", "world joint positions of a clip (forward kinematics)", cmd_positions,
+       &kPositionsUsage},
+      {"replay", "stream clips / recordings as if live (UDP or ZeroMQ)", cmd_replay, &kReplayUsage},
+      {"record", "record received streams to a .kspec file", cmd_record, &kRecordUsage},
+      {"keygen", "keys for signed UDP (--udp-key) and ZeroMQ CURVE (--curve)", cmd_keygen,
+       &kKeygenUsage},
+      {"generate", "write a synthetic BVH clip (walk, sway, punch, run, still)", cmd_generate,
+       &kGenerateUsage},
   };
   return all;
 }
@@ -68,6 +75,10 @@ int main(int argc, char** argv) {
   for (const auto& c : kt::commands()) {
     if (sub != c.name) continue;
     kinespec::cli::Args args(std::vector<std::string>(argv + 2, argv + argc));
+    if (args.help()) {
+      std::fputs(c.help->c_str(), stdout);
+      return 0;
+    }
     if (args.flag("version")) {
       std::printf("kinespec %s %s\n", c.name, KINESPEC_VERSION);
       return 0;

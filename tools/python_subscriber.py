@@ -39,16 +39,23 @@ def main():
     ctx = zmq.Context()
     sub = ctx.socket(zmq.SUB)
     sub.setsockopt_string(zmq.SUBSCRIBE, "f/" + args.stream)
+    sub.setsockopt_string(zmq.SUBSCRIBE, "status")  # the node's heartbeat: we are connected
     sub.connect(args.endpoint)
     poller = zmq.Poller()
     poller.register(sub, zmq.POLLIN)
     import time
     end = time.monotonic() + args.seconds if args.seconds > 0 else math.inf
     n = 0
+    connected = False
     while time.monotonic() < end and (args.count == 0 or n < args.count):
         if not poller.poll(timeout=100):
             continue
         topic, body = sub.recv_multipart()
+        if topic == b"status":
+            if not connected:
+                print(f"python_subscriber.py: receiving from {args.endpoint}", file=sys.stderr, flush=True)
+                connected = True
+            continue
         u = pb.FeatureUpdate()
         u.ParseFromString(body)
         n += 1

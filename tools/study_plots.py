@@ -13,6 +13,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
 
 
 def rows(path):
@@ -71,6 +72,8 @@ def main(outdir):
             ax.set_xlabel(f"q1: motion intensity  ln(sum P(f) f^{k1} df)")
             ax.set_ylabel(f"qc: motion complexity  ln(sum curvature f^{k2} df)")
             ax.grid(alpha=0.3)
+        fig.suptitle("Each panel has its own axes: a weight changes what q1 and qc measure (f^k scales them), "
+                     "and the panels are at the cut-offs where each is best", fontsize=9, y=0.995)
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="center right", title="category (X = centroid)", frameon=False)
         fig.subplots_adjust(right=0.86, wspace=0.25)
@@ -82,8 +85,14 @@ def main(outdir):
         M = [[float("nan")] * (kmax + 1) for _ in range(kmax + 1)]
         for g in sel:
             M[int(g["k2"])][int(g["k1"])] = num(g["db"])
+        # Log colour scale from the minimum up to the 90th percentile, higher values in the top
+        # colour (an outlier would otherwise own the scale and hide the region of the minimum).
+        finite = sorted(v for row in M for v in row if not math.isnan(v) and v > 0)
+        lo = finite[0] if finite else 1e-3
+        hi = finite[int(0.9 * (len(finite) - 1))] if finite else 1.0
+        hi = max(hi, lo * 1.01)
         fig, ax = plt.subplots(figsize=(6.4, 5.2))
-        im = ax.imshow(M, origin="lower", cmap="viridis_r", aspect="equal")
+        im = ax.imshow(M, origin="lower", cmap="viridis_r", aspect="equal", norm=LogNorm(vmin=lo, vmax=hi))
         ax.scatter([int(s["k1"])], [int(s["k2"])], marker="*", s=260, color="red", edgecolor="white", label="minimum")
         ax.set_xlabel("k1 (frequency weight of q1)")
         ax.set_ylabel("k2 (frequency weight of qc)")
@@ -91,7 +100,8 @@ def main(outdir):
         ax.set_yticks(range(kmax + 1))
         ax.set_title(f"{f}: Davies-Bouldin over (k1, k2) at {cut:g} Hz (lower is better)\n"
                      f"minimum {num(s['db_min']):.3f} at k1={s['k1']}, k2={s['k2']}", fontsize=10)
-        fig.colorbar(im, ax=ax, label="Davies-Bouldin index")
+        fig.colorbar(im, ax=ax, extend="max",
+                     label=f"Davies-Bouldin index (log scale; above {hi:.3g}: the top colour)")
         ax.legend(loc="upper right", fontsize=8)
         save(fig, outdir, f"heatmap_{f}")
 

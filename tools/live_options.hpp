@@ -1,7 +1,9 @@
 #pragma once
-/// \file node_options.hpp
-/// The live pipeline's command-line options, shared by `node` and `train` so that a model and
-/// the node that uses it are configured with the same words.
+/// \file live_options.hpp
+/// The live pipeline's command-line options (causal IIR, sliding window), shared by `node`,
+/// `train` and `evaluate` so that a model and the node that uses it are configured with the
+/// same words; and the CURVE client options of the tools that connect to a node. The offline
+/// pipeline's options are in offline_options.hpp.
 #include "cli.hpp"
 #include "stream/curve.hpp"
 #include "stream/performer.hpp"

@@ -1,6 +1,8 @@
 #pragma once
-/// \file pipeline_options.hpp
-/// Command-line options shared by the subcommands that run the feature pipeline.
+/// \file offline_options.hpp
+/// The offline pipeline's command-line options (whole clips, any filter family and
+/// application), shared by features, positions, replay and study. The live
+/// pipeline's (node, train, evaluate) are in live_options.hpp.
 
 #include <optional>
 #include <string>
@@ -11,6 +13,9 @@
 #include "mocap/feature_input.hpp"
 
 namespace kinespec::tools {
+
+/// --pelvis root|hips (default root).
+[[nodiscard]] mocap::PelvisOrientation parse_pelvis(cli::Args& args);
 
 /// Clip loading options: --rate-hz, --profile, --pelvis.
 struct ClipOptions {

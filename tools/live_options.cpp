@@ -1,4 +1,4 @@
-#include "node_options.hpp"
+#include "live_options.hpp"
 
 namespace kinespec::tools {
 

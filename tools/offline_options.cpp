@@ -1,4 +1,4 @@
-#include "pipeline_options.hpp"
+#include "offline_options.hpp"
 
 namespace kinespec::tools {
 
@@ -7,23 +7,22 @@ ClipOptions ClipOptions::parse(cli::Args& args) {
   o.rate_hz = args.number("rate-hz");
   if (o.rate_hz && *o.rate_hz <= 0) throw cli::UsageError("--rate-hz must be > 0");
   o.profile_file = args.value_or("profile", "");
-  const std::string pelvis = args.value_or("pelvis", "root");
-  if (pelvis == "root")
-    o.pelvis = mocap::PelvisOrientation::root_joint;
-  else if (pelvis == "hips")
-    o.pelvis = mocap::PelvisOrientation::hips_and_spine;
-  else
-    throw cli::UsageError("--pelvis: '" + pelvis + "' (expected root or hips)");
+  o.pelvis = parse_pelvis(args);
   return o;
+}
+
+mocap::PelvisOrientation parse_pelvis(cli::Args& args) {
+  const std::string pelvis = args.value_or("pelvis", "root");
+  if (pelvis == "root") return mocap::PelvisOrientation::root_joint;
+  if (pelvis == "hips") return mocap::PelvisOrientation::hips_and_spine;
+  throw cli::UsageError("--pelvis: '" + pelvis + "' (expected root or hips)");
 }
 
 OfflineOptions OfflineOptions::parse(cli::Args& args) {
   OfflineOptions o;
   o.filter.family = dsp::parse_filter_family(args.value_or("filter", "butterworth"));
-  const bool iir = o.filter.family == dsp::FilterFamily::butterworth ||
-                   o.filter.family == dsp::FilterFamily::chebyshev1;
-  o.filter.application = dsp::parse_filter_application(
-      args.value_or("application", iir ? "zero-phase" : "frequency-domain"));
+  o.filter.application = dsp::parse_filter_application(args.value_or(
+      "application", dsp::is_iir(o.filter.family) ? "zero-phase" : "frequency-domain"));
   o.filter.order = static_cast<int>(args.integer_or("order", 4));
   o.filter.cutoff_hz = args.number_or("cutoff-hz", 6.0);
   o.filter.ripple_db = args.number_or("ripple-db", 0.5);

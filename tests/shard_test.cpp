@@ -1,0 +1,180 @@
+// The parts of the node that need no socket: a Shard fed Envelope bytes and read through
+// take_out(), the wire encoders (publish time appended to a serialised update, an unknown up
+// axis), and the coalescing rule. KINESPEC_CMU_DIR overrides ../shared/cmu.
+#include "stream/shard.hpp"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+
+#include "node_helpers.hpp"
+#include "stream/node.hpp"
+
+using namespace kinespec::test;
+using namespace std::chrono_literals;
+
+namespace {
+
+/// A shard with the test model and its context, fed on the calling thread.
+struct ShardRig {
+  ks::Model model;
+  ks::ShardContext context;
+  ks::ShardShared shared;
+  ks::AnalyzerCache analyzers;
+  std::unique_ptr<ks::Shard> shard;
+  std::vector<ks::Outgoing> out;
+  std::size_t out_count = 0;
+
+  explicit ShardRig(ks::PipelineSettings s = {}) : model(test_model(s)), analyzers(s.weights) {
+    context.pipeline = s;
+    context.model = &model;
+    context.settings_msg =
+        ks::encode_settings({"butterworth", s.order, s.cutoff_hz, s.ripple_db, s.window_s,
+                             s.hop_frames, s.weights.k1, s.weights.k2});
+    shard = std::make_unique<ks::Shard>(context, shared);
+  }
+  void ingest(const wire::Envelope& e, std::uint64_t receive_ns = 1) {
+    shard->ingest(e.SerializeAsString(), receive_ns, analyzers, 7);
+  }
+  /// The updates produced since the last call (parsed), in order.
+  std::vector<wire::FeatureUpdate> updates() {
+    shard->take_out(out, out_count);
+    std::vector<wire::FeatureUpdate> v;
+    for (std::size_t i = 0; i < out_count; ++i) {
+      wire::FeatureUpdate u;
+      EXPECT_TRUE(u.ParseFromString(out[i].body));
+      EXPECT_EQ(out[i].topic, "f/" + u.stream_id());
+      EXPECT_EQ(out[i].is_update, !u.ended());
+      v.push_back(u);
+    }
+    out_count = 0;
+    return v;
+  }
+  std::uint64_t drops(ks::DropReason r) const { return shard->counters().drops[std::size_t(r)]; }
+};
+
+}  // namespace
+
+// Every update a shard makes for a stream carries exactly what a PerformerPipeline fed the same
+// frames computes (same code on the same floats: equal to the last bit), with the frame's
+// sequence and receive time, and the stream's end after its last update.
+TEST(Shard, UpdatesAreThePipelinesOwn) {
+  ShardRig rig;
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "walker", 4);
+  ks::PerformerPipeline direct(rig.context.pipeline, c.info.rate_hz, c.info.body_height, c.profile,
+                               rig.model.needed_parts());
+  ks::AnalyzerCache own(rig.context.pipeline.weights);
+  const auto analyzer = own.get(direct.window_length(), direct.dt_s());
+  rig.ingest(description(c.info));
+  std::vector<ks::PipelineOutput> expected;
+  const std::size_t n = c.positions.size();
+  ASSERT_GT(n, 100u);
+  for (std::size_t f = 0; f < n; ++f) {
+    rig.ingest(frame(c, f, f), 1000 + f);
+    const auto o = direct.push(c.positions[f], c.quats[f].data(), 0, *analyzer);
+    if (o.update) expected.push_back(o);
+  }
+  rig.shard->end_all("shutdown");
+  const auto ups = rig.updates();
+  ASSERT_EQ(ups.size(), expected.size() + 1);
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    EXPECT_EQ(ups[i].q1(), expected[i].features.q1) << i;
+    EXPECT_EQ(ups[i].qc(), expected[i].features.qc) << i;
+    EXPECT_EQ(ups[i].window_fill(), expected[i].fill) << i;
+    EXPECT_EQ(ups[i].sequence(), n - expected.size() + i);  // updates from the 3rd frame on
+    EXPECT_EQ(ups[i].receive_time_ns(), 1000 + ups[i].sequence());
+  }
+  EXPECT_TRUE(ups.back().ended());
+  EXPECT_EQ(ups.back().end_reason(), "shutdown");
+  EXPECT_EQ(rig.shard->counters().frames_in, n);
+  EXPECT_EQ(rig.shared.active_streams.load(), 0u);
+}
+
+// A description whose joints match no skeleton profile is refused (bad_description) and gives
+// its slot under --max-streams back; so does one whose pipeline cannot be built (a 6 Hz cut-off
+// at 10 frames a second is above Nyquist). Their frames then have no description.
+TEST(Shard, DescriptionsThatCannotBeServedAreRefused) {
+  ShardRig rig;
+  SentClip c = sent_clip(cmu("walk/35_02.bvh"), "odd", 1);
+  ks::StreamInfo unknown = c.info;
+  for (auto& n : unknown.joint_names) n = "j_" + n;  // no profile knows these names
+  unknown.skeleton_profile.clear();
+  rig.ingest(description(unknown));
+  EXPECT_EQ(rig.drops(ks::DropReason::bad_description), 1u);
+  EXPECT_EQ(rig.shared.active_streams.load(), 0u);
+  EXPECT_TRUE(rig.shard->stream_ids().empty());
+
+  ks::StreamInfo slow = c.info;
+  slow.stream_id = "slow";
+  slow.rate_hz = 10;
+  rig.ingest(description(slow));
+  EXPECT_EQ(rig.drops(ks::DropReason::bad_description), 2u);
+  EXPECT_EQ(rig.shared.active_streams.load(), 0u);
+  c.info.stream_id = "slow";
+  rig.ingest(frame(c, 0, 0));
+  EXPECT_EQ(rig.drops(ks::DropReason::no_description), 1u);
+  EXPECT_TRUE(rig.updates().empty());
+}
+
+// The node appends publish_time_ns to an update serialised without it: the result parses as
+// the update with that field set and every other field as encoded.
+TEST(Wire, PublishTimeAppendedToAnUpdate) {
+  const std::string names[] = {"a", "b"};
+  const double distances[] = {1.5, 2.5};
+  ks::UpdateContent c;
+  c.stream_id = "s1";
+  c.session = 3;
+  c.sequence = 99;
+  c.q1 = -1.25;
+  c.qc = 4.5;
+  c.label = "walk";
+  c.distance_names = names;
+  c.distances = distances;
+  wire::FeatureUpdate scratch;
+  std::string body;
+  ks::encode_update(c, ks::encode_settings({"butterworth", 4, 6, 0.5, 2, 1, 1, 1}), scratch, body);
+  wire::FeatureUpdate before;
+  ASSERT_TRUE(before.ParseFromString(body));
+  EXPECT_EQ(before.publish_time_ns(), 0u);
+  ks::append_publish_time(body, 1234567890123456789ull);
+  wire::FeatureUpdate after;
+  ASSERT_TRUE(after.ParseFromString(body));
+  EXPECT_EQ(after.publish_time_ns(), 1234567890123456789ull);
+  after.clear_publish_time_ns();
+  EXPECT_EQ(after.SerializeAsString(), before.SerializeAsString());
+  EXPECT_EQ(after.sequence(), 99u);
+  EXPECT_EQ(after.label(), "walk");
+  ASSERT_EQ(after.distances_size(), 2);
+  EXPECT_EQ(after.distances(1).name(), "b");
+  EXPECT_EQ(after.distances(1).distance(), 2.5);
+}
+
+// proto3 enums are open: an up axis outside UP_Y, UP_Z, UP_X arrives as a number and is refused
+// with the reason, instead of being read as some axis.
+TEST(Wire, AnUnknownUpAxisIsRefused) {
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "up", 1);
+  auto e = description(c.info);
+  std::string why;
+  ASSERT_TRUE(ks::from_wire(e.description(), &why).has_value()) << why;
+  e.mutable_description()->set_up_axis(static_cast<wire::UpAxis>(7));
+  EXPECT_FALSE(ks::from_wire(e.description(), &why).has_value());
+  EXPECT_NE(why.find("up_axis 7"), std::string::npos) << why;
+  e.mutable_description()->set_up_axis(wire::UP_Z);
+  const auto z = ks::from_wire(e.description(), &why);
+  ASSERT_TRUE(z.has_value());
+  EXPECT_EQ(z->up_axis, wire::UP_Z);
+}
+
+// Pending updates go out when the inputs are idle, when 64 are pending, when coalescing is off,
+// or when the oldest has waited coalesce_us; never with nothing pending.
+TEST(Coalescing, WhenTheUpdatesGoOut) {
+  using ks::coalesced_flush_due;
+  EXPECT_FALSE(coalesced_flush_due(0, true, 1s, 200));
+  EXPECT_TRUE(coalesced_flush_due(1, true, 0us, 200));  // idle inputs: at once
+  EXPECT_FALSE(coalesced_flush_due(1, false, 199us, 200));
+  EXPECT_TRUE(coalesced_flush_due(1, false, 200us, 200));
+  EXPECT_FALSE(coalesced_flush_due(ks::kCoalesceMaxUpdates - 1, false, 0us, 200));
+  EXPECT_TRUE(coalesced_flush_due(ks::kCoalesceMaxUpdates, false, 0us, 200));
+  EXPECT_TRUE(coalesced_flush_due(1, false, 0us, 0));  // off
+}
