@@ -14,6 +14,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
+from matplotlib.ticker import FormatStrFormatter  # noqa: E402
 
 
 def rows(path):
@@ -100,8 +101,10 @@ def main(outdir):
         ax.set_yticks(range(kmax + 1))
         ax.set_title(f"{f}: Davies-Bouldin over (k1, k2) at {cut:g} Hz (lower is better)\n"
                      f"minimum {num(s['db_min']):.3f} at k1={s['k1']}, k2={s['k2']}", fontsize=10)
-        fig.colorbar(im, ax=ax, extend="max",
-                     label=f"Davies-Bouldin index (log scale; above {hi:.3g}: the top colour)")
+        cb = fig.colorbar(im, ax=ax, extend="max",
+                          label=f"Davies-Bouldin index (log scale; above {hi:.3g}: the top colour)")
+        cb.ax.yaxis.set_major_formatter(FormatStrFormatter("%.3g"))  # plain numbers, not 2x10^0
+        cb.ax.yaxis.set_minor_formatter(FormatStrFormatter("%.3g"))
         ax.legend(loc="upper right", fontsize=8)
         save(fig, outdir, f"heatmap_{f}")
 
