@@ -34,6 +34,7 @@ add_subdirectory(dsp)
 add_subdirectory(mocap)
 add_subdirectory(proto)
 add_subdirectory(stream)
+add_subdirectory(bridge)
 add_subdirectory(room)
 add_subdirectory(tools)
 

@@ -41,6 +41,24 @@ const std::vector<SkeletonProfile>& builtin_profiles() {
        "lhip",
        "rhip",
        "upperback"},
+      // Qualisys QTM's skeletons (Animation and Sports marker sets; HumanIK names), streamed by
+      // `kinespec bridge qtm`: no finger segments, the hand stands for them (as smpl's wrist).
+      {"qtm",
+       {"LeftArm", "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand", "LeftHand",
+        "RightHand", "LeftLeg", "RightLeg", "LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase",
+        "Neck", "Head"},
+       "Hips",
+       "LeftUpLeg",
+       "RightUpLeg",
+       "Spine"},
+      // OptiTrack Motive's skeletons over NatNet (the conventional, baseline marker sets).
+      {"optitrack",
+       {"LUArm", "RUArm", "LFArm", "RFArm", "LHand", "RHand", "LHand", "RHand", "LShin", "RShin",
+        "LFoot", "RFoot", "LToe", "RToe", "Neck", "Head"},
+       "Hip",
+       "LThigh",
+       "RThigh",
+       "Ab"},
   };
   return all;
 }

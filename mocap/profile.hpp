@@ -30,7 +30,7 @@ struct ResolvedProfile {
   int pelvis = -1, left_hip = -1, right_hip = -1, spine = -1;
 };
 
-/// The built-in profiles: cmu-asf, cgspeed-mb, cgspeed-daz, smpl.
+/// The built-in profiles: cmu-asf, cgspeed-mb, cgspeed-daz, smpl, qtm, optitrack.
 [[nodiscard]] const std::vector<SkeletonProfile>& builtin_profiles();
 
 /// Resolves `p` against joint names; std::nullopt if a name is missing.

@@ -52,6 +52,9 @@ set_tests_properties(install PROPERTIES TIMEOUT 120)
 add_executable(stream_tests recording_test.cpp sequence_test.cpp)
 target_link_libraries(stream_tests PRIVATE kinespec::stream GTest::gtest_main)
 gtest_discover_tests(stream_tests DISCOVERY_TIMEOUT 60)
+add_test(NAME bridge COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bridge_test.py
+         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
+set_tests_properties(bridge PROPERTIES TIMEOUT 180)
 add_test(NAME security COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/security_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
 set_tests_properties(security PROPERTIES TIMEOUT 180)

@@ -311,3 +311,29 @@ TEST(AsfAmc, FrameNumbersOutOfRange) {
                  {"35_80.amc:", "frame number '" + n + "' is out of range"});
   }
 }
+
+// The capture systems' skeletons are recognised from their segment names: Qualisys QTM's
+// (HumanIK names, no fingers: the hand stands for them) and OptiTrack Motive's; a cgspeed
+// MotionBuilder skeleton, which shares most of QTM's names, stays cgspeed-mb (it has fingers).
+TEST(Profiles, CaptureSystemSkeletonsAreDetected) {
+  const std::vector<std::string> qtm{
+      "Hips",         "Spine",     "Spine1",      "Spine2",      "Neck",          "Head",
+      "LeftShoulder", "LeftArm",   "LeftForeArm", "LeftHand",    "RightShoulder", "RightArm",
+      "RightForeArm", "RightHand", "LeftUpLeg",   "LeftLeg",     "LeftFoot",      "LeftToeBase",
+      "RightUpLeg",   "RightLeg",  "RightFoot",   "RightToeBase"};
+  const auto q = km::detect_profile(qtm);
+  EXPECT_EQ(q.name, "qtm");
+  EXPECT_EQ(qtm[std::size_t(q.major[6])], "LeftHand");  // fingers = the hand
+  EXPECT_EQ(qtm[std::size_t(q.pelvis)], "Hips");
+  const std::vector<std::string> motive{
+      "Hip",   "Ab",    "Chest",     "Neck",   "Head",  "LShoulder", "LUArm",
+      "LFArm", "LHand", "RShoulder", "RUArm",  "RFArm", "RHand",     "LThigh",
+      "LShin", "LFoot", "LToe",      "RThigh", "RShin", "RFoot",     "RToe"};
+  const auto m = km::detect_profile(motive);
+  EXPECT_EQ(m.name, "optitrack");
+  EXPECT_EQ(motive[std::size_t(m.spine)], "Ab");
+  auto mb = qtm;
+  mb.push_back("LFingers");
+  mb.push_back("RFingers");
+  EXPECT_EQ(km::detect_profile(mb).name, "cgspeed-mb");
+}

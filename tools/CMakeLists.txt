@@ -8,6 +8,7 @@ add_executable(kinespec
   cmd_replay.cpp
   cmd_record.cpp
   cmd_keygen.cpp
+  cmd_bridge.cpp
   cmd_generate.cpp
   cmd_node.cpp
   cmd_subscribe.cpp
@@ -23,7 +24,7 @@ add_executable(kinespec
   resources.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream kinespec::room
+target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream kinespec::bridge kinespec::room
                       nlohmann_json::nlohmann_json)
 target_compile_definitions(kinespec PRIVATE
   KINESPEC_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

@@ -20,7 +20,7 @@ import kspec_file  # noqa: E402
 
 
 def main(kinespec, out):
-    for t in ("routing", "peek", "bvh", "asf_amc", "kspec"):
+    for t in ("routing", "peek", "bvh", "asf_amc", "kspec", "qtm"):
         os.makedirs(os.path.join(out, t), exist_ok=True)
     with tempfile.TemporaryDirectory() as d:
         clips = []
@@ -57,6 +57,22 @@ def main(kinespec, out):
         with open(os.path.join(out, "routing", f"session{sender}"), "wb") as f:
             for e in stripped[:60]:
                 f.write(struct.pack("<BH", (8 << 2) | sender, len(e)) + e)
+    # qtm: what the QTM simulator (tests/qtm_sim.py) sends for the recording: the welcome, the
+    # General and Skeleton parameters, the first data packets
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(kinespec)), "..", "python"))
+    import qtm_sim
+    with tempfile.TemporaryDirectory() as d:
+        rec_file = os.path.join(d, "r.kspec")
+        with open(rec_file, "wb") as f:
+            f.write(data)
+        server = qtm_sim.Server(qtm_sim.load(rec_file, sys.path[0]), 2, corrupt=True)
+    stream = (qtm_sim.command("QTM RT Interface connected.") + qtm_sim.command("Version set to 1.25")
+              + qtm_sim.packet(qtm_sim.XML, server.general_xml().encode() + b"\0")
+              + qtm_sim.packet(qtm_sim.XML, server.skeleton_xml().encode() + b"\0")
+              + b"".join(server.packets[:8]))
+    for chunk_byte in (0, 7, 63):
+        with open(os.path.join(out, "qtm", f"stream{chunk_byte}"), "wb") as f:
+            f.write(bytes([chunk_byte]) + stream)
     for name in os.listdir(os.path.join(HERE, "seeds", "asf_amc")):
         shutil.copy(os.path.join(HERE, "seeds", "asf_amc", name), os.path.join(out, "asf_amc", name))
     print(f"seeds: {len(recs)} records recorded -> {out}", file=sys.stderr)

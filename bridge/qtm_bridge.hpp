@@ -1,0 +1,52 @@
+#pragma once
+/// \file qtm_bridge.hpp
+/// `kinespec bridge qtm`: a QTM RT client that turns every skeleton QTM streams into a kinespec
+/// stream sent to a node (UDP or ZeroMQ, through a stream::Sink). It connects, asks for protocol
+/// version 1.25, reads the frame rate (GetParameters General) and the skeleton definitions
+/// (GetParameters Skeleton), and streams `StreamFrames AllFrames Skeleton` over the TCP
+/// connection. Each connection is a new session of every stream; when QTM goes away (closed,
+/// restarted, unreachable) the bridge tries again every second. A skeleton with no tracked
+/// segments sends nothing, so the node ends its stream after its timeout; one that (re)appears
+/// starts again (its description first).
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "stream/transport.hpp"
+
+namespace kinespec::bridge {
+
+struct QtmBridgeConfig {
+  std::string host = "127.0.0.1";
+  std::uint16_t port = 22223;
+  std::string id_prefix;     ///< stream id = prefix + skeleton name (invalid characters -> '_')
+  double body_height_m = 0;  ///< 0: estimated per skeleton from its first frame
+  double status_interval_s = 1;
+};
+
+/// What the bridge did so far (the status line prints it).
+struct BridgeCounters {
+  std::uint64_t connections = 0;   ///< sessions started
+  std::uint64_t packets = 0;       ///< data packets read
+  std::uint64_t frames_sent = 0;   ///< kinespec frames handed to the sink
+  std::uint64_t not_sent = 0;      ///< refused by the sink
+  std::uint64_t bad_packets = 0;   ///< data packets that do not parse (dropped)
+  std::uint64_t bad_frames = 0;    ///< skeleton frames that do not convert (untracked, ...)
+  std::uint64_t framing_lost = 0;  ///< connections dropped because a packet size was absurd
+  std::uint32_t skeletons = 0;     ///< in the current definitions
+  /// Added latency of each frame: from its packet's bytes arriving (recv) to the frame handed to
+  /// the sink, in us; over the last status interval, and over the whole run.
+  std::uint32_t latency_p50_us = 0, latency_p99_us = 0, latency_max_us = 0;
+  std::uint32_t run_latency_p50_us = 0, run_latency_p99_us = 0, run_latency_max_us = 0;
+};
+
+/// Runs until `stop`. `status` is called every status_interval_s with the counters (latency
+/// percentiles over the last interval) and once at the end. Messages about connections and
+/// malformed input go to the kinespec log.
+void run_qtm_bridge(const QtmBridgeConfig& config, stream::Sink& sink,
+                    const std::atomic<bool>& stop,
+                    const std::function<void(const BridgeCounters&)>& status);
+
+}  // namespace kinespec::bridge

@@ -1,0 +1,209 @@
+#!/usr/bin/python3
+"""`kinespec bridge qtm` against a QTM RT server written from the protocol documents
+(tests/qtm_sim.py), all real processes on loopback: a CMU clip replayed and recorded, served by
+the simulator as a QTM skeleton (millimetres, Z up), bridged into a node beside the recording
+itself. The bridged stream equals the replayed one (positions and root orientation to 1e-6 of
+their size after the unit and axis conversion, the same labels update for update); a server
+that restarts mid-stream is taken back with a new session; malformed packets are counted and
+dropped, an absurd packet size makes the bridge connect again, and nothing crashes.
+
+usage: /usr/bin/python3 tests/bridge_test.py KINESPEC PYTHON_PROTO_DIR
+"""
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from loopback import CMU, free_port, wait_for_line  # noqa: E402
+
+KINESPEC = None
+PROTO = None
+CLIP = os.path.join(CMU, "modern", "05_04.bvh")  # cgspeed-mb, 120 Hz, 1200 frames
+
+
+class Proc:
+    """A background process whose stderr is read when it is stopped."""
+
+    def __init__(self, args, **kw):
+        self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+    def stop(self, sig=signal.SIGINT, timeout=15):
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+        out, err = self.p.communicate(timeout=timeout)
+        return self.p.returncode, out, err
+
+
+def simulator(recording, *extra, port=0):
+    s = Proc(["/usr/bin/python3", os.path.join(HERE, "qtm_sim.py"), recording, PROTO, "--port", str(port), *extra])
+    line = s.p.stdout.readline()
+    assert line.startswith("listening"), line
+    return s, int(line.split()[1])
+
+
+def node(*extra):
+    udp = free_port(socket.SOCK_DGRAM)
+    pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    n = Proc([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--print-endpoints", *extra])
+    lines = [n.p.stdout.readline() for _ in range(2)]
+    assert any(l.startswith("pub ") for l in lines), lines
+    return n, udp, pub
+
+
+def read_recording(path):
+    sys.path.insert(0, PROTO)
+    import kspec_file
+    entries, tail = kspec_file.read(path)
+    assert tail is None, tail
+    desc, frames = {}, {}
+    for e in entries:
+        env = e.envelope
+        if env.HasField("description"):
+            desc.setdefault(env.description.stream_id, []).append(env.description)
+        elif env.HasField("frame"):
+            frames.setdefault(env.frame.stream_id, []).append(env.frame)
+    return desc, frames
+
+
+class QtmBridge(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.clip = os.path.join(cls.tmp.name, "clip.kspec")
+        port = free_port()
+        rec = Proc([KINESPEC, "record", "--udp", f"127.0.0.1:{port}", "-o", cls.clip])
+        assert wait_for_line(rec.p.stderr, "recording on", 10)
+        subprocess.run([KINESPEC, "replay", CLIP, "--udp", f"127.0.0.1:{port}", "--speed", "10", "--quiet"],
+                       check=True, timeout=60)
+        time.sleep(0.3)  # the last datagrams in the recorder's socket
+        rec.stop()
+        desc, frames = read_recording(cls.clip)
+        cls.desc = desc["05_04"][0]
+        cls.frames = frames["05_04"]
+        assert len(cls.frames) == 1200, len(cls.frames)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def bridge(self, qport, udp, *extra):
+        return Proc([KINESPEC, "bridge", "qtm", "--host", "127.0.0.1", "--port", str(qport), "--udp",
+                     f"127.0.0.1:{udp}", "--id-prefix", "qtm-", *extra])
+
+    def test_bridged_stream_equals_the_replayed_one(self):
+        rec = os.path.join(self.tmp.name, "both.kspec")
+        n, udp, pub = node("--record", rec)
+        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
+        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
+        sim, qport = simulator(self.clip)
+        br = self.bridge(qport, udp, "--body-height", repr(self.desc.body_height))
+        # the recording itself, into the same node (stream 05_04), at its own pace
+        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
+        self.assertEqual(rp.returncode, 0)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            time.sleep(0.5)
+            if os.path.getsize(rec) > 0:
+                _, fr = read_recording(rec)
+                if len(fr.get("qtm-05_04", [])) >= 1200:
+                    break
+        code, _, berr = br.stop()
+        self.assertEqual(code, 0, berr)
+        sim.stop(signal.SIGTERM)
+        ncode, _, nerr = n.stop()
+        self.assertEqual(ncode, 0, nerr)
+        _, sout, _ = sub.stop()
+        desc, frames = read_recording(rec)
+        b, r = frames["qtm-05_04"], frames["05_04"]
+        self.assertEqual(len(b), 1200, berr[-2000:])
+        self.assertEqual([f.sequence for f in b], list(range(1200)))
+        d = desc["qtm-05_04"][0]
+        self.assertEqual(list(d.joint_names), list(self.desc.joint_names))
+        self.assertEqual(list(d.parent_indices), list(self.desc.parent_indices))
+        self.assertEqual(d.nominal_rate_hz, self.desc.nominal_rate_hz)
+        self.assertEqual(d.units, "m")
+        worst = 0.0
+        by_seq = {f.sequence: f for f in r}
+        for f in b:
+            o = by_seq[f.sequence]
+            for x, y in zip(f.positions, o.positions):
+                worst = max(worst, abs(x - y) / max(1.0, abs(y)))
+            for x, y in zip(f.root_orientation, o.root_orientation):
+                worst = max(worst, abs(x - y))
+        self.assertLess(worst, 1e-6)
+        labels = {}
+        for line in sout.splitlines():
+            u = json.loads(line)
+            if not u["ended"]:
+                labels.setdefault(u["stream_id"], {})[u["seq"]] = u["label"]
+        lb, lr = labels["qtm-05_04"], labels["05_04"]
+        self.assertGreater(len(lb), 1100)
+        self.assertEqual(lb, {k: v for k, v in lr.items() if k in lb})
+        self.assertIn("0 packets dropped", berr)
+        # the status line reports the added latency
+        self.assertRegex(berr, r"latency p50 \d+ us p99 \d+ us")
+
+    def test_server_restart_is_a_new_session(self):
+        rec = os.path.join(self.tmp.name, "restart.kspec")
+        n, udp, pub = node("--record", rec)
+        port = free_port(socket.SOCK_STREAM)
+        sim, qport = simulator(self.clip, "--loop", port=port)
+        br = self.bridge(qport, udp)
+        time.sleep(2.0)  # streaming a while
+        sim.stop(signal.SIGKILL)
+        sim, _ = simulator(self.clip, "--loop", port=port)  # QTM back on the same port
+        deadline = time.monotonic() + 15
+        sessions = set()
+        while time.monotonic() < deadline and len(sessions) < 2:
+            time.sleep(0.5)
+            _, fr = read_recording(rec)
+            sessions = {f.session for f in fr.get("qtm-05_04", [])}
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        n.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(len(sessions), 2, berr[-3000:])
+        self.assertIn("2 connection(s)", berr)
+        self.assertIn("connecting again", berr)
+
+    def test_malformed_packets_are_counted_and_dropped(self):
+        rec = os.path.join(self.tmp.name, "bad.kspec")
+        n, udp, pub = node("--record", rec)
+        sim, qport = simulator(self.clip, "--corrupt")
+        br = self.bridge(qport, udp)
+        serr = ""
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            time.sleep(0.5)
+            if sim.p.poll() is not None:
+                break
+            _, fr = read_recording(rec)
+            if len(fr.get("qtm-05_04", [])) >= 1200:
+                break
+        time.sleep(1.5)  # the absurd packet after the last frame, and the reconnection
+        code, _, berr = br.stop()
+        _, _, serr = sim.stop(signal.SIGTERM)
+        ncode, _, nerr = n.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(ncode, 0, nerr)
+        _, fr = read_recording(rec)
+        # every good frame (those with an unknown component too) arrived, once each
+        first = [f.sequence for f in fr["qtm-05_04"]][:1200]
+        self.assertEqual(first, list(range(1200)))
+        # 120 malformed data packets dropped (one every 10 frames), then the absurd size
+        self.assertRegex(berr, r"120 packets dropped")
+        self.assertIn("framing is lost", berr)
+        self.assertIn("malformed 121", serr)
+
+
+if __name__ == "__main__":
+    KINESPEC = sys.argv.pop(1)
+    PROTO = sys.argv.pop(1)
+    unittest.main(verbosity=2)
