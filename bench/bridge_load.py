@@ -1,12 +1,13 @@
 #!/usr/bin/python3
-"""Load figures of `kinespec bridge qtm`: a QTM RT server (tests/qtm_sim.py) streams SKELETONS
-copies of a generated clip at RATE Hz into the bridge, which sends to a node over loopback UDP.
+"""Load figures of `kinespec bridge qtm|natnet`: a QTM RT server (tests/qtm_sim.py) or a NatNet
+server (tests/natnet_sim.py) streams SKELETONS copies of a generated clip at RATE Hz into the
+bridge, which sends to a node over loopback UDP.
 Prints the frames the server streamed, the bridge sent and the node took, and the latency the
 bridge adds to each frame (its packet's arrival to the frame sent): over the whole run, and the
 worst per-second p99 and max of its status lines.
 
-usage: /usr/bin/python3 bench/bridge_load.py KINESPEC PROTO_DIR [--skeletons 20] [--rate 240]
-                                             [--seconds 20]
+usage: /usr/bin/python3 bench/bridge_load.py KINESPEC PROTO_DIR [--system qtm|natnet]
+                                             [--skeletons 20] [--rate 240] [--seconds 20]
 """
 import argparse
 import os
@@ -27,6 +28,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("kinespec")
     ap.add_argument("proto")
+    ap.add_argument("--system", choices=("qtm", "natnet"), default="qtm")
     ap.add_argument("--skeletons", type=int, default=20)
     ap.add_argument("--rate", type=float, default=240)
     ap.add_argument("--seconds", type=float, default=20)
@@ -49,12 +51,15 @@ def main():
         node = subprocess.Popen([K, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--print-endpoints"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         [node.stdout.readline() for _ in range(2)]
-        sim = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "..", "tests", "qtm_sim.py"), rec, a.proto,
-                                "--copies", str(a.skeletons)], stdout=subprocess.PIPE, text=True)
-        qport = int(sim.stdout.readline().split()[1])
+        sim = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "..", "tests", f"{a.system}_sim.py"), rec,
+                                a.proto, "--copies", str(a.skeletons)], stdout=subprocess.PIPE, text=True)
+        sport = int(sim.stdout.readline().split()[1])
         t0 = time.monotonic()
-        br = subprocess.Popen([K, "bridge", "qtm", "--host", "127.0.0.1", "--port", str(qport), "--udp",
-                               f"127.0.0.1:{udp}", "--duration", str(a.seconds + 3)], stderr=subprocess.PIPE, text=True)
+        where = (["qtm", "--host", "127.0.0.1", "--port", str(sport)] if a.system == "qtm" else
+                 ["natnet", "--server", "127.0.0.1", "--command-port", str(sport), "--data-port", str(free_port()),
+                  "--unicast", "--rate-hz", str(a.rate)])
+        br = subprocess.Popen([K, "bridge", *where, "--udp", f"127.0.0.1:{udp}", "--duration", str(a.seconds + 3)],
+                              stderr=subprocess.PIPE, text=True)
         _, berr = br.communicate(timeout=a.seconds + 30)
         took = time.monotonic() - t0
         sim.send_signal(signal.SIGTERM)
@@ -74,7 +79,7 @@ def main():
     node_in = int(re.search(r"(\d+) frames in", nerr).group(1))
     drops = int(re.search(r"(\d+) dropped", nerr).group(1))
     p50s.sort()
-    print(f"bridge qtm: {a.skeletons} skeletons x {a.rate:g} Hz for {a.seconds:g} s ({took:.1f} s wall)")
+    print(f"bridge {a.system}: {a.skeletons} skeletons x {a.rate:g} Hz for {a.seconds:g} s ({took:.1f} s wall)")
     print(f"  frames: {frames} streamed by the server, {sent} sent by the bridge, {node_in} taken by the node, "
           f"{drops} dropped by the node, {frames - node_in} lost")
     if p50s:

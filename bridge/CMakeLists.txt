@@ -1,8 +1,11 @@
 # Bridges from capture systems' streaming protocols to kinespec streams (the node learns no
 # vendor format: a bridge sends it kinespec's own frames).
 add_library(kinespec_bridge
+  natnet.cpp
+  natnet_bridge.cpp
   qtm.cpp
   qtm_bridge.cpp
+  sender.cpp
   skeleton_stream.cpp
 )
 add_library(kinespec::bridge ALIAS kinespec_bridge)

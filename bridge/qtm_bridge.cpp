@@ -11,13 +11,10 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
-#include <map>
 #include <optional>
-#include <random>
 #include <thread>
 
 #include "qtm.hpp"
-#include "stream/latency_histogram.hpp"
 #include "stream/log.hpp"
 #include "stream/wire.hpp"
 
@@ -28,9 +25,7 @@ namespace {
 using steady = std::chrono::steady_clock;
 using stream::log;
 using stream::LogLevel;
-constexpr auto kRetryPeriod = std::chrono::seconds(1);
 constexpr auto kAnswerTimeout = std::chrono::seconds(5);
-constexpr auto kDescriptionPeriod = std::chrono::seconds(1);
 
 /// A TCP connection to QTM (RAII).
 class Connection {
@@ -153,74 +148,15 @@ double frequency_of(std::string_view xml) {
   }
 }
 
-std::string stream_id_of(const std::string& prefix, const std::string& name) {
-  std::string id = prefix + name;
-  for (char& ch : id)
-    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '.' || ch == ':' ||
-          ch == '-'))
-      ch = '_';
-  if (id.size() > 64) id.resize(64);
-  return id.empty() ? "skeleton" : id;
-}
-
-std::uint32_t random_session() {
-  std::random_device rd;
-  return rd();
-}
-
-/// Logs the first occurrence of each kind of problem, counts the rest.
-class OnceLog {
- public:
-  void warn(const std::string& kind, const std::string& what) {
-    if (seen_.emplace(kind, 0).second)
-      log(LogLevel::warn, what + " (further ones are only counted)");
-  }
-
- private:
-  std::map<std::string, int> seen_;
-};
-
-struct Performer {
-  SkeletonStream stream;
-  bool described = false;
-  steady::time_point last_description{};
-};
-
 }  // namespace
 
 void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::atomic<bool>& stop,
                     const std::function<void(const BridgeCounters&)>& status) {
-  BridgeCounters counters;
-  stream::LatencyHistogram latency, run_latency;
-  OnceLog once;
-  auto next_status = steady::now() + std::chrono::duration_cast<steady::duration>(
-                                         std::chrono::duration<double>(cfg.status_interval_s));
-  auto report = [&](bool force) {
-    const auto now = steady::now();
-    if (!force && now < next_status) return;
-    next_status = now + std::chrono::duration_cast<steady::duration>(
-                            std::chrono::duration<double>(cfg.status_interval_s));
-    counters.latency_p50_us = latency.percentile(0.5);
-    counters.latency_p99_us = latency.percentile(0.99);
-    counters.latency_max_us = std::uint32_t(latency.max());
-    counters.run_latency_p50_us = run_latency.percentile(0.5);
-    counters.run_latency_p99_us = run_latency.percentile(0.99);
-    counters.run_latency_max_us = std::uint32_t(run_latency.max());
-    latency.clear();
-    status(counters);
-  };
-  auto pause = [&] {
-    const auto until = steady::now() + kRetryPeriod;
-    while (!stop.load() && steady::now() < until) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      report(false);
-    }
-  };
+  Sender out(sink, cfg.status_interval_s, status);
+  BridgeCounters& counters = out.counters();
+  auto pause = [&] { out.pause(stop); };
   const std::string where = cfg.host + ":" + std::to_string(cfg.port);
   bool reported_outage = false;
-  wire::Envelope env;
-  std::string bytes;
-  stream::FrameData frame;
   qtm::DataFrame data;
   while (!stop.load()) {
     Connection c;
@@ -291,13 +227,13 @@ void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::a
           continue;
         }
         if (pk->type == qtm::PacketType::error) {
-          once.warn("qtm error", "bridge: QTM: " + std::string(pk->text()));
+          out.warn_once("qtm error", "bridge: QTM: " + std::string(pk->text()));
           continue;
         }
         if (pk->type != qtm::PacketType::data) continue;
         if (const auto bad = qtm::parse_data(pk->payload, data)) {
           ++counters.bad_packets;
-          once.warn("bad packet", "bridge: a QTM data packet was dropped: " + *bad);
+          out.warn_once("bad packet", "bridge: a QTM data packet was dropped: " + *bad);
           continue;
         }
         ++counters.packets;
@@ -325,47 +261,20 @@ void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::a
         }
         const std::uint64_t capture_ns =
             std::uint64_t(clock_offset_ns + std::int64_t(data.timestamp_us * 1000));
-        for (std::size_t i = 0; i < performers.size(); ++i) {
-          Performer& pf = performers[i];
-          if (data.skeletons[i].empty()) continue;  // not tracked this frame
-          if (const auto bad =
-                  pf.stream.frame(data.skeletons[i], data.frame_number, capture_ns, frame)) {
-            ++counters.bad_frames;
-            once.warn("bad frame " + pf.stream.info().stream_id,
-                      "bridge: skeleton " + pf.stream.info().stream_id + ": " + *bad);
-            continue;
-          }
-          const auto now = steady::now();
-          if (!pf.described || now - pf.last_description >= kDescriptionPeriod) {
-            env.Clear();
-            stream::to_wire(pf.stream.info(), env.mutable_description());
-            env.SerializeToString(&bytes);
-            (void)sink.send(bytes);
-            pf.described = true;
-            pf.last_description = now;
-          }
-          env.Clear();
-          stream::to_wire(frame, env.mutable_frame());
-          env.SerializeToString(&bytes);
-          if (sink.send(bytes))
-            ++counters.frames_sent;
-          else
-            ++counters.not_sent;
-          const std::uint64_t us = (stream::now_ns() - arrived) / 1000;
-          latency.add(us);
-          run_latency.add(us);
-        }
+        for (std::size_t i = 0; i < performers.size(); ++i)
+          if (!data.skeletons[i].empty())  // (empty: not tracked this frame)
+            out.send(performers[i], data.skeletons[i], data.frame_number, capture_ns, arrived);
       }
       if (!reader.broken().empty()) {
         ++counters.framing_lost;
         log(LogLevel::warn, "bridge: " + reader.broken() + " (" + where + "); connecting again");
         break;
       }
-      report(false);
+      out.report();
     }
     if (!stop.load() && !again) pause();
   }
-  report(true);
+  out.report(true);
 }
 
 }  // namespace kinespec::bridge

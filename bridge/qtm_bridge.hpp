@@ -14,6 +14,7 @@
 #include <functional>
 #include <string>
 
+#include "sender.hpp"
 #include "stream/transport.hpp"
 
 namespace kinespec::bridge {
@@ -24,22 +25,6 @@ struct QtmBridgeConfig {
   std::string id_prefix;     ///< stream id = prefix + skeleton name (invalid characters -> '_')
   double body_height_m = 0;  ///< 0: estimated per skeleton from its first frame
   double status_interval_s = 1;
-};
-
-/// What the bridge did so far (the status line prints it).
-struct BridgeCounters {
-  std::uint64_t connections = 0;   ///< sessions started
-  std::uint64_t packets = 0;       ///< data packets read
-  std::uint64_t frames_sent = 0;   ///< kinespec frames handed to the sink
-  std::uint64_t not_sent = 0;      ///< refused by the sink
-  std::uint64_t bad_packets = 0;   ///< data packets that do not parse (dropped)
-  std::uint64_t bad_frames = 0;    ///< skeleton frames that do not convert (untracked, ...)
-  std::uint64_t framing_lost = 0;  ///< connections dropped because a packet size was absurd
-  std::uint32_t skeletons = 0;     ///< in the current definitions
-  /// Added latency of each frame: from its packet's bytes arriving (recv) to the frame handed to
-  /// the sink, in us; over the last status interval, and over the whole run.
-  std::uint32_t latency_p50_us = 0, latency_p99_us = 0, latency_max_us = 0;
-  std::uint32_t run_latency_p50_us = 0, run_latency_p99_us = 0, run_latency_max_us = 0;
 };
 
 /// Runs until `stop`. `status` is called every status_interval_s with the counters (latency

@@ -21,9 +21,11 @@ void AxisConversion::position(const float in[3], float out[3]) const noexcept {
 std::array<float, 4> AxisConversion::orientation(const float q[4]) const noexcept {
   const double x = q[0], y = q[1], z = q[2], w = q[3];
   if (!z_up) return {float(w), float(x), float(y), float(z)};
-  // c * q with c = (cos(-45 deg), sin(-45 deg) * X): the rotation -90 degrees about X
-  const double h = std::sqrt(0.5);
-  return {float(h * (w + x)), float(h * (x - w)), float(h * (y + z)), float(h * (z - y))};
+  // The same rotation in the new axes: c q c* with c = (cos(-45 deg), sin(-45 deg) X), the
+  // rotation of -90 degrees about X. Its axis (x, y, z) turns like a position, its angle stays:
+  // a segment at rest (identity, upright in QTM) is at rest here too, as kinespec's pelvis frame
+  // expects (and a turn about QTM's up axis is a turn about Y).
+  return {float(w), float(x), float(z), float(-y)};
 }
 
 SkeletonStream::SkeletonStream(std::string stream_id, std::uint32_t session, double rate_hz,

@@ -36,7 +36,8 @@ struct AxisConversion {
   bool z_up = true;                ///< QTM's default; NatNet streams Y up
   /// Z up -> Y up is the rotation of -90 degrees about X: (x, y, z) -> (x, z, -y).
   void position(const float in[3], float out[3]) const noexcept;
-  /// The same rotation applied to an orientation (x, y, z, w in), as w, x, y, z (kinespec's).
+  /// An orientation (x, y, z, w in) expressed in the new axes, as w, x, y, z (kinespec's): the
+  /// rotation's axis converted like a position, its angle kept (c q c*).
   [[nodiscard]] std::array<float, 4> orientation(const float xyzw[4]) const noexcept;
 };
 

@@ -3,20 +3,20 @@
 # corpora with kinespec's own tools (tests/fuzz/make_seeds.py) and runs each target for SECONDS
 # (default 30), printing the executions it reached. Exit status 1 on a finding; the input that
 # found it is kept in build-fuzz/findings/.
-#   scripts/fuzz.sh [SECONDS] [TARGET...]      targets: routing peek bvh asf_amc kspec qtm
+#   scripts/fuzz.sh [SECONDS] [TARGET...]      targets: routing peek bvh asf_amc kspec qtm natnet
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECONDS_EACH=${1:-30}
 shift || true
 TARGETS=("$@")
-[ ${#TARGETS[@]} -eq 0 ] && TARGETS=(routing peek bvh asf_amc kspec qtm)
+[ ${#TARGETS[@]} -eq 0 ] && TARGETS=(routing peek bvh asf_amc kspec qtm natnet)
 B=${KINESPEC_FUZZ_BUILD:-build-fuzz}
 if [ ! -f "$B/CMakeCache.txt" ]; then
   CXX=clang++ cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKINESPEC_FUZZ=ON >/dev/null
 fi
 cmake --build "$B" -j"$(nproc)" --target kinespec $(printf 'fuzz_%s ' "${TARGETS[@]}") >/dev/null
 mkdir -p "$B/findings"
-if [ ! -d "$B/corpus/qtm" ]; then
+if [ ! -d "$B/corpus/natnet" ]; then
   ASAN_OPTIONS=detect_leaks=0 /usr/bin/python3 tests/fuzz/make_seeds.py "$B/tools/kinespec" "$B/corpus"
 fi
 status=0

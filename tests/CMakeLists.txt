@@ -27,6 +27,10 @@ add_test(NAME replay_timing_60s COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURC
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python --timing)
 set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)
 
+add_executable(bridge_tests bridge_unit_test.cpp)
+target_link_libraries(bridge_tests PRIVATE kinespec::bridge GTest::gtest_main)
+gtest_discover_tests(bridge_tests DISCOVERY_TIMEOUT 60)
+
 add_executable(node_tests node_test.cpp shard_test.cpp)
 target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)
 target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"

@@ -1,6 +1,7 @@
 #!/usr/bin/python3
-"""`kinespec bridge qtm` against a QTM RT server written from the protocol documents
-(tests/qtm_sim.py), all real processes on loopback: a CMU clip replayed and recorded, served by
+"""`kinespec bridge qtm` and `kinespec bridge natnet` against a QTM RT server and a NatNet 3.1
+server written from the protocol documents (tests/qtm_sim.py, tests/natnet_sim.py), all real
+processes on loopback: a CMU clip replayed and recorded, served by
 the simulator as a QTM skeleton (millimetres, Z up), bridged into a node beside the recording
 itself. The bridged stream equals the replayed one (positions and root orientation to 1e-6 of
 their size after the unit and axis conversion, the same labels update for update); a server
@@ -72,7 +73,77 @@ def read_recording(path):
     return desc, frames
 
 
-class QtmBridge(unittest.TestCase):
+class SameStream:
+    """The check both bridges pass: the bridged stream `bridged` in the node's recording `rec`
+    equals the recording replayed beside it (stream 05_04): the same joints, parents and rate,
+    every frame once in order, positions and root orientation to 1e-6 of their size, and the
+    same label in every update the subscriber printed (`sout`)."""
+
+    def wait_frames(self, rec, stream, n, seconds):
+        """Waits until the node's recording holds n frames of `stream` (or `seconds` pass)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            time.sleep(0.5)
+            if os.path.getsize(rec) > 0:
+                _, fr = read_recording(rec)
+                if len(fr.get(stream, [])) >= n:
+                    return fr
+        return read_recording(rec)[1]
+
+    def restart_server(self, start, kind, bridged):
+        """The server streams a while, is killed, and comes back on the same port: the bridge
+        takes it back as a second session. Returns the bridge's stderr."""
+        rec = os.path.join(self.tmp.name, bridged + "_restart.kspec")
+        n, udp, pub = node("--record", rec)
+        port = free_port(kind)
+        sim, sport = start(self.clip, "--loop", port=port)
+        br = self.bridge(sport, udp)
+        self.wait_frames(rec, bridged, 200, 10)
+        sim.stop(signal.SIGKILL)
+        sim, _ = start(self.clip, "--loop", port=port)
+        deadline = time.monotonic() + 20
+        sessions = set()
+        while time.monotonic() < deadline and len(sessions) < 2:
+            time.sleep(0.5)
+            _, fr = read_recording(rec)
+            sessions = {f.session for f in fr.get(bridged, [])}
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        n.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(len(sessions), 2, berr[-3000:])
+        return berr
+
+    def assert_same_stream(self, rec, bridged, sout, berr):
+        desc, frames = read_recording(rec)
+        b, r = frames[bridged], frames["05_04"]
+        self.assertEqual([f.sequence for f in b], list(range(1200)), berr[-2000:])
+        d = desc[bridged][0]
+        self.assertEqual(list(d.joint_names), list(self.desc.joint_names))
+        self.assertEqual(list(d.parent_indices), list(self.desc.parent_indices))
+        self.assertEqual(d.nominal_rate_hz, self.desc.nominal_rate_hz)
+        self.assertEqual(d.units, "m")
+        worst = 0.0
+        by_seq = {f.sequence: f for f in r}
+        for f in b:
+            o = by_seq[f.sequence]
+            for x, y in zip(f.positions, o.positions):
+                worst = max(worst, abs(x - y) / max(1.0, abs(y)))
+            for x, y in zip(f.root_orientation, o.root_orientation):
+                worst = max(worst, abs(x - y))
+        self.assertLess(worst, 1e-6)
+        labels = {}
+        for line in sout.splitlines():
+            u = json.loads(line)
+            if not u["ended"]:
+                labels.setdefault(u["stream_id"], {})[u["seq"]] = u["label"]
+        lb, lr = labels[bridged], labels["05_04"]
+        self.assertGreater(len(lb), 1100)
+        self.assertTrue(any(lb.values()))  # labelled windows, not only warm-up ones
+        self.assertEqual(lb, {k: v for k, v in lr.items() if k in lb})
+
+
+class QtmBridge(SameStream, unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.tmp = tempfile.TemporaryDirectory()
@@ -107,69 +178,20 @@ class QtmBridge(unittest.TestCase):
         # the recording itself, into the same node (stream 05_04), at its own pace
         rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
         self.assertEqual(rp.returncode, 0)
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            time.sleep(0.5)
-            if os.path.getsize(rec) > 0:
-                _, fr = read_recording(rec)
-                if len(fr.get("qtm-05_04", [])) >= 1200:
-                    break
+        self.wait_frames(rec, "qtm-05_04", 1200, 20)
         code, _, berr = br.stop()
         self.assertEqual(code, 0, berr)
         sim.stop(signal.SIGTERM)
         ncode, _, nerr = n.stop()
         self.assertEqual(ncode, 0, nerr)
         _, sout, _ = sub.stop()
-        desc, frames = read_recording(rec)
-        b, r = frames["qtm-05_04"], frames["05_04"]
-        self.assertEqual(len(b), 1200, berr[-2000:])
-        self.assertEqual([f.sequence for f in b], list(range(1200)))
-        d = desc["qtm-05_04"][0]
-        self.assertEqual(list(d.joint_names), list(self.desc.joint_names))
-        self.assertEqual(list(d.parent_indices), list(self.desc.parent_indices))
-        self.assertEqual(d.nominal_rate_hz, self.desc.nominal_rate_hz)
-        self.assertEqual(d.units, "m")
-        worst = 0.0
-        by_seq = {f.sequence: f for f in r}
-        for f in b:
-            o = by_seq[f.sequence]
-            for x, y in zip(f.positions, o.positions):
-                worst = max(worst, abs(x - y) / max(1.0, abs(y)))
-            for x, y in zip(f.root_orientation, o.root_orientation):
-                worst = max(worst, abs(x - y))
-        self.assertLess(worst, 1e-6)
-        labels = {}
-        for line in sout.splitlines():
-            u = json.loads(line)
-            if not u["ended"]:
-                labels.setdefault(u["stream_id"], {})[u["seq"]] = u["label"]
-        lb, lr = labels["qtm-05_04"], labels["05_04"]
-        self.assertGreater(len(lb), 1100)
-        self.assertEqual(lb, {k: v for k, v in lr.items() if k in lb})
+        self.assert_same_stream(rec, "qtm-05_04", sout, berr)
         self.assertIn("0 packets dropped", berr)
         # the status line reports the added latency
         self.assertRegex(berr, r"latency p50 \d+ us p99 \d+ us")
 
     def test_server_restart_is_a_new_session(self):
-        rec = os.path.join(self.tmp.name, "restart.kspec")
-        n, udp, pub = node("--record", rec)
-        port = free_port(socket.SOCK_STREAM)
-        sim, qport = simulator(self.clip, "--loop", port=port)
-        br = self.bridge(qport, udp)
-        time.sleep(2.0)  # streaming a while
-        sim.stop(signal.SIGKILL)
-        sim, _ = simulator(self.clip, "--loop", port=port)  # QTM back on the same port
-        deadline = time.monotonic() + 15
-        sessions = set()
-        while time.monotonic() < deadline and len(sessions) < 2:
-            time.sleep(0.5)
-            _, fr = read_recording(rec)
-            sessions = {f.session for f in fr.get("qtm-05_04", [])}
-        code, _, berr = br.stop()
-        sim.stop(signal.SIGTERM)
-        n.stop()
-        self.assertEqual(code, 0, berr)
-        self.assertEqual(len(sessions), 2, berr[-3000:])
+        berr = self.restart_server(simulator, socket.SOCK_STREAM, "qtm-05_04")
         self.assertIn("2 connection(s)", berr)
         self.assertIn("connecting again", berr)
 
@@ -201,6 +223,71 @@ class QtmBridge(unittest.TestCase):
         self.assertRegex(berr, r"120 packets dropped")
         self.assertIn("framing is lost", berr)
         self.assertIn("malformed 121", serr)
+
+
+
+def natnet_simulator(recording, *extra, port=0):
+    s = Proc(["/usr/bin/python3", os.path.join(HERE, "natnet_sim.py"), recording, PROTO, "--port", str(port), *extra])
+    line = s.p.stdout.readline()
+    assert line.startswith("listening"), line
+    return s, int(line.split()[1])
+
+
+class NatNetBridge(SameStream, unittest.TestCase):
+    """The same for `kinespec bridge natnet` against tests/natnet_sim.py (NatNet 3.1, unicast)."""
+
+    @classmethod
+    def setUpClass(cls):
+        QtmBridge.setUpClass.__func__(cls)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def bridge(self, cport, udp, *extra):
+        return Proc([KINESPEC, "bridge", "natnet", "--server", "127.0.0.1", "--command-port", str(cport),
+                     "--data-port", str(free_port()), "--unicast", "--rate-hz", repr(self.desc.nominal_rate_hz),
+                     "--udp", f"127.0.0.1:{udp}", "--id-prefix", "nn-", *extra])
+
+    def test_bridged_stream_equals_the_replayed_one(self):
+        rec = os.path.join(self.tmp.name, "nn_both.kspec")
+        n, udp, pub = node("--record", rec)
+        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
+        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
+        sim, cport = natnet_simulator(self.clip)
+        br = self.bridge(cport, udp, "--body-height", repr(self.desc.body_height))
+        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
+        self.assertEqual(rp.returncode, 0)
+        self.wait_frames(rec, "nn-05_04", 1200, 20)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        ncode, _, nerr = n.stop()
+        _, sout, _ = sub.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(ncode, 0, nerr)
+        self.assert_same_stream(rec, "nn-05_04", sout, berr)
+        self.assertIn("0 packets dropped", berr)
+        self.assertNotIn("streams at", berr)  # the rate given is the rate the timestamps say
+
+    def test_server_restart_is_a_new_session(self):
+        berr = self.restart_server(natnet_simulator, socket.SOCK_DGRAM, "nn-05_04")
+        self.assertIn("no frame from", berr)
+
+    def test_malformed_datagrams_are_counted_and_dropped(self):
+        rec = os.path.join(self.tmp.name, "nn_bad.kspec")
+        n, udp, pub = node("--record", rec)
+        sim, cport = natnet_simulator(self.clip, "--corrupt")
+        br = self.bridge(cport, udp)
+        self.assertIsNotNone(wait_for_line(sim.p.stderr, "malformed", 30))
+        time.sleep(0.5)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        ncode, _, nerr = n.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(ncode, 0, nerr)
+        _, fr = read_recording(rec)
+        self.assertEqual([f.sequence for f in fr["nn-05_04"]], list(range(1200)))
+        self.assertRegex(berr, r"120 packets dropped")
 
 
 if __name__ == "__main__":

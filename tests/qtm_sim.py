@@ -23,7 +23,6 @@ usage: /usr/bin/python3 tests/qtm_sim.py RECORDING PROTO_DIR [--port P] [--copie
                                          [--loop]
 """
 import argparse
-import math
 import os
 import socket
 import struct
@@ -35,7 +34,6 @@ sys.path.insert(0, HERE)
 
 COMMAND, XML, DATA, ERROR = 1, 2, 3, 0
 SKELETON = 18
-H = math.sqrt(0.5)
 
 
 def packet(kind, payload):
@@ -68,17 +66,24 @@ def to_qtm_position(x, y, z):
 
 
 def to_qtm_quaternion(w, x, y, z):
-    """kinespec (w, x, y, z), Y up -> QTM (x, y, z, w), Z up: the rotation +90 degrees about X."""
-    return (H * (x + w), H * (y - z), H * (y + z), H * (w - x))
+    """kinespec (w, x, y, z), Y up -> QTM (x, y, z, w), Z up: the same rotation in QTM's axes (its
+    axis converted like a position, (X, Y, Z) -> (X, -Z, Y); its angle kept)."""
+    return (x, -z, y, w)
+
+
+def skeletons_of(streams, copies):
+    """[(name, description, frames in sequence order)]: every stream `copies` times (NAME, NAME_2, ...)."""
+    out = []
+    for sid, s in streams.items():
+        frames = [s["frames"][k] for k in sorted(s["frames"])]
+        for c in range(copies):
+            out.append((sid if c == 0 else f"{sid}_{c + 1}", s["desc"], frames))
+    return out
 
 
 class Server:
     def __init__(self, streams, copies, corrupt=False):
-        self.skeletons = []  # (name, desc, frames by index)
-        for sid, s in streams.items():
-            frames = [s["frames"][k] for k in sorted(s["frames"])]
-            for c in range(copies):
-                self.skeletons.append((sid if c == 0 else f"{sid}_{c + 1}", s["desc"], frames))
+        self.skeletons = skeletons_of(streams, copies)
         self.rate = self.skeletons[0][1].nominal_rate_hz
         self.count = max(len(f) for _, _, f in self.skeletons)
         # with --corrupt, every 10th frame also carries an unknown component (type 99) before the
@@ -206,7 +211,8 @@ def serve(server, port, corrupt, loop):
             return  # one corrupted run: the counts stay what the test expects
 
 
-def main():
+def cli(make_server, serve_fn):
+    """The simulators' command line: RECORDING PROTO_DIR [--port] [--copies] [--corrupt] [--loop]."""
     ap = argparse.ArgumentParser()
     ap.add_argument("recording")
     ap.add_argument("proto_dir")
@@ -215,8 +221,8 @@ def main():
     ap.add_argument("--corrupt", action="store_true")
     ap.add_argument("--loop", action="store_true")
     a = ap.parse_args()
-    serve(Server(load(a.recording, a.proto_dir), a.copies, a.corrupt), a.port, a.corrupt, a.loop)
+    serve_fn(make_server(load(a.recording, a.proto_dir), a.copies, a.corrupt), a.port, a.corrupt, a.loop)
 
 
 if __name__ == "__main__":
-    main()
+    cli(Server, serve)

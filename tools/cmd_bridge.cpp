@@ -1,6 +1,7 @@
 // kinespec bridge: a capture system's live skeletons as kinespec streams. See kBridgeUsage.
 #include <cstdio>
 
+#include "bridge/natnet_bridge.hpp"
 #include "bridge/qtm_bridge.hpp"
 #include "commands.hpp"
 #include "live_options.hpp"
@@ -11,24 +12,37 @@ namespace kinespec::tools {
 
 const std::string kBridgeUsage =
     std::string(
-        R"(usage: kinespec bridge qtm --host HOST [--port PORT] (--udp HOST:PORT | --zmq ENDPOINT)
-                       [--udp-key FILE | --curve-server FILE --curve-key FILE]
-                       [--id-prefix P] [--body-height M] [--duration S] [--quiet]
+        R"(usage: kinespec bridge qtm --host HOST [--port PORT] (--udp HOST:PORT | --zmq ENDPOINT) [...]
+       kinespec bridge natnet --server HOST [--multicast ADDR | --unicast] [--rate-hz R]
+                              (--udp HOST:PORT | --zmq ENDPOINT) [...]
+common: [--udp-key FILE | --curve-server FILE --curve-key FILE] [--id-prefix P]
+        [--body-height M] [--duration S] [--quiet]
 
 Takes the skeletons a capture system streams and sends each to a node as a kinespec stream
-(description, frames), the way replay does: the node learns no vendor format.
+(description, frames), the way replay does: the node learns no vendor format. Each skeleton
+becomes stream P<skeleton name>, its segments the joints (parents first), positions in metres
+with Y up, the root segment's orientation the root orientation, sequence numbers the system's
+frame numbers, capture times its timestamps (on this machine's clock from the first frame).
+Every connection is a new session; when the system closes, restarts or cannot be reached, the
+bridge connects again every second.
 
 qtm: Qualisys Track Manager's real-time protocol (version 1.25, TCP, little-endian port: QTM's
 base port + 1, 22223 by default). Reads the frame rate and the skeleton definitions, then
-streams every frame's skeleton component. Each skeleton becomes stream P<skeleton name>, its
-segments the joints (parents first), positions converted from millimetres, Z up to metres,
-Y up; the Hips segment's orientation is the root orientation; sequence numbers are QTM's frame
-numbers, capture times QTM's timestamps (on this machine's clock from the first frame). Every
-connection is a new session; when QTM closes, restarts or cannot be reached, the bridge connects
-again every second.
-
+streams every frame's skeleton component. Millimetres, Z up -> metres, Y up.
   --host HOST           the machine QTM runs on
   --port PORT           its little-endian RT port (default 22223)
+
+natnet: OptiTrack Motive's NatNet 3.x (Motive 2.x) over UDP: NAT_CONNECT to the command port,
+the data descriptions (skeletons), frames from the data port. Metres, Y up, as Motive streams
+them; Motive must stream skeletons in global coordinates.
+  --server HOST         the machine Motive runs on
+  --command-port PORT   its command port (default 1510)
+  --data-port PORT      the data port (default 1511)
+  --multicast ADDR      the multicast group Motive streams to (default 239.255.42.99)
+  --unicast             frames sent to this client (on the data port and the command socket)
+  --rate-hz R           Motive's frame rate (default 120; NatNet 3 does not say it: the bridge
+                        warns when the frames' timestamps disagree)
+
   --udp HOST:PORT       send UDP datagrams (a node's --udp)
   --zmq ENDPOINT        ZeroMQ PUSH to a node's --zmq-pull
   --udp-key FILE        sign every datagram with the first key of FILE (a node's --udp-key)
@@ -47,16 +61,38 @@ last second and over the whole run).
 
 int cmd_bridge(cli::Args& args) {
   const auto pos = args.positionals_raw();
-  if (pos.empty() || pos[0] != "qtm")
-    throw cli::UsageError("expected a system: kinespec bridge qtm --host HOST ...");
-  bridge::QtmBridgeConfig cfg;
-  cfg.host = args.required("host");
-  const long port = args.integer_or("port", bridge::QtmBridgeConfig{}.port);
-  if (port < 1 || port > 65535) throw cli::UsageError("--port must be 1..65535");
-  cfg.port = std::uint16_t(port);
-  cfg.id_prefix = args.value_or("id-prefix", "");
-  cfg.body_height_m = args.number_or("body-height", 0.0);
-  if (cfg.body_height_m < 0) throw cli::UsageError("--body-height must be > 0");
+  const std::string system = pos.empty() ? "" : pos[0];
+  if (system != "qtm" && system != "natnet")
+    throw cli::UsageError("expected a system: kinespec bridge qtm|natnet ...");
+  const std::string id_prefix = args.value_or("id-prefix", "");
+  const double body_height = args.number_or("body-height", 0.0);
+  if (body_height < 0) throw cli::UsageError("--body-height must be > 0");
+  auto port_of = [&](const char* name, long dflt) {
+    const long p = args.integer_or(name, dflt);
+    if (p < 0 || p > 65535) throw cli::UsageError(std::string("--") + name + " must be 0..65535");
+    return std::uint16_t(p);
+  };
+  bridge::QtmBridgeConfig qtm;
+  bridge::NatNetBridgeConfig natnet;
+  if (system == "qtm") {
+    qtm.host = args.required("host");
+    qtm.port = port_of("port", qtm.port);
+    qtm.id_prefix = id_prefix;
+    qtm.body_height_m = body_height;
+  } else {
+    natnet.server = args.required("server");
+    natnet.command_port = port_of("command-port", natnet.command_port);
+    natnet.data_port = port_of("data-port", natnet.data_port);
+    const auto group = args.value("multicast");
+    const bool unicast = args.flag("unicast");
+    if (group && unicast) throw cli::UsageError("give --multicast or --unicast, not both");
+    natnet.multicast = unicast ? "" : group.value_or(natnet.multicast);
+    natnet.rate_hz = args.number_or("rate-hz", natnet.rate_hz);
+    if (!(natnet.rate_hz > 0 && natnet.rate_hz <= 10000))
+      throw cli::UsageError("--rate-hz must be in (0, 10000]");
+    natnet.id_prefix = id_prefix;
+    natnet.body_height_m = body_height;
+  }
   const double duration = args.number_or("duration", -1.0);
   const bool quiet = args.flag("quiet");
   const auto udp = args.value("udp");
@@ -66,7 +102,7 @@ int cmd_bridge(cli::Args& args) {
   if (int(bool(udp)) + int(bool(zmq_push)) != 1) throw cli::UsageError("give one of --udp, --zmq");
   if (key_file && !udp) throw cli::UsageError("--udp-key signs UDP datagrams: give --udp");
   if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
-  if (args.positionals().size() != 1) throw cli::UsageError("expected one system (qtm)");
+  if (args.positionals().size() != 1) throw cli::UsageError("expected one system (qtm, natnet)");
   zmq::context_t ctx(1);
   stream::DatagramKeys keys;
   if (key_file) keys = stream::DatagramKeys::load(*key_file);
@@ -74,12 +110,7 @@ int cmd_bridge(cli::Args& args) {
                   : stream::make_zmq_push_sink(ctx, *zmq_push, curve);
   install_stop_handlers();
   std::thread timer = stop_after(duration);
-  if (!quiet)
-    std::fprintf(stderr, "bridge: QTM at %s:%u -> %s\n", cfg.host.c_str(), unsigned(cfg.port),
-                 sink->describe().c_str());
-  bridge::BridgeCounters last;
-  bridge::run_qtm_bridge(cfg, *sink, stop_requested(), [&](const bridge::BridgeCounters& c) {
-    last = c;
+  auto status = [&](const bridge::BridgeCounters& c) {
     if (quiet) return;
     std::fprintf(stderr,
                  "bridge: %llu connection(s), %u skeletons, %llu frames sent, %llu refused, "
@@ -90,7 +121,20 @@ int cmd_bridge(cli::Args& args) {
                  (unsigned long long)c.bad_frames, c.latency_p50_us, c.latency_p99_us,
                  c.latency_max_us, c.run_latency_p50_us, c.run_latency_p99_us,
                  c.run_latency_max_us);
-  });
+  };
+  if (system == "qtm") {
+    if (!quiet)
+      std::fprintf(stderr, "bridge: QTM at %s:%u -> %s\n", qtm.host.c_str(), unsigned(qtm.port),
+                   sink->describe().c_str());
+    bridge::run_qtm_bridge(qtm, *sink, stop_requested(), status);
+  } else {
+    if (!quiet)
+      std::fprintf(stderr, "bridge: NatNet server %s:%u, frames %s port %u -> %s\n",
+                   natnet.server.c_str(), unsigned(natnet.command_port),
+                   natnet.multicast.empty() ? "unicast on" : ("from " + natnet.multicast).c_str(),
+                   unsigned(natnet.data_port), sink->describe().c_str());
+    bridge::run_natnet_bridge(natnet, *sink, stop_requested(), status);
+  }
   if (timer.joinable()) timer.join();
   return 0;
 }

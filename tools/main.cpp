@@ -44,7 +44,7 @@ const std::vector<Command>& commands() {
        &kFeaturesUsage},
       {"positions", "world joint positions of a clip (forward kinematics)", cmd_positions,
        &kPositionsUsage},
-      {"bridge", "a capture system's live skeletons (Qualisys QTM) as kinespec streams",
+      {"bridge", "a capture system's live skeletons (Qualisys QTM, OptiTrack NatNet) as streams",
        cmd_bridge, &kBridgeUsage},
       {"replay", "stream clips / recordings as if live (UDP or ZeroMQ)", cmd_replay, &kReplayUsage},
       {"record", "record received streams to a .kspec file", cmd_record, &kRecordUsage},

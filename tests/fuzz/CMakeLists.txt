@@ -1,6 +1,6 @@
 # libFuzzer targets (clang): configure with -DKINESPEC_FUZZ=ON, which also builds every library
 # with -fsanitize=fuzzer-no-link,address,undefined. scripts/fuzz.sh builds, seeds and runs them.
-foreach(target routing peek bvh asf_amc kspec qtm)
+foreach(target routing peek bvh asf_amc kspec qtm natnet)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
   target_link_libraries(fuzz_${target} PRIVATE kinespec::stream kinespec::bridge)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)

@@ -20,7 +20,7 @@ import kspec_file  # noqa: E402
 
 
 def main(kinespec, out):
-    for t in ("routing", "peek", "bvh", "asf_amc", "kspec", "qtm"):
+    for t in ("routing", "peek", "bvh", "asf_amc", "kspec", "qtm", "natnet"):
         os.makedirs(os.path.join(out, t), exist_ok=True)
     with tempfile.TemporaryDirectory() as d:
         clips = []
@@ -70,6 +70,17 @@ def main(kinespec, out):
               + qtm_sim.packet(qtm_sim.XML, server.general_xml().encode() + b"\0")
               + qtm_sim.packet(qtm_sim.XML, server.skeleton_xml().encode() + b"\0")
               + b"".join(server.packets[:8]))
+    # natnet: what the NatNet simulator (tests/natnet_sim.py) sends: descriptions and frames,
+    # each datagram prefixed by its length
+    import natnet_sim
+    with tempfile.TemporaryDirectory() as d:
+        rec_file = os.path.join(d, "r.kspec")
+        with open(rec_file, "wb") as f:
+            f.write(data)
+        nn = natnet_sim.Server(qtm_sim.load(rec_file, sys.path[0]), 2)
+    grams = [nn.server_info(), nn.model_def()] + nn.frames[:6]
+    with open(os.path.join(out, "natnet", "session"), "wb") as f:
+        f.write(b"".join(struct.pack("<H", len(g)) + g for g in grams))
     for chunk_byte in (0, 7, 63):
         with open(os.path.join(out, "qtm", f"stream{chunk_byte}"), "wb") as f:
             f.write(bytes([chunk_byte]) + stream)

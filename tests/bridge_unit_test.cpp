@@ -1,0 +1,229 @@
+// The bridges' protocol code without sockets: QTM's skeleton XML (flat and nested forms, the
+// errors it names), data packets with an unknown component, NatNet's descriptions with every
+// dataset type before the skeletons and its frames with both bone id forms, and the conversion
+// of a system's skeleton into kinespec's axes (checked by rotating vectors with Eigen).
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#include "bridge/natnet.hpp"
+#include "bridge/qtm.hpp"
+#include "bridge/skeleton_stream.hpp"
+
+namespace kb = kinespec::bridge;
+namespace qtm = kinespec::bridge::qtm;
+namespace nn = kinespec::bridge::natnet;
+
+namespace {
+template <class T>
+void put(std::string& s, T v) {
+  char b[sizeof v];
+  std::memcpy(b, &v, sizeof v);
+  s.append(b, sizeof v);
+}
+void put_str(std::string& s, const std::string& v) {
+  s += v;
+  s += '\0';
+}
+}  // namespace
+
+TEST(QtmXml, FlatAndNestedSegments) {
+  const auto flat = qtm::parse_skeleton_parameters(
+      R"(<?xml version="1.0"?><QTM_Parameters_Ver_1.25><Skeletons><!-- two -->
+      <Skeleton Name="A&amp;B"><Segment Name="Hips" ID="7"/><Segment Name="Spine" ID="9" Parent_ID="7">
+      <Position X="1" Y="2" Z="3"/></Segment></Skeleton>
+      <Skeleton Name='C'><Segment Name="Hips" ID="1"><Segment Name="LeftUpLeg" ID="2"><Segment Name="LeftLeg" ID="3"/></Segment>
+      <Segment Name="Spine" ID="4"/></Segment></Skeleton></Skeletons></QTM_Parameters_Ver_1.25>)");
+  ASSERT_EQ(flat.size(), 2u);
+  EXPECT_EQ(flat[0].name, "A&B");
+  ASSERT_EQ(flat[0].segments.size(), 2u);
+  EXPECT_FALSE(flat[0].segments[0].parent_id);
+  EXPECT_EQ(*flat[0].segments[1].parent_id, 7u);
+  ASSERT_EQ(flat[1].segments.size(), 4u);  // nested: the enclosing segment is the parent
+  EXPECT_EQ(*flat[1].segments[1].parent_id, 1u);
+  EXPECT_EQ(*flat[1].segments[2].parent_id, 2u);
+  EXPECT_EQ(*flat[1].segments[3].parent_id, 1u);
+  auto error_of = [](const std::string& xml) {
+    try {
+      (void)qtm::parse_skeleton_parameters(xml);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of(R"(<Skeleton><Segment Name="a" ID="1"/><Segment ID="1"/></Skeleton>)")
+                .find("segment ID 1 twice"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"(<Skeleton><Segment Name="a"/></Skeleton>)").find("has no ID"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"(<Skeleton><Segment ID="-4"/></Skeleton>)").find("not a number"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"(<Skeleton><Segment ID="4" Parent_ID="5"/></Skeleton>)").find("Parent_ID 5"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"(<Skeleton><Segment ID="4")").find("byte 10"), std::string::npos);
+}
+
+TEST(QtmData, SkeletonsAfterAnUnknownComponentAndTruncations) {
+  std::string skel;
+  put<std::uint32_t>(skel, 1);  // skeletons
+  put<std::uint32_t>(skel, 2);  // segments
+  for (std::uint32_t id : {5u, 6u}) {
+    put(skel, id);
+    for (float v : {1.f * id, 2.f, 3.f, 0.f, 0.f, 0.f, 1.f}) put(skel, v);
+  }
+  std::string p;
+  put<std::uint64_t>(p, 123456);
+  put<std::uint32_t>(p, 42);
+  put<std::uint32_t>(p, 2);
+  put<std::uint32_t>(p, 12);  // an unknown component of 12 bytes
+  put<std::uint32_t>(p, 99);
+  put<std::uint32_t>(p, 0xdeadbeef);
+  put<std::uint32_t>(p, std::uint32_t(8 + skel.size()));
+  put<std::uint32_t>(p, qtm::kSkeletonComponent);
+  p += skel;
+  qtm::DataFrame f;
+  ASSERT_FALSE(qtm::parse_data(p, f));
+  EXPECT_EQ(f.frame_number, 42u);
+  EXPECT_EQ(f.timestamp_us, 123456u);
+  ASSERT_EQ(f.skeletons.size(), 1u);
+  ASSERT_EQ(f.skeletons[0].size(), 2u);
+  EXPECT_EQ(f.skeletons[0][1].id, 6u);
+  EXPECT_EQ(f.skeletons[0][1].position[0], 6.f);
+  for (std::size_t cut = 1; cut < p.size(); cut += 7)
+    EXPECT_TRUE(qtm::parse_data(std::string_view(p).substr(0, p.size() - cut), f)) << cut;
+  qtm::PacketReader r;
+  r.append(qtm::encode_packet(qtm::PacketType::data, p).substr(0, 20));
+  EXPECT_FALSE(r.next());  // not whole yet
+  r.append(qtm::encode_packet(qtm::PacketType::data, p).substr(20));
+  const auto packet = r.next();
+  ASSERT_TRUE(packet);
+  EXPECT_EQ(packet->payload, p);
+  r.append(std::string("\x03\x00\x00\x00\x03\x00\x00\x00", 8));  // a size below the header
+  EXPECT_FALSE(r.next());
+  EXPECT_NE(r.broken().find("framing is lost"), std::string::npos);
+}
+
+// Z up -> Y up: positions (x, y, z) -> (x, z, -y); an orientation R becomes C R C^T applied
+// to converted vectors, i.e. q' = c q with c the rotation of -90 degrees about X.
+TEST(SkeletonStream, AxesParentsFirstAndBodyHeight) {
+  const std::vector<kb::SegmentDef> segs = {
+      {30, "Head", 20}, {10, "Hips", std::nullopt}, {20, "Neck", 10}, {40, "LeftFoot", 10}};
+  kb::SkeletonStream s("dancer", 7, 100.0, "test", segs, kb::AxisConversion{0.001, true});
+  const auto& info = s.info();
+  ASSERT_EQ(info.joint_names, (std::vector<std::string>{"Hips", "Neck", "LeftFoot", "Head"}));
+  EXPECT_EQ(info.parents, (std::vector<int>{-1, 0, 0, 1}));
+  const Eigen::Quaternionf yaw(
+      Eigen::AngleAxisf(0.7f, Eigen::Vector3f::UnitZ()));  // about QTM's up
+  std::vector<kb::SegmentSample> f(4);
+  const float pos[4][3] = {{100, 200, 1000}, {100, 200, 1500}, {100, 200, 50}, {100, 200, 1650}};
+  const std::uint32_t ids[4] = {10, 20, 40, 30};
+  for (int k = 0; k < 4; ++k) {
+    f[std::size_t(k)].id = ids[k];
+    std::memcpy(f[std::size_t(k)].position, pos[k], sizeof pos[k]);
+    const float q[4] = {yaw.x(), yaw.y(), yaw.z(), yaw.w()};
+    std::memcpy(f[std::size_t(k)].rotation, q, sizeof q);
+  }
+  kinespec::stream::FrameData out;
+  ASSERT_FALSE(s.frame(f, 5, 0, out));
+  EXPECT_FLOAT_EQ(out.positions[0], 0.1f);  // Hips: (0.1, 1.0, -0.2) m
+  EXPECT_FLOAT_EQ(out.positions[1], 1.0f);
+  EXPECT_FLOAT_EQ(out.positions[2], -0.2f);
+  // height: feet 0.05 m to head 1.65 m, plus the head's bone (neck 1.5 -> head 1.65)
+  EXPECT_NEAR(info.body_height, 1.6 + 0.15, 1e-6);
+  const auto& q = *out.root_orientation;  // w, x, y, z
+  const Eigen::Quaternionf qk(q[0], q[1], q[2], q[3]);
+  const Eigen::Matrix3f C = Eigen::AngleAxisf(-float(M_PI / 2), Eigen::Vector3f::UnitX()).matrix();
+  for (const Eigen::Vector3f v : {Eigen::Vector3f(1, 0, 0), Eigen::Vector3f(0, 1, 0)})
+    EXPECT_LT((qk * (C * v) - C * (yaw * v)).norm(), 1e-6f);
+  EXPECT_NEAR(std::abs(qk.norm()), 1.0, 1e-6);
+  EXPECT_LT((qk * Eigen::Vector3f::UnitY() - Eigen::Vector3f::UnitY()).norm(), 1e-6f)
+      << "a turn about QTM's up axis is a turn about kinespec's";
+  f[2].id = 99;
+  EXPECT_TRUE(s.frame(f, 6, 0, out));  // an undefined segment
+  EXPECT_THROW(kb::SkeletonStream("x", 1, 100, "", {{1, "a", 2}, {2, "b", 1}}, {}),
+               std::invalid_argument);  // no root (a cycle)
+}
+
+TEST(NatNet, DescriptionsOfEveryTypeAndFrames) {
+  std::string d;
+  put<std::int32_t>(d, 6);
+  put<std::int32_t>(d, 0);  // marker set
+  put_str(d, "all");
+  put<std::int32_t>(d, 1);
+  put_str(d, "m");
+  put<std::int32_t>(d, 1);  // rigid body with 1 marker
+  put_str(d, "wand");
+  for (int k = 0; k < 5; ++k) put<std::int32_t>(d, 0);
+  put<std::int32_t>(d, 1);
+  for (int k = 0; k < 4; ++k) put<std::int32_t>(d, 0);
+  put<std::int32_t>(d, 3);  // force plate with 2 channels
+  put<std::int32_t>(d, 1);
+  put_str(d, "FP1");
+  d.append(4 * (2 + 3 + 144 + 12) + 8, '\0');
+  put<std::int32_t>(d, 2);
+  put_str(d, "Fx");
+  put_str(d, "Fy");
+  put<std::int32_t>(d, 4);  // device with 1 channel
+  put<std::int32_t>(d, 2);
+  put_str(d, "emg");
+  put_str(d, "s/n");
+  put<std::int64_t>(d, 0);
+  put<std::int32_t>(d, 1);
+  put_str(d, "ch");
+  put<std::int32_t>(d, 5);  // camera
+  put_str(d, "cam");
+  d.append(28, '\0');
+  put<std::int32_t>(d, 2);  // skeleton
+  put_str(d, "Dancer");
+  put<std::int32_t>(d, 3);
+  put<std::int32_t>(d, 2);
+  for (auto [name, id, parent] : {std::tuple{"Hip", 1, 0}, std::tuple{"Ab", 2, 1}}) {
+    put_str(d, name);
+    put<std::int32_t>(d, id);
+    put<std::int32_t>(d, parent);
+    d.append(12, '\0');
+  }
+  const auto defs = nn::parse_model_def(d, {3, 1});
+  ASSERT_EQ(defs.size(), 1u);
+  EXPECT_EQ(defs[0].name, "Dancer");
+  EXPECT_EQ(defs[0].id, 3);
+  ASSERT_EQ(defs[0].bones.size(), 2u);
+  EXPECT_FALSE(defs[0].bones[0].parent_id);
+  EXPECT_EQ(*defs[0].bones[1].parent_id, 1u);
+  EXPECT_THROW((void)nn::parse_model_def(d.substr(0, d.size() - 5), {3, 1}), std::runtime_error);
+  EXPECT_THROW((void)nn::parse_model_def(d, {4, 1}), std::runtime_error);  // not read
+
+  std::string f;
+  put<std::int32_t>(f, 77);  // frame number
+  put<std::int32_t>(f, 0);   // marker sets
+  put<std::int32_t>(f, 0);   // legacy markers
+  put<std::int32_t>(f, 0);   // rigid bodies
+  put<std::int32_t>(f, 1);   // skeletons
+  put<std::int32_t>(f, 3);
+  put<std::int32_t>(f, 2);
+  for (std::int32_t id : {3 << 16 | 1, 2}) {  // both id forms
+    put(f, id);
+    for (float v : {0.5f, 1.f, 0.f, 0.f, 0.f, 0.f, 1.f, 0.001f}) put(f, v);
+    put<std::int16_t>(f, 1);
+  }
+  put<std::int32_t>(f, 0);   // labeled markers
+  put<std::int32_t>(f, 0);   // force plates
+  put<std::int32_t>(f, 0);   // devices
+  put<std::uint64_t>(f, 0);  // timecode
+  put<double>(f, 12.5);
+  nn::Frame fr;
+  ASSERT_FALSE(nn::parse_frame(f, {3, 1}, fr));
+  EXPECT_EQ(fr.frame_number, 77u);
+  EXPECT_EQ(fr.timestamp_s, 12.5);
+  ASSERT_EQ(fr.skeletons.size(), 1u);
+  EXPECT_EQ(fr.skeletons[0].bones[0].id, 1u);
+  EXPECT_EQ(fr.skeletons[0].bones[1].id, 2u);
+  EXPECT_TRUE(std::isnan((nn::parse_frame(f.substr(0, f.size() - 8), {3, 1}, fr), fr.timestamp_s)));
+  EXPECT_TRUE(nn::parse_frame(f.substr(0, 40), {3, 1}, fr));  // the bones cut off
+  std::string why;
+  EXPECT_FALSE(nn::split(nn::encode(nn::Message::frame_of_data, f) + "x", why));
+  EXPECT_NE(why.find("says its payload"), std::string::npos);
+}

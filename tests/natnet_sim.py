@@ -1,0 +1,153 @@
+#!/usr/bin/python3
+"""A NatNet 3.1 server (OptiTrack Motive 2.x) for tests, written from the NatNet SDK's
+documented packet layouts: it serves the streams of a .kspec recording as Motive skeletons.
+
+Every message is u16 id | u16 payload bytes | payload, one per UDP datagram. To NAT_CONNECT (0)
+it answers NAT_SERVERINFO (1): name[256], application version 2.2.0.0, NatNet version 3.1.0.0,
+clock frequency, data port, multicast flag and group. To NAT_REQUEST_MODELDEF (4) it answers
+NAT_MODELDEF (5): a marker set and a rigid body (to be skipped), then one skeleton (type 2) per
+stream: name, id, bones (name, id = joint + 1, parent id = parent joint + 1 or 0 for the root,
+offset). After the descriptions it streams NAT_FRAMEOFDATA (7) unicast to the client's address
+at the recording's rate: frame number, a marker set, no legacy markers, a rigid body, the
+skeletons (id, bones: id, x, y, z, qx, qy, qz, qw, error, params; odd skeletons send bone ids
+as skeleton id << 16 | bone id), no labeled markers, force plates or devices, timecode,
+timestamp (s), three high-resolution timestamps, params, end tag. Positions are taken as metres
+with Y up, as Motive streams them.
+
+--copies N serves every stream N times; --corrupt sends, after every 10th frame, a malformed
+datagram (a size field that disagrees with its length, a skeleton count the frame cannot hold,
+a bone count the frame cannot hold) and prints how many to stderr at the end of the clip, then
+stops streaming. Prints "listening PORT" when ready.
+
+usage: /usr/bin/python3 tests/natnet_sim.py RECORDING PROTO_DIR [--port P] [--copies N] [--corrupt]
+                                            [--loop]
+"""
+import os
+import socket
+import struct
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import qtm_sim  # noqa: E402  (the recording reader)
+
+CONNECT, SERVERINFO, MODELDEF_REQ, MODELDEF, FRAME = 0, 1, 4, 5, 7
+
+
+def msg(mid, payload):
+    return struct.pack("<HH", mid, len(payload)) + payload
+
+
+def cstr(s):
+    return s.encode() + b"\0"
+
+
+class Server:
+    def __init__(self, streams, copies):
+        self.skeletons = qtm_sim.skeletons_of(streams, copies)
+        self.rate = self.skeletons[0][1].nominal_rate_hz
+        self.count = max(len(f) for _, _, f in self.skeletons)
+        self.frames = [self.frame(i) for i in range(self.count)]
+
+    def server_info(self):
+        name = b"Motive (kinespec test server)".ljust(256, b"\0")
+        return msg(SERVERINFO, name + bytes([2, 2, 0, 0]) + bytes([3, 1, 0, 0])
+                   + struct.pack("<QHB4s", 10 ** 7, 1511, 0, bytes([239, 255, 42, 99])))
+
+    def model_def(self):
+        body = [struct.pack("<i", 2 + len(self.skeletons))]
+        body.append(struct.pack("<i", 0) + cstr("all") + struct.pack("<i", 2) + cstr("m1") + cstr("m2"))
+        body.append(struct.pack("<i", 1) + cstr("wand") + struct.pack("<ii3f", 99, -1, 0, 0, 0)
+                    + struct.pack("<i", 1) + struct.pack("<3f", 0.1, 0.2, 0.3) + struct.pack("<i", 0))
+        for k, (name, d, _) in enumerate(self.skeletons):
+            out = struct.pack("<i", 2) + cstr(name) + struct.pack("<ii", k + 1, len(d.joint_names))
+            for j, jn in enumerate(d.joint_names):
+                parent = d.parent_indices[j]
+                out += cstr(jn) + struct.pack("<ii3f", j + 1, parent + 1 if parent >= 0 else 0, 0, 0, 0)
+            body.append(out)
+        return msg(MODELDEF, b"".join(body))
+
+    def frame(self, i, skeleton_count=None, bone_count=None):
+        out = [struct.pack("<i", i)]
+        out.append(struct.pack("<i", 1) + cstr("all") + struct.pack("<i", 2) + struct.pack("<6f", *([0.5] * 6)))
+        out.append(struct.pack("<i", 0))  # legacy markers
+        out.append(struct.pack("<i", 1) + struct.pack("<i7ffh", 99, 0, 1, 0, 0, 0, 0, 1, 0.001, 1))
+        out.append(struct.pack("<i", len(self.skeletons) if skeleton_count is None else skeleton_count))
+        for k, (_, d, frames) in enumerate(self.skeletons):
+            f = frames[min(i, len(frames) - 1)]
+            sid = k + 1
+            n = len(d.joint_names)
+            out.append(struct.pack("<ii", sid, n if bone_count is None else bone_count))
+            for j in range(n):
+                bid = (sid << 16 | (j + 1)) if k % 2 else j + 1
+                x, y, z = f.positions[3 * j:3 * j + 3]
+                if j == 0 and len(f.root_orientation) == 4:
+                    w, qx, qy, qz = f.root_orientation
+                else:
+                    w, qx, qy, qz = 1, 0, 0, 0
+                out.append(struct.pack("<i3f4ffh", bid, x, y, z, qx, qy, qz, w, 0.0005, 1))
+        out.append(struct.pack("<i", 0))  # labeled markers
+        out.append(struct.pack("<i", 0))  # force plates
+        out.append(struct.pack("<i", 0))  # devices
+        out.append(struct.pack("<II", 0, 0))  # timecode
+        out.append(struct.pack("<d", i / self.rate))
+        out.append(struct.pack("<QQQ", i, i, i))
+        out.append(struct.pack("<hi", 0, 0))
+        return msg(FRAME, b"".join(out))
+
+
+def serve(server, port, corrupt, loop):
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+    s.bind(("127.0.0.1", port))
+    print("listening", s.getsockname()[1], flush=True)
+    def answer(data, addr):
+        """Answers NAT_CONNECT and NAT_REQUEST_MODELDEF; True after the descriptions."""
+        mid = struct.unpack_from("<H", data)[0] if len(data) >= 2 else -1
+        if mid == CONNECT:
+            s.sendto(server.server_info(), addr)
+        elif mid == MODELDEF_REQ:
+            s.sendto(server.model_def(), addr)
+            return True
+        return False
+
+    client = None
+    while client is None:
+        data, addr = s.recvfrom(65536)
+        if answer(data, addr):
+            client = addr
+    malformed = 0
+    s.setblocking(False)
+    while True:
+        t0 = time.monotonic()
+        for i, f in enumerate(server.frames):
+            wait = t0 + i / server.rate - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            s.sendto(f, client)
+            if corrupt and i % 10 == 5:
+                kind = (i // 10) % 3
+                if kind == 0:
+                    bad = f[:-7]  # its size field now disagrees with its length
+                elif kind == 1:
+                    bad = server.frame(i, skeleton_count=10 ** 6)
+                else:
+                    bad = server.frame(i, bone_count=10 ** 6)
+                s.sendto(bad, client)
+                malformed += 1
+            try:  # answer a client that connects again, without stopping the stream
+                answer(*s.recvfrom(65536))
+            except BlockingIOError:
+                pass
+        if corrupt:
+            print(f"malformed {malformed}", file=sys.stderr, flush=True)
+            time.sleep(60)
+            return
+        if not loop:
+            time.sleep(60)
+            return
+
+
+if __name__ == "__main__":
+    qtm_sim.cli(lambda streams, copies, corrupt: Server(streams, copies), serve)
