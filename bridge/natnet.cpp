@@ -98,6 +98,7 @@ std::optional<ServerInfo> parse_server_info(std::string_view p, std::string& why
   s.name.assign(p.data(), strnlen(p.data(), 256));
   std::memcpy(s.app_version.data(), p.data() + 256, 4);
   std::memcpy(s.natnet_version.data(), p.data() + 260, 4);
+  if (p.size() >= 272) std::memcpy(&s.clock_hz, p.data() + 264, 8);
   return s;
 }
 
@@ -205,6 +206,7 @@ std::optional<std::string> parse_frame(std::string_view payload, Version v, Fram
   // After the skeletons: labeled markers (id, position, size, params, residual), force plates
   // and devices (id, channels of frames of floats), timecode, then the timestamp.
   out.timestamp_s = NAN;
+  out.mid_exposure = out.transmit = 0;
   constexpr std::size_t kLabeled = 4 + 12 + 4 + 2 + 4;
   if (!c.count(n, kLabeled) || !c.skip(std::size_t(n) * kLabeled)) return std::nullopt;
   for (int group = 0; group < 2; ++group) {  // force plates, then devices
@@ -220,6 +222,10 @@ std::optional<std::string> parse_frame(std::string_view payload, Version v, Fram
   }
   double t = NAN;
   if (c.skip(8) && c.read(t) && std::isfinite(t)) out.timestamp_s = t;
+  std::uint64_t received = 0;
+  out.mid_exposure = out.transmit = 0;
+  if (!(c.read(out.mid_exposure) && c.read(received) && c.read(out.transmit)))
+    out.mid_exposure = out.transmit = 0;
   return std::nullopt;
 }
 

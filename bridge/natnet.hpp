@@ -73,6 +73,7 @@ struct Datagram {
 struct ServerInfo {
   std::string name;
   std::array<std::uint8_t, 4> app_version{}, natnet_version{};
+  std::uint64_t clock_hz = 0;  ///< its high-resolution clock (3.0+), 0 if not sent
   [[nodiscard]] Version version() const noexcept { return {natnet_version[0], natnet_version[1]}; }
 };
 /// NAT_SERVERINFO's payload: name (256 bytes, NUL-padded), app version, NatNet version, and in
@@ -99,6 +100,9 @@ struct Frame {
   /// The server's timestamp (s), read past labeled markers, force plates, devices and timecode;
   /// NaN where those do not parse (the skeletons still count).
   double timestamp_s = NAN;
+  /// 3.0+: camera mid-exposure and transmit time on the server's high-resolution clock (0 if
+  /// absent): their difference over ServerInfo::clock_hz is the system's own latency.
+  std::uint64_t mid_exposure = 0, transmit = 0;
 };
 /// NAT_FRAMEOFDATA's payload into `out` (vectors reused): the skeletons, and the timestamp.
 /// Bone ids sent as (skeleton id << 16 | bone id) are reduced to the bone id. Returns what is

@@ -215,6 +215,8 @@ void run_natnet_bridge(const NatNetBridgeConfig& cfg, stream::Sink& sink,
           }
           ++counters.packets;
           last_heard = steady::now();
+          if (info->clock_hz > 0 && frame.transmit >= frame.mid_exposure && frame.mid_exposure > 0)
+            out.system_latency((frame.transmit - frame.mid_exposure) * 1000000 / info->clock_hz);
           if (std::int64_t(frame.frame_number) < last_frame) {
             log(LogLevel::info,
                 "bridge: NatNet frame numbers went back (Motive restarted?): "

@@ -66,7 +66,12 @@ void Sender::report(bool force) {
   counters_.run_latency_p50_us = run_latency_.percentile(0.5);
   counters_.run_latency_p99_us = run_latency_.percentile(0.99);
   counters_.run_latency_max_us = std::uint32_t(run_latency_.max());
+  if (system_latency_.count()) {
+    counters_.has_system_latency = true;
+    counters_.system_latency_p50_us = system_latency_.percentile(0.5);
+  }
   latency_.clear();
+  system_latency_.clear();
   status_(counters_);
 }
 

@@ -35,6 +35,10 @@ struct BridgeCounters {
   /// sink, in us; over the last status interval, and over the whole run.
   std::uint32_t latency_p50_us = 0, latency_p99_us = 0, latency_max_us = 0;
   std::uint32_t run_latency_p50_us = 0, run_latency_p99_us = 0, run_latency_max_us = 0;
+  /// The capture system's own latency (exposure to transmission) where its protocol says it
+  /// (NatNet 3+), p50 over the last interval; has_system_latency false where it does not (QTM).
+  bool has_system_latency = false;
+  std::uint32_t system_latency_p50_us = 0;
 };
 
 /// A skeleton of the current session and whether the node has its description.
@@ -56,6 +60,8 @@ class Sender {
   /// bytes were read (CLOCK_REALTIME), for the added latency.
   void send(Performer& p, std::span<const SegmentSample> segments, std::uint64_t sequence,
             std::uint64_t capture_ns, std::uint64_t arrived_ns);
+  /// One frame's system latency as its protocol reports it.
+  void system_latency(std::uint64_t us) { system_latency_.add(us); }
   /// Logs the first problem of each kind; the rest are only counted.
   void warn_once(const std::string& kind, const std::string& what);
   /// Calls the status callback when the interval has passed (or now, with `force`).
@@ -69,7 +75,7 @@ class Sender {
   std::function<void(const BridgeCounters&)> status_;
   std::chrono::steady_clock::time_point next_status_;
   BridgeCounters counters_;
-  stream::LatencyHistogram latency_, run_latency_;
+  stream::LatencyHistogram latency_, run_latency_, system_latency_;
   std::map<std::string, int> warned_;
   wire::Envelope env_;
   std::string bytes_;

@@ -195,6 +195,37 @@ class QtmBridge(SameStream, unittest.TestCase):
         self.assertIn("2 connection(s)", berr)
         self.assertIn("connecting again", berr)
 
+    def test_a_skeleton_that_appears_and_vanishes_starts_and_ends_its_stream(self):
+        """Two skeletons; the second is tracked in frames 300..699 only: its stream starts at
+        frame 300 (its description first) and the node ends it by timeout while the first goes on."""
+        rec = os.path.join(self.tmp.name, "vanish.kspec")
+        n, udp, pub = node("--record", rec, "--stream-timeout-s", "1")
+        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
+        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
+        sim, qport = simulator(self.clip, "--copies", "2", "--tracked", "300:700")
+        br = self.bridge(qport, udp)
+        self.wait_frames(rec, "qtm-05_04", 1200, 25)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        n.stop()
+        _, sout, _ = sub.stop()
+        self.assertEqual(code, 0, berr)
+        _, fr = read_recording(rec)
+        self.assertEqual([f.sequence for f in fr["qtm-05_04_2"]], list(range(300, 700)))
+        self.assertEqual([f.sequence for f in fr["qtm-05_04"]], list(range(1200)))
+        ends = {}
+        last_update = {}
+        for line in sout.splitlines():
+            u = json.loads(line)
+            if u["ended"]:
+                ends[u["stream_id"]] = (u["end_reason"], max(last_update.values(), default=0))
+            else:
+                last_update[u["stream_id"]] = u["seq"]
+        self.assertEqual(ends["qtm-05_04_2"][0], "timeout")
+        # ended while the other skeleton was still streaming (its updates went on past 700)
+        self.assertLess(ends["qtm-05_04_2"][1], 1199)
+        self.assertEqual(ends["qtm-05_04"][0], "shutdown")
+
     def test_malformed_packets_are_counted_and_dropped(self):
         rec = os.path.join(self.tmp.name, "bad.kspec")
         n, udp, pub = node("--record", rec)
@@ -268,6 +299,8 @@ class NatNetBridge(SameStream, unittest.TestCase):
         self.assert_same_stream(rec, "nn-05_04", sout, berr)
         self.assertIn("0 packets dropped", berr)
         self.assertNotIn("streams at", berr)  # the rate given is the rate the timestamps say
+        # the system's latency from its high-resolution timestamps (the server says 3 ms)
+        self.assertIn("system latency p50 3000 us", berr)
 
     def test_server_restart_is_a_new_session(self):
         berr = self.restart_server(natnet_simulator, socket.SOCK_DGRAM, "nn-05_04")

@@ -136,7 +136,7 @@ TEST(SkeletonStream, AxesParentsFirstAndBodyHeight) {
   const auto& q = *out.root_orientation;  // w, x, y, z
   const Eigen::Quaternionf qk(q[0], q[1], q[2], q[3]);
   const Eigen::Matrix3f C = Eigen::AngleAxisf(-float(M_PI / 2), Eigen::Vector3f::UnitX()).matrix();
-  for (const Eigen::Vector3f v : {Eigen::Vector3f(1, 0, 0), Eigen::Vector3f(0, 1, 0)})
+  for (const Eigen::Vector3f& v : {Eigen::Vector3f(1, 0, 0), Eigen::Vector3f(0, 1, 0)})
     EXPECT_LT((qk * (C * v) - C * (yaw * v)).norm(), 1e-6f);
   EXPECT_NEAR(std::abs(qk.norm()), 1.0, 1e-6);
   EXPECT_LT((qk * Eigen::Vector3f::UnitY() - Eigen::Vector3f::UnitY()).norm(), 1e-6f)
@@ -221,8 +221,9 @@ TEST(NatNet, DescriptionsOfEveryTypeAndFrames) {
   ASSERT_EQ(fr.skeletons.size(), 1u);
   EXPECT_EQ(fr.skeletons[0].bones[0].id, 1u);
   EXPECT_EQ(fr.skeletons[0].bones[1].id, 2u);
-  EXPECT_TRUE(std::isnan((nn::parse_frame(f.substr(0, f.size() - 8), {3, 1}, fr), fr.timestamp_s)));
-  EXPECT_TRUE(nn::parse_frame(f.substr(0, 40), {3, 1}, fr));  // the bones cut off
+  EXPECT_FALSE(nn::parse_frame(f.substr(0, f.size() - 8), {3, 1}, fr));  // the skeletons count
+  EXPECT_TRUE(std::isnan(fr.timestamp_s));                               // its timestamp cut off
+  EXPECT_TRUE(nn::parse_frame(f.substr(0, 40), {3, 1}, fr));             // the bones cut off
   std::string why;
   EXPECT_FALSE(nn::split(nn::encode(nn::Message::frame_of_data, f) + "x", why));
   EXPECT_NE(why.find("says its payload"), std::string::npos);

@@ -11,7 +11,8 @@ offset). After the descriptions it streams NAT_FRAMEOFDATA (7) unicast to the cl
 at the recording's rate: frame number, a marker set, no legacy markers, a rigid body, the
 skeletons (id, bones: id, x, y, z, qx, qy, qz, qw, error, params; odd skeletons send bone ids
 as skeleton id << 16 | bone id), no labeled markers, force plates or devices, timecode,
-timestamp (s), three high-resolution timestamps, params, end tag. Positions are taken as metres
+timestamp (s), three high-resolution timestamps (camera mid-exposure, data received 1 ms and
+transmitted 3 ms later, on a 10 MHz clock), params, end tag. Positions are taken as metres
 with Y up, as Motive streams them.
 
 --copies N serves every stream N times; --corrupt sends, after every 10th frame, a malformed
@@ -33,6 +34,7 @@ sys.path.insert(0, HERE)
 import qtm_sim  # noqa: E402  (the recording reader)
 
 CONNECT, SERVERINFO, MODELDEF_REQ, MODELDEF, FRAME = 0, 1, 4, 5, 7
+CLOCK_HZ = 10 ** 7  # the server's high-resolution clock; frames are transmitted 3 ms after mid-exposure
 
 
 def msg(mid, payload):
@@ -53,7 +55,7 @@ class Server:
     def server_info(self):
         name = b"Motive (kinespec test server)".ljust(256, b"\0")
         return msg(SERVERINFO, name + bytes([2, 2, 0, 0]) + bytes([3, 1, 0, 0])
-                   + struct.pack("<QHB4s", 10 ** 7, 1511, 0, bytes([239, 255, 42, 99])))
+                   + struct.pack("<QHB4s", CLOCK_HZ, 1511, 0, bytes([239, 255, 42, 99])))
 
     def model_def(self):
         body = [struct.pack("<i", 2 + len(self.skeletons))]
@@ -92,7 +94,8 @@ class Server:
         out.append(struct.pack("<i", 0))  # devices
         out.append(struct.pack("<II", 0, 0))  # timecode
         out.append(struct.pack("<d", i / self.rate))
-        out.append(struct.pack("<QQQ", i, i, i))
+        mid = int(round(i / self.rate * CLOCK_HZ))  # camera mid-exposure, received, transmitted:
+        out.append(struct.pack("<QQQ", mid, mid + CLOCK_HZ // 1000, mid + 3 * CLOCK_HZ // 1000))
         out.append(struct.pack("<hi", 0, 0))
         return msg(FRAME, b"".join(out))
 
@@ -150,4 +153,4 @@ def serve(server, port, corrupt, loop):
 
 
 if __name__ == "__main__":
-    qtm_sim.cli(lambda streams, copies, corrupt: Server(streams, copies), serve)
+    qtm_sim.cli(lambda streams, copies, corrupt, tracked: Server(streams, copies), serve)

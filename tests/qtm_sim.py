@@ -12,7 +12,9 @@ x, y, z (mm, Z up) and the orientation quaternion x, y, z, w (only the root's is
 the others identity), segments in reverse order. A stream's positions are taken as metres and
 converted to QTM's frame: (X, Y, Z) Y-up -> (X, -Z, Y) Z-up, x 1000.
 
---copies N serves every stream N times (skeletons NAME, NAME_2, ...); --corrupt sends, between
+--copies N serves every stream N times (skeletons NAME, NAME_2, ...); --tracked A:B tracks the
+last skeleton in frames A..B-1 only (segment count 0 otherwise: it appears and vanishes
+mid-stream); --corrupt sends, between
 good frames, malformed packets (a truncated component, a segment count too large, a data
 packet shorter than its header) and packets with an unknown component type before the skeleton
 component (valid: skipped by size), and after the last frame a packet of absurd size; it prints
@@ -20,7 +22,7 @@ how many malformed packets it sent to stderr and ends when the client has gone. 
 "listening PORT" when ready.
 
 usage: /usr/bin/python3 tests/qtm_sim.py RECORDING PROTO_DIR [--port P] [--copies N] [--corrupt]
-                                         [--loop]
+                                         [--loop] [--tracked A:B]
 """
 import argparse
 import os
@@ -82,8 +84,9 @@ def skeletons_of(streams, copies):
 
 
 class Server:
-    def __init__(self, streams, copies, corrupt=False):
+    def __init__(self, streams, copies, corrupt=False, tracked=None):
         self.skeletons = skeletons_of(streams, copies)
+        self.tracked = tracked  # (A, B): the last skeleton is tracked in frames A..B-1 only
         self.rate = self.skeletons[0][1].nominal_rate_hz
         self.count = max(len(f) for _, _, f in self.skeletons)
         # with --corrupt, every 10th frame also carries an unknown component (type 99) before the
@@ -116,7 +119,8 @@ class Server:
     def skeleton_component(self, i):
         body = [struct.pack("<I", len(self.skeletons))]
         for k, (_, d, frames) in enumerate(self.skeletons):
-            if i >= len(frames):
+            last = k == len(self.skeletons) - 1
+            if i >= len(frames) or (last and self.tracked and not self.tracked[0] <= i < self.tracked[1]):
                 body.append(struct.pack("<I", 0))  # not tracked
                 continue
             f = frames[i]
@@ -220,8 +224,10 @@ def cli(make_server, serve_fn):
     ap.add_argument("--copies", type=int, default=1)
     ap.add_argument("--corrupt", action="store_true")
     ap.add_argument("--loop", action="store_true")
+    ap.add_argument("--tracked", help="A:B: the last skeleton is tracked in frames A..B-1 only")
     a = ap.parse_args()
-    serve_fn(make_server(load(a.recording, a.proto_dir), a.copies, a.corrupt), a.port, a.corrupt, a.loop)
+    tracked = tuple(int(x) for x in a.tracked.split(":")) if a.tracked else None
+    serve_fn(make_server(load(a.recording, a.proto_dir), a.copies, a.corrupt, tracked), a.port, a.corrupt, a.loop)
 
 
 if __name__ == "__main__":

@@ -55,7 +55,8 @@ them; Motive must stream skeletons in global coordinates.
 
 Prints a status line a second: connections, skeletons, frames sent and refused, packets dropped,
 the latency it adds to each frame (its packet's arrival to the frame sent: p50, p99, max over the
-last second and over the whole run).
+last second and over the whole run), and where the protocol reports it (NatNet) the capture
+system's own latency from mid-exposure to transmission.
 )") +
     kCurveClientHelp;
 
@@ -112,15 +113,18 @@ int cmd_bridge(cli::Args& args) {
   std::thread timer = stop_after(duration);
   auto status = [&](const bridge::BridgeCounters& c) {
     if (quiet) return;
-    std::fprintf(stderr,
-                 "bridge: %llu connection(s), %u skeletons, %llu frames sent, %llu refused, "
-                 "%llu packets dropped, %llu frames not convertible, latency p50 %u us p99 %u us "
-                 "max %u us (whole run: p50 %u p99 %u max %u)\n",
-                 (unsigned long long)c.connections, c.skeletons, (unsigned long long)c.frames_sent,
-                 (unsigned long long)c.not_sent, (unsigned long long)c.bad_packets,
-                 (unsigned long long)c.bad_frames, c.latency_p50_us, c.latency_p99_us,
-                 c.latency_max_us, c.run_latency_p50_us, c.run_latency_p99_us,
-                 c.run_latency_max_us);
+    std::fprintf(
+        stderr,
+        "bridge: %llu connection(s), %u skeletons, %llu frames sent, %llu refused, "
+        "%llu packets dropped, %llu frames not convertible, latency p50 %u us p99 %u us "
+        "max %u us (whole run: p50 %u p99 %u max %u)%s\n",
+        (unsigned long long)c.connections, c.skeletons, (unsigned long long)c.frames_sent,
+        (unsigned long long)c.not_sent, (unsigned long long)c.bad_packets,
+        (unsigned long long)c.bad_frames, c.latency_p50_us, c.latency_p99_us, c.latency_max_us,
+        c.run_latency_p50_us, c.run_latency_p99_us, c.run_latency_max_us,
+        c.has_system_latency
+            ? (", system latency p50 " + std::to_string(c.system_latency_p50_us) + " us").c_str()
+            : "");
   };
   if (system == "qtm") {
     if (!quiet)
