@@ -189,8 +189,7 @@ void run_natnet_bridge(const NatNetBridgeConfig& cfg, stream::Sink& sink,
     // 3. Frames, from the data socket (multicast or unicast) and the command socket (unicast).
     auto last_heard = steady::now();
     std::int64_t last_frame = -1;
-    std::int64_t clock_offset_ns = 0;  // local clock - server timestamp, from the first frame
-    bool have_offset = false;
+    CaptureClock clock;
     double first_t = NAN;
     std::uint32_t first_number = 0;
     bool rate_checked = false;
@@ -227,14 +226,11 @@ void run_natnet_bridge(const NatNetBridgeConfig& cfg, stream::Sink& sink,
           last_frame = frame.frame_number;
           std::uint64_t capture_ns = arrived;
           if (std::isfinite(frame.timestamp_s)) {
-            const auto t_ns = std::int64_t(frame.timestamp_s * 1e9);
-            if (!have_offset) {
-              clock_offset_ns = std::int64_t(arrived) - t_ns;
-              have_offset = true;
+            if (std::isnan(first_t)) {
               first_t = frame.timestamp_s;
               first_number = frame.frame_number;
             }
-            capture_ns = std::uint64_t(clock_offset_ns + t_ns);
+            capture_ns = clock.local(std::int64_t(frame.timestamp_s * 1e9), arrived);
             // NatNet 3 does not say its rate; the timestamps over 100 frames do.
             if (!rate_checked && frame.frame_number >= first_number + 100) {
               const double rate =

@@ -14,6 +14,7 @@
 #include <functional>
 #include <string>
 
+#include "natnet.hpp"
 #include "sender.hpp"
 #include "stream/transport.hpp"
 
@@ -21,12 +22,12 @@ namespace kinespec::bridge {
 
 struct NatNetBridgeConfig {
   std::string server = "127.0.0.1";
-  std::uint16_t command_port = 1510;
-  std::uint16_t data_port = 1511;
-  std::string multicast = "239.255.42.99";  ///< empty: unicast
-  std::string id_prefix;                    ///< stream id = prefix + skeleton name
-  double body_height_m = 0;                 ///< 0: estimated per skeleton from its first frame
-  double rate_hz = 120;  ///< NatNet 3 does not say its frame rate: Motive's camera rate
+  std::uint16_t command_port = natnet::kCommandPort;
+  std::uint16_t data_port = natnet::kDataPort;
+  std::string multicast = natnet::kMulticastGroup;  ///< empty: unicast
+  std::string id_prefix;                            ///< stream id = prefix + skeleton name
+  double body_height_m = 0;  ///< 0: estimated per skeleton from its first frame
+  double rate_hz = 120;      ///< NatNet 3 does not say its frame rate: Motive's camera rate
   double status_interval_s = 1;
 };
 

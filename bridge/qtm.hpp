@@ -60,7 +60,6 @@ class PacketReader {
   /// The next whole packet, or std::nullopt (more bytes needed, or broken()).
   [[nodiscard]] std::optional<Packet> next();
   [[nodiscard]] const std::string& broken() const noexcept { return broken_; }
-  [[nodiscard]] std::size_t buffered() const noexcept { return buf_.size() - pos_; }
 
  private:
   std::string buf_;

@@ -210,8 +210,7 @@ void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::a
     reported_outage = false;
     log(LogLevel::info, "bridge: QTM at " + where + ": " + std::to_string(performers.size()) +
                             " skeletons at " + std::to_string(rate) + " Hz, streaming");
-    std::int64_t clock_offset_ns = 0;  // wall clock - QTM timestamp, from the first frame
-    bool have_offset = false;
+    CaptureClock clock;
     std::int64_t last_frame = -1;
     bool again = false;  // the definitions changed: connect again
     while (!stop.load() && !again) {
@@ -252,15 +251,11 @@ void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::a
             pf.stream.set_session(session);
             pf.described = false;
           }
-          have_offset = false;
+          clock.reset();
         }
         last_frame = data.frame_number;
-        if (!have_offset) {
-          clock_offset_ns = std::int64_t(arrived) - std::int64_t(data.timestamp_us * 1000);
-          have_offset = true;
-        }
         const std::uint64_t capture_ns =
-            std::uint64_t(clock_offset_ns + std::int64_t(data.timestamp_us * 1000));
+            clock.local(std::int64_t(data.timestamp_us * 1000), arrived);
         for (std::size_t i = 0; i < performers.size(); ++i)
           if (!data.skeletons[i].empty())  // (empty: not tracked this frame)
             out.send(performers[i], data.skeletons[i], data.frame_number, capture_ns, arrived);

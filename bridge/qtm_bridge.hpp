@@ -14,6 +14,7 @@
 #include <functional>
 #include <string>
 
+#include "qtm.hpp"
 #include "sender.hpp"
 #include "stream/transport.hpp"
 
@@ -21,7 +22,7 @@ namespace kinespec::bridge {
 
 struct QtmBridgeConfig {
   std::string host = "127.0.0.1";
-  std::uint16_t port = 22223;
+  std::uint16_t port = qtm::kDefaultPort;
   std::string id_prefix;     ///< stream id = prefix + skeleton name (invalid characters -> '_')
   double body_height_m = 0;  ///< 0: estimated per skeleton from its first frame
   double status_interval_s = 1;
