@@ -37,7 +37,7 @@ struct Fixture {
     quat.resize(clip.clip.frames);
     km::Pose pose;
     for (std::size_t f = 0; f < clip.clip.frames; ++f)
-      km::world_frame(clip.clip, f, pose, pos[f], quat[f]);
+      km::world_frame(clip, f, pose, pos[f], quat[f]);
   }
   std::string description(int p) const {
     ks::StreamInfo info = ks::describe_clip(clip, std::string(1, 'p').append(std::to_string(p)),

@@ -238,7 +238,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::vector<std::array<float, 4>> quat(frames);
   {
     km::Pose pose;
-    for (std::size_t f = 0; f < frames; ++f) km::world_frame(clip.clip, f, pose, pos[f], quat[f]);
+    for (std::size_t f = 0; f < frames; ++f) km::world_frame(clip, f, pose, pos[f], quat[f]);
   }
   std::vector<std::string> descs(static_cast<std::size_t>(n)), ids(static_cast<std::size_t>(n));
   for (int p = 0; p < n; ++p) {

@@ -7,8 +7,22 @@
 namespace kinespec::dsp {
 
 namespace {
-constexpr std::array<std::string_view, kEmbeddingParts> kNames = {"features", "posture_mean",
-                                                                  "posture_std", "joint_speed"};
+constexpr std::array<std::string_view, kEmbeddingParts> kNames = {
+    "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs"};
+}
+
+void segment_directions(std::span<const double> coords, std::span<double> out) noexcept {
+  for (std::size_t s = 0; s < kSegments; ++s) {
+    const auto [from, to] = kSegmentJoints[s];
+    double d[3], n2 = 0;
+    for (std::size_t a = 0; a < 3; ++a) {
+      const double p0 = from < 0 ? 0.0 : coords[3 * std::size_t(from) + a];
+      d[a] = coords[3 * std::size_t(to) + a] - p0;
+      n2 += d[a] * d[a];
+    }
+    const double inv = n2 > 0 ? 1.0 / std::sqrt(n2) : 0.0;
+    for (std::size_t a = 0; a < 3; ++a) out[3 * s + a] = d[a] * inv;
+  }
 }
 
 std::string_view to_string(EmbeddingPart p) noexcept { return kNames[std::size_t(p)]; }
@@ -17,7 +31,8 @@ EmbeddingPart parse_embedding_part(std::string_view s) {
   for (std::size_t i = 0; i < kNames.size(); ++i)
     if (s == kNames[i]) return EmbeddingPart(i);
   throw std::invalid_argument("embedding part '" + std::string(s) +
-                              "' is not one of features, posture_mean, posture_std, joint_speed");
+                              "' is not one of features, posture_mean, posture_std, joint_speed, "
+                              "segment_dirs");
 }
 
 std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list) {
@@ -68,6 +83,10 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
     for (std::size_t j = 0; j < kMajorJoints; ++j)
       v[j] = 0.5 * std::log(std::max(mean[kFeatureChannels + j], 1e-12));
   }
+  if (mask[EmbeddingPart::segment_dirs])
+    std::copy(mean.begin() + std::ptrdiff_t(kSegmentSampleOffset),
+              mean.begin() + std::ptrdiff_t(kSegmentSampleOffset + 3 * kSegments),
+              out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::segment_dirs).offset));
 }
 
 std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts) {

@@ -3,6 +3,7 @@ add_library(kinespec_mocap
   bvh.cpp
   feature_input.cpp
   profile.cpp
+  skeleton_map.cpp
   skeleton.cpp
 )
 add_library(kinespec::mocap ALIAS kinespec_mocap)

@@ -1,5 +1,7 @@
 #include "profile.hpp"
 
+#include "skeleton_map.hpp"
+
 #include <algorithm>
 #include <fstream>
 #include <limits>
@@ -95,26 +97,43 @@ std::optional<ResolvedProfile> resolve(const SkeletonProfile& p,
   return r;
 }
 
-ResolvedProfile detect_profile(const std::vector<std::string>& names) {
-  std::string best;
+ResolvedProfile detect_profile(const std::vector<std::string>& names,
+                               const std::vector<int>& parents,
+                               const std::vector<Eigen::Vector3d>* pose) {
+  std::string best, tried;
   std::size_t best_missing = std::numeric_limits<std::size_t>::max();
   std::vector<std::string> best_list;
   for (const auto& p : builtin_profiles()) {
     if (auto r = resolve(p, names)) return *r;
     const auto m = missing(p, names);
+    tried += (tried.empty() ? "" : ", ") + p.name;
     if (m.size() < best_missing) {
       best_missing = m.size();
       best = p.name;
       best_list = m;
     }
   }
-  std::string msg =
-      "skeleton matches no built-in profile (cmu-asf, cgspeed-mb, cgspeed-daz, smpl); "
-      "closest is " +
-      best + ", which needs joints";
+  std::string msg = "skeleton matches no built-in profile (" + tried + "); closest is " + best +
+                    ", which needs joints";
   for (const auto& n : best_list) msg += " " + n;
+  if (!parents.empty()) {
+    const SkeletonMapping m = map_skeleton(names, parents, pose);
+    if (m.ok())
+      if (auto r = resolve(m.profile, names)) return *r;
+    msg += "; the automatic mapping is not sure of";
+    for (const auto& u : m.unsure) msg += " [" + u + "]";
+    msg += " (see `kinespec profile CLIP`)";
+  }
   msg += "; give a mapping file with --profile FILE";
   throw std::runtime_error(msg);
+}
+
+ResolvedProfile detect_profile(const Skeleton& sk, const double* frame) {
+  Pose rest;
+  forward_kinematics(sk, frame, rest);
+  std::vector<int> parents;
+  for (const auto& j : sk.joints) parents.push_back(j.parent);
+  return detect_profile(joint_names(sk), parents, &rest.positions);
 }
 
 SkeletonProfile read_profile_file(const std::string& path) {
@@ -155,6 +174,41 @@ std::vector<std::string> joint_names(const Skeleton& sk) {
   std::vector<std::string> n;
   for (const auto& j : sk.joints) n.push_back(j.name);
   return n;
+}
+
+namespace {
+// The length of the path from `from` down to its descendant `to`: their rest translations.
+double path_length(const Skeleton& sk, int from, int to) {
+  double len = 0;
+  for (int j = to; j >= 0 && j != from; j = sk.joints[std::size_t(j)].parent)
+    len += sk.joints[std::size_t(j)].offset.norm();
+  return len;
+}
+// The head's own length: its End Site, or where it has none of any length (the SMPL-like
+// skeleton's zero End Site; eyes as the head's children), the head joint's offset from its parent.
+double crown(const Skeleton& sk, int head) {
+  for (const auto& j : sk.joints)
+    if (j.end_site && j.parent == head && j.offset.norm() > 0) return j.offset.norm();
+  return sk.joints[std::size_t(head)].offset.norm();
+}
+}  // namespace
+
+double body_height(const Skeleton& sk, const ResolvedProfile& p) {
+  const int ankle[2] = {p.major[10], p.major[11]}, hip[2] = {p.left_hip, p.right_hip};
+  const double leg =
+      0.5 * (path_length(sk, hip[0], ankle[0]) + path_length(sk, hip[1], ankle[1]));
+  Pose rest;  // the rest pose: only relative places within the pelvis are read from it
+  forward_kinematics(sk, nullptr, rest);
+  const auto at = [&](int j) { return rest.positions[std::size_t(j)]; };
+  const Eigen::Vector3d up = at(p.spine) - at(p.pelvis);
+  double drop = 0;
+  if (up.norm() > 0) {
+    const Eigen::Vector3d mid_hip = 0.5 * (at(hip[0]) + at(hip[1]));
+    drop = std::max(0.0, -(mid_hip - at(p.pelvis)).dot(up.normalized()));
+  }
+  const int neck = p.major[14], head = p.major[15];
+  const double trunk = path_length(sk, p.pelvis, neck) + path_length(sk, neck, head);
+  return leg + drop + trunk + crown(sk, head);
 }
 
 double neutral_height(const Skeleton& sk, int up_axis) {

@@ -37,15 +37,35 @@ struct ResolvedProfile {
 [[nodiscard]] std::optional<ResolvedProfile> resolve(const SkeletonProfile& p,
                                                      const std::vector<std::string>& joint_names);
 
-/// The first built-in profile whose every joint exists. Throws std::runtime_error listing the
-/// profiles tried and, for the closest one, the missing joints.
-[[nodiscard]] ResolvedProfile detect_profile(const std::vector<std::string>& joint_names);
+/// The first built-in profile whose every joint exists; else, given the parents, the mapping
+/// map_skeleton() finds by itself (skeleton_map.hpp; `pose`, one position per joint, enables its
+/// topology fallback). Throws std::runtime_error naming the closest built-in profile's missing
+/// joints and the roles the automatic mapping was not sure of.
+[[nodiscard]] ResolvedProfile detect_profile(const std::vector<std::string>& joint_names,
+                                             const std::vector<int>& parents = {},
+                                             const std::vector<Eigen::Vector3d>* pose = nullptr);
+/// detect_profile for a skeleton, with one frame's channel values (or the neutral pose if null)
+/// as the pose: a frame shows the body as it stands, where a rest pose may not (bandai-1's lies
+/// along +X).
+[[nodiscard]] ResolvedProfile detect_profile(const Skeleton& sk, const double* frame = nullptr);
 
 /// Reads a mapping file: one `ROLE JOINT` pair per line ('#' comments), every role once.
 /// Throws std::runtime_error "FILE:LINE: ...".
 [[nodiscard]] SkeletonProfile read_profile_file(const std::string& path);
 
 [[nodiscard]] std::vector<std::string> joint_names(const Skeleton& sk);
+
+/// The standing height of a skeleton from its segment lengths, whatever pose its channels
+/// zero mean (a T-pose, an A-pose, bones along +X): with a segment's length that of a joint's
+/// rest translation (its OFFSET), summed along the hierarchy,
+///   H = leg + drop + trunk + crown
+/// leg = hip to ankle (mean of the sides), drop = how far the mid-hip lies below the pelvis
+/// along the pelvis-to-spine direction, trunk = pelvis to neck to head, crown = the head's own
+/// length (its End Site, or where it has none of any length, the head joint's offset from its
+/// parent, as neutral_height does). No term for the ankle's height above the sole: on the
+/// skeletons of ../shared/cmu the chains' curvature makes up for it, and H lies within 2% of
+/// their rest-pose extent (neutral_height; tested). 0 for a skeleton without length.
+[[nodiscard]] double body_height(const Skeleton& sk, const ResolvedProfile& profile);
 
 /// Standing height in the neutral pose (every channel zero): the extent of all joints, End
 /// Sites included, along the up axis (Y for every file here). Where the highest point is an End

@@ -47,15 +47,20 @@ void forward_kinematics(const Skeleton& sk, const double* values, Pose& pose) {
     for (Channel c : j.channels) {
       const double v = values ? values[k] : 0.0;
       ++k;
+      // the neutral pose: rotations zero, translations the OFFSETs (a 6-channel joint's
+      // position channels at zero would put every joint on its parent)
+      if (!values && (c == Channel::x_position || c == Channel::y_position ||
+                      c == Channel::z_position))
+        continue;
       switch (c) {
         case Channel::x_position:
-          t.x() += v;
+          t.x() = v;
           break;
         case Channel::y_position:
-          t.y() += v;
+          t.y() = v;
           break;
         case Channel::z_position:
-          t.z() += v;
+          t.z() = v;
           break;
         case Channel::x_rotation:
           r = r * axis_rotation(0, v);

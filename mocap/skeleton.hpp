@@ -14,11 +14,14 @@ namespace kinespec::mocap {
 enum class Channel { x_position, y_position, z_position, x_rotation, y_rotation, z_rotation };
 
 /// One joint. Its world transform is
-///   R_j = R_parent * pre * Rot(channels),   p_j = p_parent + R_parent * (offset + T(channels))
+///   R_j = R_parent * pre * Rot(channels),   p_j = p_parent + R_parent * t
 /// where Rot multiplies the elementary rotations in the order the channels are listed
-/// (BVH `Zrotation Xrotation Yrotation` -> Rz * Rx * Ry) and T is the sum of the position
-/// channels. `pre` is the identity for BVH; for ASF it carries the bone's `axis` frame
-/// (C_parent^-1 * C_bone). The root's parent transform is the identity.
+/// (BVH `Zrotation Xrotation Yrotation` -> Rz * Rx * Ry) and t is the joint's translation: its
+/// offset, with each axis that has a position channel replaced by that channel's value (as
+/// Blender's BVH importer and MotionBuilder read them: a 6-channel joint's position channels are
+/// its translation in place of the OFFSET, for the root and every other joint; for ASF the
+/// root's tx/ty/tz are its place). `pre` is the identity for BVH; for ASF it carries the bone's
+/// `axis` frame (C_parent^-1 * C_bone). The root's parent transform is the identity.
 struct Joint {
   std::string name;
   int parent = -1;  ///< index of the parent joint, -1 for the root; parents precede children
@@ -54,8 +57,9 @@ struct Pose {
   std::vector<Eigen::Matrix3d> rotations;
 };
 
-/// Forward kinematics of frame `frame` (or of the neutral pose, all channels zero, if `values`
-/// is empty). Reuses `pose`'s storage.
+/// Forward kinematics of one frame's channel values, or of the neutral pose if `values` is null:
+/// rotations zero and every joint at its OFFSET (the rest pose a BVH file's hierarchy draws).
+/// Reuses `pose`'s storage.
 void forward_kinematics(const Skeleton& sk, const double* values, Pose& pose);
 
 /// The elementary rotation about an axis by `degrees`.

@@ -96,6 +96,9 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
       sample_[dsp::kFeatureChannels + j] = sj * inv_dt2;
       s += sj;
     }
+    if (parts_[dsp::EmbeddingPart::segment_dirs])
+      dsp::segment_directions(filtered_, std::span<double>(sample_).subspan(
+                                             dsp::kSegmentSampleOffset, 3 * dsp::kSegments));
     posture_.push(sample_);
     const double v = std::sqrt(s) / dt_s_;
     if (count_ == window_)

@@ -23,8 +23,12 @@ StreamInfo describe_clip(const mocap::LoadedClip& lc, const std::string& id,
   s.up_axis = wire::UP_Y;
   s.rate_hz = lc.clip.rate_hz();
   s.source = lc.clip.source;
-  s.body_height = mocap::neutral_height(lc.clip.skeleton);
+  s.body_height = lc.body_height;
   s.skeleton_profile = lc.profile.name;
+  // the mapping itself: a --profile file's or an automatic one, which the node cannot redo
+  const auto& pr = lc.profile;
+  s.profile_joints.assign(pr.major.begin(), pr.major.end());
+  s.profile_joints.insert(s.profile_joints.end(), {pr.pelvis, pr.left_hip, pr.right_hip, pr.spine});
   return s;
 }
 
@@ -44,7 +48,7 @@ class ClipTrack final : public Track {
     std::vector<float> xyz;
     std::array<float, 4> q{};
     for (std::size_t f = 0; f < frames_; ++f) {
-      mocap::world_frame(lc.clip, f, pose, xyz, q);
+      mocap::world_frame(lc, f, pose, xyz, q);
       positions_.insert(positions_.end(), xyz.begin(), xyz.end());
       orientations_.push_back(q);
     }

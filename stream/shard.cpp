@@ -51,12 +51,25 @@ struct Shard::StreamState {
 
 namespace {
 
+// The sender's mapping if it sent one (checked by from_wire), else the built-in profile it
+// names, else the one detect_profile finds (built-ins, then the automatic mapping).
 std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
+  if (info.profile_joints.size() == kProfileRoles) {
+    mocap::ResolvedProfile r;
+    r.name = info.skeleton_profile.empty() ? "sender" : info.skeleton_profile;
+    const auto& j = info.profile_joints;
+    std::copy(j.begin(), j.begin() + dsp::kMajorJoints, r.major.begin());
+    r.pelvis = j[16];
+    r.left_hip = j[17];
+    r.right_hip = j[18];
+    r.spine = j[19];
+    return r;
+  }
   for (const auto& p : mocap::builtin_profiles())
     if (p.name == info.skeleton_profile)
       if (auto r = mocap::resolve(p, info.joint_names)) return r;
   try {
-    return mocap::detect_profile(info.joint_names);
+    return mocap::detect_profile(info.joint_names, info.parents);
   } catch (const std::exception&) {
     return std::nullopt;
   }

@@ -19,7 +19,7 @@ PipelineOutput ClipWindow::output() const noexcept {
 
 std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineSettings& settings,
                                     AnalyzerCache& analyzers) {
-  PerformerPipeline pipe(settings, lc.clip.rate_hz(), mocap::neutral_height(lc.clip.skeleton),
+  PerformerPipeline pipe(settings, lc.clip.rate_hz(), lc.body_height,
                          lc.profile);
   const auto analyzer = analyzers.get(pipe.window_length(), pipe.dt_s());
   std::vector<ClipWindow> out;
@@ -27,7 +27,7 @@ std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineS
   std::vector<float> xyz;
   std::array<float, 4> quat{};
   for (std::size_t f = 0; f < lc.clip.frames; ++f) {
-    mocap::world_frame(lc.clip, f, pose, xyz, quat);
+    mocap::world_frame(lc, f, pose, xyz, quat);
     const auto o = pipe.push(xyz, quat.data(), 0, *analyzer);
     if (!o.update) continue;
     ClipWindow w;

@@ -103,6 +103,15 @@ std::optional<StreamInfo> from_wire(const wire::StreamDescription& d, std::strin
   s.source = d.source();
   s.body_height = d.body_height();
   s.skeleton_profile = d.skeleton_profile();
+  if (d.profile_joints_size() != 0 && d.profile_joints_size() != int(kProfileRoles))
+    return fail("stream " + d.stream_id() + ": " + std::to_string(d.profile_joints_size()) +
+                " profile_joints (need 0 or " + std::to_string(kProfileRoles) + ")");
+  for (int j : d.profile_joints()) {
+    if (j < 0 || j >= n)
+      return fail("stream " + d.stream_id() + ": profile joint " + std::to_string(j) +
+                  " is not a joint (0.." + std::to_string(n - 1) + ")");
+    s.profile_joints.push_back(j);
+  }
   return s;
 }
 
@@ -118,6 +127,7 @@ void to_wire(const StreamInfo& s, wire::StreamDescription* d) {
   d->set_source(s.source);
   d->set_body_height(s.body_height);
   d->set_skeleton_profile(s.skeleton_profile);
+  for (int j : s.profile_joints) d->add_profile_joints(j);
 }
 
 void to_wire(const FrameData& f, wire::SkeletonFrame* out) {

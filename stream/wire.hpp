@@ -20,6 +20,8 @@ namespace kinespec::stream {
 inline constexpr std::size_t kMaxMessageBytes = 65000;
 /// Largest skeleton a description may declare.
 inline constexpr std::size_t kMaxJoints = 512;
+/// A description's profile_joints: one joint per role of a --profile file.
+inline constexpr std::size_t kProfileRoles = 20;
 
 /// Why an incoming message was dropped. Counted per reason by the node and the recorder.
 enum class DropReason : int {
@@ -58,6 +60,7 @@ struct StreamInfo {
   std::string source;
   double body_height = 0;
   std::string skeleton_profile;
+  std::vector<int> profile_joints;  ///< empty, or a joint index per profile role (20)
   bool operator==(const StreamInfo&) const = default;
 };
 
@@ -65,7 +68,7 @@ struct StreamInfo {
 
 /// Checks and converts a description: stream id, 1..kMaxJoints joints with unique names,
 /// parents in -1..i-1 (parents precede children, so no cycles), rate in (0, 10000], body height
-/// finite and > 0. On failure returns std::nullopt and sets `why`.
+/// finite and > 0, profile_joints empty or 20 joint indices. On failure returns std::nullopt and sets `why`.
 [[nodiscard]] std::optional<StreamInfo> from_wire(const wire::StreamDescription& d,
                                                   std::string* why = nullptr);
 void to_wire(const StreamInfo& info, wire::StreamDescription* out);

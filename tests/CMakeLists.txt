@@ -13,9 +13,11 @@ add_test(NAME cli_dsp COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli
          $<TARGET_FILE:kinespec>)
 
 get_filename_component(KINESPEC_DEFAULT_CMU_DIR "${CMAKE_SOURCE_DIR}/../shared/cmu" ABSOLUTE)
-add_executable(mocap_tests mocap_test.cpp)
+get_filename_component(KINESPEC_DEFAULT_BANDAI_DIR "${CMAKE_SOURCE_DIR}/../shared/bandai-1" ABSOLUTE)
+add_executable(mocap_tests mocap_test.cpp skeleton_map_test.cpp)
 target_link_libraries(mocap_tests PRIVATE kinespec::mocap GTest::gtest_main)
-target_compile_definitions(mocap_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")
+target_compile_definitions(mocap_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
+  KINESPEC_DEFAULT_BANDAI_DIR="${KINESPEC_DEFAULT_BANDAI_DIR}")
 gtest_discover_tests(mocap_tests DISCOVERY_TIMEOUT 60)
 
 add_test(NAME mocap_fk COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/mocap_fk_test.py

@@ -81,7 +81,9 @@ TEST(Embedding, PartsParseAndIndex) {
   EXPECT_EQ(idx[0], 50);  // posture_std starts after q1, qc and the 48 means
   EXPECT_EQ(idx[48], 0);
   EXPECT_EQ(kd::to_string(parts), "posture_std,features");
-  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::joint_speed).offset + 16, kd::kEmbeddingDims);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::joint_speed).offset + 16,
+            kd::part_range(kd::EmbeddingPart::segment_dirs).offset);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::segment_dirs).offset + 39, kd::kEmbeddingDims);
   EXPECT_THROW((void)kd::parse_embedding_parts("features,features"), std::invalid_argument);
   EXPECT_THROW((void)kd::parse_embedding_parts("posture"), std::invalid_argument);
   EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);

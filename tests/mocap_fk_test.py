@@ -1,10 +1,12 @@
 #!/usr/bin/python3
 """Forward kinematics of `kinespec positions` against an independent numpy implementation, on
-real clips of every format in ../shared/cmu (KINESPEC_CMU_DIR overrides the path).
+real clips of every format in ../shared/cmu (KINESPEC_CMU_DIR overrides the path) and of
+../shared/bandai-1 (KINESPEC_BANDAI_DIR), whose every joint has 6 channels.
 
 The parsers and the kinematics below are written from the format descriptions, separately from
 the C++ readers: BVH (R = product of channel rotations in listed order, p = p_parent + R_parent
-(offset + translation channels)) and Acclaim ASF/AMC (C = axis rotation, bone tip = start +
+t, t = the offset with each axis that has a position channel replaced by that channel, as
+Blender's importer and MotionBuilder read it) and Acclaim ASF/AMC (C = axis rotation, bone tip = start +
 R_parent C_parent^-1 C M C^-1 d, joints at bone starts). Tolerance: 1e-9 absolute on positions
 in file units (the clips span 1..200 units).
 
@@ -20,6 +22,8 @@ import numpy as np
 KINESPEC = None
 CMU = os.environ.get("KINESPEC_CMU_DIR",
                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "cmu"))
+BANDAI = os.environ.get("KINESPEC_BANDAI_DIR",
+                        os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bandai-1"))
 
 
 def rot(axis, deg):
@@ -76,7 +80,7 @@ def bvh_positions(path, frames):
                 v = data[f, k]
                 k += 1
                 if c.endswith("position"):
-                    t["XYZ".index(c[0])] += v
+                    t["XYZ".index(c[0])] = v
                 else:
                     r = r @ rot(c[0], v)
             if parent < 0:
@@ -210,6 +214,19 @@ class ForwardKinematics(unittest.TestCase):
                 mine = kinespec_positions(path, 0, 101)
                 mine = {f: mine[f] for f in frames}
                 self.compare(mine, bvh_positions(path, frames), match_by_name=False)
+
+    def test_bvh_six_channel_joints(self):
+        # bandai-1: every joint has position channels (holding its offset; the Hips' its place)
+        for name in ("dataset-1_walk_normal_001.bvh", "dataset-1_run_old_001.bvh", "dataset-1_bow_giant_001.bvh"):
+            path = os.path.join(BANDAI, "data", name)
+            with self.subTest(name):
+                frames = [0, 1, 17, 40]
+                mine = kinespec_positions(path, 0, 41)
+                mine = {f: mine[f] for f in frames}
+                self.compare(mine, bvh_positions(path, frames), match_by_name=False)
+                # bones have their own length (the reader once added the channels to the offset)
+                spine = dict(mine[0])
+                self.assertAlmostEqual(np.linalg.norm(spine["Spine"] - spine["Hips"]), 15.7357, places=3)
 
     def test_asf_amc(self):
         for asf, amc in (("walk/35.asf", "walk/35_01.amc"), ("salsa/60.asf", "salsa/60_01.amc")):

@@ -77,15 +77,50 @@ TEST(Bvh, SmallFileByHand) {
   EXPECT_EQ(c.frames, 2u);
   EXPECT_NEAR(c.frame_time_s, 0.0083333, 1e-15);
   km::Pose pose;
+  // A position channel is the joint's translation on its axis in place of the OFFSET's (as
+  // Blender and MotionBuilder read it): Arm's Xposition 0 puts it at x = 0, not at the offset 1.
   km::forward_kinematics(c.skeleton, c.values.data(), pose);
-  EXPECT_TRUE(pose.positions[2].isApprox(Eigen::Vector3d(1, 2, 0)));
+  EXPECT_NEAR((pose.positions[1] - Eigen::Vector3d(0, 0, 0)).norm(), 0, 1e-12);
+  EXPECT_NEAR((pose.positions[2] - Eigen::Vector3d(0, 2, 0)).norm(), 0, 1e-12);
   km::forward_kinematics(c.skeleton, c.values.data() + 10, pose);
-  // Root at (1,2,3) rotated 90 deg about Z (its third channel). Arm offset (1,0,0) + Xposition
-  // 0.5 -> (1.5,0,0) in the root frame -> (0,1.5,0) in the world. Arm rotates 90 deg about Z:
-  // its End Site (0,2,0) -> (-2,0,0) in the root frame -> (0,-2,0) in the world.
+  // Root at (1,2,3) rotated 90 deg about Z (its third channel). Arm's translation: Xposition
+  // 0.5 in place of the offset's 1 -> (0.5,0,0) in the root frame -> (0,0.5,0) in the world.
+  // Arm rotates 90 deg about Z: its End Site (0,2,0) -> (-2,0,0) in the root frame -> (0,-2,0)
+  // in the world.
   EXPECT_TRUE(pose.positions[0].isApprox(Eigen::Vector3d(1, 2, 3)));
-  EXPECT_NEAR((pose.positions[1] - Eigen::Vector3d(1, 3.5, 3)).norm(), 0, 1e-12);
-  EXPECT_NEAR((pose.positions[2] - Eigen::Vector3d(1, 1.5, 3)).norm(), 0, 1e-12);
+  EXPECT_NEAR((pose.positions[1] - Eigen::Vector3d(1, 2.5, 3)).norm(), 0, 1e-12);
+  EXPECT_NEAR((pose.positions[2] - Eigen::Vector3d(1, 0.5, 3)).norm(), 0, 1e-12);
+  // The neutral pose: rotations zero, every joint at its OFFSET.
+  km::forward_kinematics(c.skeleton, nullptr, pose);
+  EXPECT_NEAR((pose.positions[2] - Eigen::Vector3d(1, 2, 0)).norm(), 0, 1e-12);
+}
+
+// A file whose 6-channel joints carry their offsets in their position channels (bandai-1's
+// form) gives exactly the positions of its 3-channel form.
+TEST(Bvh, PositionChannelsEqualToOffsetsGiveTheThreeChannelForm) {
+  const std::string three =
+      "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation "
+      "Xrotation Yrotation\nJOINT Spine\n{\nOFFSET 0.5 10 -1\nCHANNELS 3 Zrotation Xrotation "
+      "Yrotation\nJOINT Head\n{\nOFFSET 0 7 2\nCHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n"
+      "{\nOFFSET 0 3 0\n}\n}\n}\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n"
+      "4 90 -2 10 20 30 -15 5 40 7 8 9\n-3 91 1 0 45 -60 33 -12 4 70 1 2\n";
+  const std::string six =
+      "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation "
+      "Xrotation Yrotation\nJOINT Spine\n{\nOFFSET 0.5 10 -1\nCHANNELS 6 Xposition Yposition "
+      "Zposition Zrotation Xrotation Yrotation\nJOINT Head\n{\nOFFSET 0 7 2\nCHANNELS 6 Xposition "
+      "Yposition Zposition Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 3 0\n}\n}\n}\n}\n"
+      "MOTION\nFrames: 2\nFrame Time: 0.0333333\n"
+      "4 90 -2 10 20 30 0.5 10 -1 -15 5 40 0 7 2 7 8 9\n-3 91 1 0 45 -60 0.5 10 -1 33 -12 4 0 7 2 70 1 2\n";
+  const km::Clip a = km::parse_bvh(three, "three.bvh"), b = km::parse_bvh(six, "six.bvh");
+  km::Pose pa, pb;
+  for (std::size_t f = 0; f < 2; ++f) {
+    km::forward_kinematics(a.skeleton, a.values.data() + f * 12, pa);
+    km::forward_kinematics(b.skeleton, b.values.data() + f * 18, pb);
+    for (std::size_t j = 0; j < 4; ++j) EXPECT_EQ(pa.positions[j], pb.positions[j]) << f << " " << j;
+  }
+  // the neutral pose of both is the hierarchy's: 0.5 + 10 + 7 + 3 up
+  km::forward_kinematics(b.skeleton, nullptr, pb);
+  EXPECT_NEAR((pb.positions[3] - Eigen::Vector3d(0.5, 20, 1)).norm(), 0, 1e-12);
 }
 
 TEST(Bvh, CorruptedCopiesGiveClearErrors) {
@@ -255,7 +290,7 @@ TEST(Features, SameClipTwoSkeletonsAgree) {
   kinespec::dsp::OfflineFilterSpec f;
   auto q = [&](const std::string& rel) {
     const auto lc = km::load_clip(cmu_dir() + "/" + rel);
-    const auto in = km::feature_input(lc.clip, lc.profile, km::PelvisOrientation::root_joint);
+    const auto in = km::feature_input(lc, km::PelvisOrientation::root_joint);
     return kinespec::dsp::clip_spectrum(in.channels, kinespec::dsp::kFeatureChannels, in.rate_hz, f)
         .features({});
   };

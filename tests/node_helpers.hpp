@@ -71,7 +71,7 @@ inline SentClip sent_clip(const std::string& path, const std::string& id, std::u
   std::vector<float> xyz;
   std::array<float, 4> q{};
   for (std::size_t f = 0; f < lc.clip.frames; ++f) {
-    km::world_frame(lc.clip, f, pose, xyz, q);
+    km::world_frame(lc, f, pose, xyz, q);
     s.positions.push_back(xyz);
     s.quats.push_back(q);
   }

@@ -857,6 +857,19 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
         }
       ref[2 + 2 * nc + j] = 0.5 * std::log(ms / double(m));
     }
+    // the segments' mean unit directions (pelvis -> knee, neck -> head, ...)
+    const std::size_t so = kd::part_range(kd::EmbeddingPart::segment_dirs).offset;
+    for (std::size_t g = 0; g < kd::kSegments; ++g) {
+      const auto [from, to] = kd::kSegmentJoints[g];
+      for (std::size_t t = f + 1 - m; t <= f; ++t) {
+        double d[3], n2 = 0;
+        for (std::size_t a = 0; a < 3; ++a) {
+          d[a] = ch[3 * std::size_t(to) + a][t] - (from < 0 ? 0.0 : ch[3 * std::size_t(from) + a][t]);
+          n2 += d[a] * d[a];
+        }
+        for (std::size_t a = 0; a < 3; ++a) ref[so + 3 * g + a] += d[a] / std::sqrt(n2) / double(m);
+      }
+    }
     for (std::size_t d = 2; d < kd::kEmbeddingDims; ++d) {
       const double e = std::abs(out.embedding[d] - ref[d]) / std::max(1.0, std::abs(ref[d]));
       worst = std::max(worst, e);

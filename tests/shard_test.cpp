@@ -98,7 +98,11 @@ TEST(Shard, DescriptionsThatCannotBeServedAreRefused) {
   ShardRig rig;
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "odd", 1);
   ks::StreamInfo unknown = c.info;
-  for (auto& n : unknown.joint_names) n = "j_" + n;  // no profile knows these names
+  // names no profile knows and that say nothing (the automatic mapping, without a pose, cannot
+  // read the topology either)
+  for (std::size_t i = 0; i < unknown.joint_names.size(); ++i)
+    unknown.joint_names[i] = "j" + std::to_string(i);
+  unknown.profile_joints.clear();
   unknown.skeleton_profile.clear();
   rig.ingest(description(unknown));
   EXPECT_EQ(rig.drops(ks::DropReason::bad_description), 1u);

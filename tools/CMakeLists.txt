@@ -5,6 +5,7 @@ add_executable(kinespec
   cmd_spectrum.cpp
   cmd_features.cpp
   cmd_positions.cpp
+  cmd_profile.cpp
   cmd_replay.cpp
   cmd_record.cpp
   cmd_keygen.cpp

@@ -47,7 +47,7 @@ int cmd_features(cli::Args& args) {
     try {
       const ClipArg ca = parse_clip_arg(arg);
       const auto lc = mocap::load_clip(ca.path, clip_rate_hz(ca, co.rate_hz), co.profile_file);
-      const auto in = mocap::feature_input(lc.clip, lc.profile, co.pelvis);
+      const auto in = mocap::feature_input(lc, co.pelvis);
       const auto cs =
           dsp::clip_spectrum(in.channels, dsp::kFeatureChannels, in.rate_hz, oo.filter, !no_trim);
       const auto f = cs.features(oo.weights);

@@ -26,13 +26,16 @@ int cmd_positions(cli::Args& args) {
   if (pos.size() != 1) throw cli::UsageError("expected one clip");
   const mocap::Clip clip = mocap::read_clip(pos[0], rate);
   std::string profile = "none";
+  double height = mocap::neutral_height(clip.skeleton);  // without a profile: the rest extent
   try {
-    profile = mocap::detect_profile(mocap::joint_names(clip.skeleton)).name;
+    const auto lc = mocap::load_clip(pos[0], rate, args.value_or("profile", ""));
+    profile = lc.profile.name;
+    height = lc.body_height;
   } catch (const std::exception&) {
   }
   std::printf("# clip %s format %s frames %zu rate_hz %.17g profile %s body_height %.17g\n",
               pos[0].c_str(), clip.format.c_str(), clip.frames, clip.rate_hz(), profile.c_str(),
-              mocap::neutral_height(clip.skeleton));
+              height);
   if (first < 0 || std::size_t(first) >= clip.frames) throw cli::UsageError("--first out of range");
   const std::size_t end =
       count < 0 ? clip.frames : std::min(clip.frames, std::size_t(first + count));

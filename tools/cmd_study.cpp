@@ -296,7 +296,7 @@ void read_clip(ClipData& c, const StudyOptions& o) {
                                  " Hz must be > 0");
       lc.clip.frame_time_s = 1.0 / *c.meta.rate_hz;
     }
-    auto in = mocap::feature_input(lc.clip, lc.profile, o.pelvis);
+    auto in = mocap::feature_input(lc, o.pelvis);
     c.skeleton = lc.profile.name;
     c.format = lc.clip.format;
     c.rate_hz = in.rate_hz;

@@ -33,6 +33,7 @@ int cmd_subscribe(cli::Args& args);
 int cmd_study(cli::Args& args);
 int cmd_keygen(cli::Args& args);
 int cmd_bridge(cli::Args& args);
+int cmd_profile(cli::Args& args);
 
 /// Each subcommand's --help text.
 extern const std::string kDashboardUsage;
@@ -50,6 +51,7 @@ extern const std::string kSubscribeUsage;
 extern const std::string kTrainUsage;
 extern const std::string kStudyUsage;
 extern const std::string kBridgeUsage;
+extern const std::string kProfileUsage;
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

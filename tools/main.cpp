@@ -44,6 +44,8 @@ const std::vector<Command>& commands() {
        &kFeaturesUsage},
       {"positions", "world joint positions of a clip (forward kinematics)", cmd_positions,
        &kPositionsUsage},
+      {"profile", "the skeleton mapping found for a clip, and why, as a --profile file",
+       cmd_profile, &kProfileUsage},
       {"bridge", "a capture system's live skeletons (Qualisys QTM, OptiTrack NatNet) as streams",
        cmd_bridge, &kBridgeUsage},
       {"replay", "stream clips / recordings as if live (UDP or ZeroMQ)", cmd_replay, &kReplayUsage},

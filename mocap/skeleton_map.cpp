@@ -1,0 +1,581 @@
+#include "skeleton_map.hpp"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cctype>
+#include <map>
+#include <set>
+
+namespace kinespec::mocap {
+
+const std::vector<std::string>& profile_roles() {
+  static const std::vector<std::string> roles = [] {
+    std::vector<std::string> r(dsp::kMajorJointNames.begin(), dsp::kMajorJointNames.end());
+    r.insert(r.end(), {"pelvis", "left_hip", "right_hip", "spine"});
+    return r;
+  }();
+  return roles;
+}
+
+namespace {
+
+// What a name says about a joint, once split into words.
+enum class Part {
+  none, pelvis, root, spine, neck, head, collar, shoulder_weak, upper_arm, forearm, hand,
+  finger, upper_leg, lower_leg, foot, toe
+};
+
+struct NameInfo {
+  char side = 0;     // 'L', 'R' or 0
+  std::string key;   // the words but the side and a trailing number, lower case, joined
+  int number = -1;   // a trailing number (Spine1: 1), -1 if none
+  bool end = false;  // an End Site / nub
+  Part part = Part::none;
+};
+
+std::string lower(std::string s) {
+  for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+bool is_sep(char c) { return c == '_' || c == ' ' || c == '.' || c == '-'; }
+
+// Camel case, separators and digit runs: "LeftUpLeg" -> Left Up Leg, "LUArm" -> LU Arm,
+// "Spine1" -> Spine 1, "upperarm.l" -> upperarm l.
+std::vector<std::string> split_words(const std::string& s) {
+  std::vector<std::string> w;
+  std::string cur;
+  auto flush = [&] {
+    if (!cur.empty()) w.push_back(cur);
+    cur.clear();
+  };
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const char c = s[i];
+    if (is_sep(c)) {
+      flush();
+      continue;
+    }
+    const bool digit = std::isdigit(static_cast<unsigned char>(c)) != 0;
+    if (!cur.empty()) {
+      const char p = cur.back();
+      const bool pdigit = std::isdigit(static_cast<unsigned char>(p)) != 0;
+      const bool up = std::isupper(static_cast<unsigned char>(c)) != 0;
+      const bool pup = std::isupper(static_cast<unsigned char>(p)) != 0;
+      const bool next_low =
+          i + 1 < s.size() && std::islower(static_cast<unsigned char>(s[i + 1])) != 0;
+      if (digit != pdigit || (up && !pup) || (up && pup && next_low)) flush();
+    }
+    cur += c;
+  }
+  flush();
+  return w;
+}
+
+Part part_of(const std::string& key) {
+  static const std::map<std::string, Part> table = {
+      {"hips", Part::pelvis},         {"pelvis", Part::pelvis},       {"root", Part::root},
+      {"spine", Part::spine},         {"chest", Part::spine},         {"upperchest", Part::spine},
+      {"abdomen", Part::spine},       {"ab", Part::spine},            {"torso", Part::spine},
+      {"back", Part::spine},          {"lowerback", Part::spine},     {"upperback", Part::spine},
+      {"waist", Part::spine},         {"thorax", Part::spine},        {"neck", Part::neck},
+      {"lowerneck", Part::neck},      {"upperneck", Part::neck},      {"head", Part::head},
+      {"clavicle", Part::collar},     {"collar", Part::collar},       {"shoulder", Part::shoulder_weak},
+      {"upperarm", Part::upper_arm},  {"arm", Part::upper_arm},       {"uparm", Part::upper_arm},
+      {"uarm", Part::upper_arm},      {"humerus", Part::upper_arm},   {"shldr", Part::upper_arm},
+      {"forearm", Part::forearm},     {"lowerarm", Part::forearm},    {"elbow", Part::forearm},
+      {"farm", Part::forearm},        {"radius", Part::forearm},      {"loarm", Part::forearm},
+      {"hand", Part::hand},           {"wrist", Part::hand},          {"handmiddle", Part::finger},
+      {"middle", Part::finger},       {"mid", Part::finger},          {"middlefinger", Part::finger},
+      {"fingers", Part::finger},      {"upleg", Part::upper_leg},     {"upperleg", Part::upper_leg},
+      {"thigh", Part::upper_leg},     {"hip", Part::upper_leg},       {"femur", Part::upper_leg},
+      {"leg", Part::lower_leg},       {"lowerleg", Part::lower_leg},  {"shin", Part::lower_leg},
+      {"calf", Part::lower_leg},      {"knee", Part::lower_leg},      {"tibia", Part::lower_leg},
+      {"loleg", Part::lower_leg},     {"foot", Part::foot},           {"ankle", Part::foot},
+      {"toe", Part::toe},             {"toes", Part::toe},            {"toebase", Part::toe},
+      {"ball", Part::toe},
+  };
+  const auto it = table.find(key);
+  return it == table.end() ? Part::none : it->second;
+}
+
+NameInfo read_name(const std::string& name, std::size_t cut) {
+  NameInfo n;
+  std::vector<std::string> w = split_words(name.substr(cut));
+  std::vector<std::string> lw;
+  for (const auto& x : w) lw.push_back(lower(x));
+  auto drop_back = [&] {
+    w.pop_back();
+    lw.pop_back();
+  };
+  auto drop_front = [&] {
+    w.erase(w.begin());
+    lw.erase(lw.begin());
+  };
+  if (!lw.empty() && (lw.back() == "end" || lw.back() == "nub" || lw.back() == "tip" ||
+                      lw.back() == "site")) {
+    n.end = true;
+    drop_back();
+  }
+  auto side_word = [](const std::string& s) -> char {
+    if (s == "left" || s == "l") return 'L';
+    if (s == "right" || s == "r") return 'R';
+    return 0;
+  };
+  if (!lw.empty() && side_word(lw.front()) && lw.size() > 1) {
+    n.side = side_word(lw.front());
+    drop_front();
+  } else if (!lw.empty() && side_word(lw.back()) && lw.size() > 1) {
+    n.side = side_word(lw.back());
+    drop_back();
+  } else if (!lw.empty() && lw.size() > 1 && w.front().size() == 2 &&
+             (w.front()[0] == 'L' || w.front()[0] == 'R') &&
+             std::isupper(static_cast<unsigned char>(w.front()[1]))) {
+    // Motive's LUArm, LFArm: side and the first letter of the part in one upper-case word
+    n.side = w.front()[0];
+    lw.front() = lw.front().substr(1);
+  } else if (lw.size() == 1 || (lw.size() == 2 && std::isdigit(static_cast<unsigned char>(lw[1][0])))) {
+    // one lower-case word: lhip, rknee, leftarm
+    const std::string& s = lw.front();
+    for (const auto& [prefix, side] :
+         {std::pair<std::string, char>{"left", 'L'}, {"right", 'R'}, {"l", 'L'}, {"r", 'R'}}) {
+      if (s.size() > prefix.size() + 1 && s.compare(0, prefix.size(), prefix) == 0 &&
+          part_of(s.substr(prefix.size())) != Part::none) {
+        n.side = side;
+        lw.front() = s.substr(prefix.size());
+        break;
+      }
+    }
+  }
+  if (!lw.empty() && std::isdigit(static_cast<unsigned char>(lw.back()[0]))) {
+    n.number = std::atoi(lw.back().c_str());
+    lw.pop_back();
+  }
+  for (const auto& x : lw) n.key += x;
+  n.part = part_of(n.key);
+  // a sided "hip" is the thigh's start; an unsided one is the pelvis
+  if (n.part == Part::upper_leg && n.key == "hip" && !n.side) n.part = Part::pelvis;
+  return n;
+}
+
+// The longest prefix all names share, cut back to just after a separator (Motive's
+// "Skeleton 002_"), so that no name is left empty.
+std::size_t shared_prefix(const std::vector<std::string>& names) {
+  if (names.size() < 2) return 0;
+  std::size_t n = names[0].size();
+  for (const auto& s : names) {
+    std::size_t k = 0;
+    while (k < n && k < s.size() && s[k] == names[0][k]) ++k;
+    n = k;
+  }
+  while (n > 0 && !is_sep(names[0][n - 1])) --n;
+  for (const auto& s : names)
+    if (s.size() <= n) return 0;
+  return n;
+}
+
+// A namespace is cut from every name: "mixamorig:LeftArm" -> "LeftArm", "Armature|Hips".
+std::string base_name(const std::string& s) {
+  const auto p = s.find_last_of(":|");
+  return p == std::string::npos ? s : s.substr(p + 1);
+}
+
+class Mapper {
+ public:
+  Mapper(const std::vector<std::string>& names, const std::vector<int>& parents,
+         const std::vector<Eigen::Vector3d>* pose)
+      : names_(names), parents_(parents), pose_(pose), n_(int(names.size())) {
+    std::vector<std::string> bases;
+    for (const auto& s : names) bases.push_back(base_name(s));
+    const std::size_t cut = shared_prefix(bases);
+    for (const auto& b : bases) info_.push_back(read_name(b, cut));
+    children_.resize(std::size_t(n_));
+    for (int i = 0; i < n_; ++i)
+      if (parents_[std::size_t(i)] >= 0) children_[std::size_t(parents_[std::size_t(i)])].push_back(i);
+  }
+
+  SkeletonMapping by_names();
+  SkeletonMapping by_topology();
+  // Where the pose says left lies (up x forward), checked against the mapping's left hip.
+  std::string check_sides(const SkeletonMapping& m) const;
+
+ private:
+  bool ancestor(int a, int j) const {  // a is j or one of its ancestors
+    for (; j >= 0; j = parents_[std::size_t(j)])
+      if (j == a) return true;
+    return false;
+  }
+  bool coincides(int j) const {  // sits on its parent (a zero-length segment)
+    const int p = parents_[std::size_t(j)];
+    return pose_ && p >= 0 && ((*pose_)[std::size_t(j)] - (*pose_)[std::size_t(p)]).norm() <= 1e-9 * scale();
+  }
+  double scale() const {
+    double s = 0;
+    for (const auto& p : *pose_) s = std::max(s, p.norm());
+    return std::max(s, 1e-300);
+  }
+  int end_child(int j) const {
+    for (int c : children_[std::size_t(j)])
+      if (info_[std::size_t(c)].end && !coincides(c)) return c;
+    return -1;
+  }
+  // The candidates of `parts` on `side` under `under` (-1: anywhere) nearest the root. -1 if
+  // none; -2 if two on different branches (ambiguous).
+  int find(std::initializer_list<Part> parts, char side, int under) const;
+  std::size_t subtree(int j) const {
+    std::size_t s = 1;
+    for (int c : children_[std::size_t(j)]) s += subtree(c);
+    return s;
+  }
+  // The path from the root of a branch down its largest children, End Sites included.
+  std::vector<int> main_path(int j) const {
+    std::vector<int> p{j};
+    while (!children_[std::size_t(p.back())].empty()) {
+      const auto& ch = children_[std::size_t(p.back())];
+      p.push_back(*std::max_element(ch.begin(), ch.end(), [&](int a, int b) {
+        return subtree(a) < subtree(b);
+      }));
+    }
+    return p;
+  }
+  Eigen::Vector3d at(int j) const { return (*pose_)[std::size_t(j)]; }
+
+  const std::vector<std::string>& names_;
+  const std::vector<int>& parents_;
+  const std::vector<Eigen::Vector3d>* pose_;
+  int n_;
+  std::vector<NameInfo> info_;
+  std::vector<std::vector<int>> children_;
+};
+
+int Mapper::find(std::initializer_list<Part> parts, char side, int under) const {
+  for (Part part : parts) {
+    std::vector<int> c;
+    for (int j = 0; j < n_; ++j) {
+      const auto& in = info_[std::size_t(j)];
+      if (in.part != part || in.side != side || in.end) continue;
+      if (under >= 0 && (j == under || !ancestor(under, j))) continue;
+      c.push_back(j);
+    }
+    std::vector<int> top;
+    for (int j : c)
+      if (std::none_of(c.begin(), c.end(), [&](int a) { return a != j && ancestor(a, j); }))
+        top.push_back(j);
+    if (top.size() == 1) return top[0];
+    if (top.size() > 1) return -2;
+  }
+  return -1;
+}
+
+struct Builder {
+  SkeletonMapping m;
+  const std::vector<std::string>& names;
+  explicit Builder(const std::vector<std::string>& n) : names(n) {
+    for (const auto& r : profile_roles()) m.roles.push_back({r, "", ""});
+  }
+  void set(const std::string& role, int j, const std::string& why) {
+    for (auto& r : m.roles)
+      if (r.role == role) {
+        if (j >= 0) {
+          r.joint = names[std::size_t(j)];
+          r.why = why;
+        } else {
+          m.unsure.push_back(role + ": " + why);
+        }
+      }
+  }
+  SkeletonMapping done(const std::string& method) {
+    if (m.unsure.empty()) {
+      m.method = method;
+      m.profile.name = "auto-" + method;
+      for (std::size_t i = 0; i < dsp::kMajorJoints; ++i) m.profile.major[i] = m.roles[i].joint;
+      m.profile.pelvis = m.roles[16].joint;
+      m.profile.left_hip = m.roles[17].joint;
+      m.profile.right_hip = m.roles[18].joint;
+      m.profile.spine = m.roles[19].joint;
+    }
+    return m;
+  }
+};
+
+std::string side_name(char s) { return s == 'L' ? "left" : "right"; }
+
+SkeletonMapping Mapper::by_names() {
+  Builder b(names_);
+  auto why = [&](int j) {
+    const auto& in = info_[std::size_t(j)];
+    std::string w = "name '" + names_[std::size_t(j)] + "' = ";
+    if (in.side) w += std::string("side ") + in.side + " + ";
+    return w + in.key;
+  };
+  auto missing = [&](int r, const std::string& what) {
+    return r == -2 ? "two joints on different branches are named " + what
+                   : "no joint is named " + what;
+  };
+  int hip[2], knee[2], ankle[2], toes[2], shoulder[2], elbow[2], wrist[2], fingers[2];
+  for (int s = 0; s < 2; ++s) {
+    const char side = s == 0 ? 'L' : 'R';
+    const std::string sn = side_name(side);
+    hip[s] = find({Part::upper_leg}, side, -1);
+    b.set(sn + "_hip", hip[s], hip[s] >= 0 ? why(hip[s]) : missing(hip[s], sn + " UpLeg/Thigh"));
+    knee[s] = hip[s] >= 0 ? find({Part::lower_leg}, side, hip[s]) : -1;
+    b.set(sn + "_knee", knee[s],
+          knee[s] >= 0 ? why(knee[s]) : missing(knee[s], sn + " Leg/Shin/Knee below the hip"));
+    ankle[s] = knee[s] >= 0 ? find({Part::foot}, side, knee[s]) : -1;
+    b.set(sn + "_ankle", ankle[s],
+          ankle[s] >= 0 ? why(ankle[s]) : missing(ankle[s], sn + " Foot/Ankle below the knee"));
+    if (ankle[s] >= 0) {
+      toes[s] = find({Part::toe}, side, ankle[s]);
+      if (toes[s] >= 0) {
+        b.set(sn + "_toes", toes[s], why(toes[s]));
+      } else if (const int e = end_child(ankle[s]); e >= 0 && toes[s] == -1) {
+        toes[s] = e;
+        b.set(sn + "_toes", e, "no toe joint: the foot's End Site");
+      } else if (toes[s] == -1) {
+        toes[s] = ankle[s];
+        b.set(sn + "_toes", ankle[s], "no toe joint: the ankle again");
+      } else {
+        b.set(sn + "_toes", -1, missing(-2, sn + " Toe"));
+      }
+    } else {
+      b.set(sn + "_toes", -1, "no ankle");
+    }
+    shoulder[s] = find({Part::upper_arm, Part::shoulder_weak}, side, -1);
+    b.set(sn + "_shoulder", shoulder[s],
+          shoulder[s] >= 0 ? why(shoulder[s]) : missing(shoulder[s], sn + " UpperArm/Arm/Shoulder"));
+    elbow[s] = shoulder[s] >= 0 ? find({Part::forearm}, side, shoulder[s]) : -1;
+    b.set(sn + "_elbow", elbow[s],
+          elbow[s] >= 0 ? why(elbow[s]) : missing(elbow[s], sn + " ForeArm/LowerArm/Elbow below the shoulder"));
+    wrist[s] = elbow[s] >= 0 ? find({Part::hand}, side, elbow[s]) : -1;
+    b.set(sn + "_wrist", wrist[s],
+          wrist[s] >= 0 ? why(wrist[s]) : missing(wrist[s], sn + " Hand/Wrist below the elbow"));
+    if (wrist[s] >= 0) {
+      fingers[s] = find({Part::finger}, side, wrist[s]);
+      if (fingers[s] >= 0)
+        b.set(sn + "_fingers", fingers[s], why(fingers[s]));
+      else
+        b.set(sn + "_fingers", wrist[s], "no middle finger joint: the wrist again");
+    } else {
+      b.set(sn + "_fingers", -1, "no wrist");
+    }
+  }
+  // The pelvis: the deepest Hips/Pelvis that holds both legs, else a Root that does, else the
+  // legs' nearest common ancestor.
+  int pelvis = -1;
+  std::string pwhy;
+  if (hip[0] >= 0 && hip[1] >= 0) {
+    for (Part part : {Part::pelvis, Part::root}) {
+      for (int j = 0; j < n_; ++j)
+        if (info_[std::size_t(j)].part == part && ancestor(j, hip[0]) && ancestor(j, hip[1]) &&
+            j != hip[0] && j != hip[1] && (pelvis < 0 || ancestor(pelvis, j)))
+          pelvis = j;
+      if (pelvis >= 0) break;
+    }
+    if (pelvis >= 0) {
+      pwhy = why(pelvis) + ", holds both legs";
+    } else {
+      for (int j = parents_[std::size_t(hip[0])]; j >= 0 && pelvis < 0; j = parents_[std::size_t(j)])
+        if (ancestor(j, hip[1])) pelvis = j;
+      pwhy = "topology: the legs' nearest common ancestor";
+    }
+  }
+  b.set("pelvis", pelvis, pelvis >= 0 ? pwhy : "no two legs to find it from");
+  const int neck = pelvis >= 0 ? find({Part::neck}, 0, pelvis) : -1;
+  b.set("neck", neck, neck >= 0 ? why(neck) : missing(neck, "Neck above the pelvis"));
+  int head = neck >= 0 ? find({Part::head}, 0, neck) : -1;
+  b.set("head", head, head >= 0 ? why(head) : missing(head, "Head above the neck"));
+  int spine = -1;
+  if (pelvis >= 0 && neck >= 0) {
+    std::vector<int> path;  // neck up to (without) the pelvis
+    for (int j = neck; j >= 0 && j != pelvis; j = parents_[std::size_t(j)]) path.push_back(j);
+    for (auto it = path.rbegin(); it != path.rend() && spine < 0; ++it)
+      if (!coincides(*it) && !ancestor(*it, hip[0]) && !ancestor(*it, hip[1])) spine = *it;
+  }
+  b.set("spine", spine,
+        spine >= 0 ? "topology: the first joint from the pelvis towards the neck ('" +
+                         (spine >= 0 ? names_[std::size_t(spine)] : "") + "')"
+                   : "no spine between the pelvis and the neck");
+  return b.done("names");
+}
+
+SkeletonMapping Mapper::by_topology() {
+  Builder b(names_);
+  if (!pose_) {
+    b.set("pelvis", -1, "names fail and no pose is known to read the topology from");
+    return b.m;
+  }
+  auto branches = [&](int j, std::size_t min_size) {
+    std::vector<int> out;
+    for (int c : children_[std::size_t(j)])
+      if (subtree(c) >= min_size) out.push_back(c);
+    std::sort(out.begin(), out.end(), [&](int a, int c) { return subtree(a) > subtree(c); });
+    return out;
+  };
+  int pelvis = -1;
+  for (int j = 0; j < n_ && pelvis < 0; ++j)
+    if (branches(j, 3).size() >= 3) pelvis = j;
+  if (pelvis < 0) {
+    b.set("pelvis", -1, "topology: no joint has three branches (two legs and a spine)");
+    return b.m;
+  }
+  const auto pb = branches(pelvis, 3);
+  int upper = -1;
+  for (int j : main_path(pb[0]))
+    if (branches(j, 3).size() >= 2 && branches(j, 1).size() >= 3) {
+      upper = j;
+      break;
+    }
+  if (upper < 0) {
+    b.set("pelvis", -1, "topology: no upper spine with two arms and a neck above '" +
+                            names_[std::size_t(pelvis)] + "'");
+    return b.m;
+  }
+  const Eigen::Vector3d up = (at(upper) - at(pelvis)).normalized();
+  // The neck: of the upper spine's branches, the one that goes on along the spine.
+  auto ub = branches(upper, 1);
+  auto lead = [&](int c) {  // direction of a branch's first segment of length
+    for (int j : main_path(c))
+      if ((at(j) - at(upper)).norm() > 1e-9 * scale()) return Eigen::Vector3d((at(j) - at(upper)).normalized());
+    return Eigen::Vector3d::Zero().eval();
+  };
+  const int neck_branch = *std::max_element(ub.begin(), ub.end(),
+                                            [&](int a, int c) { return lead(a).dot(up) < lead(c).dot(up); });
+  std::vector<int> arms;
+  for (int c : branches(upper, 3))
+    if (c != neck_branch) arms.push_back(c);
+  if (arms.size() != 2) {
+    b.set("left_shoulder", -1, "topology: the upper spine has not exactly two arms");
+    return b.m;
+  }
+  // A limb: the joints of its main path that do not sit on their predecessor; the two longest
+  // adjacent segments are the upper and lower limb.
+  struct Limb {
+    int a = -1, b = -1, c = -1, d = -1;  // hip, knee, ankle, toes (or shoulder, elbow, wrist, fingers)
+  };
+  auto limb = [&](int root) {
+    std::vector<int> kept;
+    for (int j : main_path(root))
+      if (kept.empty() ? !coincides(j) || j == root : (at(j) - at(kept.back())).norm() > 1e-9 * scale())
+        kept.push_back(j);
+    // of the adjacent pairs within 15% of the longest, the last: a clavicle and upper arm can
+    // be as long as the upper arm and forearm (CMU's skeletons), never longer by much
+    std::vector<double> pair;
+    for (std::size_t i = 0; i + 2 < kept.size(); ++i)
+      pair.push_back((at(kept[i + 1]) - at(kept[i])).norm() + (at(kept[i + 2]) - at(kept[i + 1])).norm());
+    Limb l;
+    const double best = pair.empty() ? 0 : *std::max_element(pair.begin(), pair.end());
+    for (std::size_t i = 0; i < pair.size(); ++i)
+      if (pair[i] >= 0.85 * best)
+        l = {kept[i], kept[i + 1], kept[i + 2], i + 3 < kept.size() ? kept[i + 3] : kept[i + 2]};
+    return l;
+  };
+  const Limb leg0 = limb(pb[1]), leg1 = limb(pb[2]), arm0 = limb(arms[0]), arm1 = limb(arms[1]);
+  if (leg0.a < 0 || leg1.a < 0 || arm0.a < 0 || arm1.a < 0) {
+    b.set("left_knee", -1, "topology: a limb has fewer than three joints apart");
+    return b.m;
+  }
+  Eigen::Vector3d fwd = (at(leg0.d) - at(leg0.c)) + (at(leg1.d) - at(leg1.c));
+  fwd -= fwd.dot(up) * up;
+  if (fwd.norm() < 1e-6 * scale()) {
+    b.set("left_hip", -1, "topology: no toes point forward, so left cannot be told from right");
+    return b.m;
+  }
+  const Eigen::Vector3d left = up.cross(fwd.normalized());
+  const double s_leg = (at(leg0.a) - at(leg1.a)).dot(left), s_arm = (at(arm0.a) - at(arm1.a)).dot(left);
+  if (std::abs(s_leg) < 1e-6 * scale() || std::abs(s_arm) < 1e-6 * scale()) {
+    b.set("left_hip", -1, "topology: the limbs do not lie left and right of the body");
+    return b.m;
+  }
+  const Limb& ll = s_leg > 0 ? leg0 : leg1;
+  const Limb& rl = s_leg > 0 ? leg1 : leg0;
+  const Limb& la = s_arm > 0 ? arm0 : arm1;
+  const Limb& ra = s_arm > 0 ? arm1 : arm0;
+  const std::string t = "topology: ";
+  for (int s = 0; s < 2; ++s) {
+    const Limb& l = s == 0 ? ll : rl;
+    const Limb& a = s == 0 ? la : ra;
+    const std::string sn = side_name(s == 0 ? 'L' : 'R');
+    const std::string side = " of the " + sn + " leg (side of up x forward)";
+    b.set(sn + "_hip", l.a, t + "start of the two longest segments" + side);
+    b.set(sn + "_knee", l.b, t + "between the two longest segments" + side);
+    b.set(sn + "_ankle", l.c, t + "end of the two longest segments" + side);
+    b.set(sn + "_toes", l.d, t + "the next joint after the ankle" + side);
+    const std::string aside = " of the " + sn + " arm";
+    b.set(sn + "_shoulder", a.a, t + "start of the two longest segments" + aside);
+    b.set(sn + "_elbow", a.b, t + "between the two longest segments" + aside);
+    b.set(sn + "_wrist", a.c, t + "end of the two longest segments" + aside);
+    b.set(sn + "_fingers", a.d, t + "the next joint after the wrist" + aside);
+  }
+  b.set("pelvis", pelvis, t + "the joint nearest the root with three branches");
+  b.set("neck", neck_branch, t + "the upper spine's branch that continues the spine");
+  // the head: the last joint of the neck's branch, but for an End Site (a leaf after two or
+  // more joints: Neck -> Head -> Head_end; a stream without End Sites ends Neck -> Head)
+  auto np = main_path(neck_branch);
+  if (np.size() >= 3 || (np.size() == 2 && info_[std::size_t(np.back())].end)) np.pop_back();
+  const int head = np.back();
+  b.set("head", head, t + "the last joint of the neck's branch (an End Site left out)");
+  int spine = -1;
+  for (int j : main_path(pb[0]))
+    if (spine < 0 && (at(j) - at(pelvis)).norm() > 1e-9 * scale()) spine = j;
+  b.set("spine", spine, t + "the first joint of the spine apart from the pelvis");
+  return b.done("topology");
+}
+
+std::string Mapper::check_sides(const SkeletonMapping& m) const {
+  if (!pose_ || !m.ok()) return "";
+  const auto& names = names_;
+  auto idx = [&](const std::string& n) {
+    return int(std::find(names.begin(), names.end(), n) - names.begin());
+  };
+  const int pel = idx(m.profile.pelvis), neck = idx(m.profile.major[14]);
+  const Eigen::Vector3d up = (at(neck) - at(pel)).normalized();
+  Eigen::Vector3d fwd = Eigen::Vector3d::Zero();
+  for (int s = 0; s < 2; ++s) fwd += at(idx(m.profile.major[12 + s])) - at(idx(m.profile.major[10 + s]));
+  fwd -= fwd.dot(up) * up;
+  if (fwd.norm() < 1e-6 * scale()) return "";  // no toes ahead of the ankles: nothing to check
+  const Eigen::Vector3d left = up.cross(fwd.normalized());
+  const double s = (at(idx(m.profile.left_hip)) - at(idx(m.profile.right_hip))).dot(left);
+  if (s < 0)
+    return "left_hip: the names say '" + m.profile.left_hip + "' is left, but it lies on the right "
+           "(up x forward, forward where the toes point)";
+  return "";
+}
+
+}  // namespace
+
+std::string SkeletonMapping::to_profile_file() const {
+  std::string out;
+  std::size_t w = 0;
+  for (const auto& r : roles) w = std::max(w, r.role.size() + 1 + r.joint.size());
+  for (const auto& r : roles) {
+    std::string line = r.role + " " + (r.joint.empty() ? "?" : r.joint);
+    line.resize(std::max(line.size(), w + 2), ' ');
+    out += line + "# " + r.why + "\n";
+  }
+  return out;
+}
+
+SkeletonMapping map_skeleton(const std::vector<std::string>& names, const std::vector<int>& parents,
+                             const std::vector<Eigen::Vector3d>* pose) {
+  if (names.size() != parents.size() || (pose && pose->size() != names.size())) {
+    SkeletonMapping m;
+    m.unsure.push_back("skeleton: names, parents and pose differ in size");
+    return m;
+  }
+  Mapper mapper(names, parents, pose);
+  SkeletonMapping by_names = mapper.by_names();
+  if (by_names.ok()) {
+    if (const auto bad = mapper.check_sides(by_names); !bad.empty()) {
+      by_names.unsure.push_back(bad);
+      return by_names;
+    }
+    return by_names;
+  }
+  SkeletonMapping by_topology = mapper.by_topology();
+  if (by_topology.ok()) return by_topology;
+  // neither: report what the names missed (the topology's first reason after them)
+  if (!by_topology.unsure.empty())
+    by_names.unsure.push_back("(topology) " + by_topology.unsure.front());
+  return by_names;
+}
+
+}  // namespace kinespec::mocap
