@@ -256,10 +256,17 @@ int Mapper::find(std::initializer_list<Part> parts, char side, int under) const 
       if (under >= 0 && (j == under || !ancestor(under, j))) continue;
       c.push_back(j);
     }
+    // the candidates with no candidate above them: one walk up per candidate, O(n x depth)
+    // (a pairwise check was cubic for a hostile description of 512 chained "Arm_N" joints)
+    std::vector<char> is_candidate(std::size_t(n_), 0);
+    for (int j : c) is_candidate[std::size_t(j)] = 1;
     std::vector<int> top;
-    for (int j : c)
-      if (std::none_of(c.begin(), c.end(), [&](int a) { return a != j && ancestor(a, j); }))
-        top.push_back(j);
+    for (int j : c) {
+      bool above = false;
+      for (int a = parents_[std::size_t(j)]; a >= 0 && !above; a = parents_[std::size_t(a)])
+        above = is_candidate[std::size_t(a)] != 0;
+      if (!above) top.push_back(j);
+    }
     if (top.size() == 1) return top[0];
     if (top.size() > 1) return -2;
   }
