@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <numbers>
 #include <stdexcept>
 
 #include "dsp/pose.hpp"
@@ -79,7 +80,7 @@ Eigen::Matrix3d pelvis_axes(const Skeleton& sk, const ResolvedProfile& p) {
   }
   if (snapped.determinant() < 0) return m;
   const double cos_angle = ((snapped.transpose() * m).trace() - 1) / 2;
-  return cos_angle > std::cos(30.0 * 3.14159265358979323846 / 180) ? snapped : m;
+  return cos_angle > std::cos(30.0 * std::numbers::pi / 180) ? snapped : m;
 }
 
 std::string profile_beside(const std::string& clip_path) {

@@ -1,12 +1,12 @@
 #include "profile.hpp"
 
-#include "skeleton_map.hpp"
-
 #include <algorithm>
 #include <fstream>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+
+#include "skeleton_map.hpp"
 
 namespace kinespec::mocap {
 
@@ -65,6 +65,45 @@ const std::vector<SkeletonProfile>& builtin_profiles() {
   return all;
 }
 
+const std::array<std::string, kProfileRoles>& profile_roles() {
+  static const std::array<std::string, kProfileRoles> roles = [] {
+    std::array<std::string, kProfileRoles> r;
+    std::copy(dsp::kMajorJointNames.begin(), dsp::kMajorJointNames.end(), r.begin());
+    r[16] = "pelvis", r[17] = "left_hip", r[18] = "right_hip", r[19] = "spine";
+    return r;
+  }();
+  return roles;
+}
+
+namespace {
+template <typename T, typename P>
+std::array<T, kProfileRoles> joints_of(const P& p) {
+  std::array<T, kProfileRoles> j;
+  std::copy(p.major.begin(), p.major.end(), j.begin());
+  j[16] = p.pelvis, j[17] = p.left_hip, j[18] = p.right_hip, j[19] = p.spine;
+  return j;
+}
+template <typename P, typename T>
+P profile_from(std::string name, const std::array<T, kProfileRoles>& j) {
+  P p;
+  p.name = std::move(name);
+  std::copy(j.begin(), j.begin() + dsp::kMajorJoints, p.major.begin());
+  p.pelvis = j[16], p.left_hip = j[17], p.right_hip = j[18], p.spine = j[19];
+  return p;
+}
+}  // namespace
+
+std::array<std::string, kProfileRoles> role_joints(const SkeletonProfile& p) {
+  return joints_of<std::string>(p);
+}
+SkeletonProfile profile_of(std::string name, const std::array<std::string, kProfileRoles>& j) {
+  return profile_from<SkeletonProfile>(std::move(name), j);
+}
+std::array<int, kProfileRoles> role_joints(const ResolvedProfile& p) { return joints_of<int>(p); }
+ResolvedProfile resolved_of(std::string name, const std::array<int, kProfileRoles>& j) {
+  return profile_from<ResolvedProfile>(std::move(name), j);
+}
+
 namespace {
 int index_of(const std::vector<std::string>& names, const std::string& n) {
   const auto it = std::find(names.begin(), names.end(), n);
@@ -72,14 +111,8 @@ int index_of(const std::vector<std::string>& names, const std::string& n) {
 }
 std::vector<std::string> missing(const SkeletonProfile& p, const std::vector<std::string>& names) {
   std::vector<std::string> m;
-  auto check = [&](const std::string& n) {
+  for (const auto& n : role_joints(p))
     if (index_of(names, n) < 0 && std::find(m.begin(), m.end(), n) == m.end()) m.push_back(n);
-  };
-  for (const auto& n : p.major) check(n);
-  check(p.pelvis);
-  check(p.left_hip);
-  check(p.right_hip);
-  check(p.spine);
   return m;
 }
 }  // namespace
@@ -87,14 +120,10 @@ std::vector<std::string> missing(const SkeletonProfile& p, const std::vector<std
 std::optional<ResolvedProfile> resolve(const SkeletonProfile& p,
                                        const std::vector<std::string>& names) {
   if (!missing(p, names).empty()) return std::nullopt;
-  ResolvedProfile r;
-  r.name = p.name;
-  for (std::size_t i = 0; i < p.major.size(); ++i) r.major[i] = index_of(names, p.major[i]);
-  r.pelvis = index_of(names, p.pelvis);
-  r.left_hip = index_of(names, p.left_hip);
-  r.right_hip = index_of(names, p.right_hip);
-  r.spine = index_of(names, p.spine);
-  return r;
+  std::array<int, kProfileRoles> j;
+  const auto joints = role_joints(p);
+  for (std::size_t i = 0; i < kProfileRoles; ++i) j[i] = index_of(names, joints[i]);
+  return resolved_of(p.name, j);
 }
 
 ResolvedProfile detect_profile(const std::vector<std::string>& names,
@@ -129,21 +158,16 @@ ResolvedProfile detect_profile(const std::vector<std::string>& names,
 }
 
 ResolvedProfile detect_profile(const Skeleton& sk, const double* frame) {
-  Pose rest;
-  forward_kinematics(sk, frame, rest);
-  std::vector<int> parents;
-  for (const auto& j : sk.joints) parents.push_back(j.parent);
-  return detect_profile(joint_names(sk), parents, &rest.positions);
+  Pose pose;
+  forward_kinematics(sk, frame, pose);
+  return detect_profile(joint_names(sk), parent_indices(sk), &pose.positions);
 }
 
 SkeletonProfile read_profile_file(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open");
-  SkeletonProfile p;
-  p.name = "file:" + path;
-  std::vector<std::string> roles(dsp::kMajorJointNames.begin(), dsp::kMajorJointNames.end());
-  roles.insert(roles.end(), {"pelvis", "left_hip", "right_hip", "spine"});
-  std::vector<std::string> value(roles.size());
+  const auto& roles = profile_roles();
+  std::array<std::string, kProfileRoles> value;
   std::string line;
   std::size_t n = 0;
   while (std::getline(in, line)) {
@@ -162,18 +186,19 @@ SkeletonProfile read_profile_file(const std::string& path) {
   }
   for (std::size_t i = 0; i < roles.size(); ++i)
     if (value[i].empty()) throw std::runtime_error(path + ": role '" + roles[i] + "' is missing");
-  for (std::size_t i = 0; i < dsp::kMajorJoints; ++i) p.major[i] = value[i];
-  p.pelvis = value[16];
-  p.left_hip = value[17];
-  p.right_hip = value[18];
-  p.spine = value[19];
-  return p;
+  return profile_of("file:" + path, value);
 }
 
 std::vector<std::string> joint_names(const Skeleton& sk) {
   std::vector<std::string> n;
   for (const auto& j : sk.joints) n.push_back(j.name);
   return n;
+}
+
+std::vector<int> parent_indices(const Skeleton& sk) {
+  std::vector<int> p;
+  for (const auto& j : sk.joints) p.push_back(j.parent);
+  return p;
 }
 
 namespace {

@@ -30,6 +30,18 @@ struct ResolvedProfile {
   int pelvis = -1, left_hip = -1, right_hip = -1, spine = -1;
 };
 
+/// The roles of a profile in their one order (a --profile file's, a description's
+/// profile_joints): the 16 major joints, pelvis, left_hip, right_hip, spine.
+inline constexpr std::size_t kProfileRoles = dsp::kMajorJoints + 4;
+[[nodiscard]] const std::array<std::string, kProfileRoles>& profile_roles();
+/// A profile's joints in role order, and back.
+[[nodiscard]] std::array<std::string, kProfileRoles> role_joints(const SkeletonProfile& p);
+[[nodiscard]] SkeletonProfile profile_of(std::string name,
+                                         const std::array<std::string, kProfileRoles>& joints);
+[[nodiscard]] std::array<int, kProfileRoles> role_joints(const ResolvedProfile& p);
+[[nodiscard]] ResolvedProfile resolved_of(std::string name,
+                                          const std::array<int, kProfileRoles>& joints);
+
 /// The built-in profiles: cmu-asf, cgspeed-mb, cgspeed-daz, smpl, qtm, optitrack.
 [[nodiscard]] const std::vector<SkeletonProfile>& builtin_profiles();
 
@@ -54,6 +66,7 @@ struct ResolvedProfile {
 [[nodiscard]] SkeletonProfile read_profile_file(const std::string& path);
 
 [[nodiscard]] std::vector<std::string> joint_names(const Skeleton& sk);
+[[nodiscard]] std::vector<int> parent_indices(const Skeleton& sk);
 
 /// The standing height of a skeleton from its segment lengths, whatever pose its channels
 /// zero mean (a T-pose, an A-pose, bones along +X): with a segment's length that of a joint's

@@ -8,15 +8,6 @@
 
 namespace kinespec::mocap {
 
-const std::vector<std::string>& profile_roles() {
-  static const std::vector<std::string> roles = [] {
-    std::vector<std::string> r(dsp::kMajorJointNames.begin(), dsp::kMajorJointNames.end());
-    r.insert(r.end(), {"pelvis", "left_hip", "right_hip", "spine"});
-    return r;
-  }();
-  return roles;
-}
-
 namespace {
 
 // What a name says about a joint, once split into words.
@@ -179,6 +170,8 @@ std::string base_name(const std::string& s) {
   return p == std::string::npos ? s : s.substr(p + 1);
 }
 
+struct Builder;
+
 class Mapper {
  public:
   Mapper(const std::vector<std::string>& names, const std::vector<int>& parents,
@@ -191,6 +184,11 @@ class Mapper {
     children_.resize(std::size_t(n_));
     for (int i = 0; i < n_; ++i)
       if (parents_[std::size_t(i)] >= 0) children_[std::size_t(parents_[std::size_t(i)])].push_back(i);
+    subtree_.assign(std::size_t(n_), 1);  // parents precede children: one pass from the leaves
+    for (int i = n_ - 1; i >= 0; --i)
+      if (parents_[std::size_t(i)] >= 0) subtree_[std::size_t(parents_[std::size_t(i)])] += subtree_[std::size_t(i)];
+    if (pose_)
+      for (const auto& p : *pose_) scale_ = std::max(scale_, p.norm());
   }
 
   SkeletonMapping by_names();
@@ -208,11 +206,8 @@ class Mapper {
     const int p = parents_[std::size_t(j)];
     return pose_ && p >= 0 && ((*pose_)[std::size_t(j)] - (*pose_)[std::size_t(p)]).norm() <= 1e-9 * scale();
   }
-  double scale() const {
-    double s = 0;
-    for (const auto& p : *pose_) s = std::max(s, p.norm());
-    return std::max(s, 1e-300);
-  }
+  // the pose's size, for the tolerances of "coincides" and "degenerate"
+  double scale() const { return std::max(scale_, 1e-300); }
   int end_child(int j) const {
     for (int c : children_[std::size_t(j)])
       if (info_[std::size_t(c)].end && !coincides(c)) return c;
@@ -221,10 +216,25 @@ class Mapper {
   // The candidates of `parts` on `side` under `under` (-1: anywhere) nearest the root. -1 if
   // none; -2 if two on different branches (ambiguous).
   int find(std::initializer_list<Part> parts, char side, int under) const;
-  std::size_t subtree(int j) const {
-    std::size_t s = 1;
-    for (int c : children_[std::size_t(j)]) s += subtree(c);
-    return s;
+  std::size_t subtree(int j) const { return subtree_[std::size_t(j)]; }  // joints, itself included
+  // Finds a limb's joints parent to child, each step below the one before (the first anywhere
+  // on `side`), and sets their roles; returns them (< 0 from the step that failed on).
+  struct Step {
+    std::initializer_list<Part> parts;
+    const char* role;  // without the side: "hip", "knee", ...
+    const char* what;  // the names looked for, for the reason
+  };
+  std::vector<int> limb(Builder& b, char side, std::initializer_list<Step> steps) const;
+  // The limb's tip (toes, fingers) below `base`: a joint so named, else (if `end_site`) the
+  // base's End Site, else the base again. Two so named on different branches: unsure if
+  // `strict`, else the base again.
+  void tip(Builder& b, char side, Part part, int base, const char* role, const char* what,
+           bool end_site, bool strict) const;
+  std::string why(int j) const {
+    const auto& in = info_[std::size_t(j)];
+    std::string w = "name '" + names_[std::size_t(j)] + "' = ";
+    if (in.side) w += std::string("side ") + in.side + " + ";
+    return w + in.key;
   }
   // The path from the root of a branch down its largest children, End Sites included.
   std::vector<int> main_path(int j) const {
@@ -245,6 +255,8 @@ class Mapper {
   int n_;
   std::vector<NameInfo> info_;
   std::vector<std::vector<int>> children_;
+  std::vector<std::size_t> subtree_;
+  double scale_ = 0;
 };
 
 int Mapper::find(std::initializer_list<Part> parts, char side, int under) const {
@@ -279,6 +291,10 @@ struct Builder {
   explicit Builder(const std::vector<std::string>& n) : names(n) {
     for (const auto& r : profile_roles()) m.roles.push_back({r, "", ""});
   }
+  void set(const std::string& role, int j, const std::string& why_found,
+           const std::string& why_not) {
+    set(role, j, j >= 0 ? why_found : why_not);
+  }
   void set(const std::string& role, int j, const std::string& why) {
     for (auto& r : m.roles)
       if (r.role == role) {
@@ -293,12 +309,9 @@ struct Builder {
   SkeletonMapping done(const std::string& method) {
     if (m.unsure.empty()) {
       m.method = method;
-      m.profile.name = "auto-" + method;
-      for (std::size_t i = 0; i < dsp::kMajorJoints; ++i) m.profile.major[i] = m.roles[i].joint;
-      m.profile.pelvis = m.roles[16].joint;
-      m.profile.left_hip = m.roles[17].joint;
-      m.profile.right_hip = m.roles[18].joint;
-      m.profile.spine = m.roles[19].joint;
+      std::array<std::string, kProfileRoles> joints;
+      for (std::size_t i = 0; i < kProfileRoles; ++i) joints[i] = m.roles[i].joint;
+      m.profile = profile_of("auto-" + method, joints);
     }
     return m;
   }
@@ -306,64 +319,54 @@ struct Builder {
 
 std::string side_name(char s) { return s == 'L' ? "left" : "right"; }
 
+std::string missing_name(int r, const std::string& what) {
+  return r == -2 ? "two joints on different branches are named " + what
+                 : "no joint is named " + what;
+}
+
+std::vector<int> Mapper::limb(Builder& b, char side, std::initializer_list<Step> steps) const {
+  const std::string sn = side_name(side);
+  std::vector<int> found;
+  for (const Step& st : steps) {
+    const int j = found.empty() || found.back() >= 0
+                      ? find(st.parts, side, found.empty() ? -1 : found.back())
+                      : -1;
+    b.set(sn + "_" + st.role, j, j >= 0 ? why(j) : missing_name(j, sn + " " + st.what));
+    found.push_back(j);
+  }
+  return found;
+}
+
+void Mapper::tip(Builder& b, char side, Part part, int base, const char* role, const char* what,
+                 bool end_site, bool strict) const {
+  const std::string r = side_name(side) + "_" + role;
+  if (base < 0) return b.set(r, -1, std::string("no ") + (part == Part::toe ? "ankle" : "wrist"));
+  const int j = find({part}, side, base);
+  if (j >= 0) return b.set(r, j, why(j));
+  if (j == -2 && strict) return b.set(r, -1, missing_name(-2, side_name(side) + " " + what));
+  if (const int e = end_site && j == -1 ? end_child(base) : -1; e >= 0)
+    return b.set(r, e, "no " + lower(what) + " joint: the foot's End Site");
+  b.set(r, base, "no " + lower(what) + " joint: the " + (part == Part::toe ? "ankle" : "wrist") +
+                     " again");
+}
+
 SkeletonMapping Mapper::by_names() {
   Builder b(names_);
-  auto why = [&](int j) {
-    const auto& in = info_[std::size_t(j)];
-    std::string w = "name '" + names_[std::size_t(j)] + "' = ";
-    if (in.side) w += std::string("side ") + in.side + " + ";
-    return w + in.key;
-  };
-  auto missing = [&](int r, const std::string& what) {
-    return r == -2 ? "two joints on different branches are named " + what
-                   : "no joint is named " + what;
-  };
-  int hip[2], knee[2], ankle[2], toes[2], shoulder[2], elbow[2], wrist[2], fingers[2];
+  int hip[2];
   for (int s = 0; s < 2; ++s) {
     const char side = s == 0 ? 'L' : 'R';
-    const std::string sn = side_name(side);
-    hip[s] = find({Part::upper_leg}, side, -1);
-    b.set(sn + "_hip", hip[s], hip[s] >= 0 ? why(hip[s]) : missing(hip[s], sn + " UpLeg/Thigh"));
-    knee[s] = hip[s] >= 0 ? find({Part::lower_leg}, side, hip[s]) : -1;
-    b.set(sn + "_knee", knee[s],
-          knee[s] >= 0 ? why(knee[s]) : missing(knee[s], sn + " Leg/Shin/Knee below the hip"));
-    ankle[s] = knee[s] >= 0 ? find({Part::foot}, side, knee[s]) : -1;
-    b.set(sn + "_ankle", ankle[s],
-          ankle[s] >= 0 ? why(ankle[s]) : missing(ankle[s], sn + " Foot/Ankle below the knee"));
-    if (ankle[s] >= 0) {
-      toes[s] = find({Part::toe}, side, ankle[s]);
-      if (toes[s] >= 0) {
-        b.set(sn + "_toes", toes[s], why(toes[s]));
-      } else if (const int e = end_child(ankle[s]); e >= 0 && toes[s] == -1) {
-        toes[s] = e;
-        b.set(sn + "_toes", e, "no toe joint: the foot's End Site");
-      } else if (toes[s] == -1) {
-        toes[s] = ankle[s];
-        b.set(sn + "_toes", ankle[s], "no toe joint: the ankle again");
-      } else {
-        b.set(sn + "_toes", -1, missing(-2, sn + " Toe"));
-      }
-    } else {
-      b.set(sn + "_toes", -1, "no ankle");
-    }
-    shoulder[s] = find({Part::upper_arm, Part::shoulder_weak}, side, -1);
-    b.set(sn + "_shoulder", shoulder[s],
-          shoulder[s] >= 0 ? why(shoulder[s]) : missing(shoulder[s], sn + " UpperArm/Arm/Shoulder"));
-    elbow[s] = shoulder[s] >= 0 ? find({Part::forearm}, side, shoulder[s]) : -1;
-    b.set(sn + "_elbow", elbow[s],
-          elbow[s] >= 0 ? why(elbow[s]) : missing(elbow[s], sn + " ForeArm/LowerArm/Elbow below the shoulder"));
-    wrist[s] = elbow[s] >= 0 ? find({Part::hand}, side, elbow[s]) : -1;
-    b.set(sn + "_wrist", wrist[s],
-          wrist[s] >= 0 ? why(wrist[s]) : missing(wrist[s], sn + " Hand/Wrist below the elbow"));
-    if (wrist[s] >= 0) {
-      fingers[s] = find({Part::finger}, side, wrist[s]);
-      if (fingers[s] >= 0)
-        b.set(sn + "_fingers", fingers[s], why(fingers[s]));
-      else
-        b.set(sn + "_fingers", wrist[s], "no middle finger joint: the wrist again");
-    } else {
-      b.set(sn + "_fingers", -1, "no wrist");
-    }
+    const auto leg = limb(b, side,
+                          {{{Part::upper_leg}, "hip", "UpLeg/Thigh"},
+                           {{Part::lower_leg}, "knee", "Leg/Shin/Knee below the hip"},
+                           {{Part::foot}, "ankle", "Foot/Ankle below the knee"}});
+    tip(b, side, Part::toe, leg[2], "toes", "Toe", /*end_site=*/true, /*strict=*/true);
+    const auto arm = limb(b, side,
+                          {{{Part::upper_arm, Part::shoulder_weak}, "shoulder", "UpperArm/Arm/Shoulder"},
+                           {{Part::forearm}, "elbow", "ForeArm/LowerArm/Elbow below the shoulder"},
+                           {{Part::hand}, "wrist", "Hand/Wrist below the elbow"}});
+    tip(b, side, Part::finger, arm[2], "fingers", "middle finger", /*end_site=*/false,
+        /*strict=*/false);
+    hip[s] = leg[0];
   }
   // The pelvis: the deepest Hips/Pelvis that holds both legs, else a Root that does, else the
   // legs' nearest common ancestor.
@@ -385,11 +388,11 @@ SkeletonMapping Mapper::by_names() {
       pwhy = "topology: the legs' nearest common ancestor";
     }
   }
-  b.set("pelvis", pelvis, pelvis >= 0 ? pwhy : "no two legs to find it from");
+  b.set("pelvis", pelvis, pwhy, "no two legs to find it from");
   const int neck = pelvis >= 0 ? find({Part::neck}, 0, pelvis) : -1;
-  b.set("neck", neck, neck >= 0 ? why(neck) : missing(neck, "Neck above the pelvis"));
-  int head = neck >= 0 ? find({Part::head}, 0, neck) : -1;
-  b.set("head", head, head >= 0 ? why(head) : missing(head, "Head above the neck"));
+  b.set("neck", neck, neck >= 0 ? why(neck) : missing_name(neck, "Neck above the pelvis"));
+  const int head = neck >= 0 ? find({Part::head}, 0, neck) : -1;
+  b.set("head", head, head >= 0 ? why(head) : missing_name(head, "Head above the neck"));
   int spine = -1;
   if (pelvis >= 0 && neck >= 0) {
     std::vector<int> path;  // neck up to (without) the pelvis
@@ -399,7 +402,7 @@ SkeletonMapping Mapper::by_names() {
   }
   b.set("spine", spine,
         spine >= 0 ? "topology: the first joint from the pelvis towards the neck ('" +
-                         (spine >= 0 ? names_[std::size_t(spine)] : "") + "')"
+                         names_[std::size_t(spine)] + "')"
                    : "no spine between the pelvis and the neck");
   return b.done("names");
 }
@@ -548,6 +551,12 @@ std::string Mapper::check_sides(const SkeletonMapping& m) const {
 }
 
 }  // namespace
+
+SkeletonMapping map_skeleton(const Skeleton& sk, const double* frame) {
+  Pose pose;
+  forward_kinematics(sk, frame, pose);
+  return map_skeleton(joint_names(sk), parent_indices(sk), &pose.positions);
+}
 
 std::string SkeletonMapping::to_profile_file() const {
   std::string out;

@@ -39,7 +39,7 @@ struct RoleChoice {
 
 struct SkeletonMapping {
   SkeletonProfile profile;          ///< complete when ok()
-  std::vector<RoleChoice> roles;    ///< the 20 roles in the `--profile` file's order
+  std::vector<RoleChoice> roles;    ///< the 20 roles in profile_roles() order
   std::vector<std::string> unsure;  ///< "role: reason" for every role not found for certain
   std::string method;               ///< "names", "topology" or "" (not found)
   [[nodiscard]] bool ok() const noexcept { return unsure.empty(); }
@@ -55,8 +55,8 @@ struct SkeletonMapping {
                                            const std::vector<int>& parents,
                                            const std::vector<Eigen::Vector3d>* pose = nullptr);
 
-/// The roles of a profile file in their order: the 16 major joints, pelvis, left_hip, right_hip,
-/// spine.
-[[nodiscard]] const std::vector<std::string>& profile_roles();
+/// map_skeleton for a skeleton, with one frame's channel values (or its neutral pose if null)
+/// as the pose.
+[[nodiscard]] SkeletonMapping map_skeleton(const Skeleton& sk, const double* frame);
 
 }  // namespace kinespec::mocap

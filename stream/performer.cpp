@@ -56,7 +56,11 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
       filter_(dsp::design({s.filter, s.order, s.cutoff_hz, rate_hz, s.ripple_db}),
               dsp::kFeatureChannels),
       window_(s.window_frames(rate_hz)),
-      posture_(dsp::kPostureSampleDims, window_) {
+      // the segment directions only where the model reads them: the default path keeps 64
+      // sums per frame, not 103
+      posture_(parts[dsp::EmbeddingPart::segment_dirs] ? dsp::kPostureSampleDims
+                                                       : dsp::kSegmentSampleOffset,
+               window_) {
   s.validate();
   if (!(body_height > 0))
     throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
@@ -66,7 +70,7 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
   filtered_ = raw_;
   prev_filtered_ = raw_;
   ring_.assign(2 * window_, 0.0);
-  sample_.assign(dsp::kPostureSampleDims, 0.0);
+  sample_.assign(posture_.dims(), 0.0);
   embedding_.assign(dsp::kEmbeddingDims, 0.0);
   stat_mean_.assign(dsp::kPostureSampleDims, 0.0);
   stat_var_.assign(dsp::kPostureSampleDims, 0.0);
@@ -150,7 +154,8 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
     const std::size_t start = (head_ + window_ - count_) % window_;
     out.features = analyzer.features(std::span<const double>(ring_.data() + start, count_));
     out.update = true;
-    posture_.compute(stat_mean_, stat_var_);
+    posture_.compute(std::span<double>(stat_mean_).first(posture_.dims()),
+                     std::span<double>(stat_var_).first(posture_.dims()));
     double var = 0;
     for (std::size_t c = 0; c < dsp::kFeatureChannels; ++c) var += stat_var_[c];
     out.posture_spread = std::sqrt(var / double(dsp::kFeatureChannels));

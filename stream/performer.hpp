@@ -134,6 +134,7 @@ class PerformerPipeline {
   std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;
   std::vector<double> ring_;  // speeds, mirrored: ring_[i] == ring_[i + window_]
   dsp::WindowStats posture_;  // per speed sample: the 48 coordinates, 16 squared joint speeds
+                              // (and 39 segment direction components if parts_ has them)
                               // (block sums: eighths of the window)
   std::vector<double> sample_, embedding_, stat_mean_, stat_var_;
   std::size_t head_ = 0, count_ = 0;

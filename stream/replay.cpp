@@ -26,9 +26,8 @@ StreamInfo describe_clip(const mocap::LoadedClip& lc, const std::string& id,
   s.body_height = lc.body_height;
   s.skeleton_profile = lc.profile.name;
   // the mapping itself: a --profile file's or an automatic one, which the node cannot redo
-  const auto& pr = lc.profile;
-  s.profile_joints.assign(pr.major.begin(), pr.major.end());
-  s.profile_joints.insert(s.profile_joints.end(), {pr.pelvis, pr.left_hip, pr.right_hip, pr.spine});
+  const auto roles = mocap::role_joints(lc.profile);
+  s.profile_joints.assign(roles.begin(), roles.end());
   return s;
 }
 

@@ -54,16 +54,10 @@ namespace {
 // The sender's mapping if it sent one (checked by from_wire), else the built-in profile it
 // names, else the one detect_profile finds (built-ins, then the automatic mapping).
 std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
-  if (info.profile_joints.size() == kProfileRoles) {
-    mocap::ResolvedProfile r;
-    r.name = info.skeleton_profile.empty() ? "sender" : info.skeleton_profile;
-    const auto& j = info.profile_joints;
-    std::copy(j.begin(), j.begin() + dsp::kMajorJoints, r.major.begin());
-    r.pelvis = j[16];
-    r.left_hip = j[17];
-    r.right_hip = j[18];
-    r.spine = j[19];
-    return r;
+  if (info.profile_joints.size() == mocap::kProfileRoles) {
+    std::array<int, mocap::kProfileRoles> j;
+    std::copy(info.profile_joints.begin(), info.profile_joints.end(), j.begin());
+    return mocap::resolved_of(info.skeleton_profile.empty() ? "sender" : info.skeleton_profile, j);
   }
   for (const auto& p : mocap::builtin_profiles())
     if (p.name == info.skeleton_profile)

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <unordered_set>
 
+#include "mocap/profile.hpp"
+
 namespace kinespec::stream {
 
 const char* to_string(DropReason r) noexcept {
@@ -103,9 +105,9 @@ std::optional<StreamInfo> from_wire(const wire::StreamDescription& d, std::strin
   s.source = d.source();
   s.body_height = d.body_height();
   s.skeleton_profile = d.skeleton_profile();
-  if (d.profile_joints_size() != 0 && d.profile_joints_size() != int(kProfileRoles))
+  if (d.profile_joints_size() != 0 && d.profile_joints_size() != int(mocap::kProfileRoles))
     return fail("stream " + d.stream_id() + ": " + std::to_string(d.profile_joints_size()) +
-                " profile_joints (need 0 or " + std::to_string(kProfileRoles) + ")");
+                " profile_joints (need 0 or " + std::to_string(mocap::kProfileRoles) + ")");
   for (int j : d.profile_joints()) {
     if (j < 0 || j >= n)
       return fail("stream " + d.stream_id() + ": profile joint " + std::to_string(j) +

@@ -20,8 +20,6 @@ namespace kinespec::stream {
 inline constexpr std::size_t kMaxMessageBytes = 65000;
 /// Largest skeleton a description may declare.
 inline constexpr std::size_t kMaxJoints = 512;
-/// A description's profile_joints: one joint per role of a --profile file.
-inline constexpr std::size_t kProfileRoles = 20;
 
 /// Why an incoming message was dropped. Counted per reason by the node and the recorder.
 enum class DropReason : int {

@@ -101,7 +101,7 @@ TEST(Shard, DescriptionsThatCannotBeServedAreRefused) {
   // names no profile knows and that say nothing (the automatic mapping, without a pose, cannot
   // read the topology either)
   for (std::size_t i = 0; i < unknown.joint_names.size(); ++i)
-    unknown.joint_names[i] = "j" + std::to_string(i);
+    unknown.joint_names[i] = std::string("j").append(std::to_string(i));
   unknown.profile_joints.clear();
   unknown.skeleton_profile.clear();
   rig.ingest(description(unknown));

@@ -35,13 +35,13 @@ std::map<std::string, std::string> roles_of(const km::SkeletonProfile& p) {
   return m;
 }
 
+// The clip's skeleton under other names, with the first frame as the pose (as load_clip does)
+// or the rest pose.
 km::SkeletonMapping map_clip(const km::Clip& c, const std::vector<std::string>& names,
                             bool rest_pose = false) {
-  km::Pose rest;  // the first frame, as load_clip does
-  km::forward_kinematics(c.skeleton, rest_pose ? nullptr : c.values.data(), rest);
-  std::vector<int> parents;
-  for (const auto& j : c.skeleton.joints) parents.push_back(j.parent);
-  return km::map_skeleton(names, parents, &rest.positions);
+  km::Pose pose;
+  km::forward_kinematics(c.skeleton, rest_pose ? nullptr : c.values.data(), pose);
+  return km::map_skeleton(names, km::parent_indices(c.skeleton), &pose.positions);
 }
 
 // cgspeed-mb's names as (side, part): LeftUpLeg -> (L, UpLeg), LHipJoint -> (L, HipJoint).
@@ -136,7 +136,8 @@ TEST(SkeletonMap, TopologyWhereNamesSayNothing) {
   const km::Clip c = km::read_clip(cmu("modern/05_04.bvh"));
   const auto names = km::joint_names(c.skeleton);
   std::vector<std::string> anon;
-  for (std::size_t i = 0; i < names.size(); ++i) anon.push_back("j" + std::to_string(i));
+  for (std::size_t i = 0; i < names.size(); ++i)
+    anon.push_back(std::string("j").append(std::to_string(i)));  // (g++ 12 warns on "j" + s)
   const auto m = map_clip(c, anon, /*rest_pose=*/true);  // the T-pose
   std::string why;
   for (const auto& u : m.unsure) why += u + "\n";
@@ -151,9 +152,7 @@ TEST(SkeletonMap, TopologyWhereNamesSayNothing) {
   r.erase("left_fingers"), r.erase("right_fingers"), want.erase("left_fingers"), want.erase("right_fingers");
   EXPECT_EQ(r, want) << m.to_profile_file();
   // Without a pose the topology cannot be read: refused, with the roles named
-  std::vector<int> parents;
-  for (const auto& j : c.skeleton.joints) parents.push_back(j.parent);
-  const auto blind = km::map_skeleton(anon, parents);
+  const auto blind = km::map_skeleton(anon, km::parent_indices(c.skeleton));
   EXPECT_FALSE(blind.ok());
   EXPECT_NE(blind.unsure.front().find("no joint is named"), std::string::npos);
 }

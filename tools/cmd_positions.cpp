@@ -24,15 +24,20 @@ int cmd_positions(cli::Args& args) {
   const auto rate = args.number("rate-hz");
   const auto pos = args.positionals();
   if (pos.size() != 1) throw cli::UsageError("expected one clip");
-  const mocap::Clip clip = mocap::read_clip(pos[0], rate);
+  // with a profile, the body height from its segments; without one, the rest pose's extent
+  mocap::LoadedClip lc;
   std::string profile = "none";
-  double height = mocap::neutral_height(clip.skeleton);  // without a profile: the rest extent
   try {
-    const auto lc = mocap::load_clip(pos[0], rate, args.value_or("profile", ""));
+    lc = mocap::load_clip(pos[0], rate, args.value_or("profile", ""));
     profile = lc.profile.name;
-    height = lc.body_height;
+  } catch (const mocap::ParseError&) {
+    throw;
   } catch (const std::exception&) {
+    lc.clip = mocap::read_clip(pos[0], rate);
+    lc.body_height = mocap::neutral_height(lc.clip.skeleton);
   }
+  const mocap::Clip& clip = lc.clip;
+  const double height = lc.body_height;
   std::printf("# clip %s format %s frames %zu rate_hz %.17g profile %s body_height %.17g\n",
               pos[0].c_str(), clip.format.c_str(), clip.frames, clip.rate_hz(), profile.c_str(),
               height);

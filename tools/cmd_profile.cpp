@@ -20,10 +20,24 @@ A built-in profile (cmu-asf, cgspeed-mb, cgspeed-daz, smpl, qtm, optitrack) is u
 joint it names exists; otherwise the mapping is found from the joint names (Left/Right, L/R,
 _L/_R, .L/.R, l/r, namespaces such as mixamorig:; UpperArm/ForeArm, UpLeg/Leg, Foot, Toe,
 Shoulder/Clavicle, Spine/Chest, Hips/Pelvis ...) or, where they fail, from the topology and the
-first frame's pose (which also checks the sides the names give). The header gives the body height (segment lengths, any rest pose) and the pelvis
-axes. Exit status 1, with the roles it is not sure of, when no mapping is certain: then write
+first frame's pose (which also checks the sides the names give). The header gives the body
+height (segment lengths, any rest pose) and the pelvis axes. Exit status 1, with the roles it is not sure of, when no mapping is certain: then write
 the file by hand (roles as printed) and give it with --profile FILE.
 )";
+
+namespace {
+void print_header(const std::string& clip_path, const std::string& how, const mocap::Skeleton& sk,
+                  const mocap::ResolvedProfile& r) {
+  const Eigen::Matrix3d axes = mocap::pelvis_axes(sk, r);
+  std::printf("# %s: %s, body height %.6g file units (from segment lengths; the rest pose's "
+              "extent along y: %.6g)\n",
+              clip_path.c_str(), how.c_str(), mocap::body_height(sk, r), mocap::neutral_height(sk));
+  std::printf("# pelvis axes in the pelvis joint's frame: left (%g %g %g) up (%g %g %g) "
+              "forward (%g %g %g)\n",
+              axes(0, 0), axes(1, 0), axes(2, 0), axes(0, 1), axes(1, 1), axes(2, 1), axes(0, 2),
+              axes(1, 2), axes(2, 2));
+}
+}  // namespace
 
 int cmd_profile(cli::Args& args) {
   const auto rate = args.number("rate-hz");
@@ -31,29 +45,17 @@ int cmd_profile(cli::Args& args) {
   if (pos.size() != 1) throw cli::UsageError("expected one clip");
   const mocap::Clip clip = mocap::read_clip(pos[0], rate);
   const auto names = mocap::joint_names(clip.skeleton);
+  const auto& roles = mocap::profile_roles();
   for (const auto& p : mocap::builtin_profiles())
-    if (mocap::resolve(p, names)) {
-      const auto lc = mocap::load_clip(pos[0], rate);
-      std::printf("# %s: built-in profile %s, body height %.6g file units (from segment "
-                  "lengths; the rest pose's extent along y: %.6g)\n",
-                  pos[0].c_str(), p.name.c_str(), lc.body_height,
-                  mocap::neutral_height(clip.skeleton));
-      const auto& roles = mocap::profile_roles();
-      for (std::size_t i = 0; i < roles.size(); ++i) {
-        const std::string& j = i < dsp::kMajorJoints ? p.major[i]
-                               : i == 16             ? p.pelvis
-                               : i == 17             ? p.left_hip
-                               : i == 18             ? p.right_hip
-                                                     : p.spine;
-        std::printf("%s %s\n", roles[i].c_str(), j.c_str());
-      }
+    if (const auto r = mocap::resolve(p, names)) {
+      print_header(pos[0], "built-in profile " + p.name, clip.skeleton, *r);
+      const auto joints = mocap::role_joints(p);
+      for (std::size_t i = 0; i < roles.size(); ++i)
+        std::printf("%s %s\n", roles[i].c_str(), joints[i].c_str());
       return 0;
     }
-  mocap::Pose rest;  // the first frame: a rest pose need not be standing (bandai-1's lies along +X)
-  mocap::forward_kinematics(clip.skeleton, clip.values.data(), rest);
-  std::vector<int> parents;
-  for (const auto& j : clip.skeleton.joints) parents.push_back(j.parent);
-  const auto m = mocap::map_skeleton(names, parents, &rest.positions);
+  // the first frame: a rest pose need not be standing (bandai-1's lies along +X)
+  const auto m = mocap::map_skeleton(clip.skeleton, clip.values.data());
   if (!m.ok()) {
     std::fprintf(stderr, "kinespec profile: %s: no certain mapping; not sure of:\n",
                  pos[0].c_str());
@@ -62,16 +64,7 @@ int cmd_profile(cli::Args& args) {
                  m.to_profile_file().c_str());
     return 1;
   }
-  const auto r = mocap::resolve(m.profile, names);
-  const double h = mocap::body_height(clip.skeleton, *r);
-  const Eigen::Matrix3d axes = mocap::pelvis_axes(clip.skeleton, *r);
-  std::printf("# %s: mapped by %s, body height %.6g file units (from segment lengths; the rest "
-              "pose's extent along y: %.6g)\n",
-              pos[0].c_str(), m.method.c_str(), h, mocap::neutral_height(clip.skeleton));
-  std::printf("# pelvis axes in the pelvis joint's frame: left (%g %g %g) up (%g %g %g) "
-              "forward (%g %g %g)\n",
-              axes(0, 0), axes(1, 0), axes(2, 0), axes(0, 1), axes(1, 1), axes(2, 1), axes(0, 2),
-              axes(1, 2), axes(2, 2));
+  print_header(pos[0], "mapped by " + m.method, clip.skeleton, *mocap::resolve(m.profile, names));
   std::fputs(m.to_profile_file().c_str(), stdout);
   return 0;
 }
