@@ -36,6 +36,7 @@ gtest_discover_tests(bridge_tests DISCOVERY_TIMEOUT 60)
 add_executable(node_tests node_test.cpp shard_test.cpp)
 target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)
 target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
+  KINESPEC_DEFAULT_BANDAI_DIR="${KINESPEC_DEFAULT_BANDAI_DIR}"
   KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json")
 gtest_discover_tests(node_tests DISCOVERY_TIMEOUT 60)
 add_test(NAME node_e2e COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/node_e2e_test.py

@@ -17,6 +17,10 @@ namespace km = kinespec::mocap;
 namespace kd = kinespec::dsp;
 namespace wire = kinespec::wire;
 
+inline std::string bandai(const std::string& name) {  // KINESPEC_BANDAI_DIR overrides
+  const char* env = std::getenv("KINESPEC_BANDAI_DIR");
+  return std::string(env ? env : KINESPEC_DEFAULT_BANDAI_DIR) + "/data/" + name;
+}
 inline std::string cmu(const std::string& rel) {
   const char* env = std::getenv("KINESPEC_CMU_DIR");
   return std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/" + rel;

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <map>
 
 #include "node_helpers.hpp"
 #include "stream/node.hpp"
@@ -168,6 +169,60 @@ TEST(Wire, AnUnknownUpAxisIsRefused) {
   const auto z = ks::from_wire(e.description(), &why);
   ASSERT_TRUE(z.has_value());
   EXPECT_EQ(z->up_axis, wire::UP_Z);
+}
+
+// A description's profile_joints: none, or one joint per role, each a joint of the stream.
+TEST(Wire, ProfileJointsAreChecked) {
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "pj", 1);
+  ASSERT_EQ(c.info.profile_joints.size(), km::kProfileRoles);  // replay sends its mapping
+  std::string why;
+  const auto back = ks::from_wire(description(c.info).description(), &why);
+  ASSERT_TRUE(back.has_value()) << why;
+  EXPECT_EQ(back->profile_joints, c.info.profile_joints);
+  ks::StreamInfo short_one = c.info;
+  short_one.profile_joints.pop_back();
+  EXPECT_FALSE(ks::from_wire(description(short_one).description(), &why).has_value());
+  EXPECT_NE(why.find("19 profile_joints (need 0 or 20)"), std::string::npos) << why;
+  ks::StreamInfo outside = c.info;
+  outside.profile_joints[3] = int(c.info.joint_names.size());
+  EXPECT_FALSE(ks::from_wire(description(outside).description(), &why).has_value());
+  EXPECT_NE(why.find("is not a joint"), std::string::npos) << why;
+}
+
+// Another studio's skeleton (bandai-1: 6-channel joints, names of its own) is labelled by the
+// node: mapped by its names when the sender sends no mapping, and through the sender's
+// profile_joints when its names say nothing (a hand-written --profile): the same updates.
+TEST(Shard, AnotherStudiosSkeletonIsServed) {
+  ShardRig rig;
+  const SentClip c = sent_clip(bandai("dataset-1_walk_normal_001.bvh"), "sender", 1);
+  ASSERT_EQ(c.profile.name, "auto-names");
+  SentClip by_names = c, anonymous = c;
+  by_names.info.stream_id = "by_names";
+  by_names.info.profile_joints.clear();
+  by_names.info.skeleton_profile.clear();
+  anonymous.info.stream_id = "anonymous";
+  for (std::size_t i = 0; i < anonymous.info.joint_names.size(); ++i)
+    anonymous.info.joint_names[i] = std::string("j").append(std::to_string(i));
+  anonymous.info.skeleton_profile = "file:profile.txt";
+  const std::array<const SentClip*, 3> all = {&c, &by_names, &anonymous};
+  for (const SentClip* s : all) rig.ingest(description(s->info));
+  EXPECT_EQ(rig.drops(ks::DropReason::bad_description), 0u);
+  ASSERT_EQ(rig.shard->stream_ids().size(), 3u);
+  std::map<std::string, std::vector<double>> q1;
+  for (std::size_t f = 0; f < c.positions.size(); ++f) {
+    for (const SentClip* s : all) rig.ingest(frame(*s, f, f));
+    for (const auto& u : rig.updates()) q1[u.stream_id()].push_back(u.q1());
+  }
+  ASSERT_GT(q1["sender"].size(), 150u);
+  EXPECT_EQ(q1["by_names"], q1["sender"]);
+  EXPECT_EQ(q1["anonymous"], q1["sender"]);
+  // a walk at CMU walks' intensity (their q1 1.7-2; 5.7 when the bones were read twice their
+  // length and the height from a rest pose lying along +X: 12x the speed, 2 ln 12 = 5 more)
+  auto sorted = q1["sender"];
+  std::sort(sorted.begin(), sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  EXPECT_GT(median, 1.0);
+  EXPECT_LT(median, 3.0);
 }
 
 // Pending updates go out when the inputs are idle, when 64 are pending, when coalescing is off,
