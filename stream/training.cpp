@@ -18,9 +18,8 @@ PipelineOutput ClipWindow::output() const noexcept {
 }
 
 std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineSettings& settings,
-                                    AnalyzerCache& analyzers) {
-  PerformerPipeline pipe(settings, lc.clip.rate_hz(), lc.body_height,
-                         lc.profile);
+                                    AnalyzerCache& analyzers, dsp::PartMask parts) {
+  PerformerPipeline pipe(settings, lc.clip.rate_hz(), lc.body_height, lc.profile, parts);
   const auto analyzer = analyzers.get(pipe.window_length(), pipe.dt_s());
   std::vector<ClipWindow> out;
   mocap::Pose pose;

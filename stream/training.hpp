@@ -33,10 +33,12 @@ struct LabelledWindows {
 };
 
 /// Streams every frame of `clip` through a PerformerPipeline (root orientation streamed, as
-/// replay does) and keeps every update.
+/// replay does) and keeps every update. `parts`: the embedding parts to compute (all by
+/// default; a model's parts are enough to train or score it, and cost less per frame).
 [[nodiscard]] std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& clip,
                                                   const PipelineSettings& settings,
-                                                  AnalyzerCache& analyzers);
+                                                  AnalyzerCache& analyzers,
+                                                  dsp::PartMask parts = {});
 
 /// Whether a window is a training example: at least min_fill full and not 'still' (is_still).
 [[nodiscard]] bool is_training_window(const ClipWindow& w, const PipelineSettings& s,

@@ -109,9 +109,10 @@ class NodeHarness {
       }
     }
   }
-  /// Polls until `n` updates for `id` arrived or 5 s passed.
-  void wait_updates(const std::string& id, std::size_t n) {
-    const auto until = std::chrono::steady_clock::now() + 5s;
+  /// Polls until `n` updates for `id` arrived or `limit` passed.
+  void wait_updates(const std::string& id, std::size_t n,
+                    std::chrono::steady_clock::duration limit = 5s) {
+    const auto until = std::chrono::steady_clock::now() + limit;
     auto count = [&] {
       return std::size_t(std::count_if(updates_.begin(), updates_.end(), [&](const auto& u) {
         return u.stream_id() == id && !u.ended();
@@ -629,7 +630,9 @@ TEST(Node, StuckSubscriberSlowsNobody) {
     h.send(frame(c, k % c.positions.size(), k));
     if (k % 25 == 24) h.poll(1ms);  // the healthy subscriber keeps reading
   }
-  h.wait_updates("busy", n - 3);
+  // (a node built with ASan on the 2-core VM takes 10-20 s for the 40000 frames; a Release one
+  // well under 5)
+  h.wait_updates("busy", n - 3, 60s);
   EXPECT_EQ(h.of("busy").size(), n - 3);
   EXPECT_EQ(h.node().counters().frames_in, n);
   EXPECT_EQ(h.node().counters().updates_out, n - 3);

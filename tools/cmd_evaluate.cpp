@@ -76,7 +76,11 @@ int cmd_evaluate(cli::Args& args) {
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
 
-  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "evaluate");
+  // only the parts the model reads, but all of them for --windows (the CSV has every dimension)
+  const dsp::PartMask parts = windows_csv ? dsp::PartMask{}
+                              : fixed     ? fixed->needed_parts()
+                                          : dsp::PartMask::of(opts.parts);
+  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "evaluate", parts);
   if (clips.empty()) throw std::runtime_error(dirs[0] + ": no clip could be read");
 
   // Folds: which clips each model scores and which it is trained on.

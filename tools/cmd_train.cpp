@@ -35,7 +35,8 @@ int cmd_train(cli::Args& args) {
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
 
-  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "train");
+  const auto clips =
+      stream_clip_set(dirs[0], !no_alt, opts.settings, "train", dsp::PartMask::of(opts.parts));
   auto model = stream::train_model(clips, opts);
   model.trained_with = cmdline;
   model.save(out);

@@ -9,14 +9,14 @@ namespace kinespec::tools {
 
 std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, bool with_alternates,
                                                      const stream::PipelineSettings& settings,
-                                                     const char* who) {
+                                                     const char* who, dsp::PartMask parts) {
   std::vector<stream::LabelledWindows> out;
   stream::AnalyzerCache analyzers(settings.weights);
   for (const auto& c : list_clips(dir, with_alternates)) {
     try {
       const auto lc = mocap::load_clip(c.path, c.rate_hz);
       stream::LabelledWindows lw{c.name, c.category, c.take, c.subject, lc.clip.rate_hz(), {}};
-      lw.windows = stream::stream_clip(lc, settings, analyzers);
+      lw.windows = stream::stream_clip(lc, settings, analyzers, parts);
       out.push_back(std::move(lw));
     } catch (const std::exception& e) {
       std::fprintf(stderr, "kinespec %s: %s: skipped: %s\n", who, c.name.c_str(), e.what());

@@ -11,10 +11,11 @@
 namespace kinespec::tools {
 
 /// Streams every clip of DIR (alternates too unless --no-alt) through the pipeline; clips that
-/// cannot be read are reported on stderr and skipped (`who` names the command).
+/// cannot be read are reported on stderr and skipped (`who` names the command). `parts`: the
+/// embedding parts computed per window (stream::stream_clip).
 [[nodiscard]] std::vector<stream::LabelledWindows> stream_clip_set(
     const std::string& dir, bool with_alternates, const stream::PipelineSettings& settings,
-    const char* who);
+    const char* who, dsp::PartMask parts = {});
 
 /// --embedding, --classifier, --shrinkage, --unknown-factor, --still-speed, --min-spread,
 /// --smooth-s, --lead, --hold-s, and the pipeline options.
