@@ -199,15 +199,19 @@ class QtmBridge(SameStream, unittest.TestCase):
         """Two skeletons; the second is tracked in frames 300..699 only: its stream starts at
         frame 300 (its description first) and the node ends it by timeout while the first goes on."""
         rec = os.path.join(self.tmp.name, "vanish.kspec")
-        n, udp, pub = node("--record", rec, "--stream-timeout-s", "1")
+        # a 2 s timeout: the vanished skeleton ends 2 s after frame 699, the other streams on
+        # to frame 1199 (4.2 s after it); and the node is stopped first, within 2 s of that last
+        # frame (with 1 s and the bridge stopped first, a loaded machine sometimes let the other
+        # stream time out too before the node's shutdown)
+        n, udp, pub = node("--record", rec, "--stream-timeout-s", "2")
         sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
         self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
         sim, qport = simulator(self.clip, "--copies", "2", "--tracked", "300:700")
         br = self.bridge(qport, udp)
         self.wait_frames(rec, "qtm-05_04", 1200, 25)
+        n.stop()
         code, _, berr = br.stop()
         sim.stop(signal.SIGTERM)
-        n.stop()
         _, sout, _ = sub.stop()
         self.assertEqual(code, 0, berr)
         _, fr = read_recording(rec)
