@@ -46,7 +46,8 @@ add_test(NAME study COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/study
 set_tests_properties(study PROPERTIES TIMEOUT 300)
 add_test(NAME labels COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/labels_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_SOURCE_DIR}/models/cmu_default.json)
-set_tests_properties(labels PROPERTIES TIMEOUT 300)
+# (under ASan on the 2-core VM it takes 270-400 s; in Release about 25)
+set_tests_properties(labels PROPERTIES TIMEOUT 900)
 add_test(NAME operations COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/operations_test.py $<TARGET_FILE:kinespec>)
 set_tests_properties(operations PROPERTIES TIMEOUT 180)
 add_test(NAME dashboard COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_test.py $<TARGET_FILE:kinespec>
