@@ -48,6 +48,13 @@ class Cursor {
   std::size_t at_ = 0;
 };
 
+/// A rigid body description's markers (3.0+): a count, then per marker its position (3 floats)
+/// and its required active label (int32). (4.0 adds their names; 4.x is not read.)
+bool skip_markers(Cursor& c) {
+  std::int32_t n = 0;
+  return c.count(n, 16) && c.skip(std::size_t(n) * 16);
+}
+
 void put_u16(std::string& out, std::uint16_t v) {
   char b[2];
   std::memcpy(b, &v, 2);
@@ -102,7 +109,15 @@ std::optional<ServerInfo> parse_server_info(std::string_view p, std::string& why
   return s;
 }
 
-std::vector<SkeletonDef> parse_model_def(std::string_view payload, Version v) {
+std::string bone_name(std::string_view skeleton, std::string bone) {
+  if (bone.size() > skeleton.size() + 1 && bone.compare(0, skeleton.size(), skeleton) == 0 &&
+      bone[skeleton.size()] == '_')
+    bone.erase(0, skeleton.size() + 1);
+  return bone;
+}
+
+std::vector<SkeletonDef> parse_model_def(std::string_view payload, Version v,
+                                         std::size_t* bytes_read) {
   if (!supported(v))
     throw std::runtime_error("NatNet " + std::to_string(v.major) + "." + std::to_string(v.minor) +
                              " descriptions are not read (3.x is)");
@@ -125,18 +140,19 @@ std::vector<SkeletonDef> parse_model_def(std::string_view payload, Version v) {
         ok = c.skip_string() && c.count(n, 1);
         for (std::int32_t k = 0; ok && k < n; ++k) ok = c.skip_string();
         break;
-      case 1:  // rigid body: name, id, parent, offset, markers (positions, required labels)
-        ok = c.skip_string() && c.skip(20) && c.count(n, 16) && c.skip(std::size_t(n) * 16);
+      case 1:  // rigid body: name, id, parent, offset, its markers
+        ok = c.skip_string() && c.skip(20) && skip_markers(c);
         break;
-      case 2: {  // skeleton: name, id, bones (name, id, parent, offset)
+      case 2: {  // skeleton: name, id, bones (each a rigid body description)
         SkeletonDef s;
-        ok = c.read(s.name) && c.read(s.id) && c.count(n, 21);
+        ok = c.read(s.name) && c.read(s.id) && c.count(n, 25);
         for (std::int32_t k = 0; ok && k < n; ++k) {
           SegmentDef b;
           std::int32_t id = 0, parent = 0;
-          ok = c.read(b.name) && c.read(id) && c.read(parent) && c.skip(12);
+          ok = c.read(b.name) && c.read(id) && c.read(parent) && c.skip(12) && skip_markers(c);
           if (!ok) break;
           if (id < 0 || parent < 0) fail(where + ": bone " + b.name + " has a negative id");
+          b.name = bone_name(s.name, std::move(b.name));
           b.id = std::uint32_t(id);
           if (parent != 0) b.parent_id = std::uint32_t(parent);  // 0: the root
           s.bones.push_back(std::move(b));
@@ -162,6 +178,7 @@ std::vector<SkeletonDef> parse_model_def(std::string_view payload, Version v) {
     }
     if (!ok) fail(where + " runs past the end of the descriptions");
   }
+  if (bytes_read) *bytes_read = c.offset();
   return out;
 }
 
@@ -207,6 +224,7 @@ std::optional<std::string> parse_frame(std::string_view payload, Version v, Fram
   // and devices (id, channels of frames of floats), timecode, then the timestamp.
   out.timestamp_s = NAN;
   out.mid_exposure = out.transmit = 0;
+  out.bytes_read = 0;
   constexpr std::size_t kLabeled = 4 + 12 + 4 + 2 + 4;
   if (!c.count(n, kLabeled) || !c.skip(std::size_t(n) * kLabeled)) return std::nullopt;
   for (int group = 0; group < 2; ++group) {  // force plates, then devices
@@ -223,9 +241,13 @@ std::optional<std::string> parse_frame(std::string_view payload, Version v, Fram
   double t = NAN;
   if (c.skip(8) && c.read(t) && std::isfinite(t)) out.timestamp_s = t;
   std::uint64_t received = 0;
-  out.mid_exposure = out.transmit = 0;
-  if (!(c.read(out.mid_exposure) && c.read(received) && c.read(out.transmit)))
+  if (!(c.read(out.mid_exposure) && c.read(received) && c.read(out.transmit))) {
     out.mid_exposure = out.transmit = 0;
+    return std::nullopt;
+  }
+  std::int16_t params = 0;
+  std::int32_t end_of_data = 0;
+  if (c.read(params) && c.read(end_of_data)) out.bytes_read = c.offset();
   return std::nullopt;
 }
 

@@ -5,7 +5,10 @@
 /// little-endian, one per UDP datagram. Commands go to the server's command port (1510): a
 /// client sends NAT_CONNECT and the server answers NAT_SERVERINFO (its name, version and NatNet
 /// version); NAT_REQUEST_MODELDEF is answered by NAT_MODELDEF, the data descriptions, of which
-/// the skeletons (dataset type 2: name, id, bones with name, id, parent id, offset) are read.
+/// the skeletons (dataset type 2: name, id, bones) are read. Every bone is a rigid-body
+/// description (name, id, parent id, offset, and in 3.x an int32 marker count with the markers'
+/// positions and required labels: 0 markers in what Motive 2.x sends); Motive names the bones
+/// with the skeleton's name as a prefix (`Skeleton 002_Hip`), which is taken off.
 /// Frames (NAT_FRAMEOFDATA) come on the data port (1511, multicast 239.255.42.99 or unicast):
 /// frame number, marker sets, legacy markers and rigid bodies are skipped by their counts, then
 /// per skeleton its id and per bone its id, position (x, y, z, metres, Y up) and orientation
@@ -86,9 +89,15 @@ struct SkeletonDef {
   std::int32_t id = 0;
   std::vector<SegmentDef> bones;  ///< parent id 0: the root (NatNet's convention)
 };
-/// The skeletons of NAT_MODELDEF's payload (other dataset types skipped). Throws
-/// std::runtime_error naming the dataset and byte offset on what it cannot read.
-[[nodiscard]] std::vector<SkeletonDef> parse_model_def(std::string_view payload, Version v);
+/// The skeletons of NAT_MODELDEF's payload (other dataset types skipped), bone names without
+/// their skeleton's prefix. Throws std::runtime_error naming the dataset and byte offset on what
+/// it cannot read. `bytes_read`, where given: where the last dataset ended (the payload's size
+/// when the layout was read right).
+[[nodiscard]] std::vector<SkeletonDef> parse_model_def(std::string_view payload, Version v,
+                                                       std::size_t* bytes_read = nullptr);
+/// A bone's name without Motive's prefix: `Skeleton 002_Hip` of skeleton `Skeleton 002` is
+/// `Hip`; a name without the prefix stays as it is.
+[[nodiscard]] std::string bone_name(std::string_view skeleton, std::string bone);
 
 struct Skeleton {
   std::int32_t id = 0;
@@ -103,6 +112,9 @@ struct Frame {
   /// 3.0+: camera mid-exposure and transmit time on the server's high-resolution clock (0 if
   /// absent): their difference over ServerInfo::clock_hz is the system's own latency.
   std::uint64_t mid_exposure = 0, transmit = 0;
+  /// Where the frame ended (after its params and end-of-data tag: the payload's size when the
+  /// whole layout was read), 0 where it was not read to its end.
+  std::size_t bytes_read = 0;
 };
 /// NAT_FRAMEOFDATA's payload into `out` (vectors reused): the skeletons, and the timestamp.
 /// Bone ids sent as (skeleton id << 16 | bone id) are reduced to the bone id. Returns what is

@@ -31,6 +31,8 @@ set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)
 
 add_executable(bridge_tests bridge_unit_test.cpp)
 target_link_libraries(bridge_tests PRIVATE kinespec::bridge GTest::gtest_main)
+get_filename_component(KINESPEC_DEFAULT_PROTOCOLS_DIR "${CMAKE_SOURCE_DIR}/../shared/protocols" ABSOLUTE)
+target_compile_definitions(bridge_tests PRIVATE KINESPEC_DEFAULT_PROTOCOLS_DIR="${KINESPEC_DEFAULT_PROTOCOLS_DIR}")
 gtest_discover_tests(bridge_tests DISCOVERY_TIMEOUT 60)
 
 add_executable(node_tests node_test.cpp shard_test.cpp)

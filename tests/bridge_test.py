@@ -22,7 +22,7 @@ import unittest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-from loopback import CMU, free_port, wait_for_line  # noqa: E402
+from loopback import CMU, PROTOCOLS, free_port, wait_for_line  # noqa: E402
 
 KINESPEC = None
 PROTO = None
@@ -305,6 +305,44 @@ class NatNetBridge(SameStream, unittest.TestCase):
         self.assertNotIn("streams at", berr)  # the rate given is the rate the timestamps say
         # the system's latency from its high-resolution timestamps (the server says 3 ms)
         self.assertIn("system latency p50 3000 us", berr)
+
+    def test_a_real_motive_description_is_labelled(self):
+        """The skeleton description a real Motive sent (bones named `Skeleton 002_Hip`, ...,
+        each with its marker count), served with frames of the clip's joints under those bones:
+        the bridge reads it, the node finds the optitrack profile and labels the stream as it
+        labels the clip replayed beside it."""
+        motive = os.path.join(PROTOCOLS, "natnet-motive", "modeldef_packet_skeleton_v3.bin")
+        rec = os.path.join(self.tmp.name, "nn_motive.kspec")
+        n, udp, pub = node("--record", rec)
+        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
+        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
+        sim, cport = natnet_simulator(self.clip, "--motive-description", motive)
+        br = self.bridge(cport, udp)
+        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
+        self.assertEqual(rp.returncode, 0)
+        self.wait_frames(rec, "nn-Skeleton_002", 1200, 20)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        ncode, _, nerr = n.stop()
+        _, sout, _ = sub.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(ncode, 0, nerr)
+        self.assertIn("0 packets dropped", berr)
+        desc, frames = read_recording(rec)
+        d = desc["nn-Skeleton_002"][0]
+        self.assertEqual(len(d.joint_names), 21)
+        self.assertEqual(d.joint_names[0], "Hip")
+        self.assertEqual([f.sequence for f in frames["nn-Skeleton_002"]], list(range(1200)))
+        labels = {}
+        for line in sout.splitlines():
+            u = json.loads(line)
+            if not u["ended"] and u["label"]:
+                labels.setdefault(u["stream_id"], {})[u["seq"]] = u["label"]
+        lb, lr = labels.get("nn-Skeleton_002", {}), labels["05_04"]
+        self.assertGreater(len(lb), 900, nerr[-2000:])
+        same = sum(lb[k] == lr.get(k) for k in lb) / len(lb)
+        print(f"Motive skeleton: {len(lb)} labelled updates, {same:.3f} as the clip's", file=sys.stderr)
+        self.assertGreater(same, 0.8)
 
     def test_server_restart_is_a_new_session(self):
         berr = self.restart_server(natnet_simulator, socket.SOCK_DGRAM, "nn-05_04")

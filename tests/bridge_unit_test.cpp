@@ -1,12 +1,17 @@
 // The bridges' protocol code without sockets: QTM's skeleton XML (flat and nested forms, the
 // errors it names), data packets with an unknown component, NatNet's descriptions with every
-// dataset type before the skeletons and its frames with both bone id forms, and the conversion
-// of a system's skeleton into kinespec's axes (checked by rotating vectors with Eigen).
+// dataset type before the skeletons and its frames with both bone id forms, every datagram a
+// real Motive sent (../shared/protocols/natnet-motive, KINESPEC_PROTOCOLS_DIR) read to its last
+// byte with the values NatNet's SampleClient decodes, and the conversion of a system's skeleton
+// into kinespec's axes (checked by rotating vectors with Eigen).
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 #include <string>
 
 #include "bridge/natnet.hpp"
@@ -180,19 +185,30 @@ TEST(NatNet, DescriptionsOfEveryTypeAndFrames) {
   put_str(d, "Dancer");
   put<std::int32_t>(d, 3);
   put<std::int32_t>(d, 2);
-  for (auto [name, id, parent] : {std::tuple{"Hip", 1, 0}, std::tuple{"Ab", 2, 1}}) {
+  // bones as Motive sends them: rigid-body descriptions, named with the skeleton's prefix
+  // (the first without it), each with its markers (the second with two)
+  for (auto [name, id, parent, markers] :
+       {std::tuple{"Hip", 1, 0, 0}, std::tuple{"Dancer_Ab", 2, 1, 2}}) {
     put_str(d, name);
     put<std::int32_t>(d, id);
     put<std::int32_t>(d, parent);
     d.append(12, '\0');
+    put<std::int32_t>(d, markers);
+    d.append(std::size_t(markers) * 16, '\x01');
   }
-  const auto defs = nn::parse_model_def(d, {3, 1});
+  std::size_t read = 0;
+  const auto defs = nn::parse_model_def(d, {3, 1}, &read);
+  EXPECT_EQ(read, d.size());
   ASSERT_EQ(defs.size(), 1u);
   EXPECT_EQ(defs[0].name, "Dancer");
   EXPECT_EQ(defs[0].id, 3);
   ASSERT_EQ(defs[0].bones.size(), 2u);
+  EXPECT_EQ(defs[0].bones[0].name, "Hip");
+  EXPECT_EQ(defs[0].bones[1].name, "Ab");
   EXPECT_FALSE(defs[0].bones[0].parent_id);
   EXPECT_EQ(*defs[0].bones[1].parent_id, 1u);
+  EXPECT_EQ(nn::bone_name("Dancer", "Dancer_"), "Dancer_");  // nothing would be left
+  EXPECT_EQ(nn::bone_name("Dancer", "DancerHip"), "DancerHip");
   EXPECT_THROW((void)nn::parse_model_def(d.substr(0, d.size() - 5), {3, 1}), std::runtime_error);
   EXPECT_THROW((void)nn::parse_model_def(d, {4, 1}), std::runtime_error);  // not read
 
@@ -227,4 +243,136 @@ TEST(NatNet, DescriptionsOfEveryTypeAndFrames) {
   std::string why;
   EXPECT_FALSE(nn::split(nn::encode(nn::Message::frame_of_data, f) + "x", why));
   EXPECT_NE(why.find("says its payload"), std::string::npos);
+}
+
+namespace {
+std::string motive_file(const std::string& name) {
+  const char* env = std::getenv("KINESPEC_PROTOCOLS_DIR");
+  const std::string path =
+      std::string(env && *env ? env : KINESPEC_DEFAULT_PROTOCOLS_DIR) + "/natnet-motive/" + name;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) ADD_FAILURE() << "cannot read " << path;
+  std::ostringstream b;
+  b << in.rdbuf();
+  return b.str();
+}
+nn::Datagram split_ok(const std::string& bytes) {
+  std::string why;
+  const auto m = nn::split(bytes, why);
+  EXPECT_TRUE(m) << why;
+  return m.value_or(nn::Datagram{nn::Message::unrecognized_request, {}});
+}
+/// (a Datagram's payload is a view: the bytes must outlive it)
+/// The UDP payloads of a pcapng capture (Ethernet, IPv4, UDP), in order.
+std::vector<std::string> udp_payloads(const std::string& pcap) {
+  std::vector<std::string> out;
+  for (std::size_t at = 0; at + 12 <= pcap.size();) {
+    std::uint32_t type = 0, length = 0, captured = 0;
+    std::memcpy(&type, pcap.data() + at, 4);
+    std::memcpy(&length, pcap.data() + at + 4, 4);
+    if (length < 12 || at + length > pcap.size()) break;
+    if (type == 6 && length >= 28) {  // an enhanced packet block
+      std::memcpy(&captured, pcap.data() + at + 20, 4);
+      const std::string_view p(pcap.data() + at + 28, std::min<std::size_t>(captured, length - 28));
+      if (p.size() > 42 && p[12] == 0x08 && p[13] == 0x00 && p[23] == 17) {  // IPv4, UDP
+        const std::size_t udp = 14 + std::size_t(p[14] & 0x0f) * 4;
+        const std::size_t len = (std::uint8_t(p[udp + 4]) << 8) | std::uint8_t(p[udp + 5]);
+        if (len >= 8 && udp + len <= p.size()) out.emplace_back(p.substr(udp + 8, len - 8));
+      }
+    }
+    at += length;
+  }
+  return out;
+}
+}  // namespace
+
+TEST(NatNetMotive, SkeletonDescriptionReadToItsLastByte) {
+  const std::string bytes = motive_file("modeldef_packet_skeleton_v3.bin");
+  const auto m = split_ok(bytes);
+  ASSERT_EQ(m.id, nn::Message::model_def);
+  std::size_t read = 0;
+  const auto defs = nn::parse_model_def(m.payload, {3, 0}, &read);
+  EXPECT_EQ(read, m.payload.size());
+  ASSERT_EQ(defs.size(), 1u);
+  EXPECT_EQ(defs[0].name, "Skeleton 002");
+  EXPECT_EQ(defs[0].id, 3);
+  std::vector<std::string> names;
+  for (const auto& b : defs[0].bones) names.push_back(b.name);
+  EXPECT_EQ(names, (std::vector<std::string>{"Hip", "Ab", "Chest", "Neck", "Head", "LShoulder",
+                                             "LUArm", "LFArm", "LHand", "RShoulder", "RUArm",
+                                             "RFArm", "RHand", "LThigh", "LShin", "LFoot",
+                                             "RThigh", "RShin", "RFoot", "LToe", "RToe"}));
+  // parents as Motive gives them: the toes come last and hang from the feet (ids 16 and 20)
+  EXPECT_FALSE(defs[0].bones[0].parent_id);
+  EXPECT_EQ(*defs[0].bones[19].parent_id, 16u);
+  EXPECT_EQ(*defs[0].bones[20].parent_id, 20u);
+  // a skeleton stream is made of it, parents first
+  const kb::SkeletonStream s("q", 1, 120, "", defs[0].bones, {1.0, false});
+  EXPECT_EQ(s.info().joint_names.size(), 21u);
+}
+
+TEST(NatNetMotive, EveryCapturedDatagramDecodes) {
+  std::string why;
+  const auto info = nn::parse_server_info(split_ok(motive_file("serverinfo_packet_v3.bin")).payload, why);
+  ASSERT_TRUE(info) << why;
+  EXPECT_EQ(info->name, "Motive");
+  EXPECT_EQ(info->version().major, 3);
+  EXPECT_TRUE(nn::supported(info->version()));
+  const std::string bodies = motive_file("modeldef_packet_v3.bin");  // a rigid body, marker sets
+  std::size_t read = 0;
+  EXPECT_TRUE(nn::parse_model_def(split_ok(bodies).payload, info->version(), &read).empty());
+  EXPECT_EQ(read, split_ok(bodies).payload.size());
+  // mocapframe_packet_v3: the values python_natnet's tests check against NatNet's SampleClient
+  nn::Frame f;
+  const std::string frame_bytes = motive_file("mocapframe_packet_v3.bin");
+  const auto frame = split_ok(frame_bytes);
+  ASSERT_EQ(frame.id, nn::Message::frame_of_data);
+  const auto bad = nn::parse_frame(frame.payload, info->version(), f);
+  ASSERT_FALSE(bad) << *bad;
+  EXPECT_EQ(f.frame_number, 162734u);
+  EXPECT_TRUE(f.skeletons.empty());
+  EXPECT_NEAR(f.timestamp_s, 1356.117, 1e-3);
+  EXPECT_EQ(f.mid_exposure, 1416497730518u);
+  EXPECT_EQ(f.transmit, 1416497748722u);
+  EXPECT_EQ(f.bytes_read, frame.payload.size());
+  const std::string occluded_bytes = motive_file("mocapframe_packet_occluded_v3.bin");
+  const auto occluded = split_ok(occluded_bytes);
+  ASSERT_FALSE(nn::parse_frame(occluded.payload, info->version(), f));
+  EXPECT_EQ(f.bytes_read, occluded.payload.size());
+  for (const char* name : {"connect_packet_v3.bin", "discovery_packet_v3.bin",
+                           "echorequest_packet_v3.bin", "echoresponse_packet_v3.bin",
+                           "requestmodeldef_packet_v3.bin"})
+    (void)split_ok(motive_file(name));
+}
+
+TEST(NatNetMotive, AWholeCapturedSessionDecodes) {
+  const auto payloads = udp_payloads(motive_file("traffic.pcapng"));
+  ASSERT_GT(payloads.size(), 500u);
+  std::optional<nn::ServerInfo> info;
+  std::size_t frames = 0, descriptions = 0;
+  std::int64_t last = -1;
+  double last_t = -1;
+  nn::Frame f;
+  for (const auto& p : payloads) {
+    const auto m = split_ok(p);
+    std::string why;
+    if (m.id == nn::Message::server_info) info = nn::parse_server_info(m.payload, why);
+    if (!info) continue;
+    if (m.id == nn::Message::model_def) {
+      std::size_t read = 0;
+      (void)nn::parse_model_def(m.payload, info->version(), &read);
+      EXPECT_EQ(read, m.payload.size());
+      ++descriptions;
+    } else if (m.id == nn::Message::frame_of_data) {
+      ASSERT_FALSE(nn::parse_frame(m.payload, info->version(), f));
+      EXPECT_EQ(f.bytes_read, m.payload.size()) << "frame " << f.frame_number;
+      EXPECT_GT(std::int64_t(f.frame_number), last);
+      EXPECT_GT(f.timestamp_s, last_t);
+      EXPECT_GE(f.transmit, f.mid_exposure);
+      last = f.frame_number, last_t = f.timestamp_s;
+      ++frames;
+    }
+  }
+  EXPECT_EQ(descriptions, 1u);
+  EXPECT_EQ(frames, 518u);
 }

@@ -1,4 +1,5 @@
-"""Helpers shared by the process-level tests: free loopback ports and the CMU clip folder."""
+"""Helpers shared by the process-level tests: free loopback ports, the CMU clip folder and the
+vendors' protocol material (../shared/protocols, KINESPEC_PROTOCOLS_DIR)."""
 import os
 import selectors
 import socket
@@ -6,6 +7,9 @@ import time
 
 CMU = os.environ.get("KINESPEC_CMU_DIR",
                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "cmu"))
+PROTOCOLS = os.environ.get("KINESPEC_PROTOCOLS_DIR",
+                           os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
+                                        "protocols"))
 
 
 def free_port(kind=socket.SOCK_DGRAM):

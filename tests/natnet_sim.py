@@ -1,27 +1,33 @@
 #!/usr/bin/python3
 """A NatNet 3.1 server (OptiTrack Motive 2.x) for tests, written from the NatNet SDK's
-documented packet layouts: it serves the streams of a .kspec recording as Motive skeletons.
+documented packet layouts and checked against datagrams a real Motive sent
+(../shared/protocols/natnet-motive): it serves the streams of a .kspec recording as Motive
+skeletons.
 
 Every message is u16 id | u16 payload bytes | payload, one per UDP datagram. To NAT_CONNECT (0)
 it answers NAT_SERVERINFO (1): name[256], application version 2.2.0.0, NatNet version 3.1.0.0,
 clock frequency, data port, multicast flag and group. To NAT_REQUEST_MODELDEF (4) it answers
-NAT_MODELDEF (5): a marker set and a rigid body (to be skipped), then one skeleton (type 2) per
-stream: name, id, bones (name, id = joint + 1, parent id = parent joint + 1 or 0 for the root,
-offset). After the descriptions it streams NAT_FRAMEOFDATA (7) unicast to the client's address
-at the recording's rate: frame number, a marker set, no legacy markers, a rigid body, the
-skeletons (id, bones: id, x, y, z, qx, qy, qz, qw, error, params; odd skeletons send bone ids
-as skeleton id << 16 | bone id), no labeled markers, force plates or devices, timecode,
-timestamp (s), three high-resolution timestamps (camera mid-exposure, data received 1 ms and
-transmitted 3 ms later, on a 10 MHz clock), params, end tag. Positions are taken as metres
-with Y up, as Motive streams them.
+NAT_MODELDEF (5) laid out as Motive's: per stream a skeleton (type 2: name, id, bones, each a
+rigid-body description: name SKELETON_JOINT, id = joint + 1, parent id = parent joint + 1 or 0
+for the root, offset, marker count 0) and its marker set (type 0), then a rigid body with one
+marker (type 1) and the marker set `all`. After the descriptions it streams NAT_FRAMEOFDATA (7)
+unicast to the client's address at the recording's rate: frame number, a marker set, no legacy
+markers, a rigid body, the skeletons (id, bones: id, x, y, z, qx, qy, qz, qw, error, params; odd
+skeletons send bone ids as skeleton id << 16 | bone id), no labeled markers, force plates or
+devices, timecode, timestamp (s), three high-resolution timestamps (camera mid-exposure, data
+received 1 ms and transmitted 3 ms later, on a 10 MHz clock), params, end tag. Positions are
+taken as metres with Y up, as Motive streams them.
 
+--motive-description FILE serves FILE (a captured NAT_MODELDEF datagram of a real Motive, e.g.
+modeldef_packet_skeleton_v3.bin) as it is, and streams its skeletons' bones from the first
+stream's joints (a CMU skeleton with cgspeed-mb names: Motive's Hip is Hips, LUArm LeftArm, ...).
 --copies N serves every stream N times; --corrupt sends, after every 10th frame, a malformed
 datagram (a size field that disagrees with its length, a skeleton count the frame cannot hold,
 a bone count the frame cannot hold) and prints how many to stderr at the end of the clip, then
 stops streaming. Prints "listening PORT" when ready.
 
 usage: /usr/bin/python3 tests/natnet_sim.py RECORDING PROTO_DIR [--port P] [--copies N] [--corrupt]
-                                            [--loop]
+                                            [--loop] [--motive-description FILE]
 """
 import os
 import socket
@@ -45,11 +51,77 @@ def cstr(s):
     return s.encode() + b"\0"
 
 
+# Motive's baseline skeleton bones, and the joint of a CMU skeleton (cgspeed-mb names) each
+# stands for, to serve a recording under a description captured from a real Motive
+MOTIVE_BONES = {
+    "Hip": "Hips", "Ab": "Spine", "Chest": "Spine1", "Neck": "Neck", "Head": "Head",
+    "LShoulder": "LeftShoulder", "LUArm": "LeftArm", "LFArm": "LeftForeArm", "LHand": "LeftHand",
+    "RShoulder": "RightShoulder", "RUArm": "RightArm", "RFArm": "RightForeArm", "RHand": "RightHand",
+    "LThigh": "LeftUpLeg", "LShin": "LeftLeg", "LFoot": "LeftFoot", "LToe": "LeftToeBase",
+    "RThigh": "RightUpLeg", "RShin": "RightLeg", "RFoot": "RightFoot", "RToe": "RightToeBase",
+}
+
+
+def read_skeletons(payload):
+    """[(skeleton id, [(bone id, bone name without the skeleton's prefix)])] of a NatNet 3.x
+    NAT_MODELDEF payload (the datasets this module writes, and Motive's)."""
+    at = 0
+
+    def i32():
+        nonlocal at
+        at += 4
+        return struct.unpack_from("<i", payload, at - 4)[0]
+
+    def string():
+        nonlocal at
+        end = payload.index(b"\0", at)
+        v, at = payload[at:end].decode(), end + 1
+        return v
+
+    def body():  # name, id, parent, offset, markers (positions, required labels)
+        nonlocal at
+        name, bid = string(), i32()
+        at += 16
+        markers = i32()
+        at += 16 * markers
+        return bid, name
+
+    out = []
+    for _ in range(i32()):
+        kind = i32()
+        if kind == 0:
+            string()
+            for _ in range(i32()):
+                string()
+        elif kind == 1:
+            body()
+        elif kind == 2:
+            name, sid = string(), i32()
+            bones = [body() for _ in range(i32())]
+            out.append((sid, [(b, n[len(name) + 1:] if n.startswith(name + "_") else n) for b, n in bones]))
+        else:
+            raise ValueError(f"dataset type {kind} is not written here")
+    assert at == len(payload), (at, len(payload))
+    return out
+
+
 class Server:
-    def __init__(self, streams, copies):
+    def __init__(self, streams, copies, motive_description=None):
         self.skeletons = qtm_sim.skeletons_of(streams, copies)
         self.rate = self.skeletons[0][1].nominal_rate_hz
         self.count = max(len(f) for _, _, f in self.skeletons)
+        # per skeleton: its id and its bones (bone id, joint index in the recording)
+        self.description = None
+        self.bones = []
+        for k, (_, d, _) in enumerate(self.skeletons):
+            self.bones.append((k + 1, [(j + 1, j) for j in range(len(d.joint_names))]))
+        if motive_description:
+            with open(motive_description, "rb") as f:
+                data = f.read()
+            self.description = data
+            joints = list(self.skeletons[0][1].joint_names)
+            self.bones = [(sid, [(b, joints.index(MOTIVE_BONES[n])) for b, n in bones])
+                          for sid, bones in read_skeletons(data[4:])]
         self.frames = [self.frame(i) for i in range(self.count)]
 
     def server_info(self):
@@ -58,16 +130,22 @@ class Server:
                    + struct.pack("<QHB4s", CLOCK_HZ, 1511, 0, bytes([239, 255, 42, 99])))
 
     def model_def(self):
-        body = [struct.pack("<i", 2 + len(self.skeletons))]
-        body.append(struct.pack("<i", 0) + cstr("all") + struct.pack("<i", 2) + cstr("m1") + cstr("m2"))
-        body.append(struct.pack("<i", 1) + cstr("wand") + struct.pack("<ii3f", 99, -1, 0, 0, 0)
-                    + struct.pack("<i", 1) + struct.pack("<3f", 0.1, 0.2, 0.3) + struct.pack("<i", 0))
+        """As Motive 2.x sends them: per skeleton its description (bones are rigid-body
+        descriptions named SKELETON_BONE, each with its marker count, 0) and its marker set, a
+        rigid body with one marker, and the marker set `all`."""
+        if self.description:
+            return self.description
+        body = [struct.pack("<i", 2 * len(self.skeletons) + 2)]
         for k, (name, d, _) in enumerate(self.skeletons):
             out = struct.pack("<i", 2) + cstr(name) + struct.pack("<ii", k + 1, len(d.joint_names))
             for j, jn in enumerate(d.joint_names):
                 parent = d.parent_indices[j]
-                out += cstr(jn) + struct.pack("<ii3f", j + 1, parent + 1 if parent >= 0 else 0, 0, 0, 0)
+                out += cstr(f"{name}_{jn}") + struct.pack("<ii3fi", j + 1, parent + 1 if parent >= 0 else 0, 0, 0, 0, 0)
             body.append(out)
+            body.append(struct.pack("<i", 0) + cstr(name) + struct.pack("<i", 2) + cstr("m1") + cstr("m2"))
+        body.append(struct.pack("<i", 1) + cstr("wand") + struct.pack("<ii3f", 99, -1, 0, 0, 0)
+                    + struct.pack("<i", 1) + struct.pack("<3f", 0.1, 0.2, 0.3) + struct.pack("<i", 0))
+        body.append(struct.pack("<i", 0) + cstr("all") + struct.pack("<i", 2) + cstr("m1") + cstr("m2"))
         return msg(MODELDEF, b"".join(body))
 
     def frame(self, i, skeleton_count=None, bone_count=None):
@@ -75,14 +153,13 @@ class Server:
         out.append(struct.pack("<i", 1) + cstr("all") + struct.pack("<i", 2) + struct.pack("<6f", *([0.5] * 6)))
         out.append(struct.pack("<i", 0))  # legacy markers
         out.append(struct.pack("<i", 1) + struct.pack("<i7ffh", 99, 0, 1, 0, 0, 0, 0, 1, 0.001, 1))
-        out.append(struct.pack("<i", len(self.skeletons) if skeleton_count is None else skeleton_count))
-        for k, (_, d, frames) in enumerate(self.skeletons):
+        out.append(struct.pack("<i", len(self.bones) if skeleton_count is None else skeleton_count))
+        for k, (sid, bones) in enumerate(self.bones):
+            frames = self.skeletons[min(k, len(self.skeletons) - 1)][2]
             f = frames[min(i, len(frames) - 1)]
-            sid = k + 1
-            n = len(d.joint_names)
-            out.append(struct.pack("<ii", sid, n if bone_count is None else bone_count))
-            for j in range(n):
-                bid = (sid << 16 | (j + 1)) if k % 2 else j + 1
+            out.append(struct.pack("<ii", sid, len(bones) if bone_count is None else bone_count))
+            for bone, j in bones:
+                bid = (sid << 16 | bone) if k % 2 else bone
                 x, y, z = f.positions[3 * j:3 * j + 3]
                 if j == 0 and len(f.root_orientation) == 4:
                     w, qx, qy, qz = f.root_orientation
@@ -153,4 +230,5 @@ def serve(server, port, corrupt, loop):
 
 
 if __name__ == "__main__":
-    qtm_sim.cli(lambda streams, copies, corrupt, tracked: Server(streams, copies), serve)
+    qtm_sim.cli(lambda streams, a: Server(streams, a.copies, a.motive_description), serve,
+                lambda ap: ap.add_argument("--motive-description", metavar="FILE"))

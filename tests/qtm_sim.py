@@ -215,8 +215,9 @@ def serve(server, port, corrupt, loop):
             return  # one corrupted run: the counts stay what the test expects
 
 
-def cli(make_server, serve_fn):
-    """The simulators' command line: RECORDING PROTO_DIR [--port] [--copies] [--corrupt] [--loop]."""
+def cli(make_server, serve_fn, more_args=None):
+    """The simulators' command line: RECORDING PROTO_DIR [--port] [--copies] [--corrupt] [--loop]
+    [--tracked], and what `more_args(parser)` adds; make_server(streams, args)."""
     ap = argparse.ArgumentParser()
     ap.add_argument("recording")
     ap.add_argument("proto_dir")
@@ -225,10 +226,11 @@ def cli(make_server, serve_fn):
     ap.add_argument("--corrupt", action="store_true")
     ap.add_argument("--loop", action="store_true")
     ap.add_argument("--tracked", help="A:B: the last skeleton is tracked in frames A..B-1 only")
+    if more_args:
+        more_args(ap)
     a = ap.parse_args()
-    tracked = tuple(int(x) for x in a.tracked.split(":")) if a.tracked else None
-    serve_fn(make_server(load(a.recording, a.proto_dir), a.copies, a.corrupt, tracked), a.port, a.corrupt, a.loop)
-
+    a.tracked = tuple(int(x) for x in a.tracked.split(":")) if a.tracked else None
+    serve_fn(make_server(load(a.recording, a.proto_dir), a), a.port, a.corrupt, a.loop)
 
 if __name__ == "__main__":
-    cli(Server, serve)
+    cli(lambda streams, a: Server(streams, a.copies, a.corrupt, a.tracked), serve)

@@ -81,6 +81,17 @@ def main(kinespec, out):
     grams = [nn.server_info(), nn.model_def()] + nn.frames[:6]
     with open(os.path.join(out, "natnet", "session"), "wb") as f:
         f.write(b"".join(struct.pack("<H", len(g)) + g for g in grams))
+    # and what a real Motive sent (../shared/protocols/natnet-motive, KINESPEC_PROTOCOLS_DIR)
+    from loopback import PROTOCOLS
+    motive = os.path.join(PROTOCOLS, "natnet-motive")
+    if os.path.isdir(motive):
+        grams = []
+        for name in ("serverinfo_packet_v3.bin", "modeldef_packet_skeleton_v3.bin", "modeldef_packet_v3.bin",
+                     "mocapframe_packet_v3.bin", "mocapframe_packet_occluded_v3.bin"):
+            with open(os.path.join(motive, name), "rb") as f:
+                grams.append(f.read())
+        with open(os.path.join(out, "natnet", "motive"), "wb") as f:
+            f.write(b"".join(struct.pack("<H", len(g)) + g for g in grams))
     for chunk_byte in (0, 7, 63):
         with open(os.path.join(out, "qtm", f"stream{chunk_byte}"), "wb") as f:
             f.write(bytes([chunk_byte]) + stream)
