@@ -177,8 +177,22 @@ void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::a
       p = await(c, reader, {qtm::PacketType::command}, stop, why);
     if (p && c.send_all(qtm::encode_command("GetParameters General")))
       if ((p = await(c, reader, {qtm::PacketType::xml}, stop, why))) xml_general = p->text();
-    if (p && c.send_all(qtm::encode_command("GetParameters Skeleton")))
-      if ((p = await(c, reader, {qtm::PacketType::xml}, stop, why))) xml_skeletons = p->text();
+    // World coordinates where the server knows `:global` (the `Skeleton` component alone is
+    // each segment relative to its parent); a server that refuses it streams local data, which
+    // the skeleton streams compose.
+    bool local = false;
+    if (p && c.send_all(qtm::encode_command("GetParameters Skeleton:global"))) {
+      p = await(c, reader, {qtm::PacketType::xml, qtm::PacketType::error}, stop, why);
+      if (p && p->type == qtm::PacketType::error) {
+        log(LogLevel::info, "bridge: QTM at " + where + " does not know Skeleton:global (" +
+                                std::string(p->text()) +
+                                "): streaming Skeleton (local) and composing world positions");
+        local = true;
+        if (c.send_all(qtm::encode_command("GetParameters Skeleton")))
+          p = await(c, reader, {qtm::PacketType::xml}, stop, why);
+      }
+      if (p) xml_skeletons = p->text();
+    }
     if (!p) {
       if (!stop.load()) log(LogLevel::warn, "bridge: QTM at " + where + ": " + why);
       pause();
@@ -195,13 +209,15 @@ void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::a
                                              "qtm " + where + " skeleton " + def.name, def.segments,
                                              AxisConversion{0.001, true})});
         if (cfg.body_height_m > 0) performers.back().stream.set_body_height(cfg.body_height_m);
+        performers.back().stream.set_local(local);
       }
     } catch (const std::exception& e) {
       log(LogLevel::warn, "bridge: QTM at " + where + ": " + e.what());
       pause();
       continue;
     }
-    if (!c.send_all(qtm::encode_command("StreamFrames AllFrames Skeleton"))) {
+    if (!c.send_all(qtm::encode_command(local ? "StreamFrames AllFrames Skeleton"
+                                              : "StreamFrames AllFrames Skeleton:global"))) {
       pause();
       continue;
     }

@@ -3,8 +3,10 @@
 /// `kinespec bridge qtm`: a QTM RT client that turns every skeleton QTM streams into a kinespec
 /// stream sent to a node (UDP or ZeroMQ, through a stream::Sink). It connects, asks for protocol
 /// version 1.25, reads the frame rate (GetParameters General) and the skeleton definitions
-/// (GetParameters Skeleton), and streams `StreamFrames AllFrames Skeleton` over the TCP
-/// connection. Each connection is a new session of every stream; when QTM goes away (closed,
+/// (GetParameters Skeleton:global), and streams `StreamFrames AllFrames Skeleton:global` over
+/// the TCP connection: world coordinates. `Skeleton` without the suffix is in local coordinates
+/// (each segment relative to its parent); from a QTM that refuses `:global` the bridge streams
+/// those and composes world positions (SkeletonStream::set_local). Each connection is a new session of every stream; when QTM goes away (closed,
 /// restarted, unreachable) the bridge tries again every second. A skeleton with no tracked
 /// segments sends nothing, so the node ends its stream after its timeout; one that (re)appears
 /// starts again (its description first).

@@ -28,6 +28,48 @@ std::array<float, 4> AxisConversion::orientation(const float q[4]) const noexcep
   return {float(w), float(x), float(z), float(-y)};
 }
 
+namespace {
+/// v rotated by the unit quaternion (x, y, z, w) q: v + 2 w (u x v) + 2 u x (u x v), u = q's axis.
+void rotate(const double* q, const double* v, double* out) noexcept {
+  const double t[3] = {2 * (q[1] * v[2] - q[2] * v[1]), 2 * (q[2] * v[0] - q[0] * v[2]),
+                       2 * (q[0] * v[1] - q[1] * v[0])};
+  out[0] = v[0] + q[3] * t[0] + (q[1] * t[2] - q[2] * t[1]);
+  out[1] = v[1] + q[3] * t[1] + (q[2] * t[0] - q[0] * t[2]);
+  out[2] = v[2] + q[3] * t[2] + (q[0] * t[1] - q[1] * t[0]);
+}
+/// a b for quaternions (x, y, z, w): the rotation b, then a.
+void multiply(const double* a, const double* b, double* out) noexcept {
+  out[0] = a[3] * b[0] + a[0] * b[3] + a[1] * b[2] - a[2] * b[1];
+  out[1] = a[3] * b[1] - a[0] * b[2] + a[1] * b[3] + a[2] * b[0];
+  out[2] = a[3] * b[2] + a[0] * b[1] - a[1] * b[0] + a[2] * b[3];
+  out[3] = a[3] * b[3] - a[0] * b[0] - a[1] * b[1] - a[2] * b[2];
+}
+}  // namespace
+
+void SkeletonStream::compose(stream::FrameData& out) {
+  // joints are ordered parents first: a parent's world transform is ready before its children
+  for (std::size_t j = 0; j < world_.size(); ++j) {
+    auto& w = world_[j];
+    double* q = &w[3];
+    const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    if (norm > 0)
+      for (int k = 0; k < 4; ++k) q[k] /= norm;
+    if (info_.parents[j] >= 0) {
+      const auto& p = world_[std::size_t(info_.parents[j])];
+      double offset[3], rotation[4];
+      rotate(&p[3], &w[0], offset);
+      multiply(&p[3], q, rotation);
+      for (int k = 0; k < 3; ++k) w[std::size_t(k)] = p[std::size_t(k)] + offset[k];
+      for (int k = 0; k < 4; ++k) q[k] = rotation[k];
+    }
+    const float position[3] = {float(w[0]), float(w[1]), float(w[2])};
+    axes_.position(position, &out.positions[3 * j]);
+  }
+  const float root[4] = {float(world_[0][3]), float(world_[0][4]), float(world_[0][5]),
+                         float(world_[0][6])};
+  out.root_orientation = axes_.orientation(root);
+}
+
 SkeletonStream::SkeletonStream(std::string stream_id, std::uint32_t session, double rate_hz,
                                std::string source, const std::vector<SegmentDef>& segments,
                                AxisConversion axes)
@@ -103,12 +145,21 @@ std::optional<std::string> SkeletonStream::frame(std::span<const SegmentSample> 
   out.capture_time_ns = capture_time_ns;
   out.positions.resize(3 * n);
   std::fill(seen_.begin(), seen_.end(), 0);
+  if (local_) world_.resize(n);
   for (const SegmentSample& s : segments) {
     const auto it = joint_of_id_.find(s.id);
     if (it == joint_of_id_.end()) return "segment id " + std::to_string(s.id) + " is not defined";
     if (seen_[it->second]++) return "segment id " + std::to_string(s.id) + " twice";
     for (float v : s.position)
       if (!std::isfinite(v)) return "segment " + info_.joint_names[it->second] + " not tracked";
+    if (local_) {
+      for (float v : s.rotation)
+        if (!std::isfinite(v)) return "segment " + info_.joint_names[it->second] + " not tracked";
+      auto& w = world_[it->second];
+      for (int k = 0; k < 3; ++k) w[std::size_t(k)] = s.position[k];
+      for (int k = 0; k < 4; ++k) w[std::size_t(3 + k)] = s.rotation[k];
+      continue;
+    }
     axes_.position(s.position, &out.positions[3 * it->second]);
     if (it->second == 0) {
       for (float v : s.rotation)
@@ -116,6 +167,7 @@ std::optional<std::string> SkeletonStream::frame(std::span<const SegmentSample> 
       out.root_orientation = axes_.orientation(s.rotation);
     }
   }
+  if (local_) compose(out);
   if (!has_body_height()) {
     float lo = INFINITY, hi = -INFINITY;
     for (std::size_t j = 0; j < n; ++j) {

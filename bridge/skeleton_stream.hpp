@@ -58,6 +58,12 @@ class SkeletonStream {
   [[nodiscard]] bool has_body_height() const noexcept { return info_.body_height > 0; }
   /// A new session of the same skeleton (the system restarted its measurement).
   void set_session(std::uint32_t session) noexcept { info_.session = session; }
+  /// Segments given relative to their parent (QTM's `Skeleton` component without `:global`):
+  /// each segment's position and orientation in its parent's frame, the root's in the world's.
+  /// frame() then composes world positions, parents first: R = R_parent r, p = p_parent +
+  /// R_parent x (in double, in the system's units, before the axis conversion).
+  void set_local(bool local) noexcept { local_ = local; }
+  [[nodiscard]] bool local() const noexcept { return local_; }
 
   /// Converts one frame's segments (any order; each id once) into `out`. Returns what is wrong
   /// (a segment missing or unknown, a non-finite value), or std::nullopt.
@@ -67,11 +73,15 @@ class SkeletonStream {
                                                  stream::FrameData& out);
 
  private:
+  void compose(stream::FrameData& out);  // local_: world positions from the parents' transforms
+
   stream::StreamInfo info_;
   AxisConversion axes_;
   std::unordered_map<std::uint32_t, std::size_t> joint_of_id_;  // segment id -> joint index
   std::size_t head_ = SIZE_MAX;                                 // the joint named like a head
   std::vector<char> seen_;
+  bool local_ = false;
+  std::vector<std::array<double, 7>> world_;  // local_: per joint x, y, z, qx, qy, qz, qw
 };
 
 }  // namespace kinespec::bridge

@@ -4,9 +4,13 @@ server written from the protocol documents (tests/qtm_sim.py, tests/natnet_sim.p
 processes on loopback: a CMU clip replayed and recorded, served by
 the simulator as a QTM skeleton (millimetres, Z up), bridged into a node beside the recording
 itself. The bridged stream equals the replayed one (positions and root orientation to 1e-6 of
-their size after the unit and axis conversion, the same labels update for update); a server
-that restarts mid-stream is taken back with a new session; malformed packets are counted and
-dropped, an absurd packet size makes the bridge connect again, and nothing crashes.
+their size after the unit and axis conversion, the same labels update for update), also when
+QTM streams local coordinates that the bridge composes; a server that restarts mid-stream is
+taken back with a new session; malformed packets are counted and dropped, an absurd packet size
+makes the bridge connect again, and nothing crashes. The simulators are checked against the
+vendors' side: the QTM simulator is driven by Qualisys's own client qtm_rt, the NatNet one
+serves a skeleton description a real Motive sent (../shared/protocols, KINESPEC_PROTOCOLS_DIR),
+which the node labels as it labels the clip.
 
 usage: /usr/bin/python3 tests/bridge_test.py KINESPEC PYTHON_PROTO_DIR
 """
@@ -76,7 +80,8 @@ def read_recording(path):
 class SameStream:
     """The check both bridges pass: the bridged stream `bridged` in the node's recording `rec`
     equals the recording replayed beside it (stream 05_04): the same joints, parents and rate,
-    every frame once in order, positions and root orientation to 1e-6 of their size, and the
+    every frame once in order, positions and root orientation to 1e-6 of their size (or the
+    tolerance given), and the
     same label in every update the subscriber printed (`sout`)."""
 
     def wait_frames(self, rec, stream, n, seconds):
@@ -114,7 +119,7 @@ class SameStream:
         self.assertEqual(len(sessions), 2, berr[-3000:])
         return berr
 
-    def assert_same_stream(self, rec, bridged, sout, berr):
+    def assert_same_stream(self, rec, bridged, sout, berr, tolerance=1e-6):
         desc, frames = read_recording(rec)
         b, r = frames[bridged], frames["05_04"]
         self.assertEqual([f.sequence for f in b], list(range(1200)), berr[-2000:])
@@ -131,7 +136,7 @@ class SameStream:
                 worst = max(worst, abs(x - y) / max(1.0, abs(y)))
             for x, y in zip(f.root_orientation, o.root_orientation):
                 worst = max(worst, abs(x - y))
-        self.assertLess(worst, 1e-6)
+        self.assertLess(worst, tolerance)
         labels = {}
         for line in sout.splitlines():
             u = json.loads(line)
@@ -189,6 +194,29 @@ class QtmBridge(SameStream, unittest.TestCase):
         self.assertIn("0 packets dropped", berr)
         # the status line reports the added latency
         self.assertRegex(berr, r"latency p50 \d+ us p99 \d+ us")
+
+    def test_local_skeleton_data_are_composed_into_world_positions(self):
+        """A QTM that does not know `Skeleton:global` streams `Skeleton`: every segment relative
+        to its parent (the simulator turns every segment, so local is not world in disguise).
+        The bridge composes world positions: the same stream as the replayed one."""
+        rec = os.path.join(self.tmp.name, "local.kspec")
+        n, udp, pub = node("--record", rec)
+        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
+        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
+        sim, qport = simulator(self.clip, "--no-global")
+        br = self.bridge(qport, udp, "--body-height", repr(self.desc.body_height))
+        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
+        self.assertEqual(rp.returncode, 0)
+        self.wait_frames(rec, "qtm-05_04", 1200, 20)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        ncode, _, nerr = n.stop()
+        _, sout, _ = sub.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(ncode, 0, nerr)
+        self.assertIn("does not know Skeleton:global", berr)
+        # float32 local transforms composed along chains of up to 9 segments: 1e-5 (0.01 mm)
+        self.assert_same_stream(rec, "qtm-05_04", sout, berr, tolerance=1e-5)
 
     def test_server_restart_is_a_new_session(self):
         berr = self.restart_server(simulator, socket.SOCK_STREAM, "qtm-05_04")
@@ -259,6 +287,133 @@ class QtmBridge(SameStream, unittest.TestCase):
         self.assertIn("framing is lost", berr)
         self.assertIn("malformed 121", serr)
 
+
+
+class QtmRtClient(unittest.TestCase):
+    """tests/qtm_sim.py driven by Qualisys's own Python client, qtm_rt (../shared/protocols/qtm_rt,
+    MIT): it connects (welcome and version as the client checks them), reads the General and the
+    skeleton parameters (the nested 1.21+ form, and the flat form under 1.20), and streams
+    `skeleton:global` frames whose positions equal the recording's (mm, Z up) within 1e-3 mm, and
+    `skeleton` frames that, composed with scipy's rotations, give the same world positions."""
+
+    @classmethod
+    def setUpClass(cls):
+        QtmBridge.setUpClass.__func__(cls)
+        sys.path.insert(0, PROTOCOLS)
+        import qtm_rt  # noqa: F401
+        cls.qtm_rt = qtm_rt
+        import logging
+        logging.getLogger("qtm_rt").setLevel(logging.WARNING)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def session(self, version, work):
+        """Runs `work(connection)` against a fresh simulator with qtm_rt; returns its result."""
+        import asyncio
+        sim, port = simulator(self.clip)
+        try:
+            async def main():
+                c = await self.qtm_rt.connect("127.0.0.1", port=port, version=version, timeout=10)
+                self.assertIsNotNone(c, "qtm_rt did not connect")
+                try:
+                    return await asyncio.wait_for(work(c), 30)
+                finally:
+                    c.disconnect()
+            return asyncio.run(main())
+        finally:
+            sim.stop(signal.SIGTERM)
+
+    @staticmethod
+    async def streamed(c, component, n):
+        """The first n streamed frames: {frame number: [(id, (x, y, z), (qx, qy, qz, qw))]}."""
+        import asyncio
+        got, done = {}, asyncio.get_running_loop().create_future()
+
+        def on_packet(p):
+            _, skeletons = p.get_skeletons()
+            got[p.framenumber] = [(sid, tuple(pos), tuple(rot)) for sid, pos, rot in skeletons[0]]
+            if len(got) >= n and not done.done():
+                done.set_result(None)
+        await c.stream_frames(components=[component], on_packet=on_packet)
+        await done
+        await c.stream_frames_stop()
+        return got
+
+    def served(self, i):
+        """Frame i's world positions (mm, Z up) by joint, as the simulator packs them (float32;
+        the recording's units are taken as metres, as the simulator does)."""
+        import numpy as np
+        p = self.frames[i].positions
+        return [tuple(float(np.float32(v)) for v in (p[3 * j] * 1000.0, -p[3 * j + 2] * 1000.0, p[3 * j + 1] * 1000.0))
+                for j in range(len(p) // 3)]
+
+    def test_parameters_nested_and_flat(self):
+        import xml.etree.ElementTree as ET
+        async def work(c):
+            return (await c.qtm_version(), await c.byte_order(), await c.get_parameters(["general"]),
+                    await c.get_parameters(["skeleton:global"]))
+        version, order, general, skel = self.session("1.25", work)
+        self.assertIn(b"QTM Version", version)
+        self.assertEqual(order, b"Byte order is little endian")
+        self.assertEqual(float(ET.fromstring(general).find("General/Frequency").text), self.desc.nominal_rate_hz)
+        sk = ET.fromstring(skel).find("Skeletons/Skeleton")
+        self.assertIsNotNone(sk.find("Segments"))
+        names, parents = [], []
+
+        def walk(seg, parent):
+            names.append(seg.get("Name"))
+            parents.append(parent)
+            me = len(names) - 1
+            for child in seg.findall("Segment"):
+                walk(child, me)
+        walk(sk.find("Segments/Segment"), -1)
+        order_of = {n: k for k, n in enumerate(self.desc.joint_names)}
+        self.assertEqual(sorted(names), sorted(self.desc.joint_names))
+        for n, p in zip(names, parents):
+            want = self.desc.parent_indices[order_of[n]]
+            self.assertEqual(names[p] if p >= 0 else None, self.desc.joint_names[want] if want >= 0 else None)
+        flat = self.session("1.20", lambda c: c.get_parameters(["skeleton"]))
+        segs = ET.fromstring(flat).findall("Skeletons/Skeleton/Segment")
+        self.assertEqual([s.get("Name") for s in segs], list(self.desc.joint_names))
+        self.assertEqual(sum("Parent_ID" not in s.attrib for s in segs), 1)
+
+    def test_streamed_positions_equal_the_served_ones(self):
+        # (one connection each: frames sent before the server read `StreamFrames Stop` would
+        # arrive in the next stream)
+        world = self.session("1.25", lambda c: self.streamed(c, "skeleton:global", 240))
+        local = self.session("1.25", lambda c: self.streamed(c, "skeleton", 240))
+        worst = 0.0
+        for i, segs in world.items():
+            want = self.served(i)
+            by_joint = sorted(segs, key=lambda s: s[0])  # ids grow with the joint index
+            self.assertEqual(len(by_joint), len(want))
+            for (_, pos, _), w in zip(by_joint, want):
+                worst = max(worst, max(abs(a - b) for a, b in zip(pos, w)))
+        self.assertLess(worst, 1e-3)  # mm (the float32 values packed, read back exactly)
+        # local: each segment in its parent's frame; composed with scipy, the world positions
+        from scipy.spatial.transform import Rotation
+        import numpy as np
+        worst = 0.0
+        parents = list(self.desc.parent_indices)
+        for i, segs in local.items():
+            by_joint = sorted(segs, key=lambda s: s[0])
+            rot, pos = [None] * len(by_joint), [None] * len(by_joint)
+            for j, (_, p, q) in enumerate(by_joint):
+                r = Rotation.from_quat(q)
+                if parents[j] < 0:
+                    rot[j], pos[j] = r, np.array(p)
+                else:
+                    rot[j] = rot[parents[j]] * r
+                    pos[j] = pos[parents[j]] + rot[parents[j]].apply(p)
+            scale = max(1.0, float(np.max(np.abs(self.served(i)))))
+            worst = max(worst, float(np.max(np.abs(np.array(pos) - np.array(self.served(i))))) / scale)
+        # float32 local transforms composed along chains of up to 9 segments: 1e-6 of the size
+        print(f"qtm_rt: world {len(world)} frames exact; local composed to {worst:.2e} of the size", file=sys.stderr)
+        self.assertLess(worst, 1e-6)
+        self.assertEqual(len(world), 240)
+        self.assertEqual(len(local), 240)
 
 
 def natnet_simulator(recording, *extra, port=0):

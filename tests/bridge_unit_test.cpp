@@ -7,10 +7,12 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 
@@ -112,7 +114,7 @@ TEST(QtmData, SkeletonsAfterAnUnknownComponentAndTruncations) {
 }
 
 // Z up -> Y up: positions (x, y, z) -> (x, z, -y); an orientation R becomes C R C^T applied
-// to converted vectors, i.e. q' = c q with c the rotation of -90 degrees about X.
+// to converted vectors, i.e. q' = c q c* with c the rotation of -90 degrees about X.
 TEST(SkeletonStream, AxesParentsFirstAndBodyHeight) {
   const std::vector<kb::SegmentDef> segs = {
       {30, "Head", 20}, {10, "Hips", std::nullopt}, {20, "Neck", 10}, {40, "LeftFoot", 10}};
@@ -150,6 +152,51 @@ TEST(SkeletonStream, AxesParentsFirstAndBodyHeight) {
   EXPECT_TRUE(s.frame(f, 6, 0, out));  // an undefined segment
   EXPECT_THROW(kb::SkeletonStream("x", 1, 100, "", {{1, "a", 2}, {2, "b", 1}}, {}),
                std::invalid_argument);  // no root (a cycle)
+}
+
+// QTM's `Skeleton` without `:global`: every segment relative to its parent. The stream composes
+// world positions that equal Eigen's composition of the same transforms (served as world
+// positions to a second stream) to 1e-4 mm, for a skeleton with branches and segments listed
+// children first, with rotations of every size.
+TEST(SkeletonStream, LocalSegmentsComposeToWorld) {
+  const std::vector<kb::SegmentDef> segs = {{5, "LeftFoot", 4}, {4, "LeftLeg", 3},
+                                            {3, "LeftUpLeg", 1}, {1, "Hips", std::nullopt},
+                                            {2, "Spine", 1}, {6, "Head", 2}, {7, "RightUpLeg", 1}};
+  kb::SkeletonStream local("l", 1, 100, "", segs, {0.001, true}), world("w", 1, 100, "", segs,
+                                                                         {0.001, true});
+  local.set_local(true);
+  std::srand(7);
+  std::map<std::uint32_t, Eigen::Isometry3d> pose;  // world transform of each segment
+  std::vector<kb::SegmentSample> in_local, in_world;
+  for (const std::uint32_t id : {1u, 2u, 3u, 4u, 5u, 6u, 7u}) {  // parents first
+    const auto& def = *std::find_if(segs.begin(), segs.end(), [&](auto& d) { return d.id == id; });
+    const Eigen::Quaterniond r = Eigen::Quaterniond::UnitRandom();
+    const Eigen::Vector3d t = Eigen::Vector3d::Random() * 400 + Eigen::Vector3d(0, 0, id == 1 ? 900 : 0);
+    Eigen::Isometry3d l = Eigen::Isometry3d::Identity();
+    l.linear() = r.toRotationMatrix();
+    l.translation() = t;
+    pose[id] = def.parent_id ? pose[*def.parent_id] * l : l;
+    const Eigen::Quaterniond wq(pose[id].linear());
+    kb::SegmentSample a{id, {float(t.x()), float(t.y()), float(t.z())},
+                        {float(r.x()), float(r.y()), float(r.z()), float(r.w())}};
+    const Eigen::Vector3d p = pose[id].translation();
+    kb::SegmentSample b{id, {float(p.x()), float(p.y()), float(p.z())},
+                        {float(wq.x()), float(wq.y()), float(wq.z()), float(wq.w())}};
+    in_local.push_back(a);
+    in_world.push_back(b);
+  }
+  kinespec::stream::FrameData a, b;
+  ASSERT_FALSE(local.frame(in_local, 0, 0, a));
+  ASSERT_FALSE(world.frame(in_world, 0, 0, b));
+  ASSERT_EQ(a.positions.size(), b.positions.size());
+  for (std::size_t k = 0; k < a.positions.size(); ++k)
+    EXPECT_NEAR(a.positions[k], b.positions[k], 1e-7) << k;  // metres: 1e-4 mm
+  double dot = 0;  // the same rotation (q and -q are)
+  for (std::size_t k = 0; k < 4; ++k) dot += (*a.root_orientation)[k] * (*b.root_orientation)[k];
+  EXPECT_NEAR(std::abs(dot), 1.0, 1e-6);
+  EXPECT_NEAR(local.info().body_height, world.info().body_height, 1e-6);
+  in_local[3].rotation[0] = NAN;  // any segment's orientation is needed
+  EXPECT_TRUE(local.frame(in_local, 1, 0, a));
 }
 
 TEST(NatNet, DescriptionsOfEveryTypeAndFrames) {

@@ -66,7 +66,7 @@ def main(kinespec, out):
         with open(rec_file, "wb") as f:
             f.write(data)
         server = qtm_sim.Server(qtm_sim.load(rec_file, sys.path[0]), 2, corrupt=True)
-    stream = (qtm_sim.command("QTM RT Interface connected.") + qtm_sim.command("Version set to 1.25")
+    stream = (qtm_sim.command("QTM RT Interface connected") + qtm_sim.command("Version set to 1.25")
               + qtm_sim.packet(qtm_sim.XML, server.general_xml().encode() + b"\0")
               + qtm_sim.packet(qtm_sim.XML, server.skeleton_xml().encode() + b"\0")
               + b"".join(server.packets[:8]))
