@@ -2,6 +2,7 @@
 # vendor format: a bridge sends it kinespec's own frames).
 add_library(kinespec_bridge
   natnet.cpp
+  bridge_loop.cpp
   natnet_bridge.cpp
   qtm.cpp
   qtm_bridge.cpp

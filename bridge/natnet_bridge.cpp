@@ -15,6 +15,7 @@
 #include <thread>
 #include <unordered_map>
 
+#include "bridge_loop.hpp"
 #include "natnet.hpp"
 #include "stream/log.hpp"
 #include "stream/wire.hpp"
@@ -78,13 +79,16 @@ class Udp {
   char buf_[65536];
 };
 
-sockaddr_in resolve(const std::string& host, std::uint16_t port) {
+/// `host` as an IPv4 address; std::nullopt with `why` when it does not resolve (yet).
+std::optional<sockaddr_in> resolve(const std::string& host, std::uint16_t port, std::string& why) {
   addrinfo hints{};
   hints.ai_family = AF_INET;
   hints.ai_socktype = SOCK_DGRAM;
   addrinfo* res = nullptr;
-  if (const int e = ::getaddrinfo(host.c_str(), nullptr, &hints, &res))
-    throw std::runtime_error("bridge: cannot resolve " + host + ": " + gai_strerror(e));
+  if (const int e = ::getaddrinfo(host.c_str(), nullptr, &hints, &res)) {
+    why = "cannot resolve " + host + ": " + gai_strerror(e);
+    return std::nullopt;
+  }
   sockaddr_in a = *reinterpret_cast<sockaddr_in*>(res->ai_addr);
   ::freeaddrinfo(res);
   a.sin_port = htons(port);
@@ -98,175 +102,184 @@ std::pair<bool, bool> wait(const Udp& a, const Udp& b, int ms) {
   return {(p[0].revents & POLLIN) != 0, (p[1].revents & POLLIN) != 0};
 }
 
+std::string version_of(const natnet::ServerInfo& i) {
+  return std::to_string(i.natnet_version[0]) + "." + std::to_string(i.natnet_version[1]);
+}
+
+/// NatNet 3.x over UDP: a command socket (to the server's command port; unicast frames come
+/// back on it) and a data socket (the data port, multicast or unicast), bound once.
+class NatNetSystem final : public CaptureSystem {
+ public:
+  explicit NatNetSystem(const NatNetBridgeConfig& cfg)
+      : cfg_(cfg), where_(cfg.server + ":" + std::to_string(cfg.command_port)) {
+    command_.bind_port(0, false);
+    data_.bind_port(cfg.data_port, !cfg.multicast.empty());
+    if (!cfg.multicast.empty()) data_.join(cfg.multicast);
+  }
+  [[nodiscard]] std::string where() const override { return "NatNet server at " + where_; }
+
+  std::optional<Definitions> open(const std::atomic<bool>& stop, std::string& why) override {
+    server_ = resolve(cfg_.server, cfg_.command_port, why);
+    if (!server_) return std::nullopt;
+    std::vector<natnet::SkeletonDef> defs;
+    if (!describe(stop, defs, why)) {
+      if (why.empty()) why = "no answer";
+      return std::nullopt;
+    }
+    Definitions d;
+    by_id_.clear();
+    for (auto& s : defs) {
+      by_id_[s.id] = d.skeletons.size();
+      d.skeletons.push_back({std::move(s.name), std::move(s.bones)});
+    }
+    d.rate_hz = cfg_.rate_hz;
+    d.axes = AxisConversion{1.0, false};
+    d.source = "natnet " + where_;
+    d.summary = info_->name + " at " + where_ + " (NatNet " + version_of(*info_) +
+                "): " + std::to_string(d.skeletons.size()) + " skeletons";
+    last_heard_ = steady::now();
+    first_t_ = NAN;
+    rate_checked_ = false;
+    return d;
+  }
+
+  bool read(Sender& out, const std::function<void(const SystemFrame&)>& on_frame,
+            std::string& why) override {
+    const auto [c_ready, d_ready] = wait(command_, data_, 100);
+    for (Udp* s : {&data_, &command_}) {
+      if ((s == &data_ && !d_ready) || (s == &command_ && !c_ready)) continue;
+      while (auto d = s->receive())
+        if (!datagram(*d, out, on_frame, why)) return false;
+    }
+    if (steady::now() - last_heard_ > kSilence) {
+      why = "no frame from " + where_ + " for 3 s";
+      return false;
+    }
+    return true;
+  }
+
+ private:
+  /// The server's info (its NatNet version), then its descriptions, asked for every 500 ms for
+  /// up to 5 s. False with `why` (possibly empty: no answer).
+  bool describe(const std::atomic<bool>& stop, std::vector<natnet::SkeletonDef>& defs,
+                std::string& why) {
+    info_.reset();
+    auto next_ask = steady::now();
+    const auto give_up = steady::now() + std::chrono::seconds(5);
+    while (!stop.load() && steady::now() < give_up) {
+      if (steady::now() >= next_ask) {
+        command_.send_to(*server_, info_ ? natnet::encode(natnet::Message::request_model_def, "")
+                                         : natnet::encode_connect());
+        next_ask = steady::now() + std::chrono::milliseconds(500);
+      }
+      if (!wait(command_, command_, 100).first) continue;
+      while (auto d = command_.receive()) {
+        std::string bad;
+        const auto m = natnet::split(*d, bad);
+        if (!m) continue;
+        if (m->id == natnet::Message::server_info) {
+          info_ = natnet::parse_server_info(m->payload, why);
+          if (info_ && !natnet::supported(info_->version())) {
+            why = info_->name + " speaks NatNet " + version_of(*info_) +
+                  "; this bridge reads NatNet 3.x (Motive 2.x)";
+            info_.reset();
+          }
+          next_ask = steady::now();  // the descriptions next
+        } else if (m->id == natnet::Message::model_def && info_) {
+          try {
+            defs = natnet::parse_model_def(m->payload, info_->version());
+            if (defs.empty()) why = "the server describes no skeleton";
+          } catch (const std::exception& e) {
+            why = e.what();
+          }
+          if (!defs.empty()) return true;  // (frames after it stay in the socket)
+        }
+      }
+    }
+    return false;
+  }
+
+  /// One datagram: frames go to `on_frame`; false (with `why`) on a skeleton not described.
+  bool datagram(std::string_view bytes, Sender& out,
+                const std::function<void(const SystemFrame&)>& on_frame, std::string& why) {
+    const std::uint64_t arrived = stream::now_ns();
+    std::string bad;
+    const auto m = natnet::split(bytes, bad);
+    if (!m) {
+      ++out.counters().bad_packets;
+      out.warn_once("bad datagram", "bridge: a NatNet datagram was dropped: " + bad);
+      return true;
+    }
+    if (m->id != natnet::Message::frame_of_data) return true;
+    if (const auto e = natnet::parse_frame(m->payload, info_->version(), frame_)) {
+      ++out.counters().bad_packets;
+      out.warn_once("bad frame", "bridge: a NatNet frame was dropped: " + *e);
+      return true;
+    }
+    ++out.counters().packets;
+    last_heard_ = steady::now();
+    if (info_->clock_hz > 0 && frame_.transmit >= frame_.mid_exposure && frame_.mid_exposure > 0)
+      out.system_latency((frame_.transmit - frame_.mid_exposure) * 1000000 / info_->clock_hz);
+    check_rate();
+    sample_.number = frame_.frame_number;
+    sample_.system_ns.reset();
+    if (std::isfinite(frame_.timestamp_s)) sample_.system_ns = std::int64_t(frame_.timestamp_s * 1e9);
+    sample_.arrived_ns = arrived;
+    sample_.skeletons.clear();
+    for (const auto& sk : frame_.skeletons) {
+      const auto it = by_id_.find(sk.id);
+      if (it == by_id_.end()) {
+        why = "skeleton id " + std::to_string(sk.id) +
+              " is not described: reading the descriptions again";
+        return false;
+      }
+      sample_.skeletons.push_back({it->second, sk.bones});
+    }
+    on_frame(sample_);
+    return true;
+  }
+
+  /// NatNet 3 does not say its rate; the timestamps over 100 frames do.
+  void check_rate() {
+    if (rate_checked_ || !std::isfinite(frame_.timestamp_s)) return;
+    if (std::isnan(first_t_)) {
+      first_t_ = frame_.timestamp_s;
+      first_number_ = frame_.frame_number;
+      return;
+    }
+    if (frame_.frame_number < first_number_ + 100) return;
+    const double rate = double(frame_.frame_number - first_number_) / (frame_.timestamp_s - first_t_);
+    if (std::abs(rate - cfg_.rate_hz) > 0.01 * cfg_.rate_hz)
+      log(LogLevel::warn, "bridge: " + where_ + " streams at " + std::to_string(rate) +
+                              " Hz, not the --rate-hz " + std::to_string(cfg_.rate_hz) +
+                              ": every stream's filters assume the wrong rate; run the bridge "
+                              "with --rate-hz " +
+                              std::to_string(std::lround(rate)));
+    rate_checked_ = true;
+  }
+
+  NatNetBridgeConfig cfg_;
+  std::string where_;
+  Udp command_, data_;
+  std::optional<sockaddr_in> server_;
+  std::optional<natnet::ServerInfo> info_;
+  std::unordered_map<std::int32_t, std::size_t> by_id_;  // skeleton id -> definition index
+  natnet::Frame frame_;
+  SystemFrame sample_;
+  steady::time_point last_heard_{};
+  double first_t_ = NAN;
+  std::uint32_t first_number_ = 0;
+  bool rate_checked_ = false;
+};
+
 }  // namespace
 
 void run_natnet_bridge(const NatNetBridgeConfig& cfg, stream::Sink& sink,
                        const std::atomic<bool>& stop,
                        const std::function<void(const BridgeCounters&)>& status) {
-  Sender out(sink, cfg.status_interval_s, status);
-  BridgeCounters& counters = out.counters();
-  const sockaddr_in server = resolve(cfg.server, cfg.command_port);
-  const std::string where = cfg.server + ":" + std::to_string(cfg.command_port);
-  Udp command, data;
-  command.bind_port(0, false);
-  data.bind_port(cfg.data_port, !cfg.multicast.empty());
-  if (!cfg.multicast.empty()) data.join(cfg.multicast);
-  natnet::Frame frame;
-  bool reported_outage = false;
-  while (!stop.load()) {
-    // 1. The server's info (its NatNet version), asked for every second.
-    std::optional<natnet::ServerInfo> info;
-    std::vector<natnet::SkeletonDef> defs;
-    std::string why;
-    auto next_ask = steady::now();
-    const auto give_up = steady::now() + std::chrono::seconds(5);
-    while (!stop.load() && (!info || defs.empty()) && steady::now() < give_up) {
-      if (steady::now() >= next_ask) {
-        command.send_to(server, info ? natnet::encode(natnet::Message::request_model_def, "")
-                                     : natnet::encode_connect());
-        next_ask = steady::now() + std::chrono::milliseconds(500);
-      }
-      out.report();
-      if (!wait(command, command, 100).first) continue;
-      while (auto d = command.receive()) {
-        const auto m = natnet::split(*d, why);
-        if (!m) continue;
-        if (m->id == natnet::Message::server_info) {
-          info = natnet::parse_server_info(m->payload, why);
-          if (info && !natnet::supported(info->version())) {
-            log(LogLevel::error, "bridge: " + info->name + " at " + where + " speaks NatNet " +
-                                     std::to_string(info->natnet_version[0]) + "." +
-                                     std::to_string(info->natnet_version[1]) +
-                                     "; this bridge reads NatNet 3.x (Motive 2.x)");
-            info.reset();
-          }
-          next_ask = steady::now();  // the descriptions next
-        } else if (m->id == natnet::Message::model_def && info) {
-          try {
-            defs = natnet::parse_model_def(m->payload, info->version());
-            if (defs.empty()) why = "the server describes no skeleton";
-          } catch (const std::exception& e) {
-            why = e.what();
-          }
-          if (!defs.empty()) break;  // (frames after it stay in the socket for the session)
-        }
-      }
-    }
-    if (stop.load()) break;
-    if (!info || defs.empty()) {
-      if (!reported_outage)
-        log(LogLevel::warn, "bridge: no NatNet server answers at " + where +
-                                (why.empty() ? "" : " (" + why + ")") +
-                                "; trying again every second");
-      reported_outage = true;
-      out.pause(stop);
-      continue;
-    }
-    reported_outage = false;
-    // 2. The skeletons of this session.
-    const std::uint32_t session = random_session();
-    std::vector<Performer> performers;
-    std::unordered_map<std::int32_t, std::size_t> by_id;
-    try {
-      for (const auto& d : defs) {
-        by_id[d.id] = performers.size();
-        performers.push_back({SkeletonStream(stream_id_of(cfg.id_prefix, d.name), session,
-                                             cfg.rate_hz, "natnet " + where + " skeleton " + d.name,
-                                             d.bones, AxisConversion{1.0, false})});
-        if (cfg.body_height_m > 0) performers.back().stream.set_body_height(cfg.body_height_m);
-      }
-    } catch (const std::exception& e) {
-      log(LogLevel::warn, std::string("bridge: ") + e.what());
-      out.pause(stop);
-      continue;
-    }
-    ++counters.connections;
-    counters.skeletons = std::uint32_t(performers.size());
-    log(LogLevel::info, "bridge: " + info->name + " at " + where + " (NatNet " +
-                            std::to_string(info->natnet_version[0]) + "." +
-                            std::to_string(info->natnet_version[1]) +
-                            "): " + std::to_string(performers.size()) + " skeletons, streaming");
-    // 3. Frames, from the data socket (multicast or unicast) and the command socket (unicast).
-    auto last_heard = steady::now();
-    std::int64_t last_frame = -1;
-    CaptureClock clock;
-    double first_t = NAN;
-    std::uint32_t first_number = 0;
-    bool rate_checked = false;
-    bool again = false;
-    while (!stop.load() && !again) {
-      const auto [c_ready, d_ready] = wait(command, data, 100);
-      for (Udp* s : {&data, &command}) {
-        if ((s == &data && !d_ready) || (s == &command && !c_ready)) continue;
-        while (auto d = s->receive()) {
-          const std::uint64_t arrived = stream::now_ns();
-          const auto m = natnet::split(*d, why);
-          if (!m) {
-            ++counters.bad_packets;
-            out.warn_once("bad datagram", "bridge: a NatNet datagram was dropped: " + why);
-            continue;
-          }
-          if (m->id != natnet::Message::frame_of_data) continue;
-          if (const auto bad = natnet::parse_frame(m->payload, info->version(), frame)) {
-            ++counters.bad_packets;
-            out.warn_once("bad frame", "bridge: a NatNet frame was dropped: " + *bad);
-            continue;
-          }
-          ++counters.packets;
-          last_heard = steady::now();
-          if (info->clock_hz > 0 && frame.transmit >= frame.mid_exposure && frame.mid_exposure > 0)
-            out.system_latency((frame.transmit - frame.mid_exposure) * 1000000 / info->clock_hz);
-          if (std::int64_t(frame.frame_number) < last_frame) {
-            log(LogLevel::info,
-                "bridge: NatNet frame numbers went back (Motive restarted?): "
-                "a new session");
-            again = true;
-            break;
-          }
-          last_frame = frame.frame_number;
-          std::uint64_t capture_ns = arrived;
-          if (std::isfinite(frame.timestamp_s)) {
-            if (std::isnan(first_t)) {
-              first_t = frame.timestamp_s;
-              first_number = frame.frame_number;
-            }
-            capture_ns = clock.local(std::int64_t(frame.timestamp_s * 1e9), arrived);
-            // NatNet 3 does not say its rate; the timestamps over 100 frames do.
-            if (!rate_checked && frame.frame_number >= first_number + 100) {
-              const double rate =
-                  double(frame.frame_number - first_number) / (frame.timestamp_s - first_t);
-              if (std::abs(rate - cfg.rate_hz) > 0.01 * cfg.rate_hz)
-                log(LogLevel::warn, "bridge: " + where + " streams at " + std::to_string(rate) +
-                                        " Hz, not the --rate-hz " + std::to_string(cfg.rate_hz) +
-                                        ": every stream's filters assume the wrong rate; run "
-                                        "the bridge with --rate-hz " +
-                                        std::to_string(std::lround(rate)));
-              rate_checked = true;
-            }
-          }
-          for (const auto& sk : frame.skeletons) {
-            const auto it = by_id.find(sk.id);
-            if (it == by_id.end()) {
-              log(LogLevel::info, "bridge: skeleton id " + std::to_string(sk.id) +
-                                      " is not described: reading the descriptions again");
-              again = true;
-              break;
-            }
-            if (!sk.bones.empty())
-              out.send(performers[it->second], sk.bones, frame.frame_number, capture_ns, arrived);
-          }
-          if (again) break;
-        }
-        if (again) break;
-      }
-      if (steady::now() - last_heard > kSilence) {
-        log(LogLevel::warn, "bridge: no frame from " + where + " for 3 s; connecting again");
-        break;
-      }
-      out.report();
-    }
-  }
-  out.report(true);
+  NatNetSystem system(cfg);
+  run_bridge(system, {cfg.id_prefix, cfg.body_height_m, cfg.status_interval_s}, sink, stop,
+             status);
 }
 
 }  // namespace kinespec::bridge

@@ -5,9 +5,10 @@
 /// server's command port until it answers with its server info (NatNet version 3.x required),
 /// asks for the data descriptions (the skeletons: bone names, ids, parents), and takes the
 /// frames: from the multicast group on the data port, or with --unicast on the data port and
-/// the command socket (Motive sends unicast frames to the client). Each connection is a new
-/// session of every stream; a server silent for 3 s, a frame number that goes back, or a
-/// skeleton id the descriptions do not have makes the bridge connect again.
+/// the command socket (Motive sends unicast frames to the client). It runs on the shared bridge
+/// loop (bridge_loop.hpp): each connection is a new session of every stream, and frame numbers
+/// that go back a new session in place; a server silent for 3 s or a skeleton id the
+/// descriptions do not have makes the bridge connect again (and read the descriptions again).
 
 #include <atomic>
 #include <cstdint>

@@ -11,9 +11,11 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <memory>
 #include <optional>
 #include <thread>
 
+#include "bridge_loop.hpp"
 #include "qtm.hpp"
 #include "stream/log.hpp"
 #include "stream/wire.hpp"
@@ -148,144 +150,135 @@ double frequency_of(std::string_view xml) {
   }
 }
 
+/// QTM's RT protocol over one TCP connection at a time.
+class QtmSystem final : public CaptureSystem {
+ public:
+  explicit QtmSystem(const QtmBridgeConfig& cfg)
+      : cfg_(cfg), where_(cfg.host + ":" + std::to_string(cfg.port)) {}
+  [[nodiscard]] std::string where() const override { return "QTM at " + where_; }
+
+  std::optional<Definitions> open(const std::atomic<bool>& stop, std::string& why) override {
+    c_ = std::make_unique<Connection>();
+    reader_ = qtm::PacketReader();
+    if (!c_->open(cfg_.host, cfg_.port, why)) {
+      why = "cannot reach it (" + why + ")";
+      return std::nullopt;
+    }
+    // The welcome, the version, the rate and the skeletons, in this order.
+    std::optional<qtm::Packet> p = await(*c_, reader_, {qtm::PacketType::command}, stop, why);
+    if (p && c_->send_all(qtm::encode_command(std::string("Version ") + qtm::kProtocolVersion)))
+      p = await(*c_, reader_, {qtm::PacketType::command}, stop, why);
+    std::string general;
+    if (p && c_->send_all(qtm::encode_command("GetParameters General")))
+      if ((p = await(*c_, reader_, {qtm::PacketType::xml}, stop, why))) general = p->text();
+    Definitions d;
+    const auto xml = p ? skeleton_parameters(stop, d.local, why) : std::nullopt;
+    if (!xml) return std::nullopt;
+    d.rate_hz = frequency_of(general);
+    d.axes = AxisConversion{0.001, true};
+    d.source = "qtm " + where_;
+    try {
+      if (!(d.rate_hz > 0 && d.rate_hz <= 10000))
+        throw std::runtime_error("the General parameters give no frame rate in (0, 10000] Hz");
+      for (auto& def : qtm::parse_skeleton_parameters(*xml))
+        d.skeletons.push_back({std::move(def.name), std::move(def.segments)});
+    } catch (const std::exception& e) {
+      why = e.what();
+      return std::nullopt;
+    }
+    if (!c_->send_all(qtm::encode_command(d.local ? "StreamFrames AllFrames Skeleton"
+                                                  : "StreamFrames AllFrames Skeleton:global"))) {
+      why = "the connection failed";
+      return std::nullopt;
+    }
+    skeletons_ = d.skeletons.size();
+    d.summary = where() + ": " + std::to_string(skeletons_) + " skeletons at " +
+                std::to_string(d.rate_hz) + " Hz";
+    return d;
+  }
+
+  bool read(Sender& out, const std::function<void(const SystemFrame&)>& on_frame,
+            std::string& why) override {
+    if (!c_->read_some(reader_, 100, why)) return false;
+    const std::uint64_t arrived = stream::now_ns();
+    while (auto pk = reader_.next()) {
+      if (pk->type == qtm::PacketType::event) {
+        if (!pk->payload.empty())
+          log(LogLevel::info, "bridge: QTM event " + std::to_string(int(pk->payload[0])));
+      } else if (pk->type == qtm::PacketType::error) {
+        out.warn_once("qtm error", "bridge: QTM: " + std::string(pk->text()));
+      } else if (pk->type == qtm::PacketType::data && !frame(*pk, arrived, out, on_frame, why)) {
+        return false;
+      }
+    }
+    if (!reader_.broken().empty()) {
+      ++out.counters().framing_lost;
+      why = reader_.broken();
+      return false;
+    }
+    return true;
+  }
+
+ private:
+  /// The skeleton parameters: `Skeleton:global` where QTM knows it, else `Skeleton` (local:
+  /// each segment relative to its parent, which the streams compose).
+  std::optional<std::string> skeleton_parameters(const std::atomic<bool>& stop, bool& local,
+                                                 std::string& why) {
+    local = false;
+    if (!c_->send_all(qtm::encode_command("GetParameters Skeleton:global"))) return std::nullopt;
+    auto p = await(*c_, reader_, {qtm::PacketType::xml, qtm::PacketType::error}, stop, why);
+    if (p && p->type == qtm::PacketType::error) {
+      log(LogLevel::info, "bridge: " + where() + " does not know Skeleton:global (" +
+                              std::string(p->text()) +
+                              "): streaming Skeleton (local) and composing world positions");
+      local = true;
+      if (!c_->send_all(qtm::encode_command("GetParameters Skeleton"))) return std::nullopt;
+      p = await(*c_, reader_, {qtm::PacketType::xml}, stop, why);
+    }
+    if (!p) return std::nullopt;
+    return std::string(p->text());
+  }
+
+  /// One data packet: false (with `why`) when its skeletons are not the defined ones.
+  bool frame(const qtm::Packet& pk, std::uint64_t arrived, Sender& out,
+             const std::function<void(const SystemFrame&)>& on_frame, std::string& why) {
+    if (const auto bad = qtm::parse_data(pk.payload, data_)) {
+      ++out.counters().bad_packets;
+      out.warn_once("bad packet", "bridge: a QTM data packet was dropped: " + *bad);
+      return true;
+    }
+    ++out.counters().packets;
+    if (!data_.has_skeletons) return true;
+    if (data_.skeletons.size() != skeletons_) {
+      why = "QTM streams " + std::to_string(data_.skeletons.size()) + " skeletons, " +
+            std::to_string(skeletons_) + " were defined: reading the definitions again";
+      return false;
+    }
+    frame_.number = data_.frame_number;
+    frame_.system_ns = std::int64_t(data_.timestamp_us * 1000);
+    frame_.arrived_ns = arrived;
+    frame_.skeletons.resize(skeletons_);
+    for (std::size_t i = 0; i < skeletons_; ++i) frame_.skeletons[i] = {i, data_.skeletons[i]};
+    on_frame(frame_);
+    return true;
+  }
+
+  QtmBridgeConfig cfg_;
+  std::string where_;
+  std::unique_ptr<Connection> c_;
+  qtm::PacketReader reader_;
+  qtm::DataFrame data_;
+  SystemFrame frame_;
+  std::size_t skeletons_ = 0;
+};
+
 }  // namespace
 
 void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::atomic<bool>& stop,
                     const std::function<void(const BridgeCounters&)>& status) {
-  Sender out(sink, cfg.status_interval_s, status);
-  BridgeCounters& counters = out.counters();
-  auto pause = [&] { out.pause(stop); };
-  const std::string where = cfg.host + ":" + std::to_string(cfg.port);
-  bool reported_outage = false;
-  qtm::DataFrame data;
-  while (!stop.load()) {
-    Connection c;
-    std::string why;
-    if (!c.open(cfg.host, cfg.port, why)) {
-      if (!reported_outage)
-        log(LogLevel::warn,
-            "bridge: cannot reach QTM at " + where + " (" + why + "); trying again every second");
-      reported_outage = true;
-      pause();
-      continue;
-    }
-    qtm::PacketReader reader;
-    // The welcome, the version, the rate and the skeletons, in this order.
-    std::optional<qtm::Packet> p = await(c, reader, {qtm::PacketType::command}, stop, why);
-    std::string xml_general, xml_skeletons;
-    if (p && c.send_all(qtm::encode_command(std::string("Version ") + qtm::kProtocolVersion)))
-      p = await(c, reader, {qtm::PacketType::command}, stop, why);
-    if (p && c.send_all(qtm::encode_command("GetParameters General")))
-      if ((p = await(c, reader, {qtm::PacketType::xml}, stop, why))) xml_general = p->text();
-    // World coordinates where the server knows `:global` (the `Skeleton` component alone is
-    // each segment relative to its parent); a server that refuses it streams local data, which
-    // the skeleton streams compose.
-    bool local = false;
-    if (p && c.send_all(qtm::encode_command("GetParameters Skeleton:global"))) {
-      p = await(c, reader, {qtm::PacketType::xml, qtm::PacketType::error}, stop, why);
-      if (p && p->type == qtm::PacketType::error) {
-        log(LogLevel::info, "bridge: QTM at " + where + " does not know Skeleton:global (" +
-                                std::string(p->text()) +
-                                "): streaming Skeleton (local) and composing world positions");
-        local = true;
-        if (c.send_all(qtm::encode_command("GetParameters Skeleton")))
-          p = await(c, reader, {qtm::PacketType::xml}, stop, why);
-      }
-      if (p) xml_skeletons = p->text();
-    }
-    if (!p) {
-      if (!stop.load()) log(LogLevel::warn, "bridge: QTM at " + where + ": " + why);
-      pause();
-      continue;
-    }
-    const double rate = frequency_of(xml_general);
-    std::vector<Performer> performers;
-    try {
-      if (!(rate > 0 && rate <= 10000))
-        throw std::runtime_error("the General parameters give no frame rate in (0, 10000] Hz");
-      const std::uint32_t session = random_session();
-      for (const auto& def : qtm::parse_skeleton_parameters(xml_skeletons)) {
-        performers.push_back({SkeletonStream(stream_id_of(cfg.id_prefix, def.name), session, rate,
-                                             "qtm " + where + " skeleton " + def.name, def.segments,
-                                             AxisConversion{0.001, true})});
-        if (cfg.body_height_m > 0) performers.back().stream.set_body_height(cfg.body_height_m);
-        performers.back().stream.set_local(local);
-      }
-    } catch (const std::exception& e) {
-      log(LogLevel::warn, "bridge: QTM at " + where + ": " + e.what());
-      pause();
-      continue;
-    }
-    if (!c.send_all(qtm::encode_command(local ? "StreamFrames AllFrames Skeleton"
-                                              : "StreamFrames AllFrames Skeleton:global"))) {
-      pause();
-      continue;
-    }
-    ++counters.connections;
-    counters.skeletons = std::uint32_t(performers.size());
-    reported_outage = false;
-    log(LogLevel::info, "bridge: QTM at " + where + ": " + std::to_string(performers.size()) +
-                            " skeletons at " + std::to_string(rate) + " Hz, streaming");
-    CaptureClock clock;
-    std::int64_t last_frame = -1;
-    bool again = false;  // the definitions changed: connect again
-    while (!stop.load() && !again) {
-      if (!c.read_some(reader, 100, why)) {
-        log(LogLevel::warn, "bridge: " + why + " (" + where + "); connecting again");
-        break;
-      }
-      const std::uint64_t arrived = stream::now_ns();
-      while (auto pk = reader.next()) {
-        if (pk->type == qtm::PacketType::event) {
-          if (!pk->payload.empty())
-            log(LogLevel::info, "bridge: QTM event " + std::to_string(int(pk->payload[0])));
-          continue;
-        }
-        if (pk->type == qtm::PacketType::error) {
-          out.warn_once("qtm error", "bridge: QTM: " + std::string(pk->text()));
-          continue;
-        }
-        if (pk->type != qtm::PacketType::data) continue;
-        if (const auto bad = qtm::parse_data(pk->payload, data)) {
-          ++counters.bad_packets;
-          out.warn_once("bad packet", "bridge: a QTM data packet was dropped: " + *bad);
-          continue;
-        }
-        ++counters.packets;
-        if (!data.has_skeletons) continue;
-        if (data.skeletons.size() != performers.size()) {
-          log(LogLevel::info, "bridge: QTM streams " + std::to_string(data.skeletons.size()) +
-                                  " skeletons, " + std::to_string(performers.size()) +
-                                  " were defined: reading the definitions again");
-          again = true;
-          break;
-        }
-        if (std::int64_t(data.frame_number) < last_frame) {
-          // A new measurement (QTM restarted it): a new session, every description again.
-          const std::uint32_t session = random_session();
-          for (auto& pf : performers) {
-            pf.stream.set_session(session);
-            pf.described = false;
-          }
-          clock.reset();
-        }
-        last_frame = data.frame_number;
-        const std::uint64_t capture_ns =
-            clock.local(std::int64_t(data.timestamp_us * 1000), arrived);
-        for (std::size_t i = 0; i < performers.size(); ++i)
-          if (!data.skeletons[i].empty())  // (empty: not tracked this frame)
-            out.send(performers[i], data.skeletons[i], data.frame_number, capture_ns, arrived);
-      }
-      if (!reader.broken().empty()) {
-        ++counters.framing_lost;
-        log(LogLevel::warn, "bridge: " + reader.broken() + " (" + where + "); connecting again");
-        break;
-      }
-      out.report();
-    }
-    if (!stop.load() && !again) pause();
-  }
-  out.report(true);
+  QtmSystem system(cfg);
+  run_bridge(system, {cfg.id_prefix, cfg.body_height_m, cfg.status_interval_s}, sink, stop,
+             status);
 }
 
 }  // namespace kinespec::bridge

@@ -1,0 +1,96 @@
+#include "bridge_loop.hpp"
+
+#include "stream/log.hpp"
+
+namespace kinespec::bridge {
+
+namespace {
+
+using stream::log;
+using stream::LogLevel;
+
+/// One session's streams, made from the definitions (throws std::invalid_argument on a
+/// skeleton a stream cannot be made of).
+std::vector<Performer> performers_of(const Definitions& d, const BridgeOptions& o) {
+  const std::uint32_t session = random_session();
+  std::vector<Performer> out;
+  for (const auto& s : d.skeletons) {
+    out.push_back({SkeletonStream(stream_id_of(o.id_prefix, s.name), session, d.rate_hz,
+                                  d.source + " skeleton " + s.name, s.segments, d.axes)});
+    if (o.body_height_m > 0) out.back().stream.set_body_height(o.body_height_m);
+    out.back().stream.set_local(d.local);
+  }
+  return out;
+}
+
+/// Frames of one connection into the streams.
+class Session {
+ public:
+  Session(Sender& out, std::vector<Performer> performers)
+      : out_(out), performers_(std::move(performers)) {}
+
+  void frame(const SystemFrame& f) {
+    if (last_ >= 0 && std::int64_t(f.number) < last_) {
+      log(LogLevel::info, "bridge: frame numbers went back (" + std::to_string(last_) + " -> " +
+                              std::to_string(f.number) +
+                              "; the system restarted its measurement?): a new session");
+      const std::uint32_t session = random_session();
+      for (auto& p : performers_) {
+        p.stream.set_session(session);
+        p.described = false;
+      }
+      clock_.reset();
+    }
+    last_ = std::int64_t(f.number);
+    const std::uint64_t capture_ns = f.system_ns ? clock_.local(*f.system_ns, f.arrived_ns)
+                                                 : f.arrived_ns;
+    for (const auto& s : f.skeletons)
+      if (s.skeleton < performers_.size() && !s.segments.empty())
+        out_.send(performers_[s.skeleton], s.segments, f.number, capture_ns, f.arrived_ns);
+  }
+
+ private:
+  Sender& out_;
+  std::vector<Performer> performers_;
+  CaptureClock clock_;
+  std::int64_t last_ = -1;
+};
+
+}  // namespace
+
+void run_bridge(CaptureSystem& system, const BridgeOptions& options, stream::Sink& sink,
+                const std::atomic<bool>& stop,
+                const std::function<void(const BridgeCounters&)>& status) {
+  Sender out(sink, options.status_interval_s, status);
+  const std::string where = system.where();
+  bool reported_outage = false;
+  while (!stop.load()) {
+    std::string why;
+    std::optional<Session> session;
+    if (auto defs = system.open(stop, why)) {
+      try {
+        session.emplace(out, performers_of(*defs, options));
+        ++out.counters().connections;
+        out.counters().skeletons = std::uint32_t(defs->skeletons.size());
+        log(LogLevel::info, "bridge: " + defs->summary + ", streaming");
+        reported_outage = false;
+      } catch (const std::exception& e) {
+        why = e.what();
+      }
+    }
+    if (stop.load()) break;
+    if (!session) {
+      if (!reported_outage)
+        log(LogLevel::warn, "bridge: " + where + ": " + why + "; trying again every second");
+      reported_outage = true;
+      out.pause(stop);
+      continue;
+    }
+    const auto on_frame = [&](const SystemFrame& f) { session->frame(f); };
+    while (!stop.load() && system.read(out, on_frame, why)) out.report();
+    if (!stop.load()) log(LogLevel::warn, "bridge: " + why + " (" + where + "); connecting again");
+  }
+  out.report(true);
+}
+
+}  // namespace kinespec::bridge
