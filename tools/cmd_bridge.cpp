@@ -23,18 +23,21 @@ Takes the skeletons a capture system streams and sends each to a node as a kines
 becomes stream P<skeleton name>, its segments the joints (parents first), positions in metres
 with Y up, the root segment's orientation the root orientation, sequence numbers the system's
 frame numbers, capture times its timestamps (on this machine's clock from the first frame).
-Every connection is a new session; when the system closes, restarts or cannot be reached, the
-bridge connects again every second.
+Every connection is a new session, and so are frame numbers that go back; when the system
+closes, restarts or cannot be reached, the bridge connects again every second.
 
 qtm: Qualisys Track Manager's real-time protocol (version 1.25, TCP, little-endian port: QTM's
 base port + 1, 22223 by default). Reads the frame rate and the skeleton definitions, then
-streams every frame's skeleton component. Millimetres, Z up -> metres, Y up.
+streams every frame's skeleton component as Skeleton:global (world coordinates); from a QTM
+that refuses it, Skeleton (local) composed into world positions. Millimetres, Z up -> metres,
+Y up.
   --host HOST           the machine QTM runs on
   --port PORT           its little-endian RT port (default 22223)
 
 natnet: OptiTrack Motive's NatNet 3.x (Motive 2.x) over UDP: NAT_CONNECT to the command port,
-the data descriptions (skeletons), frames from the data port. Metres, Y up, as Motive streams
-them; Motive must stream skeletons in global coordinates.
+the data descriptions (skeletons; Motive's bone names without their skeleton-name prefix),
+frames from the data port. Metres, Y up, as Motive streams them; Motive must stream skeletons
+in global coordinates.
   --server HOST         the machine Motive runs on
   --command-port PORT   its command port (default 1510)
   --data-port PORT      the data port (default 1511)
