@@ -8,6 +8,7 @@ add_library(kinespec_bridge
   qtm_bridge.cpp
   sender.cpp
   skeleton_stream.cpp
+  stream_ids.cpp
 )
 add_library(kinespec::bridge ALIAS kinespec_bridge)
 target_include_directories(kinespec_bridge PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)

@@ -1,6 +1,10 @@
 #include "bridge_loop.hpp"
 
+#include <thread>
+
+#include "capture_clock.hpp"
 #include "stream/log.hpp"
+#include "stream_ids.hpp"
 
 namespace kinespec::bridge {
 
@@ -9,11 +13,20 @@ namespace {
 using stream::log;
 using stream::LogLevel;
 
+/// Waits kReconnectPeriod (or until `stop`), the status line going on meanwhile.
+void pause(Sender& out, const std::atomic<bool>& stop) {
+  const auto until = std::chrono::steady_clock::now() + kReconnectPeriod;
+  while (!stop.load() && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    out.report();
+  }
+}
+
 /// One session's streams, made from the definitions (throws std::invalid_argument on a
 /// skeleton a stream cannot be made of).
-std::vector<Performer> performers_of(const Definitions& d, const BridgeOptions& o) {
+std::vector<BridgedSkeleton> skeletons_of(const Definitions& d, const BridgeOptions& o) {
   const std::uint32_t session = random_session();
-  std::vector<Performer> out;
+  std::vector<BridgedSkeleton> out;
   for (const auto& s : d.skeletons) {
     out.push_back({SkeletonStream(stream_id_of(o.id_prefix, s.name), session, d.rate_hz,
                                   d.source + " skeleton " + s.name, s.segments, d.axes)});
@@ -26,7 +39,7 @@ std::vector<Performer> performers_of(const Definitions& d, const BridgeOptions& 
 /// Frames of one connection into the streams.
 class Session {
  public:
-  Session(Sender& out, std::vector<Performer> performers)
+  Session(Sender& out, std::vector<BridgedSkeleton> performers)
       : out_(out), performers_(std::move(performers)) {}
 
   void frame(const SystemFrame& f) {
@@ -51,7 +64,7 @@ class Session {
 
  private:
   Sender& out_;
-  std::vector<Performer> performers_;
+  std::vector<BridgedSkeleton> performers_;
   CaptureClock clock_;
   std::int64_t last_ = -1;
 };
@@ -69,7 +82,7 @@ void run_bridge(CaptureSystem& system, const BridgeOptions& options, stream::Sin
     std::optional<Session> session;
     if (auto defs = system.open(stop, why)) {
       try {
-        session.emplace(out, performers_of(*defs, options));
+        session.emplace(out, skeletons_of(*defs, options));
         ++out.counters().connections;
         out.counters().skeletons = std::uint32_t(defs->skeletons.size());
         log(LogLevel::info, "bridge: " + defs->summary + ", streaming");
@@ -83,7 +96,7 @@ void run_bridge(CaptureSystem& system, const BridgeOptions& options, stream::Sin
       if (!reported_outage)
         log(LogLevel::warn, "bridge: " + where + ": " + why + "; trying again every second");
       reported_outage = true;
-      out.pause(stop);
+      pause(out, stop);
       continue;
     }
     const auto on_frame = [&](const SystemFrame& f) { session->frame(f); };

@@ -14,6 +14,7 @@
 /// The counters, the status line and the added latency are the Sender's.
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -26,6 +27,9 @@
 #include "stream/transport.hpp"
 
 namespace kinespec::bridge {
+
+/// How long the loop waits before it tries a capture system again.
+inline constexpr std::chrono::seconds kReconnectPeriod{1};
 
 /// A skeleton as a system defines it.
 struct SkeletonDefinition {

@@ -1,8 +1,5 @@
 #include "sender.hpp"
 
-#include <cctype>
-#include <random>
-#include <thread>
 
 #include "stream/log.hpp"
 
@@ -22,7 +19,7 @@ Sender::Sender(stream::Sink& sink, double status_interval_s,
       status_(std::move(status)),
       next_status_(steady::now() + interval_) {}
 
-void Sender::send(Performer& p, std::span<const SegmentSample> segments, std::uint64_t sequence,
+void Sender::send(BridgedSkeleton& p, std::span<const SegmentSample> segments, std::uint64_t sequence,
                   std::uint64_t capture_ns, std::uint64_t arrived_ns) {
   if (const auto bad = p.stream.frame(segments, sequence, capture_ns, frame_)) {
     ++counters_.bad_frames;
@@ -73,29 +70,6 @@ void Sender::report(bool force) {
   latency_.clear();
   system_latency_.clear();
   status_(counters_);
-}
-
-void Sender::pause(const std::atomic<bool>& stop) {
-  const auto until = steady::now() + kReconnectPeriod;
-  while (!stop.load() && steady::now() < until) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    report();
-  }
-}
-
-std::string stream_id_of(const std::string& prefix, const std::string& name) {
-  std::string id = prefix + name;
-  for (char& ch : id)
-    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '.' || ch == ':' ||
-          ch == '-'))
-      ch = '_';
-  if (id.size() > 64) id.resize(64);
-  return id.empty() ? "skeleton" : id;
-}
-
-std::uint32_t random_session() {
-  std::random_device rd;
-  return rd();
 }
 
 }  // namespace kinespec::bridge

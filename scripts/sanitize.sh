@@ -5,8 +5,8 @@
 # Left out of the sanitized test run, and run in the Release build by scripts/test.sh: the 60 s
 # replay timing test (timing), and the tests that bound the node's RSS (an ASan binary idles at
 # ~170 MB and keeps freed memory in quarantine, so their bounds do not apply to it). The labels
-# test runs without its leave-one-take-out floors (40 trainings: 270-430 s under ASan on 2 cores,
-# the longest test of the pass); its leave-one-subject-out run goes through the same code.
+# test runs without the parts that read leave-one-take-out (40 trainings: 270-430 s under ASan on
+# 2 cores, the longest test of the pass); its leave-one-subject-out run goes through the same code.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${KINESPEC_FUZZ_BUILD:-build-fuzz}
@@ -21,8 +21,9 @@ ctest --test-dir "$B" --output-on-failure -j "$(nproc)" --timeout 900 \
 # operations, but for its RSS bound (HostileSenders.test_huge_zeromq_messages_are_refused)
 /usr/bin/python3 tests/operations_test.py "$B/tools/kinespec" SilentTraps RecordWhileMonitoring \
   HostileSenders.test_protobuf_log_lines_do_not_flood Recorder
-# labels, but for the floors of leave-one-take-out (the same figures as in the Release run)
+# labels, but for what reads leave-one-take-out (its floors, scikit-learn's figures and the
+# two-format agreement: the same figures as in the Release run)
 /usr/bin/python3 tests/labels_test.py "$B/tools/kinespec" models/cmu_default.json \
-  Evaluate.test_one_take_in_two_formats_labelled_alike Evaluate.test_still_and_training_note \
-  Evaluate.test_rates_from_manifest_and_at_rate Evaluate.test_old_model_and_bad_options_refused
+  Evaluate.test_still_and_training_note Evaluate.test_rates_from_manifest_and_at_rate \
+  Evaluate.test_old_model_and_bad_options_refused
 scripts/fuzz.sh "${KINESPEC_FUZZ_SECONDS:-30}"

@@ -16,9 +16,11 @@
 #include <sstream>
 #include <string>
 
+#include "bridge/capture_clock.hpp"
 #include "bridge/natnet.hpp"
 #include "bridge/qtm.hpp"
 #include "bridge/skeleton_stream.hpp"
+#include "bridge/stream_ids.hpp"
 
 namespace kb = kinespec::bridge;
 namespace qtm = kinespec::bridge::qtm;
@@ -422,4 +424,22 @@ TEST(NatNetMotive, AWholeCapturedSessionDecodes) {
   }
   EXPECT_EQ(descriptions, 1u);
   EXPECT_EQ(frames, 518u);
+}
+
+// A system's timestamps keep their own spacing on this machine's clock: the offset is taken at
+// the first frame of a session, whatever the later frames' arrival jitter, and again after reset().
+TEST(CaptureClock, OffsetFromTheFirstFrameOfASession) {
+  kb::CaptureClock c;
+  EXPECT_EQ(c.local(1'000'000, 5'000'000'000), 5'000'000'000u);
+  EXPECT_EQ(c.local(9'333'333, 5'020'000'000), 5'008'333'333u);  // arrived 11.7 ms late: kept
+  EXPECT_EQ(c.local(500'000, 4'999'000'000), 4'999'500'000u);    // before the first: still spaced
+  c.reset();
+  EXPECT_EQ(c.local(0, 7'000'000'000), 7'000'000'000u);
+}
+
+TEST(StreamIds, SanitisedAndBounded) {
+  EXPECT_EQ(kb::stream_id_of("q_", "Skeleton 002"), "q_Skeleton_002");
+  EXPECT_EQ(kb::stream_id_of("", "a.b:c-d_e/f"), "a.b:c-d_e_f");
+  EXPECT_EQ(kb::stream_id_of("", std::string(100, 'x')).size(), 64u);
+  EXPECT_EQ(kb::stream_id_of("", ""), "skeleton");
 }
