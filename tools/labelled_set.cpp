@@ -27,7 +27,7 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, boo
 
 const char* const kTrainHelp =
     "  --embedding LIST      parts of the label embedding, comma-separated, from features,\n"
-    "                        posture_mean, posture_std, joint_speed (default:\n"
+    "                        posture_mean, posture_std, joint_speed, segment_dirs (default:\n"
     "                        features,posture_mean,joint_speed)\n"
     "  --classifier C        lda (shrinkage LDA, then nearest centroid; default) | centroid\n"
     "                        (nearest centroid of the standardised embedding)\n"
