@@ -106,6 +106,7 @@ std::optional<ServerInfo> parse_server_info(std::string_view p, std::string& why
   std::memcpy(s.app_version.data(), p.data() + 256, 4);
   std::memcpy(s.natnet_version.data(), p.data() + 260, 4);
   if (p.size() >= 272) std::memcpy(&s.clock_hz, p.data() + 264, 8);
+  if (p.size() >= 274) std::memcpy(&s.data_port, p.data() + 272, 2);
   return s;
 }
 

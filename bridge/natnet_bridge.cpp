@@ -45,12 +45,13 @@ class Udp {
   ~Udp() { ::close(fd_); }
   [[nodiscard]] int fd() const noexcept { return fd_; }
 
-  void bind_port(std::uint16_t port, bool shared) {
+  /// Binds `port` on the interface `local` (network order; INADDR_ANY for every one).
+  void bind_port(std::uint32_t local, std::uint16_t port, bool shared) {
     const int one = 1;
     if (shared) ::setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);  // multicast
     sockaddr_in a{};
     a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_ANY);
+    a.sin_addr.s_addr = local;
     a.sin_port = htons(port);
     if (::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0)
       throw std::runtime_error("bridge: cannot bind UDP port " + std::to_string(port) + ": " +
@@ -67,9 +68,11 @@ class Udp {
   void send_to(const sockaddr_in& to, std::string_view b) {
     (void)::sendto(fd_, b.data(), b.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
   }
-  /// One datagram if there is one (non-blocking), else empty.
-  std::optional<std::string_view> receive() {
-    const ssize_t n = ::recv(fd_, buf_, sizeof buf_, MSG_DONTWAIT);
+  /// One datagram if there is one (non-blocking), else empty; `from`: its sender.
+  std::optional<std::string_view> receive(sockaddr_in& from) {
+    socklen_t len = sizeof from;
+    const ssize_t n = ::recvfrom(fd_, buf_, sizeof buf_, MSG_DONTWAIT,
+                                 reinterpret_cast<sockaddr*>(&from), &len);
     if (n < 0) return std::nullopt;
     return std::string_view(buf_, std::size_t(n));
   }
@@ -102,6 +105,27 @@ std::pair<bool, bool> wait(const Udp& a, const Udp& b, int ms) {
   return {(p[0].revents & POLLIN) != 0, (p[1].revents & POLLIN) != 0};
 }
 
+/// The address of this machine's interface that routes to `server` (a connected UDP socket's
+/// own address; nothing is sent), INADDR_ANY when there is no route.
+std::uint32_t interface_towards(const sockaddr_in& server) {
+  const int fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_in local{};
+  socklen_t len = sizeof local;
+  const bool ok = fd >= 0 &&
+                  ::connect(fd, reinterpret_cast<const sockaddr*>(&server), sizeof server) == 0 &&
+                  ::getsockname(fd, reinterpret_cast<sockaddr*>(&local), &len) == 0;
+  if (fd >= 0) ::close(fd);
+  return ok ? local.sin_addr.s_addr : htonl(INADDR_ANY);
+}
+
+std::string ip_text(std::uint32_t ip) {
+  char b[INET_ADDRSTRLEN] = {};
+  in_addr a{};
+  a.s_addr = ip;
+  ::inet_ntop(AF_INET, &a, b, sizeof b);
+  return b;
+}
+
 std::string version_of(const natnet::ServerInfo& i) {
   return std::to_string(i.natnet_version[0]) + "." + std::to_string(i.natnet_version[1]);
 }
@@ -110,10 +134,18 @@ std::string version_of(const natnet::ServerInfo& i) {
 /// back on it) and a data socket (the data port, multicast or unicast), bound once.
 class NatNetSystem final : public CaptureSystem {
  public:
+  /// Binds the sockets on the interface that routes to the server where its name resolves now
+  /// (loopback for a server on this machine; a multicast data socket takes every interface, as
+  /// the group's datagrams need), else on every interface. Either way only datagrams from the
+  /// server's address are read.
   explicit NatNetSystem(const NatNetBridgeConfig& cfg)
       : cfg_(cfg), where_(cfg.server + ":" + std::to_string(cfg.command_port)) {
-    command_.bind_port(0, false);
-    data_.bind_port(cfg.data_port, !cfg.multicast.empty());
+    std::string why;
+    const auto server = resolve(cfg.server, cfg.command_port, why);
+    const std::uint32_t local = server ? interface_towards(*server) : htonl(INADDR_ANY);
+    command_.bind_port(local, 0, false);
+    data_.bind_port(cfg.multicast.empty() ? local : htonl(INADDR_ANY), cfg.data_port,
+                    !cfg.multicast.empty());
     if (!cfg.multicast.empty()) data_.join(cfg.multicast);
   }
   [[nodiscard]] std::string where() const override { return "NatNet server at " + where_; }
@@ -148,8 +180,11 @@ class NatNetSystem final : public CaptureSystem {
     const auto [c_ready, d_ready] = wait(command_, data_, 100);
     for (Udp* s : {&data_, &command_}) {
       if ((s == &data_ && !d_ready) || (s == &command_ && !c_ready)) continue;
-      while (auto d = s->receive())
+      sockaddr_in from{};
+      while (auto d = s->receive(from)) {
+        if (!from_server(from, out)) continue;
         if (!datagram(*d, out, on_frame, why)) return false;
+      }
     }
     if (steady::now() - last_heard_ > kSilence) {
       why = "no frame from " + where_ + " for 3 s";
@@ -173,7 +208,10 @@ class NatNetSystem final : public CaptureSystem {
         next_ask = steady::now() + std::chrono::milliseconds(500);
       }
       if (!wait(command_, command_, 100).first) continue;
-      while (auto d = command_.receive()) {
+      sockaddr_in from{};
+      while (auto d = command_.receive(from)) {
+        if (from.sin_addr.s_addr != server_->sin_addr.s_addr || from.sin_port != server_->sin_port)
+          continue;  // not the server's command socket (counted once streaming)
         std::string bad;
         const auto m = natnet::split(*d, bad);
         if (!m) continue;
@@ -237,6 +275,21 @@ class NatNetSystem final : public CaptureSystem {
     }
     on_frame(sample_);
     return true;
+  }
+
+  /// Whether a datagram came from the server: its address, and its command port or the data
+  /// port its server info gave (any port where it gave none). Others are counted and dropped (a
+  /// foreign frame would start a new session, or feed a stream).
+  bool from_server(const sockaddr_in& from, Sender& out) {
+    const std::uint16_t port = ntohs(from.sin_port);
+    if (from.sin_addr.s_addr == server_->sin_addr.s_addr &&
+        (port == cfg_.command_port || info_->data_port == 0 || port == info_->data_port))
+      return true;
+    ++out.counters().bad_packets;
+    out.warn_once("foreign datagram", "bridge: a datagram from " + ip_text(from.sin_addr.s_addr) +
+                                          ":" + std::to_string(port) + ", not the server " +
+                                          where_ + ", was dropped");
+    return false;
   }
 
   /// NatNet 3 does not say its rate; the timestamps over 100 frames do.

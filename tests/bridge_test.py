@@ -18,6 +18,7 @@ import json
 import os
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -498,6 +499,44 @@ class NatNetBridge(SameStream, unittest.TestCase):
         same = sum(lb[k] == lr.get(k) for k in lb) / len(lb)
         print(f"Motive skeleton: {len(lb)} labelled updates, {same:.3f} as the clip's", file=sys.stderr)
         self.assertGreater(same, 0.8)
+
+    def test_only_the_servers_datagrams_are_read_on_the_interface_towards_it(self):
+        """The bridge's sockets are bound on loopback for a server on 127.0.0.1 (not 0.0.0.0),
+        and frames from another socket (frame number 0, which would start a new session every
+        time) are counted and dropped: the stream goes on in one session."""
+        rec = os.path.join(self.tmp.name, "nn_foreign.kspec")
+        n, udp, pub = node("--record", rec)
+        sim, cport = natnet_simulator(self.clip)
+        data_port = free_port()
+        br = Proc([KINESPEC, "bridge", "natnet", "--server", "127.0.0.1", "--command-port", str(cport),
+                   "--data-port", str(data_port), "--unicast", "--rate-hz", repr(self.desc.nominal_rate_hz),
+                   "--udp", f"127.0.0.1:{udp}", "--id-prefix", "nn-"])
+        self.wait_frames(rec, "nn-05_04", 100, 10)
+        # where the bridge's sockets are bound (/proc/net/udp, by the inodes of its descriptors)
+        inodes = set()
+        for fd in os.listdir(f"/proc/{br.p.pid}/fd"):
+            link = os.readlink(f"/proc/{br.p.pid}/fd/{fd}")
+            if link.startswith("socket:["):
+                inodes.add(link[8:-1])
+        with open("/proc/net/udp") as f:
+            bound = [l.split()[1] for l in f.read().splitlines()[1:] if l.split()[9] in inodes]
+        self.assertTrue(any(b.endswith(f":{data_port:04X}") for b in bound), bound)
+        self.assertTrue(all(b.startswith("0100007F:") for b in bound), bound)  # 127.0.0.1
+        foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        frame = struct.pack("<HHi", 7, 20, 0) + struct.pack("<iiiii", 0, 0, 0, 0, 0)
+        for _ in range(20):
+            foreign.sendto(frame, ("127.0.0.1", data_port))
+            time.sleep(0.05)
+        foreign.close()
+        fr = self.wait_frames(rec, "nn-05_04", 1200, 20)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        n.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual({f.session for f in fr["nn-05_04"]}.__len__(), 1, berr[-2000:])
+        self.assertEqual([f.sequence for f in fr["nn-05_04"]], list(range(1200)))
+        self.assertIn("not the server", berr)
+        self.assertRegex(berr, r"\b20 packets dropped")
 
     def test_server_restart_is_a_new_session(self):
         berr = self.restart_server(natnet_simulator, socket.SOCK_DGRAM, "nn-05_04")
