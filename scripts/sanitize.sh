@@ -18,12 +18,15 @@ export ASAN_OPTIONS=abort_on_error=1:detect_leaks=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 ctest --test-dir "$B" --output-on-failure -j "$(nproc)" --timeout 900 \
   -E '^(replay_timing_60s|operations|labels|Node\.AnalyzerMemoryIsBoundedWhateverTheRates|Node\.WorstCaseMemoryWithinTheReadmeFormula)$'
-# operations, but for its RSS bound (HostileSenders.test_huge_zeromq_messages_are_refused)
+# side by side (one core each): operations, but for its RSS bound
+# (HostileSenders.test_huge_zeromq_messages_are_refused), and labels, but for what reads
+# leave-one-take-out (its floors, scikit-learn's figures and the two-format agreement: the same
+# figures as in the Release run)
 /usr/bin/python3 tests/operations_test.py "$B/tools/kinespec" SilentTraps RecordWhileMonitoring \
-  HostileSenders.test_protobuf_log_lines_do_not_flood Recorder
-# labels, but for what reads leave-one-take-out (its floors, scikit-learn's figures and the
-# two-format agreement: the same figures as in the Release run)
+  HostileSenders.test_protobuf_log_lines_do_not_flood Recorder &
+OPERATIONS=$!
 /usr/bin/python3 tests/labels_test.py "$B/tools/kinespec" models/cmu_default.json \
   Evaluate.test_still_and_training_note Evaluate.test_rates_from_manifest_and_at_rate \
   Evaluate.test_old_model_and_bad_options_refused
+wait "$OPERATIONS"  # (its exit status fails the script under set -e)
 scripts/fuzz.sh "${KINESPEC_FUZZ_SECONDS:-30}"

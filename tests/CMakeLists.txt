@@ -62,9 +62,24 @@ set_tests_properties(install PROPERTIES TIMEOUT 120)
 add_executable(stream_tests recording_test.cpp sequence_test.cpp)
 target_link_libraries(stream_tests PRIVATE kinespec::stream GTest::gtest_main)
 gtest_discover_tests(stream_tests DISCOVERY_TIMEOUT 60)
-add_test(NAME bridge COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bridge_test.py
-         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
-set_tests_properties(bridge PROPERTIES TIMEOUT 180)
+# the bridge tests in two halves that run side by side (about 60 s each in Release, twice that
+# under ASan)
+add_test(NAME bridge_qtm COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bridge_test.py
+         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python QtmBridge QtmRtClient)
+add_test(NAME bridge_natnet COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bridge_test.py
+         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python NatNetBridge)
+set_tests_properties(bridge_qtm bridge_natnet PROPERTIES TIMEOUT 400)
 add_test(NAME security COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/security_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python)
 set_tests_properties(security PROPERTIES TIMEOUT 180)
+
+# The longest tests first (seconds in Release on the 2-core VM), so that ctest -j2 does not end
+# on one of them alone: a fresh clone has no timing of its own to schedule by.
+set_tests_properties(study PROPERTIES COST 70)
+set_tests_properties(replay_timing_60s PROPERTIES COST 62)
+set_tests_properties(bridge_qtm bridge_natnet PROPERTIES COST 60)
+set_tests_properties(operations PROPERTIES COST 41)
+set_tests_properties(dashboard PROPERTIES COST 35)
+set_tests_properties(node_e2e PROPERTIES COST 32)
+set_tests_properties(labels PROPERTIES COST 24)
+set_tests_properties(security PROPERTIES COST 22)
