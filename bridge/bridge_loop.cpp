@@ -1,5 +1,6 @@
 #include "bridge_loop.hpp"
 
+#include <map>
 #include <thread>
 
 #include "capture_clock.hpp"
@@ -27,11 +28,25 @@ void pause(Sender& out, const std::atomic<bool>& stop) {
 std::vector<BridgedSkeleton> skeletons_of(const Definitions& d, const BridgeOptions& o) {
   const std::uint32_t session = random_session();
   std::vector<BridgedSkeleton> out;
+  std::map<std::string, std::string> names;  // stream id -> the skeleton that has it
   for (const auto& s : d.skeletons) {
     out.push_back({SkeletonStream(stream_id_of(o.id_prefix, s.name), session, d.rate_hz,
                                   d.source + " skeleton " + s.name, s.segments, d.axes)});
-    if (o.body_height_m > 0) out.back().stream.set_body_height(o.body_height_m);
-    out.back().stream.set_local(d.local);
+    auto& b = out.back();
+    if (o.body_height_m > 0) b.stream.set_body_height(o.body_height_m);
+    b.stream.set_local(d.local);
+    const std::string& id = b.stream.info().stream_id;
+    if (out.size() > kMaxSkeletons) {
+      b.refused = true;
+      if (out.size() == kMaxSkeletons + 1)
+        log(LogLevel::warn, "bridge: " + std::to_string(d.skeletons.size()) +
+                                " skeletons defined; only the first " +
+                                std::to_string(kMaxSkeletons) + " are sent");
+    } else if (const auto [it, fresh] = names.emplace(id, s.name); !fresh) {
+      b.refused = true;  // two skeletons would be one stream and fight over it
+      log(LogLevel::warn, "bridge: skeletons '" + it->second + "' and '" + s.name +
+                              "' both make stream " + id + ": only the first is sent (rename one)");
+    }
   }
   return out;
 }
@@ -55,18 +70,28 @@ class Session {
       clock_.reset();
     }
     last_ = std::int64_t(f.number);
+    last_frame_ = std::chrono::steady_clock::now();
+    ++frames_;
     const std::uint64_t capture_ns = f.system_ns ? clock_.local(*f.system_ns, f.arrived_ns)
                                                  : f.arrived_ns;
     for (const auto& s : f.skeletons)
-      if (s.skeleton < performers_.size() && !s.segments.empty())
+      if (s.skeleton < performers_.size() && !s.segments.empty() &&
+          !performers_[s.skeleton].refused)
         out_.send(performers_[s.skeleton], s.segments, f.number, capture_ns, f.arrived_ns);
   }
+  /// Whether no frame came for kSilence (since the session started, or since the last one).
+  [[nodiscard]] bool silent() const {
+    return std::chrono::steady_clock::now() - last_frame_ > kSilence;
+  }
+  [[nodiscard]] std::uint64_t frames() const noexcept { return frames_; }
 
  private:
   Sender& out_;
   std::vector<BridgedSkeleton> performers_;
   CaptureClock clock_;
   std::int64_t last_ = -1;
+  std::chrono::steady_clock::time_point last_frame_ = std::chrono::steady_clock::now();
+  std::uint64_t frames_ = 0;
 };
 
 }  // namespace
@@ -76,7 +101,7 @@ void run_bridge(CaptureSystem& system, const BridgeOptions& options, stream::Sin
                 const std::function<void(const BridgeCounters&)>& status) {
   Sender out(sink, options.status_interval_s, status);
   const std::string where = system.where();
-  bool reported_outage = false;
+  bool reported_outage = false, reported_silence = false;
   while (!stop.load()) {
     std::string why;
     std::optional<Session> session;
@@ -100,8 +125,19 @@ void run_bridge(CaptureSystem& system, const BridgeOptions& options, stream::Sin
       continue;
     }
     const auto on_frame = [&](const SystemFrame& f) { session->frame(f); };
-    while (!stop.load() && system.read(out, on_frame, why)) out.report();
-    if (!stop.load()) log(LogLevel::warn, "bridge: " + why + " (" + where + "); connecting again");
+    bool silent = false;
+    while (!stop.load() && system.read(out, on_frame, why)) {
+      out.report();
+      if ((silent = session->silent())) {
+        why = "no frame for " + std::to_string(kSilence.count()) + " s";
+        break;
+      }
+    }
+    // a server that stays silent (open, not measuring) is logged once, not every 3 s
+    const bool again_silent = silent && session->frames() == 0 && reported_silence;
+    reported_silence = silent;
+    if (!stop.load() && !again_silent)
+      log(LogLevel::warn, "bridge: " + why + " (" + where + "); connecting again");
   }
   out.report(true);
 }

@@ -8,9 +8,11 @@
 /// - frame numbers that go back (the system restarted its measurement, or its playback looped)
 ///   are a new session of every stream in place: each description is sent again before the
 ///   next frame, the capture clock is taken again; the connection stays;
-/// - a connection that is over (closed, silent, broken framing, definitions that changed) is
-///   logged with the system's reason and opened again at once; a connection that cannot be
-///   opened is tried again after kReconnectPeriod.
+/// - a connection that is over (closed, broken framing, definitions that changed, or no frame
+///   for kSilence, the same for every system) is logged with the reason and opened again at
+///   once; a connection that cannot be opened is tried again after kReconnectPeriod;
+/// - two skeletons whose names make the same stream id (`A b`, `A_b`), and skeletons beyond
+///   kMaxSkeletons, are refused with a warning: their frames are not sent.
 /// The counters, the status line and the added latency are the Sender's.
 
 #include <atomic>
@@ -30,6 +32,11 @@ namespace kinespec::bridge {
 
 /// How long the loop waits before it tries a capture system again.
 inline constexpr std::chrono::seconds kReconnectPeriod{1};
+/// A connection without a frame for this long is over (a server that went silent, open or
+/// not; a server that stays silent is logged once).
+inline constexpr std::chrono::seconds kSilence{3};
+/// Skeletons sent per bridge; the rest of a larger definition are refused with a warning.
+inline constexpr std::size_t kMaxSkeletons = 256;
 
 /// A skeleton as a system defines it.
 struct SkeletonDefinition {

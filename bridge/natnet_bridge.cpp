@@ -27,7 +27,6 @@ namespace {
 using steady = std::chrono::steady_clock;
 using stream::log;
 using stream::LogLevel;
-constexpr auto kSilence = std::chrono::seconds(3);
 
 /// A UDP socket (RAII).
 class Udp {
@@ -169,7 +168,6 @@ class NatNetSystem final : public CaptureSystem {
     d.source = "natnet " + where_;
     d.summary = info_->name + " at " + where_ + " (NatNet " + version_of(*info_) +
                 "): " + std::to_string(d.skeletons.size()) + " skeletons";
-    last_heard_ = steady::now();
     first_t_ = NAN;
     rate_checked_ = false;
     return d;
@@ -185,10 +183,6 @@ class NatNetSystem final : public CaptureSystem {
         if (!from_server(from, out)) continue;
         if (!datagram(*d, out, on_frame, why)) return false;
       }
-    }
-    if (steady::now() - last_heard_ > kSilence) {
-      why = "no frame from " + where_ + " for 3 s";
-      return false;
     }
     return true;
   }
@@ -255,7 +249,6 @@ class NatNetSystem final : public CaptureSystem {
       return true;
     }
     ++out.counters().packets;
-    last_heard_ = steady::now();
     if (info_->clock_hz > 0 && frame_.transmit >= frame_.mid_exposure && frame_.mid_exposure > 0)
       out.system_latency((frame_.transmit - frame_.mid_exposure) * 1000000 / info_->clock_hz);
     check_rate();
@@ -319,7 +312,6 @@ class NatNetSystem final : public CaptureSystem {
   std::unordered_map<std::int32_t, std::size_t> by_id_;  // skeleton id -> definition index
   natnet::Frame frame_;
   SystemFrame sample_;
-  steady::time_point last_heard_{};
   double first_t_ = NAN;
   std::uint32_t first_number_ = 0;
   bool rate_checked_ = false;

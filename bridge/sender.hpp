@@ -22,6 +22,7 @@ namespace kinespec::bridge {
 struct BridgedSkeleton {
   SkeletonStream stream;
   bool described = false;
+  bool refused = false;  ///< not sent (its stream id is another skeleton's, or too many)
   std::chrono::steady_clock::time_point last_description{};
 };
 

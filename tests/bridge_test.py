@@ -219,6 +219,42 @@ class QtmBridge(SameStream, unittest.TestCase):
         # float32 local transforms composed along chains of up to 9 segments: 1e-5 (0.01 mm)
         self.assert_same_stream(rec, "qtm-05_04", sout, berr, tolerance=1e-5)
 
+    def test_a_silent_open_server_is_left_and_connected_again(self):
+        """QTM keeps the connection open but sends nothing after 100 frames: after 3 s without a
+        frame the bridge connects again (a new session), as it does for NatNet."""
+        rec = os.path.join(self.tmp.name, "silent.kspec")
+        n, udp, pub = node("--record", rec)
+        sim, qport = simulator(self.clip, "--silent-after", "100")
+        br = self.bridge(qport, udp)
+        deadline = time.monotonic() + 20
+        sessions = set()
+        while time.monotonic() < deadline and len(sessions) < 2:
+            time.sleep(0.5)
+            _, fr = read_recording(rec)
+            sessions = {f.session for f in fr.get("qtm-05_04", [])}
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        n.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(len(sessions), 2, berr[-2000:])
+        self.assertIn("no frame for 3 s", berr)
+
+    def test_skeletons_that_would_share_a_stream_are_refused(self):
+        """Skeletons `A b` and `A_b` both make stream qtm-A_b: the second is refused with a
+        message; the first streams alone, every frame once."""
+        rec = os.path.join(self.tmp.name, "names.kspec")
+        n, udp, pub = node("--record", rec)
+        sim, qport = simulator(self.clip, "--copies", "2", "--names", "A b,A_b")
+        br = self.bridge(qport, udp)
+        fr = self.wait_frames(rec, "qtm-A_b", 1200, 25)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        n.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertIn("'A b' and 'A_b' both make stream qtm-A_b", berr)
+        self.assertEqual([f.sequence for f in fr["qtm-A_b"]], list(range(1200)))
+        self.assertEqual(sorted(fr), ["qtm-A_b"])
+
     def test_server_restart_is_a_new_session(self):
         berr = self.restart_server(simulator, socket.SOCK_STREAM, "qtm-05_04")
         self.assertIn("2 connection(s)", berr)
@@ -540,7 +576,7 @@ class NatNetBridge(SameStream, unittest.TestCase):
 
     def test_server_restart_is_a_new_session(self):
         berr = self.restart_server(natnet_simulator, socket.SOCK_DGRAM, "nn-05_04")
-        self.assertIn("no frame from", berr)
+        self.assertIn("no frame for 3 s", berr)
 
     def test_malformed_datagrams_are_counted_and_dropped(self):
         rec = os.path.join(self.tmp.name, "nn_bad.kspec")

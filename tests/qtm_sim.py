@@ -21,7 +21,9 @@ segment turns about its own axis by an angle that grows with the frame, so local
 world data in disguise. A stream's positions are taken as metres and converted to QTM's frame:
 (X, Y, Z) Y-up -> (X, -Z, Y) Z-up, x 1000. Anything else is answered "Parse error".
 
---no-global refuses Skeleton:global, as a QTM that does not know it; --copies N serves every
+--no-global refuses Skeleton:global, as a QTM that does not know it; --names N1,N2 names the
+skeletons; --silent-after N sends N frames per connection, then nothing (the connection stays
+open until the client closes it); --copies N serves every
 stream N times (skeletons NAME, NAME_2, ...); --tracked A:B tracks the last skeleton in frames
 A..B-1 only (segment count 0 otherwise: it appears and vanishes mid-stream); --corrupt sends,
 between good frames, malformed packets (a truncated component, a segment count too large, a data
@@ -31,7 +33,8 @@ how many malformed packets it sent to stderr and ends when the client has gone. 
 "listening PORT" when ready.
 
 usage: /usr/bin/python3 tests/qtm_sim.py RECORDING PROTO_DIR [--port P] [--copies N] [--corrupt]
-                                         [--loop] [--tracked A:B] [--no-global]
+                                         [--loop] [--tracked A:B] [--no-global] [--names N1,N2]
+                                         [--silent-after N]
 """
 import argparse
 import math
@@ -110,8 +113,12 @@ def skeletons_of(streams, copies):
 
 
 class Server:
-    def __init__(self, streams, copies, corrupt=False, tracked=None, no_global=False):
+    def __init__(self, streams, copies, corrupt=False, tracked=None, no_global=False, names=None,
+                 silent_after=None):
         self.skeletons = skeletons_of(streams, copies)
+        if names:  # skeleton names given (--names)
+            self.skeletons = [(n, d, f) for n, (_, d, f) in zip(names, self.skeletons)]
+        self.silent_after = silent_after  # frames sent per connection before it goes silent
         self.version = "1.25"  # what the client set with `Version`
         self.no_global = no_global  # as a QTM that does not know `Skeleton:global`
         self.tracked = tracked  # (A, B): the last skeleton is tracked in frames A..B-1 only
@@ -309,6 +316,9 @@ def stream(conn, server, packets, commands, corrupt, loop):
     """Sends `packets` at the recording's rate on an absolute schedule (and again with --loop)
     until the client says `StreamFrames Stop` (True: the session goes on) or goes (False)."""
     t0 = time.monotonic()
+    if server.silent_after is not None:
+        packets = packets[:server.silent_after]
+        loop = False
     while True:
         for i, p in enumerate(packets):
             wait = t0 + i / server.rate - time.monotonic()
@@ -399,6 +409,9 @@ def cli(make_server, serve_fn, more_args=None):
     serve_fn(make_server(load(a.recording, a.proto_dir), a), a.port, a.corrupt, a.loop)
 
 if __name__ == "__main__":
-    cli(lambda streams, a: Server(streams, a.copies, a.corrupt, a.tracked, a.no_global), serve,
-        lambda ap: ap.add_argument("--no-global", action="store_true",
-                                   help="refuse Skeleton:global, as a QTM before it knew it"))
+    def more(ap):
+        ap.add_argument("--no-global", action="store_true", help="refuse Skeleton:global, as a QTM before it knew it")
+        ap.add_argument("--names", help="N1,N2,...: the skeletons' names")
+        ap.add_argument("--silent-after", type=int, help="N: per connection, N frames, then silence (open)")
+    cli(lambda streams, a: Server(streams, a.copies, a.corrupt, a.tracked, a.no_global,
+                                  a.names.split(",") if a.names else None, a.silent_after), serve, more)
