@@ -247,6 +247,10 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, Ana
     s.pipeline->reset();
     ++counters_.window_restarts;
   }
+  if (v.new_epoch)  // (at most one per kEpochFrames + 1 frames of the stream)
+    log(LogLevel::info, "stream " + s.info.stream_id + ": frame numbers jumped to " +
+                            std::to_string(seq) + " and ran on from there: a new epoch (the " +
+                            "window starts again)");
   if (s.analyzer_from != &scratch) {  // this thread's analyzer: the only step that may allocate
     try {
       s.analyzer = scratch.get(s.pipeline->window_length(), s.pipeline->dt_s());

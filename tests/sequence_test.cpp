@@ -86,7 +86,7 @@ TEST(SequenceTracker, AJumpBackToTheStartIsARestart) {
   EXPECT_EQ(w.next(3).drop, ks::DropReason::late);
 }
 
-TEST(SequenceTracker, AbsurdJumpsAreRefusedAndNeverAdopted) {
+TEST(SequenceTracker, AbsurdJumpsAloneAreRefusedAndNeverAdopted) {
   Tracker t = at_120hz();
   ASSERT_TRUE(accepted(t.next(10)));
   EXPECT_EQ(t.next(std::uint64_t(1) << 63).drop, ks::DropReason::sequence_jump);
@@ -98,6 +98,57 @@ TEST(SequenceTracker, AbsurdJumpsAreRefusedAndNeverAdopted) {
   const auto far = t.next(11 + 720);  // exactly max_jump ahead: accepted, window restarts
   ASSERT_TRUE(accepted(far));
   EXPECT_TRUE(far.restart_window);
+}
+
+// A playback seeked forward (QTM, Motive: +100000 frames) and going on from there: its first
+// kEpochFrames frames are refused, the next one starts a new epoch (the window restarts), and
+// the stream runs on. Before, every frame after the jump was sequence_jump: frozen for good.
+TEST(SequenceTracker, AForwardSeekIsFollowedAsANewEpoch) {
+  Tracker t = at_120hz();
+  for (std::uint64_t s = 0; s < 50; ++s) ASSERT_TRUE(accepted(t.next(s)));
+  std::uint64_t s = 100050;
+  for (unsigned k = 0; k < Tracker::kEpochFrames; ++k, ++s)
+    EXPECT_EQ(t.next(s).drop, ks::DropReason::sequence_jump) << k;
+  const auto v = t.next(s++);
+  ASSERT_TRUE(accepted(v));
+  EXPECT_TRUE(v.new_epoch);
+  EXPECT_TRUE(v.restart_window);
+  for (unsigned k = 0; k < 100; ++k, ++s) {
+    const auto w = t.next(s);
+    ASSERT_TRUE(accepted(w));
+    EXPECT_FALSE(w.restart_window);
+  }
+  EXPECT_EQ(t.next(s - 150).drop, ks::DropReason::late);  // the epoch is the stream now
+  // gaps within the bridge limit still make a run (a lossy link after the seek)
+  Tracker u = at_120hz();
+  ASSERT_TRUE(accepted(u.next(0)));
+  std::uint64_t g = 50000;
+  for (unsigned k = 0; k < Tracker::kEpochFrames; ++k, g += 3) EXPECT_TRUE(u.next(g).drop);
+  EXPECT_TRUE(u.next(g).new_epoch);
+}
+
+TEST(SequenceTracker, ABackwardSeekIsFollowedAsANewEpoch) {
+  Tracker t = at_120hz();
+  for (std::uint64_t s = 5000; s < 5050; ++s) ASSERT_TRUE(accepted(t.next(s)));
+  std::uint64_t s = 1000;  // far behind, and not a restart at 0
+  for (unsigned k = 0; k < Tracker::kEpochFrames; ++k, ++s)
+    EXPECT_EQ(t.next(s).drop, ks::DropReason::late) << k;
+  EXPECT_TRUE(t.next(s).new_epoch);
+  EXPECT_TRUE(accepted(t.next(s + 1)));
+}
+
+// Far frames that do not follow each other, or that the honest stream interleaves (a forged
+// frame a frame), never take the stream over.
+TEST(SequenceTracker, ForgedFarFramesNeverFreezeTheHonestStream) {
+  Tracker t = at_120hz();
+  for (std::uint64_t s = 0; s < 1000; ++s) {
+    ASSERT_TRUE(accepted(t.next(s))) << s;
+    EXPECT_EQ(t.next(1000000 + s).drop, ks::DropReason::sequence_jump);
+  }
+  for (std::uint64_t k = 0; k < 100; ++k)  // far, but each 1000 past the one before
+    EXPECT_EQ(t.next(2000000 + 1000 * k).drop, ks::DropReason::sequence_jump);
+  EXPECT_TRUE(accepted(t.next(1000)));
+  EXPECT_FALSE(t.next(1001).restart_window);
 }
 
 TEST(SequenceTracker, TheFirstFrameIsAcceptedWhateverItsNumber) {
