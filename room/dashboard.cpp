@@ -11,6 +11,7 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <utility>  // before Asio: boost 1.74 uses std::exchange without it
@@ -18,6 +19,7 @@
 
 #include "kinespec.pb.h"
 #include "osc.hpp"
+#include "stream/log.hpp"
 #include "stream/model.hpp"
 #include "stream/transport.hpp"
 
@@ -56,6 +58,19 @@ struct Hub {
   std::set<std::shared_ptr<WsSession>> sessions;
   std::function<std::string()> hello;
   DashboardCounters* counters = nullptr;
+  std::set<std::string> origins;  // allowed Origin values; their host[:port] are allowed Hosts
+  std::set<std::string> hosts;
+  std::size_t max_clients = 64;
+  /// Why an upgrade request is refused ("" when it is not): a page of another origin must not
+  /// read the performers (cross-site WebSocket hijacking), nor a rebound DNS name reach it.
+  [[nodiscard]] std::string refusal(const http::request<http::string_body>& req) const {
+    const auto host = req[http::field::host];
+    if (!hosts.count(std::string(host))) return "Host '" + std::string(host) + "' is not this dashboard's";
+    const auto origin = req[http::field::origin];
+    if (!origin.empty() && !origins.count(std::string(origin)))
+      return "Origin '" + std::string(origin) + "' is not allowed (--allow-origin)";
+    return "";
+  }
   void join(const std::shared_ptr<WsSession>& s);
   void leave(const std::shared_ptr<WsSession>& s) {
     sessions.erase(s);
@@ -69,6 +84,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   WsSession(tcp::socket&& s, Hub& hub) : ws_(std::move(s)), hub_(hub) {}
   void start(http::request<http::string_body> req) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.read_message_max(4096);  // the page sends nothing that matters: no buffer grows for it
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
       if (ec) return;
       self->hub_.join(self);
@@ -133,22 +149,40 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
   HttpSession(tcp::socket&& s, Hub& hub) : stream_(std::move(s)), hub_(hub) {}
   void read() {
-    req_ = {};
+    parser_.emplace();
+    parser_->header_limit(8192);
+    parser_->body_limit(4096);
     stream_.expires_after(std::chrono::seconds(60));
-    http::async_read(stream_, buf_, req_,
+    http::async_read(stream_, buf_, *parser_,
                      [self = shared_from_this()](beast::error_code ec, std::size_t) {
-                       if (!ec) self->on_request();
+                       if (ec == http::error::header_limit) {
+                         self->req_ = {};
+                         return self->refuse(http::status::request_header_fields_too_large,
+                                             "request headers over 8 KiB");
+                       }
+                       if (ec) return;
+                       self->req_ = self->parser_->release();
+                       self->on_request();
                      });
   }
 
  private:
   void on_request() {
+    auto res = std::make_shared<http::response<http::string_body>>();
     if (websocket::is_upgrade(req_)) {
+      if (const auto why = hub_.refusal(req_); !why.empty()) {
+        ++hub_.counters->refused_origin;
+        return refuse(http::status::forbidden, why);
+      }
+      if (hub_.sessions.size() >= hub_.max_clients) {
+        ++hub_.counters->refused_full;
+        return refuse(http::status::service_unavailable,
+                      std::to_string(hub_.max_clients) + " clients already");
+      }
       stream_.expires_never();
       std::make_shared<WsSession>(stream_.release_socket(), hub_)->start(std::move(req_));
       return;
     }
-    auto res = std::make_shared<http::response<http::string_body>>();
     res->version(req_.version());
     res->keep_alive(req_.keep_alive());
     res->set(http::field::server, "kinespec dashboard");
@@ -170,6 +204,23 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       if (req_.method() == http::verb::get) res->body() = it->second.first;
     }
     res->prepare_payload();
+    if (req_.method() == http::verb::head && it != hub_.files.end())
+      res->content_length(it->second.first.size());  // what GET would send
+    write(res);
+  }
+
+  /// An answer and the end of the connection.
+  void refuse(http::status status, const std::string& why) {
+    auto res = std::make_shared<http::response<http::string_body>>(status, req_.version());
+    res->set(http::field::server, "kinespec dashboard");
+    res->set(http::field::content_type, "text/plain");
+    res->body() = why + "\n";
+    res->keep_alive(false);
+    res->prepare_payload();
+    write(res);
+  }
+
+  void write(const std::shared_ptr<http::response<http::string_body>>& res) {
     http::async_write(stream_, *res,
                       [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
                         if (ec || !res->keep_alive()) {
@@ -182,6 +233,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   }
   beast::tcp_stream stream_;
   beast::flat_buffer buf_;
+  std::optional<http::request_parser<http::string_body>> parser_;
   http::request<http::string_body> req_;
   Hub& hub_;
 };
@@ -202,6 +254,7 @@ struct Dashboard::Impl {
   DashboardConfig cfg;
   asio::io_context io{1};
   std::unique_ptr<tcp::acceptor> acceptor;
+  asio::steady_timer accept_timer{io};  // between accept attempts that fail
   zmq::context_t zctx{1};
   zmq::socket_t sub{zctx, zmq::socket_type::sub};
   std::vector<OscOut> osc;
@@ -360,10 +413,21 @@ struct Dashboard::Impl {
 
   void accept() {
     acceptor->async_accept([this](beast::error_code ec, tcp::socket s) {
-      if (!ec) std::make_shared<HttpSession>(std::move(s), hub)->read();
-      accept();
+      if (!ec) {
+        std::make_shared<HttpSession>(std::move(s), hub)->read();
+        return accept();
+      }
+      // out of descriptors (EMFILE) or the like: the next accept fails alike at once, so wait
+      // a little instead of spinning
+      if (!accept_warned_)
+        stream::log(stream::LogLevel::warn, "dashboard: cannot accept a connection (" +
+                                                ec.message() + "); trying again every 100 ms");
+      accept_warned_ = true;
+      accept_timer.expires_after(std::chrono::milliseconds(100));
+      accept_timer.async_wait([this](beast::error_code) { accept(); });
     });
   }
+  bool accept_warned_ = false;
 };
 
 Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>()) {
@@ -397,6 +461,26 @@ Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>()) {
       throw std::runtime_error("--http " + m.cfg.http + ": cannot bind: " + ec.message() +
                                (ec == beast::errc::address_in_use ? " (choose another port)" : ""));
     m.acceptor->listen();
+    const auto bound = m.acceptor->local_endpoint();
+    const std::string port = std::to_string(bound.port());
+    const std::string addr = bound.address().is_v6() ? "[" + bound.address().to_string() + "]"
+                                                     : bound.address().to_string();
+    std::vector<std::string> own = {addr + ":" + port};
+    if (bound.address().is_loopback()) own.insert(own.end(), {"localhost:" + port, "127.0.0.1:" + port, "[::1]:" + port});
+    for (const auto& h : own) {
+      m.hub.hosts.insert(h);
+      m.hub.origins.insert("http://" + h);
+    }
+    for (const auto& o : m.cfg.allow_origins) {
+      m.hub.origins.insert(o);
+      if (const auto at = o.find("://"); at != std::string::npos) m.hub.hosts.insert(o.substr(at + 3));
+    }
+    m.hub.max_clients = m.cfg.max_clients;
+    if (!bound.address().is_loopback())
+      stream::log(stream::LogLevel::warn,
+                  "dashboard: --http " + m.cfg.http + " serves every performer's labels beyond "
+                  "this machine, unencrypted; pages of other origins are refused, but anyone "
+                  "who can reach the port can read them");
   }
 }
 

@@ -33,11 +33,17 @@ struct DashboardConfig {
   double osc_hz = 30;                          ///< per stream; 0 = every update
   double history_s = 60;                       ///< traces kept for the page
   stream::CurveClient curve;                   ///< for a node run with --curve-key
+  /// Origins (scheme://host[:port]) whose pages may open the live WebSocket besides the
+  /// dashboard's own (http://ADDRESS:PORT, http://localhost:PORT for a loopback one).
+  std::vector<std::string> allow_origins;
+  std::size_t max_clients = 64;  ///< WebSocket clients at once; more get 503
 };
 
 /// Counters of a running dashboard (any thread).
 struct DashboardCounters {
   std::atomic<std::uint64_t> updates{0}, osc_sent{0}, osc_errors{0}, ticks{0}, clients{0};
+  /// WebSocket upgrades refused: a foreign Origin or Host (403), over max_clients (503).
+  std::atomic<std::uint64_t> refused_origin{0}, refused_full{0};
 };
 
 class Dashboard {

@@ -240,6 +240,78 @@ class Dashboard(unittest.TestCase):
         self.assertIn("tcp://HOST:PORT", r.stderr)
 
 
+def http_exchange(port, request, timeout=10):
+    """Sends `request` (bytes) to 127.0.0.1:port and returns (status code, headers, body): the
+    body up to the connection's close, or nothing after a 101 or a HEAD (no body follows)."""
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout) as c:
+        c.sendall(request)
+        data = b""
+        while b"\r\n\r\n" not in data:
+            chunk = c.recv(65536)
+            if not chunk:
+                break
+            data += chunk
+        head, _, body = data.partition(b"\r\n\r\n")
+        lines = head.decode("latin-1").split("\r\n")
+        code = int(lines[0].split()[1])
+        headers = {k.strip().lower(): v.strip() for k, v in (l.split(":", 1) for l in lines[1:] if ":" in l)}
+        if code != 101 and not request.startswith(b"HEAD"):
+            want = int(headers.get("content-length", "0"))
+            while len(body) < want:
+                chunk = c.recv(65536)
+                if not chunk:
+                    break
+                body += chunk
+        return code, headers, body
+
+
+def upgrade(port, host, origin=None):
+    extra = f"Origin: {origin}\r\n" if origin else ""
+    return (f"GET /ws HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            f"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n{extra}\r\n").encode()
+
+
+class Doors(unittest.TestCase):
+    """The dashboard's doors, with raw HTTP on loopback: a page of another origin (or asking by
+    another name: DNS rebinding) is refused the live data (403, counted), its own and
+    --allow-origin ones are not; browsers over --max-clients get 503; HEAD says GET's length;
+    oversized request headers get 431. Before, any page could read every performer's label."""
+
+    def test_origin_host_cap_head_and_header_limit(self):
+        node, _, pub = start_node()
+        dash, line = start_dashboard("--node", pub, "--http", "127.0.0.1:0", "--allow-origin",
+                                     "http://studio.example:9000", "--max-clients", "2")
+        try:
+            self.assertTrue(line.startswith("dashboard http://"), line)
+            port = int(line.strip().rstrip("/").rsplit(":", 1)[1])
+            own = f"127.0.0.1:{port}"
+            code, _, body = http_exchange(port, upgrade(port, own, "http://evil.example"))
+            self.assertEqual(code, 403)
+            self.assertIn(b"Origin", body)
+            code, _, _ = http_exchange(port, upgrade(port, f"evil.example:{port}", f"http://evil.example:{port}"))
+            self.assertEqual(code, 403)  # a rebound name: its own origin, but not our Host
+            keep = []
+            for origin in (f"http://{own}", "http://studio.example:9000"):
+                c = socket.create_connection(("127.0.0.1", port), timeout=10)
+                c.sendall(upgrade(port, own, origin))
+                self.assertIn(b" 101 ", c.recv(4096).split(b"\r\n")[0] + b" ")
+                keep.append(c)
+            code, _, body = http_exchange(port, upgrade(port, f"localhost:{port}", f"http://localhost:{port}"))
+            self.assertEqual(code, 503, body)  # the third client
+            for c in keep:
+                c.close()
+            _, headers, body = http_exchange(port, f"GET / HTTP/1.1\r\nHost: {own}\r\nConnection: close\r\n\r\n".encode())
+            self.assertGreater(len(body), 100)
+            code, hh, _ = http_exchange(port, f"HEAD / HTTP/1.1\r\nHost: {own}\r\nConnection: close\r\n\r\n".encode())
+            self.assertEqual(code, 200)
+            self.assertEqual(int(hh["content-length"]), len(body))
+            code, _, _ = http_exchange(port, (f"GET / HTTP/1.1\r\nHost: {own}\r\nX-Big: " + "a" * 20000 + "\r\n\r\n").encode())
+            self.assertEqual(code, 431)
+        finally:
+            _, derr = interrupt(dash)
+            interrupt(node)
+
+
 if __name__ == "__main__":
     KINESPEC = sys.argv.pop(1)
     SHOT = sys.argv.pop(1)

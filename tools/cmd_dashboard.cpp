@@ -13,6 +13,7 @@ namespace kinespec::tools {
 
 const std::string kDashboardUsage =
     std::string(R"(usage: kinespec dashboard [--node ENDPOINT] [--http HOST:PORT | --no-http]
+                          [--allow-origin ORIGIN]... [--max-clients N]
                           [--osc HOST:PORT]... [--osc-hz R] [--model FILE] [--assets DIR]
                           [--curve-server FILE --curve-key FILE]
 
@@ -33,7 +34,12 @@ Both live here, not in the node, because a subscriber costs the node nothing mor
 more subscriber, and the node keeps doing one thing.
 
   --node ENDPOINT   the node's PUB (default tcp://127.0.0.1:45455)
-  --http HOST:PORT  where to serve the page (port 0 picks one; printed at start)
+  --http HOST:PORT  where to serve the page (port 0 picks one; printed at start). The live
+                    data go only to pages of the dashboard's own origin (http://HOST:PORT,
+                    and localhost for a loopback one) or of --allow-origin, asking by its
+                    own address (Host): another site open in the same browser cannot read them
+  --allow-origin O  also let pages of origin O (scheme://host[:port]) read them (repeatable)
+  --max-clients N   browsers at once (default 64; more are answered 503)
   --no-http         OSC only
   --model FILE      the model whose category centroids the plane shows (default: the shipped)
   --assets DIR      the page's files (default: )") +
@@ -48,6 +54,9 @@ int cmd_dashboard(cli::Args& args) {
   cfg.http = args.value_or("http", cfg.http);
   if (args.flag("no-http")) cfg.http.clear();
   cfg.osc = args.values("osc");
+  cfg.allow_origins = args.values("allow-origin");
+  cfg.max_clients = std::size_t(args.number_or("max-clients", double(cfg.max_clients)));
+  if (cfg.max_clients < 1) throw cli::UsageError("--max-clients must be at least 1");
   cfg.osc_hz = args.number_or("osc-hz", cfg.osc_hz);
   cfg.model = args.value_or("model", default_model_path());
   cfg.assets = args.value_or("assets", dashboard_dir());
