@@ -311,6 +311,68 @@ class Doors(unittest.TestCase):
             _, derr = interrupt(dash)
             interrupt(node)
 
+    def test_out_of_descriptors_does_not_spin_and_big_messages_close(self):
+        """With 40 descriptors and 60 connections held open the dashboard cannot accept; it must
+        wait, not spin (CPU over 2 s), and serve again once they close. A page message over
+        4 KiB closes that client only."""
+        node, _, pub = start_node()
+        p = subprocess.Popen(["prlimit", "--nofile=40:40", KINESPEC, "dashboard", "--node", pub, "--http",
+                              "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        held = []
+        try:
+            line = p.stdout.readline()
+            port = int(line.strip().rstrip("/").rsplit(":", 1)[1])
+            for _ in range(60):
+                held.append(socket.create_connection(("127.0.0.1", port), timeout=5))
+            time.sleep(0.5)  # (the accepts fail from here on)
+
+            def cpu():
+                with open(f"/proc/{p.pid}/stat") as f:
+                    v = f.read().rsplit(")", 1)[1].split()
+                return (int(v[11]) + int(v[12])) / os.sysconf("SC_CLK_TCK")
+            c0, t0 = cpu(), time.monotonic()
+            time.sleep(2.0)
+            share = (cpu() - c0) / (time.monotonic() - t0)
+            self.assertLess(share, 0.2, "the accept loop spins")
+            for c in held:
+                c.close()
+            held.clear()
+            deadline, code = time.monotonic() + 10, None
+            while time.monotonic() < deadline and code != 200:
+                try:
+                    code, _, _ = http_exchange(port, f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n".encode(), timeout=2)
+                except OSError:
+                    time.sleep(0.2)
+            self.assertEqual(code, 200)
+            c = socket.create_connection(("127.0.0.1", port), timeout=10)
+            c.sendall(upgrade(port, f"127.0.0.1:{port}", f"http://127.0.0.1:{port}"))
+            self.assertIn(b" 101 ", c.recv(4096))
+            payload = b"x" * (1 << 20)  # one masked 1 MiB text frame
+            c.sendall(bytes([0x81, 0xFF]) + struct.pack(">Q", len(payload)) + b"\0\0\0\0" + payload[:65536])
+            c.settimeout(5)
+            closed = False
+            try:
+                while True:
+                    d = c.recv(65536)
+                    if not d:
+                        closed = True
+                        break
+                    if d[:1] == b"\x88":  # a close frame
+                        closed = True
+                        break
+            except ConnectionResetError:
+                closed = True
+            except socket.timeout:
+                pass
+            c.close()
+            self.assertTrue(closed, "a 1 MiB message did not close its client")
+        finally:
+            for c in held:
+                c.close()
+            _, derr = interrupt(p)
+            interrupt(node)
+        self.assertIn("cannot accept a connection", derr)
+
 
 if __name__ == "__main__":
     KINESPEC = sys.argv.pop(1)
