@@ -238,8 +238,12 @@ void Node::take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t 
   if (recorder_) {
     if (record_check_.ParseFromArray(bytes.data(), int(bytes.size())) &&
         (record_check_.has_frame() || record_check_.has_description())) {
-      recorder_->add(receive_ns, bytes);
-      recorded_.fetch_add(1, std::memory_order_relaxed);
+      if (record_failed_ && steady::now() < record_retry_) {  // not recorded: counted
+        lost_records_.fetch_add(1, std::memory_order_relaxed);
+        lost_bytes_.fetch_add(bytes.size(), std::memory_order_relaxed);
+      } else {
+        recorder_->add(receive_ns, bytes);
+      }
     } else {
       not_recorded_.fetch_add(1, std::memory_order_relaxed);
     }
@@ -280,7 +284,35 @@ void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>
       if (batch.size() < kUdpBatch) break;
     }
   }
-  if (recorder_) recorder_->flush();  // this round's records: one write()
+  flush_recording();  // this round's records: one write()
+}
+
+void Node::flush_recording() noexcept {
+  if (!recorder_) return;
+  const std::uint64_t before = recorder_->records();
+  try {
+    recorder_->flush();
+    recorded_.store(recorder_->records(), std::memory_order_relaxed);
+    if (record_failed_ && recorder_->records() > before) {
+      record_failed_ = false;
+      log(LogLevel::warn, "recording " + config_.record_path + " resumed; not recorded: " +
+                              std::to_string(lost_records_.load()) + " messages, " +
+                              std::to_string(lost_bytes_.load()) + " bytes");
+    }
+  } catch (const std::exception& e) {
+    // A full disk stops the recording, never the analysis: what could not be written is
+    // counted, and writing is tried again every kRecordRetry.
+    const auto [records, bytes] = recorder_->discard();
+    lost_records_.fetch_add(records, std::memory_order_relaxed);
+    lost_bytes_.fetch_add(bytes, std::memory_order_relaxed);
+    record_retry_ = steady::now() + kRecordRetry;
+    if (!record_failed_)
+      log(LogLevel::error, std::string("recording ") + e.what() +
+                               "; the analysis goes on, the recording is tried again every " +
+                               std::to_string(kRecordRetry.count()) + " s (what is not "
+                               "recorded meanwhile is counted)");
+    record_failed_ = true;
+  }
 }
 
 std::size_t Node::hand_out_shares() {
@@ -391,7 +423,8 @@ void Node::run(const std::atomic<bool>& stop) {
   flush_pending();
   publish_status();
   if (recorder_) {
-    recorder_->flush();
+    record_retry_ = steady::now();  // a last try
+    flush_recording();
     recorder_->sync();
   }
 }

@@ -105,6 +105,10 @@ class Node {
   /// Messages recorded to config.record_path, and those not (not an Envelope). Any thread.
   [[nodiscard]] std::uint64_t recorded() const noexcept { return recorded_.load(); }
   [[nodiscard]] std::uint64_t not_recorded() const noexcept { return not_recorded_.load(); }
+  /// Messages (and their bytes) the recording lost to a failing file system (a full disk): the
+  /// analysis went on without them being recorded. Any thread.
+  [[nodiscard]] std::uint64_t lost_records() const noexcept { return lost_records_.load(); }
+  [[nodiscard]] std::uint64_t lost_bytes() const noexcept { return lost_bytes_.load(); }
   /// ZeroMQ clients the CURVE allow-list refused (0 without --curve-key).
   [[nodiscard]] std::uint64_t clients_refused() const noexcept {
     return zap_ ? zap_->refused() : 0;
@@ -184,6 +188,11 @@ class Node {
   std::unique_ptr<RecordingWriter> recorder_;  // --record
   wire::Envelope record_check_;                // what is recorded must parse as an Envelope
   std::atomic<std::uint64_t> recorded_{0}, not_recorded_{0};
+  std::atomic<std::uint64_t> lost_records_{0}, lost_bytes_{0};  // a failing recording
+  bool record_failed_ = false;                     // the last flush failed
+  std::chrono::steady_clock::time_point record_retry_{};  // not before this again
+  static constexpr std::chrono::seconds kRecordRetry{5};
+  void flush_recording() noexcept;
   std::vector<std::string> pull_endpoints_;
   std::atomic<std::uint64_t> updates_out_{0};
   wire::NodeStatus status_;

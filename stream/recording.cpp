@@ -116,6 +116,7 @@ RecordingWriter::RecordingWriter(RecordingWriter&& o) noexcept
       path_(std::move(o.path_)),
       pending_(std::move(o.pending_)),
       records_(o.records_),
+      pending_records_(o.pending_records_),
       bytes_(o.bytes_) {}
 
 void RecordingWriter::add(std::uint64_t t, std::string_view envelope) {
@@ -136,20 +137,33 @@ void RecordingWriter::add(std::uint64_t t, std::string_view envelope) {
   pending_ += head;
   pending_.append(envelope.data(), envelope.size());
   ++records_;
+  ++pending_records_;
 }
 
 void RecordingWriter::flush() {
-  bytes_ += pending_.size();
   std::size_t done = 0;
   while (done < pending_.size()) {
     const ssize_t n = ::write(fd_, pending_.data() + done, pending_.size() - done);
     if (n < 0) {
       if (errno == EINTR) continue;
-      throw std::runtime_error(path_ + ": write failed: " + std::strerror(errno));
+      const int e = errno;
+      bytes_ += done;
+      pending_.erase(0, done);  // (the record cut here stays in part: a damaged range)
+      throw std::runtime_error(path_ + ": write failed: " + std::strerror(e));
     }
     done += std::size_t(n);
   }
+  bytes_ += done;
   pending_.clear();
+  pending_records_ = 0;
+}
+
+std::pair<std::uint64_t, std::uint64_t> RecordingWriter::discard() noexcept {
+  const std::pair<std::uint64_t, std::uint64_t> lost{pending_records_, pending_.size()};
+  records_ -= pending_records_;
+  pending_records_ = 0;
+  pending_.clear();
+  return lost;
 }
 
 void RecordingWriter::sync() {

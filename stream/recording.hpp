@@ -18,6 +18,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <string_view>
 #include <vector>
 
@@ -48,11 +49,15 @@ class RecordingWriter {
   /// Adds one record holding `envelope` (the serialised Envelope exactly as received) to a
   /// buffer that flush() writes with one write() call.
   void add(std::uint64_t receive_time_ns, std::string_view envelope);
-  /// Writes what add() buffered. Throws std::runtime_error on an I/O error.
+  /// Writes what add() buffered. Throws std::runtime_error on an I/O error (a full disk): what
+  /// was not written stays buffered until discard() (a record written in part is skipped by
+  /// the reader as a damaged range; the records after it read again).
   void flush();
+  /// Drops what is buffered; returns how many records and bytes that was.
+  std::pair<std::uint64_t, std::uint64_t> discard() noexcept;
   /// fsync()s the file.
   void sync();
-  [[nodiscard]] std::uint64_t records() const noexcept { return records_; }
+  [[nodiscard]] std::uint64_t records() const noexcept { return records_ - pending_records_; }
   /// The file's size once everything added is flushed (header included).
   [[nodiscard]] std::uint64_t bytes() const noexcept { return bytes_ + pending_.size(); }
 
@@ -60,7 +65,7 @@ class RecordingWriter {
   int fd_ = -1;
   std::string path_;
   std::string head_, pending_;
-  std::uint64_t records_ = 0;
+  std::uint64_t records_ = 0, pending_records_ = 0;
   std::uint64_t bytes_ = sizeof kRecordingMagic;  // written so far
 };
 

@@ -18,7 +18,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import free_port  # noqa: E402
+from loopback import CMU, free_port, wait_for_line  # noqa: E402
 import kspec_file  # noqa: E402
 
 KINESPEC = None
@@ -200,6 +200,40 @@ class HostileSenders(unittest.TestCase):
 
 
 class Recorder(unittest.TestCase):
+    def test_a_full_disk_stops_the_recording_not_the_analysis(self):
+        """The node records to a file that cannot grow past 64 KiB (ulimit -f: writes fail with
+        EFBIG, as on a full disk with ENOSPC): the labels go on to the end, the failure is logged
+        once, and the node says what it did not record. Before, it exited 1 at the first failed
+        write and every performer's labels stopped."""
+        with tempfile.TemporaryDirectory() as d:
+            out = os.path.join(d, "full.kspec")
+            udp = free_port(socket.SOCK_DGRAM)
+            pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+            node = subprocess.Popen(["prlimit", "--fsize=65536", KINESPEC, "node", "--udp", f"127.0.0.1:{udp}",
+                                     "--pub", pub, "--record", out, "--print-endpoints"],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            lines = [node.stdout.readline() for _ in range(2)]
+            self.assertTrue(any(l.startswith("pub ") for l in lines), lines)
+            sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--duration", "30"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            self.assertIsNotNone(wait_for_line(sub.stderr, "receiving from", 10))
+            clip = os.path.join(CMU, "modern", "05_04.bvh")  # 1200 frames: ~0.5 MB of records
+            subprocess.run([KINESPEC, "replay", clip, "--udp", f"127.0.0.1:{udp}", "--speed", "4", "--quiet"],
+                           check=True, timeout=60)
+            time.sleep(0.5)
+            node.send_signal(2)
+            _, nerr = node.communicate(timeout=15)
+            sub.send_signal(2)
+            sout, _ = sub.communicate(timeout=15)
+            self.assertEqual(node.returncode, 0, nerr[-2000:])
+            self.assertEqual(nerr.count("write failed"), 1, nerr[-2000:])
+            self.assertIn("the analysis goes on", nerr)
+            self.assertRegex(nerr, r"NOT recorded after a write failure: \d+ messages, \d+ bytes")
+            ups = [json.loads(l) for l in sout.splitlines()]
+            labelled = [u for u in ups if not u["ended"] and u["label"]]
+            self.assertGreater(len(labelled), 300)  # labels to the end of the clip
+            self.assertLessEqual(os.path.getsize(out), 65536)
+
     def test_bytes_as_received_and_sigint_under_a_flood(self):
         """The recorder re-serialised what it got (an unknown field a newer sender adds was
         lost) and, under a continuous flood, never left its drain loop to see SIGINT."""

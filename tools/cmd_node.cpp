@@ -146,6 +146,11 @@ int cmd_node(cli::Args& args) {
                     cfg.record_path +
                     (node.not_recorded() ? " (" + std::to_string(node.not_recorded()) +
                                                " that were no Envelope not recorded)"
+                                         : "") +
+                    (node.lost_records() ? "; NOT recorded after a write failure: " +
+                                               std::to_string(node.lost_records()) +
+                                               " messages, " + std::to_string(node.lost_bytes()) +
+                                               " bytes"
                                          : ""));
   return 0;
 }

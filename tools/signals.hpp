@@ -19,6 +19,9 @@ inline void install_stop_handlers() {
   };
   std::signal(SIGINT, handler);
   std::signal(SIGTERM, handler);
+  // a file over the size limit (ulimit -f) is a write error (EFBIG) the recorders report and
+  // go on from, not the end of the process
+  std::signal(SIGXFSZ, SIG_IGN);
 }
 
 /// --duration S: a thread that sets stop_requested() after `duration_s` seconds (none if < 0).
