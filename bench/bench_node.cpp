@@ -181,7 +181,7 @@ void BM_CheckDatagramSignature(benchmark::State& state) {
     std::fclose(f);
   }
   const auto keys = ks::DatagramKeys::load(base + ".keys");
-  const auto sender = ks::DatagramKeys::load(base + ".key");
+  auto sender = ks::DatagramKeys::load(base + ".key");
   std::remove((base + ".keys").c_str());
   std::remove((base + ".key").c_str());
   std::string bytes;
@@ -193,6 +193,21 @@ void BM_CheckDatagramSignature(benchmark::State& state) {
   state.counters["bytes"] = double(envelope);
 }
 BENCHMARK(BM_CheckDatagramSignature)->Arg(1)->Arg(8);
+
+// The node's anti-replay window per signed datagram: state.range(0) senders of one key, their
+// datagrams interleaved in order (what a loaded node takes), each counter once.
+void BM_ReplayWindow(benchmark::State& state) {
+  const auto senders = std::uint64_t(state.range(0));
+  const std::uint64_t now = ks::now_ns();
+  ks::ReplayWindow w(now);
+  std::uint64_t n = 0;
+  for (auto _ : state) {
+    const ks::DatagramKeys::Signed s{{}, 0, 1 + n % senders, n / senders, now};
+    if (!w.take(s, now)) state.SkipWithError("refused");
+    ++n;
+  }
+}
+BENCHMARK(BM_ReplayWindow)->Arg(1)->Arg(500);
 
 }  // namespace
 

@@ -142,6 +142,7 @@ NodeCounters Node::counters() const {
   c.updates_out = updates_out_.load(std::memory_order_relaxed);
   c.drops[std::size_t(DropReason::unauthenticated)] +=
       unauthenticated_.load(std::memory_order_relaxed);
+  c.drops[std::size_t(DropReason::replayed)] += replayed_.load(std::memory_order_relaxed);
   return c;
 }
 
@@ -254,7 +255,17 @@ void Node::take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t 
 void Node::take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
                          std::uint64_t source) {
   if (udp_keys_.empty()) return take(datagram, receive_ns, source);
-  if (const auto envelope = udp_keys_.open(datagram)) return take(*envelope, receive_ns, source);
+  if (const auto s = udp_keys_.open(datagram)) {
+    if (replay_.take(*s, receive_ns)) return take(s->envelope, receive_ns, source);
+    replayed_.fetch_add(1, std::memory_order_relaxed);
+    constexpr auto r = std::size_t(DropReason::replayed);
+    if (!shared_.warned[r].exchange(true, std::memory_order_relaxed))
+      log(LogLevel::warn, from.describe() + ": dropping a signed datagram of key " +
+                              udp_keys_.name(s->key) +
+                              " that came before or is not fresh (a replay, or a sender whose "
+                              "clock is more than 5 s off); further ones are only counted");
+    return;
+  }
   unauthenticated_.fetch_add(1, std::memory_order_relaxed);
   constexpr auto r = std::size_t(DropReason::unauthenticated);
   if (!shared_.warned[r].exchange(true, std::memory_order_relaxed))

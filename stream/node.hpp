@@ -182,6 +182,8 @@ class Node {
   std::vector<std::unique_ptr<UdpReceiver>> udp_;
   DatagramKeys udp_keys_;                          // --udp-key (empty: datagrams taken as they are)
   std::atomic<std::uint64_t> unauthenticated_{0};  // datagrams udp_keys_ refused
+  ReplayWindow replay_{now_ns()};                  // signed datagrams taken (--udp-key)
+  std::atomic<std::uint64_t> replayed_{0};         // signed datagrams it refused
   int wake_fd_ = -1;                   // eventfd: a worker has output for the node's thread
   std::atomic<bool> sleeping_{false};  // the node's thread is in (or entering) poll
   std::string pub_endpoint_;

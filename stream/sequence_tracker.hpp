@@ -1,8 +1,8 @@
 #pragma once
 /// \file sequence_tracker.hpp
 /// The sequence numbers of one stream (one session): which frame is new, which a duplicate, late,
-/// an absurd jump, the sign of a sender that started counting again, or of one that seeked and
-/// goes on from elsewhere (a new epoch). A value type with no
+/// an absurd jump, or the sign of a sender that seeked, or counts again from 0, and goes on from
+/// there (a new epoch). A value type with no
 /// I/O; the shard asks it about every frame before the pipeline sees it.
 
 #include <algorithm>
@@ -19,8 +19,9 @@ class SequenceTracker {
   struct Limits {
     /// Missing frames up to this many are bridged (interpolated); more restart the window.
     std::uint64_t max_bridge = 0;
-    /// A number this far back, while itself below it, is a sender that started again at 0
-    /// without a new session: accepted, and the window restarts.
+    /// Further back than this is far (not a datagram overtaken on the way): refused, and taken
+    /// only as a new epoch (a sender that seeked back, or counts from 0 again without a new
+    /// session: one low number alone is never a restart, or a replayed frame would be one).
     std::uint64_t restart_jump = 0;
     /// The furthest ahead a frame may be: as many frames as a stream may be silent before it is
     /// closed. Further is refused (sequence_jump), and adopted only as a new epoch.
@@ -61,10 +62,7 @@ class SequenceTracker {
       if (seq == last_) return {DropReason::duplicate};
       if (seq < last_) {
         const std::uint64_t back = last_ - seq;
-        if (back > limits_.restart_jump && seq < limits_.restart_jump) {
-          v.restart_window = true;  // counting started again without a new session
-          seen_ = 0;
-        } else if (back < 64 && ((seen_ >> back) & 1)) {
+        if (back < 64 && ((seen_ >> back) & 1)) {
           return {DropReason::duplicate};
         } else if (back > limits_.restart_jump && !far(seq)) {
           return {DropReason::late};  // (a new epoch behind, not yet)

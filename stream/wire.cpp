@@ -42,6 +42,8 @@ const char* to_string(DropReason r) noexcept {
       return "unroutable";
     case DropReason::unauthenticated:
       return "unauthenticated";
+    case DropReason::replayed:
+      return "replayed";
     case DropReason::stream_cap:
       return "stream_cap";
     case DropReason::count_:

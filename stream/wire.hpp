@@ -41,6 +41,7 @@ enum class DropReason : int {
   unroutable,       ///< the stream id protobuf parses is not the one read for routing
                     ///< (peek_stream_id gave up, e.g. on deeply nested unknown groups)
   unauthenticated,  ///< a UDP datagram without a valid tag of a known key (node --udp-key)
+  replayed,         ///< a signed datagram seen already, or not fresh (stream::ReplayWindow)
   count_            ///< number of reasons
 };
 inline constexpr std::size_t kDropReasons = static_cast<std::size_t>(DropReason::count_);

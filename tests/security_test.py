@@ -7,6 +7,7 @@ usage: /usr/bin/python3 tests/security_test.py KINESPEC PYTHON_PROTO_DIR
 import hashlib
 import os
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -62,10 +63,62 @@ def key_of(line):
     return name, bytes.fromhex(hexkey)
 
 
-def sign(envelope, key):
-    """The trailer by the layout in stream/datagram_keys.hpp, computed with hashlib."""
+TRAILER = 48
+
+
+def sign(envelope, key, sender=1, counter=0, clock_ns=None):
+    """The trailer by the layout in stream/datagram_keys.hpp, computed with hashlib: key id,
+    sender id, counter, clock (ns, little-endian), tag."""
     kid = hashlib.blake2b(key, digest_size=8).digest()
-    return envelope + kid + hashlib.blake2b(envelope + kid, key=key, digest_size=16).digest()
+    clock_ns = time.time_ns() if clock_ns is None else clock_ns
+    fields = struct.pack("<QQQ", sender, counter, clock_ns)
+    return envelope + kid + fields + hashlib.blake2b(envelope + kid + fields, key=key, digest_size=16).digest()
+
+
+def fields_of(datagram):
+    return struct.unpack("<QQQ", datagram[-TRAILER + 8:-16])
+
+
+def signed_node(keys, datagrams, done, seconds=30):
+    """Starts a node with --udp-key `keys`, sends it `datagrams` on loopback and reads its
+    output until done(updates, drops) holds (or `seconds` pass). Returns (updates: [(stream id,
+    FeatureUpdate)], drops by reason from its last status, its stderr)."""
+    import zmq
+    import kinespec_pb2 as pb
+    udp = free_port()
+    pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    node = subprocess.Popen([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--udp-key", keys,
+                             "--status-interval-s", "0.2"], stderr=subprocess.PIPE, text=True)
+    ctx = zmq.Context()
+    sub = ctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    sub.connect(pub)
+    wait_for_status(sub)
+    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for d in datagrams:
+        out.sendto(d, ("127.0.0.1", udp))
+        time.sleep(0.0005)
+    updates, drops = [], {}
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if sub.poll(200):
+            topic, body = sub.recv_multipart()
+            if topic == b"status":
+                st = pb.NodeStatus()
+                st.ParseFromString(body)
+                drops = {d.reason: d.count for d in st.drops}
+                if done(updates, drops):
+                    break
+            else:
+                u = pb.FeatureUpdate()
+                u.ParseFromString(body)
+                updates.append((topic.decode()[2:], u))
+    out.close()
+    node.send_signal(2)
+    _, err = node.communicate(timeout=10)
+    sub.close(0)
+    ctx.term()
+    return updates, drops, err
 
 
 class UdpKeys(unittest.TestCase):
@@ -117,33 +170,27 @@ class UdpKeys(unittest.TestCase):
                 if e.HasField("frame"):
                     out.append(list(e.frame.positions))
             return out
-        for s in signed:
-            self.assertEqual(s, sign(s[:-24], key))
+        senders = set()
+        for k, s in enumerate(signed):
+            sender, counter, clock = fields_of(s)
+            self.assertEqual(s, sign(s[:-TRAILER], key, sender, counter, clock))
+            self.assertEqual(counter, k)  # one counter per sender, from 0
+            self.assertLess(abs(clock - time.time_ns()), 60 * 10 ** 9)
+            senders.add(sender)
+        self.assertEqual(len(senders), 1)
         # the same frames (descriptions repeat every second, so their count depends on timing)
-        self.assertEqual(frames(s[:-24] for s in signed), frames(plain))
+        self.assertEqual(frames(s[:-TRAILER] for s in signed), frames(plain))
 
     def test_only_signed_datagrams_are_taken(self):
         """A node with --udp-key: a stream signed with a known key is served; an unsigned one, a
         tampered one and one signed with a key it does not know are dropped, each datagram
         counted as unauthenticated, and none of them is published."""
-        import zmq
-        import kinespec_pb2 as pb
         clip = os.path.join(CMU, "walk", "35_02.bvh")
         streams = {sid: capture([clip, "--id", sid], 100) for sid in ("good", "plain", "tampered", "stranger")}
         _, key_a = key_of(self.lines[0])
         _, key_b = key_of(self.lines[1])
         stranger = os.urandom(32)
-        udp = free_port()
-        pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-        node = subprocess.Popen([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--udp-key", self.keys,
-                                 "--status-interval-s", "0.2"], stderr=subprocess.PIPE, text=True)
-        ctx = zmq.Context()
-        sub = ctx.socket(zmq.SUB)
-        sub.setsockopt(zmq.SUBSCRIBE, b"")
-        sub.connect(pub)
-        wait_for_status(sub)
-        out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sent_bad = 0
+        sent, sent_bad = [], 0
         n = max(len(v) for v in streams.values())
         for k in range(n):
             for sid, dgrams in streams.items():
@@ -151,7 +198,7 @@ class UdpKeys(unittest.TestCase):
                     continue
                 d = dgrams[k]
                 if sid == "good":
-                    d = sign(d, key_a if k % 2 else key_b)  # both keys of the node's file
+                    d = sign(d, key_a if k % 2 else key_b, counter=k)  # both keys of the node's file
                 elif sid == "tampered":
                     d = bytearray(sign(d, key_a))
                     d[len(d) // 3] ^= 1
@@ -160,32 +207,48 @@ class UdpKeys(unittest.TestCase):
                     d = sign(d, stranger)
                 if sid != "good":
                     sent_bad += 1
-                out.sendto(d, ("127.0.0.1", udp))
-            time.sleep(0.002)
-        published, last_status = set(), None
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            if sub.poll(200):
-                topic, body = sub.recv_multipart()
-                if topic == b"status":
-                    st = pb.NodeStatus()
-                    st.ParseFromString(body)
-                    last_status = st
-                    drops = {d.reason: d.count for d in st.drops}
-                    if drops.get("unauthenticated") == sent_bad and "good" in published:
-                        break
-                else:
-                    published.add(topic.decode()[2:])
-        out.close()
-        node.send_signal(2)
-        _, err = node.communicate(timeout=10)
-        sub.close(0)
-        ctx.term()
+                sent.append(d)
+        updates, drops, err = signed_node(
+            self.keys, sent, lambda u, d: d.get("unauthenticated") == sent_bad and any(s == "good" for s, _ in u))
+        published = {sid for sid, _ in updates}
         self.assertEqual(published, {"good"})
-        drops = {d.reason: d.count for d in last_status.drops}
         self.assertEqual(drops["unauthenticated"], sent_bad)
         self.assertEqual(sum(drops.values()), sent_bad)
         self.assertEqual(err.count("not signed with a key of"), 1, err)
+
+    def test_a_captured_datagram_is_refused_in_its_session_and_after_a_restart(self):
+        """What the issue found: one captured frame re-sent made the node take it as a restart
+        and freeze the stream; after a node restart the captured description and frames opened
+        the stream again. Now each signed datagram is taken once and only fresh: the re-sent one
+        is `replayed` (the honest stream goes on, every frame published), and after a restart
+        everything captured before it is `replayed` too (nothing published)."""
+        import kinespec_pb2 as pb
+        clip = os.path.join(CMU, "walk", "35_02.bvh")
+        plain = capture([clip, "--id", "good"], 100)
+        _, key_a = key_of(self.lines[0])
+        signed = [sign(d, key_a, sender=42, counter=k) for k, d in enumerate(plain)]
+
+        def run_node(datagrams, done):
+            updates, drops, err = signed_node(self.keys, datagrams,
+                                              lambda u, d: done([x.sequence for _, x in u if not x.ended], d))
+            return [x.sequence for _, x in updates if not x.ended], drops, err
+
+        # the stream, with datagram 10 (a frame) captured and sent again after datagram 20
+        replayed = signed[:21] + [signed[10]] + signed[21:]
+        frames = sum(1 for d in plain if pb.Envelope.FromString(d).HasField("frame"))
+        updates, drops, err = run_node(replayed, lambda u, d: d.get("replayed") == 1 and len(u) >= frames - 5)
+        self.assertEqual(drops.get("replayed"), 1, err)
+        self.assertEqual(sum(drops.values()), 1, drops)
+        self.assertGreaterEqual(len(updates), frames - 5)  # the honest stream was not frozen
+        self.assertEqual(updates, sorted(updates))
+        self.assertIn("that came before or is not fresh", err)
+        # a new node: everything captured before it started is refused
+        time.sleep(0.1)
+        stale = [sign(d, key_a, sender=42, counter=k, clock_ns=time.time_ns() - 6 * 10 ** 9)
+                 for k, d in enumerate(plain)]
+        updates, drops, err = run_node(stale, lambda u, d: d.get("replayed") == len(stale))
+        self.assertEqual(drops.get("replayed"), len(stale), err)
+        self.assertEqual(updates, [])
 
 
 def z85_file(path):

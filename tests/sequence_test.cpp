@@ -66,23 +66,29 @@ TEST(SequenceTracker, GapsAreBridgedUpToTheLimitThenRestart) {
   EXPECT_EQ(v.missing, 0u);
 }
 
-// A sender that starts counting at 0 again within one session (no test of the node covered it).
-TEST(SequenceTracker, AJumpBackToTheStartIsARestart) {
+// A sender that starts counting at 0 again within one session: one low number alone is no
+// restart (a replayed or stray frame would freeze the stream: every honest frame after it was
+// late); low numbers that run on are a new epoch after kEpochFrames of them.
+TEST(SequenceTracker, CountingFromZeroAgainIsANewEpochNotOneLowNumber) {
   Tracker t = at_120hz();
   for (std::uint64_t s = 0; s < 1000; ++s) ASSERT_TRUE(accepted(t.next(s)));
-  const auto v = t.next(3);  // far back and near 0
+  EXPECT_EQ(t.next(3).drop, ks::DropReason::late);  // alone: refused
+  EXPECT_TRUE(accepted(t.next(1000)));              // the stream goes on
+  std::uint64_t s = 0;
+  for (unsigned k = 0; k < Tracker::kEpochFrames; ++k, ++s) EXPECT_EQ(t.next(s).drop, ks::DropReason::late);
+  const auto v = t.next(s);
   ASSERT_TRUE(accepted(v));
-  EXPECT_TRUE(v.restart_window);
-  EXPECT_EQ(t.last(), 3u);
-  EXPECT_TRUE(accepted(t.next(4)));
-  EXPECT_EQ(t.next(3).drop, ks::DropReason::duplicate);  // the old history is forgotten
-  // far back but not near 0: late, not a restart
+  EXPECT_TRUE(v.new_epoch);
+  EXPECT_EQ(t.last(), s);
+  EXPECT_TRUE(accepted(t.next(s + 1)));
+  EXPECT_EQ(t.next(s).drop, ks::DropReason::duplicate);
+  // far back but not near 0: late (a new epoch only when it runs on)
   Tracker u = at_120hz();
-  for (std::uint64_t s = 0; s < 1000; ++s) ASSERT_TRUE(accepted(u.next(s)));
+  for (std::uint64_t q = 0; q < 1000; ++q) ASSERT_TRUE(accepted(u.next(q)));
   EXPECT_EQ(u.next(500).drop, ks::DropReason::late);
   // near 0 but not far back (the stream is young): late
   Tracker w = at_120hz();
-  for (std::uint64_t s = 0; s < 100; ++s) ASSERT_TRUE(accepted(w.next(s)));
+  for (std::uint64_t q = 0; q < 100; ++q) ASSERT_TRUE(accepted(w.next(q)));
   EXPECT_EQ(w.next(3).drop, ks::DropReason::late);
 }
 

@@ -50,6 +50,7 @@ int cmd_record(cli::Args& args) {
   if (key_file && udps.empty()) throw cli::UsageError("--udp-key checks UDP datagrams: give --udp");
   stream::DatagramKeys keys;
   if (key_file) keys = stream::DatagramKeys::load(*key_file);
+  stream::ReplayWindow window(stream::now_ns());  // signed datagrams: once each, fresh
   if (udps.empty() && pulls.empty() && subs.empty())
     throw cli::UsageError("give --udp, --zmq or --zmq-sub");
 
@@ -129,8 +130,11 @@ int cmd_record(cli::Args& args) {
         for (const auto d : batch) {
           if (keys.empty()) {
             handle(d);
-          } else if (const auto envelope = keys.open(d)) {
-            handle(*envelope);
+          } else if (const auto s = keys.open(d)) {
+            if (window.take(*s, stream::now_ns()))
+              handle(s->envelope);
+            else
+              ++drops[std::size_t(stream::DropReason::replayed)];
           } else {
             ++drops[std::size_t(stream::DropReason::unauthenticated)];
           }
