@@ -1,4 +1,5 @@
 #include "curve.hpp"
+#include "datagram_keys.hpp"
 
 #include <fstream>
 #include <set>
@@ -52,6 +53,7 @@ std::string read_z85(const std::string& path) { return read_keys(path).front().p
 }  // namespace
 
 CurveKeyPair load_curve_secret(const std::string& path) {
+  require_private_key_file(path);
   CurveKeyPair k;
   k.secret_key = read_z85(path);
   char pub[41];

@@ -3,6 +3,7 @@
 #include <sodium.h>
 #include <sys/stat.h>
 
+#include <cstdio>
 #include <cstring>
 #include <ctime>
 #include <fstream>
@@ -20,6 +21,7 @@ void init_sodium() {
 
 DatagramKeys DatagramKeys::load(const std::string& path) {
   init_sodium();
+  require_private_key_file(path);
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open the key file");
   DatagramKeys out;
@@ -157,10 +159,13 @@ bool ReplayWindow::take(const DatagramKeys::Signed& s, std::uint64_t now_ns) {
   return true;
 }
 
-std::string key_file_warning(const std::string& path) {
+void require_private_key_file(const std::string& path) {
   struct stat st {};
-  if (::stat(path.c_str(), &st) != 0 || !(st.st_mode & 077)) return {};
-  return path + ": key file readable by group or others (chmod 600 " + path + ")";
+  if (::stat(path.c_str(), &st) != 0 || !(st.st_mode & 077)) return;  // (open() says what is wrong)
+  char mode[8];
+  std::snprintf(mode, sizeof mode, "%03o", unsigned(st.st_mode & 0777));
+  throw std::runtime_error(path + ": a secret key readable or writable by others (mode " + mode +
+                           "); chmod 600 " + path);
 }
 
 }  // namespace kinespec::stream

@@ -12,6 +12,7 @@
 /// `replayed`. What the tag does not cover: secrecy (frames travel in clear).
 ///
 /// Key file: one key a line, `NAME HEX` with 64 hex digits (32 bytes); `#` starts a comment.
+/// It must be readable and writable by its owner only (mode 600; load() refuses it otherwise).
 /// `kinespec keygen --udp-key FILE NAME` appends one. A sender signs with the first key of its
 /// file; the node accepts every key of its file (one per sender: a leaked key is revoked by
 /// deleting its line).
@@ -94,7 +95,8 @@ class ReplayWindow {
   std::map<std::pair<std::size_t, std::uint64_t>, Sender> senders_;
 };
 
-/// A warning if the key file can be read by others than its owner (empty if not).
-[[nodiscard]] std::string key_file_warning(const std::string& path);
+/// Throws std::runtime_error if the secret key file `path` can be read or written by others
+/// than its owner (group or others: as ssh refuses such keys), naming the file and the fix.
+void require_private_key_file(const std::string& path);
 
 }  // namespace kinespec::stream

@@ -107,8 +107,7 @@ Node::Node(NodeConfig config, Model model)
     inputs_.push_back(std::move(s));
   }
   if (!config_.udp_key_file.empty()) {
-    udp_keys_ = DatagramKeys::load(config_.udp_key_file);
-    if (const auto w = key_file_warning(config_.udp_key_file); !w.empty()) log(LogLevel::warn, w);
+    udp_keys_ = DatagramKeys::load(config_.udp_key_file);  // (refuses a key others can read)
   }
   for (const auto& ep : config_.udp) {
     udp_.push_back(std::make_unique<UdpReceiver>(ep, config_.udp_buffer_bytes));

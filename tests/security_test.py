@@ -150,9 +150,26 @@ class UdpKeys(unittest.TestCase):
         bad = os.path.join(self.d, "bad.keys")
         with open(bad, "w") as f:
             f.write("# comment\nok " + "00" * 32 + "\nshort 1234\n")
+        # a secret others can read is refused by every command, as ssh refuses it
+        for cmd in (["node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0", "--duration", "1"],
+                    ["replay", os.path.join(CMU, "walk", "35_02.bvh"), "--udp", "127.0.0.1:9"],
+                    ["record", "--udp", "127.0.0.1:0", "-o", os.path.join(self.d, "r.kspec"), "--duration", "1"]):
+            r = run(*cmd, "--udp-key", bad)
+            self.assertEqual(r.returncode, 1, (cmd, r.stderr))
+            self.assertIn(f"{bad}: a secret key readable or writable by others (mode 644); chmod 600", r.stderr)
+        os.chmod(bad, 0o600)
         r = run("node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0", "--udp-key", bad, "--duration", "1")
         self.assertEqual(r.returncode, 1)
         self.assertIn(f"{bad}:3: key of 'short' is not 64 hex digits", r.stderr)
+        # keygen appends to a file edited by hand without its last newline: two lines, not one
+        hand = os.path.join(self.d, "hand.keys")
+        with open(hand, "w") as f:
+            f.write("mine " + "11" * 32)
+        os.chmod(hand, 0o600)
+        r = run("keygen", "--udp-key", hand, "other")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        with open(hand) as f:
+            self.assertEqual([l.split()[0] for l in f.read().splitlines()], ["mine", "other"])
 
     def test_replay_signs_as_the_layout_says(self):
         """replay --udp-key: every datagram is the unsigned one plus the trailer Python computes."""

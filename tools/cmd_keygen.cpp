@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <fstream>
 #include <iostream>
 #include <stdexcept>
 #include <string>
@@ -61,7 +62,12 @@ int cmd_keygen(cli::Args& args) {
         if (keys.name(i) == name)
           throw std::runtime_error(*udp + ": has a key named '" + name + "' already");
     }
-    write_new(*udp, stream::DatagramKeys::generate_line(name), O_APPEND, 0600);
+    std::string line = stream::DatagramKeys::generate_line(name);
+    if (std::ifstream in(*udp, std::ios::binary | std::ios::ate); in && in.tellg() > 0) {
+      in.seekg(-1, std::ios::end);  // a file edited by hand may lack its last newline
+      if (in.get() != '\n') line.insert(0, "\n");
+    }
+    write_new(*udp, line, O_APPEND, 0600);
     std::cerr << "keygen: key '" << name << "' added to " << *udp << "\n";
     return 0;
   }
