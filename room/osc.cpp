@@ -1,5 +1,7 @@
 #include "osc.hpp"
 
+#include "stream/wire.hpp"
+
 #include <lo/lo.h>
 
 #include <cmath>
@@ -35,6 +37,13 @@ OscOut::OscOut(OscOut&& o) noexcept
       errors_(o.errors_) {}
 
 bool OscOut::send(const wire::FeatureUpdate& u, std::chrono::steady_clock::time_point now) {
+  // An id outside the node's own rule ([A-Za-z0-9_.:-], none of them special in an OSC
+  // address) would make a pattern (`*`, `{a,b}`, `[`) or cut the address (NUL): not sent, so
+  // that no update of another publisher than a node addresses other streams' receivers.
+  if (!stream::valid_stream_id(u.stream_id())) {
+    ++errors_;
+    return false;
+  }
   const std::string base = "/kinespec/" + u.stream_id();
   lo_timetag immediately{0, 1};  // LO_TT_IMMEDIATE, a C compound literal C++ lacks
   lo_bundle b = lo_bundle_new(immediately);

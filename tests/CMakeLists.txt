@@ -29,6 +29,10 @@ add_test(NAME replay_timing_60s COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURC
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python --timing)
 set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)
 
+add_executable(room_tests osc_test.cpp)
+target_link_libraries(room_tests PRIVATE kinespec::room GTest::gtest_main)
+gtest_discover_tests(room_tests DISCOVERY_TIMEOUT 60)
+
 add_executable(bridge_tests bridge_unit_test.cpp)
 target_link_libraries(bridge_tests PRIVATE kinespec::bridge GTest::gtest_main)
 get_filename_component(KINESPEC_DEFAULT_PROTOCOLS_DIR "${CMAKE_SOURCE_DIR}/../shared/protocols" ABSOLUTE)
