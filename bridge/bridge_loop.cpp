@@ -72,8 +72,8 @@ class Session {
     last_ = std::int64_t(f.number);
     last_frame_ = std::chrono::steady_clock::now();
     ++frames_;
-    const std::uint64_t capture_ns = f.system_ns ? clock_.local(*f.system_ns, f.arrived_ns)
-                                                 : f.arrived_ns;
+    const std::uint64_t capture_ns =
+        f.system_ns ? clock_.local(*f.system_ns, f.arrived_ns) : f.arrived_ns;
     for (const auto& s : f.skeletons)
       if (s.skeleton < performers_.size() && !s.segments.empty() &&
           !performers_[s.skeleton].refused)

@@ -76,7 +76,7 @@ struct Datagram {
 struct ServerInfo {
   std::string name;
   std::array<std::uint8_t, 4> app_version{}, natnet_version{};
-  std::uint64_t clock_hz = 0;  ///< its high-resolution clock (3.0+), 0 if not sent
+  std::uint64_t clock_hz = 0;   ///< its high-resolution clock (3.0+), 0 if not sent
   std::uint16_t data_port = 0;  ///< the port it sends frames from (3.0+), 0 if not sent
   [[nodiscard]] Version version() const noexcept { return {natnet_version[0], natnet_version[1]}; }
 };

@@ -70,8 +70,8 @@ class Udp {
   /// One datagram if there is one (non-blocking), else empty; `from`: its sender.
   std::optional<std::string_view> receive(sockaddr_in& from) {
     socklen_t len = sizeof from;
-    const ssize_t n = ::recvfrom(fd_, buf_, sizeof buf_, MSG_DONTWAIT,
-                                 reinterpret_cast<sockaddr*>(&from), &len);
+    const ssize_t n =
+        ::recvfrom(fd_, buf_, sizeof buf_, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&from), &len);
     if (n < 0) return std::nullopt;
     return std::string_view(buf_, std::size_t(n));
   }
@@ -254,7 +254,8 @@ class NatNetSystem final : public CaptureSystem {
     check_rate();
     sample_.number = frame_.frame_number;
     sample_.system_ns.reset();
-    if (std::isfinite(frame_.timestamp_s)) sample_.system_ns = std::int64_t(frame_.timestamp_s * 1e9);
+    if (std::isfinite(frame_.timestamp_s))
+      sample_.system_ns = std::int64_t(frame_.timestamp_s * 1e9);
     sample_.arrived_ns = arrived;
     sample_.skeletons.clear();
     for (const auto& sk : frame_.skeletons) {
@@ -294,7 +295,8 @@ class NatNetSystem final : public CaptureSystem {
       return;
     }
     if (frame_.frame_number < first_number_ + 100) return;
-    const double rate = double(frame_.frame_number - first_number_) / (frame_.timestamp_s - first_t_);
+    const double rate =
+        double(frame_.frame_number - first_number_) / (frame_.timestamp_s - first_t_);
     if (std::abs(rate - cfg_.rate_hz) > 0.01 * cfg_.rate_hz)
       log(LogLevel::warn, "bridge: " + where_ + " streams at " + std::to_string(rate) +
                               " Hz, not the --rate-hz " + std::to_string(cfg_.rate_hz) +
@@ -323,8 +325,7 @@ void run_natnet_bridge(const NatNetBridgeConfig& cfg, stream::Sink& sink,
                        const std::atomic<bool>& stop,
                        const std::function<void(const BridgeCounters&)>& status) {
   NatNetSystem system(cfg);
-  run_bridge(system, {cfg.id_prefix, cfg.body_height_m, cfg.status_interval_s}, sink, stop,
-             status);
+  run_bridge(system, {cfg.id_prefix, cfg.body_height_m, cfg.status_interval_s}, sink, stop, status);
 }
 
 }  // namespace kinespec::bridge

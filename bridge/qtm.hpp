@@ -7,8 +7,8 @@
 /// of which the skeleton component (type 18) is read: per skeleton a segment count and per
 /// segment its id, position (x, y, z) and orientation quaternion (x, y, z, w), float32, in
 /// millimetres, Z up by default: in QTM's global frame when streamed as `Skeleton:global`, each
-/// segment in its parent's frame when streamed as `Skeleton`. No I/O here: bytes in, values out, and
-/// every count checked against the bytes that are there.
+/// segment in its parent's frame when streamed as `Skeleton`. No I/O here: bytes in, values out,
+/// and every count checked against the bytes that are there.
 
 #include <cstdint>
 #include <optional>

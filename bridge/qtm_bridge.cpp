@@ -277,8 +277,7 @@ class QtmSystem final : public CaptureSystem {
 void run_qtm_bridge(const QtmBridgeConfig& cfg, stream::Sink& sink, const std::atomic<bool>& stop,
                     const std::function<void(const BridgeCounters&)>& status) {
   QtmSystem system(cfg);
-  run_bridge(system, {cfg.id_prefix, cfg.body_height_m, cfg.status_interval_s}, sink, stop,
-             status);
+  run_bridge(system, {cfg.id_prefix, cfg.body_height_m, cfg.status_interval_s}, sink, stop, status);
 }
 
 }  // namespace kinespec::bridge

@@ -7,10 +7,10 @@
 /// the TCP connection: world coordinates. `Skeleton` without the suffix is in local coordinates
 /// (each segment relative to its parent); from a QTM that refuses `:global` the bridge streams
 /// those and composes world positions (SkeletonStream::set_local). On the shared bridge loop
-/// (bridge_loop.hpp): frame numbers that go back are a new session in place. Each connection is a new session of every stream; when QTM goes away (closed,
-/// restarted, unreachable) the bridge tries again every second. A skeleton with no tracked
-/// segments sends nothing, so the node ends its stream after its timeout; one that (re)appears
-/// starts again (its description first).
+/// (bridge_loop.hpp): frame numbers that go back are a new session in place. Each connection is a
+/// new session of every stream; when QTM goes away (closed, restarted, unreachable) the bridge
+/// tries again every second. A skeleton with no tracked segments sends nothing, so the node ends
+/// its stream after its timeout; one that (re)appears starts again (its description first).
 
 #include <atomic>
 #include <cstdint>

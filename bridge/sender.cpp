@@ -1,6 +1,5 @@
 #include "sender.hpp"
 
-
 #include "stream/log.hpp"
 
 namespace kinespec::bridge {
@@ -19,8 +18,8 @@ Sender::Sender(stream::Sink& sink, double status_interval_s,
       status_(std::move(status)),
       next_status_(steady::now() + interval_) {}
 
-void Sender::send(BridgedSkeleton& p, std::span<const SegmentSample> segments, std::uint64_t sequence,
-                  std::uint64_t capture_ns, std::uint64_t arrived_ns) {
+void Sender::send(BridgedSkeleton& p, std::span<const SegmentSample> segments,
+                  std::uint64_t sequence, std::uint64_t capture_ns, std::uint64_t arrived_ns) {
   if (const auto bad = p.stream.frame(segments, sequence, capture_ns, frame_)) {
     ++counters_.bad_frames;
     warn_once("bad frame " + p.stream.info().stream_id,

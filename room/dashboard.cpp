@@ -65,7 +65,8 @@ struct Hub {
   /// read the performers (cross-site WebSocket hijacking), nor a rebound DNS name reach it.
   [[nodiscard]] std::string refusal(const http::request<http::string_body>& req) const {
     const auto host = req[http::field::host];
-    if (!hosts.count(std::string(host))) return "Host '" + std::string(host) + "' is not this dashboard's";
+    if (!hosts.count(std::string(host)))
+      return "Host '" + std::string(host) + "' is not this dashboard's";
     const auto origin = req[http::field::origin];
     if (!origin.empty() && !origins.count(std::string(origin)))
       return "Origin '" + std::string(origin) + "' is not allowed (--allow-origin)";
@@ -466,21 +467,24 @@ Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>()) {
     const std::string addr = bound.address().is_v6() ? "[" + bound.address().to_string() + "]"
                                                      : bound.address().to_string();
     std::vector<std::string> own = {addr + ":" + port};
-    if (bound.address().is_loopback()) own.insert(own.end(), {"localhost:" + port, "127.0.0.1:" + port, "[::1]:" + port});
+    if (bound.address().is_loopback())
+      own.insert(own.end(), {"localhost:" + port, "127.0.0.1:" + port, "[::1]:" + port});
     for (const auto& h : own) {
       m.hub.hosts.insert(h);
       m.hub.origins.insert("http://" + h);
     }
     for (const auto& o : m.cfg.allow_origins) {
       m.hub.origins.insert(o);
-      if (const auto at = o.find("://"); at != std::string::npos) m.hub.hosts.insert(o.substr(at + 3));
+      if (const auto at = o.find("://"); at != std::string::npos)
+        m.hub.hosts.insert(o.substr(at + 3));
     }
     m.hub.max_clients = m.cfg.max_clients;
     if (!bound.address().is_loopback())
       stream::log(stream::LogLevel::warn,
-                  "dashboard: --http " + m.cfg.http + " serves every performer's labels beyond "
-                  "this machine, unencrypted; pages of other origins are refused, but anyone "
-                  "who can reach the port can read them");
+                  "dashboard: --http " + m.cfg.http +
+                      " serves every performer's labels beyond "
+                      "this machine, unencrypted; pages of other origins are refused, but anyone "
+                      "who can reach the port can read them");
   }
 }
 

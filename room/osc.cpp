@@ -1,12 +1,12 @@
 #include "osc.hpp"
 
-#include "stream/wire.hpp"
-
 #include <lo/lo.h>
 
 #include <cmath>
 #include <stdexcept>
 #include <utility>
+
+#include "stream/wire.hpp"
 
 namespace kinespec::room {
 

@@ -1,11 +1,11 @@
 #include "curve.hpp"
-#include "datagram_keys.hpp"
 
 #include <fstream>
 #include <set>
 #include <stdexcept>
 #include <zmq_addon.hpp>
 
+#include "datagram_keys.hpp"
 #include "log.hpp"
 
 namespace kinespec::stream {

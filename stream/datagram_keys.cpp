@@ -124,7 +124,8 @@ bool ReplayWindow::take(const DatagramKeys::Signed& s, std::uint64_t now_ns) {
   auto it = senders_.find(key);
   if (it == senders_.end()) {
     if (senders_.size() >= kMaxSenders)  // forget the idle ones first
-      std::erase_if(senders_, [&](const auto& e) { return e.second.last_ns + 60'000'000'000ull < now_ns; });
+      std::erase_if(senders_,
+                    [&](const auto& e) { return e.second.last_ns + 60'000'000'000ull < now_ns; });
     if (senders_.size() >= kMaxSenders) return false;
     it = senders_.emplace(key, Sender{}).first;
     it->second.highest = s.counter;

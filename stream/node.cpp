@@ -305,9 +305,9 @@ void Node::flush_recording() noexcept {
     recorded_.store(recorder_->records(), std::memory_order_relaxed);
     if (record_failed_ && recorder_->records() > before) {
       record_failed_ = false;
-      log(LogLevel::warn, "recording " + config_.record_path + " resumed; not recorded: " +
-                              std::to_string(lost_records_.load()) + " messages, " +
-                              std::to_string(lost_bytes_.load()) + " bytes");
+      log(LogLevel::warn, "recording " + config_.record_path +
+                              " resumed; not recorded: " + std::to_string(lost_records_.load()) +
+                              " messages, " + std::to_string(lost_bytes_.load()) + " bytes");
     }
   } catch (const std::exception& e) {
     // A full disk stops the recording, never the analysis: what could not be written is
@@ -319,7 +319,8 @@ void Node::flush_recording() noexcept {
     if (!record_failed_)
       log(LogLevel::error, std::string("recording ") + e.what() +
                                "; the analysis goes on, the recording is tried again every " +
-                               std::to_string(kRecordRetry.count()) + " s (what is not "
+                               std::to_string(kRecordRetry.count()) +
+                               " s (what is not "
                                "recorded meanwhile is counted)");
     record_failed_ = true;
   }

@@ -191,8 +191,8 @@ class Node {
   wire::Envelope record_check_;                // what is recorded must parse as an Envelope
   std::atomic<std::uint64_t> recorded_{0}, not_recorded_{0};
   std::atomic<std::uint64_t> lost_records_{0}, lost_bytes_{0};  // a failing recording
-  bool record_failed_ = false;                     // the last flush failed
-  std::chrono::steady_clock::time_point record_retry_{};  // not before this again
+  bool record_failed_ = false;                                  // the last flush failed
+  std::chrono::steady_clock::time_point record_retry_{};        // not before this again
   static constexpr std::chrono::seconds kRecordRetry{5};
   void flush_recording() noexcept;
   std::vector<std::string> pull_endpoints_;

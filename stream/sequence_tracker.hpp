@@ -112,8 +112,8 @@ class SequenceTracker {
 
   bool have_ = false;
   std::uint64_t last_ = 0;
-  std::uint64_t seen_ = 0;  // bit k: last_ - k was accepted (k < 64)
-  unsigned run_ = 0;           // far frames in a row that follow each other
+  std::uint64_t seen_ = 0;      // bit k: last_ - k was accepted (k < 64)
+  unsigned run_ = 0;            // far frames in a row that follow each other
   std::uint64_t run_last_ = 0;  // the latest of them
 };
 

@@ -67,7 +67,8 @@ struct StreamInfo {
 
 /// Checks and converts a description: stream id, 1..kMaxJoints joints with unique names,
 /// parents in -1..i-1 (parents precede children, so no cycles), rate in (0, 10000], body height
-/// finite and > 0, profile_joints empty or 20 joint indices. On failure returns std::nullopt and sets `why`.
+/// finite and > 0, profile_joints empty or 20 joint indices. On failure returns std::nullopt and
+/// sets `why`.
 [[nodiscard]] std::optional<StreamInfo> from_wire(const wire::StreamDescription& d,
                                                   std::string* why = nullptr);
 void to_wire(const StreamInfo& info, wire::StreamDescription* out);

@@ -161,11 +161,11 @@ TEST(SkeletonStream, AxesParentsFirstAndBodyHeight) {
 // positions to a second stream) to 1e-4 mm, for a skeleton with branches and segments listed
 // children first, with rotations of every size.
 TEST(SkeletonStream, LocalSegmentsComposeToWorld) {
-  const std::vector<kb::SegmentDef> segs = {{5, "LeftFoot", 4}, {4, "LeftLeg", 3},
-                                            {3, "LeftUpLeg", 1}, {1, "Hips", std::nullopt},
-                                            {2, "Spine", 1}, {6, "Head", 2}, {7, "RightUpLeg", 1}};
-  kb::SkeletonStream local("l", 1, 100, "", segs, {0.001, true}), world("w", 1, 100, "", segs,
-                                                                         {0.001, true});
+  const std::vector<kb::SegmentDef> segs = {
+      {5, "LeftFoot", 4}, {4, "LeftLeg", 3}, {3, "LeftUpLeg", 1}, {1, "Hips", std::nullopt},
+      {2, "Spine", 1},    {6, "Head", 2},    {7, "RightUpLeg", 1}};
+  kb::SkeletonStream local("l", 1, 100, "", segs, {0.001, true}),
+      world("w", 1, 100, "", segs, {0.001, true});
   local.set_local(true);
   std::srand(7);
   std::map<std::uint32_t, Eigen::Isometry3d> pose;  // world transform of each segment
@@ -173,16 +173,19 @@ TEST(SkeletonStream, LocalSegmentsComposeToWorld) {
   for (const std::uint32_t id : {1u, 2u, 3u, 4u, 5u, 6u, 7u}) {  // parents first
     const auto& def = *std::find_if(segs.begin(), segs.end(), [&](auto& d) { return d.id == id; });
     const Eigen::Quaterniond r = Eigen::Quaterniond::UnitRandom();
-    const Eigen::Vector3d t = Eigen::Vector3d::Random() * 400 + Eigen::Vector3d(0, 0, id == 1 ? 900 : 0);
+    const Eigen::Vector3d t =
+        Eigen::Vector3d::Random() * 400 + Eigen::Vector3d(0, 0, id == 1 ? 900 : 0);
     Eigen::Isometry3d l = Eigen::Isometry3d::Identity();
     l.linear() = r.toRotationMatrix();
     l.translation() = t;
     pose[id] = def.parent_id ? pose[*def.parent_id] * l : l;
     const Eigen::Quaterniond wq(pose[id].linear());
-    kb::SegmentSample a{id, {float(t.x()), float(t.y()), float(t.z())},
+    kb::SegmentSample a{id,
+                        {float(t.x()), float(t.y()), float(t.z())},
                         {float(r.x()), float(r.y()), float(r.z()), float(r.w())}};
     const Eigen::Vector3d p = pose[id].translation();
-    kb::SegmentSample b{id, {float(p.x()), float(p.y()), float(p.z())},
+    kb::SegmentSample b{id,
+                        {float(p.x()), float(p.y()), float(p.z())},
                         {float(wq.x()), float(wq.y()), float(wq.z()), float(wq.w())}};
     in_local.push_back(a);
     in_world.push_back(b);
@@ -193,7 +196,7 @@ TEST(SkeletonStream, LocalSegmentsComposeToWorld) {
   ASSERT_EQ(a.positions.size(), b.positions.size());
   for (std::size_t k = 0; k < a.positions.size(); ++k)
     EXPECT_NEAR(a.positions[k], b.positions[k], 1e-7) << k;  // metres: 1e-4 mm
-  double dot = 0;  // the same rotation (q and -q are)
+  double dot = 0;                                            // the same rotation (q and -q are)
   for (std::size_t k = 0; k < 4; ++k) dot += (*a.root_orientation)[k] * (*b.root_orientation)[k];
   EXPECT_NEAR(std::abs(dot), 1.0, 1e-6);
   EXPECT_NEAR(local.info().body_height, world.info().body_height, 1e-6);
@@ -347,10 +350,10 @@ TEST(NatNetMotive, SkeletonDescriptionReadToItsLastByte) {
   EXPECT_EQ(defs[0].id, 3);
   std::vector<std::string> names;
   for (const auto& b : defs[0].bones) names.push_back(b.name);
-  EXPECT_EQ(names, (std::vector<std::string>{"Hip", "Ab", "Chest", "Neck", "Head", "LShoulder",
-                                             "LUArm", "LFArm", "LHand", "RShoulder", "RUArm",
-                                             "RFArm", "RHand", "LThigh", "LShin", "LFoot",
-                                             "RThigh", "RShin", "RFoot", "LToe", "RToe"}));
+  EXPECT_EQ(names, (std::vector<std::string>{
+                       "Hip",   "Ab",    "Chest",     "Neck",  "Head",  "LShoulder", "LUArm",
+                       "LFArm", "LHand", "RShoulder", "RUArm", "RFArm", "RHand",     "LThigh",
+                       "LShin", "LFoot", "RThigh",    "RShin", "RFoot", "LToe",      "RToe"}));
   // parents as Motive gives them: the toes come last and hang from the feet (ids 16 and 20)
   EXPECT_FALSE(defs[0].bones[0].parent_id);
   EXPECT_EQ(*defs[0].bones[19].parent_id, 16u);
@@ -362,7 +365,8 @@ TEST(NatNetMotive, SkeletonDescriptionReadToItsLastByte) {
 
 TEST(NatNetMotive, EveryCapturedDatagramDecodes) {
   std::string why;
-  const auto info = nn::parse_server_info(split_ok(motive_file("serverinfo_packet_v3.bin")).payload, why);
+  const auto info =
+      nn::parse_server_info(split_ok(motive_file("serverinfo_packet_v3.bin")).payload, why);
   ASSERT_TRUE(info) << why;
   EXPECT_EQ(info->name, "Motive");
   EXPECT_EQ(info->version().major, 3);
@@ -388,9 +392,9 @@ TEST(NatNetMotive, EveryCapturedDatagramDecodes) {
   const auto occluded = split_ok(occluded_bytes);
   ASSERT_FALSE(nn::parse_frame(occluded.payload, info->version(), f));
   EXPECT_EQ(f.bytes_read, occluded.payload.size());
-  for (const char* name : {"connect_packet_v3.bin", "discovery_packet_v3.bin",
-                           "echorequest_packet_v3.bin", "echoresponse_packet_v3.bin",
-                           "requestmodeldef_packet_v3.bin"})
+  for (const char* name :
+       {"connect_packet_v3.bin", "discovery_packet_v3.bin", "echorequest_packet_v3.bin",
+        "echoresponse_packet_v3.bin", "requestmodeldef_packet_v3.bin"})
     (void)split_ok(motive_file(name));
 }
 

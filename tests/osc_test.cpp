@@ -2,6 +2,8 @@
 // a stream id the node would refuse (`*`, `{a,b}`, a NUL) is never made into an OSC address
 // (it would be a pattern reaching other streams' receivers), counted as an error instead; the
 // per-stream thinning lets through at most one bundle per 1 / max_hz.
+#include "room/osc.hpp"
+
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -12,7 +14,6 @@
 #include <vector>
 
 #include "kinespec.pb.h"
-#include "room/osc.hpp"
 
 namespace {
 struct Receiver {
@@ -53,7 +54,8 @@ TEST(OscOut, StreamIdsThatAreNoOscAddressAreNotSent) {
   const std::string got = r.next();
   ASSERT_EQ(got.rfind("#bundle", 0), 0u);
   EXPECT_NE(got.find("/kinespec/dancer_a/label"), std::string::npos);
-  for (const std::string& id : std::vector<std::string>{"*", "{a,b}", "a[0]", std::string("a\0b", 3), "a/b", ""})
+  for (const std::string& id :
+       std::vector<std::string>{"*", "{a,b}", "a[0]", std::string("a\0b", 3), "a/b", ""})
     EXPECT_FALSE(out.send(update(id), now)) << id;
   EXPECT_EQ(out.errors(), 6u);
   EXPECT_EQ(r.next(200), "");  // none of them went out
@@ -64,8 +66,8 @@ TEST(OscOut, ThinnedPerStream) {
   kinespec::room::OscOut out("127.0.0.1:" + std::to_string(r.port), 10);  // 100 ms apart
   const auto t0 = std::chrono::steady_clock::now();
   ASSERT_TRUE(out.send(update("a"), t0));
-  ASSERT_TRUE(out.send(update("a"), t0 + std::chrono::milliseconds(50)));   // thinned
-  ASSERT_TRUE(out.send(update("b"), t0 + std::chrono::milliseconds(50)));   // its own stream
+  ASSERT_TRUE(out.send(update("a"), t0 + std::chrono::milliseconds(50)));  // thinned
+  ASSERT_TRUE(out.send(update("b"), t0 + std::chrono::milliseconds(50)));  // its own stream
   ASSERT_TRUE(out.send(update("a"), t0 + std::chrono::milliseconds(101)));
   EXPECT_EQ(out.sent(), 3u);
   int bundles = 0;

@@ -52,18 +52,18 @@ TEST(ReplayWindow, EachCounterOnceInOrderOrNot) {
   const std::uint64_t t0 = 100 * kS;
   Window w(t0);
   for (std::uint64_t c = 0; c < 100; ++c) ASSERT_TRUE(w.take(at(c, t0), t0)) << c;
-  EXPECT_FALSE(w.take(at(99, t0), t0));  // the newest again
-  EXPECT_FALSE(w.take(at(5, t0), t0));   // an old one again
+  EXPECT_FALSE(w.take(at(99, t0), t0));   // the newest again
+  EXPECT_FALSE(w.take(at(5, t0), t0));    // an old one again
   EXPECT_TRUE(w.take(at(2000, t0), t0));  // ahead: a gap (lost datagrams) is fine
   EXPECT_TRUE(w.take(at(1990, t0), t0));  // reordered within the window: once
   EXPECT_FALSE(w.take(at(1990, t0), t0));
   EXPECT_FALSE(w.take(at(2000 - 1024, t0), t0));  // below the window: cannot know, refused
   EXPECT_TRUE(w.take(at(2000 - 1023, t0), t0));
-  EXPECT_TRUE(w.take(at(2065, t0), t0));  // shifts by 65 (across a word)
+  EXPECT_TRUE(w.take(at(2065, t0), t0));   // shifts by 65 (across a word)
   EXPECT_FALSE(w.take(at(1990, t0), t0));  // still remembered after the shift
   EXPECT_TRUE(w.take(at(1991, t0), t0));
-  EXPECT_TRUE(w.take(at(5, t0, /*sender=*/8), t0));          // another sender
-  EXPECT_TRUE(w.take(at(5, t0, 7, /*key=*/1), t0));          // another key
+  EXPECT_TRUE(w.take(at(5, t0, /*sender=*/8), t0));  // another sender
+  EXPECT_TRUE(w.take(at(5, t0, 7, /*key=*/1), t0));  // another key
 }
 
 TEST(ReplayWindow, OnlyFreshAndNotFromBeforeTheNodeStarted) {

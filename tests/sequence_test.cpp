@@ -75,7 +75,8 @@ TEST(SequenceTracker, CountingFromZeroAgainIsANewEpochNotOneLowNumber) {
   EXPECT_EQ(t.next(3).drop, ks::DropReason::late);  // alone: refused
   EXPECT_TRUE(accepted(t.next(1000)));              // the stream goes on
   std::uint64_t s = 0;
-  for (unsigned k = 0; k < Tracker::kEpochFrames; ++k, ++s) EXPECT_EQ(t.next(s).drop, ks::DropReason::late);
+  for (unsigned k = 0; k < Tracker::kEpochFrames; ++k, ++s)
+    EXPECT_EQ(t.next(s).drop, ks::DropReason::late);
   const auto v = t.next(s);
   ASSERT_TRUE(accepted(v));
   EXPECT_TRUE(v.new_epoch);

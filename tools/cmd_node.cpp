@@ -141,17 +141,16 @@ int cmd_node(cli::Args& args) {
                ? ""
                : ", " + std::to_string(node.clients_refused()) + " ZeroMQ clients refused"));
   if (!cfg.record_path.empty())
-    stream::log(stream::LogLevel::info,
-                "node: recorded " + std::to_string(node.recorded()) + " messages to " +
-                    cfg.record_path +
-                    (node.not_recorded() ? " (" + std::to_string(node.not_recorded()) +
-                                               " that were no Envelope not recorded)"
-                                         : "") +
-                    (node.lost_records() ? "; NOT recorded after a write failure: " +
-                                               std::to_string(node.lost_records()) +
-                                               " messages, " + std::to_string(node.lost_bytes()) +
-                                               " bytes"
-                                         : ""));
+    stream::log(
+        stream::LogLevel::info,
+        "node: recorded " + std::to_string(node.recorded()) + " messages to " + cfg.record_path +
+            (node.not_recorded() ? " (" + std::to_string(node.not_recorded()) +
+                                       " that were no Envelope not recorded)"
+                                 : "") +
+            (node.lost_records()
+                 ? "; NOT recorded after a write failure: " + std::to_string(node.lost_records()) +
+                       " messages, " + std::to_string(node.lost_bytes()) + " bytes"
+                 : ""));
   return 0;
 }
 
