@@ -65,7 +65,7 @@ int cmd_keygen(cli::Args& args) {
     std::string line = stream::DatagramKeys::generate_line(name);
     if (std::ifstream in(*udp, std::ios::binary | std::ios::ate); in && in.tellg() > 0) {
       in.seekg(-1, std::ios::end);  // a file edited by hand may lack its last newline
-      if (in.get() != '\n') line.insert(0, "\n");
+      if (in.get() != '\n') line = "\n" + line;  // (not insert(): GCC 12 -Wrestrict, bug 105329)
     }
     write_new(*udp, line, O_APPEND, 0600);
     std::cerr << "keygen: key '" << name << "' added to " << *udp << "\n";
