@@ -5,6 +5,7 @@
 // sends is not in these figures; bench/load_node measures the whole path.
 //   build/bench/bench_node [--benchmark_filter=...]   (KINESPEC_CMU_DIR overrides the folder)
 #include <benchmark/benchmark.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -179,6 +180,8 @@ void BM_CheckDatagramSignature(benchmark::State& state) {
     f = std::fopen((base + ".key").c_str(), "w");  // the sender's: the last key only
     std::fputs(last_line.c_str(), f);
     std::fclose(f);
+    ::chmod((base + ".keys").c_str(), 0600);  // (secrets others can read are refused)
+    ::chmod((base + ".key").c_str(), 0600);
   }
   const auto keys = ks::DatagramKeys::load(base + ".keys");
   auto sender = ks::DatagramKeys::load(base + ".key");
