@@ -15,6 +15,7 @@ CXX=clang++ cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKINESPEC_FUZZ
 cmake --build "$B" -j "$(nproc)" 2>&1 | grep -E "error|warning" || true
 cmake --build "$B" -j "$(nproc)" >/dev/null  # fails the script if the build failed
 export ASAN_OPTIONS=abort_on_error=1:detect_leaks=1
+export KINESPEC_SANITIZED=1  # (tests that exhaust file descriptors skip themselves: see dashboard_test)
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 ctest --test-dir "$B" --output-on-failure -j "$(nproc)" --timeout 900 \
   -E '^(replay_timing_60s|operations|labels|Node\.AnalyzerMemoryIsBoundedWhateverTheRates|Node\.WorstCaseMemoryWithinTheReadmeFormula)$'

@@ -311,6 +311,10 @@ class Doors(unittest.TestCase):
             _, derr = interrupt(dash)
             interrupt(node)
 
+    @unittest.skipIf(os.environ.get("KINESPEC_SANITIZED"),
+                     "out of descriptors the sanitizers' runtime cannot check memory (its "
+                     "IsAccessibleMemoryRange needs a pipe): UBSan then reports a live object's "
+                     "vptr as invalid")
     def test_out_of_descriptors_does_not_spin_and_big_messages_close(self):
         """With 40 descriptors and 60 connections held open the dashboard cannot accept; it must
         wait, not spin (CPU over 2 s), and serve again once they close. A page message over
