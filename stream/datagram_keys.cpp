@@ -5,10 +5,11 @@
 
 #include <cstdio>
 #include <cstring>
-#include <ctime>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+
+#include "wire.hpp"
 
 namespace kinespec::stream {
 namespace {
@@ -104,11 +105,9 @@ void DatagramKeys::sign(std::string& d) {
   const Key& k = keys_.at(0);
   while (sender_ == 0) randombytes_buf(&sender_, sizeof sender_);
   unsigned char fields[kFieldBytes];
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
   put_u64(fields, sender_);
   put_u64(fields + 8, counter_++);
-  put_u64(fields + 16, std::uint64_t(ts.tv_sec) * 1'000'000'000ull + std::uint64_t(ts.tv_nsec));
+  put_u64(fields + 16, now_ns());  // CLOCK_REALTIME, as the node's receive times
   unsigned char t[kTagBytes];
   tag(k, d, fields, t);
   d.append(reinterpret_cast<const char*>(k.id.data()), kIdBytes);

@@ -120,6 +120,28 @@ class SameStream:
         self.assertEqual(len(sessions), 2, berr[-3000:])
         return berr
 
+    def beside_replay(self, start, name, bridged, sim_extra=(), bridge_extra=()):
+        """A node recording to NAME.kspec and a subscriber; the simulator `start`ed on the clip
+        and the bridge into the node; the clip itself replayed into the same node (stream
+        05_04) at its own pace, until the node holds 1200 frames of `bridged`. Everything stops
+        with exit code 0. Returns (recording, the subscriber's output, the bridge's stderr)."""
+        rec = os.path.join(self.tmp.name, name + ".kspec")
+        n, udp, pub = node("--record", rec)
+        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
+        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
+        sim, port = start(self.clip, *sim_extra)
+        br = self.bridge(port, udp, *bridge_extra)
+        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
+        self.assertEqual(rp.returncode, 0)
+        self.wait_frames(rec, bridged, 1200, 20)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        ncode, _, nerr = n.stop()
+        _, sout, _ = sub.stop()
+        self.assertEqual(code, 0, berr)
+        self.assertEqual(ncode, 0, nerr)
+        return rec, sout, berr
+
     def assert_same_stream(self, rec, bridged, sout, berr, tolerance=1e-6):
         desc, frames = read_recording(rec)
         b, r = frames[bridged], frames["05_04"]
@@ -175,22 +197,8 @@ class QtmBridge(SameStream, unittest.TestCase):
                      f"127.0.0.1:{udp}", "--id-prefix", "qtm-", *extra])
 
     def test_bridged_stream_equals_the_replayed_one(self):
-        rec = os.path.join(self.tmp.name, "both.kspec")
-        n, udp, pub = node("--record", rec)
-        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
-        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
-        sim, qport = simulator(self.clip)
-        br = self.bridge(qport, udp, "--body-height", repr(self.desc.body_height))
-        # the recording itself, into the same node (stream 05_04), at its own pace
-        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
-        self.assertEqual(rp.returncode, 0)
-        self.wait_frames(rec, "qtm-05_04", 1200, 20)
-        code, _, berr = br.stop()
-        self.assertEqual(code, 0, berr)
-        sim.stop(signal.SIGTERM)
-        ncode, _, nerr = n.stop()
-        self.assertEqual(ncode, 0, nerr)
-        _, sout, _ = sub.stop()
+        height = ("--body-height", repr(self.desc.body_height))
+        rec, sout, berr = self.beside_replay(simulator, "both", "qtm-05_04", bridge_extra=height)
         self.assert_same_stream(rec, "qtm-05_04", sout, berr)
         self.assertIn("0 packets dropped", berr)
         # the status line reports the added latency
@@ -200,21 +208,8 @@ class QtmBridge(SameStream, unittest.TestCase):
         """A QTM that does not know `Skeleton:global` streams `Skeleton`: every segment relative
         to its parent (the simulator turns every segment, so local is not world in disguise).
         The bridge composes world positions: the same stream as the replayed one."""
-        rec = os.path.join(self.tmp.name, "local.kspec")
-        n, udp, pub = node("--record", rec)
-        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
-        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
-        sim, qport = simulator(self.clip, "--no-global")
-        br = self.bridge(qport, udp, "--body-height", repr(self.desc.body_height))
-        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
-        self.assertEqual(rp.returncode, 0)
-        self.wait_frames(rec, "qtm-05_04", 1200, 20)
-        code, _, berr = br.stop()
-        sim.stop(signal.SIGTERM)
-        ncode, _, nerr = n.stop()
-        _, sout, _ = sub.stop()
-        self.assertEqual(code, 0, berr)
-        self.assertEqual(ncode, 0, nerr)
+        height = ("--body-height", repr(self.desc.body_height))
+        rec, sout, berr = self.beside_replay(simulator, "local", "qtm-05_04", ("--no-global",), height)
         self.assertIn("does not know Skeleton:global", berr)
         # float32 local transforms composed along chains of up to 9 segments: 1e-5 (0.01 mm)
         self.assert_same_stream(rec, "qtm-05_04", sout, berr, tolerance=1e-5)
@@ -477,21 +472,8 @@ class NatNetBridge(SameStream, unittest.TestCase):
                      "--udp", f"127.0.0.1:{udp}", "--id-prefix", "nn-", *extra])
 
     def test_bridged_stream_equals_the_replayed_one(self):
-        rec = os.path.join(self.tmp.name, "nn_both.kspec")
-        n, udp, pub = node("--record", rec)
-        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
-        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
-        sim, cport = natnet_simulator(self.clip)
-        br = self.bridge(cport, udp, "--body-height", repr(self.desc.body_height))
-        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
-        self.assertEqual(rp.returncode, 0)
-        self.wait_frames(rec, "nn-05_04", 1200, 20)
-        code, _, berr = br.stop()
-        sim.stop(signal.SIGTERM)
-        ncode, _, nerr = n.stop()
-        _, sout, _ = sub.stop()
-        self.assertEqual(code, 0, berr)
-        self.assertEqual(ncode, 0, nerr)
+        height = ("--body-height", repr(self.desc.body_height))
+        rec, sout, berr = self.beside_replay(natnet_simulator, "nn_both", "nn-05_04", bridge_extra=height)
         self.assert_same_stream(rec, "nn-05_04", sout, berr)
         self.assertIn("0 packets dropped", berr)
         self.assertNotIn("streams at", berr)  # the rate given is the rate the timestamps say
@@ -504,21 +486,8 @@ class NatNetBridge(SameStream, unittest.TestCase):
         the bridge reads it, the node finds the optitrack profile and labels the stream as it
         labels the clip replayed beside it."""
         motive = os.path.join(PROTOCOLS, "natnet-motive", "modeldef_packet_skeleton_v3.bin")
-        rec = os.path.join(self.tmp.name, "nn_motive.kspec")
-        n, udp, pub = node("--record", rec)
-        sub = Proc([KINESPEC, "subscribe", pub, "--json", "--duration", "40"])
-        self.assertIsNotNone(wait_for_line(sub.p.stderr, "receiving from", 10))
-        sim, cport = natnet_simulator(self.clip, "--motive-description", motive)
-        br = self.bridge(cport, udp)
-        rp = subprocess.run([KINESPEC, "replay", self.clip, "--udp", f"127.0.0.1:{udp}", "--quiet"], timeout=60)
-        self.assertEqual(rp.returncode, 0)
-        self.wait_frames(rec, "nn-Skeleton_002", 1200, 20)
-        code, _, berr = br.stop()
-        sim.stop(signal.SIGTERM)
-        ncode, _, nerr = n.stop()
-        _, sout, _ = sub.stop()
-        self.assertEqual(code, 0, berr)
-        self.assertEqual(ncode, 0, nerr)
+        rec, sout, berr = self.beside_replay(natnet_simulator, "nn_motive", "nn-Skeleton_002",
+                                             ("--motive-description", motive))
         self.assertIn("0 packets dropped", berr)
         desc, frames = read_recording(rec)
         d = desc["nn-Skeleton_002"][0]
@@ -531,7 +500,7 @@ class NatNetBridge(SameStream, unittest.TestCase):
             if not u["ended"] and u["label"]:
                 labels.setdefault(u["stream_id"], {})[u["seq"]] = u["label"]
         lb, lr = labels.get("nn-Skeleton_002", {}), labels["05_04"]
-        self.assertGreater(len(lb), 900, nerr[-2000:])
+        self.assertGreater(len(lb), 900, berr[-2000:])
         same = sum(lb[k] == lr.get(k) for k in lb) / len(lb)
         print(f"Motive skeleton: {len(lb)} labelled updates, {same:.3f} as the clip's", file=sys.stderr)
         self.assertGreater(same, 0.8)
