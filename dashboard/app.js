@@ -176,6 +176,11 @@ function showStatus(s, silent) {
     ["streams closed / refused", `${s.streams_closed} / ${s.streams_refused}`],
   ];
   for (const [r, n] of Object.entries(s.drops)) if (n) rows.push([`dropped: ${r}`, n]);
+  const rec = s.recording;  // the node's --record
+  if (rec) rows.push([rec.failing ? "recording FAILING" : "recording",
+                      `${rec.records} records, ${(rec.bytes / 1e6).toFixed(1)} MB` +
+                      (rec.lost_records ? `; not recorded: ${rec.lost_records}` : "") +
+                      (rec.failing ? ` (${rec.error})` : "")]);
   const body = $("#status tbody");
   body.replaceChildren(...rows.map(([k, v]) => { const tr = el("tr"); tr.append(el("td", "", k), el("td", "", String(v))); return tr; }));
 }

@@ -399,6 +399,16 @@ struct Dashboard::Impl {
             {"streams_refused", status.streams_refused()},
             {"streams_closed", status.streams_closed()},
             {"drops", drops}};
+      if (status.has_recording()) {
+        const auto& r = status.recording();
+        st["recording"] = {{"path", r.path()},
+                           {"failing", r.failing()},
+                           {"error", r.error()},
+                           {"records", r.records()},
+                           {"bytes", r.bytes()},
+                           {"lost_records", r.lost_records()},
+                           {"lost_bytes", r.lost_bytes()}};
+      }
       fresh_status = false;
     }
     ++counters.ticks;

@@ -206,6 +206,14 @@ void Node::publish_status() {
   sc.streams_refused = c.streams_refused;
   sc.streams_closed = c.streams_closed;
   sc.max_round_us = max_round;
+  if (recorder_)
+    sc.recording = RecordingContent{config_.record_path,
+                                    record_error_,
+                                    record_failed_,
+                                    recorder_->records(),
+                                    recorder_->bytes_written(),
+                                    lost_records_.load(std::memory_order_relaxed),
+                                    lost_bytes_.load(std::memory_order_relaxed)};
   if (latencies_us_.count()) {
     sc.has_latency = true;
     sc.latency_p50_us = latencies_us_.percentile(0.50);
@@ -316,6 +324,7 @@ void Node::flush_recording() noexcept {
     lost_records_.fetch_add(records, std::memory_order_relaxed);
     lost_bytes_.fetch_add(bytes, std::memory_order_relaxed);
     record_retry_ = steady::now() + kRecordRetry;
+    record_error_ = e.what();
     if (!record_failed_)
       log(LogLevel::error, std::string("recording ") + e.what() +
                                "; the analysis goes on, the recording is tried again every " +

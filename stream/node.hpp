@@ -192,6 +192,7 @@ class Node {
   std::atomic<std::uint64_t> recorded_{0}, not_recorded_{0};
   std::atomic<std::uint64_t> lost_records_{0}, lost_bytes_{0};  // a failing recording
   bool record_failed_ = false;                                  // the last flush failed
+  std::string record_error_;                                    // the last failure, for status
   std::chrono::steady_clock::time_point record_retry_{};        // not before this again
   static constexpr std::chrono::seconds kRecordRetry{5};
   void flush_recording() noexcept;

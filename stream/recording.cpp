@@ -147,8 +147,13 @@ void RecordingWriter::flush() {
     if (n < 0) {
       if (errno == EINTR) continue;
       const int e = errno;
-      bytes_ += done;
-      pending_.erase(0, done);  // (the record cut here stays in part: a damaged range)
+      // Take back what this flush wrote: a record cut in part would be a damaged range in
+      // the middle of the file once writing works again. Shrinking needs no space.
+      if (done > 0 && (::ftruncate(fd_, off_t(bytes_)) != 0 ||
+                       ::lseek(fd_, off_t(bytes_), SEEK_SET) != off_t(bytes_))) {
+        bytes_ += done;  // cannot: the torn record stays, and the reader skips it
+        pending_.erase(0, done);
+      }
       throw std::runtime_error(path_ + ": write failed: " + std::strerror(e));
     }
     done += std::size_t(n);

@@ -49,9 +49,10 @@ class RecordingWriter {
   /// Adds one record holding `envelope` (the serialised Envelope exactly as received) to a
   /// buffer that flush() writes with one write() call.
   void add(std::uint64_t receive_time_ns, std::string_view envelope);
-  /// Writes what add() buffered. Throws std::runtime_error on an I/O error (a full disk): what
-  /// was not written stays buffered until discard() (a record written in part is skipped by
-  /// the reader as a damaged range; the records after it read again).
+  /// Writes what add() buffered. Throws std::runtime_error on an I/O error (a full disk): the
+  /// file is cut back to where this flush began (no record is left in part: once space
+  /// returns, the records after the gap follow whole ones) and everything buffered stays
+  /// buffered until discard().
   void flush();
   /// Drops what is buffered; returns how many records and bytes that was.
   std::pair<std::uint64_t, std::uint64_t> discard() noexcept;
@@ -60,6 +61,8 @@ class RecordingWriter {
   [[nodiscard]] std::uint64_t records() const noexcept { return records_ - pending_records_; }
   /// The file's size once everything added is flushed (header included).
   [[nodiscard]] std::uint64_t bytes() const noexcept { return bytes_ + pending_.size(); }
+  /// The file's size now (header included).
+  [[nodiscard]] std::uint64_t bytes_written() const noexcept { return bytes_; }
 
  private:
   int fd_ = -1;

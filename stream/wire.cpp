@@ -327,6 +327,17 @@ void encode_status(const StatusContent& c, wire::NodeStatus& st, std::string& ou
     st.set_latency_p99_us(c.latency_p99_us);
     st.set_latency_max_us(c.latency_max_us);
   }
+  if (c.recording) {
+    const RecordingContent& r = *c.recording;
+    auto* rs = st.mutable_recording();
+    rs->set_path(r.path.data(), r.path.size());
+    rs->set_failing(r.failing);
+    rs->set_error(r.error.data(), r.error.size());
+    rs->set_records(r.records);
+    rs->set_bytes(r.bytes);
+    rs->set_lost_records(r.lost_records);
+    rs->set_lost_bytes(r.lost_bytes);
+  }
   st.SerializeToString(&out);
 }
 

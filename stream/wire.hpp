@@ -145,6 +145,13 @@ void encode_ended(std::string_view stream_id, std::uint32_t session, std::uint64
                   const wire::PipelineSettings& settings, wire::FeatureUpdate& scratch,
                   std::string& out);
 
+/// What the status message says of the node's own recording (--record).
+struct RecordingContent {
+  std::string_view path, error;  ///< error: the last failure ("" if none yet)
+  bool failing = false;          ///< the last write failed
+  std::uint64_t records = 0, bytes = 0, lost_records = 0, lost_bytes = 0;
+};
+
 /// What the status message says.
 struct StatusContent {
   std::uint64_t time_ns = 0, frames_in = 0, updates_out = 0, streams_refused = 0,
@@ -154,6 +161,7 @@ struct StatusContent {
   double max_round_us = 0;
   bool has_latency = false;  ///< the latencies are set (some update left since the last status)
   double latency_p50_us = 0, latency_p90_us = 0, latency_p99_us = 0, latency_max_us = 0;
+  std::optional<RecordingContent> recording;  ///< set when the node records
 };
 void encode_status(const StatusContent& c, wire::NodeStatus& scratch, std::string& out);
 

@@ -203,36 +203,61 @@ class Recorder(unittest.TestCase):
     def test_a_full_disk_stops_the_recording_not_the_analysis(self):
         """The node records to a file that cannot grow past 64 KiB (ulimit -f: writes fail with
         EFBIG, as on a full disk with ENOSPC): the labels go on to the end, the failure is logged
-        once, and the node says what it did not record. Before, it exited 1 at the first failed
-        write and every performer's labels stopped."""
+        once and shown in the node's status, and the node says what it did not record. When the
+        space returns (the limit raised on the running node), the recording resumes by itself and
+        the file holds whole records only. Before, the node exited 1 at the first failed write and
+        every performer's labels stopped."""
         with tempfile.TemporaryDirectory() as d:
             out = os.path.join(d, "full.kspec")
             udp = free_port(socket.SOCK_DGRAM)
             pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-            node = subprocess.Popen(["prlimit", "--fsize=65536", KINESPEC, "node", "--udp", f"127.0.0.1:{udp}",
-                                     "--pub", pub, "--record", out, "--print-endpoints"],
+            node = subprocess.Popen(["prlimit", "--fsize=65536:unlimited", KINESPEC, "node", "--udp",
+                                     f"127.0.0.1:{udp}", "--pub", pub, "--record", out, "--print-endpoints"],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             lines = [node.stdout.readline() for _ in range(2)]
             self.assertTrue(any(l.startswith("pub ") for l in lines), lines)
-            sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--duration", "30"],
+            sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--duration", "60"],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            table = subprocess.Popen([KINESPEC, "subscribe", pub, "--duration", "60"],  # status footer
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             self.assertIsNotNone(wait_for_line(sub.stderr, "receiving from", 10))
+            self.assertIsNotNone(wait_for_line(table.stderr, "receiving from", 10))
             clip = os.path.join(CMU, "modern", "05_04.bvh")  # 1200 frames: ~0.5 MB of records
             subprocess.run([KINESPEC, "replay", clip, "--udp", f"127.0.0.1:{udp}", "--speed", "4", "--quiet"],
                            check=True, timeout=60)
-            time.sleep(0.5)
+            failing = wait_for_line(table.stdout, "FAILING", 10)
+            self.assertIsNotNone(failing)
+            failing = failing[-1]
+            self.assertIn(f"recording {out}: ", failing)
+            self.assertIn("File too large", failing)
+            self.assertRegex(failing, r"not recorded: [1-9]\d* messages, [1-9]\d* bytes")
+            # the space returns: the recording resumes by itself (tried again every 5 s)
+            subprocess.run(["prlimit", "--pid", str(node.pid), "--fsize=unlimited:unlimited"], check=True)
+            again = subprocess.Popen([KINESPEC, "replay", clip, "--id", "after", "--udp", f"127.0.0.1:{udp}",
+                                      "--loop", "--quiet"])
+            resumed = wait_for_line(node.stderr, "resumed", 20)
+            again.send_signal(2)
+            again.wait(timeout=10)
+            self.assertIsNotNone(resumed)
             node.send_signal(2)
             _, nerr = node.communicate(timeout=15)
-            sub.send_signal(2)
+            nerr = "".join(resumed) + nerr
+            for p in (sub, table):
+                p.send_signal(2)
             sout, _ = sub.communicate(timeout=15)
+            table.communicate(timeout=15)
             self.assertEqual(node.returncode, 0, nerr[-2000:])
-            self.assertEqual(nerr.count("write failed"), 1, nerr[-2000:])
             self.assertIn("the analysis goes on", nerr)
             self.assertRegex(nerr, r"NOT recorded after a write failure: \d+ messages, \d+ bytes")
             ups = [json.loads(l) for l in sout.splitlines()]
-            labelled = [u for u in ups if not u["ended"] and u["label"]]
+            labelled = [u for u in ups if not u["ended"] and u["label"] and u["stream_id"] == "05_04"]
             self.assertGreater(len(labelled), 300)  # labels to the end of the clip
-            self.assertLessEqual(os.path.getsize(out), 65536)
+            with open(out, "rb") as f:
+                data = f.read()
+            recs, broken_at = kspec_file.records(data)
+            self.assertIsNone(broken_at)  # whole records only: no torn one where the disk filled
+            self.assertGreater(len(data), 65536)
+            self.assertIn(b"after", recs[-1][2])  # frames of after the space returned
 
     def test_bytes_as_received_and_sigint_under_a_flood(self):
         """The recorder re-serialised what it got (an unknown field a newer sender adds was

@@ -33,7 +33,8 @@ Inputs and outputs:
   --print-endpoints     print the bound endpoints on stdout at start (for scripts using port 0)
   --record FILE.kspec   also record every message taken in, exactly as received, in the format
                         of kinespec record (replayable with kinespec replay): monitor and record
-                        a rehearsal on one port
+                        a rehearsal on one port; a failing write (a full disk) never stops the
+                        analysis: it is retried every 5 s and shown in the status
 
 Access (docs/security.md):
   --udp-key FILE        take only UDP datagrams signed with a key of FILE (kinespec keygen

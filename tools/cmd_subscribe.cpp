@@ -69,6 +69,17 @@ void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::N
       std::printf(", node latency p50 %.0f us p99 %.0f us", st->latency_p50_us(),
                   st->latency_p99_us());
     std::printf("\n");
+    if (st->has_recording()) {  // the node's --record
+      const auto& r = st->recording();
+      std::printf("recording %s: %llu records, %llu bytes%s", r.path().c_str(),
+                  (unsigned long long)r.records(), (unsigned long long)r.bytes(),
+                  r.failing() ? ", FAILING: " : "");
+      if (r.failing()) std::printf("%s", r.error().c_str());
+      if (r.lost_records())
+        std::printf("; not recorded: %llu messages, %llu bytes",
+                    (unsigned long long)r.lost_records(), (unsigned long long)r.lost_bytes());
+      std::printf("\n");
+    }
   }
   if (!tty) std::printf("\n");
   std::fflush(stdout);
