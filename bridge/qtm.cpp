@@ -52,10 +52,22 @@ std::string decode_entities(std::string_view s) {
   return out;
 }
 
-/// The tags of `xml` in order (text, comments, declarations skipped).
-std::vector<Tag> tags_of(std::string_view xml) {
-  std::vector<Tag> tags;
-  std::size_t i = 0;
+/// Reads the tags of an XML text one at a time, in order (text, comments, declarations
+/// skipped): what it holds is one tag, whatever the size of the text.
+class TagReader {
+ public:
+  explicit TagReader(std::string_view xml) : xml_(xml) {}
+  /// The next tag into `t` (reused); false at the end of the text.
+  bool next(Tag& t);
+
+ private:
+  std::string_view xml_;
+  std::size_t i_ = 0;
+};
+
+bool TagReader::next(Tag& t) {
+  const std::string_view xml = xml_;
+  std::size_t& i = i_;
   auto fail = [&](const std::string& what, std::size_t at) {
     throw std::runtime_error("QTM skeleton XML, byte " + std::to_string(at) + ": " + what);
   };
@@ -73,8 +85,9 @@ std::vector<Tag> tags_of(std::string_view xml) {
       i = e + 1;
       continue;
     }
-    Tag t;
     t.offset = start;
+    t.end = t.self_closing = false;
+    t.attributes.clear();
     ++i;
     if (i < xml.size() && xml[i] == '/') {
       t.end = true;
@@ -82,7 +95,7 @@ std::vector<Tag> tags_of(std::string_view xml) {
     }
     const std::size_t name_start = i;
     while (i < xml.size() && !std::strchr(" \t\r\n/>", xml[i])) ++i;
-    t.name = std::string(xml.substr(name_start, i - name_start));
+    t.name.assign(xml.substr(name_start, i - name_start));
     if (t.name.empty()) fail("a tag without a name", start);
     while (true) {
       while (i < xml.size() && std::strchr(" \t\r\n", xml[i])) ++i;
@@ -98,23 +111,23 @@ std::vector<Tag> tags_of(std::string_view xml) {
       }
       const std::size_t a = i;
       while (i < xml.size() && !std::strchr(" \t\r\n=/>", xml[i])) ++i;
-      const std::string attr(xml.substr(a, i - a));
+      const std::string_view attr = xml.substr(a, i - a);
       while (i < xml.size() && std::strchr(" \t\r\n", xml[i])) ++i;
       if (attr.empty() || i >= xml.size() || xml[i] != '=')
-        fail("attribute '" + attr + "' of <" + t.name + "> has no value", a);
+        fail("attribute '" + std::string(attr) + "' of <" + t.name + "> has no value", a);
       ++i;
       while (i < xml.size() && std::strchr(" \t\r\n", xml[i])) ++i;
       if (i >= xml.size() || (xml[i] != '"' && xml[i] != '\''))
-        fail("attribute '" + attr + "' of <" + t.name + "> is not quoted", a);
+        fail("attribute '" + std::string(attr) + "' of <" + t.name + "> is not quoted", a);
       const char q = xml[i++];
       const auto e = xml.find(q, i);
-      if (e == std::string_view::npos) fail("unterminated value of '" + attr + "'", a);
-      t.attributes[attr] = decode_entities(xml.substr(i, e - i));
+      if (e == std::string_view::npos) fail("unterminated value of '" + std::string(attr) + "'", a);
+      t.attributes[std::string(attr)] = decode_entities(xml.substr(i, e - i));
       i = e + 1;
     }
-    tags.push_back(std::move(t));
+    return true;
   }
-  return tags;
+  return false;
 }
 
 std::uint32_t parse_id(const Tag& t, const std::string& attr) {
@@ -184,7 +197,9 @@ std::optional<Packet> PacketReader::next() {
 
 std::vector<SkeletonDef> parse_skeleton_parameters(std::string_view xml) {
   std::vector<SkeletonDef> out;
-  const auto tags = tags_of(xml);
+  TagReader tags(xml);
+  Tag t;
+  std::size_t segments = 0;  // in all skeletons
   bool in_skeleton = false;
   std::vector<std::uint32_t> open_segments;  // enclosing <Segment> ids (nested form)
   std::set<std::uint32_t> ids;
@@ -198,13 +213,17 @@ std::vector<SkeletonDef> parse_skeleton_parameters(std::string_view xml) {
                                  "' has Parent_ID " + std::to_string(*s.parent_id) +
                                  ", which is no segment of it");
   };
-  for (const Tag& t : tags) {
+  while (tags.next(t)) {
     if (t.name == "Skeleton") {
       if (t.end) {
         if (in_skeleton) finish();
         in_skeleton = false;
         continue;
       }
+      if (out.size() >= kMaxDefinedSkeletons)
+        throw std::runtime_error("QTM skeleton XML, byte " + std::to_string(t.offset) +
+                                 ": more than " + std::to_string(kMaxDefinedSkeletons) +
+                                 " skeletons: refused as no capture system's");
       const auto name = t.attributes.find("Name");
       out.push_back(
           {name == t.attributes.end() ? "skeleton" + std::to_string(out.size() + 1) : name->second,
@@ -220,6 +239,15 @@ std::vector<SkeletonDef> parse_skeleton_parameters(std::string_view xml) {
       if (!open_segments.empty()) open_segments.pop_back();
       continue;
     }
+    if (out.back().segments.size() >= kMaxSegmentsPerSkeleton || segments >= kMaxSegments)
+      throw std::runtime_error(
+          "QTM skeleton XML, byte " + std::to_string(t.offset) + ": skeleton '" + out.back().name +
+          "' " +
+          (segments >= kMaxSegments
+               ? "brings the definition past " + std::to_string(kMaxSegments) + " segments"
+               : "has more than " + std::to_string(kMaxSegmentsPerSkeleton) + " segments") +
+          ": refused as no capture system's");
+    ++segments;
     SegmentDef s;
     s.id = parse_id(t, "ID");
     const auto name = t.attributes.find("Name");

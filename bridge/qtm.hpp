@@ -73,11 +73,18 @@ struct SkeletonDef {
   std::vector<SegmentDef> segments;  ///< in the order of the XML
 };
 
+/// Caps on a skeleton definition, checked while it is read: a QTM skeleton has 20-70 segments
+/// (with fingers) and the bridge sends at most 256 skeletons (bridge_loop.hpp).
+inline constexpr std::size_t kMaxDefinedSkeletons = 4096;
+inline constexpr std::size_t kMaxSegmentsPerSkeleton = 1024;
+inline constexpr std::size_t kMaxSegments = 65536;  ///< in all skeletons of one answer
+
 /// The skeletons of a `GetParameters Skeleton` answer: every <Skeleton Name="..."> and its
 /// <Segment Name="..." ID="..." [Parent_ID="..."]> elements (nested or flat; other elements and
-/// attributes are ignored). Throws std::runtime_error naming the element and the byte offset on
-/// XML it cannot read (an unterminated tag, a missing or non-numeric ID, a duplicate segment ID,
-/// a Parent_ID that is no segment of the skeleton).
+/// attributes are ignored). Reads one tag at a time: the memory it takes is that of the result.
+/// Throws std::runtime_error naming the element and the byte offset on XML it cannot read (an
+/// unterminated tag, a missing or non-numeric ID, a duplicate segment ID, a Parent_ID that is
+/// no segment of the skeleton) and on more segments than the caps above.
 [[nodiscard]] std::vector<SkeletonDef> parse_skeleton_parameters(std::string_view xml);
 
 struct DataFrame {

@@ -5,6 +5,7 @@
 // byte with the values NatNet's SampleClient decodes, and the conversion of a system's skeleton
 // into kinespec's axes (checked by rotating vectors with Eigen).
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -37,6 +38,34 @@ void put_str(std::string& s, const std::string& v) {
   s += v;
   s += '\0';
 }
+/// What parse_skeleton_parameters throws on `xml`, or "" if it reads it.
+std::string error_of(const std::string& xml) {
+  try {
+    (void)qtm::parse_skeleton_parameters(xml);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return {};
+}
+/// A skeleton XML of `skeletons` skeletons of `segments` chained segments each, in QTM 1.21's
+/// nested-free form with a position per segment (about 90 bytes a segment).
+std::string skeleton_xml(std::size_t skeletons, std::size_t segments) {
+  std::string x = "<QTM_Parameters_Ver_1.25><Skeletons>";
+  for (std::size_t k = 0; k < skeletons; ++k) {
+    x += "<Skeleton Name=\"S" + std::to_string(k) + "\">";
+    for (std::size_t i = 1; i <= segments; ++i)
+      x += "<Segment Name=\"Seg" + std::to_string(i) + "\" ID=\"" + std::to_string(i) + "\"" +
+           (i > 1 ? " Parent_ID=\"" + std::to_string(i - 1) + "\"" : std::string()) +
+           "><Position X=\"0\" Y=\"0\" Z=\"0\"/></Segment>";
+    x += "</Skeleton>";
+  }
+  return x + "</Skeletons></QTM_Parameters_Ver_1.25>";
+}
+long peak_rss_kb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_maxrss;
+}
 }  // namespace
 
 TEST(QtmXml, FlatAndNestedSegments) {
@@ -55,14 +84,6 @@ TEST(QtmXml, FlatAndNestedSegments) {
   EXPECT_EQ(*flat[1].segments[1].parent_id, 1u);
   EXPECT_EQ(*flat[1].segments[2].parent_id, 2u);
   EXPECT_EQ(*flat[1].segments[3].parent_id, 1u);
-  auto error_of = [](const std::string& xml) {
-    try {
-      (void)qtm::parse_skeleton_parameters(xml);
-    } catch (const std::runtime_error& e) {
-      return std::string(e.what());
-    }
-    return std::string();
-  };
   EXPECT_NE(error_of(R"(<Skeleton><Segment Name="a" ID="1"/><Segment ID="1"/></Skeleton>)")
                 .find("segment ID 1 twice"),
             std::string::npos);
@@ -73,6 +94,28 @@ TEST(QtmXml, FlatAndNestedSegments) {
   EXPECT_NE(error_of(R"(<Skeleton><Segment ID="4" Parent_ID="5"/></Skeleton>)").find("Parent_ID 5"),
             std::string::npos);
   EXPECT_NE(error_of(R"(<Skeleton><Segment ID="4")").find("byte 10"), std::string::npos);
+}
+
+TEST(QtmXml, DefinitionsAreCappedWhileRead) {
+  // Issue 20: a 16 MiB definition (the packet cap) took 411 MB to read (every tag of the text
+  // held at once) and had no cap on skeletons or segments.
+  EXPECT_EQ(error_of(skeleton_xml(256, 60)), "");  // a big room: 256 skeletons with fingers
+  EXPECT_EQ(qtm::parse_skeleton_parameters(skeleton_xml(2, qtm::kMaxSegmentsPerSkeleton))[1]
+                .segments.size(),
+            qtm::kMaxSegmentsPerSkeleton);
+  EXPECT_NE(error_of(skeleton_xml(1, qtm::kMaxSegmentsPerSkeleton + 1))
+                .find("skeleton 'S0' has more than 1024 segments"),
+            std::string::npos);
+  EXPECT_NE(
+      error_of(skeleton_xml(qtm::kMaxDefinedSkeletons + 1, 0)).find("more than 4096 skeletons"),
+      std::string::npos);
+  std::string huge = skeleton_xml(200, 1000);  // 200,000 segments
+  ASSERT_GT(huge.size(), 16'000'000u);
+  const long before_kb = peak_rss_kb();
+  EXPECT_NE(error_of(huge).find("past 65536 segments"), std::string::npos);
+  if (!std::getenv("KINESPEC_SANITIZED")) {  // (the sanitizers' allocator keeps its own memory)
+    EXPECT_LT(peak_rss_kb() - before_kb, 48 * 1024) << "peak RSS grew while reading 16 MB";
+  }
 }
 
 TEST(QtmData, SkeletonsAfterAnUnknownComponentAndTruncations) {
