@@ -56,11 +56,12 @@ class Udp {
       throw std::runtime_error("bridge: cannot bind UDP port " + std::to_string(port) + ": " +
                                std::strerror(errno));
   }
-  void join(const std::string& group) {
+  /// Joins `group` on the interface `local` (network order; INADDR_ANY: the kernel's choice).
+  void join(const std::string& group, std::uint32_t local) {
     ip_mreq m{};
     if (::inet_pton(AF_INET, group.c_str(), &m.imr_multiaddr) != 1)
       throw std::runtime_error("bridge: --multicast " + group + " is not an IPv4 address");
-    m.imr_interface.s_addr = htonl(INADDR_ANY);
+    m.imr_interface.s_addr = local;
     if (::setsockopt(fd_, IPPROTO_IP, IP_ADD_MEMBERSHIP, &m, sizeof m) != 0)
       throw std::runtime_error("bridge: cannot join " + group + ": " + std::strerror(errno));
   }
@@ -133,20 +134,36 @@ std::string version_of(const natnet::ServerInfo& i) {
 /// back on it) and a data socket (the data port, multicast or unicast), bound once.
 class NatNetSystem final : public CaptureSystem {
  public:
-  /// Binds the sockets on the interface that routes to the server where its name resolves now
-  /// (loopback for a server on this machine; a multicast data socket takes every interface, as
-  /// the group's datagrams need), else on every interface. Either way only datagrams from the
-  /// server's address are read.
+  /// Binds the sockets on `cfg.bind`, else on the interface that routes to the server where its
+  /// name resolves now (loopback for a server on this machine), else on every interface; a
+  /// multicast data socket takes the group's port on every address, as the group's datagrams
+  /// need, and joins on that interface. Either way only datagrams from the server's address are
+  /// read.
   explicit NatNetSystem(const NatNetBridgeConfig& cfg)
       : cfg_(cfg), where_(cfg.server + ":" + std::to_string(cfg.command_port)) {
-    std::string why;
-    const auto server = resolve(cfg.server, cfg.command_port, why);
-    const std::uint32_t local = server ? interface_towards(*server) : htonl(INADDR_ANY);
-    command_.bind_port(local, 0, false);
-    data_.bind_port(cfg.multicast.empty() ? local : htonl(INADDR_ANY), cfg.data_port,
-                    !cfg.multicast.empty());
-    if (!cfg.multicast.empty()) data_.join(cfg.multicast);
+    std::uint32_t local = htonl(INADDR_ANY);
+    if (!cfg.bind.empty()) {
+      if (::inet_pton(AF_INET, cfg.bind.c_str(), &local) != 1)
+        throw std::runtime_error("bridge: --bind " + cfg.bind + " is not an IPv4 address");
+    } else {
+      std::string why;
+      if (const auto server = resolve(cfg.server, cfg.command_port, why))
+        local = interface_towards(*server);
+    }
+    try {
+      command_.bind_port(local, 0, false);
+      data_.bind_port(cfg.multicast.empty() ? local : htonl(INADDR_ANY), cfg.data_port,
+                      !cfg.multicast.empty());
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(std::string(e.what()) + " on " + ip_text(local) +
+                               (cfg.bind.empty() ? "" : " (--bind: an address of this machine?)"));
+    }
+    if (!cfg.multicast.empty())
+      data_.join(cfg.multicast, cfg.bind.empty() ? htonl(INADDR_ANY) : local);
+    bound_ = ip_text(local);
   }
+  /// The address the sockets are bound on ("0.0.0.0": every one).
+  [[nodiscard]] const std::string& bound() const noexcept { return bound_; }
   [[nodiscard]] std::string where() const override { return "NatNet server at " + where_; }
 
   std::optional<Definitions> open(const std::atomic<bool>& stop, std::string& why) override {
@@ -307,7 +324,7 @@ class NatNetSystem final : public CaptureSystem {
   }
 
   NatNetBridgeConfig cfg_;
-  std::string where_;
+  std::string where_, bound_;
   Udp command_, data_;
   std::optional<sockaddr_in> server_;
   std::optional<natnet::ServerInfo> info_;
@@ -325,6 +342,7 @@ void run_natnet_bridge(const NatNetBridgeConfig& cfg, stream::Sink& sink,
                        const std::atomic<bool>& stop,
                        const std::function<void(const BridgeCounters&)>& status) {
   NatNetSystem system(cfg);
+  log(LogLevel::info, "bridge: NatNet sockets bound on " + system.bound());
   run_bridge(system, {cfg.id_prefix, cfg.body_height_m, cfg.status_interval_s}, sink, stop, status);
 }
 

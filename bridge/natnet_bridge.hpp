@@ -26,6 +26,9 @@ struct NatNetBridgeConfig {
   std::uint16_t command_port = natnet::kCommandPort;
   std::uint16_t data_port = natnet::kDataPort;
   std::string multicast = natnet::kMulticastGroup;  ///< empty: unicast
+  /// This machine's IPv4 address to bind the sockets on (and join the group on); empty: the
+  /// interface that routes to the server.
+  std::string bind;
   std::string id_prefix;                            ///< stream id = prefix + skeleton name
   double body_height_m = 0;  ///< 0: estimated per skeleton from its first frame
   double rate_hz = 120;      ///< NatNet 3 does not say its frame rate: Motive's camera rate

@@ -34,6 +34,17 @@ PROTO = None
 CLIP = os.path.join(CMU, "modern", "05_04.bvh")  # cgspeed-mb, 120 Hz, 1200 frames
 
 
+def udp_bound(pid):
+    """The local addresses (hex ADDR:PORT of /proc/net/udp) of process pid's UDP sockets."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        link = os.readlink(f"/proc/{pid}/fd/{fd}")
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    with open("/proc/net/udp") as f:
+        return [l.split()[1] for l in f.read().splitlines()[1:] if l.split()[9] in inodes]
+
+
 class Proc:
     """A background process whose stderr is read when it is stopped."""
 
@@ -517,14 +528,7 @@ class NatNetBridge(SameStream, unittest.TestCase):
                    "--data-port", str(data_port), "--unicast", "--rate-hz", repr(self.desc.nominal_rate_hz),
                    "--udp", f"127.0.0.1:{udp}", "--id-prefix", "nn-"])
         self.wait_frames(rec, "nn-05_04", 100, 10)
-        # where the bridge's sockets are bound (/proc/net/udp, by the inodes of its descriptors)
-        inodes = set()
-        for fd in os.listdir(f"/proc/{br.p.pid}/fd"):
-            link = os.readlink(f"/proc/{br.p.pid}/fd/{fd}")
-            if link.startswith("socket:["):
-                inodes.add(link[8:-1])
-        with open("/proc/net/udp") as f:
-            bound = [l.split()[1] for l in f.read().splitlines()[1:] if l.split()[9] in inodes]
+        bound = udp_bound(br.p.pid)
         self.assertTrue(any(b.endswith(f":{data_port:04X}") for b in bound), bound)
         self.assertTrue(all(b.startswith("0100007F:") for b in bound), bound)  # 127.0.0.1
         foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -542,6 +546,29 @@ class NatNetBridge(SameStream, unittest.TestCase):
         self.assertEqual([f.sequence for f in fr["nn-05_04"]], list(range(1200)))
         self.assertIn("not the server", berr)
         self.assertRegex(berr, r"\b20 packets dropped")
+
+    def test_bind_takes_the_frames_on_the_address_given(self):
+        """--bind 127.0.0.2 (loopback has every 127.x address): both sockets are bound there and
+        the server's frames arrive on it; an address this machine does not have is refused at
+        start with a message naming it."""
+        rec = os.path.join(self.tmp.name, "nn_bind.kspec")
+        n, udp, pub = node("--record", rec)
+        sim, cport = natnet_simulator(self.clip)
+        br = self.bridge(cport, udp, "--bind", "127.0.0.2")
+        self.wait_frames(rec, "nn-05_04", 100, 10)
+        bound = udp_bound(br.p.pid)
+        code, _, berr = br.stop()
+        sim.stop(signal.SIGTERM)
+        n.stop()
+        self.assertEqual(code, 0, berr)
+        # the command and data sockets on 127.0.0.2 (the third sends to the node)
+        self.assertEqual(sum(b.startswith("0200007F:") for b in bound), 2, bound)
+        self.assertIn("sockets bound on 127.0.0.2", berr)
+        r = subprocess.run([KINESPEC, "bridge", "natnet", "--server", "127.0.0.1", "--command-port", str(cport),
+                            "--unicast", "--bind", "192.0.2.7", "--udp", f"127.0.0.1:{udp}", "--duration", "1"],
+                           capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 1, r.stderr)
+        self.assertIn("cannot bind UDP port 0: Cannot assign requested address on 192.0.2.7 (--bind", r.stderr)
 
     def test_server_restart_is_a_new_session(self):
         berr = self.restart_server(natnet_simulator, socket.SOCK_DGRAM, "nn-05_04")

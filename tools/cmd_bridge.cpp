@@ -13,7 +13,7 @@ namespace kinespec::tools {
 const std::string kBridgeUsage =
     std::string(
         R"(usage: kinespec bridge qtm --host HOST [--port PORT] (--udp HOST:PORT | --zmq ENDPOINT) [...]
-       kinespec bridge natnet --server HOST [--multicast ADDR | --unicast] [--rate-hz R]
+       kinespec bridge natnet --server HOST [--multicast ADDR | --unicast] [--rate-hz R] [--bind ADDR]
                               (--udp HOST:PORT | --zmq ENDPOINT) [...]
 common: [--udp-key FILE | --curve-server FILE --curve-key FILE] [--id-prefix P]
         [--body-height M] [--duration S] [--quiet]
@@ -45,6 +45,9 @@ in global coordinates.
   --unicast             frames sent to this client (on the data port and the command socket)
   --rate-hz R           Motive's frame rate (default 120; NatNet 3 does not say it: the bridge
                         warns when the frames' timestamps disagree)
+  --bind ADDR           this machine's IPv4 address to take the frames on (and join the group
+                        on); default: the interface that routes to --server. Datagrams from
+                        any address but the server's are dropped and counted either way
 
   --udp HOST:PORT       send UDP datagrams (a node's --udp)
   --zmq ENDPOINT        ZeroMQ PUSH to a node's --zmq-pull
@@ -91,6 +94,7 @@ int cmd_bridge(cli::Args& args) {
     const bool unicast = args.flag("unicast");
     if (group && unicast) throw cli::UsageError("give --multicast or --unicast, not both");
     natnet.multicast = unicast ? "" : group.value_or(natnet.multicast);
+    natnet.bind = args.value_or("bind", "");
     natnet.rate_hz = args.number_or("rate-hz", natnet.rate_hz);
     if (!(natnet.rate_hz > 0 && natnet.rate_hz <= 10000))
       throw cli::UsageError("--rate-hz must be in (0, 10000]");
@@ -113,7 +117,7 @@ int cmd_bridge(cli::Args& args) {
   auto sink = udp ? stream::make_udp_sink(*udp, std::move(keys))
                   : stream::make_zmq_push_sink(ctx, *zmq_push, curve);
   install_stop_handlers();
-  std::thread timer = stop_after(duration);
+  std::jthread timer = stop_after(duration);
   auto status = [&](const bridge::BridgeCounters& c) {
     if (quiet) return;
     std::fprintf(

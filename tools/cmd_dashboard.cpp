@@ -71,7 +71,7 @@ int cmd_dashboard(cli::Args& args) {
   for (const auto& o : cfg.osc) std::printf("osc %s\n", o.c_str());
   std::fflush(stdout);
   std::fprintf(stderr, "kinespec dashboard: following %s\n", cfg.node.c_str());
-  std::thread timer = stop_after(duration);
+  std::jthread timer = stop_after(duration);
   d.run(stop_requested());
   if (timer.joinable()) timer.join();
   const auto& c = d.counters();

@@ -128,7 +128,7 @@ int cmd_node(cli::Args& args) {
               "node: listening on" + where + ", publishing on " + node.pub_endpoint() + ", model " +
                   model_path +
                   (cfg.record_path.empty() ? "" : ", recording to " + cfg.record_path));
-  std::thread timer = stop_after(duration);
+  std::jthread timer = stop_after(duration);
   node.run(stop_requested());
   if (timer.joinable()) timer.join();
   const auto& c = node.counters();

@@ -25,14 +25,17 @@ inline void install_stop_handlers() {
 }
 
 /// --duration S: a thread that sets stop_requested() after `duration_s` seconds (none if < 0).
-/// Join it after the work stopped (it ends at once when the stop came from elsewhere).
-[[nodiscard]] inline std::thread stop_after(double duration_s) {
+/// Join it after the work stopped (it ends at once when the stop came from elsewhere); a
+/// command that throws instead leaves it through its destructor, which stops it and joins
+/// (a std::thread still joinable there would end the process).
+[[nodiscard]] inline std::jthread stop_after(double duration_s) {
   if (duration_s < 0) return {};
-  return std::thread([duration_s] {
+  return std::jthread([duration_s](std::stop_token unwound) {
     const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration_s);
-    while (!stop_requested().load() && std::chrono::steady_clock::now() < end)
+    while (!unwound.stop_requested() && !stop_requested().load() &&
+           std::chrono::steady_clock::now() < end)
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    stop_requested() = true;
+    if (!unwound.stop_requested()) stop_requested() = true;
   });
 }
 
