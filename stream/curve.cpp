@@ -1,5 +1,6 @@
 #include "curve.hpp"
 
+#include <cstring>
 #include <fstream>
 #include <set>
 #include <stdexcept>
@@ -93,7 +94,7 @@ void make_curve_client(zmq::socket_t& s, const CurveClient& c) {
 }
 
 ZapAllowList::ZapAllowList(zmq::context_t& ctx, std::vector<AllowedKey> allowed)
-    : allowed_(std::move(allowed)) {
+    : ctx_(ctx), allowed_(std::move(allowed)) {
   for (auto& k : allowed_) {
     std::uint8_t raw[32];
     (void)zmq_z85_decode(raw, k.public_key.c_str());
@@ -112,11 +113,49 @@ ZapAllowList::~ZapAllowList() {
   thread_.join();
 }
 
+void ZapAllowList::watch(zmq::socket_t& sock, const std::string& name) {
+  std::lock_guard lock(watch_mutex_);
+  static std::atomic<int> n{0};
+  Watched w{"inproc://kinespec-curve-monitor-" + std::to_string(++n), name};
+  if (zmq_socket_monitor(sock.handle(), w.monitor_endpoint.c_str(),
+                         ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL) != 0)
+    throw std::runtime_error("cannot watch " + name + "'s handshakes: " + zmq_strerror(errno));
+  to_watch_.push_back(std::move(w));
+}
+
 void ZapAllowList::serve(zmq::socket_t& rep) {
-  std::set<std::string> logged;  // clients (address and key) whose refusal was logged
+  std::set<std::string> logged;         // clients (address and key) whose refusal was logged
+  std::vector<zmq::socket_t> monitors;  // after the REP in `items`, in the order of `names`
+  std::vector<std::string> names;
+  std::vector<zmq::pollitem_t> items{{rep.handle(), 0, ZMQ_POLLIN, 0}};
   while (!stop_.load()) {
-    zmq::pollitem_t it{rep.handle(), 0, ZMQ_POLLIN, 0};
-    if (zmq::poll(&it, 1, std::chrono::milliseconds(100)) <= 0) continue;
+    {
+      std::lock_guard lock(watch_mutex_);
+      for (auto& w : to_watch_) {
+        monitors.emplace_back(ctx_, zmq::socket_type::pair).connect(w.monitor_endpoint);
+        names.push_back(std::move(w.name));
+        items.push_back({monitors.back().handle(), 0, ZMQ_POLLIN, 0});
+      }
+      to_watch_.clear();
+    }
+    if (zmq::poll(items, std::chrono::milliseconds(100)) <= 0) continue;
+    for (std::size_t m = 0; m < monitors.size(); ++m) {
+      if (!(items[m + 1].revents & ZMQ_POLLIN)) continue;
+      // a monitor event: u16 event, u32 value; then the endpoint
+      std::vector<zmq::message_t> ev;
+      if (!zmq::recv_multipart(monitors[m], std::back_inserter(ev), zmq::recv_flags::dontwait) ||
+          ev[0].size() != 6)
+        continue;
+      std::uint32_t value = 0;
+      std::memcpy(&value, static_cast<const char*>(ev[0].data()) + 2, 4);
+      if (value != ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH) continue;
+      ++refused_;
+      if (logged.size() < 1000 && logged.insert(names[m]).second)
+        log(LogLevel::warn, "refused a ZeroMQ client on " + names[m] +
+                                ": it does not use CURVE (further refusals on it are only "
+                                "counted; libzmq does not say the client's address)");
+    }
+    if (!(items[0].revents & ZMQ_POLLIN)) continue;
     std::vector<zmq::message_t> req;
     if (!zmq::recv_multipart(rep, std::back_inserter(req), zmq::recv_flags::dontwait)) continue;
     // RFC 27: version, request id, domain, address, identity, mechanism, credentials...

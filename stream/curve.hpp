@@ -12,6 +12,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -63,11 +64,24 @@ class ZapAllowList {
   ZapAllowList(const ZapAllowList&) = delete;
   ZapAllowList& operator=(const ZapAllowList&) = delete;
   [[nodiscard]] std::uint64_t accepted() const noexcept { return accepted_.load(); }
+  /// Clients refused: by key (ZAP), and handshakes refused on watched sockets because the
+  /// client does not use CURVE.
   [[nodiscard]] std::uint64_t refused() const noexcept { return refused_.load(); }
+  /// Counts and logs (once per socket) the clients of the CURVE server `sock` that do not use
+  /// CURVE: libzmq refuses them in the greeting, before it asks ZAP, so the handler never
+  /// hears of them; a socket monitor does. `name` names the socket in the log. Call from the
+  /// thread that owns `sock`, after it is made a CURVE server.
+  void watch(zmq::socket_t& sock, const std::string& name);
 
  private:
+  struct Watched {
+    std::string monitor_endpoint, name;
+  };
   void serve(zmq::socket_t& rep);
+  zmq::context_t& ctx_;
   std::vector<AllowedKey> allowed_;  // public keys as 32 raw bytes in .public_key
+  std::mutex watch_mutex_;
+  std::vector<Watched> to_watch_;  // handed to the handler's thread, which connects to them
   std::atomic<bool> stop_{false};
   std::atomic<std::uint64_t> accepted_{0}, refused_{0};
   std::thread thread_;

@@ -77,6 +77,7 @@ Node::Node(NodeConfig config, Model model)
   pub_->set(zmq::sockopt::linger, 500);
   if (zap_) make_curve_server(*pub_, curve);
   pub_endpoint_ = bind_socket(*pub_, config_.pub);
+  if (zap_) zap_->watch(*pub_, "the PUB " + pub_endpoint_);
   if (!zap_)
     open_to_all(pub_endpoint_, "has no --curve-key: anyone who reaches it reads every performer");
   if (!config_.record_path.empty())
@@ -92,6 +93,7 @@ Node::Node(NodeConfig config, Model model)
     s->set(zmq::sockopt::linger, 0);
     if (zap_) make_curve_server(*s, curve);
     pull_endpoints_.push_back(bind_socket(*s, ep));
+    if (zap_) zap_->watch(*s, "the PULL " + pull_endpoints_.back());
     if (!zap_)
       open_to_all(pull_endpoints_.back(),
                   "has no --curve-key: anyone who reaches it can send frames");

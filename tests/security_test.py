@@ -6,6 +6,7 @@ usage: /usr/bin/python3 tests/security_test.py KINESPEC PYTHON_PROTO_DIR
 """
 import hashlib
 import os
+import re
 import socket
 import struct
 import subprocess
@@ -358,7 +359,12 @@ class Curve(unittest.TestCase):
         self.assertIn("102 frames in", err)
         self.assertIn("not on the allow-list", err)
         self.assertIn(z85_file(self.key("stranger.pub")).decode(), err)
-        self.assertRegex(err, r"[2-9] ZeroMQ clients refused")
+        # the stranger's subscriber and sender by key (ZAP), the plain subscriber's handshakes
+        # (every reconnection) by a monitor: libzmq refuses it before asking ZAP
+        self.assertIn(f"refused a ZeroMQ client on the PUB {pub}: it does not use CURVE", err)
+        self.assertEqual(err.count("does not use CURVE"), 1)  # logged once, counted always
+        refused = int(re.search(r"(\d+) ZeroMQ clients refused", err).group(1))
+        self.assertGreaterEqual(refused, 3)
 
     def test_setup_errors_and_the_open_port_warning(self):
         r = run("node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0", "--curve-key", self.key("node.key"),
