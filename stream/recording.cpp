@@ -1,12 +1,12 @@
 #include "recording.hpp"
 
 #include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
-#include <fstream>
-#include <sstream>
 #include <stdexcept>
 
 #include "crc32c.hpp"
@@ -48,20 +48,24 @@ std::string check_record(std::string_view d, std::size_t pos, std::uint32_t& len
   return {};
 }
 
-void parse_v2(std::string_view d, Recording& rec) {
+/// Version 2: every whole record to `whole(payload offset, payload length, entry)`, every
+/// damaged range into `scan.damaged`.
+template <class Whole>
+void scan_v2(std::string_view d, RecordingScan& scan, Whole&& whole) {
   std::size_t pos = sizeof kRecordingMagic;
+  wire::RecordEntry e;
   while (pos < d.size()) {
     std::uint32_t len = 0;
-    wire::RecordEntry e;
     std::string what = check_record(d, pos, len, e);
     if (what.empty()) {
-      rec.entries.push_back(std::move(e));
+      whole(pos + kRecordHeaderBytes, len, e);
+      ++scan.records_read;
       pos += kRecordHeaderBytes + len;
-      rec.record_bytes += kRecordHeaderBytes + len;
+      scan.record_bytes += kRecordHeaderBytes + len;
       continue;
     }
     // Resynchronise: the next place where a marker starts a whole record.
-    DamagedRange r{pos, d.size(), rec.entries.size(), std::move(what)};
+    DamagedRange r{pos, d.size(), scan.records_read, std::move(what)};
     for (std::size_t at = d.find(marker(), pos + 1); at != std::string_view::npos;
          at = d.find(marker(), at + 1)) {
       if (check_record(d, at, len, e).empty()) {
@@ -70,31 +74,98 @@ void parse_v2(std::string_view d, Recording& rec) {
       }
     }
     pos = r.end;
-    rec.damaged.push_back(std::move(r));
+    scan.damaged.push_back(std::move(r));
   }
 }
 
-void parse_v1(std::string_view d, Recording& rec) {
+template <class Whole>
+void scan_v1(std::string_view d, RecordingScan& scan, Whole&& whole) {
   std::size_t pos = sizeof kRecordingMagicV1;
+  wire::RecordEntry e;
   while (pos < d.size()) {
     const std::size_t start = pos;
     std::uint64_t len = 0;
     auto fail = [&](std::string what) {
-      rec.damaged.push_back({start, d.size(), rec.entries.size(),
-                             std::move(what) + " (version 1 has no record markers: nothing "
-                                               "after it can be found)"});
+      scan.damaged.push_back({start, d.size(), scan.records_read,
+                              std::move(what) + " (version 1 has no record markers: nothing "
+                                                "after it can be found)"});
     };
     if (!read_varint(d, pos, len)) return fail("torn length prefix");
     if (len > d.size() - pos)
       return fail("torn record (" + std::to_string(len) + " bytes announced, " +
                   std::to_string(d.size() - pos) + " left)");
-    wire::RecordEntry e;
     if (!e.ParseFromArray(d.data() + pos, static_cast<int>(len))) return fail("does not parse");
-    rec.entries.push_back(std::move(e));
-    rec.record_bytes += pos + len - start;
+    whole(pos, std::uint32_t(len), e);
+    ++scan.records_read;
+    scan.record_bytes += pos + len - start;
     pos += len;
   }
 }
+
+/// The version of the header of `d`, scanning its records with `whole` (throws on a header
+/// that is no recording's).
+template <class Whole>
+void scan(std::string_view d, const std::string& name, RecordingScan& out, Whole&& whole) {
+  out.file_bytes = d.size();
+  if (d.size() >= 8 && d.substr(0, 8) == std::string_view(kRecordingMagic, 8)) {
+    out.version = 2;
+    scan_v2(d, out, whole);
+  } else if (d.size() >= 8 && d.substr(0, 8) == std::string_view(kRecordingMagicV1, 8)) {
+    out.version = 1;
+    scan_v1(d, out, whole);
+  } else if (d.size() >= 8 && d.substr(0, 7) == "KSPECRC") {
+    throw std::runtime_error(name + ": kinespec recording of unknown version '" +
+                             std::string(1, d[7]) + "' (this build reads 1 and 2)");
+  } else {
+    throw std::runtime_error(name + ": not a kinespec recording (no KSPECRC header)");
+  }
+}
+
+/// A file mapped read-only (RAII); its pages are given back as a scan passes them.
+class MappedFile {
+ public:
+  explicit MappedFile(const std::string& path) {
+    fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd_ < 0) throw std::runtime_error(path + ": cannot open: " + std::strerror(errno));
+    struct stat st {};
+    if (::fstat(fd_, &st) != 0 || !S_ISREG(st.st_mode)) {
+      ::close(fd_);
+      throw std::runtime_error(path + ": not a regular file");
+    }
+    size_ = std::size_t(st.st_size);
+    if (size_ > 0) {
+      void* p = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd_, 0);
+      if (p == MAP_FAILED) {
+        ::close(fd_);
+        throw std::runtime_error(path + ": cannot map: " + std::strerror(errno));
+      }
+      data_ = static_cast<const char*>(p);
+      (void)::madvise(const_cast<char*>(data_), size_, MADV_SEQUENTIAL);
+    }
+  }
+  ~MappedFile() {
+    if (data_) ::munmap(const_cast<char*>(data_), size_);
+    if (fd_ >= 0) ::close(fd_);
+  }
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  [[nodiscard]] std::string_view bytes() const noexcept { return {data_ ? data_ : "", size_}; }
+  /// The pages wholly before `offset` leave this process's memory (they stay in the page
+  /// cache and come back if read again).
+  void release_before(std::size_t offset) {
+    static const std::size_t page = std::size_t(::sysconf(_SC_PAGESIZE));
+    const std::size_t end = offset / page * page;
+    if (end > released_) {
+      (void)::madvise(const_cast<char*>(data_) + released_, end - released_, MADV_DONTNEED);
+      released_ = end;
+    }
+  }
+
+ private:
+  int fd_ = -1;
+  const char* data_ = nullptr;
+  std::size_t size_ = 0, released_ = 0;
+};
 
 }  // namespace
 
@@ -175,7 +246,7 @@ void RecordingWriter::sync() {
   if (fd_ >= 0) ::fsync(fd_);
 }
 
-std::vector<std::string> Recording::problems(const std::string& name) const {
+std::vector<std::string> RecordingScan::problems(const std::string& name) const {
   std::vector<std::string> out;
   std::uint64_t skipped = 0;
   for (const auto& r : damaged) {
@@ -188,35 +259,59 @@ std::vector<std::string> Recording::problems(const std::string& name) const {
   }
   if (!damaged.empty())
     out.push_back(name + ": " + std::to_string(damaged.size()) + " damaged range(s), " +
-                  std::to_string(skipped) + " bytes skipped; " + std::to_string(entries.size()) +
+                  std::to_string(skipped) + " bytes skipped; " + std::to_string(records_read) +
                   " whole records read");
   return out;
 }
 
 Recording parse_recording(std::string_view d, const std::string& name) {
   Recording rec;
-  rec.file_bytes = d.size();
-  if (d.size() >= 8 && d.substr(0, 8) == std::string_view(kRecordingMagic, 8)) {
-    rec.version = 2;
-    parse_v2(d, rec);
-  } else if (d.size() >= 8 && d.substr(0, 8) == std::string_view(kRecordingMagicV1, 8)) {
-    rec.version = 1;
-    parse_v1(d, rec);
-  } else if (d.size() >= 8 && d.substr(0, 7) == "KSPECRC") {
-    throw std::runtime_error(name + ": kinespec recording of unknown version '" +
-                             std::string(1, d[7]) + "' (this build reads 1 and 2)");
-  } else {
-    throw std::runtime_error(name + ": not a kinespec recording (no KSPECRC header)");
-  }
+  scan(d, name, rec, [&](std::size_t, std::uint32_t, wire::RecordEntry& e) {
+    rec.entries.push_back(std::move(e));
+  });
   return rec;
 }
 
 Recording read_recording(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(path + ": cannot open");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return parse_recording(ss.str(), path);
+  const MappedFile f(path);
+  return parse_recording(f.bytes(), path);
+}
+
+RecordingIndex index_recording(const std::string& path) {
+  MappedFile f(path);
+  RecordingIndex index;
+  scan(f.bytes(), path, index, [&](std::size_t at, std::uint32_t len, wire::RecordEntry& e) {
+    index.records.push_back({at, len, e.receive_time_ns(), e.envelope().has_frame()});
+    if (at > (std::size_t(8) << 20)) f.release_before(at - (std::size_t(8) << 20));
+  });
+  return index;
+}
+
+RecordReader::RecordReader(const std::string& path) : path_(path) {
+  fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd_ < 0) throw std::runtime_error(path + ": cannot open: " + std::strerror(errno));
+}
+
+RecordReader::~RecordReader() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void RecordReader::read(const RecordPlace& r, wire::RecordEntry& out) {
+  buf_.resize(r.bytes);
+  std::size_t done = 0;
+  while (done < r.bytes) {
+    const ssize_t n = ::pread(fd_, buf_.data() + done, r.bytes - done, off_t(r.offset + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0)
+      throw std::runtime_error(path_ + ": byte " + std::to_string(r.offset) +
+                               ": cannot read the record again (" +
+                               (n < 0 ? std::strerror(errno) : "the file shrank") + ")");
+    done += std::size_t(n);
+  }
+  if (!out.ParseFromArray(buf_.data(), int(buf_.size())))
+    throw std::runtime_error(path_ + ": byte " + std::to_string(r.offset) +
+                             ": the record changed since it was read (the file is being "
+                             "written?)");
 }
 
 }  // namespace kinespec::stream

@@ -79,10 +79,11 @@ struct DamagedRange {
   std::string what;                ///< why the record at `begin` was refused
 };
 
-struct Recording {
+/// What reading a recording found besides its records.
+struct RecordingScan {
   int version = 0;
   std::uint64_t file_bytes = 0;
-  std::vector<wire::RecordEntry> entries;
+  std::size_t records_read = 0;  ///< whole records
   /// Every damaged range, in file order (empty for an intact file). In version 1 only the last
   /// can be damaged: the reader cannot find records after it.
   std::vector<DamagedRange> damaged;
@@ -93,6 +94,24 @@ struct Recording {
   [[nodiscard]] std::vector<std::string> problems(const std::string& name) const;
 };
 
+/// A recording's records, in memory.
+struct Recording : RecordingScan {
+  std::vector<wire::RecordEntry> entries;
+};
+
+/// Where a whole record lies in its file, and what a replay schedules it by.
+struct RecordPlace {
+  std::uint64_t offset = 0;  ///< of the RecordEntry (after a version 2 record's header)
+  std::uint32_t bytes = 0;   ///< the RecordEntry's length
+  std::uint64_t receive_time_ns = 0;
+  bool frame = false;  ///< the envelope holds a frame (else a description)
+};
+
+/// A recording's records by place (32 bytes a record, whatever the file's size).
+struct RecordingIndex : RecordingScan {
+  std::vector<RecordPlace> records;
+};
+
 /// Parses a recording held in memory; `name` (the file's path) only names it in errors. Throws
 /// std::runtime_error if the header is not a kinespec recording of a known version; damage after
 /// the header is reported in `damaged`, never thrown.
@@ -100,5 +119,27 @@ struct Recording {
 
 /// Reads and parses a whole file. Throws std::runtime_error if it cannot be opened.
 [[nodiscard]] Recording read_recording(const std::string& path);
+
+/// Reads a file once and says where its whole records are, holding no more of the file than a
+/// few MiB at a time (a replay of a recording of hours needs its index, not its bytes).
+/// Throws as read_recording does.
+[[nodiscard]] RecordingIndex index_recording(const std::string& path);
+
+/// Reads the records an index names from their file, one at a time. Not thread-safe.
+class RecordReader {
+ public:
+  explicit RecordReader(const std::string& path);  ///< throws naming the file
+  ~RecordReader();
+  RecordReader(const RecordReader&) = delete;
+  RecordReader& operator=(const RecordReader&) = delete;
+  /// The record at `r` into `out`. Throws std::runtime_error naming the file and the byte when
+  /// it cannot be read or no longer parses (the file changed since it was indexed).
+  void read(const RecordPlace& r, wire::RecordEntry& out);
+
+ private:
+  int fd_ = -1;
+  std::string path_;
+  std::string buf_;
+};
 
 }  // namespace kinespec::stream

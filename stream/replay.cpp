@@ -102,53 +102,50 @@ class ClipTrack final : public Track {
 
 class RecordingTrack final : public Track {
  public:
-  RecordingTrack(const std::string& path, Recording rec, bool loop)
-      : path_(path), rec_(std::move(rec)), loop_(loop) {
-    if (!rec_.entries.empty()) {
-      t0_ = rec_.entries.front().receive_time_ns();
-      for (const auto& e : rec_.entries) {
-        t0_ = std::min<std::uint64_t>(t0_, e.receive_time_ns());
-        if (e.envelope().has_frame()) ++frames_;
-      }
+  RecordingTrack(const std::string& path, RecordingIndex index, bool loop)
+      : path_(path), index_(std::move(index)), reader_(path), loop_(loop) {
+    const auto& rs = index_.records;
+    if (!rs.empty()) {
+      t0_ = rs.front().receive_time_ns;
       std::uint64_t t1 = t0_;
-      for (const auto& e : rec_.entries) t1 = std::max<std::uint64_t>(t1, e.receive_time_ns());
+      for (const auto& r : rs) {
+        t0_ = std::min(t0_, r.receive_time_ns);
+        t1 = std::max(t1, r.receive_time_ns);
+        if (r.frame) ++frames_;
+      }
       // A recording spans hours, not years: a receive time a week from the others is damage,
       // and its offset would overflow the schedule (start + offset in int64 nanoseconds).
       constexpr std::uint64_t kMaxSpan = 7ull * 24 * 3600 * 1'000'000'000ull;
       if (t1 - t0_ > kMaxSpan) {
-        for (std::size_t k = 0; k < rec_.entries.size(); ++k)
-          if (rec_.entries[k].receive_time_ns() - t0_ > kMaxSpan)
+        for (std::size_t k = 0; k < rs.size(); ++k)
+          if (rs[k].receive_time_ns - t0_ > kMaxSpan)
             throw std::runtime_error(
                 path + ": record " + std::to_string(k + 1) + " was received " +
-                std::to_string((rec_.entries[k].receive_time_ns() - t0_) / 1'000'000'000ull) +
+                std::to_string((rs[k].receive_time_ns - t0_) / 1'000'000'000ull) +
                 " s after the first: more than a week apart, a damaged "
                 "receive time");
       }
       // one pass lasts until the last record plus one mean record interval
-      span_ =
-          t1 - t0_ + (rec_.entries.size() > 1 ? (t1 - t0_) / (rec_.entries.size() - 1) : 1'000'000);
+      span_ = t1 - t0_ + (rs.size() > 1 ? (t1 - t0_) / (rs.size() - 1) : 1'000'000);
     }
   }
   std::optional<std::uint64_t> next_offset_ns() const override {
-    if (rec_.entries.empty() || (!loop_ && pass_ > 0)) return std::nullopt;
-    return pass_ * span_ + (rec_.entries[i_].receive_time_ns() - t0_);
+    if (index_.records.empty() || (!loop_ && pass_ > 0)) return std::nullopt;
+    return pass_ * span_ + (index_.records[i_].receive_time_ns - t0_);
   }
   bool next(std::string& out, std::uint64_t) override {
-    const auto& e = rec_.entries[i_];
-    bool frame = e.envelope().has_frame();
-    if (pass_ == 0) {
-      e.envelope().SerializeToString(&out);
-    } else {
-      env_ = e.envelope();
-      if (env_.has_frame())
-        env_.mutable_frame()->set_session(env_.frame().session() + std::uint32_t(pass_));
-      if (env_.has_description())
-        env_.mutable_description()->set_session(env_.description().session() +
-                                                std::uint32_t(pass_));
-      env_.SerializeToString(&out);
+    reader_.read(index_.records[i_], entry_);
+    wire::Envelope& env = *entry_.mutable_envelope();
+    const bool frame = env.has_frame();
+    if (pass_ > 0) {  // a pass after the first: a restarted sender (see make_recording_track)
+      if (env.has_frame())
+        env.mutable_frame()->set_session(env.frame().session() + std::uint32_t(pass_));
+      if (env.has_description())
+        env.mutable_description()->set_session(env.description().session() + std::uint32_t(pass_));
     }
+    env.SerializeToString(&out);
     if (frame) ++sent_;
-    if (++i_ == rec_.entries.size()) {
+    if (++i_ == index_.records.size()) {
       i_ = 0;
       ++pass_;
     }
@@ -161,12 +158,13 @@ class RecordingTrack final : public Track {
 
  private:
   std::string path_;
-  Recording rec_;
+  RecordingIndex index_;
+  RecordReader reader_;
   bool loop_;
   std::uint64_t t0_ = 0, span_ = 0, frames_ = 0, sent_ = 0;
   std::size_t i_ = 0;
   std::uint64_t pass_ = 0;
-  wire::Envelope env_;
+  wire::RecordEntry entry_;  // reused
 };
 
 }  // namespace
@@ -178,8 +176,9 @@ std::unique_ptr<Track> make_clip_track(const mocap::LoadedClip& clip, const std:
   return std::make_unique<ClipTrack>(clip, id, loop);
 }
 
-std::unique_ptr<Track> make_recording_track(const std::string& path, Recording rec, bool loop) {
-  return std::make_unique<RecordingTrack>(path, std::move(rec), loop);
+std::unique_ptr<Track> make_recording_track(const std::string& path, RecordingIndex index,
+                                            bool loop) {
+  return std::make_unique<RecordingTrack>(path, std::move(index), loop);
 }
 
 ReplayStats run_replay(std::vector<std::unique_ptr<Track>>& tracks, Sink& sink, double speed,

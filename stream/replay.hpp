@@ -44,9 +44,11 @@ class Track {
 /// A recording: every record sent at its receive time minus the first record's, payloads as
 /// recorded (so sequence numbers and capture times are those recorded). With `loop`, each pass
 /// after the first adds the pass number to every session id, so a node sees a restarted sender
-/// rather than a flood of old sequence numbers.
-[[nodiscard]] std::unique_ptr<Track> make_recording_track(const std::string& path, Recording rec,
-                                                          bool loop);
+/// rather than a flood of old sequence numbers. The records are read from the file as they are
+/// sent (what the track holds is `index`: a recording of hours replays in a few MB); next()
+/// throws std::runtime_error naming the file if a record can no longer be read.
+[[nodiscard]] std::unique_ptr<Track> make_recording_track(const std::string& path,
+                                                          RecordingIndex index, bool loop);
 
 struct ReplayStats {
   std::uint64_t sent = 0;

@@ -101,6 +101,23 @@ def read(path):
     return out, None
 
 
+def varint(n):
+    """n as a base-128 varint."""
+    out = bytearray()
+    while True:
+        out.append((n & 0x7F) | (0x80 if n > 0x7F else 0))
+        n >>= 7
+        if not n:
+            return bytes(out)
+
+
+def record_v2(receive_time_ns, envelope):
+    """One version-2 record holding `envelope` (bytes) received at receive_time_ns."""
+    payload = b"\x08" + varint(receive_time_ns) + b"\x12" + varint(len(envelope)) + envelope
+    length = struct.pack("<I", len(payload))
+    return MARKER + length + struct.pack("<I", crc32c(length + payload)) + payload
+
+
 def write_v1(path, entries):
     """Writes entries as a version-1 recording (the format before checksums)."""
     with open(path, "wb") as fh:

@@ -907,7 +907,7 @@ TEST(Replay, ARecordYearsFromTheOthersIsRefused) {
     w.flush();
   }
   try {
-    (void)ks::make_recording_track(path, ks::read_recording(path), false);
+    (void)ks::make_recording_track(path, ks::index_recording(path), false);
     ADD_FAILURE() << "no error";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("record 3 was received"), std::string::npos) << e.what();

@@ -199,6 +199,42 @@ class HostileSenders(unittest.TestCase):
         self.assertEqual(len(out.splitlines()), 20)
 
 
+class BigRecordings(unittest.TestCase):
+    def test_replay_streams_a_recording_instead_of_loading_it(self):
+        """replay read a whole recording into memory before sending it (92 MiB -> 350 MB); now
+        it keeps an index and reads each record as it sends it: a 96 MiB recording replays in
+        under 40 MB (peak RSS of the process, from the kernel)."""
+        if os.environ.get("KINESPEC_SANITIZED"):
+            self.skipTest("the sanitizers' runtime has its own memory")
+        # 6200 frames of 16 KiB (an unknown field pads each: replay sends it as recorded), all
+        # received at once (one checksum to compute here; replay --speed 0 sends them at once
+        # anyway)
+        frame = bytes([0x0A, 3]) + b"big" + bytes([0x18, 5]) + b"\x9a\x06" + kspec_file.varint(16384) + b"x" * 16384
+        envelope = b"\x12" + kspec_file.varint(len(frame)) + frame
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "big.kspec")
+            record = kspec_file.record_v2(10**18, envelope)
+            with open(path, "wb") as f:  # a record at a time: this process stays small, and
+                f.write(kspec_file.MAGIC_V2)  # so does the child forked from it, until exec
+                for _ in range(6200):
+                    f.write(record)
+            self.assertGreater(os.path.getsize(path), 96 << 20)
+            sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # never read: the kernel drops
+            sink.bind(("127.0.0.1", 0))
+            p = subprocess.Popen([KINESPEC, "replay", path, "--udp", f"127.0.0.1:{sink.getsockname()[1]}",
+                                  "--speed", "0", "--quiet"], stderr=subprocess.PIPE, text=True)
+            _, status, usage = os.wait4(p.pid, 0)
+            err = p.stderr.read()
+            p.stderr.close()
+            p.returncode = os.waitstatus_to_exitcode(status)
+            sink.close()
+            self.assertEqual(p.returncode, 0, err)
+            print(f"replay of {os.path.getsize(path) >> 20} MiB: peak RSS {usage.ru_maxrss // 1024} MB",
+                  file=sys.stderr)
+            # (ru_maxrss counts the child's life from the fork: the test process is ~15 MB)
+            self.assertLess(usage.ru_maxrss, 40 * 1024)
+
+
 class Recorder(unittest.TestCase):
     def test_a_full_disk_stops_the_recording_not_the_analysis(self):
         """The node records to a file that cannot grow past 64 KiB (ulimit -f: writes fail with

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <random>
 #include <string>
 
@@ -137,6 +138,40 @@ TEST(Recording, DamageIsSkippedAndReportedByRange) {
       << p[0];
   EXPECT_NE(p[4].find("4 damaged range(s)"), std::string::npos) << p[4];
   EXPECT_NE(p[4].find("197 whole records"), std::string::npos) << p[4];
+}
+
+// What replay reads (an index of the file, then each record from the file as it is sent) is
+// what the whole file in memory holds: the same records, the same damaged ranges and reports.
+TEST(Recording, TheIndexReadsWhatTheWholeFileHolds) {
+  std::vector<std::size_t> s;
+  std::string d = recording(300, s);
+  d[s[10] + 20] ^= 0x10;
+  d.insert(s[120], std::string(700, '\x5a'));
+  d.resize(d.size() - 5);
+  const std::string path = ::testing::TempDir() + "index.kspec";
+  { std::ofstream(path, std::ios::binary) << d; }
+  const auto whole = ks::parse_recording(d, path);
+  const auto index = ks::index_recording(path);
+  EXPECT_EQ(index.version, 2);
+  EXPECT_EQ(index.problems(path), whole.problems(path));
+  EXPECT_EQ(index.record_bytes, whole.record_bytes);
+  ASSERT_EQ(index.records.size(), whole.entries.size());
+  ks::RecordReader reader(path);
+  wire::RecordEntry e;
+  for (std::size_t k = 0; k < index.records.size(); ++k) {
+    reader.read(index.records[k], e);
+    ASSERT_EQ(e.SerializeAsString(), whole.entries[k].SerializeAsString()) << k;
+    EXPECT_EQ(index.records[k].receive_time_ns, e.receive_time_ns());
+    EXPECT_EQ(index.records[k].frame, e.envelope().has_frame());
+  }
+  // the file changed under the reader: a clear error naming it and the byte
+  std::ofstream(path, std::ios::binary) << d.substr(0, 100);
+  try {
+    reader.read(index.records.back(), e);
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& err) {
+    EXPECT_NE(std::string(err.what()).find(path + ": byte "), std::string::npos) << err.what();
+  }
 }
 
 // Version 1 (a varint length per record, no checksum) is still read; damage ends the file there.

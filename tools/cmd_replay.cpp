@@ -19,8 +19,10 @@ Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf besid
 performer; a .kspec recording (from kinespec record) replays every stream in it. All files run
 concurrently at their own rates on an absolute schedule (start + n / rate, no drift); clips get
 sequence numbers from 0 and capture time = send time, and their description is sent at the start
-and every second. Recordings are sent as recorded (same payloads, same relative timing); a damaged record is
-skipped with a warning naming its byte range, and everything else is sent (format 1 and 2).
+and every second. Recordings are sent as recorded (same payloads, same relative timing), each
+record read from the file as it is sent (a recording of hours replays in a few MB); a damaged
+record is skipped with a warning naming its byte range, and everything else is sent (format 1
+and 2).
 A clip's frame rate is FILE@RATE's, else --rate-hz, else the one a MANIFEST.tsv beside its
 category folder lists for it (../shared/cmu: the cgspeed salsa BVH files say 120 Hz and are 60 Hz;
 AMC files have no rate), else the file's (AMC: 120 Hz).
@@ -65,10 +67,10 @@ int cmd_replay(cli::Args& args) {
   std::size_t clip_n = 0;
   for (const auto& f : files) {
     if (std::filesystem::path(f).extension() == ".kspec") {
-      auto rec = stream::read_recording(f);
-      for (const auto& p : rec.problems(f))
+      auto index = stream::index_recording(f);
+      for (const auto& p : index.problems(f))
         std::fprintf(stderr, "kinespec replay: warning: %s\n", p.c_str());
-      tracks.push_back(stream::make_recording_track(f, std::move(rec), loop));
+      tracks.push_back(stream::make_recording_track(f, std::move(index), loop));
     } else {
       const ClipArg ca = parse_clip_arg(f);
       const auto lc = mocap::load_clip(ca.path, clip_rate_hz(ca, co.rate_hz), co.profile_file);
