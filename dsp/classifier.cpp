@@ -36,6 +36,8 @@ void EmbeddingClassifier::validate(std::size_t full_dims) const {
   if ((scale.array() <= 0).any()) bad("scale must be > 0");
   if ((spreads.array() < 0).any()) bad("spread must be >= 0");
   if (!(within_var > 0) || !std::isfinite(within_var)) bad("within_var must be > 0");
+  if (!(held_out_radius >= 0) || !std::isfinite(held_out_radius))
+    bad("held_out_radius must be >= 0");
 }
 
 double EmbeddingClassifier::pooled_spread() const noexcept {
@@ -81,6 +83,85 @@ void EmbeddingClassifier::posterior(std::span<const double> d, std::span<double>
   for (double& x : p) x /= sum;
 }
 
+namespace {
+
+/// Category centroids (the mean of the clips' means) and the projection learnt from the rows
+/// `rows` of the standardised z.
+struct Fit {
+  Eigen::MatrixXd projection, centroids;  // centroids in the projected space
+  Eigen::VectorXd clips;                  // per category
+  std::map<int, std::pair<Eigen::VectorXd, std::size_t>> groups;  // sum of z, rows
+};
+
+Fit fit(const Eigen::MatrixXd& z, std::span<const int> labels, std::span<const int> groups,
+        std::span<const Eigen::Index> rows, Eigen::Index c, const ClassifierSpec& spec) {
+  const Eigen::Index k = z.cols();
+  Fit f;
+  std::map<int, int> label_of;
+  Eigen::MatrixXd class_sum = Eigen::MatrixXd::Zero(c, k);
+  Eigen::VectorXd class_n = Eigen::VectorXd::Zero(c);
+  for (const Eigen::Index r : rows) {
+    const int g = groups[std::size_t(r)], l = labels[std::size_t(r)];
+    auto [it, fresh] = f.groups.try_emplace(g, Eigen::VectorXd::Zero(k), 0);
+    it->second.first += z.row(r).transpose();
+    ++it->second.second;
+    label_of[g] = l;
+    class_sum.row(l) += z.row(r);
+    class_n[l] += 1;
+  }
+  Eigen::MatrixXd cen = Eigen::MatrixXd::Zero(c, k);
+  f.clips = Eigen::VectorXd::Zero(c);
+  for (const auto& [g, sum] : f.groups) {
+    cen.row(label_of[g]) += (sum.first / double(sum.second)).transpose();
+    f.clips[label_of[g]] += 1;
+  }
+  for (Eigen::Index i = 0; i < c; ++i)
+    if (f.clips[i] > 0) cen.row(i) /= f.clips[i];
+  if (spec.lda) {
+    // S_w = sum_r (z_r - c_l)(z_r - c_l)^T = Z^T Z - sum_l (S_l c_l^T + c_l S_l^T - n_l c_l c_l^T),
+    // S_l the sum of category l's rows: no n x k residual matrix.
+    Eigen::MatrixXd sw = Eigen::MatrixXd::Zero(k, k);
+    if (Eigen::Index(rows.size()) == z.rows()) {
+      sw.selfadjointView<Eigen::Lower>().rankUpdate(z.transpose());
+    } else {
+      Eigen::MatrixXd zr(Eigen::Index(rows.size()), k);
+      for (std::size_t i = 0; i < rows.size(); ++i) zr.row(Eigen::Index(i)) = z.row(rows[i]);
+      sw.selfadjointView<Eigen::Lower>().rankUpdate(zr.transpose());
+    }
+    sw = sw.selfadjointView<Eigen::Lower>();
+    Eigen::Index present = 0;
+    for (Eigen::Index i = 0; i < c; ++i) {
+      if (f.clips[i] == 0) continue;
+      ++present;
+      const Eigen::VectorXd s = class_sum.row(i).transpose(), ci = cen.row(i).transpose();
+      sw -= s * ci.transpose() + ci * s.transpose() - class_n[i] * ci * ci.transpose();
+    }
+    sw /= double(rows.size());
+    const double mu = sw.trace() / double(k);
+    sw = (1 - spec.shrinkage) * sw + spec.shrinkage * mu * Eigen::MatrixXd::Identity(k, k);
+    // S_b: the present categories' centroids about their mean, each weighted alike
+    Eigen::MatrixXd cp(present, k);
+    for (Eigen::Index i = 0, row = 0; i < c; ++i)
+      if (f.clips[i] > 0) cp.row(row++) = cen.row(i);
+    const Eigen::MatrixXd cc = cp.rowwise() - cp.colwise().mean();
+    const Eigen::MatrixXd sb = (cc.transpose() * cc) / double(present);
+    Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> es(sb, sw);
+    if (es.info() != Eigen::Success) bad("LDA eigen decomposition failed (singular scatter?)");
+    const Eigen::Index p = std::min<Eigen::Index>(c - 1, k);
+    // eigenvalues ascending: the leading ones are the last columns
+    f.projection = es.eigenvectors().rightCols(p).rowwise().reverse();
+  } else {
+    f.projection = Eigen::MatrixXd::Identity(k, k);
+  }
+  f.centroids = cen * f.projection;
+  return f;
+}
+
+/// Folds of whole clips for calibrating the held-out radius: each category's clips in turn.
+constexpr int kCalibrationFolds = 5;
+
+}  // namespace
+
 EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<const int> labels,
                                                std::span<const int> groups,
                                                const std::vector<std::string>& names,
@@ -92,6 +173,7 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
   if (c < 2) bad("at least 2 categories are needed");
   if (spec.indices.empty()) bad("no embedding dimensions");
   if (!(spec.shrinkage >= 0 && spec.shrinkage <= 1)) bad("shrinkage must be in [0, 1]");
+  if (!(spec.false_unknown >= 0 && spec.false_unknown < 1)) bad("false_unknown must be in [0, 1)");
   const auto k = Eigen::Index(spec.indices.size());
   if (z.cols() != k) bad("x needs one column per index");
   if (!z.allFinite()) bad("non-finite training value");
@@ -108,56 +190,14 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
     if (!(m.scale[j] > 1e-12)) m.scale[j] = 1.0;  // a constant dimension carries nothing
   z.array().rowwise() /= m.scale.transpose().array();
 
-  // Category centroids in the standardised space: the mean of the clips' means.
-  std::map<int, std::pair<Eigen::VectorXd, std::size_t>> per_group;
-  std::map<int, int> label_of;
-  Eigen::MatrixXd class_sum = Eigen::MatrixXd::Zero(c, k);
-  Eigen::VectorXd class_n = Eigen::VectorXd::Zero(c);
-  for (Eigen::Index r = 0; r < n; ++r) {
-    const int g = groups[std::size_t(r)], l = labels[std::size_t(r)];
-    auto [it, fresh] = per_group.try_emplace(g, Eigen::VectorXd::Zero(k), 0);
-    it->second.first += z.row(r).transpose();
-    ++it->second.second;
-    label_of[g] = l;
-    class_sum.row(l) += z.row(r);
-    class_n[l] += 1;
-  }
-  Eigen::MatrixXd cen = Eigen::MatrixXd::Zero(c, k);
-  Eigen::VectorXd clips = Eigen::VectorXd::Zero(c);
-  for (const auto& [g, sum] : per_group) {
-    cen.row(label_of[g]) += (sum.first / double(sum.second)).transpose();
-    clips[label_of[g]] += 1;
-  }
-  for (Eigen::Index i = 0; i < c; ++i) {
-    if (clips[i] == 0) bad("category '" + names[std::size_t(i)] + "' has no training window");
-    cen.row(i) /= clips[i];
-  }
-
-  if (spec.lda) {
-    // S_w = sum_r (z_r - c_l)(z_r - c_l)^T = Z^T Z - sum_l (S_l c_l^T + c_l S_l^T - n_l c_l c_l^T),
-    // S_l the sum of category l's rows: no n x k residual matrix.
-    Eigen::MatrixXd sw = Eigen::MatrixXd::Zero(k, k);
-    sw.selfadjointView<Eigen::Lower>().rankUpdate(z.transpose());
-    sw = sw.selfadjointView<Eigen::Lower>();
-    for (Eigen::Index i = 0; i < c; ++i) {
-      const Eigen::VectorXd s = class_sum.row(i).transpose(), ci = cen.row(i).transpose();
-      sw -= s * ci.transpose() + ci * s.transpose() - class_n[i] * ci * ci.transpose();
-    }
-    sw /= double(n);
-    const double mu = sw.trace() / double(k);
-    sw = (1 - spec.shrinkage) * sw + spec.shrinkage * mu * Eigen::MatrixXd::Identity(k, k);
-    const Eigen::MatrixXd cc = cen.rowwise() - cen.colwise().mean();
-    const Eigen::MatrixXd sb = (cc.transpose() * cc) / double(c);
-    Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> es(sb, sw);
-    if (es.info() != Eigen::Success) bad("LDA eigen decomposition failed (singular scatter?)");
-    const Eigen::Index p = std::min<Eigen::Index>(c - 1, k);
-    // eigenvalues ascending: the leading ones are the last columns
-    m.projection = es.eigenvectors().rightCols(p).rowwise().reverse();
-  } else {
-    m.projection = Eigen::MatrixXd::Identity(k, k);
-  }
+  std::vector<Eigen::Index> all(static_cast<std::size_t>(n));
+  for (Eigen::Index r = 0; r < n; ++r) all[std::size_t(r)] = r;
+  const Fit f = fit(z, labels, groups, all, c, spec);
+  for (Eigen::Index i = 0; i < c; ++i)
+    if (f.clips[i] == 0) bad("category '" + names[std::size_t(i)] + "' has no training window");
+  m.projection = f.projection;
   const Eigen::MatrixXd y = z * m.projection;
-  m.centroids = cen * m.projection;
+  m.centroids = f.centroids;
   m.spreads = Eigen::VectorXd::Zero(c);
   m.counts.assign(std::size_t(c), 0);
   double ss = 0;
@@ -171,6 +211,36 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
   for (Eigen::Index i = 0; i < c; ++i)
     m.spreads[i] = std::sqrt(m.spreads[i] / double(m.counts[std::size_t(i)]));
   m.within_var = std::max(ss / double(n) / double(y.cols()), 1e-12);
+
+  if (spec.false_unknown > 0) {
+    // Folds of whole clips: each category's clips dealt to the folds in turn. A model learnt
+    // without a fold (projection and centroids) measures how far its clips' windows lie from
+    // their category: how far a take the model has not seen falls.
+    std::map<int, int> fold_of, dealt;  // clip -> fold; category -> clips dealt
+    for (Eigen::Index r = 0; r < n; ++r)
+      if (const int g = groups[std::size_t(r)]; !fold_of.count(g))
+        fold_of[g] = dealt[labels[std::size_t(r)]]++ % kCalibrationFolds;
+    std::vector<double> held_out;
+    for (int fold = 0; fold < kCalibrationFolds; ++fold) {
+      std::vector<Eigen::Index> in, out;
+      for (Eigen::Index r = 0; r < n; ++r)
+        (fold_of[groups[std::size_t(r)]] == fold ? out : in).push_back(r);
+      if (out.empty()) continue;
+      const Fit without = fit(z, labels, groups, in, c, spec);
+      for (const Eigen::Index r : out) {
+        const int l = labels[std::size_t(r)];
+        if (without.clips[l] == 0) continue;  // the category's only clip
+        // (each fold's projection is scaled as the final one, w^T S w = 1: distances compare)
+        held_out.push_back((z.row(r) * without.projection - without.centroids.row(l)).norm());
+      }
+    }
+    if (!held_out.empty()) {
+      const auto q = std::size_t(std::ceil((1 - spec.false_unknown) * double(held_out.size()))) - 1;
+      std::nth_element(held_out.begin(), held_out.begin() + std::ptrdiff_t(q), held_out.end());
+      m.held_out_radius = held_out[q];
+      m.held_out_windows = held_out.size();
+    }
+  }
   int max_index = 0;
   for (int i : spec.indices) max_index = std::max(max_index, i);
   m.validate(std::size_t(max_index) + 1);

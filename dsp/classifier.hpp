@@ -12,11 +12,12 @@
 ///
 /// Training (train()): a category's centroid is the mean of its groups' (clips') mean points,
 /// so each clip counts once however long; its spread is the RMS distance of all its windows to
-/// the centroid. Shrinkage LDA: S_w the pooled within-category covariance of the windows about
-/// their centroids, shrunk towards a multiple of the identity,
-/// S = (1 - a) S_w + a (trace(S_w) / d) I; S_b the covariance of the centroids about their mean
-/// (categories weighted equally); W the C - 1 leading generalised eigenvectors of
-/// S_b w = lambda S w, normalised to w^T S w = 1.
+/// the centroid; the held-out radius a quantile of the distances of each clip's windows to the
+/// centroid of its category's other clips. Shrinkage LDA: S_w the pooled within-category covariance
+/// of the windows about their centroids, shrunk towards a multiple of the identity, S = (1 - a) S_w
+/// + a (trace(S_w) / d) I; S_b the covariance of the centroids about their mean (categories
+/// weighted equally); W the C - 1 leading generalised eigenvectors of S_b w = lambda S w,
+/// normalised to w^T S w = 1.
 
 #include <Eigen/Core>
 #include <span>
@@ -29,6 +30,8 @@ struct ClassifierSpec {
   std::vector<int> indices;  ///< dimensions of the full embedding used (non-empty)
   bool lda = true;           ///< project with shrinkage LDA before the nearest centroid
   double shrinkage = 0.1;    ///< a in [0, 1]
+  /// > 0: calibrate held_out_radius for this rate of held-out windows beyond it, in (0, 1)
+  double false_unknown = 0;
 };
 
 /// A trained classifier: a copyable value, classify() is const and thread-safe.
@@ -41,6 +44,13 @@ struct EmbeddingClassifier {
   Eigen::VectorXd spreads;          ///< per category, RMS distance of its training windows
   std::vector<std::size_t> counts;  ///< training windows per category
   double within_var = 1.0;          ///< posterior temperature (see file comment), > 0
+  /// The distance that `1 - false_unknown` of the windows of clips held out of their own
+  /// category lie within (each clip's windows against the centroid of the category's other
+  /// clips, in the trained projection): how far a new take of a known category falls, where
+  /// the spreads say how far the training windows fall. 0: not calibrated (no category has two
+  /// clips, or not asked).
+  double held_out_radius = 0;
+  std::size_t held_out_windows = 0;  ///< the windows it was calibrated on
 
   /// Throws std::invalid_argument on sizes that do not fit together, non-finite values,
   /// scale <= 0, within_var <= 0 or an index outside [0, full_dims).

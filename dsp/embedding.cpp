@@ -8,7 +8,7 @@ namespace kinespec::dsp {
 
 namespace {
 constexpr std::array<std::string_view, kEmbeddingParts> kNames = {
-    "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs"};
+    "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel"};
 }
 
 void segment_directions(std::span<const double> coords, std::span<double> out) noexcept {
@@ -32,7 +32,7 @@ EmbeddingPart parse_embedding_part(std::string_view s) {
     if (s == kNames[i]) return EmbeddingPart(i);
   throw std::invalid_argument("embedding part '" + std::string(s) +
                               "' is not one of features, posture_mean, posture_std, joint_speed, "
-                              "segment_dirs");
+                              "segment_dirs, travel");
 }
 
 std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list) {
@@ -87,6 +87,10 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
     std::copy(mean.begin() + std::ptrdiff_t(kSegmentSampleOffset),
               mean.begin() + std::ptrdiff_t(kSegmentSampleOffset + 3 * kSegments),
               out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::segment_dirs).offset));
+  if (mask[EmbeddingPart::travel])
+    std::copy(mean.begin() + std::ptrdiff_t(kTravelSampleOffset),
+              mean.begin() + std::ptrdiff_t(kTravelSampleOffset + kTravelDims),
+              out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::travel).offset));
 }
 
 std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts) {

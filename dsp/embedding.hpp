@@ -15,6 +15,11 @@
 ///                            direction in the pelvis frame (kSegments: upper arms, forearms,
 ///                            thighs, shanks, feet, trunk, head, shoulder girdle): how the body
 ///                            is held, whatever the skeleton's proportions and joint placement
+///   [153, 156) travel        the mean over the posture window of the pelvis's velocity in the
+///                            pelvis frame (body heights per second; x left, y up, z forward
+///                            of the frame): where the body goes relative to where it faces
+///                            (forward, back, sideways, on the spot), which no joint
+///                            coordinate in the pelvis frame sees
 /// The posture window is the speed window's latest whole eighths (dsp::WindowStats with 8
 /// blocks): 7/8 to all of it.
 ///
@@ -31,7 +36,7 @@
 
 namespace kinespec::dsp {
 
-enum class EmbeddingPart { features, posture_mean, posture_std, joint_speed, segment_dirs };
+enum class EmbeddingPart { features, posture_mean, posture_std, joint_speed, segment_dirs, travel };
 
 /// A body segment from major joint `from` to `to` (dsp::kMajorJointNames indices; -1 = the
 /// pelvis, the frame's origin).
@@ -40,22 +45,31 @@ struct Segment {
 };
 inline constexpr std::size_t kSegments = 13;
 inline constexpr std::array<Segment, kSegments> kSegmentJoints = {{
-    {0, 2}, {1, 3},    // upper arms: shoulder -> elbow
-    {2, 4}, {3, 5},    // forearms: elbow -> wrist
-    {-1, 8}, {-1, 9},  // thighs: pelvis -> knee (the hips are not among the major joints)
-    {8, 10}, {9, 11},  // shanks: knee -> ankle
-    {10, 12}, {11, 13},  // feet: ankle -> toes
-    {-1, 14},          // trunk: pelvis -> neck
-    {14, 15},          // head: neck -> head
-    {0, 1},            // shoulder girdle: left -> right shoulder
+    {0, 2},
+    {1, 3},  // upper arms: shoulder -> elbow
+    {2, 4},
+    {3, 5},  // forearms: elbow -> wrist
+    {-1, 8},
+    {-1, 9},  // thighs: pelvis -> knee (the hips are not among the major joints)
+    {8, 10},
+    {9, 11},  // shanks: knee -> ankle
+    {10, 12},
+    {11, 13},  // feet: ankle -> toes
+    {-1, 14},  // trunk: pelvis -> neck
+    {14, 15},  // head: neck -> head
+    {0, 1},    // shoulder girdle: left -> right shoulder
 }};
 
-inline constexpr std::size_t kEmbeddingParts = 5;
-inline constexpr std::size_t kEmbeddingDims = 2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments;
-/// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds and 39 segment
-/// direction components in its WindowStats.
-inline constexpr std::size_t kPostureSampleDims = kFeatureChannels + kMajorJoints + 3 * kSegments;
+inline constexpr std::size_t kEmbeddingParts = 6;
+inline constexpr std::size_t kTravelDims = 3;
+inline constexpr std::size_t kEmbeddingDims =
+    2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments + kTravelDims;
+/// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds, 39 segment direction
+/// components and the 3 components of the pelvis's velocity in its WindowStats.
+inline constexpr std::size_t kPostureSampleDims =
+    kFeatureChannels + kMajorJoints + 3 * kSegments + kTravelDims;
 inline constexpr std::size_t kSegmentSampleOffset = kFeatureChannels + kMajorJoints;
+inline constexpr std::size_t kTravelSampleOffset = kSegmentSampleOffset + 3 * kSegments;
 
 /// Writes the 13 segments' unit directions (3 x kSegments values; a segment of zero length gives
 /// zeros) of the 48 pelvis-frame coordinates `coords` into `out`. Never allocates.
@@ -76,12 +90,15 @@ struct PartRange {
       return {2 + 2 * kFeatureChannels, kMajorJoints};
     case EmbeddingPart::segment_dirs:
       return {2 + 2 * kFeatureChannels + kMajorJoints, 3 * kSegments};
+    case EmbeddingPart::travel:
+      return {2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments, kTravelDims};
   }
   return {0, 0};
 }
 
 [[nodiscard]] std::string_view to_string(EmbeddingPart p) noexcept;
-/// "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs". Throws std::invalid_argument
+/// "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel". Throws
+/// std::invalid_argument
 /// naming the value and the choices.
 [[nodiscard]] EmbeddingPart parse_embedding_part(std::string_view s);
 /// A comma-separated list of parts, e.g. "features,posture_mean". Throws std::invalid_argument
@@ -90,14 +107,15 @@ struct PartRange {
 [[nodiscard]] std::string to_string(const std::vector<EmbeddingPart>& parts);
 /// Which parts of the embedding are computed (the others are left as they are).
 struct PartMask {
-  std::array<bool, kEmbeddingParts> on{true, true, true, true, true};
+  std::array<bool, kEmbeddingParts> on{true, true, true, true, true, true};
   [[nodiscard]] static PartMask of(const std::vector<EmbeddingPart>& parts) noexcept;
   [[nodiscard]] bool operator[](EmbeddingPart p) const noexcept { return on[std::size_t(p)]; }
 };
 
 /// Writes the embedding of a window (file comment) from its features and the mean and variance
 /// of its per-frame posture samples (kPostureSampleDims values: the 48 coordinates, the 16
-/// squared joint speeds, the 39 segment direction components), for the parts in `mask`. Never allocates.
+/// squared joint speeds, the 39 segment direction components, the pelvis velocity), for the
+/// parts in `mask`. Never allocates.
 void window_embedding(double q1, double qc, std::span<const double> mean,
                       std::span<const double> variance, const PartMask& mask,
                       std::span<double> out) noexcept;

@@ -84,6 +84,9 @@ Model Model::load(const std::string& path) {
     m.still_speed = j.at("still_speed").get<double>();
     m.still_spread = j.at("still_spread").get<double>();
     m.min_spread = j.at("min_spread").get<double>();
+    m.false_unknown = j.value("false_unknown", 0.0);  // (models before it: the spread rule)
+    if (!(m.false_unknown >= 0 && m.false_unknown < 1))
+      throw std::runtime_error("false_unknown must be in [0, 1)");
     if (!(m.unknown_factor > 0) || !(m.still_speed >= 0) || !(m.min_spread >= 0) ||
         !(m.still_spread >= 0))
       throw std::runtime_error(
@@ -110,6 +113,8 @@ Model Model::load(const std::string& path) {
     k.spreads = vector_from(c.at("spreads"));
     k.counts = c.at("counts").get<std::vector<std::size_t>>();
     k.within_var = c.at("within_var").get<double>();
+    k.held_out_radius = c.value("held_out_radius", 0.0);
+    k.held_out_windows = c.value("held_out_windows", std::size_t(0));
     k.validate(dsp::kEmbeddingDims);
     if (j.contains("feature_centroids")) {
       m.feature_centroids = j.at("feature_centroids").get<std::vector<std::array<double, 2>>>();
@@ -145,6 +150,7 @@ void Model::save(const std::string& path) const {
       {"still_speed", still_speed},
       {"still_spread", still_spread},
       {"min_spread", min_spread},
+      {"false_unknown", false_unknown},
       {"smoothing",
        {{"time_constant_s", smoothing.time_constant_s},
         {"lead", smoothing.lead},
@@ -156,6 +162,8 @@ void Model::save(const std::string& path) const {
         {"counts", k.counts},
         {"spreads", to_std(k.spreads)},
         {"within_var", k.within_var},
+        {"held_out_radius", k.held_out_radius},
+        {"held_out_windows", k.held_out_windows},
         {"mean", to_std(k.mean)},
         {"scale", to_std(k.scale)},
         {"projection", matrix_json(k.projection)},
@@ -203,10 +211,13 @@ Labeller::Labeller(const Model& model, double update_interval_s)
   scratch_.z.resize(Eigen::Index(model.classifier.indices.size()));
   scratch_.y.resize(Eigen::Index(model.classifier.dims()));
   result_.distances = distances_;
+  const auto& k = model.classifier;
   for (std::size_t c = 0; c < model.categories(); ++c)
-    unknown_radius_.push_back(model.unknown_factor *
-                              std::max({model.classifier.spreads[Eigen::Index(c)],
-                                        model.classifier.pooled_spread(), model.min_spread}));
+    unknown_radius_.push_back(
+        model.false_unknown > 0 && k.held_out_radius > 0
+            ? std::max(k.held_out_radius, model.min_spread)
+            : model.unknown_factor *
+                  std::max({k.spreads[Eigen::Index(c)], k.pooled_spread(), model.min_spread}));
 }
 
 const WindowLabel& Labeller::label(const PipelineOutput& out, double min_fill) noexcept {

@@ -11,11 +11,14 @@
 ///               the joint coordinates over the window) is below still_spread (body heights; marker
 ///               jitter keeps the speed of a standing body well above zero), or the spectrum is
 ///               zero (q1 = -inf): nobody moves, whatever the nearest centroid;
-///   - "unknown" the nearest centroid is farther than unknown_factor x that category's spread
+///   - "unknown" the nearest centroid is farther than the held-out radius (with false_unknown:
+///               the distance within which 1 - false_unknown of the windows of training clips
+///               fall from the centroid of their category's other clips), or else farther than
+///               unknown_factor x that category's spread
 ///               (RMS distance of its training windows), the spread taken as at least the
 ///               pooled spread of all categories (a tight category such as run would otherwise
-///               call most new takes unknown) and at least min_spread: unlike anything the model
-///               saw;
+///               call most new takes unknown); either at least min_spread: unlike anything the
+///               model saw;
 ///   - else the nearest category's name.
 /// The published label is the raw label smoothed over time (dsp/label_smoother.hpp) over the
 /// classes categories..., still, unknown; "" resets it.
@@ -43,6 +46,10 @@ struct ModelOptions {
   bool lda = true;         ///< shrinkage LDA before the nearest centroid
   double shrinkage = 0.1;  ///< [0, 1]
   double unknown_factor = 3.0;
+  /// > 0: 'unknown' beyond the classifier's held-out radius, calibrated at training for this
+  /// rate of held-out windows of known categories called unknown (where no category has two
+  /// clips, the spread rule); 0: beyond unknown_factor x the spread
+  double false_unknown = 0;
   double still_speed = 0.05;    ///< body heights per second
   double still_spread = 0.002;  ///< body heights
   double min_spread = 0.05;

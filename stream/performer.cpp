@@ -58,8 +58,9 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
       window_(s.window_frames(rate_hz)),
       // the segment directions only where the model reads them: the default path keeps 64
       // sums per frame, not 103
-      posture_(parts[dsp::EmbeddingPart::segment_dirs] ? dsp::kPostureSampleDims
-                                                       : dsp::kSegmentSampleOffset,
+      posture_(parts[dsp::EmbeddingPart::segment_dirs] || parts[dsp::EmbeddingPart::travel]
+                   ? dsp::kPostureSampleDims
+                   : dsp::kSegmentSampleOffset,
                window_) {
   s.validate();
   if (!(body_height > 0))
@@ -103,6 +104,9 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
     if (parts_[dsp::EmbeddingPart::segment_dirs])
       dsp::segment_directions(filtered_, std::span<double>(sample_).subspan(
                                              dsp::kSegmentSampleOffset, 3 * dsp::kSegments));
+    if (parts_[dsp::EmbeddingPart::travel])
+      std::copy(travel_.begin(), travel_.end(),
+                sample_.begin() + std::ptrdiff_t(dsp::kTravelSampleOffset));
     posture_.push(sample_);
     const double v = std::sqrt(s) / dt_s_;
     if (count_ == window_)
@@ -131,6 +135,15 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
           ? Eigen::Quaterniond(quat[0], quat[1], quat[2], quat[3]).normalized().toRotationMatrix()
           : dsp::pelvis_frame_from_points(point(pj.left_hip), point(pj.right_hip), point(pj.spine));
   dsp::to_pelvis_frame(world, pj.major, r, origin, height_, raw_);
+  if (parts_[dsp::EmbeddingPart::travel]) {
+    // the pelvis's velocity since the last frame in this frame's pelvis axes, body heights per
+    // second; frames bridged over a gap share the gap's displacement
+    const Eigen::Vector3d v = have_prev_ ? Eigen::Vector3d(r.transpose() * (origin - prev_origin_) /
+                                                           (height_ * dt_s_ * double(missing + 1)))
+                                         : Eigen::Vector3d::Zero();
+    for (std::size_t a = 0; a < dsp::kTravelDims; ++a) travel_[a] = v[Eigen::Index(a)];
+    prev_origin_ = origin;
+  }
 
   if (missing > 0 && have_prev_) {
     for (unsigned k = 1; k <= missing; ++k) {

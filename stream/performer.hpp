@@ -140,6 +140,8 @@ class PerformerPipeline {
   std::size_t head_ = 0, count_ = 0;
   double speed_sum_ = 0;
   bool have_prev_ = false;
+  Eigen::Vector3d prev_origin_ = Eigen::Vector3d::Zero();  // the pelvis, last frame (world)
+  std::array<double, dsp::kTravelDims> travel_{};          // its velocity in the pelvis frame
   unsigned since_update_ = 0;
   std::uint64_t bridged_ = 0;
 };

@@ -66,6 +66,7 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const TrainO
   if (names.size() < 2) throw std::runtime_error("fewer than 2 categories have a training window");
   const auto indices = dsp::embedding_indices(o.parts);
   Eigen::MatrixXd x(Eigen::Index(rows), Eigen::Index(indices.size()));
+
   std::vector<int> labels, groups;
   labels.reserve(rows);
   groups.reserve(rows);
@@ -102,7 +103,7 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const TrainO
   }
   for (const auto& s : sum) m.feature_centroids.push_back({s[0] / s[2], s[1] / s[2]});
   m.classifier = dsp::EmbeddingClassifier::train(std::move(x), labels, groups, names,
-                                                 {indices, o.lda, o.shrinkage});
+                                                 {indices, o.lda, o.shrinkage, o.false_unknown});
   return m;
 }
 

@@ -54,6 +54,9 @@ add_test(NAME labels COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/labe
          $<TARGET_FILE:kinespec> ${CMAKE_SOURCE_DIR}/models/cmu_default.json)
 # (under ASan on the 2-core VM it takes 270-400 s; in Release about 25)
 set_tests_properties(labels PROPERTIES TIMEOUT 900)
+# teaching from a few examples: bandai-1's ten contents from 2 styles, scored on the others
+add_test(NAME few_shot COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/few_shot_test.py $<TARGET_FILE:kinespec>)
+set_tests_properties(few_shot PROPERTIES TIMEOUT 600)
 add_test(NAME operations COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/operations_test.py $<TARGET_FILE:kinespec>)
 set_tests_properties(operations PROPERTIES TIMEOUT 180)
 add_test(NAME dashboard COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_test.py $<TARGET_FILE:kinespec>

@@ -3,6 +3,7 @@
 // smoothing on synthetic label streams.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -83,7 +84,10 @@ TEST(Embedding, PartsParseAndIndex) {
   EXPECT_EQ(kd::to_string(parts), "posture_std,features");
   EXPECT_EQ(kd::part_range(kd::EmbeddingPart::joint_speed).offset + 16,
             kd::part_range(kd::EmbeddingPart::segment_dirs).offset);
-  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::segment_dirs).offset + 39, kd::kEmbeddingDims);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::segment_dirs).offset + 39,
+            kd::part_range(kd::EmbeddingPart::travel).offset);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::travel).offset + 3, kd::kEmbeddingDims);
+  EXPECT_EQ(kd::parse_embedding_parts("travel,features")[0], kd::EmbeddingPart::travel);
   EXPECT_THROW((void)kd::parse_embedding_parts("features,features"), std::invalid_argument);
   EXPECT_THROW((void)kd::parse_embedding_parts("posture"), std::invalid_argument);
   EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);
@@ -182,6 +186,61 @@ TEST(EmbeddingClassifier, CentroidIsMeanOfClipMeans) {
   const double c0 = m.centroids(0, 0) * m.scale[0] + m.mean[0];
   EXPECT_NEAR(c0, 5.0, 1e-12);
   EXPECT_EQ(m.counts[0], 10u);
+}
+
+// The held-out radius, worked by hand on one dimension without LDA (standardised space: the
+// training mean and RMS are taken out first). Category a: clips at 0, 2, 4, 6, 8, 10 (two
+// windows each, at c - 0.5 and c + 0.5); category b: one clip. a's six clips are dealt to the 5
+// folds in turn (the clip at 10 shares fold 0 with the one at 0); each held-out window is
+// measured against the mean of the clip means of a outside its fold. b has one clip: none of
+// its windows is measured. Calibrating leaves the model itself as it was.
+TEST(EmbeddingClassifier, HeldOutRadiusWorkedByHand) {
+  Eigen::MatrixXd x(14, 1);
+  std::vector<int> labels, groups;
+  for (int g = 0; g < 6; ++g)
+    for (double d : {-0.5, 0.5}) {
+      x(Eigen::Index(labels.size()), 0) = 2.0 * g + d;
+      labels.push_back(0);
+      groups.push_back(g);
+    }
+  x(12, 0) = 40, x(13, 0) = 41;
+  labels.insert(labels.end(), {1, 1});
+  groups.insert(groups.end(), {6, 6});
+  kd::ClassifierSpec spec{{0}, false, 0, 0.2};
+  const auto m = kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, spec);
+  const double scale = m.scale[0];
+  // by hand, in data units: fold 0 holds clips 0 and 10 (training mean of clips 2..8 = 5),
+  // fold f = 1..4 holds clip 2f (mean of the other five clip centres)
+  std::vector<double> d;
+  for (double w : {-0.5, 0.5, 9.5, 10.5}) d.push_back(std::abs(w - 5.0));
+  for (int f = 1; f <= 4; ++f) {
+    const double others = (30.0 - 2.0 * f) / 5.0;
+    for (double w : {2.0 * f - 0.5, 2.0 * f + 0.5}) d.push_back(std::abs(w - others));
+  }
+  ASSERT_EQ(d.size(), 12u);
+  std::sort(d.begin(), d.end());
+  // the smallest distance that 1 - 0.2 of the 12 lie within: the ceil(9.6) = 10th
+  EXPECT_NEAR(m.held_out_radius * scale, d[9], 1e-9);
+  EXPECT_EQ(m.held_out_windows, 12u);
+  spec.false_unknown = 0;
+  const auto plain = kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, spec);
+  EXPECT_EQ(plain.held_out_radius, 0.0);
+  EXPECT_EQ(plain.centroids, m.centroids);
+  EXPECT_EQ(plain.spreads, m.spreads);
+  // LDA too: calibrating changes nothing of the model but the radius
+  Eigen::MatrixXd x2(14, 2);
+  x2.col(0) = x.col(0);
+  for (Eigen::Index r = 0; r < 14; ++r) x2(r, 1) = std::sin(double(r));
+  const auto l0 =
+      kd::EmbeddingClassifier::train(x2, labels, groups, {"a", "b"}, {{0, 1}, true, 0.1, 0});
+  const auto l1 =
+      kd::EmbeddingClassifier::train(x2, labels, groups, {"a", "b"}, {{0, 1}, true, 0.1, 0.05});
+  EXPECT_EQ(l0.projection, l1.projection);
+  EXPECT_EQ(l0.centroids, l1.centroids);
+  EXPECT_GT(l1.held_out_radius, 0.0);
+  spec.false_unknown = 1.0;
+  EXPECT_THROW((void)kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, spec),
+               std::invalid_argument);
 }
 
 // A clean switch: one-hot evidence for class 0 for 5 s, then class 1. The smoothed label

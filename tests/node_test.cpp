@@ -867,11 +867,26 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
       for (std::size_t t = f + 1 - m; t <= f; ++t) {
         double d[3], n2 = 0;
         for (std::size_t a = 0; a < 3; ++a) {
-          d[a] = ch[3 * std::size_t(to) + a][t] - (from < 0 ? 0.0 : ch[3 * std::size_t(from) + a][t]);
+          d[a] =
+              ch[3 * std::size_t(to) + a][t] - (from < 0 ? 0.0 : ch[3 * std::size_t(from) + a][t]);
           n2 += d[a] * d[a];
         }
         for (std::size_t a = 0; a < 3; ++a) ref[so + 3 * g + a] += d[a] / std::sqrt(n2) / double(m);
       }
+    }
+    // travel: the pelvis's displacement per frame in that frame's pelvis axes, mean over them
+    const std::size_t to = kd::part_range(kd::EmbeddingPart::travel).offset;
+    const std::size_t pv = 3 * std::size_t(c.profile.pelvis);
+    for (std::size_t t = f + 1 - m; t <= f; ++t) {
+      const auto& q = c.quats[t];
+      const Eigen::Matrix3d r =
+          Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+      Eigen::Vector3d d;
+      for (Eigen::Index a = 0; a < 3; ++a)
+        d[a] = double(c.positions[t][pv + std::size_t(a)]) -
+               double(c.positions[t - 1][pv + std::size_t(a)]);
+      const Eigen::Vector3d v = r.transpose() * d * rate / c.info.body_height;
+      for (std::size_t a = 0; a < 3; ++a) ref[to + a] += v[Eigen::Index(a)] / double(m);
     }
     for (std::size_t d = 2; d < kd::kEmbeddingDims; ++d) {
       const double e = std::abs(out.embedding[d] - ref[d]) / std::max(1.0, std::abs(ref[d]));

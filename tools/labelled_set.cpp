@@ -27,8 +27,8 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, boo
 
 const char* const kTrainHelp =
     "  --embedding LIST      parts of the label embedding, comma-separated, from features,\n"
-    "                        posture_mean, posture_std, joint_speed, segment_dirs (default:\n"
-    "                        features,posture_mean,joint_speed)\n"
+    "                        posture_mean, posture_std, joint_speed, segment_dirs, travel\n"
+    "                        (default: features,posture_mean,joint_speed)\n"
     "  --classifier C        lda (shrinkage LDA, then nearest centroid; default) | centroid\n"
     "                        (nearest centroid of the standardised embedding)\n"
     "  --shrinkage A         LDA shrinkage towards the identity, 0..1 (default 0.1)\n"
@@ -36,6 +36,10 @@ const char* const kTrainHelp =
     "  --still-speed V       'still' below a mean speed of V body heights/s (default 0.05)\n"
     "  --still-spread P      ... or below a posture spread of P body heights (default 0.002)\n"
     "  --min-spread S        spreads below S count as S for 'unknown' (default 0.05)\n"
+    "  --false-unknown R     'unknown' beyond the distance that 1 - R of the windows of clips\n"
+    "                        held out of their category fall within, calibrated at training\n"
+    "                        (where a category has 2 clips or more); 0 = the --unknown-factor\n"
+    "                        rule (default 0)\n"
     "  --smooth-s T          time constant of the label smoothing, s (default 1; 0 = none)\n"
     "  --lead L              evidence lead a new label needs, 0..1 (default 0.2)\n"
     "  --hold-s H            ... held for H s before the label changes (default 0.3)\n";
@@ -56,6 +60,9 @@ stream::TrainOptions parse_train_options(cli::Args& args) {
   o.still_speed = args.number_or("still-speed", o.still_speed);
   o.still_spread = args.number_or("still-spread", o.still_spread);
   o.min_spread = args.number_or("min-spread", o.min_spread);
+  o.false_unknown = args.number_or("false-unknown", o.false_unknown);
+  if (!(o.false_unknown >= 0 && o.false_unknown < 1))
+    throw cli::UsageError("--false-unknown must be in [0, 1)");
   o.smoothing.time_constant_s = args.number_or("smooth-s", o.smoothing.time_constant_s);
   o.smoothing.lead = args.number_or("lead", o.smoothing.lead);
   o.smoothing.hold_s = args.number_or("hold-s", o.smoothing.hold_s);

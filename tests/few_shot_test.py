@@ -1,0 +1,111 @@
+#!/usr/bin/python3
+"""Teaching a room's own movements from a few examples (issue 19): the ten contents of
+../shared/bandai-1 (KINESPEC_BANDAI_DIR) that every style performs - walk, run, dash, walk-back,
+walk-left, walk-right, bow, bye, byebye, guide - taught with `kinespec train` from the clips of k
+styles and scored with `kinespec evaluate` on the clips of the other 15 - k styles: performers
+the model never saw moving in moods it was never shown. The styles taught are drawn by a seeded
+random choice, so every figure can be made again.
+
+usage: /usr/bin/python3 tests/few_shot_test.py KINESPEC            the test (k = 2, 4 choices)
+       /usr/bin/python3 tests/few_shot_test.py KINESPEC --table    the README's table
+"""
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import unittest
+
+KINESPEC = None
+BANDAI = os.environ.get("KINESPEC_BANDAI_DIR",
+                        os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bandai-1"))
+CONTENTS = ["walk", "run", "dash", "walk-back", "walk-left", "walk-right", "bow", "bye", "byebye", "guide"]
+STYLES = ["normal", "happy", "sad", "angry", "proud", "not-confident", "masculinity", "feminine", "childish",
+          "old", "tired", "active", "musical", "giant", "chimpira"]
+# what teaching from a few examples takes (README, "Teaching from a few examples")
+FEW_SHOT = ["--embedding", "features,segment_dirs,posture_std,joint_speed,travel", "--false-unknown", "0.05"]
+
+
+def clips_by_style():
+    out = {s: [] for s in STYLES}
+    for f in sorted(os.listdir(os.path.join(BANDAI, "data"))):
+        _, content, style, _ = f[:-4].split("_")  # dataset-1_{content}_{style}_{id}.bvh
+        if content in CONTENTS:
+            out[style].append((content, os.path.join(BANDAI, "data", f)))
+    return out
+
+
+def taught_styles(k, seed):
+    return random.Random(seed).sample(STYLES, k)
+
+
+def run(k, seed, options):
+    """Teaches the styles of choice `seed` (k of them) and scores the others: evaluate's JSON."""
+    clips, taught = clips_by_style(), taught_styles(k, seed)
+    with tempfile.TemporaryDirectory() as d:
+        for part, styles in (("taught", taught), ("unseen", [s for s in STYLES if s not in taught])):
+            for s in styles:
+                for content, path in clips[s]:
+                    os.makedirs(os.path.join(d, part, content), exist_ok=True)
+                    os.symlink(path, os.path.join(d, part, content, os.path.basename(path)))
+        model = os.path.join(d, "model.json")
+        r = subprocess.run([KINESPEC, "train", os.path.join(d, "taught"), "-o", model, *options],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        r = subprocess.run([KINESPEC, "evaluate", os.path.join(d, "unseen"), "--model", model, "--json"],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)
+
+
+def unknown_share(j):
+    """The fraction of the unseen styles' windows published as `unknown`."""
+    if "unknown" not in j["columns"]:  # (evaluate leaves out a label nothing was given)
+        return 0.0
+    col = j["columns"].index("unknown")
+    return sum(row[col] for row in j["confusion"]) / sum(sum(row) for row in j["confusion"])
+
+
+class FewShot(unittest.TestCase):
+    def test_two_styles_taught_hold_on_the_other_thirteen(self):
+        """Before (the defaults of `kinespec train`): 0.21 balanced on these choices, almost every
+        window `unknown` (the rejection radius came from the taught clips' own windows) and walk-back
+        taken for walk (no part of the embedding saw where the body goes)."""
+        few, plain = [], []
+        for seed in range(4):
+            j = run(2, seed, FEW_SHOT)
+            few.append(j)
+            plain.append(run(2, seed, []))
+            print(f"taught {'+'.join(taught_styles(2, seed))}: balanced {j['balanced_accuracy']:.3f}, clip majority "
+                  f"{j['clip_majority_accuracy']:.3f}, unknown {unknown_share(j):.3f} (defaults: "
+                  f"{plain[-1]['balanced_accuracy']:.3f})", file=sys.stderr)
+            self.assertEqual(j["clips_trained_on"], 0)  # scored on clips it never saw
+        mean = lambda js, key: sum(j[key] for j in js) / len(js)  # noqa: E731
+        self.assertGreater(mean(few, "balanced_accuracy"), 0.62)
+        self.assertGreater(mean(few, "clip_majority_accuracy"), 0.62)
+        self.assertGreater(mean(few, "balanced_accuracy"), mean(plain, "balanced_accuracy") + 0.3)
+        self.assertLess(max(unknown_share(j) for j in few), 0.08)  # calibrated for 5% on held-out clips
+
+
+def table():
+    print("| styles taught (k) | choices | defaults: balanced / clip majority | few-shot options: balanced "
+          "(min-max) / clip majority / unknown |")
+    print("|---|---|---|---|")
+    for k in (1, 2, 3, 5):
+        seeds = range(8)
+        plain = [run(k, s, []) for s in seeds]
+        few = [run(k, s, FEW_SHOT) for s in seeds]
+        b = [j["balanced_accuracy"] for j in few]
+        m = lambda js, key: sum(j[key] for j in js) / len(js)  # noqa: E731
+        print(f"| {k} | {len(seeds)} | {m(plain, 'balanced_accuracy'):.3f} / {m(plain, 'clip_majority_accuracy'):.3f} "
+              f"| {m(few, 'balanced_accuracy'):.3f} ({min(b):.3f}-{max(b):.3f}) / "
+              f"{m(few, 'clip_majority_accuracy'):.3f} / {sum(map(unknown_share, few)) / len(few):.3f} |", flush=True)
+
+
+if __name__ == "__main__":
+    KINESPEC = sys.argv.pop(1)
+    if "--table" in sys.argv:
+        table()
+    else:
+        unittest.main()
