@@ -114,13 +114,17 @@ ZapAllowList::~ZapAllowList() {
 }
 
 void ZapAllowList::watch(zmq::socket_t& sock, const std::string& name) {
-  std::lock_guard lock(watch_mutex_);
   static std::atomic<int> n{0};
-  Watched w{"inproc://kinespec-curve-monitor-" + std::to_string(++n), name};
-  if (zmq_socket_monitor(sock.handle(), w.monitor_endpoint.c_str(),
-                         ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL) != 0)
+  const std::string endpoint = "inproc://kinespec-curve-monitor-" + std::to_string(++n);
+  if (zmq_socket_monitor(sock.handle(), endpoint.c_str(), ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL) != 0)
     throw std::runtime_error("cannot watch " + name + "'s handshakes: " + zmq_strerror(errno));
-  to_watch_.push_back(std::move(w));
+  // Connected here, at once: an event sent before the monitor has a peer is lost (and a client
+  // refused for its mechanism does not try again soon). The handler's thread reads it from its
+  // next poll on (a socket may change threads with a memory barrier between: the mutex).
+  zmq::socket_t monitor(ctx_, zmq::socket_type::pair);
+  monitor.connect(endpoint);
+  const std::lock_guard lock(watch_mutex_);
+  to_watch_.push_back({std::move(monitor), name});
 }
 
 void ZapAllowList::serve(zmq::socket_t& rep) {
@@ -132,7 +136,7 @@ void ZapAllowList::serve(zmq::socket_t& rep) {
     {
       std::lock_guard lock(watch_mutex_);
       for (auto& w : to_watch_) {
-        monitors.emplace_back(ctx_, zmq::socket_type::pair).connect(w.monitor_endpoint);
+        monitors.push_back(std::move(w.monitor));
         names.push_back(std::move(w.name));
         items.push_back({monitors.back().handle(), 0, ZMQ_POLLIN, 0});
       }

@@ -75,7 +75,8 @@ class ZapAllowList {
 
  private:
   struct Watched {
-    std::string monitor_endpoint, name;
+    zmq::socket_t monitor;  // PAIR, connected to the watched socket's monitor
+    std::string name;
   };
   void serve(zmq::socket_t& rep);
   zmq::context_t& ctx_;
