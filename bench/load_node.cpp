@@ -22,6 +22,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -53,6 +54,9 @@ struct Options {
   bool dashboard = false;  // --dashboard: a kinespec dashboard (HTTP + OSC) follows the node too
   bool burst =
       false;  // all performers' frames at the same instant instead of spread over the period
+  // --swap-models A.json,B.json: the node runs with --control, and 10 times during the run the
+  // load tool sends it the next of these models (kinespec model load)
+  std::vector<std::string> swap_models;
 };
 
 struct Result {
@@ -67,6 +71,9 @@ struct Result {
   // where the latency goes, p50 / p99 (us): send -> node receive (socket queue, node busy),
   // node receive -> publish (processing, coalescing), publish -> subscriber (ZeroMQ, TCP, reader)
   double in_p50 = 0, in_p99 = 0, proc_p50 = 0, proc_p99 = 0, out_p50 = 0, out_p99 = 0;
+  int swaps_ok = 0, swaps_failed = 0;  // --swap-models: the node's answers
+  std::uint64_t ended = 0;             // streams that ended during the run (restarts, timeouts)
+  std::map<std::string, std::uint64_t> by_model;  // updates per model id
   bool ok() const {
     return updates == expected && node_drops == 0 && node_in == sent && p99 < 2000;
   }
@@ -117,6 +124,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const int udp_port = free_port(SOCK_DGRAM), pub_port = free_port(SOCK_STREAM);
   const std::string udp = "127.0.0.1:" + std::to_string(udp_port);
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(pub_port);
+  const std::string control = "tcp://127.0.0.1:" + std::to_string(free_port(SOCK_STREAM));
   const pid_t node = ::fork();
   if (node == 0) {
     const std::string hop = std::to_string(o.hop);
@@ -128,6 +136,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     if (!o.udp_key.empty()) {
       argv.push_back("--udp-key");
       argv.push_back(o.udp_key.c_str());
+    }
+    if (!o.swap_models.empty()) {
+      argv.push_back("--control");
+      argv.push_back(control.c_str());
     }
     argv.push_back(nullptr);
     ::execv(o.kinespec.c_str(), const_cast<char* const*>(argv.data()));
@@ -168,7 +180,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::vector<std::array<std::uint64_t, 4>> slow;  // capture, node receive, publish, subscriber
   for (auto* v : {&lat, &lat_in, &lat_proc, &lat_out})
     v->reserve(std::size_t(double(n) * o.rate * (o.seconds + 2)));
-  std::uint64_t updates = 0, node_in = 0, node_drops = 0;
+  std::uint64_t updates = 0, node_in = 0, node_drops = 0, ended = 0;
+  std::map<std::string, std::uint64_t> by_model;
   double node_max_round_us = 0;
   std::thread reader([&] {
     zmq::message_t topic, body;
@@ -193,9 +206,14 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         }
         u.ParseFromArray(body.data(), int(body.size()));
         // only the load's own performers p0..pN (a soak adds other senders of its own)
-        if (u.ended() || u.stream_id().size() < 2 || u.stream_id()[0] != 'p' ||
+        if (u.stream_id().size() < 2 || u.stream_id()[0] != 'p' ||
             !std::isdigit(static_cast<unsigned char>(u.stream_id()[1])))
           continue;
+        if (u.ended()) {  // (the node is stopped after the reader: none is from its shutdown)
+          ++ended;
+          continue;
+        }
+        ++by_model[u.model()];
         got = true;  // quiet = no updates (the status keeps coming)
         ++updates;
         const std::uint64_t total_us = (now - u.capture_time_ns()) / 1000;
@@ -252,6 +270,38 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   }
   for (const auto& d : descs) send_desc(d);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
+
+  // --swap-models: 10 loads over the run, from 2 s on, each answered before the next
+  int swaps_ok = 0, swaps_failed = 0;
+  std::thread swapper;
+  if (!o.swap_models.empty()) {
+    swapper = std::thread([&] {
+      zmq::socket_t req(ctx, zmq::socket_type::req);
+      req.set(zmq::sockopt::linger, 0);
+      req.connect(control);
+      const auto t0 = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+      const double every_s = std::max(0.1, (o.seconds - 3) / 10);
+      for (int i = 0; i < 10 && !done; ++i) {
+        std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                               std::chrono::duration<double>(i * every_s)));
+        const std::string& path = o.swap_models[std::size_t(i) % o.swap_models.size()];
+        std::ifstream in(path, std::ios::binary);
+        std::ostringstream text;
+        text << in.rdbuf();
+        const std::string cmd = "load", body = text.str();
+        req.send(zmq::buffer(cmd), zmq::send_flags::sndmore);
+        req.send(zmq::buffer(path), zmq::send_flags::sndmore);
+        req.send(zmq::buffer(body));
+        zmq::message_t status, answer;
+        (void)req.recv(status);
+        (void)req.recv(answer);
+        (status.to_string() == "ok" ? swaps_ok : swaps_failed) += 1;
+        if (status.to_string() != "ok")
+          std::fprintf(stderr, "load_node: the node refused %s: %s\n", path.c_str(),
+                       answer.to_string().c_str());
+      }
+    });
+  }
 
   const double cpu0 = cpu_seconds(node);
   const double dash0 = dash > 0 ? cpu_seconds(dash) : 0;
@@ -350,6 +400,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     flush(group_start, n);
   }
   ::close(fd);
+  if (swapper.joinable()) swapper.join();
   const double wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
@@ -405,6 +456,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.sender_late_groups = sender_late_groups;
   r.node_max_round_us = node_max_round_us;
   r.warmup_max_us = double(warmup_max_us);
+  r.swaps_ok = swaps_ok;
+  r.swaps_failed = swaps_failed;
+  r.ended = ended;
+  r.by_model = by_model;
   (void)refused;
   return r;
 }
@@ -430,6 +485,15 @@ void print(const Result& r, const Options& o) {
       "publish->subscriber %.0f/%.0f\n",
       r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us,
       r.warmup_max_us, r.in_p50, r.in_p99, r.proc_p50, r.proc_p99, r.out_p50, r.out_p99);
+  if (!o.swap_models.empty()) {
+    std::printf(
+        "    model swaps: %d answered ok, %d refused; streams ended during the run: %llu; "
+        "updates by model:",
+        r.swaps_ok, r.swaps_failed, (unsigned long long)r.ended);
+    for (const auto& [id, count] : r.by_model)
+      std::printf(" %s %llu", id.c_str(), (unsigned long long)count);
+    std::printf("\n");
+  }
   if (r.dashboard_cpu_s >= 0)
     std::printf("    dashboard (HTTP + OSC at 30 Hz per stream) cpu %.2f s = %.1f%% of a core\n",
                 r.dashboard_cpu_s, 100 * r.dashboard_cpu_s / r.wall_s);
@@ -471,14 +535,17 @@ int main(int argc, char** argv) {
       o.slow_file = next();
     else if (a == "--udp-key")
       o.udp_key = next();
-    else if (a == "--dashboard")
+    else if (a == "--swap-models") {
+      std::stringstream list(next());
+      for (std::string f; std::getline(list, f, ',');) o.swap_models.push_back(f);
+    } else if (a == "--dashboard")
       o.dashboard = true;
     else {
       std::fprintf(stderr,
                    "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
                    "[--seconds S] "
                    "[--hop H] [--coalesce-us U] [--burst] [--search] [--threads N] [--slow FILE] "
-                   "[--udp-key FILE]\n");
+                   "[--udp-key FILE] [--swap-models A.json,B.json]\n");
       return 2;
     }
   }

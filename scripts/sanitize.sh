@@ -24,7 +24,7 @@ ctest --test-dir "$B" --output-on-failure -j "$(nproc)" --timeout 900 \
 # leave-one-take-out (its floors, scikit-learn's figures and the two-format agreement: the same
 # figures as in the Release run)
 /usr/bin/python3 tests/operations_test.py "$B/tools/kinespec" SilentTraps RecordWhileMonitoring \
-  HostileSenders.test_protobuf_log_lines_do_not_flood Recorder &
+  HostileSenders.test_protobuf_log_lines_do_not_flood Recorder ModelControl &
 OPERATIONS=$!
 /usr/bin/python3 tests/labels_test.py "$B/tools/kinespec" models/cmu_default.json \
   Evaluate.test_still_and_training_note Evaluate.test_rates_from_manifest_and_at_rate \

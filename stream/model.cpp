@@ -1,7 +1,10 @@
 #include "model.hpp"
 
+#include <sodium.h>
+
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -51,11 +54,34 @@ const std::string& Model::class_name(int cls) const noexcept {
 }
 
 Model Model::load(const std::string& path) {
-  std::ifstream in(path);
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot open model file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return parse(text.str(), path);
+}
+
+namespace {
+/// The file's name and 8 bytes of BLAKE2b of its text, in hex.
+std::string model_id(std::string_view text, const std::string& name) {
+  if (sodium_init() < 0) throw std::runtime_error("libsodium cannot start");
+  unsigned char h[8];
+  crypto_generichash(h, sizeof h, reinterpret_cast<const unsigned char*>(text.data()), text.size(),
+                     nullptr, 0);
+  static const char* hex = "0123456789abcdef";
+  std::string id = std::filesystem::path(name).stem().string() + ":";
+  for (unsigned char b : h) {
+    id += hex[b >> 4];
+    id += hex[b & 15];
+  }
+  return id;
+}
+}  // namespace
+
+Model Model::parse(std::string_view text, const std::string& path) {
   json j;
   try {
-    in >> j;
+    j = json::parse(text);
   } catch (const json::exception& e) {
     throw std::runtime_error(path + ": not valid JSON: " + e.what());
   }
@@ -116,13 +142,14 @@ Model Model::load(const std::string& path) {
     k.held_out_radius = c.value("held_out_radius", 0.0);
     k.held_out_windows = c.value("held_out_windows", std::size_t(0));
     k.validate(dsp::kEmbeddingDims);
-    if (j.contains("feature_centroids")) {
+    if (j.contains("feature_centroids") && !j.at("feature_centroids").empty()) {  // (save's [])
       m.feature_centroids = j.at("feature_centroids").get<std::vector<std::array<double, 2>>>();
       if (m.feature_centroids.size() != m.categories())
         throw std::runtime_error("feature_centroids needs one [q1, qc] per category");
     }
     if (j.contains("clips")) m.clips = j.at("clips").get<std::vector<std::string>>();
     if (j.contains("trained_with")) m.trained_with = j.at("trained_with").get<std::string>();
+    m.id = model_id(text, path);
     return m;
   } catch (const json::exception& e) {
     throw std::runtime_error(path + ": " + e.what());

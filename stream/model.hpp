@@ -27,6 +27,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "dsp/classifier.hpp"
@@ -64,9 +65,16 @@ struct Model : ModelOptions {
   std::vector<std::string> clips;  ///< "category/file" of every training clip
   std::string trained_with;        ///< the command line that made it
 
+  /// What names this model in every update: its file's name and a hash of its bytes
+  /// ("room:3fa9c2d10b7e4415"), set by load() and parse(); "" for a model trained in memory.
+  std::string id;
+
   /// Throws std::runtime_error "FILE: ..." on unreadable JSON, a missing field, a wrong or old
   /// format tag (with what to do) or invalid values.
   static Model load(const std::string& path);
+  /// The same from the file's text (a model sent over the node's control socket); `name` is
+  /// the file's path or name, in errors and in the id.
+  static Model parse(std::string_view text, const std::string& name);
   void save(const std::string& path) const;
 
   /// Empty if `s` produces the same features as the model's settings (filter, order, cut-off,

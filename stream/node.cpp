@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <nlohmann/json.hpp>
+#include <zmq_addon.hpp>
 
 #include "dsp/spectrum.hpp"
 #include "log.hpp"
@@ -25,11 +27,13 @@ constexpr int kBusyWaitMs = 1;   // under heavy load, for a batch to gather
 }  // namespace
 
 Node::Node(NodeConfig config, Model model)
-    : config_(std::move(config)), model_(std::move(model)), ctx_(1) {
+    : config_(std::move(config)),
+      models_(std::make_shared<const Model>(std::move(model))),
+      ctx_(1) {
   config_.pipeline.validate();
   if (config_.threads < 1 || config_.threads > 64)
     throw std::invalid_argument("threads must be 1..64, not " + std::to_string(config_.threads));
-  if (const std::string m = model_.mismatch(config_.pipeline); !m.empty())
+  if (const std::string m = models_.get()->mismatch(config_.pipeline); !m.empty())
     throw std::runtime_error(
         "the model was trained with other settings: " + m +
         " (retrain it with kinespec train, or run the node with the model's settings)");
@@ -44,7 +48,9 @@ Node::Node(NodeConfig config, Model model)
   shard_context_.pipeline = pl;
   shard_context_.stream_timeout_s = config_.stream_timeout_s;
   shard_context_.max_streams = config_.max_streams;
-  shard_context_.model = &model_;
+  shard_context_.models = &models_;
+  // a model that can change needs every part computed: all of them (PartMask's default)
+  if (config_.control.empty()) shard_context_.parts = models_.get()->needed_parts();
   shard_context_.settings_msg =
       encode_settings({dsp::to_string(pl.filter), pl.order, pl.cutoff_hz, pl.ripple_db, pl.window_s,
                        pl.hop_frames, pl.weights.k1, pl.weights.k2});
@@ -82,6 +88,17 @@ Node::Node(NodeConfig config, Model model)
     open_to_all(pub_endpoint_, "has no --curve-key: anyone who reaches it reads every performer");
   if (!config_.record_path.empty())
     recorder_ = std::make_unique<RecordingWriter>(config_.record_path);
+  if (!config_.control.empty()) {
+    control_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::rep);
+    control_->set(zmq::sockopt::linger, 0);
+    control_->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxControlMessageBytes));
+    if (zap_) make_curve_server(*control_, curve);
+    control_endpoint_ = bind_socket(*control_, config_.control);
+    if (zap_) zap_->watch(*control_, "the control socket " + control_endpoint_);
+    if (!zap_)
+      open_to_all(control_endpoint_,
+                  "has no --curve-key: anyone who reaches it can change the node's model");
+  }
   for (const auto& ep : config_.zmq_pull) {
     auto s = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pull);
     // per connected peer: PUSH waits when it is reached (nothing is lost), and it bounds what a
@@ -208,6 +225,9 @@ void Node::publish_status() {
   sc.streams_refused = c.streams_refused;
   sc.streams_closed = c.streams_closed;
   sc.max_round_us = max_round;
+  const auto current = models_.get();
+  sc.model = current->id;
+  if (previous_) sc.previous_model = previous_->id;
   if (recorder_)
     sc.recording = RecordingContent{config_.record_path,
                                     record_error_,
@@ -283,7 +303,8 @@ void Node::take_datagram(UdpReceiver& from, std::string_view datagram, std::uint
             config_.udp_key_file + "; further drops are only counted (see the status topic)");
 }
 
-void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zs) {
+void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zs,
+                         std::size_t udp_first) {
   // At most a bounded batch per socket and round, so no input starves the others.
   for (std::size_t i = 0; i < zs.size(); ++i) {
     if (!poller.readable(i)) continue;
@@ -293,7 +314,7 @@ void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>
            0);
   }
   for (std::size_t i = 0; i < udp_.size(); ++i) {
-    if (!poller.readable(zs.size() + i)) continue;
+    if (!poller.readable(udp_first + i)) continue;
     for (int n = 0; n < kUdpBatchesPerRound; ++n) {
       const auto& batch = udp_[i]->receive_batch(kUdpBatch);
       const std::uint64_t t = now_ns();
@@ -412,8 +433,12 @@ void Node::run(const std::atomic<bool>& stop) {
   std::vector<int> fds;
   for (auto& u : udp_) fds.push_back(u->native_handle());
   fds.push_back(wake_fd_);
-  const std::size_t wake_item = zs.size() + udp_.size();
-  Poller poller(zs, fds);
+  // polled: the inputs, the control socket, the UDP sockets, the eventfd
+  std::vector<zmq::socket_t*> polled = zs;
+  if (control_) polled.push_back(control_.get());
+  const std::size_t control_item = zs.size(), udp_first = polled.size();
+  const std::size_t wake_item = udp_first + udp_.size();
+  Poller poller(polled, fds);
   start_workers();
   claimed_ids_.assign(shards_.size(), 0);
   loop_.next_status = steady::now() + status_period();
@@ -432,7 +457,8 @@ void Node::run(const std::atomic<bool>& stop) {
       std::uint64_t n;
       (void)!::read(wake_fd_, &n, sizeof n);
     }
-    receive_round(poller, zs);
+    receive_round(poller, zs, udp_first);
+    if (control_ && poller.readable(control_item)) serve_control();
     run_shares_here(hand_out_shares());
     end_of_round(round_start, idle);
   }
@@ -449,6 +475,66 @@ void Node::run(const std::atomic<bool>& stop) {
     flush_recording();
     recorder_->sync();
   }
+}
+
+std::string Node::use_model(Model model) {
+  if (const std::string m = model.mismatch(config_.pipeline); !m.empty())
+    throw std::runtime_error("the model was trained with other settings than the node's: " + m);
+  const dsp::PartMask need = model.needed_parts();
+  for (std::size_t p = 0; p < dsp::kEmbeddingParts; ++p)
+    if (need.on[p] && !shard_context_.parts.on[p])
+      throw std::runtime_error(
+          "the model reads the embedding part " +
+          std::string(dsp::to_string(dsp::EmbeddingPart(p))) +
+          ", which this node's streams do not compute (a node with --control computes all)");
+  auto next = std::make_shared<const Model>(std::move(model));
+  const std::string id = next->id;
+  previous_ = models_.get();
+  models_.put(std::move(next));
+  log(LogLevel::info, "node: labelling with model " + id + " (before: " + previous_->id + ")");
+  return id;
+}
+
+std::string Node::roll_back_model() {
+  if (!previous_) throw std::runtime_error("there is no model to roll back to");
+  return use_model(*previous_);
+}
+
+namespace {
+nlohmann::json describe_model(const Model& m) {
+  return {{"id", m.id},
+          {"categories", m.classifier.names},
+          {"embedding", dsp::to_string(m.parts)},
+          {"clips", m.clips.size()},
+          {"trained_with", m.trained_with}};
+}
+}  // namespace
+
+void Node::serve_control() {
+  std::vector<zmq::message_t> req;
+  if (!zmq::recv_multipart(*control_, std::back_inserter(req), zmq::recv_flags::dontwait)) return;
+  std::string status = "ok", answer;
+  try {
+    const std::string command = req.empty() ? "" : req[0].to_string();
+    if (command == "load" && req.size() == 3) {
+      answer = use_model(Model::parse(req[2].to_string_view(), req[1].to_string()));
+    } else if (command == "rollback" && req.size() == 1) {
+      answer = roll_back_model();
+    } else if (command == "show" && req.size() == 1) {
+      answer = nlohmann::json{{"model", describe_model(*models_.get())},
+                              {"previous", previous_ ? describe_model(*previous_) : nullptr}}
+                   .dump();
+    } else {
+      throw std::runtime_error("'" + command + "' with " + std::to_string(req.size()) +
+                               " parts is no command (load NAME JSON, show, rollback)");
+    }
+  } catch (const std::exception& e) {
+    status = "error";
+    answer = e.what();
+    log(LogLevel::warn, std::string("node: control command refused: ") + e.what());
+  }
+  std::array<zmq::const_buffer, 2> reply{zmq::buffer(status), zmq::buffer(answer)};
+  (void)zmq::send_multipart(*control_, reply, zmq::send_flags::dontwait);
 }
 
 }  // namespace kinespec::stream

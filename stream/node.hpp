@@ -37,6 +37,9 @@
 
 namespace kinespec::stream {
 
+/// A command to the control socket is at most this long (a model file of many categories).
+inline constexpr std::size_t kMaxControlMessageBytes = 64u << 20;
+
 /// Pending updates that are handed to ZeroMQ at once (NodeConfig::coalesce_us).
 inline constexpr std::size_t kCoalesceMaxUpdates = 64;
 
@@ -83,6 +86,11 @@ struct NodeConfig {
   /// inputs are CURVE servers and take only clients whose public key is in curve_allow.
   std::string curve_key_file;
   std::vector<std::string> curve_allow;  ///< allow-list files of client public keys
+  /// If set, the endpoint of a ZeroMQ REP socket the node binds to take commands (load a
+  /// model, show it, roll back: docs/control.md); with curve_key_file it is a CURVE server
+  /// like the others. Every stream's pipeline then computes every embedding part, so a model
+  /// reading any of them can be switched to without the windows starting again.
+  std::string control;
 };
 
 class Node {
@@ -98,8 +106,20 @@ class Node {
   /// last status, and returns (within about 100 ms + the ZeroMQ linger of 500 ms).
   void run(const std::atomic<bool>& stop);
 
+  /// Switches every stream to `model`: its filters, windows and sequence go on, its label
+  /// smoothing starts again, and its updates carry the new model's id from its next frame on.
+  /// The model before it is kept for roll_back_model(). Returns the new model's id. Throws
+  /// std::runtime_error saying why a model is refused (settings other than the node's, or a
+  /// part the streams do not compute). The receiving thread's (serve_control), or before run().
+  std::string use_model(Model model);
+  /// Back to the model before the last use_model (which is then the one to roll back to).
+  /// Throws std::runtime_error if there is none.
+  std::string roll_back_model();
+  [[nodiscard]] std::shared_ptr<const Model> model() const { return models_.get(); }
+
   /// Where the sockets actually are (ports chosen by the system for port 0).
   [[nodiscard]] std::string pub_endpoint() const { return pub_endpoint_; }
+  [[nodiscard]] std::string control_endpoint() const { return control_endpoint_; }
   [[nodiscard]] std::vector<std::string> udp_endpoints() const;
   [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
   /// Messages recorded to config.record_path, and those not (not an Envelope). Any thread.
@@ -138,7 +158,8 @@ class Node {
   [[nodiscard]] bool workers_have_output() const;
   // The steps of a run() round, in order (all on the receiving thread):
   /// Drains the inputs (a bounded batch per socket), staging each message for its shard.
-  void receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zmq_inputs);
+  void receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zmq_inputs,
+                     std::size_t udp_first);  // the poll item of the first UDP socket
   void take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source);
   void take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
                      std::uint64_t source);  // checks the signature with --udp-key
@@ -168,8 +189,12 @@ class Node {
   };
   LoopState loop_;
 
+  /// One command from the control socket, answered (docs/control.md).
+  void serve_control();
+
   NodeConfig config_;
-  Model model_;
+  ModelSlot models_;                       // the model the shards label with
+  std::shared_ptr<const Model> previous_;  // the one before it (roll_back_model)
   ShardContext shard_context_;  // read by every shard; outlives them (shards_ come after)
   ShardShared shared_;
   /// One per shard; shard 0 is the receiving thread's, 1.. have worker threads while run() runs.
@@ -178,6 +203,8 @@ class Node {
   zmq::context_t ctx_;
   std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
   std::unique_ptr<zmq::socket_t> pub_;
+  std::unique_ptr<zmq::socket_t> control_;  // --control: REP
+  std::string control_endpoint_;
   std::vector<std::unique_ptr<zmq::socket_t>> inputs_;
   std::vector<std::unique_ptr<UdpReceiver>> udp_;
   DatagramKeys udp_keys_;                          // --udp-key (empty: datagrams taken as they are)

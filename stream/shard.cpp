@@ -72,7 +72,20 @@ std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
 }  // namespace
 
 Shard::Shard(const ShardContext& context, ShardShared& shared)
-    : context_(context), model_(*context.model), shared_(shared) {}
+    : context_(context),
+      model_(context.models->get()),
+      model_generation_(context.models->generation()),
+      shared_(shared) {}
+
+void Shard::follow_model() {
+  const std::uint64_t g = context_.models->generation();
+  if (g == model_generation_) return;
+  model_ = context_.models->get();
+  model_generation_ = g;
+  for (auto& [id, s] : streams_)
+    s->labeller =
+        std::make_unique<Labeller>(*model_, double(context_.pipeline.hop_frames) / s->info.rate_hz);
+}
 
 Shard::~Shard() = default;
 
@@ -92,6 +105,7 @@ void Shard::drop(DropReason r, const std::string& id) {
 
 void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch,
                    std::uint64_t source) {
+  follow_model();
   // Senders repeat their description every second (500 of them at once from one capture system):
   // an identical repeat only says the stream is alive, and costs a hash lookup of its bytes
   // instead of a parse (~2 us for 38 joints).
@@ -190,8 +204,8 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   }
   auto st = std::make_unique<StreamState>();
   try {
-    st->pipeline = std::make_unique<PerformerPipeline>(
-        context_.pipeline, info->rate_hz, info->body_height, *profile, model_.needed_parts());
+    st->pipeline = std::make_unique<PerformerPipeline>(context_.pipeline, info->rate_hz,
+                                                       info->body_height, *profile, context_.parts);
     st->analyzer = scratch.get(st->pipeline->window_length(), st->pipeline->dt_s());
     st->analyzer_from = &scratch;
   } catch (const std::exception& e) {
@@ -201,7 +215,7 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
     return;
   }
   st->labeller =
-      std::make_unique<Labeller>(model_, double(context_.pipeline.hop_frames) / info->rate_hz);
+      std::make_unique<Labeller>(*model_, double(context_.pipeline.hop_frames) / info->rate_hz);
   st->source = source;
   st->info = std::move(*info);
   remember_description(*st, bytes);
@@ -288,11 +302,12 @@ void Shard::publish_update(StreamState& s, const PipelineOutput& out, const wire
   c.window_frames = std::uint32_t(out.window_frames);
   c.q1 = out.features.q1;
   c.qc = out.features.qc;
-  c.label = model_.class_name(l.smoothed);
-  c.raw_label = model_.class_name(l.raw);
-  c.runner_up = model_.class_name(l.runner_up);
+  c.label = model_->class_name(l.smoothed);
+  c.raw_label = model_->class_name(l.raw);
+  c.runner_up = model_->class_name(l.runner_up);
   c.confidence = l.confidence;
-  c.distance_names = model_.classifier.names;
+  c.distance_names = model_->classifier.names;
+  c.model = model_->id;
   c.distances = l.distances;
   c.frames_bridged = std::uint32_t(s.pipeline->frames_bridged());
   Outgoing& o = next_out();

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -31,13 +32,44 @@ struct Outgoing {
   bool is_update = false;  ///< publish_time_ns still to append, latency to count
 };
 
+/// The model the shards label with, replaceable while they run: the node's thread put()s a new
+/// one, and each shard takes it before the next message it handles (one atomic load a message
+/// tells it there is one). A shard keeps the model it uses alive (shared_ptr) until it moves on.
+class ModelSlot {
+ public:
+  explicit ModelSlot(std::shared_ptr<const Model> model) : model_(std::move(model)) {}
+  /// Any thread.
+  void put(std::shared_ptr<const Model> model) {
+    const std::lock_guard lock(mutex_);
+    model_ = std::move(model);
+    generation_.fetch_add(1, std::memory_order_release);
+  }
+  [[nodiscard]] std::shared_ptr<const Model> get() const {
+    const std::lock_guard lock(mutex_);
+    return model_;
+  }
+  /// Changes with every put().
+  [[nodiscard]] std::uint64_t generation() const noexcept {
+    return generation_.load(std::memory_order_acquire);
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::shared_ptr<const Model> model_;
+  std::atomic<std::uint64_t> generation_{0};
+};
+
 /// What the shards of a node read: made by the node before its shards, from its configuration
-/// and model, and outliving them (the node owns it; nothing in it changes while they run).
+/// and model, and outliving them (the node owns it; only the model in `models` changes while
+/// they run).
 struct ShardContext {
   PipelineSettings pipeline;
   double stream_timeout_s = 5.0;   ///< a stream silent this long is closed
   std::size_t max_streams = 1024;  ///< more concurrent streams are refused (across shards)
-  const Model* model = nullptr;
+  ModelSlot* models = nullptr;
+  /// The embedding parts every stream's pipeline computes: the model's, or all of them where
+  /// the model can change (a model that needs another part would need the windows again).
+  dsp::PartMask parts;
   wire::PipelineSettings settings_msg;  ///< `pipeline` as every update carries it
 };
 
@@ -91,8 +123,13 @@ class Shard {
   void erase_stream(Streams::iterator it);
   void drop(DropReason r, const std::string& stream_id);
 
+  /// Takes the slot's model if it changed: every stream gets a new Labeller of it (its label
+  /// smoothing starts again; its filters and windows go on).
+  void follow_model();
+
   const ShardContext& context_;
-  const Model& model_;  // *context_.model
+  std::shared_ptr<const Model> model_;  // the slot's, as of model_generation_
+  std::uint64_t model_generation_ = 0;
   ShardShared& shared_;
   Streams streams_;
   /// Each stream's description bytes (the key views StreamState::description_bytes) -> stream.

@@ -284,6 +284,7 @@ void encode_update(const UpdateContent& c, const wire::PipelineSettings& setting
   }
   *u.mutable_settings() = settings;
   u.set_frames_bridged(c.frames_bridged);
+  u.set_model(c.model.data(), c.model.size());
   u.SerializeToString(&out);  // publish_time_ns unset: append_publish_time() adds it
 }
 
@@ -327,6 +328,8 @@ void encode_status(const StatusContent& c, wire::NodeStatus& st, std::string& ou
     st.set_latency_p99_us(c.latency_p99_us);
     st.set_latency_max_us(c.latency_max_us);
   }
+  st.set_model(c.model.data(), c.model.size());
+  st.set_previous_model(c.previous_model.data(), c.previous_model.size());
   if (c.recording) {
     const RecordingContent& r = *c.recording;
     auto* rs = st.mutable_recording();

@@ -131,6 +131,7 @@ struct UpdateContent {
   std::span<const std::string> distance_names;  ///< one per distance
   std::span<const double> distances;
   std::uint32_t frames_bridged = 0;
+  std::string_view model;  ///< Model::id of the model that labelled it
 };
 /// Serialises an update into `out` without publish_time_ns, which append_publish_time() adds
 /// when the update leaves the node. `scratch` is reused (no allocation once warm).
@@ -162,6 +163,7 @@ struct StatusContent {
   bool has_latency = false;  ///< the latencies are set (some update left since the last status)
   double latency_p50_us = 0, latency_p90_us = 0, latency_p99_us = 0, latency_max_us = 0;
   std::optional<RecordingContent> recording;  ///< set when the node records
+  std::string_view model, previous_model;     ///< Model::id of the current and the previous model
 };
 void encode_status(const StatusContent& c, wire::NodeStatus& scratch, std::string& out);
 

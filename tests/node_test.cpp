@@ -14,7 +14,9 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
+#include <sstream>
 #include <thread>
+#include <zmq_addon.hpp>
 
 #include "dsp/motion.hpp"
 #include "dsp/pose.hpp"
@@ -595,6 +597,116 @@ TEST(Node, AStandingPerformerIsStill) {
   EXPECT_EQ(ups.back().label(), "still");
   EXPECT_EQ(ups.back().distances_size(), 2);
   EXPECT_EQ(ups.front().label(), "");  // window far from half full
+}
+
+// A model sent to the node's control socket while two streams (one per shard) go on: their
+// updates carry the new model's id and categories from their next frame, with the same
+// session, no 'ended', no sequence skipped and the window still full (filters and windows are
+// kept); the status names both models; rollback returns to the first; a model of other settings
+// and a command that is none are refused with a reason, and the node goes on serving.
+TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
+  ks::PipelineSettings s;
+  ks::NodeConfig cfg;
+  cfg.pipeline = s;
+  cfg.threads = 2;
+  cfg.control = "tcp://127.0.0.1:0";
+  ks::Model first = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 1000);
+  first.id = "first:0";
+  NodeHarness h(cfg, first);
+  ks::Model second = plane_model(s, {"left", "centre", "right"}, {{0, 0}, {5, 5}, {9, 9}}, 1000);
+  const std::string second_path = ::testing::TempDir() + "second.json";
+  second.save(second_path);
+  ks::PipelineSettings other = s;
+  other.window_s = 1.5;
+  const std::string other_path = ::testing::TempDir() + "other.json";
+  plane_model(other, {"x", "y"}, {{0, 0}, {1, 1}}, 1).save(other_path);
+  auto text = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::ostringstream t;
+    t << in.rdbuf();
+    return t.str();
+  };
+
+  zmq::context_t ctx(1);
+  zmq::socket_t req(ctx, zmq::socket_type::req);
+  req.set(zmq::sockopt::linger, 0);
+  req.connect(h.node().control_endpoint());
+  auto command = [&](std::vector<std::string> parts) {
+    std::vector<zmq::const_buffer> b;
+    for (const auto& p : parts) b.push_back(zmq::buffer(p));
+    (void)zmq::send_multipart(req, b);
+    std::vector<zmq::message_t> reply;
+    zmq::pollitem_t it{req.handle(), 0, ZMQ_POLLIN, 0};
+    EXPECT_EQ(zmq::poll(&it, 1, 5s), 1) << "no answer";
+    (void)zmq::recv_multipart(req, std::back_inserter(reply));
+    EXPECT_EQ(reply.size(), 2u);
+    return std::pair{reply[0].to_string(), reply[1].to_string()};
+  };
+
+  std::vector<std::string> ids = {"p0"};  // and one on the other shard
+  for (int k = 1; ids.size() < 2; ++k)
+    if (ks::shard_of_stream("p" + std::to_string(k), 2) != ks::shard_of_stream("p0", 2))
+      ids.push_back("p" + std::to_string(k));
+  std::vector<SentClip> clips;
+  for (const auto& id : ids) {
+    clips.push_back(sent_clip(cmu("walk/35_02.bvh"), id, 1));
+    h.send(description(clips.back().info));
+  }
+  std::this_thread::sleep_for(20ms);
+  std::uint64_t seq = 0;
+  auto send_frames = [&](std::uint64_t n) {
+    for (std::uint64_t k = 0; k < n; ++k, ++seq)
+      for (auto& c : clips) h.send(frame(c, seq % c.positions.size(), seq));
+  };
+  send_frames(70);  // 35_02 at 30 Hz, a 2 s window: full after 60
+  for (const auto& id : ids) h.wait_updates(id, 67);
+
+  const auto [ok, new_id] = command({"load", second_path, text(second_path)});
+  ASSERT_EQ(ok, "ok") << new_id;
+  EXPECT_EQ(new_id.rfind("second:", 0), 0u) << new_id;
+  EXPECT_EQ(new_id.size(), 7u + 16u);  // "second:" and 8 bytes of hash in hex
+  send_frames(30);
+  for (const auto& id : ids) h.wait_updates(id, 97);
+  for (const auto& id : ids) {
+    const auto ups = h.of(id, true);
+    ASSERT_EQ(ups.size(), 97u) << id;
+    std::size_t switched = ups.size();
+    for (std::size_t i = 0; i < ups.size(); ++i) {
+      EXPECT_FALSE(ups[i].ended());
+      EXPECT_EQ(ups[i].sequence(), i + 3);  // every frame from the third on: none skipped
+      EXPECT_EQ(ups[i].session(), 1u);
+      if (switched == ups.size() && ups[i].model() == new_id) switched = i;
+      EXPECT_EQ(ups[i].model(), switched <= i ? new_id : "first:0") << id << " " << i;
+    }
+    ASSERT_GE(switched, 67u) << id;                      // not before the command
+    EXPECT_LE(switched, 67u + 1) << id;                  // from the next frame on
+    EXPECT_DOUBLE_EQ(ups[switched].window_fill(), 1.0);  // the window was kept
+    EXPECT_EQ(ups[switched].distances_size(), 3);
+    EXPECT_EQ(ups[switched].distances(2).name(), "right");
+  }
+  h.poll(200ms);
+  ASSERT_TRUE(h.status());
+  EXPECT_EQ(h.status()->model(), new_id);
+  EXPECT_EQ(h.status()->previous_model(), "first:0");
+
+  const auto [refused, why] = command({"load", other_path, text(other_path)});
+  EXPECT_EQ(refused, "error");
+  EXPECT_NE(why.find("window_s is 2 here but 1.5 in the model"), std::string::npos) << why;
+  const auto [bad, what] = command({"unload"});
+  EXPECT_EQ(bad, "error");
+  EXPECT_NE(what.find("'unload' with 1 parts is no command"), std::string::npos) << what;
+  const auto [garbled, reason] = command({"load", "x.json", "{not json"});
+  EXPECT_EQ(garbled, "error");
+  EXPECT_NE(reason.find("x.json: not valid JSON"), std::string::npos) << reason;
+  const auto [back, back_id] = command({"rollback"});
+  EXPECT_EQ(back, "ok");
+  EXPECT_EQ(back_id, "first:0");
+  send_frames(10);
+  for (const auto& id : ids) {
+    h.wait_updates(id, 107);
+    EXPECT_EQ(h.of(id).back().model(), "first:0");
+    EXPECT_EQ(h.of(id).back().distances_size(), 2);
+  }
 }
 
 // A stuck subscriber (connected, never reading, tiny buffers) must not slow ingest or the other

@@ -199,6 +199,66 @@ class HostileSenders(unittest.TestCase):
         self.assertEqual(len(out.splitlines()), 20)
 
 
+class ModelControl(unittest.TestCase):
+    def test_model_load_show_rollback_from_the_command_line(self):
+        """kinespec model against a node run with --control: a copy of the default model under
+        another name is loaded while a clip streams (its updates name it from then on, the stream
+        goes on), show names both, rollback returns; a model of other settings is refused with the
+        reason; a node that is not there is said so within the timeout."""
+        node, udp, pub = start_node("--control", "tcp://127.0.0.1:0")
+        control = node.stdout.readline().split()
+        self.assertEqual(control[0], "control", control)
+        control = control[1]
+        with tempfile.TemporaryDirectory() as d:
+            default = os.path.join(HERE, "..", "models", "cmu_default.json")
+            room = os.path.join(d, "room.json")
+            with open(default) as f:
+                model = json.load(f)
+            with open(room, "w") as f:
+                json.dump(model, f)
+            model["settings"]["window_s"] = 1.5
+            other = os.path.join(d, "other.json")
+            with open(other, "w") as f:
+                json.dump(model, f)
+            sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--duration", "30"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            self.assertIsNotNone(wait_for_line(sub.stderr, "receiving from", 10))
+            clip = os.path.join(CMU, "walk", "35_02.bvh")
+            rp = subprocess.Popen([KINESPEC, "replay", clip, "--udp", f"127.0.0.1:{udp}", "--loop", "--quiet"])
+            try:
+                self.assertIsNotNone(wait_for_line(sub.stdout, '"label":"walk"', 15))
+                r = run("model", "load", room, "--node", control)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                self.assertRegex(r.stdout, r"the node labels with room:[0-9a-f]{16}")
+                room_id = r.stdout.split()[-1]
+                self.assertIsNotNone(wait_for_line(sub.stdout, f'"model":"{room_id}"', 10))
+                r = run("model", "show", "--node", control)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                self.assertRegex(r.stdout, rf"model +{room_id}: charleston, indian, .*walk")
+                self.assertRegex(r.stdout, r"previous +cmu_default:[0-9a-f]{16}")
+                r = run("model", "load", other, "--node", control)
+                self.assertEqual(r.returncode, 1)
+                self.assertIn("the node refused it: the model was trained with other settings", r.stderr)
+                self.assertIn("window_s is 2 here but 1.5 in the model", r.stderr)
+                r = run("model", "rollback", "--node", control)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                self.assertRegex(r.stdout, r"the node labels with cmu_default:")
+            finally:
+                rp.send_signal(2)
+                rp.wait(timeout=10)
+            code, err = stop(node)
+            sub.send_signal(2)
+            out, _ = sub.communicate(timeout=10)
+            self.assertEqual(code, 0, err)
+            ups = [json.loads(l) for l in out.splitlines() if l.startswith("{")]
+            self.assertEqual({u["stream_id"] for u in ups}, {"35_02"})
+            self.assertEqual(sum(u["ended"] for u in ups), 1)  # once, at the node's shutdown
+        r = run("model", "show", "--node", f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}", "--timeout-s", "0.5")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("no answer from", r.stderr)
+        self.assertIn("is a node running with --control", r.stderr)
+
+
 class BigRecordings(unittest.TestCase):
     def test_replay_streams_a_recording_instead_of_loading_it(self):
         """replay read a whole recording into memory before sending it (92 MiB -> 350 MB); now

@@ -20,6 +20,7 @@ namespace {
 /// A shard with the test model and its context, fed on the calling thread.
 struct ShardRig {
   ks::Model model;
+  ks::ModelSlot models;
   ks::ShardContext context;
   ks::ShardShared shared;
   ks::AnalyzerCache analyzers;
@@ -27,9 +28,13 @@ struct ShardRig {
   std::vector<ks::Outgoing> out;
   std::size_t out_count = 0;
 
-  explicit ShardRig(ks::PipelineSettings s = {}) : model(test_model(s)), analyzers(s.weights) {
+  explicit ShardRig(ks::PipelineSettings s = {})
+      : model(test_model(s)),
+        models(std::make_shared<const ks::Model>(model)),
+        analyzers(s.weights) {
     context.pipeline = s;
-    context.model = &model;
+    context.models = &models;
+    context.parts = model.needed_parts();
     context.settings_msg =
         ks::encode_settings({"butterworth", s.order, s.cutoff_hz, s.ripple_db, s.window_s,
                              s.hop_frames, s.weights.k1, s.weights.k2});

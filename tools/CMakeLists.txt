@@ -6,6 +6,7 @@ add_executable(kinespec
   cmd_features.cpp
   cmd_positions.cpp
   cmd_profile.cpp
+  cmd_model.cpp
   cmd_replay.cpp
   cmd_record.cpp
   cmd_keygen.cpp

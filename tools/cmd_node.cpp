@@ -47,6 +47,13 @@ Access (docs/security.md):
                         other client is refused in the handshake and logged
 A node on an address other machines can reach, without these, warns at start.
 
+Control:
+  --control ENDPOINT    take commands on a ZeroMQ REP socket bound there (e.g.
+                        tcp://127.0.0.1:45457): a new model while the streams go on, the one
+                        before it back (kinespec model load | show | rollback). Its streams then
+                        compute every embedding part, so any model can be switched to; with
+                        --curve-key it takes only allow-listed clients (docs/control.md)
+
 Model and pipeline:
   --model FILE          category model (default: the shipped )") +
     default_model_path() + R"()
@@ -82,6 +89,7 @@ int cmd_node(cli::Args& args) {
     cfg.udp.push_back("127.0.0.1:45454");
   cfg.pub = args.value_or("pub", cfg.pub);
   cfg.record_path = args.value_or("record", "");
+  cfg.control = args.value_or("control", "");
   cfg.udp_key_file = args.value_or("udp-key", "");
   cfg.curve_key_file = args.value_or("curve-key", "");
   cfg.curve_allow = args.values("curve-allow");
@@ -122,11 +130,13 @@ int cmd_node(cli::Args& args) {
     for (const auto& u : node.udp_endpoints()) std::printf("udp %s\n", u.substr(4).c_str());
     for (const auto& p : node.pull_endpoints()) std::printf("pull %s\n", p.c_str());
     std::printf("pub %s\n", node.pub_endpoint().c_str());
+    if (!cfg.control.empty()) std::printf("control %s\n", node.control_endpoint().c_str());
     std::fflush(stdout);
   }
   stream::log(stream::LogLevel::info,
               "node: listening on" + where + ", publishing on " + node.pub_endpoint() + ", model " +
-                  model_path +
+                  node.model()->id +
+                  (cfg.control.empty() ? "" : ", control on " + node.control_endpoint()) +
                   (cfg.record_path.empty() ? "" : ", recording to " + cfg.record_path));
   std::jthread timer = stop_after(duration);
   node.run(stop_requested());

@@ -31,7 +31,8 @@ otherwise it is printed once a second.
   --json           one JSON object per update per line: stream_id, seq, label, confidence,
                    runner_up, raw_label (the window's own label), q1, qc (null
                    when the spectrum is zero), window_fill, latency_us, capture_time_ns,
-                   ended, end_reason, distances {category: distance}
+                   ended, end_reason, model (the id of the model that labelled it),
+                   distances {category: distance}
   --count N        exit after N updates
   --duration S     exit after S seconds
 )" + std::string(kCurveClientHelp) +
@@ -176,6 +177,7 @@ int cmd_subscribe(cli::Args& args) {
                          {"capture_time_ns", u.capture_time_ns()},
                          {"ended", u.ended()},
                          {"end_reason", u.end_reason()},
+                         {"model", u.model()},
                          {"distances", d}};
         std::printf("%s\n", j.dump().c_str());
         std::fflush(stdout);

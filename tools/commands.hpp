@@ -34,6 +34,7 @@ int cmd_study(cli::Args& args);
 int cmd_keygen(cli::Args& args);
 int cmd_bridge(cli::Args& args);
 int cmd_profile(cli::Args& args);
+int cmd_model(cli::Args& args);
 
 /// Each subcommand's --help text.
 extern const std::string kDashboardUsage;
@@ -52,6 +53,7 @@ extern const std::string kTrainUsage;
 extern const std::string kStudyUsage;
 extern const std::string kBridgeUsage;
 extern const std::string kProfileUsage;
+extern const std::string kModelUsage;
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

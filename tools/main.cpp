@@ -46,6 +46,8 @@ const std::vector<Command>& commands() {
        &kPositionsUsage},
       {"profile", "the skeleton mapping found for a clip, and why, as a --profile file",
        cmd_profile, &kProfileUsage},
+      {"model", "a running node's model: load a new one while its streams go on, show, roll back",
+       cmd_model, &kModelUsage},
       {"bridge", "a capture system's live skeletons (Qualisys QTM, OptiTrack NatNet) as streams",
        cmd_bridge, &kBridgeUsage},
       {"replay", "stream clips / recordings as if live (UDP or ZeroMQ)", cmd_replay, &kReplayUsage},

@@ -26,6 +26,7 @@ constexpr std::size_t kShards = 3;
 
 struct World {
   ks::Model model;
+  ks::ModelSlot models{nullptr};
   ks::ShardContext context;
   // shared by every input, as a thread's cache is shared by its streams (bounded; FFT plans are
   // what costs to make)
@@ -35,7 +36,9 @@ struct World {
     // a short window: the routing is the subject here (a 2 s window at the 10000 Hz a
     // description may claim makes each new stream allocate a 32768-point FFT)
     context.pipeline.window_s = 0.25;
-    context.model = &model;
+    models.put(std::make_shared<const ks::Model>(model));
+    context.models = &models;
+    context.parts = model.needed_parts();
     ks::log_level() = ks::LogLevel::error;
     ks::route_protobuf_log();  // as the node does
   }
