@@ -116,7 +116,12 @@ ZapAllowList::~ZapAllowList() {
 void ZapAllowList::watch(zmq::socket_t& sock, const std::string& name) {
   static std::atomic<int> n{0};
   const std::string endpoint = "inproc://kinespec-curve-monitor-" + std::to_string(++n);
-  if (zmq_socket_monitor(sock.handle(), endpoint.c_str(), ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL) != 0)
+  // A client without CURVE fails the greeting: seen here as a protocol error (mechanism
+  // mismatch) or, when the client noticed first and closed, as a handshake failed without
+  // detail (a broken pipe). Refusals by key are the ZAP handler's (an AUTH failure here).
+  if (zmq_socket_monitor(
+          sock.handle(), endpoint.c_str(),
+          ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL | ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) != 0)
     throw std::runtime_error("cannot watch " + name + "'s handshakes: " + zmq_strerror(errno));
   // Connected here, at once: an event sent before the monitor has a peer is lost (and a client
   // refused for its mechanism does not try again soon). The handler's thread reads it from its
@@ -150,13 +155,11 @@ void ZapAllowList::serve(zmq::socket_t& rep) {
       if (!zmq::recv_multipart(monitors[m], std::back_inserter(ev), zmq::recv_flags::dontwait) ||
           ev[0].size() != 6)
         continue;
-      std::uint32_t value = 0;
-      std::memcpy(&value, static_cast<const char*>(ev[0].data()) + 2, 4);
-      if (value != ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH) continue;
       ++refused_;
       if (logged.size() < 1000 && logged.insert(names[m]).second)
         log(LogLevel::warn, "refused a ZeroMQ client on " + names[m] +
-                                ": it does not use CURVE (further refusals on it are only "
+                                ": its handshake failed (it does not use CURVE, or it left "
+                                "before the handshake ended; further refusals on it are only "
                                 "counted; libzmq does not say the client's address)");
     }
     if (!(items[0].revents & ZMQ_POLLIN)) continue;

@@ -359,10 +359,12 @@ class Curve(unittest.TestCase):
         self.assertIn("102 frames in", err)
         self.assertIn("not on the allow-list", err)
         self.assertIn(z85_file(self.key("stranger.pub")).decode(), err)
-        # the stranger's subscriber and sender by key (ZAP), the plain subscriber's handshakes
-        # (every reconnection) by a monitor: libzmq refuses it before asking ZAP
-        self.assertIn(f"refused a ZeroMQ client on the PUB {pub}: it does not use CURVE", err)
-        self.assertEqual(err.count("does not use CURVE"), 1)  # logged once, counted always
+        # the stranger's subscriber and sender by key (ZAP), the plain subscriber by a monitor:
+        # libzmq refuses it in the greeting, before it asks ZAP (a mechanism mismatch, or a
+        # broken pipe when the client noticed first; it does not try again)
+        self.assertIn(f"refused a ZeroMQ client on the PUB {pub}: its handshake failed (it does not use CURVE",
+                      err)
+        self.assertEqual(err.count("its handshake failed"), 1)  # logged once, counted always
         refused = int(re.search(r"(\d+) ZeroMQ clients refused", err).group(1))
         self.assertGreaterEqual(refused, 3)
 
