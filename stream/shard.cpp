@@ -49,10 +49,6 @@ struct Shard::StreamState {
   std::uint64_t source = 0;  // the sender it is bound to
 };
 
-namespace {
-
-// The sender's mapping if it sent one (checked by from_wire), else the built-in profile it
-// names, else the one detect_profile finds (built-ins, then the automatic mapping).
 std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
   if (info.profile_joints.size() == mocap::kProfileRoles) {
     std::array<int, mocap::kProfileRoles> j;
@@ -68,8 +64,6 @@ std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
     return std::nullopt;
   }
 }
-
-}  // namespace
 
 Shard::Shard(const ShardContext& context, ShardShared& shared)
     : context_(context),

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <mutex>
 #include <string>
 #include <string_view>
@@ -140,6 +141,11 @@ class Shard {
   std::vector<Outgoing> out_;  // slots reused; out_count_ in use
   std::size_t out_count_ = 0;
 };
+
+/// The skeleton mapping the node serves a description with: the sender's own (profile_joints,
+/// checked by from_wire), else the built-in profile it names, else the one detect_profile finds
+/// (built-ins, then the automatic mapping); std::nullopt if none fits.
+[[nodiscard]] std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info);
 
 /// The shard of `shards` that serves the stream `stream_id` (the node routes every message by
 /// the id peek_stream_id reads; a shard refuses a message whose parsed id routes elsewhere).

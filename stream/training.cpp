@@ -1,10 +1,42 @@
 #include "training.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <map>
+#include <optional>
+#include <sstream>
 #include <stdexcept>
 
+#include "recording.hpp"
+#include "sequence_tracker.hpp"
+#include "shard.hpp"
+#include "wire.hpp"
+
 namespace kinespec::stream {
+
+namespace {
+
+ClipWindow window_of(std::uint64_t frame, const PipelineOutput& o) {
+  ClipWindow w;
+  w.frame = frame;
+  w.fill = o.fill;
+  w.mean_speed = o.mean_speed;
+  w.posture_spread = o.posture_spread;
+  w.features = o.features;
+  w.embedding.assign(o.embedding.begin(), o.embedding.end());
+  return w;
+}
+
+std::string seconds_text(double s) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f", s);
+  return b;
+}
+
+}  // namespace
 
 PipelineOutput ClipWindow::output() const noexcept {
   PipelineOutput o;
@@ -28,15 +60,116 @@ std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineS
   for (std::size_t f = 0; f < lc.clip.frames; ++f) {
     mocap::world_frame(lc, f, pose, xyz, quat);
     const auto o = pipe.push(xyz, quat.data(), 0, *analyzer);
-    if (!o.update) continue;
-    ClipWindow w;
-    w.frame = f;
-    w.fill = o.fill;
-    w.mean_speed = o.mean_speed;
-    w.posture_spread = o.posture_spread;
-    w.features = o.features;
-    w.embedding.assign(o.embedding.begin(), o.embedding.end());
-    out.push_back(std::move(w));
+    if (o.update) out.push_back(window_of(f, o));
+  }
+  return out;
+}
+
+std::vector<LabelledRange> read_ranges(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open the ranges file");
+  std::vector<LabelledRange> out;
+  std::string line;
+  for (std::size_t n = 1; std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#' || (n == 1 && line.rfind("stream", 0) == 0)) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string cell; std::getline(ss, cell, '\t');) f.push_back(cell);
+    const auto fail = [&](const std::string& what) {
+      throw std::runtime_error(path + ":" + std::to_string(n) + ": " + what +
+                               " (expected stream<TAB>start<TAB>end<TAB>label, seconds)");
+    };
+    if (f.size() != 4) fail(std::to_string(f.size()) + " fields");
+    LabelledRange r{f[0], f[3], 0, 0, n};
+    if (!valid_stream_id(r.stream)) fail("'" + r.stream + "' is no stream id");
+    if (r.label.empty() || r.label == "still" || r.label == "unknown" ||
+        r.label.find('/') != std::string::npos)
+      fail("'" + r.label + "' cannot name a category");
+    const auto number = [&](const std::string& text, const char* what) {
+      std::size_t used = 0;
+      double v = NAN;
+      try {
+        v = std::stod(text, &used);
+      } catch (const std::logic_error&) {
+        used = 0;
+      }
+      if (used == 0 || used != text.size())
+        fail(std::string(what) + " '" + text + "' is no number");
+      return v;
+    };
+    r.start_s = number(f[1], "start");
+    r.end_s = number(f[2], "end");
+    if (!(r.start_s >= 0 && r.end_s > r.start_s && std::isfinite(r.end_s)))
+      fail("the range " + f[1] + " to " + f[2] + " s is empty or negative");
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+std::vector<LabelledWindows> stream_recorded_ranges(const std::string& path,
+                                                    const std::vector<LabelledRange>& ranges,
+                                                    const PipelineSettings& settings,
+                                                    AnalyzerCache& analyzers, dsp::PartMask parts) {
+  const RecordingIndex index = index_recording(path);
+  RecordReader reader(path);
+  std::uint64_t t0 = ~0ull;
+  for (const auto& r : index.records) t0 = std::min(t0, r.receive_time_ns);
+  const std::string file = std::filesystem::path(path).filename().string();
+  std::vector<LabelledWindows> out;
+  wire::RecordEntry entry;
+  for (const LabelledRange& range : ranges) {
+    const auto fail = [&](const std::string& what) {
+      throw std::runtime_error(path + ": the range of line " + std::to_string(range.line) +
+                               " (stream " + range.stream + ", " + seconds_text(range.start_s) +
+                               " to " + seconds_text(range.end_s) + " s): " + what);
+    };
+    const auto from = t0 + std::uint64_t(range.start_s * 1e9);
+    const auto to = t0 + std::uint64_t(range.end_s * 1e9);
+    // its description: the last one sent before the range ends
+    std::optional<StreamInfo> info;
+    for (const auto& r : index.records) {
+      if (r.frame || r.receive_time_ns > to) continue;
+      reader.read(r, entry);
+      if (entry.envelope().description().stream_id() != range.stream) continue;
+      if (auto i = from_wire(entry.envelope().description())) info = std::move(i);
+    }
+    if (!info) fail("the recording has no description of it");
+    const auto profile = profile_for(*info);
+    if (!profile) fail("its joint names match no skeleton profile");
+    // its frames of that session, in sequence order (a repeated sequence once)
+    std::map<std::uint64_t, wire::SkeletonFrame> frames;
+    for (const auto& r : index.records) {
+      if (!r.frame || r.receive_time_ns < from || r.receive_time_ns > to) continue;
+      reader.read(r, entry);
+      const auto& f = entry.envelope().frame();
+      if (f.stream_id() == range.stream && f.session() == info->session &&
+          !validate_frame(f, info->joint_names.size()))
+        frames.emplace(f.sequence(), f);
+    }
+    if (frames.empty()) fail("no frame of it was received then");
+    PerformerPipeline pipe(settings, info->rate_hz, info->body_height, *profile, parts);
+    const auto analyzer = analyzers.get(pipe.window_length(), pipe.dt_s());
+    SequenceTracker sequence(SequenceTracker::Limits::for_stream(
+        info->rate_hz, settings.max_bridge_s, settings.window_s + 1.0));
+    LabelledWindows lw;
+    lw.category = range.label;
+    lw.name = range.label + "/" + file + "#" + range.stream + "@" + seconds_text(range.start_s) +
+              "-" + seconds_text(range.end_s);
+    lw.take = lw.name;
+    lw.subject = range.stream;
+    lw.rate_hz = info->rate_hz;
+    for (const auto& [seq, f] : frames) {
+      const SequenceTracker::Verdict v = sequence.next(seq);
+      if (v.drop) continue;
+      if (v.restart_window) pipe.reset();
+      const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
+      const auto o =
+          pipe.push(std::span<const float>(f.positions().data(), std::size_t(f.positions_size())),
+                    quat, v.missing, *analyzer);
+      if (o.update) lw.windows.push_back(window_of(seq, o));
+    }
+    out.push_back(std::move(lw));
   }
   return out;
 }

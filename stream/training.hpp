@@ -40,6 +40,30 @@ struct LabelledWindows {
                                                   AnalyzerCache& analyzers,
                                                   dsp::PartMask parts = {});
 
+/// A labelled range of a recording: what stream `stream` sent from `start_s` to `end_s`
+/// seconds after the recording's first record (receive times), and what it is an example of.
+struct LabelledRange {
+  std::string stream, label;
+  double start_s = 0, end_s = 0;
+  std::size_t line = 0;  ///< in its ranges file
+};
+
+/// Reads a ranges file: one range a line, `stream<TAB>start<TAB>end<TAB>label` (seconds; a
+/// first line starting with "stream" is a header; blank lines and lines starting with '#' are
+/// skipped). Throws std::runtime_error naming FILE:LINE and what is wrong.
+[[nodiscard]] std::vector<LabelledRange> read_ranges(const std::string& path);
+
+/// Each range of the recording at `path` streamed through exactly the node's pipeline, as the
+/// node would have: the stream's description as recorded (skeleton, rate, body height, profile
+/// as the node finds it), its frames of that session in sequence order, short gaps bridged and
+/// long ones restarting the window as in the node. One LabelledWindows per range, named
+/// "<label>/<recording file>#<stream>@<start>-<end>", its take that name (each range is a take
+/// of its own) and its subject the stream id (a performer). Throws std::runtime_error naming the
+/// recording and the range's line for a stream with no description or no frame in the range.
+[[nodiscard]] std::vector<LabelledWindows> stream_recorded_ranges(
+    const std::string& path, const std::vector<LabelledRange>& ranges,
+    const PipelineSettings& settings, AnalyzerCache& analyzers, dsp::PartMask parts = {});
+
 /// Whether a window is a training example: at least min_fill full and not 'still' (is_still).
 [[nodiscard]] bool is_training_window(const ClipWindow& w, const PipelineSettings& s,
                                       double still_speed, double still_spread) noexcept;

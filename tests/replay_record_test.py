@@ -210,6 +210,62 @@ class ReplayRecord(unittest.TestCase):
         self.assertIn("99999", r.stderr)
 
 
+    def test_labelled_ranges_of_a_recording_teach_as_the_clips_do(self):
+        """A rehearsal recorded with two performers (35_02 as anna, 05_11 as ben) and a ranges file
+        saying what each did: `kinespec train` learns from the ranges exactly what it learns from
+        the two clips themselves (the same frames through the same pipeline: the same windows, so
+        the same centroids, spreads and counts), and keeps where each example came from. A ranges
+        file with a wrong line, and a range of a stream the recording does not have, are refused
+        naming the file and line."""
+        import json
+        rec = os.path.join(self.d, "rehearsal.kspec")
+        r = Recorder(["--udp", f"127.0.0.1:{(port := free_port())}"], rec)
+        walk, modern = os.path.join(CMU, "walk", "35_02.bvh"), os.path.join(CMU, "modern", "05_11.bvh")
+        replay(walk, modern, "--id", "anna", "--id", "ben", "--udp", f"127.0.0.1:{port}", "--speed", "2", "--quiet")
+        time.sleep(0.3)  # the last datagrams into the recorder's socket before it stops
+        r.stop()
+        with open(os.path.join(self.d, "rehearsal.ranges.tsv"), "w") as f:
+            f.write("stream\tstart\tend\tlabel\n# the whole of each performer\nanna\t0\t60\twalk\nben\t0\t60\tmodern\n")
+        other = tempfile.TemporaryDirectory()
+        self.addCleanup(other.cleanup)
+        clips = other.name  # (not inside the recording's folder: there it would be a category)
+        for c, path in (("walk", walk), ("modern", modern)):
+            os.makedirs(os.path.join(clips, c))
+            os.symlink(path, os.path.join(clips, c, os.path.basename(path)))
+        with open(os.path.join(clips, "MANIFEST.tsv"), "w") as f:  # the rates replay sent them at
+            f.write("category\tclip\tformat\tframes\tframe_rate_hz\nwalk\t35_02\tbvh\t\t30\nmodern\t05_11\tbvh\t\t30\n")
+        models = {}
+        for name, folder in (("ranges", self.d), ("clips", clips)):
+            out = os.path.join(other.name, name + ".json")
+            t = subprocess.run([KINESPEC, "train", folder, "-o", out], capture_output=True, text=True, timeout=120)
+            self.assertEqual(t.returncode, 0, t.stderr)
+            with open(out) as f:
+                models[name] = json.load(f)
+        a, b = models["ranges"]["classifier"], models["clips"]["classifier"]
+        self.assertEqual(sorted(a["categories"]), ["modern", "walk"])
+        order = [b["categories"].index(c) for c in a["categories"]]
+        self.assertEqual(a["counts"], [b["counts"][i] for i in order])
+        for ra, i in zip(a["centroids"], order):
+            for x, y in zip(ra, b["centroids"][i]):
+                self.assertAlmostEqual(abs(x), abs(y), places=9)  # (an LDA axis may come out turned)
+        self.assertEqual(sorted(models["ranges"]["clips"]),
+                         ["modern/rehearsal.kspec#ben@0.0-60.0", "walk/rehearsal.kspec#anna@0.0-60.0"])
+        # what is wrong is said with the file and line
+        with open(os.path.join(self.d, "rehearsal.ranges.tsv"), "w") as f:
+            f.write("anna\t0\t60\twalk\nben\t0\tsixty\tmodern\n")
+        t = subprocess.run([KINESPEC, "train", self.d, "-o", os.path.join(self.d, "x.json")], capture_output=True,
+                           text=True, timeout=60)
+        self.assertEqual(t.returncode, 1)
+        self.assertIn("rehearsal.ranges.tsv:2: end 'sixty' is no number", t.stderr)
+        with open(os.path.join(self.d, "rehearsal.ranges.tsv"), "w") as f:
+            f.write("anna\t0\t60\twalk\ncarl\t1\t2\tmodern\n")
+        t = subprocess.run([KINESPEC, "train", self.d, "-o", os.path.join(self.d, "x.json")], capture_output=True,
+                           text=True, timeout=60)
+        self.assertEqual(t.returncode, 1)
+        self.assertIn("rehearsal.kspec: the range of line 2 (stream carl, 1.0 to 2.0 s): the recording has no "
+                      "description of it", t.stderr)
+
+
 class Timing(unittest.TestCase):
     def test_absolute_schedule_60s(self):
         """A 61 s clip at 60 Hz on an absolute schedule: the send time of frame n (its capture

@@ -22,6 +22,12 @@ category (the mean of its clips' means). MODEL (JSON) records settings, classifi
 the clips and this command line; the node refuses a model whose settings differ from its own.
 Measure what a model is worth on takes it did not see with `kinespec evaluate DIR --cv take`.
 
+Examples can also come from recordings (kinespec record, node --record, the dashboard's
+teaching): DIR/NAME.kspec with DIR/NAME.ranges.tsv beside it, one labelled range a line,
+stream<TAB>start<TAB>end<TAB>label (seconds from the recording's first record). Each range is
+streamed as the node streamed it and counts as a clip of that label, named
+label/NAME.kspec#stream@start-end in the model (evaluate reads them the same way).
+
 )") +
     kPipelineHelp + kTrainHelp;
 

@@ -1,6 +1,8 @@
 #include "labelled_set.hpp"
 
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
 
 #include "clip_set.hpp"
 #include "live_options.hpp"
@@ -10,9 +12,21 @@ namespace kinespec::tools {
 std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, bool with_alternates,
                                                      const stream::PipelineSettings& settings,
                                                      const char* who, dsp::PartMask parts) {
+  namespace fs = std::filesystem;
   std::vector<stream::LabelledWindows> out;
   stream::AnalyzerCache analyzers(settings.weights);
-  for (const auto& c : list_clips(dir, with_alternates)) {
+  // recordings with their labelled ranges: DIR/NAME.kspec and DIR/NAME.ranges.tsv
+  std::vector<fs::path> recordings;
+  bool folders = false;
+  if (fs::is_directory(dir))
+    for (const auto& e : fs::directory_iterator(dir)) {
+      folders |= e.is_directory();
+      if (e.is_regular_file() && e.path().extension() == ".kspec") recordings.push_back(e.path());
+    }
+  std::sort(recordings.begin(), recordings.end());
+  const auto clips = folders || recordings.empty() ? list_clips(dir, with_alternates)
+                                                   : std::vector<LabelledClip>{};
+  for (const auto& c : clips) {
     try {
       const auto lc = mocap::load_clip(c.path, c.rate_hz);
       stream::LabelledWindows lw{c.name, c.category, c.take, c.subject, lc.clip.rate_hz(), {}};
@@ -22,6 +36,19 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, boo
       std::fprintf(stderr, "kinespec %s: %s: skipped: %s\n", who, c.name.c_str(), e.what());
     }
   }
+  for (const auto& r : recordings) {
+    fs::path ranges = r;
+    ranges.replace_extension(".ranges.tsv");
+    if (!fs::exists(ranges)) {
+      std::fprintf(stderr, "kinespec %s: %s: not used: no %s beside it says what its ranges are\n",
+                   who, r.string().c_str(), ranges.filename().string().c_str());
+      continue;
+    }
+    for (auto& lw : stream::stream_recorded_ranges(r.string(), stream::read_ranges(ranges.string()),
+                                                   settings, analyzers, parts))
+      out.push_back(std::move(lw));
+  }
+  if (out.empty()) throw std::runtime_error(dir + ": no clip and no labelled range of a recording");
   return out;
 }
 
