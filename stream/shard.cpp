@@ -74,11 +74,12 @@ Shard::Shard(const ShardContext& context, ShardShared& shared)
 void Shard::follow_model() {
   const std::uint64_t g = context_.models->generation();
   if (g == model_generation_) return;
-  model_ = context_.models->get();
-  model_generation_ = g;
+  auto next = context_.models->get();
   for (auto& [id, s] : streams_)
     s->labeller =
-        std::make_unique<Labeller>(*model_, double(context_.pipeline.hop_frames) / s->info.rate_hz);
+        std::make_unique<Labeller>(*next, double(context_.pipeline.hop_frames) / s->info.rate_hz);
+  model_ = std::move(next);  // (the old labellers, which point to the old model, are gone)
+  model_generation_ = g;
 }
 
 Shard::~Shard() = default;
