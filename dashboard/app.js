@@ -147,7 +147,10 @@ function onTick(m) {
     setText(lab, name);
     lab.className = "label " + (s.label === "still" || s.label === "unknown" ? s.label : s.label ? "" : "none");
     $(".conf > div", p.card).style.width = (100 * s.confidence).toFixed(0) + "%";
-    setText($(".confidence", p.card), s.label ? `confidence ${(100 * s.confidence).toFixed(0)}%` : "warming up");
+    // `unknown` is sure of nothing: its evidence is that no movement of the model fits
+    setText($(".confidence", p.card), !s.label ? "warming up"
+      : s.label === "unknown" ? "like none of the model's movements"
+      : `confidence ${(100 * s.confidence).toFixed(0)}%`);
     setText($(".runner", p.card), s.runner_up ? `then ${s.runner_up}` : "");
     $(".fill > div", p.card).style.width = (100 * s.fill).toFixed(0) + "%";
     setText($(".fillText", p.card), `window ${(100 * s.fill).toFixed(0)}%`);
@@ -176,6 +179,7 @@ function showStatus(s, silent) {
     ["streams closed / refused", `${s.streams_closed} / ${s.streams_refused}`],
   ];
   for (const [r, n] of Object.entries(s.drops)) if (n) rows.push([`dropped: ${r}`, n]);
+  if (s.model) rows.push(["model", s.previous_model ? `${s.model} (before: ${s.previous_model})` : s.model]);
   const rec = s.recording;  // the node's --record
   if (rec) rows.push([rec.failing ? "recording FAILING" : "recording",
                       `${rec.records} records, ${(rec.bytes / 1e6).toFixed(1)} MB` +

@@ -398,7 +398,9 @@ struct Dashboard::Impl {
             {"latency_max_us", status.latency_max_us()},
             {"streams_refused", status.streams_refused()},
             {"streams_closed", status.streams_closed()},
-            {"drops", drops}};
+            {"drops", drops},
+            {"model", status.model()},
+            {"previous_model", status.previous_model()}};
       if (status.has_recording()) {
         const auto& r = status.recording();
         st["recording"] = {{"path", r.path()},

@@ -140,6 +140,7 @@ class Dashboard(unittest.TestCase):
             self.assertFalse(first[pid]["ended"])
         self.assertEqual(r["first"]["conn"], "live")
         self.assertGreaterEqual(r["second"]["status_rows"], 5)
+        self.assertRegex(r["second"]["status_text"], r"modelcmu_default:[0-9a-f]{16}")  # the node's model
         self.assertTrue(r["first"]["plane_canvas"])
         self.assertIn("reconnecting", r["states"])
         self.assertEqual(r["states"][-1], "live")

@@ -26,6 +26,7 @@ const puppeteer = require("puppeteer-core");
         confidence: c.querySelector(".confidence").textContent,
       })),
       status_rows: document.querySelectorAll("#status tr").length,
+      status_text: document.querySelector("#status").textContent,
       plane_canvas: !!document.querySelector("#plane canvas"),
     }));
     await new Promise(r => setTimeout(r, 1000 * Number(waitS)));
