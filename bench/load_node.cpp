@@ -30,6 +30,7 @@
 #include <zmq.hpp>
 
 #include "mocap/feature_input.hpp"
+#include "stream/model.hpp"
 #include "stream/replay.hpp"
 #include "stream/transport.hpp"
 #include "stream/wire.hpp"
@@ -285,10 +286,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::nanoseconds>(
                                                std::chrono::duration<double>(i * every_s)));
         const std::string& path = o.swap_models[std::size_t(i) % o.swap_models.size()];
-        std::ifstream in(path, std::ios::binary);
-        std::ostringstream text;
-        text << in.rdbuf();
-        const std::string cmd = "load", body = text.str();
+        const std::string cmd = "load", body = ks::Model::read_file(path);
         req.send(zmq::buffer(cmd), zmq::send_flags::sndmore);
         req.send(zmq::buffer(path), zmq::send_flags::sndmore);
         req.send(zmq::buffer(body));

@@ -53,13 +53,15 @@ const std::string& Model::class_name(int cls) const noexcept {
   return classifier.names[std::size_t(cls)];
 }
 
-Model Model::load(const std::string& path) {
+std::string Model::read_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot open model file");
   std::ostringstream text;
   text << in.rdbuf();
-  return parse(text.str(), path);
+  return text.str();
 }
+
+Model Model::load(const std::string& path) { return parse(read_file(path), path); }
 
 namespace {
 /// The file's name and 8 bytes of BLAKE2b of its text, in hex.

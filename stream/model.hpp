@@ -75,6 +75,9 @@ struct Model : ModelOptions {
   /// The same from the file's text (a model sent over the node's control socket); `name` is
   /// the file's path or name, in errors and in the id.
   static Model parse(std::string_view text, const std::string& name);
+  /// A model file's bytes, for parse() (or to send them to a node). Throws std::runtime_error
+  /// "FILE: cannot open model file".
+  static std::string read_file(const std::string& path);
   void save(const std::string& path) const;
 
   /// Empty if `s` produces the same features as the model's settings (filter, order, cut-off,

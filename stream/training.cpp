@@ -118,6 +118,14 @@ std::vector<LabelledWindows> stream_recorded_ranges(const std::string& path,
   const std::string file = std::filesystem::path(path).filename().string();
   std::vector<LabelledWindows> out;
   wire::RecordEntry entry;
+  // every stream's descriptions with their receive times, read once for all the ranges
+  std::map<std::string, std::vector<std::pair<std::uint64_t, StreamInfo>>> descriptions;
+  for (const auto& r : index.records) {
+    if (r.frame) continue;
+    reader.read(r, entry);
+    if (auto i = from_wire(entry.envelope().description()))
+      descriptions[i->stream_id].emplace_back(r.receive_time_ns, std::move(*i));
+  }
   for (const LabelledRange& range : ranges) {
     const auto fail = [&](const std::string& what) {
       throw std::runtime_error(path + ": the range of line " + std::to_string(range.line) +
@@ -128,12 +136,9 @@ std::vector<LabelledWindows> stream_recorded_ranges(const std::string& path,
     const auto to = t0 + std::uint64_t(range.end_s * 1e9);
     // its description: the last one sent before the range ends
     std::optional<StreamInfo> info;
-    for (const auto& r : index.records) {
-      if (r.frame || r.receive_time_ns > to) continue;
-      reader.read(r, entry);
-      if (entry.envelope().description().stream_id() != range.stream) continue;
-      if (auto i = from_wire(entry.envelope().description())) info = std::move(i);
-    }
+    if (const auto d = descriptions.find(range.stream); d != descriptions.end())
+      for (const auto& [t, i] : d->second)
+        if (t <= to) info = i;
     if (!info) fail("the recording has no description of it");
     const auto profile = profile_for(*info);
     if (!profile) fail("its joint names match no skeleton profile");

@@ -620,12 +620,7 @@ TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
   other.window_s = 1.5;
   const std::string other_path = ::testing::TempDir() + "other.json";
   plane_model(other, {"x", "y"}, {{0, 0}, {1, 1}}, 1).save(other_path);
-  auto text = [](const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    std::ostringstream t;
-    t << in.rdbuf();
-    return t.str();
-  };
+  const auto text = ks::Model::read_file;
 
   zmq::context_t ctx(1);
   zmq::socket_t req(ctx, zmq::socket_type::req);

@@ -1,8 +1,6 @@
 // kinespec model: a running node's model, changed while its streams go on. See kModelUsage.
 #include <cstdio>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <zmq_addon.hpp>
 
 #include "commands.hpp"
@@ -47,12 +45,9 @@ int cmd_model(cli::Args& args) {
   std::vector<std::string> request;
   if (command == "load") {
     if (pos.size() != 2) throw cli::UsageError("model load takes one FILE");
-    std::ifstream in(pos[1], std::ios::binary);
-    if (!in) throw std::runtime_error(pos[1] + ": cannot open model file");
-    std::ostringstream text;
-    text << in.rdbuf();
-    (void)stream::Model::parse(text.str(), pos[1]);  // what the node would refuse, said here
-    request = {"load", pos[1], text.str()};
+    std::string text = stream::Model::read_file(pos[1]);
+    (void)stream::Model::parse(text, pos[1]);  // what the node would refuse, said here
+    request = {"load", pos[1], std::move(text)};
   } else if ((command == "show" || command == "rollback") && pos.size() == 1) {
     request = {command};
   } else {
