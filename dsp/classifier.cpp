@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <set>
 #include <stdexcept>
 
 namespace kinespec::dsp {
@@ -226,6 +227,11 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
       for (Eigen::Index r = 0; r < n; ++r)
         (fold_of[groups[std::size_t(r)]] == fold ? out : in).push_back(r);
       if (out.empty()) continue;
+      // With one clip a category, a fold can hold every clip (nothing left to fit) or all but
+      // one category's (LDA has no direction between categories then): no measure there.
+      std::set<int> left;
+      for (const Eigen::Index r : in) left.insert(labels[std::size_t(r)]);
+      if (left.empty() || (spec.lda && left.size() < 2)) continue;
       const Fit without = fit(z, labels, groups, in, c, spec);
       for (const Eigen::Index r : out) {
         const int l = labels[std::size_t(r)];

@@ -241,6 +241,18 @@ TEST(EmbeddingClassifier, HeldOutRadiusWorkedByHand) {
   spec.false_unknown = 1.0;
   EXPECT_THROW((void)kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, spec),
                std::invalid_argument);
+  // One clip a category (a room shows each movement once): every clip falls in fold 0, so no
+  // fold leaves anything to fit. No radius is measured (the spread rule holds), and nothing is
+  // fitted to no rows (that divided by zero in Eigen: SIGFPE, the node's training thread too).
+  const std::vector<int> one_each = {0, 0, 1, 1}, clip_each = {0, 0, 1, 1};
+  Eigen::MatrixXd x4(4, 2);
+  x4 << 0, 1, 0.5, 1.2, 5, -1, 5.5, -0.7;
+  for (const bool lda : {false, true}) {
+    const auto m1 = kd::EmbeddingClassifier::train(x4, one_each, clip_each, {"a", "b"},
+                                                   {{0, 1}, lda, 0.1, 0.05});
+    EXPECT_EQ(m1.held_out_windows, 0u);
+    EXPECT_EQ(m1.held_out_radius, 0.0);
+  }
 }
 
 // A clean switch: one-hot evidence for class 0 for 5 s, then class 1. The smoothed label
