@@ -8,6 +8,8 @@ add_library(kinespec_stream
   node.cpp
   shard.cpp
   shard_runner.cpp
+  control_client.cpp
+  teaching.cpp
   training.cpp
   performer.cpp
   crc32c.cpp

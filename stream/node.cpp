@@ -1,6 +1,8 @@
 #include "node.hpp"
 
 #include <sys/eventfd.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -88,8 +90,14 @@ Node::Node(NodeConfig config, Model model)
     open_to_all(pub_endpoint_, "has no --curve-key: anyone who reaches it reads every performer");
   if (!config_.record_path.empty())
     recorder_ = std::make_unique<RecordingWriter>(config_.record_path);
+  if (!config_.teach_dir.empty()) {
+    if (config_.control.empty())
+      throw std::runtime_error("--teach needs --control: the examples are marked through it");
+    teaching_ = std::make_unique<TeachingSession>(config_.teach_dir);
+    log(LogLevel::info, "node: teaching session " + teaching_->recording_path());
+  }
   if (!config_.control.empty()) {
-    control_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::rep);
+    control_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::router);
     control_->set(zmq::sockopt::linger, 0);
     control_->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxControlMessageBytes));
     if (zap_) make_curve_server(*control_, curve);
@@ -278,6 +286,7 @@ void Node::take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t 
       not_recorded_.fetch_add(1, std::memory_order_relaxed);
     }
   }
+  if (teaching_) teaching_->offer(bytes, receive_ns);
   shards_[shard_of(bytes)]->stage(bytes, receive_ns, source);
 }
 
@@ -326,6 +335,7 @@ void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>
     }
   }
   flush_recording();  // this round's records: one write()
+  if (teaching_) teaching_->flush();
 }
 
 void Node::flush_recording() noexcept {
@@ -459,6 +469,7 @@ void Node::run(const std::atomic<bool>& stop) {
     }
     receive_round(poller, zs, udp_first);
     if (control_ && poller.readable(control_item)) serve_control();
+    if (training_.valid()) finish_training();
     run_shares_here(hand_out_shares());
     end_of_round(round_start, idle);
   }
@@ -470,6 +481,7 @@ void Node::run(const std::atomic<bool>& stop) {
   collect();
   flush_pending();
   publish_status();
+  if (training_.valid()) training_.wait();  // (its answer goes nowhere: the socket closes)
   if (recorder_) {
     record_retry_ = steady::now();  // a last try
     flush_recording();
@@ -502,39 +514,162 @@ std::string Node::roll_back_model() {
 
 namespace {
 nlohmann::json describe_model(const Model& m) {
+  nlohmann::json centroids = nlohmann::json::array();
+  for (std::size_t i = 0; i < m.categories() && i < m.feature_centroids.size(); ++i)
+    centroids.push_back({{"name", m.classifier.names[i]},
+                         {"q1", m.feature_centroids[i][0]},
+                         {"qc", m.feature_centroids[i][1]}});
   return {{"id", m.id},
           {"categories", m.classifier.names},
+          {"centroids", centroids},
           {"embedding", dsp::to_string(m.parts)},
           {"clips", m.clips.size()},
           {"trained_with", m.trained_with}};
 }
 }  // namespace
 
+namespace {
+/// A ROUTER's answer to a REQ client: its identity, the empty delimiter, status, text.
+void answer_control(zmq::socket_t& s, const std::string& client, const std::string& status,
+                    const std::string& text) {
+  std::array<zmq::const_buffer, 4> reply{zmq::buffer(client), zmq::const_buffer(nullptr, 0),
+                                         zmq::buffer(status), zmq::buffer(text)};
+  (void)zmq::send_multipart(s, reply, zmq::send_flags::dontwait);
+}
+
+std::string teaching_answer(const std::string& message, const TeachingSession& t,
+                            nlohmann::json extra = nlohmann::json::object()) {
+  extra["message"] = message;
+  extra["teaching"] = nlohmann::json::parse(t.state_json(now_ns()));
+  return extra.dump();
+}
+}  // namespace
+
 void Node::serve_control() {
-  std::vector<zmq::message_t> req;
-  if (!zmq::recv_multipart(*control_, std::back_inserter(req), zmq::recv_flags::dontwait)) return;
+  // A few requests a round (each client has at most one outstanding: REQ), so a burst of
+  // clients does not hold up the frames.
+  for (int n = 0; n < 8; ++n) {
+    std::vector<zmq::message_t> req;
+    if (!zmq::recv_multipart(*control_, std::back_inserter(req), zmq::recv_flags::dontwait)) return;
+    // [identity, "", command, ...] from a REQ socket; anything else has no one to answer
+    if (req.size() < 3 || req[1].size() != 0) continue;
+    const std::string client = req[0].to_string();
+    const std::size_t parts = req.size() - 2;
+    std::string status = "ok", answer;
+    try {
+      const std::string command = req[2].to_string();
+      if (command == "load" && parts == 3) {
+        answer = use_model(Model::parse(req[4].to_string_view(), req[3].to_string()));
+      } else if (command == "rollback" && parts == 1) {
+        answer = roll_back_model();
+      } else if (command == "show" && parts == 1) {
+        answer = nlohmann::json{{"model", describe_model(*models_.get())},
+                                {"previous", previous_ ? describe_model(*previous_) : nullptr},
+                                {"teaching", teaching_ != nullptr}}
+                     .dump();
+      } else if (command == "train" && parts <= 2) {
+        start_training(client, parts == 2 ? req[3].to_string() : "");
+        continue;  // answered when it is done
+      } else {
+        answer = teach_command(req, 2);
+      }
+    } catch (const std::exception& e) {
+      status = "error";
+      answer = e.what();
+      log(LogLevel::warn, std::string("node: control command refused: ") + e.what());
+    }
+    answer_control(*control_, client, status, answer);
+  }
+}
+
+std::string Node::teach_command(const std::vector<zmq::message_t>& req, std::size_t first) {
+  const std::string command = req[first].to_string();
+  const std::size_t parts = req.size() - first;
+  const bool known = (command == "example" && parts == 3) || (command == "stop" && parts == 2) ||
+                     (command == "undo" && parts == 1) || (command == "examples" && parts == 1);
+  if (!known)
+    throw std::runtime_error("'" + command + "' with " + std::to_string(parts) +
+                             " parts is no command (load NAME JSON, show, rollback, example "
+                             "STREAM LABEL, stop STREAM, undo, examples, train [OPTIONS])");
+  if (!teaching_)
+    throw std::runtime_error("'" + command +
+                             "' needs a node started with --teach DIR (a session folder)");
+  TeachingSession& t = *teaching_;
+  if (command == "example") {
+    const std::string stream = req[first + 1].to_string(), label = req[first + 2].to_string();
+    t.start(stream, label);
+    return teaching_answer("recording an example of " + label + " on " + stream, t);
+  }
+  if (command == "stop") {
+    const Example e = t.stop(req[first + 1].to_string());
+    char b[160];
+    std::snprintf(b, sizeof b, "kept an example of %s on %s: %.1f s, %llu frames", e.label.c_str(),
+                  e.stream.c_str(), e.end_s - e.start_s, static_cast<unsigned long long>(e.frames));
+    return teaching_answer(b, t);
+  }
+  if (command == "undo") {
+    const Example e = t.undo();
+    return teaching_answer("forgot the example of " + e.label + " on " + e.stream, t);
+  }
+  return teaching_answer("", t);
+}
+
+void Node::start_training(const std::string& client, const std::string& options_json) {
+  if (!teaching_) throw std::runtime_error("'train' needs a node started with --teach DIR");
+  if (training_.valid()) throw std::runtime_error("a training is under way already");
+  ModelOptions options = few_shot_options(config_.pipeline);
+  if (!options_json.empty()) {
+    const auto j = nlohmann::json::parse(options_json, nullptr, false);
+    if (!j.is_object()) throw std::runtime_error("train: the options are not a JSON object");
+    for (const auto& [key, value] : j.items()) {
+      if (key == "embedding" && value.is_string())
+        options.parts = dsp::parse_embedding_parts(value.get<std::string>());
+      else if (key == "false_unknown" && value.is_number() && value.get<double>() >= 0 &&
+               value.get<double>() < 1)
+        options.false_unknown = value.get<double>();
+      else
+        throw std::runtime_error("train: option '" + key +
+                                 "' is none (embedding: \"a,b\", false_unknown: 0..1)");
+    }
+  }
+  teaching_->flush();  // every example's frames on disk before the thread reads them
+  training_client_ = client;
+  training_ = std::async(std::launch::async, [dir = teaching_->dir(), options, fd = wake_fd_] {
+    // below the analysis: on a machine of two cores the streams keep their share
+    (void)::setpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)), 10);
+    struct Wake {
+      int fd;
+      ~Wake() {
+        const std::uint64_t one = 1;
+        (void)!::write(fd, &one, sizeof one);
+      }
+    } wake{fd};
+    return train_from_folder(dir, options);
+  });
+}
+
+void Node::finish_training() {
+  if (training_.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
   std::string status = "ok", answer;
   try {
-    const std::string command = req.empty() ? "" : req[0].to_string();
-    if (command == "load" && req.size() == 3) {
-      answer = use_model(Model::parse(req[2].to_string_view(), req[1].to_string()));
-    } else if (command == "rollback" && req.size() == 1) {
-      answer = roll_back_model();
-    } else if (command == "show" && req.size() == 1) {
-      answer = nlohmann::json{{"model", describe_model(*models_.get())},
-                              {"previous", previous_ ? describe_model(*previous_) : nullptr}}
-                   .dump();
-    } else {
-      throw std::runtime_error("'" + command + "' with " + std::to_string(req.size()) +
-                               " parts is no command (load NAME JSON, show, rollback)");
-    }
+    TaughtModel taught = training_.get();
+    const std::size_t examples = taught.examples;
+    const double seconds = taught.seconds;
+    const std::string path = taught.path;
+    const std::string id = use_model(std::move(taught.model));
+    char b[200];
+    std::snprintf(b, sizeof b, "labelling with %s (from %zu examples, trained in %.2f s)",
+                  id.c_str(), examples, seconds);
+    answer = teaching_answer(
+        b, *teaching_,
+        {{"model", id}, {"path", path}, {"examples", examples}, {"train_s", seconds}});
   } catch (const std::exception& e) {
     status = "error";
-    answer = e.what();
-    log(LogLevel::warn, std::string("node: control command refused: ") + e.what());
+    answer = std::string("train: ") + e.what();
+    log(LogLevel::warn, "node: " + answer);
   }
-  std::array<zmq::const_buffer, 2> reply{zmq::buffer(status), zmq::buffer(answer)};
-  (void)zmq::send_multipart(*control_, reply, zmq::send_flags::dontwait);
+  training_ = {};
+  answer_control(*control_, training_client_, status, answer);
 }
 
 }  // namespace kinespec::stream

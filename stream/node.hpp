@@ -19,6 +19,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <future>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -32,6 +33,7 @@
 #include "recording.hpp"
 #include "shard.hpp"
 #include "shard_runner.hpp"
+#include "teaching.hpp"
 #include "transport.hpp"
 #include "wire.hpp"
 
@@ -91,6 +93,9 @@ struct NodeConfig {
   /// like the others. Every stream's pipeline then computes every embedding part, so a model
   /// reading any of them can be switched to without the windows starting again.
   std::string control;
+  /// If set (with `control`), a session folder for live teaching (teaching.hpp): through the
+  /// control socket, examples are marked on the live streams and a model trained from them.
+  std::string teach_dir;
 };
 
 class Node {
@@ -189,8 +194,15 @@ class Node {
   };
   LoopState loop_;
 
-  /// One command from the control socket, answered (docs/control.md).
+  /// One command from the control socket, answered (docs/control.md), or for `train` taken
+  /// to a thread and answered by finish_training().
   void serve_control();
+  /// Starts `train` on a thread (options: JSON, "" for few_shot_options).
+  void start_training(const std::string& client, const std::string& options_json);
+  /// Answers the command that started it once the training thread is done (any round).
+  void finish_training();
+  [[nodiscard]] std::string teach_command(const std::vector<zmq::message_t>& req,
+                                          std::size_t first);
 
   NodeConfig config_;
   ModelSlot models_;                       // the model the shards label with
@@ -203,8 +215,11 @@ class Node {
   zmq::context_t ctx_;
   std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
   std::unique_ptr<zmq::socket_t> pub_;
-  std::unique_ptr<zmq::socket_t> control_;  // --control: REP
+  std::unique_ptr<zmq::socket_t> control_;  // --control: ROUTER (a `train` is answered later)
   std::string control_endpoint_;
+  std::unique_ptr<TeachingSession> teaching_;  // --teach
+  std::future<TaughtModel> training_;          // a `train` under way
+  std::string training_client_;                // the ROUTER identity of the one who asked
   std::vector<std::unique_ptr<zmq::socket_t>> inputs_;
   std::vector<std::unique_ptr<UdpReceiver>> udp_;
   DatagramKeys udp_keys_;                          // --udp-key (empty: datagrams taken as they are)

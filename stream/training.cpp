@@ -65,6 +65,23 @@ std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineS
   return out;
 }
 
+std::string label_problem(std::string_view label) {
+  if (label.empty()) return "an empty label cannot name a category";
+  const char* why = nullptr;
+  if (label.size() > 64)
+    why = "longer than 64 bytes";
+  else if (label == "still" || label == "unknown")
+    why = "the labeller's own name for a window";
+  else
+    for (const char c : label)
+      if (c == '/' || static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
+        why = "it holds '/' or a control character";
+  if (!why) return "";
+  std::string out = "'";
+  out.append(label).append("' cannot name a category: ").append(why);
+  return out;
+}
+
 std::vector<LabelledRange> read_ranges(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open the ranges file");
@@ -83,9 +100,7 @@ std::vector<LabelledRange> read_ranges(const std::string& path) {
     if (f.size() != 4) fail(std::to_string(f.size()) + " fields");
     LabelledRange r{f[0], f[3], 0, 0, n};
     if (!valid_stream_id(r.stream)) fail("'" + r.stream + "' is no stream id");
-    if (r.label.empty() || r.label == "still" || r.label == "unknown" ||
-        r.label.find('/') != std::string::npos)
-      fail("'" + r.label + "' cannot name a category");
+    if (const auto why = label_problem(r.label); !why.empty()) fail(why);
     const auto number = [&](const std::string& text, const char* what) {
       std::size_t used = 0;
       double v = NAN;

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "mocap/feature_input.hpp"
@@ -47,6 +48,10 @@ struct LabelledRange {
   double start_s = 0, end_s = 0;
   std::size_t line = 0;  ///< in its ranges file
 };
+
+/// Why `label` cannot name a category ("" if it can): empty, longer than 64 bytes, with a
+/// control character or '/', or a name the labeller keeps for itself ("still", "unknown").
+[[nodiscard]] std::string label_problem(std::string_view label);
 
 /// Reads a ranges file: one range a line, `stream<TAB>start<TAB>end<TAB>label` (seconds; a
 /// first line starting with "stream" is a header; blank lines and lines starting with '#' are

@@ -1,10 +1,10 @@
 // kinespec model: a running node's model, changed while its streams go on. See kModelUsage.
 #include <cstdio>
 #include <nlohmann/json.hpp>
-#include <zmq_addon.hpp>
 
 #include "commands.hpp"
 #include "live_options.hpp"
+#include "stream/control_client.hpp"
 #include "stream/model.hpp"
 #include "stream/transport.hpp"
 
@@ -14,6 +14,8 @@ const std::string kModelUsage =
     std::string(R"(usage: kinespec model load FILE [--node ENDPOINT] [--timeout-s T]
        kinespec model show [--node ENDPOINT] [--json]
        kinespec model rollback [--node ENDPOINT]
+       kinespec model example STREAM LABEL | stop STREAM | undo | examples [--node ENDPOINT]
+       kinespec model train [--embedding LIST] [--false-unknown R] [--node ENDPOINT]
        [--curve-server NODE.pub --curve-key MINE.key]
 
 Talks to the control socket of a node run with --control ENDPOINT (default endpoint
@@ -26,62 +28,92 @@ tcp://127.0.0.1:45457).
   show            the model the node labels with and the one before it (id, categories, parts)
   rollback        back to the model before the last load
 
+Live teaching, with a node run with --teach DIR (docs/control.md, "Teaching"):
+  example STREAM LABEL  from now on the frames of STREAM are an example of LABEL
+  stop STREAM     the example ends; kept in DIR (its frames and its line in the ranges file)
+  undo            forget the session's last example
+  examples        what is open and kept, and every label's examples in DIR
+  train           a model from every example in DIR (saved as DIR/taught-N.json), which the
+                  node labels with as soon as it is made; the one before it stays for rollback.
+                  Default options: the few-shot ones (README, "Few examples"):
+    --embedding LIST      default features,segment_dirs,posture_std,joint_speed,travel
+    --false-unknown R     default 0.05
+
   --node ENDPOINT the node's --control endpoint
-  --timeout-s T   how long to wait for the node's answer (default 5)
+  --timeout-s T   how long to wait for the node's answer (default 5; train 60)
   --json          show: the node's answer as it is (JSON)
 
 Exit status 1 when the node refuses the command or does not answer in time.
 )") +
     kCurveClientHelp;
 
+namespace {
+/// A teaching answer for people: the message, the open examples, the labels kept.
+void print_teaching(const nlohmann::json& j) {
+  if (const auto m = j.value("message", std::string()); !m.empty()) std::printf("%s\n", m.c_str());
+  const auto& t = j.at("teaching");
+  for (const auto& o : t.at("open"))
+    std::printf("open      %s: %s, %.1f s, %llu frames\n",
+                o.at("stream").get<std::string>().c_str(), o.at("label").get<std::string>().c_str(),
+                o.at("seconds").get<double>(), o.at("frames").get<unsigned long long>());
+  for (const auto& [label, l] : t.at("labels").items())
+    if (l.is_object())
+      std::printf("kept      %s: %d examples, %.1f s\n", label.c_str(), l.at("examples").get<int>(),
+                  l.at("seconds").get<double>());
+  std::printf("folder    %s\n", t.at("dir").get<std::string>().c_str());
+}
+}  // namespace
+
 int cmd_model(cli::Args& args) {
   const std::string node = args.value_or("node", "tcp://127.0.0.1:45457");
-  const double timeout_s = args.number_or("timeout-s", 5.0);
-  if (!(timeout_s > 0)) throw cli::UsageError("--timeout-s must be > 0");
   const bool json = args.flag("json");
   const stream::CurveClient curve = parse_curve_client(args);
+  const std::optional<double> timeout_given = args.number("timeout-s");
+  if (timeout_given && !(*timeout_given > 0)) throw cli::UsageError("--timeout-s must be > 0");
+  const std::string embedding = args.value_or("embedding", "");
+  const double false_unknown = args.number_or("false-unknown", -1);
   const auto pos = args.positionals();
   const std::string command = pos.empty() ? "" : pos[0];
+  const double timeout_s = timeout_given ? *timeout_given : command == "train" ? 60.0 : 5.0;
   std::vector<std::string> request;
   if (command == "load") {
     if (pos.size() != 2) throw cli::UsageError("model load takes one FILE");
     std::string text = stream::Model::read_file(pos[1]);
     (void)stream::Model::parse(text, pos[1]);  // what the node would refuse, said here
     request = {"load", pos[1], std::move(text)};
-  } else if ((command == "show" || command == "rollback") && pos.size() == 1) {
+  } else if ((command == "show" || command == "rollback" || command == "undo" ||
+              command == "examples") &&
+             pos.size() == 1) {
     request = {command};
+  } else if (command == "example" && pos.size() == 3) {
+    request = {command, pos[1], pos[2]};
+  } else if (command == "stop" && pos.size() == 2) {
+    request = {command, pos[1]};
+  } else if (command == "train" && pos.size() == 1) {
+    nlohmann::json options = nlohmann::json::object();
+    if (!embedding.empty()) options["embedding"] = embedding;
+    if (false_unknown >= 0) {
+      if (!(false_unknown < 1)) throw cli::UsageError("--false-unknown must be in [0, 1)");
+      options["false_unknown"] = false_unknown;
+    }
+    request = {command, options.dump()};
   } else {
-    throw cli::UsageError("expected: kinespec model load FILE | show | rollback");
+    throw cli::UsageError(
+        "expected: kinespec model load FILE | show | rollback | example STREAM LABEL | "
+        "stop STREAM | undo | examples | train");
   }
   zmq::context_t ctx(1);
-  zmq::socket_t req(ctx, zmq::socket_type::req);
-  req.set(zmq::sockopt::linger, 0);
-  stream::make_curve_client(req, curve);
-  stream::connect_socket(req, node);
-  std::vector<zmq::const_buffer> parts;
-  for (const auto& r : request) parts.push_back(zmq::buffer(r));
-  (void)zmq::send_multipart(req, parts);
-  zmq::pollitem_t item{req.handle(), 0, ZMQ_POLLIN, 0};
-  if (zmq::poll(&item, 1, std::chrono::milliseconds(long(timeout_s * 1000))) <= 0) {
-    std::fprintf(stderr,
-                 "kinespec model: no answer from %s within %g s: is a node running with "
-                 "--control %s?%s\n",
-                 node.c_str(), timeout_s, node.c_str(),
-                 curve.enabled() ? " (with CURVE: is this client's key on its allow-list?)" : "");
+  stream::ControlClient client(ctx, node, curve);
+  (void)client.send(request, std::chrono::milliseconds(long(timeout_s * 1000)));
+  std::optional<stream::ControlClient::Reply> reply;
+  while (!(reply = client.poll(std::chrono::milliseconds(1000)))) {
+  }
+  if (!reply->ok) {
+    std::fprintf(stderr, "kinespec model: %s%s\n", reply->answered ? "the node refused it: " : "",
+                 reply->text.c_str());
     return 1;
   }
-  std::vector<zmq::message_t> reply;
-  (void)zmq::recv_multipart(req, std::back_inserter(reply));
-  if (reply.size() != 2) {
-    std::fprintf(stderr, "kinespec model: %s answered with %zu parts, not 2: not a node?\n",
-                 node.c_str(), reply.size());
-    return 1;
-  }
-  const std::string status = reply[0].to_string(), answer = reply[1].to_string();
-  if (status != "ok") {
-    std::fprintf(stderr, "kinespec model: the node refused it: %s\n", answer.c_str());
-    return 1;
-  }
+  const std::string& answer = reply->text;
   if (command == "show") {
     if (json) {
       std::printf("%s\n", answer.c_str());
@@ -101,8 +133,12 @@ int cmd_model(cli::Args& args) {
                   m.at("id").get<std::string>().c_str(), cats.c_str(),
                   m.at("embedding").get<std::string>().c_str(), m.at("clips").get<std::size_t>());
     }
-  } else {
+  } else if (command == "load" || command == "rollback") {
     std::printf("the node labels with %s\n", answer.c_str());
+  } else if (json) {
+    std::printf("%s\n", answer.c_str());
+  } else {
+    print_teaching(nlohmann::json::parse(answer));
   }
   return 0;
 }

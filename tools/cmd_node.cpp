@@ -48,11 +48,16 @@ Access (docs/security.md):
 A node on an address other machines can reach, without these, warns at start.
 
 Control:
-  --control ENDPOINT    take commands on a ZeroMQ REP socket bound there (e.g.
+  --control ENDPOINT    take commands on a ZeroMQ socket bound there (e.g.
                         tcp://127.0.0.1:45457): a new model while the streams go on, the one
                         before it back (kinespec model load | show | rollback). Its streams then
                         compute every embedding part, so any model can be switched to; with
                         --curve-key it takes only allow-listed clients (docs/control.md)
+  --teach DIR           live teaching (with --control): examples of the room's own movements
+                        marked on the live streams (kinespec model example | stop, or the
+                        dashboard) are kept in the session folder DIR as they arrived (a
+                        .kspec with its .ranges.tsv), and `train` makes a model of them that
+                        the node switches to at once (docs/control.md, "Teaching")
 
 Model and pipeline:
   --model FILE          category model (default: the shipped )") +
@@ -90,6 +95,9 @@ int cmd_node(cli::Args& args) {
   cfg.pub = args.value_or("pub", cfg.pub);
   cfg.record_path = args.value_or("record", "");
   cfg.control = args.value_or("control", "");
+  cfg.teach_dir = args.value_or("teach", "");
+  if (!cfg.teach_dir.empty() && cfg.control.empty())
+    throw cli::UsageError("--teach needs --control ENDPOINT: the examples are marked through it");
   cfg.udp_key_file = args.value_or("udp-key", "");
   cfg.curve_key_file = args.value_or("curve-key", "");
   cfg.curve_allow = args.values("curve-allow");
@@ -131,6 +139,7 @@ int cmd_node(cli::Args& args) {
     for (const auto& p : node.pull_endpoints()) std::printf("pull %s\n", p.c_str());
     std::printf("pub %s\n", node.pub_endpoint().c_str());
     if (!cfg.control.empty()) std::printf("control %s\n", node.control_endpoint().c_str());
+    if (!cfg.teach_dir.empty()) std::printf("teach %s\n", cfg.teach_dir.c_str());
     std::fflush(stdout);
   }
   stream::log(stream::LogLevel::info,
