@@ -5,12 +5,17 @@
 const COLORS = ["#4fc3f7", "#ffb74d", "#81c784", "#e57373", "#ba68c8", "#fff176", "#4db6ac",
                 "#f06292", "#aed581", "#7986cb", "#ff8a65", "#90a4ae"];
 const TRAIL_S = 10;
+const TIMELINE_S = 300;  // the label timeline under each performer's label: the last 5 minutes
+const GREY = "#4a545e";
 let history_s = 60;
 let categories = [];
-const performers = new Map();  // id -> {card, plot, t, q1, qc, color, lastT}
+const performers = new Map();  // id -> {card, plot, t, q1, qc, color, bands}
 let plane = null, planeKey = "";
 let colorNext = 0;
-let clockOffset = 0;  // dashboard time of the newest tick
+let socket = null;
+// Teaching (dashboard --control): whether the page may teach, the examples open by stream.
+const teach = { enabled: false, open: new Map() };  // stream -> {label, since (performance.now ms)}
+const labelColors = new Map();
 
 const $ = (sel, el = document) => el.querySelector(sel);
 
@@ -51,9 +56,21 @@ function performer(id) {
   const fill = el("div", "bar fill"); fill.append(el("div"));
   const fillMeta = el("div", "meta"); fillMeta.append(el("span", "fillText", ""), el("span", "feat", ""));
   const chart = el("div", "chart");
-  card.append(top, label, conf, meta, fill, fillMeta, chart);
+  const timeline = el("canvas", "timeline");
+  timeline.title = "labels over the last 5 minutes";
+  const teachRow = el("div", "teachrow");
+  const input = el("input", "teach-label");
+  input.placeholder = "example of…";
+  input.setAttribute("list", "teach-known");
+  input.addEventListener("keydown", e => { if (e.key === "Enter") toggleExample(id); });
+  const button = el("button", "example", "● example");
+  button.type = "button";
+  button.addEventListener("click", () => toggleExample(id));
+  teachRow.append(input, button);
+  teachRow.hidden = !teach.enabled;
+  card.append(top, label, timeline, conf, meta, fill, fillMeta, teachRow, chart);
   insertSorted(card, id);
-  p = { id, card, color, t: [], q1: [], qc: [], plot: null };
+  p = { id, card, color, t: [], q1: [], qc: [], plot: null, bands: [] };
   p.plot = new uPlot(traceOpts(Math.max(280, card.clientWidth - 24)), [[], [], []], chart);
   performers.set(id, p);
   planeKey = "";  // the plane's series change
@@ -135,8 +152,42 @@ function planeData(ids, now) {
 
 function setText(node, text) { if (node.textContent !== text) node.textContent = text; }
 
+// A label's colour in the timelines: one per label in order of appearance; still and unknown grey.
+function labelColor(label) {
+  if (label === "still" || label === "unknown" || !label) return GREY;
+  if (!labelColors.has(label)) labelColors.set(label, COLORS[labelColors.size % COLORS.length]);
+  return labelColors.get(label);
+}
+
+function addBand(p, t, label) {
+  const b = p.bands[p.bands.length - 1];
+  if (b && b[2] === label && t - b[1] < 1) b[1] = t; else p.bands.push([t, t, label]);
+  while (p.bands.length && p.bands[0][1] < t - TIMELINE_S) p.bands.shift();
+}
+
+function drawTimeline(p, now) {
+  const c = $(".timeline", p.card);
+  const w = c.clientWidth * devicePixelRatio, h = c.clientHeight * devicePixelRatio;
+  if (c.width !== w) c.width = w;
+  if (c.height !== h) c.height = h;
+  const ctx = c.getContext("2d");
+  ctx.clearRect(0, 0, w, h);
+  const x = t => (t - (now - TIMELINE_S)) / TIMELINE_S * w;
+  ctx.font = `${10 * devicePixelRatio}px system-ui`;
+  ctx.textBaseline = "middle";
+  for (const [t0, t1, label] of p.bands) {
+    const x0 = Math.max(0, x(t0)), x1 = Math.max(x0 + 1, x(t1 + 0.1));
+    ctx.fillStyle = labelColor(label);
+    ctx.fillRect(x0, 0, x1 - x0, h);
+    if (x1 - x0 > ctx.measureText(label).width + 6 * devicePixelRatio) {
+      ctx.fillStyle = "#101418";
+      ctx.fillText(label, x0 + 3 * devicePixelRatio, h / 2);
+    }
+  }
+  p.card.dataset.bands = String(p.bands.length);
+}
+
 function onTick(m) {
-  clockOffset = m.t;
   for (const [id, s] of Object.entries(m.samples)) addSamples(performer(id), s);
   const seen = new Set();
   for (const s of m.performers) {
@@ -158,6 +209,9 @@ function onTick(m) {
     setText($(".state", p.card), s.ended ? `ended (${s.end_reason})` : `${s.updates} updates`);
     p.card.classList.toggle("ended", s.ended);
     p.card.dataset.label = s.label;
+    if (s.label && !s.ended) addBand(p, m.t, s.label);
+    drawTimeline(p, m.t);
+    showExample(p);
     drawTrace(p, m.t);
   }
   for (const [id, p] of performers)
@@ -192,19 +246,97 @@ function showStatus(s, silent) {
 function onHello(m) {
   history_s = m.history_s;
   categories = m.categories;
+  teach.enabled = m.teach;
+  $("#teach").hidden = !m.teach;
   for (const p of performers.values()) { p.plot.destroy(); p.card.remove(); }
   performers.clear();
   planeKey = "";
-  for (const p of m.performers) addSamples(performer(p.id), p.samples);
+  for (const p of m.performers) {
+    const q = performer(p.id);
+    addSamples(q, p.samples);
+    q.bands = p.bands || [];
+  }
+  if (m.teaching) showTeaching(m.teaching);
 }
+
+// ---- teaching: the page asks, the dashboard passes it to the node's control socket, and every
+// page gets the node's answer with the session's state
+
+function send(command, extra = {}) {
+  if (socket && socket.readyState === WebSocket.OPEN)
+    socket.send(JSON.stringify({ type: "teach", command, ...extra }));
+}
+
+function toggleExample(id) {
+  if (!teach.enabled) return;
+  if (teach.open.has(id)) return send("stop", { stream: id });
+  const p = performers.get(id);
+  const label = $(".teach-label", p.card).value.trim();
+  if (!label) { showMessage(`name the movement ${id} shows first`, false); $(".teach-label", p.card).focus(); return; }
+  send("example", { stream: id, label });
+}
+
+function showExample(p) {
+  const b = $(".example", p.card), o = teach.open.get(p.id);
+  const key = [...$("#performers").children].indexOf(p.card) + 1;
+  const k = key <= 9 ? ` [${key}]` : "";
+  setText(b, o ? `■ stop ${o.label} · ${((performance.now() - o.since) / 1000).toFixed(1)} s${k}` : `● example${k}`);
+  b.classList.toggle("recording", !!o);
+}
+
+function showMessage(text, ok) {
+  const m = $("#teach-msg");
+  m.textContent = text;
+  m.classList.toggle("bad", !ok);
+}
+
+function showTeaching(t) {
+  teach.open.clear();
+  for (const o of t.open) teach.open.set(o.stream, { label: o.label, since: performance.now() - 1000 * o.seconds });
+  const rows = Object.entries(t.labels).map(([label, l]) => {
+    const tr = el("tr");
+    const name = el("td", "", label);
+    name.style.color = labelColor(label);
+    tr.append(name, el("td", "", typeof l === "object" ? `${l.examples} example${l.examples === 1 ? "" : "s"}, ${l.seconds.toFixed(1)} s` : String(l)));
+    return tr;
+  });
+  $("#teach-labels tbody").replaceChildren(...rows);
+  $("#teach-known").replaceChildren(...Object.keys(t.labels).map(l => { const o = el("option"); o.value = l; return o; }));
+  for (const p of performers.values()) showExample(p);
+}
+
+function onTeach(m) {
+  if (m.message || !m.ok) showMessage(m.message || `${m.command} failed`, m.ok);
+  if (m.teaching) showTeaching(m.teaching);
+}
+
+function onCategories(m) {
+  categories = m.categories;
+  planeKey = "";
+}
+
+$("#teach-train").addEventListener("click", () => { showMessage("training…", true); send("train"); });
+$("#teach-undo").addEventListener("click", () => send("undo"));
+$("#teach-rollback").addEventListener("click", () => send("rollback"));
+document.addEventListener("keydown", e => {
+  if (!teach.enabled || e.target.tagName === "INPUT" || e.ctrlKey || e.metaKey || e.altKey) return;
+  const n = Number(e.key);
+  if (!(n >= 1 && n <= 9)) return;
+  const card = $("#performers").children[n - 1];
+  if (card) { e.preventDefault(); toggleExample(card.dataset.performer); }
+});
 
 let backoff = 250;
 function connect() {
   const ws = new WebSocket(`ws://${location.host}/ws`);
+  socket = ws;
   ws.onopen = () => { backoff = 250; };
   ws.onmessage = ev => {
     const m = JSON.parse(ev.data);
-    if (m.type === "hello") onHello(m); else if (m.type === "tick") onTick(m);
+    if (m.type === "hello") onHello(m);
+    else if (m.type === "tick") onTick(m);
+    else if (m.type === "teach") onTeach(m);
+    else if (m.type === "categories") onCategories(m);
   };
   ws.onclose = () => {
     const conn = $("#conn");

@@ -19,6 +19,7 @@
 
 #include "kinespec.pb.h"
 #include "osc.hpp"
+#include "stream/control_client.hpp"
 #include "stream/log.hpp"
 #include "stream/model.hpp"
 #include "stream/transport.hpp"
@@ -41,8 +42,16 @@ struct Sample {
   double t, q1, qc;
 };
 
+/// A stretch of time one label held (the page's label timeline).
+struct Band {
+  double t0, t1;
+  std::string label;
+};
+constexpr double kTimelineS = 300;  // what a page that opens sees of the labels
+
 struct Performer {
   wire::FeatureUpdate last;
+  std::deque<Band> bands;  // the last kTimelineS
   bool ended = false;
   double last_t = 0, ended_t = 0;
   std::uint64_t updates = 0;
@@ -57,6 +66,7 @@ struct Hub {
   std::map<std::string, std::pair<std::string, std::string>> files;  // path -> (body, mime)
   std::set<std::shared_ptr<WsSession>> sessions;
   std::function<std::string()> hello;
+  std::function<void(std::string_view)> from_page;  // a page's message (teaching commands)
   DashboardCounters* counters = nullptr;
   std::set<std::string> origins;  // allowed Origin values; their host[:port] are allowed Hosts
   std::set<std::string> hosts;
@@ -85,7 +95,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   WsSession(tcp::socket&& s, Hub& hub) : ws_(std::move(s)), hub_(hub) {}
   void start(http::request<http::string_body> req) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
-    ws_.read_message_max(4096);  // the page sends nothing that matters: no buffer grows for it
+    ws_.read_message_max(4096);  // the page sends short commands: no buffer grows for more
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
       if (ec) return;
       self->hub_.join(self);
@@ -107,7 +117,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
         self->hub_.leave(self);
         return;
       }
-      self->buf_.consume(n);  // the page sends nothing that matters
+      if (self->ws_.got_text())
+        self->hub_.from_page(
+            std::string_view(static_cast<const char*>(self->buf_.data().data()), n));
+      self->buf_.consume(n);
       self->read();
     });
   }
@@ -265,6 +278,12 @@ struct Dashboard::Impl {
   std::map<std::string, Performer> performers;
   wire::FeatureUpdate u;
   wire::NodeStatus status;
+  /// --control: the node's control socket, the page's commands waiting for it (command name,
+  /// request), the node's last teaching state (JSON) and the model whose centroids are shown.
+  std::optional<stream::ControlClient> control;
+  std::deque<std::pair<std::string, std::vector<std::string>>> commands;
+  json teaching = nullptr;
+  std::string model_id;
   bool fresh_status = false;
   std::uint64_t last_frames_in = 0;
   double last_status_t = -1, frames_per_s = 0, last_heard_t = 0;
@@ -302,6 +321,10 @@ struct Dashboard::Impl {
           last_frames_in = status.frames_in();
           last_status_t = t;
           fresh_status = true;
+          if (control && status.model() != model_id) {  // show its movements in the plane
+            model_id = status.model();
+            command("show", {"show"});
+          }
         }
         continue;
       }
@@ -325,6 +348,13 @@ struct Dashboard::Impl {
       p.last.Swap(&u);
       p.last_t = t;
       ++p.updates;
+      if (const std::string& l = p.last.label(); !l.empty()) {
+        if (!p.bands.empty() && p.bands.back().label == l && t - p.bands.back().t1 < 1)
+          p.bands.back().t1 = t;
+        else
+          p.bands.push_back({t, t, l});
+        while (p.bands.front().t1 < t - kTimelineS) p.bands.pop_front();
+      }
       if (p.samples.empty() || t - p.samples.back().t >= 0.1) {
         const Sample s{t, p.last.q1(), p.last.qc()};
         p.samples.push_back(s);
@@ -332,6 +362,88 @@ struct Dashboard::Impl {
         while (!p.samples.empty() && t - p.samples.front().t > cfg.history_s) p.samples.pop_front();
       }
     }
+  }
+
+  /// Queues a request for the node's control socket (at most 32 wait; the page is told).
+  void command(const std::string& name, std::vector<std::string> request) {
+    if (commands.size() >= 32) {
+      hub.broadcast(json{{"type", "teach"},
+                         {"command", name},
+                         {"ok", false},
+                         {"message", "32 commands wait for the node already"}}
+                        .dump());
+      return;
+    }
+    commands.emplace_back(name, std::move(request));
+  }
+
+  /// A page's message: {"type":"teach","command":C,"stream":S,"label":L} with C one of
+  /// example (S, L), stop (S), undo, examples, train, rollback.
+  void from_page(std::string_view text) {
+    const json m = json::parse(text, nullptr, false);
+    if (!m.is_object() || m.value("type", "") != "teach") return;
+    const std::string c = m.value("command", "");
+    const auto str = [&](const char* k) {
+      const auto it = m.find(k);
+      return it != m.end() && it->is_string() ? it->get<std::string>() : std::string();
+    };
+    const auto refuse = [&](const std::string& why) {
+      hub.broadcast(
+          json{{"type", "teach"}, {"command", c}, {"ok", false}, {"message", why}}.dump());
+    };
+    if (!control) return refuse("this dashboard was started without --control: it cannot teach");
+    if (c == "example")
+      command(c, {c, str("stream"), str("label")});
+    else if (c == "stop")
+      command(c, {c, str("stream")});
+    else if (c == "undo" || c == "examples" || c == "train" || c == "rollback")
+      command(c, {c});
+    else
+      refuse("'" + c + "' is no teaching command");
+  }
+
+  /// Sends the next waiting command once the last is answered, and tells every page the answer.
+  void serve_commands() {
+    if (!control) return;
+    if (auto r = control->poll()) {
+      const std::string name = commands.front().first;
+      commands.pop_front();
+      json out{{"type", "teach"}, {"command", name}, {"ok", r->ok}, {"message", r->text}};
+      if (r->ok && name == "show") {
+        const json j = json::parse(r->text, nullptr, false);
+        if (j.is_object() && j.contains("model")) {
+          categories.clear();
+          for (const auto& c : j["model"].value("centroids", json::array()))
+            categories.push_back({c.value("name", ""), {c.value("q1", 0.0), c.value("qc", 0.0)}});
+          hub.broadcast(json{{"type", "categories"},
+                             {"model", j["model"].value("id", "")},
+                             {"categories", categories_json()}}
+                            .dump());
+        }
+        return;
+      }
+      if (r->ok && name != "rollback") {  // the teaching commands answer with their state
+        json j = json::parse(r->text, nullptr, false);
+        if (j.is_object()) {
+          out["message"] = j.value("message", "");
+          teaching = j.value("teaching", json(nullptr));
+          out["teaching"] = teaching;
+          if (j.contains("model")) out["model"] = j["model"];
+        }
+      } else if (r->ok) {
+        out["message"] = "labelling with " + r->text;
+      }
+      hub.broadcast(out.dump());
+    }
+    if (!control->busy() && !commands.empty())
+      (void)control->send(commands.front().second,
+                          std::chrono::seconds(commands.front().first == "train" ? 60 : 5));
+  }
+
+  json categories_json() const {
+    json cats = json::array();
+    for (const auto& [n, c] : categories) cats.push_back({{"name", n}, {"q1", c[0]}, {"qc", c[1]}});
+    return cats;
   }
 
   static json sample_list(const auto& samples) {
@@ -342,14 +454,20 @@ struct Dashboard::Impl {
   }
 
   std::string hello() const {
-    json cats = json::array();
-    for (const auto& [n, c] : categories) cats.push_back({{"name", n}, {"q1", c[0]}, {"qc", c[1]}});
     json ps = json::array();
-    for (const auto& [id, p] : performers)
-      ps.push_back({{"id", id}, {"samples", sample_list(p.samples)}});
-    return json{{"type", "hello"},    {"version", KINESPEC_VERSION},
-                {"node", cfg.node},   {"history_s", cfg.history_s},
-                {"categories", cats}, {"performers", ps}}
+    for (const auto& [id, p] : performers) {
+      json bands = json::array();
+      for (const auto& b : p.bands) bands.push_back({b.t0, b.t1, b.label});
+      ps.push_back({{"id", id}, {"samples", sample_list(p.samples)}, {"bands", bands}});
+    }
+    return json{{"type", "hello"},
+                {"version", KINESPEC_VERSION},
+                {"node", cfg.node},
+                {"history_s", cfg.history_s},
+                {"categories", categories_json()},
+                {"performers", ps},
+                {"teach", control.has_value()},
+                {"teaching", teaching}}
         .dump();
   }
 
@@ -448,6 +566,11 @@ Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>()) {
   m.cfg = std::move(cfg);
   m.hub.counters = &m.counters;
   m.hub.hello = [&m] { return m.hello(); };
+  m.hub.from_page = [&m](std::string_view text) { m.from_page(text); };
+  if (!m.cfg.control.empty()) {
+    m.control.emplace(m.zctx, m.cfg.control, m.cfg.curve);
+    m.command("examples", {"examples"});  // what the session holds already
+  }
   if (!m.cfg.model.empty()) {
     const auto model = stream::Model::load(m.cfg.model);
     for (std::size_t i = 0; i < model.categories(); ++i)
@@ -516,6 +639,7 @@ void Dashboard::run(const std::atomic<bool>& stop) {
   asio::steady_timer drain_timer(m.io), tick_timer(m.io);
   std::function<void()> drain = [&] {
     m.drain();
+    m.serve_commands();
     if (stop.load()) {
       m.io.stop();
       return;

@@ -6,12 +6,20 @@
 /// everything (Asio's io_context): the SUB socket is drained on a 20 ms timer, the browsers get
 /// a snapshot 10 times a second (downsampled to the screen, never one message per update).
 ///
-/// WebSocket protocol (JSON text frames, server to browser):
+/// WebSocket protocol (JSON text frames). Server to browser:
 ///   {"type":"hello","version","node","history_s","categories":[{"name","q1","qc"}],
-///    "performers":[{"id","samples":[[t,q1,qc],...]}]}            on connect: the last 60 s
+///    "performers":[{"id","samples":[[t,q1,qc],...],"bands":[[t0,t1,label],...]}],
+///    "teach":bool,"teaching":{...}|null}
+///                      on connect: the last 60 s of samples, 5 min of labels (the timeline)
 ///   {"type":"tick","t","node_silent_s","performers":[{"id","label","confidence","runner_up",
 ///    "raw_label","fill","q1","qc","ended","end_reason","updates","age_s"}],
 ///    "samples":{"id":[[t,q1,qc],...]},"status":{...}|null}        10 times a second
+///   {"type":"teach","command","ok","message","teaching":{...}?,"model"?}
+///                                    the node's answer to a teaching command, to every page
+///   {"type":"categories","model","categories":[...]}    the node switched model (--control)
+/// Browser to server (with --control): {"type":"teach","command":C,"stream"?,"label"?}, C one
+/// of example (stream, label), stop (stream), undo, examples, train, rollback; "teaching" is
+/// the node's TeachingSession::state_json().
 /// t in seconds since the dashboard started; q1 / qc are null when nobody moves (-inf).
 
 #include <atomic>
@@ -29,10 +37,13 @@ struct DashboardConfig {
   std::string http = "127.0.0.1:8080";         ///< HOST:PORT to serve on; "" = no HTTP
   std::string assets;                          ///< folder with index.html, app.js, vendor/
   std::string model;                           ///< model file: category centroids in (q1, qc)
-  std::vector<std::string> osc;                ///< OSC destinations HOST:PORT
-  double osc_hz = 30;                          ///< per stream; 0 = every update
-  double history_s = 60;                       ///< traces kept for the page
-  stream::CurveClient curve;                   ///< for a node run with --curve-key
+  /// The node's --control endpoint ("" = none): the page then teaches (examples, train, roll
+  /// back) and the plane shows the centroids of the model the node labels with.
+  std::string control;
+  std::vector<std::string> osc;  ///< OSC destinations HOST:PORT
+  double osc_hz = 30;            ///< per stream; 0 = every update
+  double history_s = 60;         ///< traces kept for the page
+  stream::CurveClient curve;     ///< for a node run with --curve-key
   /// Origins (scheme://host[:port]) whose pages may open the live WebSocket besides the
   /// dashboard's own (http://ADDRESS:PORT, http://localhost:PORT for a loopback one).
   std::vector<std::string> allow_origins;

@@ -62,6 +62,9 @@ set_tests_properties(operations PROPERTIES TIMEOUT 180)
 add_test(NAME dashboard COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_test.py $<TARGET_FILE:kinespec>
          ${CMAKE_BINARY_DIR}/dashboard.png)
 set_tests_properties(dashboard PROPERTIES TIMEOUT 180)
+add_test(NAME teach COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/teach_test.py $<TARGET_FILE:kinespec>
+         ${CMAKE_BINARY_DIR}/teach.png)
+set_tests_properties(teach PROPERTIES TIMEOUT 240)
 add_test(NAME install COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/install_test.py ${CMAKE_BINARY_DIR})
 set_tests_properties(install PROPERTIES TIMEOUT 120)
 
@@ -87,6 +90,7 @@ set_tests_properties(replay_timing_60s PROPERTIES COST 62)
 set_tests_properties(bridge_qtm bridge_natnet PROPERTIES COST 60)
 set_tests_properties(operations PROPERTIES COST 41)
 set_tests_properties(dashboard PROPERTIES COST 35)
+set_tests_properties(teach PROPERTIES COST 33)
 set_tests_properties(node_e2e PROPERTIES COST 32)
 set_tests_properties(labels PROPERTIES COST 24)
 set_tests_properties(security PROPERTIES COST 22)

@@ -12,7 +12,6 @@ usage: /usr/bin/python3 tests/dashboard_test.py KINESPEC SCREENSHOT.png
 import json
 import os
 import shutil
-import signal
 import socket
 import struct
 import subprocess
@@ -22,7 +21,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import free_port  # noqa: E402
+from loopback import free_port, interrupt  # noqa: E402
 
 KINESPEC = None
 SHOT = None
@@ -49,16 +48,6 @@ def start_dashboard(*args):
     p = start("dashboard", *args)
     line = p.stdout.readline()
     return p, line
-
-
-def interrupt(p):
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-    try:
-        return p.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        return p.communicate()
 
 
 def osc_string(b, i):

@@ -2,7 +2,9 @@
 vendors' protocol material (../shared/protocols, KINESPEC_PROTOCOLS_DIR)."""
 import os
 import selectors
+import signal
 import socket
+import subprocess
 import time
 
 CMU = os.environ.get("KINESPEC_CMU_DIR",
@@ -38,3 +40,14 @@ def wait_for_line(stream, text, timeout):
         if text in line:
             return seen
     return None
+
+
+def interrupt(p, timeout=10):
+    """SIGINT (a tool's clean stop), then its output; killed if it has not ended in `timeout`."""
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        return p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate()

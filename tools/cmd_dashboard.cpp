@@ -15,6 +15,7 @@ const std::string kDashboardUsage =
     std::string(R"(usage: kinespec dashboard [--node ENDPOINT] [--http HOST:PORT | --no-http]
                           [--allow-origin ORIGIN]... [--max-clients N]
                           [--osc HOST:PORT]... [--osc-hz R] [--model FILE] [--assets DIR]
+                          [--control ENDPOINT]
                           [--curve-server FILE --curve-key FILE]
 
 The rehearsal room's bridge to a running node: subscribes to it like any client and
@@ -41,7 +42,12 @@ more subscriber, and the node keeps doing one thing.
   --allow-origin O  also let pages of origin O (scheme://host[:port]) read them (repeatable)
   --max-clients N   browsers at once (default 64; more are answered 503)
   --no-http         OSC only
-  --model FILE      the model whose category centroids the plane shows (default: the shipped)
+  --model FILE      the model whose category centroids the plane shows (default: the shipped;
+                    with --control, the node's own model, whatever it switches to)
+  --control ENDPOINT  the node's --control endpoint: the page then teaches the room's own
+                    movements (a node run with --teach DIR): per performer "example of
+                    [label]" start / stop (button, or the performer's number key), undo,
+                    "train" (the node switches to the new model at once) and roll back
   --assets DIR      the page's files (default: )") +
     dashboard_dir() + R"()
   --duration S      stop by itself after S seconds
@@ -60,6 +66,7 @@ int cmd_dashboard(cli::Args& args) {
   cfg.osc_hz = args.number_or("osc-hz", cfg.osc_hz);
   cfg.model = args.value_or("model", default_model_path());
   cfg.assets = args.value_or("assets", dashboard_dir());
+  cfg.control = args.value_or("control", "");
   const double duration = args.number_or("duration", -1);
   cfg.curve = parse_curve_client(args);
   args.finish();
