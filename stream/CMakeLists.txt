@@ -17,6 +17,7 @@ add_library(kinespec_stream
   datagram_keys.cpp
   recording.cpp
   replay.cpp
+  report.cpp
   transport.cpp
   wire.cpp
 )

@@ -168,10 +168,7 @@ std::vector<LabelledWindows> stream_recorded_ranges(const std::string& path,
         frames.emplace(f.sequence(), f);
     }
     if (frames.empty()) fail("no frame of it was received then");
-    PerformerPipeline pipe(settings, info->rate_hz, info->body_height, *profile, parts);
-    const auto analyzer = analyzers.get(pipe.window_length(), pipe.dt_s());
-    SequenceTracker sequence(SequenceTracker::Limits::for_stream(
-        info->rate_hz, settings.max_bridge_s, settings.window_s + 1.0));
+    SessionStreamer streamer(*info, *profile, settings, analyzers, parts);
     LabelledWindows lw;
     lw.category = range.label;
     lw.name = range.label + "/" + file + "#" + range.stream + "@" + seconds_text(range.start_s) +
@@ -179,19 +176,35 @@ std::vector<LabelledWindows> stream_recorded_ranges(const std::string& path,
     lw.take = lw.name;
     lw.subject = range.stream;
     lw.rate_hz = info->rate_hz;
-    for (const auto& [seq, f] : frames) {
-      const SequenceTracker::Verdict v = sequence.next(seq);
-      if (v.drop) continue;
-      if (v.restart_window) pipe.reset();
-      const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
-      const auto o =
-          pipe.push(std::span<const float>(f.positions().data(), std::size_t(f.positions_size())),
-                    quat, v.missing, *analyzer);
-      if (o.update) lw.windows.push_back(window_of(seq, o));
-    }
+    for (const auto& [seq, f] : frames)
+      if (const auto o = streamer.push(seq, f)) lw.windows.push_back(window_of(seq, *o));
     out.push_back(std::move(lw));
   }
   return out;
+}
+
+SessionStreamer::SessionStreamer(const StreamInfo& info, const mocap::ResolvedProfile& profile,
+                                 const PipelineSettings& settings, AnalyzerCache& analyzers,
+                                 dsp::PartMask parts)
+    : joints_(info.joint_names.size()),
+      rate_hz_(info.rate_hz),
+      pipe_(settings, info.rate_hz, info.body_height, profile, parts),
+      analyzer_(analyzers.get(pipe_.window_length(), pipe_.dt_s())),
+      sequence_(SequenceTracker::Limits::for_stream(info.rate_hz, settings.max_bridge_s,
+                                                    settings.window_s + 1.0)) {}
+
+std::optional<PipelineOutput> SessionStreamer::push(std::uint64_t seq,
+                                                    const wire::SkeletonFrame& f) {
+  if (validate_frame(f, joints_)) return std::nullopt;
+  const SequenceTracker::Verdict v = sequence_.next(seq);
+  if (v.drop) return std::nullopt;
+  if (v.restart_window) pipe_.reset();
+  const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
+  const auto o =
+      pipe_.push(std::span<const float>(f.positions().data(), std::size_t(f.positions_size())),
+                 quat, v.missing, *analyzer_);
+  if (!o.update) return std::nullopt;
+  return o;
 }
 
 bool is_training_window(const ClipWindow& w, const PipelineSettings& s, double still_speed,

@@ -4,12 +4,17 @@
 /// per-stream code: PerformerPipeline for the windows, Labeller for the labels.
 
 #include <cstdint>
+#include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "kinespec.pb.h"
 #include "mocap/feature_input.hpp"
 #include "model.hpp"
+#include "sequence_tracker.hpp"
+#include "wire.hpp"
 
 namespace kinespec::stream {
 
@@ -52,6 +57,27 @@ struct LabelledRange {
 /// Why `label` cannot name a category ("" if it can): empty, longer than 64 bytes, with a
 /// control character or '/', or a name the labeller keeps for itself ("still", "unknown").
 [[nodiscard]] std::string label_problem(std::string_view label);
+
+/// One recorded session of a stream streamed as the node streams it: its description's rate,
+/// body height and profile, frames taken in sequence order, short gaps bridged and long ones
+/// restarting the window (SequenceTracker). For training from recordings and for reports.
+class SessionStreamer {
+ public:
+  SessionStreamer(const StreamInfo& info, const mocap::ResolvedProfile& profile,
+                  const PipelineSettings& settings, AnalyzerCache& analyzers,
+                  dsp::PartMask parts = {});
+  /// The frame of sequence `seq` (in increasing order): the pipeline's output, or nothing for a
+  /// frame that does not fit the description or that the tracker drops.
+  std::optional<PipelineOutput> push(std::uint64_t seq, const wire::SkeletonFrame& f);
+  [[nodiscard]] double rate_hz() const noexcept { return rate_hz_; }
+
+ private:
+  std::size_t joints_;
+  double rate_hz_;
+  PerformerPipeline pipe_;
+  std::shared_ptr<dsp::SpectrumAnalyzer> analyzer_;
+  SequenceTracker sequence_;
+};
 
 /// Reads a ranges file: one range a line, `stream<TAB>start<TAB>end<TAB>label` (seconds; a
 /// first line starting with "stream" is a header; blank lines and lines starting with '#' are

@@ -7,6 +7,7 @@ add_executable(kinespec
   cmd_positions.cpp
   cmd_profile.cpp
   cmd_model.cpp
+  cmd_report.cpp
   cmd_replay.cpp
   cmd_record.cpp
   cmd_keygen.cpp

@@ -35,6 +35,7 @@ int cmd_keygen(cli::Args& args);
 int cmd_bridge(cli::Args& args);
 int cmd_profile(cli::Args& args);
 int cmd_model(cli::Args& args);
+int cmd_report(cli::Args& args);
 
 /// Each subcommand's --help text.
 extern const std::string kDashboardUsage;
@@ -54,6 +55,7 @@ extern const std::string kStudyUsage;
 extern const std::string kBridgeUsage;
 extern const std::string kProfileUsage;
 extern const std::string kModelUsage;
+extern const std::string kReportUsage;
 
 /// Every subcommand, in the order `kinespec --help` lists them.
 const std::vector<Command>& commands();

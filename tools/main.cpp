@@ -35,6 +35,8 @@ const std::vector<Command>& commands() {
       {"train", "learn the category model from labelled clips", cmd_train, &kTrainUsage},
       {"evaluate", "score the labels on labelled clips (a model, or cross-validation)",
        cmd_evaluate, &kEvaluateUsage},
+      {"report", "what happened when in a recorded rehearsal: time per label, q1/qc, a timeline",
+       cmd_report, &kReportUsage},
       {"study", "the offline study: filters x cut-offs x weights -> DB index, report, figures",
        cmd_study, &kStudyUsage},
       {"design", "print the second-order sections of a Butterworth / Chebyshev I low-pass",
