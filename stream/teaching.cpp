@@ -118,6 +118,7 @@ void TeachingSession::offer(std::string_view envelope, std::uint64_t receive_ns)
 }
 
 void TeachingSession::flush() noexcept {
+  if (writer_.bytes() == writer_.bytes_written()) return;  // nothing kept since the last
   try {
     writer_.flush();
     if (!error_.empty()) log(LogLevel::warn, "teaching: " + recording_path_ + " written again");
