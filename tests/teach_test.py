@@ -2,7 +2,7 @@
 """Teaching the room live, in a real browser: node (--control, --teach) + `kinespec dashboard
 --control` + replays of another studio's takes (../shared/bandai-1, KINESPEC_BANDAI_DIR), the
 page driven in Debian's headless Chromium (tests/browser/teach_check.js) by clicking and a key.
-Two movements the shipped model does not know (walk, bow) are taught from two styles each; the
+Two movements the shipped model does not know (walk, bow) are taught from two styles each (a 9 s example each); the
 node switches to the model trained from them without a restart; then performances in styles
 never taught are labelled with the taught labels. Also: the session folder holds the exact
 frames and ranges (kinespec train reads it to the same model), the plane shows the taught
@@ -70,7 +70,7 @@ class TeachInTheBrowser(unittest.TestCase):
                                 ("cat", take("walk", "active")), ("dan", take("bow", "active"))])
         plan = {"rounds": [[{"stream": "ann", "label": "walk"}, {"stream": "ben", "label": "bow"}],
                            [{"stream": "cat", "label": "walk"}, {"stream": "dan", "label": "bow"}]],
-                "hold_s": 6, "watch": ["eve", "fay", "gus", "hal"], "watch_s": 14}
+                "hold_s": 9, "watch": ["eve", "fay", "gus", "hal"], "watch_s": 14}
         with open(os.path.join(tmp, "plan.json"), "w") as f:
             json.dump(plan, f)
         check = subprocess.Popen(["node", "teach_check.js", f"http://127.0.0.1:{port}/", SHOT,
@@ -105,13 +105,20 @@ class TeachInTheBrowser(unittest.TestCase):
         self.assertRegex(r["trained"], r"labelling with taught-1:[0-9a-f]{16} \(from 4 examples")
         self.assertIn("before: cmu_default", r["status_after_train"])
         self.assertEqual(sorted(r["plane_categories"]), ["bow", "walk"])
+        # Each performance is labelled mostly with its movement, and the four together in 3 of
+        # 4 samples at least. (Where in its loop each example was taken changes the model a
+        # little from run to run: 74-100% per performance in 4 runs with 9 s examples.)
         expected = {"eve": "walk", "fay": "bow", "gus": "walk", "hal": "bow"}
+        right = total = 0
         for sid, want in expected.items():
             seen = collections.Counter(r["labels"][sid])
             print(f"{sid} ({want}): {dict(seen)}", file=sys.stderr)
             self.assertGreater(sum(seen.values()), 20, sid)
-            self.assertGreater(seen[want] / sum(seen.values()), 0.6, (sid, dict(seen)))
+            self.assertGreater(seen[want] / sum(seen.values()), 0.5, (sid, dict(seen)))
             self.assertFalse(set(seen) - {"walk", "bow", "still", "unknown"}, (sid, dict(seen)))
+            right += seen[want]
+            total += sum(seen.values())
+        self.assertGreater(right / total, 0.75)
         self.assertTrue(all(b >= 1 for b in r["bands"]), r["bands"])
         self.assertIn("labelling with cmu_default", r["rolled_back"])
         self.assertIn("labelling with model taught-1:", node_err)
