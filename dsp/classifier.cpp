@@ -48,14 +48,14 @@ double EmbeddingClassifier::pooled_spread() const noexcept {
 int EmbeddingClassifier::classify(std::span<const double> e, Scratch& s,
                                   std::span<double> distances) const noexcept {
   const auto k = Eigen::Index(indices.size());
-  if (s.z.size() != k) s.z.resize(k);  // only on the first call with this scratch
-  if (s.y.size() != projection.cols()) s.y.resize(projection.cols());
+  const auto none = [&] {
+    std::fill(distances.begin(), distances.end(), std::numeric_limits<double>::infinity());
+    return -1;
+  };
+  if (s.z.size() != k || s.y.size() != projection.cols()) return none();  // not make_scratch()'s
   for (Eigen::Index i = 0; i < k; ++i) {
     const double x = e[std::size_t(indices[std::size_t(i)])];
-    if (!std::isfinite(x)) {
-      std::fill(distances.begin(), distances.end(), std::numeric_limits<double>::infinity());
-      return -1;
-    }
+    if (!std::isfinite(x)) return none();
     s.z[i] = (x - mean[i]) / scale[i];
   }
   s.y.noalias() = projection.transpose() * s.z;
@@ -91,33 +91,15 @@ namespace {
 struct Fit {
   Eigen::MatrixXd projection, centroids;  // centroids in the projected space
   Eigen::VectorXd clips;                  // per category
-  std::map<int, std::pair<Eigen::VectorXd, std::size_t>> groups;  // sum of z, rows
 };
 
 Fit fit(const Eigen::MatrixXd& z, std::span<const int> labels, std::span<const int> groups,
         std::span<const Eigen::Index> rows, Eigen::Index c, const ClassifierSpec& spec) {
   const Eigen::Index k = z.cols();
   Fit f;
-  std::map<int, int> label_of;
-  Eigen::MatrixXd class_sum = Eigen::MatrixXd::Zero(c, k);
-  Eigen::VectorXd class_n = Eigen::VectorXd::Zero(c);
-  for (const Eigen::Index r : rows) {
-    const int g = groups[std::size_t(r)], l = labels[std::size_t(r)];
-    auto [it, fresh] = f.groups.try_emplace(g, Eigen::VectorXd::Zero(k), 0);
-    it->second.first += z.row(r).transpose();
-    ++it->second.second;
-    label_of[g] = l;
-    class_sum.row(l) += z.row(r);
-    class_n[l] += 1;
-  }
-  Eigen::MatrixXd cen = Eigen::MatrixXd::Zero(c, k);
-  f.clips = Eigen::VectorXd::Zero(c);
-  for (const auto& [g, sum] : f.groups) {
-    cen.row(label_of[g]) += (sum.first / double(sum.second)).transpose();
-    f.clips[label_of[g]] += 1;
-  }
-  for (Eigen::Index i = 0; i < c; ++i)
-    if (f.clips[i] > 0) cen.row(i) /= f.clips[i];
+  GroupMeans means = mean_of_group_means(z, labels, groups, rows, c);
+  const Eigen::MatrixXd& cen = means.centroids;
+  f.clips = std::move(means.groups);
   if (spec.lda) {
     // S_w = sum_r (z_r - c_l)(z_r - c_l)^T = Z^T Z - sum_l (S_l c_l^T + c_l S_l^T - n_l c_l c_l^T),
     // S_l the sum of category l's rows: no n x k residual matrix.
@@ -130,6 +112,12 @@ Fit fit(const Eigen::MatrixXd& z, std::span<const int> labels, std::span<const i
       sw.selfadjointView<Eigen::Lower>().rankUpdate(zr.transpose());
     }
     sw = sw.selfadjointView<Eigen::Lower>();
+    Eigen::MatrixXd class_sum = Eigen::MatrixXd::Zero(c, k);
+    Eigen::VectorXd class_n = Eigen::VectorXd::Zero(c);
+    for (const Eigen::Index r : rows) {
+      class_sum.row(labels[std::size_t(r)]) += z.row(r);
+      class_n[labels[std::size_t(r)]] += 1;
+    }
     Eigen::Index present = 0;
     for (Eigen::Index i = 0; i < c; ++i) {
       if (f.clips[i] == 0) continue;
@@ -250,6 +238,29 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
   int max_index = 0;
   for (int i : spec.indices) max_index = std::max(max_index, i);
   m.validate(std::size_t(max_index) + 1);
+  return m;
+}
+
+GroupMeans mean_of_group_means(const Eigen::MatrixXd& z, std::span<const int> labels,
+                               std::span<const int> groups, std::span<const Eigen::Index> rows,
+                               Eigen::Index categories) {
+  const Eigen::Index k = z.cols();
+  std::map<int, std::pair<Eigen::VectorXd, std::size_t>> sums;  // group -> sum of rows, rows
+  std::map<int, int> label_of;
+  for (const Eigen::Index r : rows) {
+    const int g = groups[std::size_t(r)];
+    auto [it, fresh] = sums.try_emplace(g, Eigen::VectorXd::Zero(k), 0);
+    it->second.first += z.row(r).transpose();
+    ++it->second.second;
+    label_of[g] = labels[std::size_t(r)];
+  }
+  GroupMeans m{Eigen::MatrixXd::Zero(categories, k), Eigen::VectorXd::Zero(categories)};
+  for (const auto& [g, sum] : sums) {
+    m.centroids.row(label_of[g]) += (sum.first / double(sum.second)).transpose();
+    m.groups[label_of[g]] += 1;
+  }
+  for (Eigen::Index i = 0; i < categories; ++i)
+    if (m.groups[i] > 0) m.centroids.row(i) /= m.groups[i];
   return m;
 }
 

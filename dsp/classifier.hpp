@@ -26,6 +26,18 @@
 
 namespace kinespec::dsp {
 
+/// Per category the mean of its groups' (clips') mean rows of `z` over `rows` (every clip counts
+/// once, however many windows it has), and how many groups each category has; a category without
+/// rows has a zero row and 0 groups. labels[r] in [0, categories).
+struct GroupMeans {
+  Eigen::MatrixXd centroids;  ///< categories x z.cols()
+  Eigen::VectorXd groups;     ///< per category
+};
+[[nodiscard]] GroupMeans mean_of_group_means(const Eigen::MatrixXd& z, std::span<const int> labels,
+                                             std::span<const int> groups,
+                                             std::span<const Eigen::Index> rows,
+                                             Eigen::Index categories);
+
 struct ClassifierSpec {
   std::vector<int> indices;  ///< dimensions of the full embedding used (non-empty)
   bool lda = true;           ///< project with shrinkage LDA before the nearest centroid
@@ -60,12 +72,16 @@ struct EmbeddingClassifier {
   /// RMS distance of every training window to its category's centroid: sqrt(within_var dims).
   [[nodiscard]] double pooled_spread() const noexcept;
 
-  /// Scratch for classify(): sized once by the caller (no allocation per call).
+  /// Working space for classify(), made once by make_scratch() (no allocation per call).
   struct Scratch {
     Eigen::VectorXd z, y;
   };
-  /// Nearest category of a full embedding, -1 if a used value is not finite (then every
-  /// distance is +inf). `distances` must have categories() elements.
+  [[nodiscard]] Scratch make_scratch() const {
+    return {Eigen::VectorXd(Eigen::Index(indices.size())), Eigen::VectorXd(projection.cols())};
+  }
+  /// Nearest category of a full embedding, -1 if a used value is not finite or `scratch` is not
+  /// this classifier's make_scratch() (then every distance is +inf). `distances` must have
+  /// categories() elements.
   int classify(std::span<const double> embedding, Scratch& scratch,
                std::span<double> distances) const noexcept;
   /// The posterior of each category from classify()'s distances (sums to 1).

@@ -4,6 +4,7 @@ pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 
 add_library(kinespec_stream
   log.cpp
+  evaluation.cpp
   model.cpp
   node.cpp
   shard.cpp

@@ -237,8 +237,7 @@ Labeller::Labeller(const Model& model, double update_interval_s)
       posterior_(model.categories(), 0.0),
       classes_(model.categories() + 2, 0.0),
       smoother_(model.categories() + 2, model.smoothing, update_interval_s) {
-  scratch_.z.resize(Eigen::Index(model.classifier.indices.size()));
-  scratch_.y.resize(Eigen::Index(model.classifier.dims()));
+  scratch_ = model.classifier.make_scratch();
   result_.distances = distances_;
   const auto& k = model.classifier;
   for (std::size_t c = 0; c < model.categories(); ++c)

@@ -41,8 +41,8 @@ Node::Node(NodeConfig config, Model model)
         " (retrain it with kinespec train, or run the node with the model's settings)");
   {
     // FFTW measures the first plan of a size for ~0.2 s; later plans of that size come from its
-    // wisdom in ~0.1 ms. Measured here, before the sockets open, instead of when the first
-    // performer of each shard arrives (which stalled every frame behind it). 2048 points serve
+    // wisdom in ~0.1 ms. Measured here, before the sockets open: measured when a shard's first
+    // performer arrives, it would hold every frame behind it for those 0.2 s. 2048 points serve
     // every window of up to 2048 samples (2 s up to 1024 Hz); longer windows plan on first use.
     const dsp::RealFft warm(dsp::zero_pad_length(0), true);
   }
@@ -112,8 +112,8 @@ Node::Node(NodeConfig config, Model model)
     // per connected peer: PUSH waits when it is reached (nothing is lost), and it bounds what a
     // peer can make the node hold to 10000 x kMaxMessageBytes
     s->set(zmq::sockopt::rcvhwm, 10000);
-    // a peer sending bigger messages is disconnected by ZeroMQ before they are buffered (one
-    // PUSH peer's 300 MiB messages took the node to 730 MiB)
+    // a peer sending bigger messages is disconnected by ZeroMQ before they are buffered: without
+    // the limit they are buffered whole (a PUSH peer's 300 MiB messages: 730 MiB of node)
     s->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxMessageBytes));
     s->set(zmq::sockopt::linger, 0);
     if (zap_) make_curve_server(*s, curve);
@@ -179,7 +179,7 @@ std::size_t Node::shard_of(std::string_view bytes) const {
 
 void Node::ingest(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source) {
   ShardRunner& r = *shards_[shard_of(bytes)];
-  r.shard().ingest(bytes, receive_ns, receivers_shard().scratch(), source);
+  r.shard().ingest(bytes, receive_ns, receivers_shard().analyzers(), source);
   queue(r.shard());
   r.publish_counters();
 }
@@ -389,11 +389,11 @@ std::size_t Node::hand_out_shares() {
 void Node::run_shares_here(std::size_t claimed) {
   // (with this thread's analyzers: one set warm in the cache, not one per shard)
   ShardRunner& own = receivers_shard();
-  own.run_staged(own.scratch());
+  own.run_staged(own.analyzers());
   queue(own.shard());
   for (std::size_t k = 0; k < claimed; ++k) {
     ShardRunner& r = *shards_[claimed_ids_[k]];
-    r.run_staged(own.scratch());
+    r.run_staged(own.analyzers());
     queue(r.shard());
     r.release();
   }

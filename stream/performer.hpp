@@ -52,9 +52,9 @@ struct PipelineSettings {
 /// SpectrumAnalyzers (FFT plans and buffers) shared by the pipelines one thread runs, one per
 /// (window length, dt), at most `capacity` of them: beyond that the least recently asked for
 /// is dropped from the cache. A pipeline holds a shared reference to its analyzer, so one in
-/// use lives on until its last stream is gone. Memory is bounded by the configuration (a
-/// sender announcing a new rate every second once grew one thread's cache without limit:
-/// 300 rates, 220 MB that stayed). Not thread-safe.
+/// use lives on until its last stream is gone. Memory is bounded by the configuration, not by
+/// the senders: one announcing a new rate every second would otherwise add an analyzer each
+/// time (300 rates: 220 MB that stays). Not thread-safe.
 class AnalyzerCache {
  public:
   explicit AnalyzerCache(dsp::FeatureWeights w, std::size_t capacity = 8)

@@ -26,7 +26,7 @@ void ShardRunner::Inbox::clear() noexcept {
 
 ShardRunner::ShardRunner(dsp::FeatureWeights weights, const ShardContext& context,
                          ShardShared& shared)
-    : shard_(context, shared), scratch_(weights) {}
+    : shard_(context, shared), analyzers_(weights) {}
 
 ShardRunner::~ShardRunner() { stop(); }
 
@@ -146,7 +146,7 @@ void ShardRunner::loop(int wake_fd, const std::atomic<bool>& receiver_sleeping) 
       running_ = true;
     }
     const auto t0 = steady::now();
-    run(mine, scratch_);
+    run(mine, analyzers_);
     mine.clear();
     const auto t1 = steady::now();
     if (t1 >= next_sweep) {

@@ -72,7 +72,7 @@ class ShardRunner {
   /// holds the claim).
   [[nodiscard]] Shard& shard() noexcept { return shard_; }
   /// The worker thread's analyzers (a runner without a worker: the receiving thread's).
-  [[nodiscard]] AnalyzerCache& scratch() noexcept { return scratch_; }
+  [[nodiscard]] AnalyzerCache& analyzers() noexcept { return analyzers_; }
   /// Makes what the receiving thread's runs of the shard counted visible to counters().
   void publish_counters();
   [[nodiscard]] NodeCounters counters() const;
@@ -97,8 +97,8 @@ class ShardRunner {
   void loop(int wake_fd, const std::atomic<bool>& receiver_sleeping);
 
   Shard shard_;
-  AnalyzerCache scratch_;
-  Inbox stage_;  // the receiving thread's
+  AnalyzerCache analyzers_;  // the FFT plans and buffers of its thread's pipelines
+  Inbox stage_;              // the receiving thread's
   // guarded by m_:
   mutable std::mutex m_;
   std::condition_variable cv_;

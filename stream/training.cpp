@@ -213,13 +213,13 @@ bool is_training_window(const ClipWindow& w, const PipelineSettings& s, double s
          !is_still(w.mean_speed, w.posture_spread, w.features, still_speed, still_spread);
 }
 
-Model train_model(const std::vector<LabelledWindows>& clips, const TrainOptions& o) {
+Model train_model(const std::vector<LabelledWindows>& clips, const ModelOptions& o) {
   std::vector<const LabelledWindows*> all;
   for (const auto& c : clips) all.push_back(&c);
   return train_model(all, o);
 }
 
-Model train_model(const std::vector<const LabelledWindows*>& clips, const TrainOptions& o) {
+Model train_model(const std::vector<const LabelledWindows*>& clips, const ModelOptions& o) {
   std::map<std::string, int> cat_index;
   std::vector<std::string> names;
   std::size_t rows = 0;
@@ -251,23 +251,20 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const TrainO
     if (used) m.clips.push_back(clips[ci]->name);
   }
   static_cast<ModelOptions&>(m) = o;
-  // (q1, qc) per category: the mean of its clips' mean points
-  std::vector<std::array<double, 3>> sum(names.size(), {0, 0, 0});
-  for (const auto* c : clips) {
-    double q1 = 0, qc = 0, n = 0;
-    for (const auto& w : c->windows)
-      if (is_training_window(w, o.settings, o.still_speed, o.still_spread)) {
-        q1 += w.features.q1;
-        qc += w.features.qc;
-        ++n;
-      }
-    if (n == 0) continue;
-    auto& s = sum[std::size_t(cat_index.at(c->category))];
-    s[0] += q1 / n;
-    s[1] += qc / n;
-    s[2] += 1;
+  // (q1, qc) per category: the mean of its clips' mean points, as the classifier's centroids
+  Eigen::MatrixXd q(Eigen::Index(labels.size()), 2);
+  {
+    Eigen::Index r = 0;
+    for (const auto* c : clips)
+      for (const auto& w : c->windows)
+        if (is_training_window(w, o.settings, o.still_speed, o.still_spread))
+          q.row(r++) << w.features.q1, w.features.qc;
   }
-  for (const auto& s : sum) m.feature_centroids.push_back({s[0] / s[2], s[1] / s[2]});
+  std::vector<Eigen::Index> all(labels.size());
+  for (std::size_t r = 0; r < all.size(); ++r) all[r] = Eigen::Index(r);
+  const auto fc = dsp::mean_of_group_means(q, labels, groups, all, Eigen::Index(names.size()));
+  for (Eigen::Index i = 0; i < fc.centroids.rows(); ++i)
+    m.feature_centroids.push_back({fc.centroids(i, 0), fc.centroids(i, 1)});
   m.classifier = dsp::EmbeddingClassifier::train(std::move(x), labels, groups, names,
                                                  {indices, o.lda, o.shrinkage, o.false_unknown});
   return m;

@@ -99,15 +99,13 @@ class SessionStreamer {
 [[nodiscard]] bool is_training_window(const ClipWindow& w, const PipelineSettings& s,
                                       double still_speed, double still_spread) noexcept;
 
-using TrainOptions = ModelOptions;
-
 /// Trains a model from the training windows of `clips` (categories in order of first
 /// appearance; a category without a training window is left out). Throws std::runtime_error if
 /// fewer than 2 categories remain.
 [[nodiscard]] Model train_model(const std::vector<const LabelledWindows*>& clips,
-                                const TrainOptions& options);
+                                const ModelOptions& options);
 [[nodiscard]] Model train_model(const std::vector<LabelledWindows>& clips,
-                                const TrainOptions& options);
+                                const ModelOptions& options);
 
 /// The labels of one clip's updates under `model`, as the node publishes them.
 struct ClipLabels {

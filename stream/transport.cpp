@@ -20,7 +20,7 @@ namespace kinespec::stream {
 namespace asio = boost::asio;
 using asio::ip::udp;
 
-udp::endpoint parse_udp_endpoint(const std::string& hp) {
+HostPort parse_host_port(const std::string& hp) {
   const auto colon = hp.rfind(':');
   if (colon == std::string::npos || colon == 0 || colon + 1 >= hp.size())
     throw std::invalid_argument("'" + hp + "' is not HOST:PORT");
@@ -45,9 +45,14 @@ udp::endpoint parse_udp_endpoint(const std::string& hp) {
     auto res = r.resolve(udp::v4(), host, port_s, ec);
     if (ec || res.empty())
       throw std::invalid_argument("'" + hp + "': cannot resolve host '" + host + "'");
-    return *res.begin();
+    return {res.begin()->endpoint().address(), static_cast<unsigned short>(port)};
   }
   return {addr, static_cast<unsigned short>(port)};
+}
+
+udp::endpoint parse_udp_endpoint(const std::string& hp) {
+  const HostPort h = parse_host_port(hp);
+  return {h.address, h.port};
 }
 
 std::uint64_t source_key(const sockaddr_storage& a) noexcept {

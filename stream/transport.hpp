@@ -18,8 +18,14 @@
 
 namespace kinespec::stream {
 
-/// "HOST:PORT" -> endpoint (numeric IPv4/IPv6 or a name that resolves). Throws
-/// std::invalid_argument naming the text.
+/// "HOST:PORT" -> address and port (numeric IPv4/IPv6 or a name that resolves), for a socket of
+/// any kind (UDP here, the dashboard's HTTP). Throws std::invalid_argument naming the text.
+struct HostPort {
+  boost::asio::ip::address address;
+  unsigned short port = 0;
+};
+[[nodiscard]] HostPort parse_host_port(const std::string& host_port);
+/// The same as a UDP endpoint.
 [[nodiscard]] boost::asio::ip::udp::endpoint parse_udp_endpoint(const std::string& host_port);
 
 /// Where messages go. send() never blocks: it returns false if the message could not be

@@ -71,7 +71,7 @@ add_test(NAME install COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/ins
 set_tests_properties(install PROPERTIES TIMEOUT 120)
 
 # stream/ parts without sockets: recordings, sequence numbers, signed datagrams
-add_executable(stream_tests recording_test.cpp sequence_test.cpp replay_window_test.cpp)
+add_executable(stream_tests recording_test.cpp sequence_test.cpp replay_window_test.cpp evaluation_test.cpp)
 target_link_libraries(stream_tests PRIVATE kinespec::stream GTest::gtest_main)
 gtest_discover_tests(stream_tests DISCOVERY_TIMEOUT 60)
 # the bridge tests in two halves that run side by side (about 60 s each in Release, twice that

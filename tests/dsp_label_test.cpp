@@ -139,7 +139,7 @@ TEST(EmbeddingClassifier, LdaWhitensAndClassifies) {
   EXPECT_NEAR(m.within_var, 1.0, 1e-9);
 
   auto accuracy = [&](const kd::EmbeddingClassifier& k) {
-    kd::EmbeddingClassifier::Scratch s;
+    auto s = k.make_scratch();
     std::vector<double> d(3), p(3);
     int right = 0;
     for (Eigen::Index r = 0; r < test.x.rows(); ++r) {
@@ -164,9 +164,15 @@ TEST(EmbeddingClassifier, LdaWhitensAndClassifies) {
   // A non-finite used value gives no category and infinite distances.
   std::vector<double> e(6, 0.0), d(3);
   e[3] = NAN;
-  kd::EmbeddingClassifier::Scratch s;
+  auto s = m.make_scratch();
   EXPECT_EQ(m.classify(e, s, d), -1);
   EXPECT_TRUE(std::isinf(d[0]));
+  // ... and so does a scratch that is not this classifier's (no resizing in a noexcept call)
+  e[3] = 0;
+  EXPECT_GE(m.classify(e, s, d), 0);
+  kd::EmbeddingClassifier::Scratch empty;
+  EXPECT_EQ(m.classify(e, empty, d), -1);
+  EXPECT_TRUE(std::isinf(d[1]));
   // Centroids are means of clip means: one long clip does not outweigh three short ones.
   EXPECT_THROW(
       (void)kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, {"a"}, spec),
@@ -334,4 +340,26 @@ TEST(LabelSmoother, ResetStartsFromTheNextWindowAndValidates) {
   kd::SmoothingSpec bad;
   bad.lead = 1;
   EXPECT_THROW(bad.validate(), std::invalid_argument);
+}
+
+// Every clip counts once however many windows it has: the centroid is the mean of the clips'
+// means, not of their windows. Worked by hand; only the rows given count.
+TEST(EmbeddingClassifier, MeanOfGroupMeansWorkedByHand) {
+  Eigen::MatrixXd z(6, 2);
+  z << 0, 0,  //  group 0 (label 0): one row, mean (0, 0)
+      4, 2,   //  group 1 (label 0): three rows, mean (5, 3)
+      5, 3,   //
+      6, 4,   //
+      9, 9,   //  group 2 (label 1)
+      100, 100;  // group 2 too, but not among the rows
+  const std::vector<int> labels = {0, 0, 0, 0, 1, 1}, groups = {0, 1, 1, 1, 2, 2};
+  const std::vector<Eigen::Index> rows = {0, 1, 2, 3, 4};
+  const auto m = kd::mean_of_group_means(z, labels, groups, rows, 3);
+  EXPECT_DOUBLE_EQ(m.centroids(0, 0), 2.5);  // (0 + 5) / 2, not (0 + 15) / 4
+  EXPECT_DOUBLE_EQ(m.centroids(0, 1), 1.5);
+  EXPECT_DOUBLE_EQ(m.centroids(1, 0), 9.0);
+  EXPECT_EQ(m.groups[0], 2.0);
+  EXPECT_EQ(m.groups[1], 1.0);
+  EXPECT_EQ(m.groups[2], 0.0);  // no rows: a zero row
+  EXPECT_EQ(m.centroids.row(2).norm(), 0.0);
 }

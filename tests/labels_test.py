@@ -142,6 +142,10 @@ class Evaluate(unittest.TestCase):
             r = run("evaluate", d, "--model", MODEL, "--json")
             self.assertEqual(r.returncode, 0, r.stderr)
             j = json.loads(r.stdout)
+            # without --model: the model the node uses without one (the shipped), the same figures
+            r2 = run("evaluate", d, "--json")
+            self.assertEqual(r2.returncode, 0, r2.stderr)
+            self.assertEqual(json.loads(r2.stdout)["clips"], j["clips"])
             labels = {c["category"]: collections.Counter(c["label"]) for c in j["clips"]}
             self.assertEqual(set(labels["still"]), {"still"}, labels)
             # the generator's walk (its own 20-joint skeleton, never trained on) is a walk

@@ -71,8 +71,8 @@ const char* const kTrainHelp =
     "  --lead L              evidence lead a new label needs, 0..1 (default 0.2)\n"
     "  --hold-s H            ... held for H s before the label changes (default 0.3)\n";
 
-stream::TrainOptions parse_train_options(cli::Args& args) {
-  stream::TrainOptions o;
+stream::ModelOptions parse_train_options(cli::Args& args) {
+  stream::ModelOptions o;
   o.settings = parse_pipeline(args);
   o.parts =
       dsp::parse_embedding_parts(args.value_or("embedding", "features,posture_mean,joint_speed"));

@@ -19,7 +19,7 @@ namespace kinespec::tools {
 
 /// --embedding, --classifier, --shrinkage, --unknown-factor, --still-speed, --min-spread,
 /// --smooth-s, --lead, --hold-s, and the pipeline options.
-[[nodiscard]] stream::TrainOptions parse_train_options(cli::Args& args);
+[[nodiscard]] stream::ModelOptions parse_train_options(cli::Args& args);
 extern const char* const kTrainHelp;
 
 }  // namespace kinespec::tools
