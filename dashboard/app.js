@@ -1,5 +1,5 @@
 // kinespec dashboard: one WebSocket from the dashboard process (kinespec dashboard), a snapshot
-// ten times a second; every trace is plotted with uPlot. No build step.
+// ten times a second (the messages: protocol.md); every trace is plotted with uPlot. No build step.
 "use strict";
 
 const COLORS = ["#4fc3f7", "#ffb74d", "#81c784", "#e57373", "#ba68c8", "#fff176", "#4db6ac",
@@ -128,9 +128,19 @@ function buildPlane() {
         ctx.save();
         ctx.fillStyle = "#cfd8dc";
         ctx.font = `${11 * devicePixelRatio}px system-ui`;
+        // centroids close together (charleston, indian, modern, walk): each name moves down
+        // until it overlaps none placed before it
+        const placed = [], lineH = 13 * devicePixelRatio;
         for (const c of categories) {
-          const x = u.valToPos(c.q1, "x", true), y = u.valToPos(c.qc, "y", true);
-          if (isFinite(x) && isFinite(y)) ctx.fillText(c.name, x + 6 * devicePixelRatio, y - 4 * devicePixelRatio);
+          const x = u.valToPos(c.q1, "x", true);
+          let y = u.valToPos(c.qc, "y", true);
+          if (!isFinite(x) || !isFinite(y)) continue;
+          const box = { x0: x + 6 * devicePixelRatio, w: ctx.measureText(c.name).width };
+          y -= 4 * devicePixelRatio;
+          const hits = yy => placed.some(p => box.x0 < p.x0 + p.w && p.x0 < box.x0 + box.w && Math.abs(p.y - yy) < lineH);
+          for (let k = 0; k < categories.length && hits(y); k++) y += lineH;
+          placed.push({ ...box, y });
+          ctx.fillText(c.name, box.x0, y);
         }
         ctx.restore();
       }],
@@ -191,8 +201,8 @@ function onTick(m) {
   for (const [id, s] of Object.entries(m.samples)) addSamples(performer(id), s);
   const seen = new Set();
   for (const s of m.performers) {
-    const p = performer(s.id);
-    seen.add(s.id);
+    const p = performer(s.stream_id);
+    seen.add(s.stream_id);
     const lab = $(".label", p.card);
     const name = s.label || "…";
     setText(lab, name);
@@ -203,8 +213,8 @@ function onTick(m) {
       : s.label === "unknown" ? "like none of the model's movements"
       : `confidence ${(100 * s.confidence).toFixed(0)}%`);
     setText($(".runner", p.card), s.runner_up ? `then ${s.runner_up}` : "");
-    $(".fill > div", p.card).style.width = (100 * s.fill).toFixed(0) + "%";
-    setText($(".fillText", p.card), `window ${(100 * s.fill).toFixed(0)}%`);
+    $(".fill > div", p.card).style.width = (100 * s.window_fill).toFixed(0) + "%";
+    setText($(".fillText", p.card), `window ${(100 * s.window_fill).toFixed(0)}%`);
     setText($(".feat", p.card), s.q1 === null ? "no motion" : `q1 ${s.q1.toFixed(2)} · qc ${s.qc.toFixed(2)}`);
     setText($(".state", p.card), s.ended ? `ended (${s.end_reason})` : `${s.updates} updates`);
     p.card.classList.toggle("ended", s.ended);
@@ -252,7 +262,7 @@ function onHello(m) {
   performers.clear();
   planeKey = "";
   for (const p of m.performers) {
-    const q = performer(p.id);
+    const q = performer(p.stream_id);
     addSamples(q, p.samples);
     q.bands = p.bands || [];
   }

@@ -1,26 +1,12 @@
 #pragma once
 /// \file dashboard.hpp
-/// The rehearsal room's bridge: a subscriber of a node (ZeroMQ SUB, like any client) that
+/// The rehearsal room's dashboard: a subscriber of a node (ZeroMQ SUB, like any client) that
 /// serves a live browser dashboard (HTTP + WebSocket, Boost.Beast) and sends OSC to creative
-/// tools. It costs the node nothing but one more subscriber. Threading: one thread runs
-/// everything (Asio's io_context): the SUB socket is drained on a 20 ms timer, the browsers get
-/// a snapshot 10 times a second (downsampled to the screen, never one message per update).
-///
-/// WebSocket protocol (JSON text frames). Server to browser:
-///   {"type":"hello","version","node","history_s","categories":[{"name","q1","qc"}],
-///    "performers":[{"id","samples":[[t,q1,qc],...],"bands":[[t0,t1,label],...]}],
-///    "teach":bool,"teaching":{...}|null}
-///                      on connect: the last 60 s of samples, 5 min of labels (the timeline)
-///   {"type":"tick","t","node_silent_s","performers":[{"id","label","confidence","runner_up",
-///    "raw_label","fill","q1","qc","ended","end_reason","updates","age_s"}],
-///    "samples":{"id":[[t,q1,qc],...]},"status":{...}|null}        10 times a second
-///   {"type":"teach","command","ok","message","teaching":{...}?,"model"?}
-///                                    the node's answer to a teaching command, to every page
-///   {"type":"categories","model","categories":[...]}    the node switched model (--control)
-/// Browser to server (with --control): {"type":"teach","command":C,"stream"?,"label"?}, C one
-/// of example (stream, label), stop (stream), undo, examples, train, rollback; "teaching" is
-/// the node's TeachingSession::state_json().
-/// t in seconds since the dashboard started; q1 / qc are null when nobody moves (-inf).
+/// tools. It costs the node nothing but one more subscriber. Threading: the node's PUB is read
+/// on a thread of its own that sends OSC as each update arrives (node_reader.hpp); everything
+/// else runs on one Asio io_context: the updates taken from the reader every 20 ms, the browsers
+/// given a snapshot 10 times a second (never one message per update). The browser protocol:
+/// dashboard/protocol.md.
 
 #include <atomic>
 #include <memory>

@@ -131,6 +131,7 @@ class Dashboard(unittest.TestCase):
         self.assertGreaterEqual(r["second"]["status_rows"], 5)
         self.assertRegex(r["second"]["status_text"], r"modelcmu_default:[0-9a-f]{16}")  # the node's model
         self.assertTrue(r["first"]["plane_canvas"])
+        self.assertFalse(r["first"]["teach_shown"])
         self.assertIn("reconnecting", r["states"])
         self.assertEqual(r["states"][-1], "live")
         last = r["last"]["performers"]
@@ -177,6 +178,9 @@ class Dashboard(unittest.TestCase):
             stream = b[0][0].split("/")[2]
             osc.setdefault(stream, []).append(b)
         self.assertEqual(set(osc), {"boxer_b", "dancer_a", "walker_c"})
+        # the comparison below runs over what the subscriber got: it must have got them all
+        self.assertEqual(set(zmq_updates), set(osc))
+        self.assertTrue(all(len(zs) > 100 for zs in zmq_updates.values()), {k: len(v) for k, v in zmq_updates.items()})
         f32 = lambda x: struct.unpack(">f", struct.pack(">f", x))[0]
         for sid, zs in zmq_updates.items():
             os_ = osc[sid]
@@ -259,6 +263,92 @@ def upgrade(port, host, origin=None):
     extra = f"Origin: {origin}\r\n" if origin else ""
     return (f"GET /ws HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
             f"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n{extra}\r\n").encode()
+
+
+def ws_messages(port, count, timeout=20):
+    """Opens the dashboard's WebSocket (RFC 6455 by hand: server frames are unmasked) and returns
+    its first `count` text messages, parsed."""
+    out = []
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout) as c:
+        c.sendall(upgrade(port, f"127.0.0.1:{port}"))
+        data = b""
+        while b"\r\n\r\n" not in data:
+            data += c.recv(65536)
+        head, _, data = data.partition(b"\r\n\r\n")
+        assert head.startswith(b"HTTP/1.1 101"), head
+
+        def need(n):
+            nonlocal data
+            while len(data) < n:
+                chunk = c.recv(65536)
+                assert chunk, "the dashboard closed the WebSocket"
+                data += chunk
+        while len(out) < count:
+            need(2)
+            opcode, n = data[0] & 0x0F, data[1] & 0x7F
+            at = 2
+            if n == 126:
+                need(4)
+                n, at = struct.unpack(">H", data[2:4])[0], 4
+            elif n == 127:
+                need(10)
+                n, at = struct.unpack(">Q", data[2:10])[0], 10
+            need(at + n)
+            payload, data = data[at:at + n], data[at + n:]
+            if opcode == 1:  # text (the dashboard sends each message in one frame)
+                out.append(json.loads(payload))
+    return out
+
+
+def documented_messages():
+    """The example of each message type in dashboard/protocol.md, by type."""
+    with open(os.path.join(HERE, "..", "dashboard", "protocol.md")) as f:
+        text = f.read()
+    blocks = text.split("```json")[1:]
+    docs = [json.loads(b.split("```")[0]) for b in blocks]
+    return {d["type"]: d for d in docs if "ok" in d or d["type"] != "teach"}  # (server to page)
+
+
+def key_tree(v):
+    """The keys of a JSON value, nested: objects by key, arrays by their first element; for a
+    map keyed by stream id (samples, drops) the shape of its values."""
+    if isinstance(v, dict):
+        return {k: key_tree(x) for k, x in v.items()}
+    if isinstance(v, list) and v and isinstance(v[0], dict):
+        return [key_tree(v[0])]
+    return None
+
+
+class Protocol(unittest.TestCase):
+    """The browser protocol as dashboard/protocol.md documents it: the hello and the ticks the
+    dashboard sends have exactly the keys of the documented examples, nested objects too."""
+
+    def test_messages_have_the_documented_keys(self):
+        node, udp, pub = start_node()
+        dash, line = start_dashboard("--node", pub, "--http", "127.0.0.1:0")
+        port = int(line.strip().rsplit(":", 1)[1].rstrip("/"))
+        replay = start("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--loop", "--quiet")
+        try:
+            msgs = ws_messages(port, 40)
+        finally:
+            for p in (replay, dash, node):
+                interrupt(p)
+        docs = documented_messages()
+        hello = msgs[0]
+        self.assertEqual(hello["type"], "hello")
+        ticks = [m for m in msgs if m["type"] == "tick"]
+        with_all = [m for m in ticks if m["performers"] and m["status"] and m["samples"]]
+        self.assertTrue(with_all, "no tick with performers, samples and a status in 40 messages")
+        tick = with_all[-1]
+        doc_tick = docs["tick"]
+        self.assertEqual(set(tick), set(doc_tick))
+        self.assertEqual(key_tree(tick["performers"][0]), key_tree(doc_tick["performers"][0]))
+        self.assertEqual(set(tick["status"]) - {"recording"}, set(doc_tick["status"]))
+        self.assertTrue(all(len(s) == 3 for v in tick["samples"].values() for s in v))
+        self.assertEqual(set(hello), set(docs["hello"]))
+        self.assertEqual(set(hello["categories"][0]), set(docs["hello"]["categories"][0]))
+        if hello["performers"]:
+            self.assertEqual(set(hello["performers"][0]), set(docs["hello"]["performers"][0]))
 
 
 class Doors(unittest.TestCase):

@@ -18,7 +18,7 @@ const std::string kDashboardUsage =
                           [--control ENDPOINT]
                           [--curve-server FILE --curve-key FILE]
 
-The rehearsal room's bridge to a running node: subscribes to it like any client and
+The rehearsal room's view of a running node: subscribes to it like any client and
   - serves a live dashboard to browsers (--http, default 127.0.0.1:8080; open http://HOST:PORT/):
     every performer's label (smoothed) with its confidence and runner-up, window fill, q1 and qc
     over the last 60 s, the (q1, qc) plane with the model's category centroids and each

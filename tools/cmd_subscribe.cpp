@@ -11,6 +11,7 @@
 #include "commands.hpp"
 #include "kinespec.pb.h"
 #include "live_options.hpp"
+#include "room/update_json.hpp"
 #include "signals.hpp"
 #include "stream/transport.hpp"
 #include "stream/wire.hpp"
@@ -159,26 +160,8 @@ int cmd_subscribe(cli::Args& args) {
                              : 0.0;
       ++seen;
       if (json) {
-        auto num = [](double x) {
-          return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr);
-        };
-        nlohmann::json d = nlohmann::json::object();
-        for (const auto& c : u.distances()) d[c.name()] = num(c.distance());
-        nlohmann::json j{{"stream_id", u.stream_id()},
-                         {"seq", u.sequence()},
-                         {"label", u.label()},
-                         {"confidence", u.confidence()},
-                         {"runner_up", u.runner_up()},
-                         {"raw_label", u.raw_label()},
-                         {"q1", num(u.q1())},
-                         {"qc", num(u.qc())},
-                         {"window_fill", u.window_fill()},
-                         {"latency_us", lat},
-                         {"capture_time_ns", u.capture_time_ns()},
-                         {"ended", u.ended()},
-                         {"end_reason", u.end_reason()},
-                         {"model", u.model()},
-                         {"distances", d}};
+        nlohmann::json j = room::update_json(u);
+        j["latency_us"] = lat;
         std::printf("%s\n", j.dump().c_str());
         std::fflush(stdout);
       } else {

@@ -28,6 +28,8 @@ const puppeteer = require("puppeteer-core");
       status_rows: document.querySelectorAll("#status tr").length,
       status_text: document.querySelector("#status").textContent,
       plane_canvas: !!document.querySelector("#plane canvas"),
+      // teaching needs --control: without it no card nor panel offers it
+      teach_shown: [...document.querySelectorAll(".teachrow, #teach")].some(e => e.offsetParent !== null),
     }));
     await new Promise(r => setTimeout(r, 1000 * Number(waitS)));
     out.first = await read();

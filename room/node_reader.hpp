@@ -1,0 +1,55 @@
+#pragma once
+/// \file node_reader.hpp
+/// The node's PUB, followed on a thread of its own: each update goes out over OSC the moment it
+/// arrives (thinned per stream to --osc-hz), and the updates and status messages are handed to
+/// the dashboard's thread in batches (take(), every 20 ms: the page redraws 10 times a second,
+/// OSC timing is the node's).
+
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <thread>
+#include <vector>
+#include <zmq.hpp>
+
+#include "dashboard.hpp"
+#include "kinespec.pb.h"
+#include "osc.hpp"
+
+namespace kinespec::room {
+
+class NodeReader {
+ public:
+  /// What arrived since the last take(), in order of arrival per kind.
+  struct Batch {
+    std::vector<wire::FeatureUpdate> updates;
+    std::vector<wire::NodeStatus> statuses;
+    std::uint64_t dropped = 0;  ///< updates not kept: the dashboard's thread fell behind
+  };
+  /// Connects to cfg.node (CURVE with cfg.curve) and opens cfg.osc; reads once start()ed.
+  /// Throws what the connection or an OSC destination throws, naming it.
+  NodeReader(const DashboardConfig& cfg, DashboardCounters& counters);
+  ~NodeReader();  ///< stops the thread
+  NodeReader(const NodeReader&) = delete;
+  NodeReader& operator=(const NodeReader&) = delete;
+  void start();
+  /// Everything since the last call, into `out` (cleared first).
+  void take(Batch& out);
+
+  /// Updates kept for take() at most: beyond that (a stalled dashboard thread, 3 s of 500
+  /// performers at 120 Hz) newer ones are counted and dropped, OSC still gets them.
+  static constexpr std::size_t kMaxPending = 200000;
+
+ private:
+  void run();
+  zmq::context_t ctx_{1};
+  zmq::socket_t sub_{ctx_, zmq::socket_type::sub};
+  std::vector<OscOut> osc_;
+  DashboardCounters& counters_;
+  std::mutex mutex_;
+  Batch pending_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+}  // namespace kinespec::room

@@ -1,0 +1,144 @@
+#include "room_state.hpp"
+
+#include <cmath>
+
+#include "update_json.hpp"
+
+namespace kinespec::room {
+
+using nlohmann::json;
+
+void RoomState::add(wire::FeatureUpdate&& u, double t) {
+  last_heard_t_ = t;
+  PerformerState& p = performers_[u.stream_id()];
+  if (u.ended()) {
+    p.ended = true;
+    p.ended_t = t;
+    p.last.set_end_reason(u.end_reason());
+    return;
+  }
+  if (p.ended) p = PerformerState{};  // a new session of the same stream
+  p.last = std::move(u);
+  p.last_t = t;
+  ++p.updates;
+  if (const std::string& l = p.last.label(); !l.empty()) {
+    if (!p.bands.empty() && p.bands.back().label == l && t - p.bands.back().t1 < 1)
+      p.bands.back().t1 = t;
+    else
+      p.bands.push_back({t, t, l});
+    while (p.bands.front().t1 < t - kTimelineS) p.bands.pop_front();
+  }
+  if (p.samples.empty() || t - p.samples.back().t >= 0.1) {
+    const Sample s{t, p.last.q1(), p.last.qc()};
+    p.samples.push_back(s);
+    p.fresh.push_back(s);
+    while (!p.samples.empty() && t - p.samples.front().t > history_s_) p.samples.pop_front();
+  }
+}
+
+void RoomState::add(const wire::NodeStatus& s, double t) {
+  last_heard_t_ = t;
+  status_ = s;
+  if (last_status_t_ >= 0 && t > last_status_t_)
+    frames_per_s_ = double(status_.frames_in() - last_frames_in_) / (t - last_status_t_);
+  last_frames_in_ = status_.frames_in();
+  last_status_t_ = t;
+  fresh_status_ = true;
+}
+
+json RoomState::sample_list(const auto& samples) {
+  json a = json::array();
+  for (const auto& s : samples)
+    a.push_back({std::round(s.t * 1000) / 1000, finite_or_null(s.q1), finite_or_null(s.qc)});
+  return a;
+}
+
+json RoomState::categories_json() const {
+  json cats = json::array();
+  for (const auto& [n, c] : categories) cats.push_back({{"name", n}, {"q1", c[0]}, {"qc", c[1]}});
+  return cats;
+}
+
+std::string RoomState::hello(bool teach) const {
+  json ps = json::array();
+  for (const auto& [id, p] : performers_) {
+    json bands = json::array();
+    for (const auto& b : p.bands) bands.push_back({b.t0, b.t1, b.label});
+    ps.push_back({{"stream_id", id}, {"samples", sample_list(p.samples)}, {"bands", bands}});
+  }
+  return json{{"type", "hello"},
+              {"version", KINESPEC_VERSION},
+              {"node", node_},
+              {"history_s", history_s_},
+              {"categories", categories_json()},
+              {"performers", ps},
+              {"teach", teach},
+              {"teaching", teaching}}
+      .dump();
+}
+
+void RoomState::prune(double t) {
+  // ended streams stay (greyed) for the history, then go
+  for (auto it = performers_.begin(); it != performers_.end();)
+    if (it->second.ended && t - it->second.ended_t > history_s_)
+      it = performers_.erase(it);
+    else
+      ++it;
+}
+
+void RoomState::skip_tick(double t) {
+  prune(t);
+  for (auto& [id, p] : performers_) p.fresh.clear();
+  fresh_status_ = false;
+}
+
+std::string RoomState::tick(double t) {
+  prune(t);
+  json ps = json::array(), samples = json::object();
+  for (auto& [id, p] : performers_) {
+    json j = update_json(p.last);
+    j.erase("distances");  // (the page shows none: 500 performers' would be 150 KB a tick)
+    j["stream_id"] = id;
+    j["ended"] = p.ended;
+    j["updates"] = p.updates;
+    j["age_s"] = t - p.last_t;
+    ps.push_back(std::move(j));
+    if (!p.fresh.empty()) samples[id] = sample_list(p.fresh);
+    p.fresh.clear();
+  }
+  json st = nullptr;
+  if (fresh_status_) {
+    json drops = json::object();
+    for (const auto& d : status_.drops()) drops[d.reason()] = d.count();
+    st = {{"active_streams", status_.active_streams()},
+          {"frames_in", status_.frames_in()},
+          {"updates_out", status_.updates_out()},
+          {"frames_per_s", frames_per_s_},
+          {"latency_p50_us", status_.latency_p50_us()},
+          {"latency_p90_us", status_.latency_p90_us()},
+          {"latency_p99_us", status_.latency_p99_us()},
+          {"latency_max_us", status_.latency_max_us()},
+          {"streams_refused", status_.streams_refused()},
+          {"streams_closed", status_.streams_closed()},
+          {"drops", drops},
+          {"model", status_.model()},
+          {"previous_model", status_.previous_model()}};
+    if (status_.has_recording()) {
+      const auto& r = status_.recording();
+      st["recording"] = {{"path", r.path()},
+                         {"failing", r.failing()},
+                         {"error", r.error()},
+                         {"records", r.records()},
+                         {"bytes", r.bytes()},
+                         {"lost_records", r.lost_records()},
+                         {"lost_bytes", r.lost_bytes()}};
+    }
+    fresh_status_ = false;
+  }
+  return json{
+      {"type", "tick"},     {"t", t},      {"node_silent_s", t - last_heard_t_}, {"performers", ps},
+      {"samples", samples}, {"status", st}}
+      .dump();
+}
+
+}  // namespace kinespec::room

@@ -1,0 +1,81 @@
+#include "shared_state.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "websocket_session.hpp"
+
+namespace kinespec::room {
+
+namespace {
+std::string mime_of(const std::filesystem::path& p) {
+  const auto e = p.extension().string();
+  if (e == ".html") return "text/html; charset=utf-8";
+  if (e == ".js") return "text/javascript; charset=utf-8";
+  if (e == ".css") return "text/css; charset=utf-8";
+  if (e == ".png") return "image/png";
+  if (e == ".svg") return "image/svg+xml";
+  return "text/plain; charset=utf-8";
+}
+}  // namespace
+
+void SharedState::load_assets(const std::string& assets) {
+  namespace fs = std::filesystem;
+  if (!fs::is_regular_file(fs::path(assets) / "index.html"))
+    throw std::runtime_error("dashboard assets: " + assets +
+                             "/index.html not found (--assets DIR)");
+  for (const auto& e : fs::recursive_directory_iterator(assets)) {
+    if (!e.is_regular_file()) continue;
+    std::ifstream in(e.path(), std::ios::binary);
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    files_["/" + fs::relative(e.path(), assets).generic_string()] = {ss.str(), mime_of(e.path())};
+  }
+}
+
+const std::pair<std::string, std::string>* SharedState::file(const std::string& path) const {
+  const auto it = files_.find(path);
+  return it == files_.end() ? nullptr : &it->second;
+}
+
+void SharedState::allow(std::set<std::string> hosts, std::set<std::string> origins,
+                        std::size_t max_clients) {
+  hosts_ = std::move(hosts);
+  origins_ = std::move(origins);
+  max_clients_ = max_clients;
+}
+
+std::string SharedState::refusal(
+    const boost::beast::http::request<boost::beast::http::string_body>& req) const {
+  namespace http = boost::beast::http;
+  const auto host = req[http::field::host];
+  if (!hosts_.count(std::string(host)))
+    return "Host '" + std::string(host) + "' is not this dashboard's";
+  const auto origin = req[http::field::origin];
+  if (!origin.empty() && !origins_.count(std::string(origin)))
+    return "Origin '" + std::string(origin) + "' is not allowed (--allow-origin)";
+  return "";
+}
+
+void SharedState::join(const std::shared_ptr<WebSocketSession>& s) {
+  sessions_.insert(s);
+  counters->clients = sessions_.size();
+  s->send(std::make_shared<const std::string>(hello()));
+}
+
+void SharedState::leave(const std::shared_ptr<WebSocketSession>& s) {
+  sessions_.erase(s);
+  counters->clients = sessions_.size();
+}
+
+void SharedState::broadcast(const std::string& text) {
+  auto m = std::make_shared<const std::string>(text);
+  // (a copy: a failing send may leave() while this iterates)
+  for (const auto& s :
+       std::vector<std::shared_ptr<WebSocketSession>>(sessions_.begin(), sessions_.end()))
+    s->send(m);
+}
+
+}  // namespace kinespec::room

@@ -1,0 +1,56 @@
+#pragma once
+/// \file shared_state.hpp
+/// What the dashboard's HTTP and WebSocket sessions share (Beast's chat-multi layout: listener,
+/// http_session, websocket_session, shared_state): the page's files, the open WebSockets, who
+/// may open one, and the hooks into the room (the hello a new page gets, what a page sends).
+/// One thread: the dashboard's io_context.
+
+#include <boost/beast/http.hpp>
+#include <functional>
+#include <map>
+#include <memory>
+#include <set>
+#include <string>
+#include <string_view>
+#include <utility>  // before Asio: boost 1.74 uses std::exchange without it
+
+#include "dashboard.hpp"
+
+namespace kinespec::room {
+
+class WebSocketSession;
+
+class SharedState {
+ public:
+  /// Reads every file under `assets` (index.html must be there). Throws std::runtime_error.
+  void load_assets(const std::string& assets);
+  /// The file served at `path` ("/app.js"): (body, MIME type), or nullptr.
+  [[nodiscard]] const std::pair<std::string, std::string>* file(const std::string& path) const;
+
+  /// Who may open the live WebSocket: these Host values, and pages of these Origins.
+  void allow(std::set<std::string> hosts, std::set<std::string> origins, std::size_t max_clients);
+  /// Why an upgrade request is refused ("" when it is not): a page of another origin must not
+  /// read the performers (cross-site WebSocket hijacking), nor a rebound DNS name reach it.
+  [[nodiscard]] std::string refusal(
+      const boost::beast::http::request<boost::beast::http::string_body>& req) const;
+  [[nodiscard]] bool full() const noexcept { return sessions_.size() >= max_clients_; }
+  [[nodiscard]] std::size_t max_clients() const noexcept { return max_clients_; }
+
+  void join(const std::shared_ptr<WebSocketSession>& s);
+  void leave(const std::shared_ptr<WebSocketSession>& s);
+  /// The same text to every open WebSocket (each queues it; a slow page loses older ticks).
+  void broadcast(const std::string& text);
+  [[nodiscard]] bool anyone() const noexcept { return !sessions_.empty(); }
+
+  std::function<std::string()> hello;               // what a page gets when it connects
+  std::function<void(std::string_view)> from_page;  // a page's message
+  DashboardCounters* counters = nullptr;
+
+ private:
+  std::map<std::string, std::pair<std::string, std::string>> files_;  // path -> (body, mime)
+  std::set<std::shared_ptr<WebSocketSession>> sessions_;
+  std::set<std::string> origins_, hosts_;
+  std::size_t max_clients_ = 64;
+};
+
+}  // namespace kinespec::room
