@@ -183,30 +183,31 @@ std::vector<SkeletonDef> parse_model_def(std::string_view payload, Version v,
   return out;
 }
 
-std::optional<std::string> parse_frame(std::string_view payload, Version v, Frame& out) {
+Parsed parse_frame(std::string_view payload, Version v, Frame& out) {
   if (!supported(v))
-    return "NatNet " + std::to_string(v.major) + "." + std::to_string(v.minor) +
-           " frames are not read (3.x is)";
+    return Parsed::failure("NatNet " + std::to_string(v.major) + "." + std::to_string(v.minor) +
+                           " frames are not read (3.x is)");
   Cursor c(payload);
   std::int32_t n = 0;
-  if (!c.read(out.frame_number)) return "a frame without its frame number";
-  if (!c.count(n, 5)) return "a marker set count the frame cannot hold";
+  if (!c.read(out.frame_number)) return Parsed::failure("a frame without its frame number");
+  if (!c.count(n, 5)) return Parsed::failure("a marker set count the frame cannot hold");
   for (std::int32_t k = 0; k < n; ++k) {
     std::int32_t markers = 0;
     if (!c.skip_string() || !c.count(markers, 12) || !c.skip(std::size_t(markers) * 12))
-      return "marker set " + std::to_string(k) + " runs past the frame";
+      return Parsed::failure("marker set " + std::to_string(k) + " runs past the frame");
   }
-  if (!c.count(n, 12) || !c.skip(std::size_t(n) * 12)) return "legacy markers run past the frame";
+  if (!c.count(n, 12) || !c.skip(std::size_t(n) * 12))
+    return Parsed::failure("legacy markers run past the frame");
   constexpr std::size_t kBody = 4 + 28 + 4 + 2;  // id, position + orientation, error, params
   if (!c.count(n, kBody) || !c.skip(std::size_t(n) * kBody))
-    return "rigid bodies run past the frame";
+    return Parsed::failure("rigid bodies run past the frame");
   std::int32_t skeletons = 0;
-  if (!c.count(skeletons, 8)) return "a skeleton count the frame cannot hold";
+  if (!c.count(skeletons, 8)) return Parsed::failure("a skeleton count the frame cannot hold");
   out.skeletons.resize(std::size_t(skeletons));
   for (auto& s : out.skeletons) {
     std::int32_t bones = 0;
     if (!c.read(s.id) || !c.count(bones, kBody))
-      return "a skeleton's bone count the frame cannot hold";
+      return Parsed::failure("a skeleton's bone count the frame cannot hold");
     s.bones.resize(std::size_t(bones));
     for (auto& b : s.bones) {
       std::int32_t id = 0;
@@ -227,15 +228,15 @@ std::optional<std::string> parse_frame(std::string_view payload, Version v, Fram
   out.mid_exposure = out.transmit = 0;
   out.bytes_read = 0;
   constexpr std::size_t kLabeled = 4 + 12 + 4 + 2 + 4;
-  if (!c.count(n, kLabeled) || !c.skip(std::size_t(n) * kLabeled)) return std::nullopt;
+  if (!c.count(n, kLabeled) || !c.skip(std::size_t(n) * kLabeled)) return {};
   for (int group = 0; group < 2; ++group) {  // force plates, then devices
-    if (!c.count(n, 8)) return std::nullopt;
+    if (!c.count(n, 8)) return {};
     for (std::int32_t k = 0; k < n; ++k) {
       std::int32_t channels = 0;
-      if (!c.skip(4) || !c.count(channels, 4)) return std::nullopt;
+      if (!c.skip(4) || !c.count(channels, 4)) return {};
       for (std::int32_t ch = 0; ch < channels; ++ch) {
         std::int32_t samples = 0;
-        if (!c.count(samples, 4) || !c.skip(std::size_t(samples) * 4)) return std::nullopt;
+        if (!c.count(samples, 4) || !c.skip(std::size_t(samples) * 4)) return {};
       }
     }
   }
@@ -244,12 +245,12 @@ std::optional<std::string> parse_frame(std::string_view payload, Version v, Fram
   std::uint64_t received = 0;
   if (!(c.read(out.mid_exposure) && c.read(received) && c.read(out.transmit))) {
     out.mid_exposure = out.transmit = 0;
-    return std::nullopt;
+    return {};
   }
   std::int16_t params = 0;
   std::int32_t end_of_data = 0;
   if (c.read(params) && c.read(end_of_data)) out.bytes_read = c.offset();
-  return std::nullopt;
+  return {};
 }
 
 }  // namespace kinespec::bridge::natnet

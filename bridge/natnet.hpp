@@ -24,6 +24,7 @@
 #include <string_view>
 #include <vector>
 
+#include "parsed.hpp"
 #include "skeleton_stream.hpp"
 
 namespace kinespec::bridge::natnet {
@@ -118,9 +119,8 @@ struct Frame {
   std::size_t bytes_read = 0;
 };
 /// NAT_FRAMEOFDATA's payload into `out` (vectors reused): the skeletons, and the timestamp.
-/// Bone ids sent as (skeleton id << 16 | bone id) are reduced to the bone id. Returns what is
-/// wrong up to the skeletons, or std::nullopt.
-[[nodiscard]] std::optional<std::string> parse_frame(std::string_view payload, Version v,
-                                                     Frame& out);
+/// Bone ids sent as (skeleton id << 16 | bone id) are reduced to the bone id. False, saying what
+/// is wrong, when the frame does not parse up to its skeletons (what follows them may be cut).
+Parsed parse_frame(std::string_view payload, Version v, Frame& out);
 
 }  // namespace kinespec::bridge::natnet

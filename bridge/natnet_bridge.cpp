@@ -260,9 +260,9 @@ class NatNetSystem final : public CaptureSystem {
       return true;
     }
     if (m->id != natnet::Message::frame_of_data) return true;
-    if (const auto e = natnet::parse_frame(m->payload, info_->version(), frame_)) {
+    if (const auto r = natnet::parse_frame(m->payload, info_->version(), frame_); !r) {
       ++out.counters().bad_packets;
-      out.warn_once("bad frame", "bridge: a NatNet frame was dropped: " + *e);
+      out.warn_once("bad frame", "bridge: a NatNet frame was dropped: " + r.error());
       return true;
     }
     ++out.counters().packets;

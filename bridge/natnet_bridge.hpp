@@ -29,7 +29,7 @@ struct NatNetBridgeConfig {
   /// This machine's IPv4 address to bind the sockets on (and join the group on); empty: the
   /// interface that routes to the server.
   std::string bind;
-  std::string id_prefix;                            ///< stream id = prefix + skeleton name
+  std::string id_prefix;     ///< stream id = prefix + skeleton name
   double body_height_m = 0;  ///< 0: estimated per skeleton from its first frame
   double rate_hz = 120;      ///< NatNet 3 does not say its frame rate: Motive's camera rate
   double status_interval_s = 1;

@@ -267,10 +267,11 @@ std::vector<SkeletonDef> parse_skeleton_parameters(std::string_view xml) {
   return out;
 }
 
-std::optional<std::string> parse_data(std::string_view p, DataFrame& out) {
+Parsed parse_data(std::string_view p, DataFrame& out) {
   constexpr std::size_t kFrameHeader = 16;  // timestamp u64, frame number, component count
   if (p.size() < kFrameHeader)
-    return "data packet of " + std::to_string(p.size()) + " bytes, shorter than its header";
+    return Parsed::failure("data packet of " + std::to_string(p.size()) +
+                           " bytes, shorter than its header");
   std::memcpy(&out.timestamp_us, p.data(), 8);
   out.frame_number = read_u32(p.data() + 8);
   const std::uint32_t components = read_u32(p.data() + 12);
@@ -278,32 +279,34 @@ std::optional<std::string> parse_data(std::string_view p, DataFrame& out) {
   std::size_t at = kFrameHeader;
   for (std::uint32_t c = 0; c < components; ++c) {
     if (p.size() - at < 8)
-      return "component " + std::to_string(c) + " of " + std::to_string(components) +
-             " starts past the packet's end";
+      return Parsed::failure("component " + std::to_string(c) + " of " +
+                             std::to_string(components) + " starts past the packet's end");
     const std::uint32_t size = read_u32(p.data() + at);
     const std::uint32_t type = read_u32(p.data() + at + 4);
     if (size < 8 || size > p.size() - at)
-      return "component " + std::to_string(c) + " (type " + std::to_string(type) + ") of " +
-             std::to_string(size) + " bytes does not fit the " + std::to_string(p.size() - at) +
-             " bytes left";
+      return Parsed::failure("component " + std::to_string(c) + " (type " + std::to_string(type) +
+                             ") of " + std::to_string(size) + " bytes does not fit the " +
+                             std::to_string(p.size() - at) + " bytes left");
     if (type == kSkeletonComponent) {
       const std::string_view comp = p.substr(at + 8, size - 8);
-      if (comp.size() < 4) return "skeleton component without its skeleton count";
+      if (comp.size() < 4) return Parsed::failure("skeleton component without its skeleton count");
       const std::uint32_t skeletons = read_u32(comp.data());
       // each skeleton takes at least its 4-byte segment count
       if (skeletons > (comp.size() - 4) / 4)
-        return "skeleton component claims " + std::to_string(skeletons) + " skeletons in " +
-               std::to_string(comp.size()) + " bytes";
+        return Parsed::failure("skeleton component claims " + std::to_string(skeletons) +
+                               " skeletons in " + std::to_string(comp.size()) + " bytes");
       out.skeletons.resize(skeletons);
       std::size_t q = 4;
       for (std::uint32_t s = 0; s < skeletons; ++s) {
         if (comp.size() - q < 4)
-          return "skeleton " + std::to_string(s) + " starts past the component's end";
+          return Parsed::failure("skeleton " + std::to_string(s) +
+                                 " starts past the component's end");
         const std::uint32_t segments = read_u32(comp.data() + q);
         q += 4;
         if (segments > (comp.size() - q) / 32)
-          return "skeleton " + std::to_string(s) + " claims " + std::to_string(segments) +
-                 " segments, " + std::to_string(comp.size() - q) + " bytes left";
+          return Parsed::failure("skeleton " + std::to_string(s) + " claims " +
+                                 std::to_string(segments) + " segments, " +
+                                 std::to_string(comp.size() - q) + " bytes left");
         auto& v = out.skeletons[s];
         v.resize(segments);
         for (std::uint32_t k = 0; k < segments; ++k, q += 32) {
@@ -313,14 +316,15 @@ std::optional<std::string> parse_data(std::string_view p, DataFrame& out) {
         }
       }
       if (q != comp.size())
-        return "skeleton component of " + std::to_string(comp.size()) + " bytes has " +
-               std::to_string(comp.size() - q) + " bytes after its last segment";
+        return Parsed::failure("skeleton component of " + std::to_string(comp.size()) +
+                               " bytes has " + std::to_string(comp.size() - q) +
+                               " bytes after its last segment");
       out.has_skeletons = true;
     }
     at += size;
   }
   if (!out.has_skeletons) out.skeletons.clear();
-  return std::nullopt;
+  return {};
 }
 
 }  // namespace kinespec::bridge::qtm

@@ -16,6 +16,7 @@
 #include <string_view>
 #include <vector>
 
+#include "parsed.hpp"
 #include "skeleton_stream.hpp"
 
 namespace kinespec::bridge::qtm {
@@ -95,9 +96,9 @@ struct DataFrame {
 };
 
 /// Parses a data packet's payload into `out` (its vectors reused). Components of other types
-/// are skipped by their size. Returns what is wrong, or std::nullopt: a payload shorter than
-/// its header, a component size that is below its header or runs past the packet, a skeleton or
+/// are skipped by their size. False, saying what is wrong, for a payload shorter than its
+/// header, a component size that is below its header or runs past the packet, a skeleton or
 /// segment count the component's bytes cannot hold.
-[[nodiscard]] std::optional<std::string> parse_data(std::string_view payload, DataFrame& out);
+Parsed parse_data(std::string_view payload, DataFrame& out);
 
 }  // namespace kinespec::bridge::qtm

@@ -242,9 +242,9 @@ class QtmSystem final : public CaptureSystem {
   /// One data packet: false (with `why`) when its skeletons are not the defined ones.
   bool frame(const qtm::Packet& pk, std::uint64_t arrived, Sender& out,
              const std::function<void(const SystemFrame&)>& on_frame, std::string& why) {
-    if (const auto bad = qtm::parse_data(pk.payload, data_)) {
+    if (const auto r = qtm::parse_data(pk.payload, data_); !r) {
       ++out.counters().bad_packets;
-      out.warn_once("bad packet", "bridge: a QTM data packet was dropped: " + *bad);
+      out.warn_once("bad packet", "bridge: a QTM data packet was dropped: " + r.error());
       return true;
     }
     ++out.counters().packets;

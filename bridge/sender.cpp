@@ -20,10 +20,10 @@ Sender::Sender(stream::Sink& sink, double status_interval_s,
 
 void Sender::send(BridgedSkeleton& p, std::span<const SegmentSample> segments,
                   std::uint64_t sequence, std::uint64_t capture_ns, std::uint64_t arrived_ns) {
-  if (const auto bad = p.stream.frame(segments, sequence, capture_ns, frame_)) {
+  if (const auto r = p.stream.frame(segments, sequence, capture_ns, frame_); !r) {
     ++counters_.bad_frames;
     warn_once("bad frame " + p.stream.info().stream_id,
-              "bridge: skeleton " + p.stream.info().stream_id + ": " + *bad);
+              "bridge: skeleton " + p.stream.info().stream_id + ": " + r.error());
     return;
   }
   const auto now = steady::now();

@@ -132,13 +132,12 @@ SkeletonStream::SkeletonStream(std::string stream_id, std::uint32_t session, dou
   seen_.resize(info_.joint_names.size());
 }
 
-std::optional<std::string> SkeletonStream::frame(std::span<const SegmentSample> segments,
-                                                 std::uint64_t sequence,
-                                                 std::uint64_t capture_time_ns,
-                                                 stream::FrameData& out) {
+Parsed SkeletonStream::frame(std::span<const SegmentSample> segments, std::uint64_t sequence,
+                             std::uint64_t capture_time_ns, stream::FrameData& out) {
   const std::size_t n = info_.joint_names.size();
   if (segments.size() != n)
-    return std::to_string(segments.size()) + " segments, the definition has " + std::to_string(n);
+    return Parsed::failure(std::to_string(segments.size()) + " segments, the definition has " +
+                           std::to_string(n));
   out.stream_id = info_.stream_id;
   out.session = info_.session;
   out.sequence = sequence;
@@ -148,13 +147,17 @@ std::optional<std::string> SkeletonStream::frame(std::span<const SegmentSample> 
   if (local_) world_.resize(n);
   for (const SegmentSample& s : segments) {
     const auto it = joint_of_id_.find(s.id);
-    if (it == joint_of_id_.end()) return "segment id " + std::to_string(s.id) + " is not defined";
-    if (seen_[it->second]++) return "segment id " + std::to_string(s.id) + " twice";
+    if (it == joint_of_id_.end())
+      return Parsed::failure("segment id " + std::to_string(s.id) + " is not defined");
+    if (seen_[it->second]++)
+      return Parsed::failure("segment id " + std::to_string(s.id) + " twice");
     for (float v : s.position)
-      if (!std::isfinite(v)) return "segment " + info_.joint_names[it->second] + " not tracked";
+      if (!std::isfinite(v))
+        return Parsed::failure("segment " + info_.joint_names[it->second] + " not tracked");
     if (local_) {
       for (float v : s.rotation)
-        if (!std::isfinite(v)) return "segment " + info_.joint_names[it->second] + " not tracked";
+        if (!std::isfinite(v))
+          return Parsed::failure("segment " + info_.joint_names[it->second] + " not tracked");
       auto& w = world_[it->second];
       for (int k = 0; k < 3; ++k) w[std::size_t(k)] = s.position[k];
       for (int k = 0; k < 4; ++k) w[std::size_t(3 + k)] = s.rotation[k];
@@ -163,7 +166,7 @@ std::optional<std::string> SkeletonStream::frame(std::span<const SegmentSample> 
     axes_.position(s.position, &out.positions[3 * it->second]);
     if (it->second == 0) {
       for (float v : s.rotation)
-        if (!std::isfinite(v)) return "root segment's orientation not tracked";
+        if (!std::isfinite(v)) return Parsed::failure("root segment's orientation not tracked");
       out.root_orientation = axes_.orientation(s.rotation);
     }
   }
@@ -180,10 +183,10 @@ std::optional<std::string> SkeletonStream::frame(std::span<const SegmentSample> 
       crown = std::abs(out.positions[3 * head_ + 1] - out.positions[3 * p + 1]);
     }
     const double h = double(hi - lo) + crown;
-    if (!(h > 0)) return "cannot estimate the body height from a flat first frame";
+    if (!(h > 0)) return Parsed::failure("cannot estimate the body height from a flat first frame");
     info_.body_height = h;
   }
-  return std::nullopt;
+  return {};
 }
 
 }  // namespace kinespec::bridge

@@ -14,6 +14,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "parsed.hpp"
 #include "stream/wire.hpp"
 
 namespace kinespec::bridge {
@@ -65,12 +66,10 @@ class SkeletonStream {
   void set_local(bool local) noexcept { local_ = local; }
   [[nodiscard]] bool local() const noexcept { return local_; }
 
-  /// Converts one frame's segments (any order; each id once) into `out`. Returns what is wrong
-  /// (a segment missing or unknown, a non-finite value), or std::nullopt.
-  [[nodiscard]] std::optional<std::string> frame(std::span<const SegmentSample> segments,
-                                                 std::uint64_t sequence,
-                                                 std::uint64_t capture_time_ns,
-                                                 stream::FrameData& out);
+  /// Converts one frame's segments (any order; each id once) into `out`. False, saying what is
+  /// wrong, for a segment missing or unknown or a non-finite value.
+  Parsed frame(std::span<const SegmentSample> segments, std::uint64_t sequence,
+               std::uint64_t capture_time_ns, stream::FrameData& out);
 
  private:
   void compose(stream::FrameData& out);  // local_: world positions from the parents' transforms

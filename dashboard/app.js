@@ -139,9 +139,10 @@ function buildPlane() {
           y -= 4 * devicePixelRatio;
           const hits = yy => placed.some(p => box.x0 < p.x0 + p.w && p.x0 < box.x0 + box.w && Math.abs(p.y - yy) < lineH);
           for (let k = 0; k < categories.length && hits(y); k++) y += lineH;
-          placed.push({ ...box, y });
+          placed.push({ ...box, y, name: c.name, h: lineH });
           ctx.fillText(c.name, box.x0, y);
         }
+        $("#plane").dataset.names = JSON.stringify(placed);  // (for the browser test)
         ctx.restore();
       }],
     },

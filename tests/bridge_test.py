@@ -46,16 +46,24 @@ def udp_bound(pid):
 
 
 class Proc:
-    """A background process whose stderr is read when it is stopped."""
+    """A background process whose stderr is read when it is stopped (and what wait_stderr read
+    before)."""
 
     def __init__(self, args, **kw):
         self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+        self.err_read = []
+
+    def wait_stderr(self, text, timeout):
+        """Reads stderr until a line holds `text` (True) or `timeout` s pass (False)."""
+        lines = wait_for_line(self.p.stderr, text, timeout)
+        self.err_read += lines or []
+        return lines is not None
 
     def stop(self, sig=signal.SIGINT, timeout=15):
         if self.p.poll() is None:
             self.p.send_signal(sig)
         out, err = self.p.communicate(timeout=timeout)
-        return self.p.returncode, out, err
+        return self.p.returncode, out, "".join(self.err_read) + err
 
 
 def simulator(recording, *extra, port=0):
@@ -315,7 +323,8 @@ class QtmBridge(SameStream, unittest.TestCase):
             _, fr = read_recording(rec)
             if len(fr.get("qtm-05_04", [])) >= 1200:
                 break
-        time.sleep(1.5)  # the absurd packet after the last frame, and the reconnection
+        # the absurd packet after the last frame: the bridge says so (and reconnects)
+        self.assertTrue(br.wait_stderr("framing is lost", 15), "the bridge never said framing is lost")
         code, _, berr = br.stop()
         _, _, serr = sim.stop(signal.SIGTERM)
         ncode, _, nerr = n.stop()

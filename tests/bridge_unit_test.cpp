@@ -137,7 +137,7 @@ TEST(QtmData, SkeletonsAfterAnUnknownComponentAndTruncations) {
   put<std::uint32_t>(p, qtm::kSkeletonComponent);
   p += skel;
   qtm::DataFrame f;
-  ASSERT_FALSE(qtm::parse_data(p, f));
+  ASSERT_TRUE(qtm::parse_data(p, f));
   EXPECT_EQ(f.frame_number, 42u);
   EXPECT_EQ(f.timestamp_us, 123456u);
   ASSERT_EQ(f.skeletons.size(), 1u);
@@ -145,7 +145,7 @@ TEST(QtmData, SkeletonsAfterAnUnknownComponentAndTruncations) {
   EXPECT_EQ(f.skeletons[0][1].id, 6u);
   EXPECT_EQ(f.skeletons[0][1].position[0], 6.f);
   for (std::size_t cut = 1; cut < p.size(); cut += 7)
-    EXPECT_TRUE(qtm::parse_data(std::string_view(p).substr(0, p.size() - cut), f)) << cut;
+    EXPECT_FALSE(qtm::parse_data(std::string_view(p).substr(0, p.size() - cut), f)) << cut;
   qtm::PacketReader r;
   r.append(qtm::encode_packet(qtm::PacketType::data, p).substr(0, 20));
   EXPECT_FALSE(r.next());  // not whole yet
@@ -179,7 +179,7 @@ TEST(SkeletonStream, AxesParentsFirstAndBodyHeight) {
     std::memcpy(f[std::size_t(k)].rotation, q, sizeof q);
   }
   kinespec::stream::FrameData out;
-  ASSERT_FALSE(s.frame(f, 5, 0, out));
+  ASSERT_TRUE(s.frame(f, 5, 0, out));
   EXPECT_FLOAT_EQ(out.positions[0], 0.1f);  // Hips: (0.1, 1.0, -0.2) m
   EXPECT_FLOAT_EQ(out.positions[1], 1.0f);
   EXPECT_FLOAT_EQ(out.positions[2], -0.2f);
@@ -194,7 +194,7 @@ TEST(SkeletonStream, AxesParentsFirstAndBodyHeight) {
   EXPECT_LT((qk * Eigen::Vector3f::UnitY() - Eigen::Vector3f::UnitY()).norm(), 1e-6f)
       << "a turn about QTM's up axis is a turn about kinespec's";
   f[2].id = 99;
-  EXPECT_TRUE(s.frame(f, 6, 0, out));  // an undefined segment
+  EXPECT_FALSE(s.frame(f, 6, 0, out));  // an undefined segment
   EXPECT_THROW(kb::SkeletonStream("x", 1, 100, "", {{1, "a", 2}, {2, "b", 1}}, {}),
                std::invalid_argument);  // no root (a cycle)
 }
@@ -234,8 +234,8 @@ TEST(SkeletonStream, LocalSegmentsComposeToWorld) {
     in_world.push_back(b);
   }
   kinespec::stream::FrameData a, b;
-  ASSERT_FALSE(local.frame(in_local, 0, 0, a));
-  ASSERT_FALSE(world.frame(in_world, 0, 0, b));
+  ASSERT_TRUE(local.frame(in_local, 0, 0, a));
+  ASSERT_TRUE(world.frame(in_world, 0, 0, b));
   ASSERT_EQ(a.positions.size(), b.positions.size());
   for (std::size_t k = 0; k < a.positions.size(); ++k)
     EXPECT_NEAR(a.positions[k], b.positions[k], 1e-7) << k;  // metres: 1e-4 mm
@@ -244,7 +244,7 @@ TEST(SkeletonStream, LocalSegmentsComposeToWorld) {
   EXPECT_NEAR(std::abs(dot), 1.0, 1e-6);
   EXPECT_NEAR(local.info().body_height, world.info().body_height, 1e-6);
   in_local[3].rotation[0] = NAN;  // any segment's orientation is needed
-  EXPECT_TRUE(local.frame(in_local, 1, 0, a));
+  EXPECT_FALSE(local.frame(in_local, 1, 0, a));
 }
 
 TEST(NatNet, DescriptionsOfEveryTypeAndFrames) {
@@ -326,15 +326,15 @@ TEST(NatNet, DescriptionsOfEveryTypeAndFrames) {
   put<std::uint64_t>(f, 0);  // timecode
   put<double>(f, 12.5);
   nn::Frame fr;
-  ASSERT_FALSE(nn::parse_frame(f, {3, 1}, fr));
+  ASSERT_TRUE(nn::parse_frame(f, {3, 1}, fr));
   EXPECT_EQ(fr.frame_number, 77u);
   EXPECT_EQ(fr.timestamp_s, 12.5);
   ASSERT_EQ(fr.skeletons.size(), 1u);
   EXPECT_EQ(fr.skeletons[0].bones[0].id, 1u);
   EXPECT_EQ(fr.skeletons[0].bones[1].id, 2u);
-  EXPECT_FALSE(nn::parse_frame(f.substr(0, f.size() - 8), {3, 1}, fr));  // the skeletons count
-  EXPECT_TRUE(std::isnan(fr.timestamp_s));                               // its timestamp cut off
-  EXPECT_TRUE(nn::parse_frame(f.substr(0, 40), {3, 1}, fr));             // the bones cut off
+  EXPECT_TRUE(nn::parse_frame(f.substr(0, f.size() - 8), {3, 1}, fr));  // the skeletons count
+  EXPECT_TRUE(std::isnan(fr.timestamp_s));                              // its timestamp cut off
+  EXPECT_FALSE(nn::parse_frame(f.substr(0, 40), {3, 1}, fr));           // the bones cut off
   std::string why;
   EXPECT_FALSE(nn::split(nn::encode(nn::Message::frame_of_data, f) + "x", why));
   EXPECT_NE(why.find("says its payload"), std::string::npos);
@@ -423,8 +423,8 @@ TEST(NatNetMotive, EveryCapturedDatagramDecodes) {
   const std::string frame_bytes = motive_file("mocapframe_packet_v3.bin");
   const auto frame = split_ok(frame_bytes);
   ASSERT_EQ(frame.id, nn::Message::frame_of_data);
-  const auto bad = nn::parse_frame(frame.payload, info->version(), f);
-  ASSERT_FALSE(bad) << *bad;
+  const auto parsed = nn::parse_frame(frame.payload, info->version(), f);
+  ASSERT_TRUE(parsed) << parsed.error();
   EXPECT_EQ(f.frame_number, 162734u);
   EXPECT_TRUE(f.skeletons.empty());
   EXPECT_NEAR(f.timestamp_s, 1356.117, 1e-3);
@@ -433,7 +433,7 @@ TEST(NatNetMotive, EveryCapturedDatagramDecodes) {
   EXPECT_EQ(f.bytes_read, frame.payload.size());
   const std::string occluded_bytes = motive_file("mocapframe_packet_occluded_v3.bin");
   const auto occluded = split_ok(occluded_bytes);
-  ASSERT_FALSE(nn::parse_frame(occluded.payload, info->version(), f));
+  ASSERT_TRUE(nn::parse_frame(occluded.payload, info->version(), f));
   EXPECT_EQ(f.bytes_read, occluded.payload.size());
   for (const char* name :
        {"connect_packet_v3.bin", "discovery_packet_v3.bin", "echorequest_packet_v3.bin",
@@ -460,7 +460,7 @@ TEST(NatNetMotive, AWholeCapturedSessionDecodes) {
       EXPECT_EQ(read, m.payload.size());
       ++descriptions;
     } else if (m.id == nn::Message::frame_of_data) {
-      ASSERT_FALSE(nn::parse_frame(m.payload, info->version(), f));
+      ASSERT_TRUE(nn::parse_frame(m.payload, info->version(), f));
       EXPECT_EQ(f.bytes_read, m.payload.size()) << "frame " << f.frame_number;
       EXPECT_GT(std::int64_t(f.frame_number), last);
       EXPECT_GT(f.timestamp_s, last_t);

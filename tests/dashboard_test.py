@@ -132,6 +132,15 @@ class Dashboard(unittest.TestCase):
         self.assertRegex(r["second"]["status_text"], r"modelcmu_default:[0-9a-f]{16}")  # the node's model
         self.assertTrue(r["first"]["plane_canvas"])
         self.assertFalse(r["first"]["teach_shown"])
+        # the category names in the plane: all there, none on another
+        names = r["names"]
+        self.assertEqual(len(names), 7, names)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                overlap_x = a["x0"] < b["x0"] + b["w"] and b["x0"] < a["x0"] + a["w"]
+                self.assertFalse(overlap_x and abs(a["y"] - b["y"]) < 0.99 * a["h"], (a, b))
+        # unknown is sure of nothing: no "confidence" on its card
+        self.assertEqual(r["unknown_text"], "like none of the model's movements")
         self.assertIn("reconnecting", r["states"])
         self.assertEqual(r["states"][-1], "live")
         last = r["last"]["performers"]

@@ -79,6 +79,8 @@ class NodeHarness {
       poll(200ms);
     }
   }
+  /// One socket's datagrams reach the node in order on loopback, and a stream's messages stay
+  /// in order through its shard: a description sent before frames is taken before them.
   void send(const wire::Envelope& e) {
     std::string b;
     e.SerializeToString(&b);
@@ -127,6 +129,19 @@ class NodeHarness {
     for (const auto& u : updates_)
       if (u.stream_id() == id && (include_ended || !u.ended())) v.push_back(u);
     return v;
+  }
+  /// Waits (up to 5 s) until the node has taken `frames` frames in (counted or dropped): a
+  /// sender that waits for it keeps the socket's buffer shallow whatever its size.
+  void wait_taken(std::uint64_t frames) {
+    const auto until = std::chrono::steady_clock::now() + 5s;
+    auto taken = [&] {
+      const ks::NodeCounters c = node_->counters();
+      std::uint64_t n = c.frames_in;
+      for (const auto d : c.drops) n += d;
+      return n;
+    };
+    while (std::chrono::steady_clock::now() < until && taken() < frames)
+      std::this_thread::sleep_for(1ms);
   }
   std::uint64_t drops(ks::DropReason r) const { return node_->counters().drops[std::size_t(r)]; }
   const std::optional<wire::NodeStatus>& status() const { return last_status_; }
@@ -192,11 +207,9 @@ TEST(Node, StreamingEqualsOffline) {
        {std::pair{"walk/35_02.bvh", "smpl30"}, std::pair{"walk/35_01.amc", "asf120"}}) {
     const SentClip c = sent_clip(cmu(rel), id, 7);
     h.send(description(c.info));
-    std::this_thread::sleep_for(20ms);
     for (std::size_t f = 0; f < c.positions.size(); ++f) {
       h.send(frame(c, f, f));
-      if (f % 50 == 49)
-        std::this_thread::sleep_for(2ms);  // loopback UDP: keep the socket buffer shallow
+      if (f % 50 == 49) h.wait_taken(f + 1 - 50);  // at most 100 frames in the socket buffer
     }
     const std::size_t expect = c.positions.size() - 3;  // updates once there are >= 3 speeds
     h.wait_updates(id, expect);
@@ -239,7 +252,6 @@ TEST_P(NodeThreads, EveryStreamInOrderAndEqualToOffline) {
     h.send(description(c.info));
     clips.push_back(std::move(c));
   }
-  std::this_thread::sleep_for(20ms);
   constexpr std::size_t kFrames = 60;
   // The first half in one burst, the rest a frame period at a time.
   for (std::size_t f = 0; f < kFrames; ++f) {
@@ -298,7 +310,6 @@ TEST(Node, SequenceGapsAndReordering) {
   NodeHarness h(cfg);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "p", 1);
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t s = 0; s < 10; ++s) h.send(frame(c, s, s));
   h.send(frame(c, 9, 9));    // duplicate of the newest
   h.send(frame(c, 5, 5));    // duplicate of an older one
@@ -335,7 +346,6 @@ TEST(Node, MalformedInputIsCountedAndDropped) {
   const SentClip other = sent_clip(cmu("run/09_02.bvh"), "other", 4);
   h.send(frame(other, 0, 0));  // before its description
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   std::mt19937 rng(5);
   for (std::size_t f = 0; f < c.positions.size(); ++f) {
     h.send(frame(c, f, f));
@@ -417,12 +427,10 @@ TEST(Node, SenderRestartGetsFreshWindow) {
   NodeHarness h(cfg);
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "r", 1);
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t s = 0; s < 50; ++s) h.send(frame(c, s, s));
   h.wait_updates("r", 47);
   c.info.session = 2;
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t s = 0; s < 20; ++s) h.send(frame(c, s, s));
   h.wait_updates("r", 47 + 17);
   EXPECT_EQ(h.drops(ks::DropReason::late), 0u);
@@ -445,7 +453,6 @@ TEST(Node, RepeatedDescriptionKeepsTheWindow) {
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "rep", 5);
   const auto d = description(c.info);
   h.send(d);
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t s = 0; s < 30; ++s) {
     h.send(frame(c, s, s));
     if (s % 10 == 9) h.send(d);
@@ -470,7 +477,6 @@ TEST(Node, TimeoutAndStreamCap) {
   x.info.stream_id = "x";
   h.send(description(a.info));
   h.send(description(b.info));
-  std::this_thread::sleep_for(20ms);
   h.send(description(x.info));
   for (std::uint64_t s = 0; s < 10; ++s) {
     h.send(frame(a, s, s));
@@ -494,14 +500,12 @@ TEST(Node, TimeoutAndStreamCap) {
   EXPECT_EQ(h.status()->streams_closed(), 2u);
   // the cap is free again: x can start now
   h.send(description(x.info));
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t s = 0; s < 5; ++s) h.send(frame(x, s, s));
   h.wait_updates("x", 2);
   EXPECT_EQ(h.of("x").size(), 2u);
   // the closed stream's description, byte for byte again, starts it afresh (the node recognises
   // repeats by their bytes: a closed stream's bytes must be forgotten with it)
   h.send(description(a.info));
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t s = 0; s < 5; ++s) h.send(frame(a, s, s));
   h.wait_updates("a", 7 + 2);
   const auto again = h.of("a");
@@ -589,7 +593,6 @@ TEST(Node, AStandingPerformerIsStill) {
   NodeHarness h(cfg, m);
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "statue", 1);
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t k = 0; k < 80; ++k) h.send(frame(c, 0, k));  // the same pose every frame
   h.wait_updates("statue", 77);
   const auto ups = h.of("statue");
@@ -647,7 +650,6 @@ TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
     clips.push_back(sent_clip(cmu("walk/35_02.bvh"), id, 1));
     h.send(description(clips.back().info));
   }
-  std::this_thread::sleep_for(20ms);
   std::uint64_t seq = 0;
   auto send_frames = [&](std::uint64_t n) {
     for (std::uint64_t k = 0; k < n; ++k, ++seq)
@@ -729,7 +731,6 @@ TEST(Node, StuckSubscriberSlowsNobody) {
       << "the stuck subscriber never received anything: the test would prove nothing";
   const SentClip c = sent_clip(cmu("modern/05_04.bvh"), "busy", 9);
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   // 40000 updates of ~330 bytes (13 MB): far more than the stuck subscriber's high-water mark
   // and the kernel's socket buffers between the node and it (4 MiB at most) can hold.
   const std::size_t n = 40000;
@@ -888,10 +889,9 @@ TEST(Node, LabelsStreamingEqualOffline) {
   const std::string rel = "punch/144_13.bvh";
   const SentClip c = sent_clip(cmu(rel), "boxer", 3);
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   for (std::size_t f = 0; f < c.positions.size(); ++f) {
     h.send(frame(c, f, f));
-    if (f % 50 == 49) std::this_thread::sleep_for(2ms);
+    if (f % 50 == 49) h.wait_taken(f + 1 - 50);  // at most 100 frames in the socket buffer
   }
   const std::size_t expect = c.positions.size() - 3;
   h.wait_updates("boxer", expect);
@@ -1139,7 +1139,6 @@ TEST(Node, AStreamIsBoundToItsSender) {
   auto forger = ks::make_udp_sink(where);
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
   h.send(description(c.info));
-  std::this_thread::sleep_for(20ms);
   SentClip forged = c;
   forged.info.session = 666;
   for (std::uint64_t f = 0; f < 60; ++f) {
@@ -1167,7 +1166,6 @@ TEST(Node, AStreamIsBoundToItsSender) {
   std::string b;
   description(again.info).SerializeToString(&b);
   ASSERT_TRUE(restarted->send(b));
-  std::this_thread::sleep_for(20ms);
   for (std::uint64_t f = 0; f < 10; ++f) {
     frame(again, f, f).SerializeToString(&b);
     ASSERT_TRUE(restarted->send(b));

@@ -4,10 +4,13 @@
 #include "stream/shard.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/eventfd.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <thread>
 
 #include "node_helpers.hpp"
 #include "stream/node.hpp"
@@ -241,4 +244,69 @@ TEST(Coalescing, WhenTheUpdatesGoOut) {
   EXPECT_FALSE(coalesced_flush_due(ks::kCoalesceMaxUpdates - 1, false, 0us, 200));
   EXPECT_TRUE(coalesced_flush_due(ks::kCoalesceMaxUpdates, false, 0us, 200));
   EXPECT_TRUE(coalesced_flush_due(1, false, 0us, 0));  // off
+}
+
+// ShardRunner's hand-over (shard_runner.hpp): a stream's frames staged round after round, each
+// round's share either handed to the worker thread or claimed and run by the calling thread
+// (the node's choice by share size, here alternated), come out as exactly the updates one shard
+// fed on one thread makes, in order, none twice; stop() ends the stream after them.
+TEST(ShardRunner, HandOverAndClaimKeepOrderAndEqualOneThread) {
+  ShardRig rig;  // the reference: the same frames through one shard on this thread
+  ks::ShardRunner runner(rig.context.pipeline.weights, rig.context, rig.shared);
+  const int wake = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+  ASSERT_GE(wake, 0);
+  std::atomic<bool> sleeping{false};
+  runner.start(wake, sleeping);
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "walker", 4);
+  const auto stage = [&](const wire::Envelope& e, std::uint64_t t) {
+    runner.stage(e.SerializeAsString(), t, 7);
+    rig.ingest(e, t);
+  };
+  std::vector<ks::Outgoing> out;
+  std::size_t out_count = 0;
+  stage(description(c.info), 1);
+  std::size_t handed = 0, claimed = 0;
+  const std::size_t n = c.positions.size();
+  for (std::size_t f = 0, round = 0; f < n; ++round) {
+    for (std::size_t k = 0; k < 1 + round % 7 && f < n; ++k, ++f) stage(frame(c, f, f), 1000 + f);
+    // every third round claimed, once the worker is idle (it ran the last hand-over)
+    const auto claim = [&] {
+      const auto until = std::chrono::steady_clock::now() + 2s;
+      while (std::chrono::steady_clock::now() < until) {
+        if (runner.try_claim(1000, out, out_count)) return true;  // its output first
+        std::this_thread::sleep_for(100us);
+      }
+      return false;
+    };
+    if (round % 3 != 2) {
+      runner.hand_over();
+      ++handed;
+    } else if (claim()) {
+      runner.run_staged(rig.analyzers);
+      runner.shard().take_out(out, out_count);
+      runner.release();
+      ++claimed;
+    } else {
+      runner.hand_over();  // the worker stayed busy: handed over after all
+      ++handed;
+    }
+    runner.take_done(out, out_count);
+  }
+  runner.stop();  // runs what it was handed, then ends its streams
+  runner.take_done(out, out_count);
+  rig.shard->end_all("shutdown");
+  const auto expected = rig.updates();
+  ASSERT_EQ(out_count, expected.size());
+  for (std::size_t i = 0; i < out_count; ++i) {
+    wire::FeatureUpdate u;
+    ASSERT_TRUE(u.ParseFromString(out[i].body));
+    EXPECT_EQ(u.sequence(), expected[i].sequence()) << i;
+    EXPECT_EQ(u.q1(), expected[i].q1()) << i;
+    EXPECT_EQ(u.qc(), expected[i].qc()) << i;
+    EXPECT_EQ(u.ended(), expected[i].ended()) << i;
+  }
+  EXPECT_GT(handed, 10u);
+  EXPECT_GT(claimed, 5u);
+  EXPECT_EQ(runner.counters().frames_in, n);
+  ::close(wake);
 }

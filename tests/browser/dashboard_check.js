@@ -46,6 +46,17 @@ const puppeteer = require("puppeteer-core");
       await new Promise(r => setTimeout(r, 100));
     }
     out.last = await read();
+    // where the plane wrote the category names (none may overlap another)
+    out.names = await page.evaluate(() => JSON.parse(document.querySelector("#plane").dataset.names || "[]"));
+    // the card of a performer labelled unknown, drawn by the page from a tick given to it
+    out.unknown_text = await page.evaluate(() => {
+      onTick({ type: "tick", t: 1e6, node_silent_s: 0, samples: {}, status: null,
+               performers: [{ stream_id: "zz-unknown", seq: 1, label: "unknown", confidence: 1,
+                              runner_up: "walk", raw_label: "unknown", q1: 0, qc: 0, window_fill: 1,
+                              capture_time_ns: 0, ended: false, end_reason: "", model: "m",
+                              updates: 1, age_s: 0 }] });
+      return document.querySelector('.card[data-performer="zz-unknown"] .confidence').textContent;
+    });
   } finally {
     await browser.close();
   }

@@ -54,7 +54,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         by_id.clear();
       }
     } else if (m->id == nn::Message::frame_of_data) {
-      if (nn::parse_frame(m->payload, v, frame)) continue;
+      if (!nn::parse_frame(m->payload, v, frame)) continue;
       std::size_t bones = 0;
       for (const auto& s : frame.skeletons) bones += s.bones.size();
       check(4 + 16 + 38 * bones <= m->payload.size(), "parsed bones fit the frame");
@@ -62,7 +62,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         const auto it = by_id.find(s.id);
         if (it == by_id.end()) continue;
         auto& st = streams[it->second];
-        if (st.frame(s.bones, frame.frame_number, 0, out)) continue;
+        if (!st.frame(s.bones, frame.frame_number, 0, out)) continue;
         check(out.positions.size() == 3 * st.info().joint_names.size(), "three per joint");
         for (float x : out.positions) check(std::isfinite(x), "finite positions");
       }

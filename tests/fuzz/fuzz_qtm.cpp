@@ -44,14 +44,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
           streams.clear();
         }
       } else if (p->type == qtm::PacketType::data) {
-        if (qtm::parse_data(p->payload, frame)) continue;
+        if (!qtm::parse_data(p->payload, frame)) continue;
         std::size_t segments = 0;
         for (const auto& s : frame.skeletons) segments += s.size();
         check(16 + 12 + 4 * frame.skeletons.size() + 32 * segments <= p->payload.size() ||
                   !frame.has_skeletons,
               "parsed segments fit the packet");
         for (std::size_t i = 0; i < std::min(streams.size(), frame.skeletons.size()); ++i) {
-          if (streams[i].frame(frame.skeletons[i], frame.frame_number, 0, out)) continue;
+          if (!streams[i].frame(frame.skeletons[i], frame.frame_number, 0, out)) continue;
           check(out.positions.size() == 3 * streams[i].info().joint_names.size(),
                 "three coordinates per joint");
           for (float v : out.positions) check(std::isfinite(v), "finite positions");
