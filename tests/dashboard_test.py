@@ -141,6 +141,12 @@ class Dashboard(unittest.TestCase):
                 self.assertFalse(overlap_x and abs(a["y"] - b["y"]) < 0.99 * a["h"], (a, b))
         # unknown is sure of nothing: no "confidence" on its card
         self.assertEqual(r["unknown_text"], "like none of the model's movements")
+        # the page handles every documented message (dashboard/protocol.md) without an error
+        d = r["documented"]
+        self.assertEqual(d["handled"], ["hello", "tick", "teach", "categories"])
+        self.assertEqual(d["anna_label"], "walk")
+        self.assertIn("kept an example of walk on anna", d["teach_msg"])
+        self.assertEqual(d["categories"], ["bow"])
         self.assertIn("reconnecting", r["states"])
         self.assertEqual(r["states"][-1], "live")
         last = r["last"]["performers"]

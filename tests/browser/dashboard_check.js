@@ -57,6 +57,23 @@ const puppeteer = require("puppeteer-core");
                               updates: 1, age_s: 0 }] });
       return document.querySelector('.card[data-performer="zz-unknown"] .confidence').textContent;
     });
+    // the page against the documented protocol (protocol.md, served with the page): each
+    // documented message handled as if the dashboard had sent it
+    out.documented = await page.evaluate(async () => {
+      const md = await (await fetch("protocol.md")).text();
+      const docs = md.split("```json").slice(1).map(b => JSON.parse(b.split("```")[0]));
+      const handled = [];
+      for (const m of docs) {
+        const on = { hello: onHello, tick: onTick, teach: onTeach, categories: onCategories }[m.type];
+        if (!on || (m.type === "teach" && !("ok" in m))) continue;  // (page to server)
+        on(m);
+        handled.push(m.type);
+      }
+      const card = document.querySelector('.card[data-performer="anna"]');
+      return { handled, anna_label: card && card.dataset.label,
+               teach_msg: document.querySelector("#teach-msg").textContent,
+               categories: categories.map(c => c.name) };
+    });
   } finally {
     await browser.close();
   }
