@@ -44,8 +44,8 @@ struct Dashboard::Impl {
   void drain() {
     reader.take(batch);
     const double t = now_s();
-    for (auto& u : batch.updates) room.add(std::move(u), t);
-    for (const auto& s : batch.statuses) room.add(s, t);
+    for (std::size_t i = 0; i < batch.n_updates; ++i) room.add(batch.updates[i], t);
+    for (std::size_t i = 0; i < batch.n_statuses; ++i) room.add(batch.statuses[i], t);
     relay.poll();
   }
 

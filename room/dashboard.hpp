@@ -3,7 +3,7 @@
 /// The rehearsal room's dashboard: a subscriber of a node (ZeroMQ SUB, like any client) that
 /// serves a live browser dashboard (HTTP + WebSocket, Boost.Beast) and sends OSC to creative
 /// tools. It costs the node nothing but one more subscriber. Threading: the node's PUB is read
-/// on a thread of its own that sends OSC as each update arrives (node_reader.hpp); everything
+/// on a thread of its own that sends OSC within 2 ms of an update (node_reader.hpp); everything
 /// else runs on one Asio io_context: the updates taken from the reader every 20 ms, the browsers
 /// given a snapshot 10 times a second (never one message per update). The browser protocol:
 /// dashboard/protocol.md.

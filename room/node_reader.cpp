@@ -28,8 +28,7 @@ void NodeReader::start() {
 }
 
 void NodeReader::take(Batch& out) {
-  out.updates.clear();
-  out.statuses.clear();
+  out.n_updates = out.n_statuses = 0;
   out.dropped = 0;
   std::lock_guard lock(mutex_);
   std::swap(out, pending_);
@@ -37,25 +36,35 @@ void NodeReader::take(Batch& out) {
 
 void NodeReader::run() {
   zmq::message_t topic, body;
-  std::vector<wire::FeatureUpdate> got;
-  std::vector<wire::NodeStatus> statuses;
+  auto next_round = std::chrono::steady_clock::now();
   while (!stop_.load(std::memory_order_relaxed)) {
+    // One round every kRound at most: the node publishes a round's updates one by one, and a
+    // wake-up per update cost the dashboard twice the CPU of the 20 ms poll it replaces (50
+    // performers x 120 Hz: 37% of a core, 18% before). OSC then leaves within kRound.
+    std::this_thread::sleep_until(next_round);
     zmq::pollitem_t item{sub_.handle(), 0, ZMQ_POLLIN, 0};
     if (zmq::poll(&item, 1, std::chrono::milliseconds(100)) <= 0) continue;
-    // a round of at most 1024 messages, handed over under one lock
+    next_round = std::chrono::steady_clock::now() + kRound;
+    // a round of at most 1024 messages, parsed straight into the batch (the dashboard's thread
+    // only swaps batches under the lock)
+    std::lock_guard lock(mutex_);
+    Batch& b = pending_;
     for (int n = 0; n < 1024 && sub_.recv(topic, zmq::recv_flags::dontwait); ++n) {
       if (!topic.more() || !sub_.recv(body, zmq::recv_flags::none)) continue;
       const std::string_view tp(static_cast<const char*>(topic.data()), topic.size());
       if (tp == "status") {
-        if (statuses.emplace_back().ParseFromArray(body.data(), int(body.size()))) continue;
-        statuses.pop_back();
+        if (b.n_statuses == b.statuses.size()) b.statuses.emplace_back();
+        if (b.statuses[b.n_statuses].ParseFromArray(body.data(), int(body.size()))) ++b.n_statuses;
         continue;
       }
-      wire::FeatureUpdate& u = got.emplace_back();
-      if (!u.ParseFromArray(body.data(), int(body.size()))) {
-        got.pop_back();
+      if (b.n_updates >= kMaxPending) {
+        ++b.dropped;
         continue;
       }
+      if (b.n_updates == b.updates.size()) b.updates.emplace_back();
+      wire::FeatureUpdate& u = b.updates[b.n_updates];
+      if (!u.ParseFromArray(body.data(), int(body.size()))) continue;
+      ++b.n_updates;
       ++counters_.updates;
       const auto now = std::chrono::steady_clock::now();
       std::uint64_t sent = 0, errors = 0;
@@ -67,16 +76,6 @@ void NodeReader::run() {
       counters_.osc_sent = sent;
       counters_.osc_errors = errors;
     }
-    std::lock_guard lock(mutex_);
-    for (auto& s : statuses) pending_.statuses.push_back(std::move(s));
-    for (auto& u : got) {
-      if (pending_.updates.size() < kMaxPending)
-        pending_.updates.push_back(std::move(u));
-      else
-        ++pending_.dropped;
-    }
-    got.clear();
-    statuses.clear();
   }
 }
 

@@ -1,11 +1,12 @@
 #pragma once
 /// \file node_reader.hpp
 /// The node's PUB, followed on a thread of its own: each update goes out over OSC the moment it
-/// arrives (thinned per stream to --osc-hz), and the updates and status messages are handed to
-/// the dashboard's thread in batches (take(), every 20 ms: the page redraws 10 times a second,
-/// OSC timing is the node's).
+/// arrives (within kRound: 2 ms; thinned per stream to --osc-hz), and the updates and status
+/// messages are handed to the dashboard's thread in batches (take(), every 20 ms: the page
+/// redraws 10 times a second).
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <mutex>
 #include <thread>
@@ -20,10 +21,13 @@ namespace kinespec::room {
 
 class NodeReader {
  public:
-  /// What arrived since the last take(), in order of arrival per kind.
+  /// What arrived since the last take(), in order of arrival per kind: updates[0, n_updates)
+  /// and statuses[0, n_statuses). The messages past the counts are kept to be parsed into again
+  /// (their buffers circulate between the two threads: no allocation per update).
   struct Batch {
     std::vector<wire::FeatureUpdate> updates;
     std::vector<wire::NodeStatus> statuses;
+    std::size_t n_updates = 0, n_statuses = 0;
     std::uint64_t dropped = 0;  ///< updates not kept: the dashboard's thread fell behind
   };
   /// Connects to cfg.node (CURVE with cfg.curve) and opens cfg.osc; reads once start()ed.
@@ -33,12 +37,14 @@ class NodeReader {
   NodeReader(const NodeReader&) = delete;
   NodeReader& operator=(const NodeReader&) = delete;
   void start();
-  /// Everything since the last call, into `out` (cleared first).
+  /// Everything since the last call, into `out` (whose messages are then reused).
   void take(Batch& out);
 
   /// Updates kept for take() at most: beyond that (a stalled dashboard thread, 3 s of 500
   /// performers at 120 Hz) newer ones are counted and dropped, OSC still gets them.
   static constexpr std::size_t kMaxPending = 200000;
+  /// The reader reads at most once per this: what OSC waits at most for an update.
+  static constexpr std::chrono::milliseconds kRound{2};
 
  private:
   void run();

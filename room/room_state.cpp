@@ -8,7 +8,7 @@ namespace kinespec::room {
 
 using nlohmann::json;
 
-void RoomState::add(wire::FeatureUpdate&& u, double t) {
+void RoomState::add(const wire::FeatureUpdate& u, double t) {
   last_heard_t_ = t;
   PerformerState& p = performers_[u.stream_id()];
   if (u.ended()) {
@@ -18,7 +18,7 @@ void RoomState::add(wire::FeatureUpdate&& u, double t) {
     return;
   }
   if (p.ended) p = PerformerState{};  // a new session of the same stream
-  p.last = std::move(u);
+  p.last.CopyFrom(u);  // (into its own buffers: no allocation in steady state)
   p.last_t = t;
   ++p.updates;
   if (const std::string& l = p.last.label(); !l.empty()) {

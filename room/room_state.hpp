@@ -23,7 +23,7 @@ class RoomState {
   RoomState(std::string node, double history_s) : node_(std::move(node)), history_s_(history_s) {}
 
   /// An update or a status message that arrived at `t` (seconds since the dashboard started).
-  void add(wire::FeatureUpdate&& u, double t);
+  void add(const wire::FeatureUpdate& u, double t);
   void add(const wire::NodeStatus& s, double t);
 
   /// The page's hello: the last history_s of samples, 5 min of labels, the centroids.
