@@ -2,7 +2,7 @@
 """Teaching the room live, in a real browser: node (--control, --teach) + `kinespec dashboard
 --control` + replays of another studio's takes (../shared/bandai-1, KINESPEC_BANDAI_DIR), the
 page driven in Debian's headless Chromium (tests/browser/teach_check.js) by clicking and a key.
-Two movements the shipped model does not know (walk, bow) are taught from two styles each (a 9 s example each); the
+Two movements the shipped model does not know (walk, bow) are taught from three styles each (a 7 s example each); the
 node switches to the model trained from them without a restart; then performances in styles
 never taught are labelled with the taught labels. Also: the session folder holds the exact
 frames and ranges (kinespec train reads it to the same model), the plane shows the taught
@@ -65,12 +65,14 @@ class TeachInTheBrowser(unittest.TestCase):
         self.assertTrue(node.stdout.readline().startswith("udp "))
         dash = start("dashboard", "--node", pub, "--control", control, "--http", f"127.0.0.1:{port}")
         self.assertIn(f"http://127.0.0.1:{port}/", dash.stdout.readline())
-        # the room: two performers walk, two bow, in two styles
+        # the room: three performers walk, three bow, in three styles
         teachers = replay(udp, [("ann", take("walk", "normal")), ("ben", take("bow", "normal")),
-                                ("cat", take("walk", "active")), ("dan", take("bow", "active"))])
+                                ("cat", take("walk", "active")), ("dan", take("bow", "active")),
+                                ("eli", take("walk", "giant")), ("fin", take("bow", "giant"))])
         plan = {"rounds": [[{"stream": "ann", "label": "walk"}, {"stream": "ben", "label": "bow"}],
-                           [{"stream": "cat", "label": "walk"}, {"stream": "dan", "label": "bow"}]],
-                "hold_s": 9, "watch": ["eve", "fay", "gus", "hal"], "watch_s": 14}
+                           [{"stream": "cat", "label": "walk"}, {"stream": "dan", "label": "bow"}],
+                           [{"stream": "eli", "label": "walk"}, {"stream": "fin", "label": "bow"}]],
+                "hold_s": 7, "watch": ["eve", "fay", "gus", "hal"], "watch_s": 12}
         with open(os.path.join(tmp, "plan.json"), "w") as f:
             json.dump(plan, f)
         check = subprocess.Popen(["node", "teach_check.js", f"http://127.0.0.1:{port}/", SHOT,
@@ -101,13 +103,14 @@ class TeachInTheBrowser(unittest.TestCase):
         print("\nbrowser saw:", json.dumps({k: v for k, v in r.items() if k != "labels"}), file=sys.stderr)
         self.assertEqual(r["errors"], [])
         self.assertIn("walk", r["kept"])
-        self.assertIn("2 examples", r["kept"])
-        self.assertRegex(r["trained"], r"labelling with taught-1:[0-9a-f]{16} \(from 4 examples")
+        self.assertIn("3 examples", r["kept"])
+        self.assertRegex(r["trained"], r"labelling with taught-1:[0-9a-f]{16} \(from 6 examples")
         self.assertIn("before: cmu_default", r["status_after_train"])
         self.assertEqual(sorted(r["plane_categories"]), ["bow", "walk"])
-        # Each performance is labelled mostly with its movement, and the four together in 3 of
-        # 4 samples at least. (Where in its loop each example was taken changes the model a
-        # little from run to run: 74-100% per performance in 4 runs with 9 s examples.)
+        # Each performance is labelled mostly with its movement, seldom with the other, and the
+        # four together in 3 of 4 samples at least. (Where in its loop each example was taken
+        # changes the model a little from run to run: in 5 runs 62-100% per performance, the
+        # rest `unknown`, never the other movement; 85-96% together.)
         expected = {"eve": "walk", "fay": "bow", "gus": "walk", "hal": "bow"}
         right = total = 0
         for sid, want in expected.items():
@@ -116,6 +119,8 @@ class TeachInTheBrowser(unittest.TestCase):
             self.assertGreater(sum(seen.values()), 20, sid)
             self.assertGreater(seen[want] / sum(seen.values()), 0.5, (sid, dict(seen)))
             self.assertFalse(set(seen) - {"walk", "bow", "still", "unknown"}, (sid, dict(seen)))
+            other = "bow" if want == "walk" else "walk"
+            self.assertLess(seen[other] / sum(seen.values()), 0.25, (sid, dict(seen)))
             right += seen[want]
             total += sum(seen.values())
         self.assertGreater(right / total, 0.75)
@@ -131,7 +136,8 @@ class TeachInTheBrowser(unittest.TestCase):
         with open(os.path.join(room, kspec[0][:-len(".kspec")] + ".ranges.tsv")) as f:
             lines = [l.rstrip("\n").split("\t") for l in f][1:]
         self.assertEqual(sorted((l[0], l[3]) for l in lines),
-                         [("ann", "walk"), ("ben", "bow"), ("cat", "walk"), ("dan", "bow")])
+                         [("ann", "walk"), ("ben", "bow"), ("cat", "walk"), ("dan", "bow"), ("eli", "walk"),
+                          ("fin", "bow")])
         for l in lines:
             self.assertGreater(float(l[2]) - float(l[1]), plan["hold_s"] - 0.5, l)
         # kinespec train reads the folder to the same model as the node's (same options)

@@ -20,12 +20,12 @@ const std::string kDashboardUsage =
 
 The rehearsal room's view of a running node: subscribes to it like any client and
   - serves a live dashboard to browsers (--http, default 127.0.0.1:8080; open http://HOST:PORT/):
-    every performer's label (smoothed) with its confidence and runner-up, window fill, q1 and qc
-    over the last 60 s, the (q1, qc) plane with the model's category centroids and each
+    every performer's label (smoothed) with its confidence and runner-up, its labels over the
+    last 5 minutes as coloured bands, window fill, q1 and qc over the last 60 s, the (q1, qc) plane with the model's category centroids and each
     performer's trail, the node's status (rates, drops by reason, latency); ended streams are
     greyed. The page needs no build step, redraws 10 times a second whatever the update rate,
     and reconnects by itself when the node or the dashboard restarts;
-  - sends OSC to creative tools (--osc, repeatable), per update one bundle:
+  - sends OSC to creative tools (--osc, repeatable), per update one bundle (within 2 ms):
       /kinespec/<stream>/features  f q1  f qc  f window_fill
       /kinespec/<stream>/label     s label  f confidence  s runner_up
       /kinespec/<stream>/ended     s reason        (when the stream closes)
