@@ -18,7 +18,7 @@ void RoomState::add(const wire::FeatureUpdate& u, double t) {
     return;
   }
   if (p.ended) p = PerformerState{};  // a new session of the same stream
-  p.last.CopyFrom(u);  // (into its own buffers: no allocation in steady state)
+  p.last.CopyFrom(u);                 // (into its own buffers: no allocation in steady state)
   p.last_t = t;
   ++p.updates;
   if (const std::string& l = p.last.label(); !l.empty()) {
@@ -96,8 +96,7 @@ std::string RoomState::tick(double t) {
   prune(t);
   json ps = json::array(), samples = json::object();
   for (auto& [id, p] : performers_) {
-    json j = update_json(p.last);
-    j.erase("distances");  // (the page shows none: 500 performers' would be 150 KB a tick)
+    json j = update_json(p.last, false);
     j["stream_id"] = id;
     j["ended"] = p.ended;
     j["updates"] = p.updates;

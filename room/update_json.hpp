@@ -13,7 +13,9 @@
 
 namespace kinespec::room {
 
-[[nodiscard]] nlohmann::json update_json(const wire::FeatureUpdate& u);
+/// `with_distances` false leaves `distances` out (the page shows none: 500 performers' would be
+/// 150 KB a tick).
+[[nodiscard]] nlohmann::json update_json(const wire::FeatureUpdate& u, bool with_distances = true);
 
 /// A double as JSON, null when it is not finite (JSON has no infinities).
 [[nodiscard]] inline nlohmann::json finite_or_null(double x) {

@@ -45,8 +45,8 @@ TEST(RoomState, TicksHelloBandsAndEndedStreams) {
   ASSERT_EQ(t["performers"].size(), 1u);
   const json& p = t["performers"][0];
   // the update mapping's keys but distances, and the page's own
-  json want = kr::update_json(update("anna", 359, "run"));
-  want.erase("distances");
+  json want = kr::update_json(update("anna", 359, "run"), false);
+  EXPECT_FALSE(want.contains("distances"));
   for (const auto& [k, v] : want.items()) EXPECT_TRUE(p.contains(k)) << k;
   EXPECT_EQ(p.size(), want.size() + 2);  // + updates, age_s
   EXPECT_EQ(p["updates"], 360);

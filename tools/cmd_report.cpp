@@ -9,6 +9,7 @@
 
 #include "commands.hpp"
 #include "resources.hpp"
+#include "room/update_json.hpp"
 #include "stream/report.hpp"
 
 namespace kinespec::tools {
@@ -177,7 +178,6 @@ std::string markdown(const stream::RecordingReport& r) {
 }
 
 nlohmann::json to_json(const stream::RecordingReport& r) {
-  const auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
   nlohmann::json ps = nlohmann::json::array();
   for (const auto& p : r.performers) {
     nlohmann::json labels = nlohmann::json::array(), spans = nlohmann::json::array();
@@ -185,10 +185,10 @@ nlohmann::json to_json(const stream::RecordingReport& r) {
       labels.push_back({{"label", l.label},
                         {"seconds", l.seconds},
                         {"updates", l.updates},
-                        {"q1_mean", num(l.q1.mean())},
-                        {"q1_sd", num(l.q1.sd())},
-                        {"qc_mean", num(l.qc.mean())},
-                        {"qc_sd", num(l.qc.sd())}});
+                        {"q1_mean", room::finite_or_null(l.q1.mean())},
+                        {"q1_sd", room::finite_or_null(l.q1.sd())},
+                        {"qc_mean", room::finite_or_null(l.qc.mean())},
+                        {"qc_sd", room::finite_or_null(l.qc.sd())}});
     for (const auto& b : p.spans)
       spans.push_back({{"label", b.label}, {"start_s", b.start_s}, {"end_s", b.end_s}});
     ps.push_back({{"stream", p.stream},
