@@ -36,6 +36,8 @@ struct LabelledWindows {
   std::string subject;  ///< the take's prefix before '_', e.g. "35"
   double rate_hz = 0;
   std::vector<ClipWindow> windows;  ///< every update, warming up included
+  /// 1: as recorded; otherwise a copy for training played `tempo` times as fast (train --tempo)
+  double tempo = 1;
 };
 
 /// Streams every frame of `clip` through a PerformerPipeline (root orientation streamed, as

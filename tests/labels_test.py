@@ -3,7 +3,8 @@
 scikit-learn (balanced_accuracy_score, confusion_matrix) on the per-window labels of its own
 JSON; the floors of leave-one-take-out cross-validation on ../shared/cmu (KINESPEC_CMU_DIR) with
 its alternates; one take in two formats labelled alike; a synthetic standing clip labelled
-'still'; frame rates from the manifests and FILE@RATE; the old model format refused.
+'still'; frame rates from the manifests and FILE@RATE; train --tempo; the old model format
+refused.
 
 usage: /usr/bin/python3 tests/labels_test.py PATH/TO/kinespec PATH/TO/default_model.json
 """
@@ -164,6 +165,48 @@ class Evaluate(unittest.TestCase):
         r = run("features", salsa + "@fast")
         self.assertEqual(r.returncode, 1)
         self.assertIn("the rate after @ must be a positive number", r.stderr)
+
+    def test_tempo_copies_are_the_clips_at_other_rates(self):
+        """train --tempo 0.7 learns from each clip and from the same frames at 0.7 x its rate: the
+        model of a folder trained so equals the model of the folder holding each clip twice, the
+        copy declared at 0.7 x the rate in a MANIFEST.tsv (centroids and projection to 1e-9)."""
+        clips = [("walk", "35_02", 30), ("run", "09_01", 30), ("salsa", "60_02", 60)]
+        with tempfile.TemporaryDirectory() as d:
+            manifest = ["category\tclip\tformat\tframes\tframe_rate_hz"]
+            for part in ("plain", "copies"):
+                for cat, take, hz in clips:
+                    os.makedirs(os.path.join(d, part, cat), exist_ok=True)
+                    with open(os.path.join(CMU, cat, take + ".bvh"), "rb") as f:
+                        data = f.read()
+                    names = [take] if part == "plain" else [take, take + "x"]
+                    for n in names:
+                        with open(os.path.join(d, part, cat, n + ".bvh"), "wb") as f:
+                            f.write(data)
+                    manifest += [f"{cat}\t{take}\tbvh\t0\t{hz}", f"{cat}\t{take}x\tbvh\t0\t{hz * 0.7}"]
+                with open(os.path.join(d, part, "MANIFEST.tsv"), "w") as f:
+                    f.write("\n".join(manifest) + "\n")
+            models = []
+            for part, extra in (("plain", ["--tempo", "0.7"]), ("copies", [])):
+                out = os.path.join(d, part + ".json")
+                r = run("train", os.path.join(d, part), "-o", out, *extra)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                with open(out) as f:
+                    models.append(json.load(f))
+            # evaluate --cv trains on the copies of the other takes and scores the clips as recorded
+            r = run("evaluate", os.path.join(d, "plain"), "--cv", "take", "--tempo", "0.7", "--json")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(sorted(c["clip"] for c in json.loads(r.stdout)["clips"]),
+                             ["run/09_01.bvh", "salsa/60_02.bvh", "walk/35_02.bvh"])
+        tempo, copies = models
+        self.assertIn("walk/35_02.bvh@tempo0.7", tempo["clips"])
+        self.assertEqual(len(tempo["clips"]), len(copies["clips"]))
+        self.assertEqual(tempo["classifier"]["counts"], copies["classifier"]["counts"])
+        for key in ("centroids", "projection", "mean"):
+            np.testing.assert_allclose(np.array(tempo["classifier"][key]), np.array(copies["classifier"][key]),
+                                       rtol=0, atol=1e-9, err_msg=key)
+        r = run("evaluate", os.path.join(d, "missing"), "--cv", "take", "--tempo", "1")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("other than 1", r.stderr)
 
     def test_old_model_and_bad_options_refused(self):
         with tempfile.TemporaryDirectory() as d:

@@ -153,11 +153,13 @@ int cmd_evaluate(cli::Args& args) {
     throw cli::UsageError("--cv is '" + *cv + "'; expected take or subject");
   std::optional<stream::Model> fixed;
   stream::ModelOptions opts;
+  std::vector<double> tempos;
   if (model_path) {
     fixed = stream::Model::load(*model_path);
     opts.settings = fixed->settings;
   } else {
     opts = parse_train_options(args);
+    tempos = parse_tempos(args);
   }
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
@@ -166,7 +168,7 @@ int cmd_evaluate(cli::Args& args) {
   const dsp::PartMask parts = windows_csv ? dsp::PartMask{}
                               : fixed     ? fixed->needed_parts()
                                           : dsp::PartMask::of(opts.parts);
-  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "evaluate", parts);
+  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "evaluate", parts, tempos);
   if (clips.empty()) throw std::runtime_error(dirs[0] + ": no clip could be read");
 
   if (windows_csv) write_windows_csv(*windows_csv, clips, opts.settings.min_fill);
@@ -196,7 +198,8 @@ int cmd_evaluate(cli::Args& args) {
         std::fprintf(stderr, "\rkinespec evaluate: fold %zu of %zu", fi + 1, folds.size());
     }
     for (std::size_t i : f.test)
-      results.push_back(stream::score_clip(fixed ? *fixed : trained, clips[i]));
+      if (clips[i].tempo == 1.0)  // a --tempo copy trains, it is not scored
+        results.push_back(stream::score_clip(fixed ? *fixed : trained, clips[i]));
   }
   if (!fixed && !as_json && isatty(2)) std::fprintf(stderr, "\n");
 

@@ -38,11 +38,12 @@ int cmd_train(cli::Args& args) {
   const std::string out = args.required("output");
   const bool no_alt = args.flag("no-alt");
   const auto opts = parse_train_options(args);
+  const auto tempos = parse_tempos(args);
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
 
-  const auto clips =
-      stream_clip_set(dirs[0], !no_alt, opts.settings, "train", dsp::PartMask::of(opts.parts));
+  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "train",
+                                     dsp::PartMask::of(opts.parts), tempos);
   auto model = stream::train_model(clips, opts);
   model.trained_with = cmdline;
   model.save(out);

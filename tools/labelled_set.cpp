@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 #include "clip_set.hpp"
@@ -11,7 +12,8 @@ namespace kinespec::tools {
 
 std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, bool with_alternates,
                                                      const stream::PipelineSettings& settings,
-                                                     const char* who, dsp::PartMask parts) {
+                                                     const char* who, dsp::PartMask parts,
+                                                     const std::vector<double>& tempos) {
   namespace fs = std::filesystem;
   std::vector<stream::LabelledWindows> out;
   stream::AnalyzerCache analyzers(settings.weights);
@@ -28,10 +30,22 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, boo
                                                    : std::vector<LabelledClip>{};
   for (const auto& c : clips) {
     try {
-      const auto lc = mocap::load_clip(c.path, c.rate_hz);
+      auto lc = mocap::load_clip(c.path, c.rate_hz);
       stream::LabelledWindows lw{c.name, c.category, c.take, c.subject, lc.clip.rate_hz(), {}};
       lw.windows = stream::stream_clip(lc, settings, analyzers, parts);
       out.push_back(std::move(lw));
+      // --tempo: the same frames at tempo x the clip's rate (the movement tempo x as fast)
+      const double frame_time_s = lc.clip.frame_time_s;
+      for (const double t : tempos) {
+        lc.clip.frame_time_s = frame_time_s / t;
+        char suffix[32];
+        std::snprintf(suffix, sizeof suffix, "@tempo%g", t);
+        stream::LabelledWindows aw{c.name + suffix, c.category,        c.take,
+                                   c.subject,       lc.clip.rate_hz(), {}};
+        aw.tempo = t;
+        aw.windows = stream::stream_clip(lc, settings, analyzers, parts);
+        out.push_back(std::move(aw));
+      }
     } catch (const std::exception& e) {
       std::fprintf(stderr, "kinespec %s: %s: skipped: %s\n", who, c.name.c_str(), e.what());
     }
@@ -67,6 +81,11 @@ const char* const kTrainHelp =
     "                        held out of their category fall within, calibrated at training\n"
     "                        (where a category has 2 clips or more); 0 = the --unknown-factor\n"
     "                        rule (default 0)\n"
+    "  --tempo LIST          also learn from every clip played faster or slower, e.g.\n"
+    "                        0.7,1.43: each clip again at 0.7 and 1.43 x its frame rate (the\n"
+    "                        movement at 0.7 and 1.43 x its tempo), as a clip of its take\n"
+    "                        named CLIP@tempo0.7 (evaluate --cv scores only the clips as\n"
+    "                        recorded); factors in [0.25, 4] (default: none)\n"
     "  --smooth-s T          time constant of the label smoothing, s (default 1; 0 = none)\n"
     "  --lead L              evidence lead a new label needs, 0..1 (default 0.2)\n"
     "  --hold-s H            ... held for H s before the label changes (default 0.3)\n";
@@ -95,6 +114,26 @@ stream::ModelOptions parse_train_options(cli::Args& args) {
   o.smoothing.hold_s = args.number_or("hold-s", o.smoothing.hold_s);
   o.smoothing.validate();
   return o;
+}
+
+std::vector<double> parse_tempos(cli::Args& args) {
+  std::vector<double> out;
+  const auto list = args.value("tempo");
+  if (!list) return out;
+  std::size_t begin = 0;
+  while (begin <= list->size()) {
+    const std::size_t end = std::min(list->find(',', begin), list->size());
+    const std::string item = list->substr(begin, end - begin);
+    char* stop = nullptr;
+    const double t = std::strtod(item.c_str(), &stop);
+    if (item.empty() || *stop != '\0' || !(t >= 0.25 && t <= 4) || t == 1.0 ||
+        std::find(out.begin(), out.end(), t) != out.end())
+      throw cli::UsageError("--tempo '" + *list + "': '" + item +
+                            "' is not a factor in [0.25, 4] other than 1 and not given before");
+    out.push_back(t);
+    begin = end + 1;
+  }
+  return out;
 }
 
 }  // namespace kinespec::tools
