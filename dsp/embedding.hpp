@@ -64,12 +64,13 @@ inline constexpr std::size_t kEmbeddingParts = 6;
 inline constexpr std::size_t kTravelDims = 3;
 inline constexpr std::size_t kEmbeddingDims =
     2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments + kTravelDims;
-/// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds, 39 segment direction
-/// components and the 3 components of the pelvis's velocity in its WindowStats.
+/// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds, the 3 components of the
+/// pelvis's velocity and 39 segment direction components in its WindowStats, in this order: a
+/// model without segment_dirs keeps the first 64 or 67 (with travel) sums a frame, not 106.
 inline constexpr std::size_t kPostureSampleDims =
-    kFeatureChannels + kMajorJoints + 3 * kSegments + kTravelDims;
-inline constexpr std::size_t kSegmentSampleOffset = kFeatureChannels + kMajorJoints;
-inline constexpr std::size_t kTravelSampleOffset = kSegmentSampleOffset + 3 * kSegments;
+    kFeatureChannels + kMajorJoints + kTravelDims + 3 * kSegments;
+inline constexpr std::size_t kTravelSampleOffset = kFeatureChannels + kMajorJoints;
+inline constexpr std::size_t kSegmentSampleOffset = kTravelSampleOffset + kTravelDims;
 
 /// Writes the 13 segments' unit directions (3 x kSegments values; a segment of zero length gives
 /// zeros) of the 48 pelvis-frame coordinates `coords` into `out`. Never allocates.
@@ -114,7 +115,7 @@ struct PartMask {
 
 /// Writes the embedding of a window (file comment) from its features and the mean and variance
 /// of its per-frame posture samples (kPostureSampleDims values: the 48 coordinates, the 16
-/// squared joint speeds, the 39 segment direction components, the pelvis velocity), for the
+/// squared joint speeds, the pelvis velocity, the 39 segment direction components), for the
 /// parts in `mask`. Never allocates.
 void window_embedding(double q1, double qc, std::span<const double> mean,
                       std::span<const double> variance, const PartMask& mask,

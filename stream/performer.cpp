@@ -56,11 +56,11 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
       filter_(dsp::design({s.filter, s.order, s.cutoff_hz, rate_hz, s.ripple_db}),
               dsp::kFeatureChannels),
       window_(s.window_frames(rate_hz)),
-      // the segment directions only where the model reads them: the default path keeps 64
-      // sums per frame, not 103
-      posture_(parts[dsp::EmbeddingPart::segment_dirs] || parts[dsp::EmbeddingPart::travel]
-                   ? dsp::kPostureSampleDims
-                   : dsp::kSegmentSampleOffset,
+      // the pelvis velocity and the segment directions only where the model reads them: 64
+      // sums a frame without either, 67 with travel (the default model), 106 with both
+      posture_(parts[dsp::EmbeddingPart::segment_dirs] ? dsp::kPostureSampleDims
+               : parts[dsp::EmbeddingPart::travel]     ? dsp::kSegmentSampleOffset
+                                                       : dsp::kTravelSampleOffset,
                window_) {
   s.validate();
   if (!(body_height > 0))
