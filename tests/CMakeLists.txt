@@ -57,6 +57,9 @@ set_tests_properties(labels PROPERTIES TIMEOUT 900)
 # teaching from a few examples: bandai-1's ten contents from 2 styles, scored on the others
 add_test(NAME few_shot COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/few_shot_test.py $<TARGET_FILE:kinespec>)
 set_tests_properties(few_shot PROPERTIES TIMEOUT 600)
+add_test(NAME cross_studio COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cross_studio_test.py
+         $<TARGET_FILE:kinespec> ${PROJECT_SOURCE_DIR}/models/cmu_default.json)
+set_tests_properties(cross_studio PROPERTIES TIMEOUT 600)
 add_test(NAME operations COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/operations_test.py $<TARGET_FILE:kinespec>)
 set_tests_properties(operations PROPERTIES TIMEOUT 180)
 add_test(NAME dashboard COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_test.py $<TARGET_FILE:kinespec>
@@ -96,4 +99,5 @@ set_tests_properties(teach PROPERTIES COST 33)
 set_tests_properties(report PROPERTIES COST 21)
 set_tests_properties(node_e2e PROPERTIES COST 32)
 set_tests_properties(labels PROPERTIES COST 24)
+set_tests_properties(cross_studio PROPERTIES COST 23)
 set_tests_properties(security PROPERTIES COST 22)
