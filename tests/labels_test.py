@@ -207,6 +207,9 @@ class Evaluate(unittest.TestCase):
         r = run("evaluate", os.path.join(d, "missing"), "--cv", "take", "--tempo", "1")
         self.assertEqual(r.returncode, 2)
         self.assertIn("other than 1", r.stderr)
+        r = run("train", CMU, "-o", "/dev/null", "--tempo", "0.7", "--false-unknown", "0.05")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("--tempo and --false-unknown", r.stderr)
 
     def test_old_model_and_bad_options_refused(self):
         with tempfile.TemporaryDirectory() as d:

@@ -159,7 +159,7 @@ int cmd_evaluate(cli::Args& args) {
     opts.settings = fixed->settings;
   } else {
     opts = parse_train_options(args);
-    tempos = parse_tempos(args);
+    tempos = parse_tempos(args, opts);
   }
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");

@@ -38,7 +38,7 @@ int cmd_train(cli::Args& args) {
   const std::string out = args.required("output");
   const bool no_alt = args.flag("no-alt");
   const auto opts = parse_train_options(args);
-  const auto tempos = parse_tempos(args);
+  const auto tempos = parse_tempos(args, opts);
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
 

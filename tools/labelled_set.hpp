@@ -23,7 +23,7 @@ namespace kinespec::tools {
 [[nodiscard]] stream::ModelOptions parse_train_options(cli::Args& args);
 extern const char* const kTrainHelp;
 /// --tempo LIST: the augmentation factors (none without it). Throws cli::UsageError on a factor
-/// outside [0.25, 4], 1 or one given twice.
-[[nodiscard]] std::vector<double> parse_tempos(cli::Args& args);
+/// outside [0.25, 4], 1 or one given twice, and with `opts.false_unknown` set.
+[[nodiscard]] std::vector<double> parse_tempos(cli::Args& args, const stream::ModelOptions& opts);
 
 }  // namespace kinespec::tools
