@@ -30,6 +30,7 @@ ctest --test-dir "$B" --output-on-failure -j "$(nproc)" --timeout 900 \
 OPERATIONS=$!
 /usr/bin/python3 tests/labels_test.py "$B/tools/kinespec" models/cmu_default.json \
   Evaluate.test_still_and_training_note Evaluate.test_rates_from_manifest_and_at_rate \
-  Evaluate.test_old_model_and_bad_options_refused Evaluate.test_tempo_copies_are_the_clips_at_other_rates
+  Evaluate.test_old_model_and_bad_options_refused Evaluate.test_tempo_copies_are_the_clips_at_other_rates \
+  Evaluate.test_profile_option_maps_every_clip
 wait "$OPERATIONS"  # (its exit status fails the script under set -e)
 scripts/fuzz.sh "${KINESPEC_FUZZ_SECONDS:-30}"

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -149,6 +150,15 @@ Model Model::parse(std::string_view text, const std::string& path) {
       if (m.feature_centroids.size() != m.categories())
         throw std::runtime_error("feature_centroids needs one [q1, qc] per category");
     }
+    if (j.contains("skeleton_proportions") && !j.at("skeleton_proportions").empty()) {
+      m.proportion_range = j.at("skeleton_proportions").get<std::vector<std::array<double, 2>>>();
+      if (m.proportion_range.size() != dsp::kSegments)
+        throw std::runtime_error("skeleton_proportions needs one [min, max] per segment (" +
+                                 std::to_string(dsp::kSegments) + ")");
+      for (const auto& [lo, hi] : m.proportion_range)
+        if (!(lo >= 0 && lo <= hi && std::isfinite(hi)))
+          throw std::runtime_error("skeleton_proportions: [min, max] with 0 <= min <= max");
+    }
     if (j.contains("clips")) m.clips = j.at("clips").get<std::vector<std::string>>();
     if (j.contains("trained_with")) m.trained_with = j.at("trained_with").get<std::string>();
     m.id = model_id(text, path);
@@ -198,6 +208,7 @@ void Model::save(const std::string& path) const {
         {"projection", matrix_json(k.projection)},
         {"centroids", matrix_json(k.centroids)}}},
       {"feature_centroids", feature_centroids},
+      {"skeleton_proportions", proportion_range},
       {"clips", clips},
       {"trained_with", trained_with},
   };
@@ -205,6 +216,25 @@ void Model::save(const std::string& path) const {
   if (!out) throw std::runtime_error(path + ": cannot write");
   out << j.dump(1) << "\n";
   if (!out) throw std::runtime_error(path + ": write failed");
+}
+
+std::string Model::unlike_skeleton(const Proportions& p) const {
+  static constexpr std::array<const char*, dsp::kSegments> kNames = {
+      "left upper arm", "right upper arm", "left forearm", "right forearm",
+      "left thigh",     "right thigh",     "left shank",   "right shank",
+      "left foot",      "right foot",      "trunk",        "head",
+      "shoulder girdle"};
+  std::string out;
+  if (proportion_range.size() != dsp::kSegments) return out;
+  char buf[160];
+  for (std::size_t s = 0; s < dsp::kSegments; ++s) {
+    const auto [lo, hi] = proportion_range[s];
+    if (p[s] >= lo / kProportionSlack && p[s] <= hi * kProportionSlack) continue;
+    std::snprintf(buf, sizeof buf, "%s%s %.2f of the body height, the model's skeletons %.2f-%.2f",
+                  out.empty() ? "" : "; ", kNames[s], p[s], lo, hi);
+    out += buf;
+  }
+  return out;
 }
 
 std::string Model::mismatch(const PipelineSettings& s) const {

@@ -62,6 +62,9 @@ struct Model : ModelOptions {
   /// Per category (classifier order) the mean of its clips' mean (q1, qc): where it lies in the
   /// feature plane the study and the dashboard draw. Empty in a model without them.
   std::vector<std::array<double, 2>> feature_centroids;
+  /// Per segment of Proportions the [min, max] over the training clips' skeletons (empty in a
+  /// model without them, e.g. one taught from recordings only).
+  std::vector<std::array<double, 2>> proportion_range;
   std::vector<std::string> clips;  ///< "category/file" of every training clip
   std::string trained_with;        ///< the command line that made it
 
@@ -83,6 +86,13 @@ struct Model : ModelOptions {
   /// Empty if `s` produces the same features as the model's settings (filter, order, cut-off,
   /// ripple for Chebyshev, window, k1, k2); else a sentence naming each difference.
   [[nodiscard]] std::string mismatch(const PipelineSettings& s) const;
+
+  /// "" when every segment of `p` lies within kProportionSlack of the training skeletons' range
+  /// (or the model has none); else which segments do not, e.g. "left forearm 0.01 of the body
+  /// height, the model's skeletons 0.14-0.17". Skeletons that far from every training skeleton
+  /// have a role on the wrong joint, or a proportion no model of these clips can place.
+  [[nodiscard]] std::string unlike_skeleton(const Proportions& p) const;
+  static constexpr double kProportionSlack = 1.5;  ///< below min / 1.5 or above max x 1.5
 
   [[nodiscard]] std::size_t categories() const noexcept { return classifier.names.size(); }
   /// The embedding parts a pipeline must compute for this model.

@@ -77,6 +77,22 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
   stat_var_.assign(dsp::kPostureSampleDims, 0.0);
 }
 
+Proportions skeleton_proportions(std::span<const float> world,
+                                 const mocap::ResolvedProfile& profile,
+                                 double body_height) noexcept {
+  auto point = [&](int major) {
+    const std::size_t k =
+        3 * std::size_t(major < 0 ? profile.pelvis : profile.major[std::size_t(major)]);
+    return Eigen::Vector3d(world[k], world[k + 1], world[k + 2]);
+  };
+  Proportions out{};
+  for (std::size_t s = 0; s < dsp::kSegments; ++s) {
+    const auto [from, to] = dsp::kSegmentJoints[s];
+    out[s] = (point(to) - point(from)).norm() / body_height;
+  }
+  return out;
+}
+
 void PerformerPipeline::reset() noexcept {
   filter_.reset();
   head_ = count_ = 0;

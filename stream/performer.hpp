@@ -8,6 +8,7 @@
 /// applied to the last `window_frames` speeds of motion_speed(sosfilt_steady(channels)) over
 /// every frame since the pipeline (re)started (bridged frames included).
 
+#include <array>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -24,6 +25,16 @@
 #include "mocap/profile.hpp"
 
 namespace kinespec::stream {
+
+/// A skeleton's proportions: the length of each of the label embedding's 13 segments
+/// (dsp::kSegmentJoints: upper arms, forearms, thighs, shanks, feet, trunk, head, shoulder
+/// girdle) in body heights, from one frame's world positions (`world`: 3 floats a joint) and its
+/// profile. What the node compares with the skeletons a model was trained on: a mapping that
+/// puts a role on the wrong joint makes some segment far shorter or longer than any of them.
+using Proportions = std::array<double, dsp::kSegments>;
+[[nodiscard]] Proportions skeleton_proportions(std::span<const float> world,
+                                               const mocap::ResolvedProfile& profile,
+                                               double body_height) noexcept;
 
 /// Settings of the live pipeline. Defaults and their reasons are in the README.
 struct PipelineSettings {
@@ -119,6 +130,8 @@ class PerformerPipeline {
   [[nodiscard]] std::uint64_t frames_bridged() const noexcept { return bridged_; }
   /// The analyzer push() needs: AnalyzerCache::get(window_length(), dt_s()).
   [[nodiscard]] std::size_t window_length() const noexcept { return window_; }
+  [[nodiscard]] const mocap::ResolvedProfile& profile() const noexcept { return profile_; }
+  [[nodiscard]] double body_height() const noexcept { return height_; }
   [[nodiscard]] double dt_s() const noexcept { return dt_s_; }
 
  private:

@@ -46,7 +46,8 @@ struct Shard::StreamState {
   std::string topic;
   SequenceTracker sequence;
   steady::time_point last_heard;
-  std::uint64_t source = 0;  // the sender it is bound to
+  std::uint64_t source = 0;          // the sender it is bound to
+  bool proportions_checked = false;  // its skeleton against the model's, at its first frame
 };
 
 std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
@@ -273,9 +274,16 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, Ana
   s.last_heard = steady::now();
   ++counters_.frames_in;
   const float* quat = f.root_orientation_size() == 4 ? f.root_orientation().data() : nullptr;
-  const PipelineOutput out = s.pipeline->push(
-      std::span<const float>(f.positions().data(), std::size_t(f.positions_size())), quat,
-      v.missing, *s.analyzer);
+  const std::span<const float> world(f.positions().data(), std::size_t(f.positions_size()));
+  const PipelineOutput out = s.pipeline->push(world, quat, v.missing, *s.analyzer);
+  if (!s.proportions_checked) {  // once a stream: a warning to check its profile
+    s.proportions_checked = true;
+    const std::string why = model_->unlike_skeleton(
+        skeleton_proportions(world, s.pipeline->profile(), s.pipeline->body_height()));
+    if (!why.empty())
+      log(LogLevel::warn, "stream " + s.info.stream_id + ": skeleton unlike the model's (" + why +
+                              "); check its profile with `kinespec profile`");
+  }
   if (out.update) publish_update(s, out, f, receive_ns);
 }
 

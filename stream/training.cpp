@@ -65,6 +65,14 @@ std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& lc, const PipelineS
   return out;
 }
 
+Proportions clip_proportions(const mocap::LoadedClip& lc) {
+  mocap::Pose pose;
+  std::vector<float> xyz;
+  std::array<float, 4> quat{};
+  mocap::world_frame(lc, 0, pose, xyz, quat);
+  return skeleton_proportions(xyz, lc.profile, lc.body_height);
+}
+
 std::string label_problem(std::string_view label) {
   if (label.empty()) return "an empty label cannot name a category";
   const char* why = nullptr;
@@ -249,6 +257,15 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const ModelO
       used = true;
     }
     if (used) m.clips.push_back(clips[ci]->name);
+    if (used && clips[ci]->proportions) {
+      if (m.proportion_range.empty())
+        for (const double v : *clips[ci]->proportions) m.proportion_range.push_back({v, v});
+      for (std::size_t s = 0; s < dsp::kSegments; ++s) {
+        auto& [lo, hi] = m.proportion_range[s];
+        lo = std::min(lo, (*clips[ci]->proportions)[s]);
+        hi = std::max(hi, (*clips[ci]->proportions)[s]);
+      }
+    }
   }
   static_cast<ModelOptions&>(m) = o;
   // (q1, qc) per category: the mean of its clips' mean points, as the classifier's centroids

@@ -38,7 +38,12 @@ struct LabelledWindows {
   std::vector<ClipWindow> windows;  ///< every update, warming up included
   /// 1: as recorded; otherwise a copy for training played `tempo` times as fast (train --tempo)
   double tempo = 1;
+  /// the clip's skeleton at its first frame (none for ranges of recordings)
+  std::optional<Proportions> proportions{};
 };
+
+/// The proportions of a clip's skeleton at its first frame (skeleton_proportions).
+[[nodiscard]] Proportions clip_proportions(const mocap::LoadedClip& clip);
 
 /// Streams every frame of `clip` through a PerformerPipeline (root orientation streamed, as
 /// replay does) and keeps every update. `parts`: the embedding parts to compute (all by

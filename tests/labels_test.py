@@ -3,8 +3,8 @@
 scikit-learn (balanced_accuracy_score, confusion_matrix) on the per-window labels of its own
 JSON; the floors of leave-one-take-out cross-validation on ../shared/cmu (KINESPEC_CMU_DIR) with
 its alternates; one take in two formats labelled alike; a synthetic standing clip labelled
-'still'; frame rates from the manifests and FILE@RATE; train --tempo; the old model format
-refused.
+'still'; frame rates from the manifests and FILE@RATE; train --tempo; --profile for train,
+evaluate and study (on ../shared/bandai-1, KINESPEC_BANDAI_DIR); the old model format refused.
 
 usage: /usr/bin/python3 tests/labels_test.py PATH/TO/kinespec PATH/TO/default_model.json
 """
@@ -12,6 +12,7 @@ import bisect
 import collections
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -21,6 +22,7 @@ import numpy as np
 from sklearn.metrics import balanced_accuracy_score, confusion_matrix
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from few_shot_test import BANDAI  # noqa: E402
 from loopback import CMU  # noqa: E402
 
 KINESPEC = None
@@ -210,6 +212,57 @@ class Evaluate(unittest.TestCase):
         r = run("train", CMU, "-o", "/dev/null", "--tempo", "0.7", "--false-unknown", "0.05")
         self.assertEqual(r.returncode, 2)
         self.assertIn("--tempo and --false-unknown", r.stderr)
+
+    def test_profile_option_maps_every_clip(self):
+        """train, evaluate and study --profile FILE map every clip as a profile.txt beside them
+        does: a profile of bandai-1's skeleton with the arms' sides swapped trains the model that
+        profile.txt gives, not the one of the mapping found from the names; a profile that cannot
+        be read is refused naming it."""
+        clips = [os.path.join(BANDAI, "data", f"dataset-1_{c}_happy_001.bvh") for c in ("walk", "run", "bow")]
+        r = run("profile", clips[0])
+        self.assertEqual(r.returncode, 0, r.stderr)
+        swap = {"_L": "_R", "_R": "_L"}
+        lines = []
+        for line in r.stdout.splitlines():
+            role, _, joint = line.partition("#")[0].strip().partition(" ")
+            if role.split("_")[-1] in ("shoulder", "elbow", "wrist", "fingers"):
+                joint = joint.strip()[:-2] + swap[joint.strip()[-2:]]
+            if role:
+                lines.append(f"{role} {joint.strip()}")
+        with tempfile.TemporaryDirectory() as d:
+            profile = os.path.join(d, "swapped.txt")
+            with open(profile, "w") as f:
+                f.write("\n".join(lines) + "\n")
+            for part in ("plain", "beside"):
+                for c in clips:
+                    content = os.path.basename(c).split("_")[1]
+                    os.makedirs(os.path.join(d, part, content))
+                    os.symlink(c, os.path.join(d, part, content, os.path.basename(c)))
+            shutil.copy(profile, os.path.join(d, "beside", "profile.txt"))
+            centroids = {}
+            for name, folder, extra in (("found", "plain", []), ("given", "plain", ["--profile", profile]),
+                                        ("beside", "beside", [])):
+                out = os.path.join(d, name + ".json")
+                r = run("train", os.path.join(d, folder), "-o", out, *extra)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                with open(out) as f:
+                    c = json.load(f)["classifier"]
+                    # (the LDA space is the same for embeddings whose dimensions trade places: the
+                    # training mean of each dimension tells the mappings apart)
+                    centroids[name] = np.concatenate([np.ravel(c["centroids"]), c["mean"]])
+            np.testing.assert_allclose(centroids["given"], centroids["beside"], rtol=0, atol=1e-12)
+            self.assertGreater(np.abs(centroids["given"] - centroids["found"]).max(), 1e-3)
+            r = run("evaluate", os.path.join(d, "plain"), "--model", os.path.join(d, "given.json"), "--profile",
+                    profile, "--json")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(json.loads(r.stdout)["clips_trained_on"], 3)
+            missing = os.path.join(d, "missing.txt")
+            for cmd in (["train", os.path.join(d, "plain"), "-o", os.path.join(d, "x.json")],
+                        ["evaluate", os.path.join(d, "plain"), "--cv", "take"],
+                        ["study", os.path.join(d, "plain"), "-o", os.path.join(d, "study")]):
+                r = run(*cmd, "--profile", missing)
+                self.assertNotEqual(r.returncode, 0, cmd)
+                self.assertIn("missing.txt", r.stderr, cmd)
 
     def test_old_model_and_bad_options_refused(self):
         with tempfile.TemporaryDirectory() as d:

@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """The node as users run it: real processes (node, replay, subscribe, the Python client) over
-loopback UDP and ZeroMQ, real CMU clips (KINESPEC_CMU_DIR), the shipped model.
+loopback UDP and ZeroMQ, real CMU clips (KINESPEC_CMU_DIR) and a bandai-1 clip
+(KINESPEC_BANDAI_DIR), the shipped model.
 
 usage: /usr/bin/python3 tests/node_e2e_test.py KINESPEC PYTHON_PROTO_DIR
 """
@@ -16,6 +17,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from few_shot_test import BANDAI  # noqa: E402
 from loopback import CMU, free_port, wait_for_line  # noqa: E402
 
 KINESPEC = None
@@ -107,6 +109,36 @@ class NodeEndToEnd(unittest.TestCase):
         self.assertGreater(len(live), 300)
         labelled = [l for l in live if l.split()[2] != "-"]
         self.assertGreater(len(labelled), 100)
+
+    def test_a_skeleton_unlike_the_models_is_named_once(self):
+        """The node compares each stream's skeleton at its first frame with the model's training
+        skeletons: bandai-1's skeleton mapped as `kinespec profile` finds it passes, the same clip
+        with its elbows on the hand joints (forearms of no length) gets one warning naming the
+        stream and the segments, and is still analysed."""
+        clip = os.path.join(BANDAI, "data", "dataset-1_walk_happy_001.bvh")
+        r = subprocess.run([KINESPEC, "profile", clip], capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        roles = [l.partition("#")[0].strip() for l in r.stdout.splitlines()]
+        wrong = [l.replace("LowerArm_", "Hand_") if l.endswith("elbow") or "_elbow " in l else l for l in roles if l]
+        self.assertIn("left_elbow Hand_L", wrong)
+        with tempfile.TemporaryDirectory() as d:
+            profile = os.path.join(d, "wrong.txt")
+            with open(profile, "w") as f:
+                f.write("\n".join(wrong) + "\n")
+            node = NodeProcess()
+            for ident, extra in (("mapped", []), ("elbows_on_hands", ["--profile", profile])):
+                r = subprocess.run([KINESPEC, "replay", clip, "--id", ident, "--udp", f"127.0.0.1:{node.udp}",
+                                    "--speed", "4", "--quiet", *extra], capture_output=True, text=True, timeout=60)
+                self.assertEqual(r.returncode, 0, r.stderr)
+            seen = wait_for_line(node.proc.stderr, "stream elbows_on_hands: skeleton unlike the model's", 10)
+            code, _, err = node.stop()
+        self.assertEqual(code, 0, err)
+        self.assertIsNotNone(seen, err)
+        log = "".join(seen) + err
+        self.assertEqual(log.count("skeleton unlike"), 1, log)
+        self.assertIn("left forearm 0.00 of the body height", log)
+        self.assertIn("check its profile with `kinespec profile`", log)
+        self.assertIn("stream elbows_on_hands ended", log)
 
     def test_bad_options_and_model(self):
         r = subprocess.run([KINESPEC, "node", "--cutoff-hz", "4", "--duration", "0.1", "--udp", "127.0.0.1:0",

@@ -19,7 +19,7 @@ namespace kinespec::tools {
 const std::string kEvaluateUsage =
     std::string(
         R"(usage: kinespec evaluate DIR [--model MODEL | --cv take|subject [training options]]
-                        [--no-alt] [--json] [--windows FILE.csv]
+                        [--no-alt] [--profile FILE] [--json] [--windows FILE.csv]
 
 Streams every clip of DIR (and its alternates DIR/alt/<source>/<category>/, unless --no-alt)
 through exactly the node's pipeline and labelling (no sockets) and scores the labels the node
@@ -43,10 +43,11 @@ and prints the confusion matrix (rows: true category, columns: published label).
   --json            one JSON object: the figures, the confusion matrix and every window's true
                     and published label
   --windows FILE    also write every labelled window's embedding as CSV (for own analysis)
-
-training options (with --cv; the defaults of `kinespec train`):
 )") +
-    kPipelineHelp + kTrainHelp;
+    kClipSetHelp + R"(
+training options (with --cv; the defaults of `kinespec train`):
+)" + kPipelineHelp +
+    kTrainHelp;
 
 namespace {
 using nlohmann::json;
@@ -145,7 +146,6 @@ int cmd_evaluate(cli::Args& args) {
   const auto cv = args.value("cv");
   std::optional<std::string> model_path = args.value("model");
   if (!model_path && !cv) model_path = default_model_path();  // what the node labels with
-  const bool no_alt = args.flag("no-alt");
   const bool as_json = args.flag("json");
   const auto windows_csv = args.value("windows");
   if (model_path && cv) throw cli::UsageError("give either --model MODEL or --cv take|subject");
@@ -153,14 +153,13 @@ int cmd_evaluate(cli::Args& args) {
     throw cli::UsageError("--cv is '" + *cv + "'; expected take or subject");
   std::optional<stream::Model> fixed;
   stream::ModelOptions opts;
-  std::vector<double> tempos;
   if (model_path) {
     fixed = stream::Model::load(*model_path);
     opts.settings = fixed->settings;
   } else {
     opts = parse_train_options(args);
-    tempos = parse_tempos(args, opts);
   }
+  const auto set = parse_clip_set_options(args, fixed ? nullptr : &opts);
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
 
@@ -168,7 +167,7 @@ int cmd_evaluate(cli::Args& args) {
   const dsp::PartMask parts = windows_csv ? dsp::PartMask{}
                               : fixed     ? fixed->needed_parts()
                                           : dsp::PartMask::of(opts.parts);
-  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "evaluate", parts, tempos);
+  const auto clips = stream_clip_set(dirs[0], set, opts.settings, "evaluate", parts);
   if (clips.empty()) throw std::runtime_error(dirs[0] + ": no clip could be read");
 
   if (windows_csv) write_windows_csv(*windows_csv, clips, opts.settings.min_fill);

@@ -58,6 +58,9 @@ clips.csv (used and skipped clips, with reasons), optimized.csv, report.md and f
   --ripple-db D         Chebyshev I ripple (default 0.5)
   --resample-hz R       bring every clip to R Hz before the features
   --pelvis root|hips    pelvis frame orientation (default root)
+  --profile FILE        the joint mapping of every clip (ROLE JOINT a line, as `kinespec profile
+                        CLIP` prints it) instead of a profile.txt beside the clips or the
+                        mapping found from the joint names and topology
   --threads N           worker threads (default: all cores)
   --no-plots            skip the figures
   --python PATH         interpreter for the figures (default /usr/bin/python3)
@@ -80,6 +83,7 @@ struct StudyOptions {
   double ripple_db = 0.5;
   std::optional<double> resample_hz;
   mocap::PelvisOrientation pelvis = mocap::PelvisOrientation::root_joint;
+  std::string profile_file;  ///< --profile ("": profile.txt beside the clips, or detection)
   int threads = 1;
   bool plots = true;
   std::string python;
@@ -275,6 +279,8 @@ StudyOptions parse_options(cli::Args& args) {
   o.resample_hz = args.number("resample-hz");
   if (o.resample_hz && *o.resample_hz <= 0) throw cli::UsageError("--resample-hz must be > 0");
   o.pelvis = parse_pelvis(args);
+  o.profile_file = args.value_or("profile", "");
+  if (!o.profile_file.empty()) (void)mocap::read_profile_file(o.profile_file);  // its errors first
   o.threads = int(args.integer_or("threads", std::max(1u, std::thread::hardware_concurrency())));
   o.plots = !args.flag("no-plots");
   o.python = args.value_or("python", "/usr/bin/python3");
@@ -288,7 +294,7 @@ StudyOptions parse_options(cli::Args& args) {
 /// if asked; `skipped` says why it cannot be used.
 void read_clip(ClipData& c, const StudyOptions& o) {
   try {
-    auto lc = mocap::load_clip(c.meta.path);
+    auto lc = mocap::load_clip(c.meta.path, std::nullopt, o.profile_file);
     c.file_rate_hz = lc.clip.rate_hz();
     if (c.meta.rate_hz) {  // the manifest's rate
       if (!(*c.meta.rate_hz > 0 && std::isfinite(*c.meta.rate_hz)))

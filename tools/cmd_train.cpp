@@ -10,7 +10,8 @@ namespace kinespec::tools {
 
 const std::string kTrainUsage =
     std::string(
-        R"(usage: kinespec train DIR -o MODEL [--no-alt] [pipeline options] [model options]
+        R"(usage: kinespec train DIR -o MODEL [--no-alt] [--profile FILE] [pipeline options]
+                      [model options]
 
 Learns the node's category model from labelled clips DIR/<category>/<clip>.<bvh|amc> and their
 alternates DIR/alt/<source>/<category>/<clip> (unless --no-alt), frame rates from the manifests
@@ -29,21 +30,20 @@ streamed as the node streamed it and counts as a clip of that label, named
 label/NAME.kspec#stream@start-end in the model (evaluate reads them the same way).
 
 )") +
-    kPipelineHelp + kTrainHelp;
+    kClipSetHelp + kPipelineHelp + kTrainHelp;
 
 int cmd_train(cli::Args& args) {
   std::string cmdline = "kinespec train";
   for (const auto& t : args.positionals_raw()) cmdline += " " + t;
   args.alias("-o", "output");
   const std::string out = args.required("output");
-  const bool no_alt = args.flag("no-alt");
   const auto opts = parse_train_options(args);
-  const auto tempos = parse_tempos(args, opts);
+  const auto set = parse_clip_set_options(args, &opts);
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
 
-  const auto clips = stream_clip_set(dirs[0], !no_alt, opts.settings, "train",
-                                     dsp::PartMask::of(opts.parts), tempos);
+  const auto clips =
+      stream_clip_set(dirs[0], set, opts.settings, "train", dsp::PartMask::of(opts.parts));
   auto model = stream::train_model(clips, opts);
   model.trained_with = cmdline;
   model.save(out);

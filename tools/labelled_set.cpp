@@ -7,13 +7,14 @@
 
 #include "clip_set.hpp"
 #include "live_options.hpp"
+#include "mocap/profile.hpp"
 
 namespace kinespec::tools {
 
-std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, bool with_alternates,
+std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir,
+                                                     const ClipSetOptions& options,
                                                      const stream::PipelineSettings& settings,
-                                                     const char* who, dsp::PartMask parts,
-                                                     const std::vector<double>& tempos) {
+                                                     const char* who, dsp::PartMask parts) {
   namespace fs = std::filesystem;
   std::vector<stream::LabelledWindows> out;
   stream::AnalyzerCache analyzers(settings.weights);
@@ -26,23 +27,26 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir, boo
       if (e.is_regular_file() && e.path().extension() == ".kspec") recordings.push_back(e.path());
     }
   std::sort(recordings.begin(), recordings.end());
-  const auto clips = folders || recordings.empty() ? list_clips(dir, with_alternates)
+  const auto clips = folders || recordings.empty() ? list_clips(dir, options.alternates)
                                                    : std::vector<LabelledClip>{};
   for (const auto& c : clips) {
     try {
-      auto lc = mocap::load_clip(c.path, c.rate_hz);
+      auto lc = mocap::load_clip(c.path, c.rate_hz, options.profile_file);
       stream::LabelledWindows lw{c.name, c.category, c.take, c.subject, lc.clip.rate_hz(), {}};
       lw.windows = stream::stream_clip(lc, settings, analyzers, parts);
+      if (lc.clip.frames > 0) lw.proportions = stream::clip_proportions(lc);
+      const auto proportions = lw.proportions;
       out.push_back(std::move(lw));
       // --tempo: the same frames at tempo x the clip's rate (the movement tempo x as fast)
       const double frame_time_s = lc.clip.frame_time_s;
-      for (const double t : tempos) {
+      for (const double t : options.tempos) {
         lc.clip.frame_time_s = frame_time_s / t;
         char suffix[32];
         std::snprintf(suffix, sizeof suffix, "@tempo%g", t);
         stream::LabelledWindows aw{c.name + suffix, c.category,        c.take,
                                    c.subject,       lc.clip.rate_hz(), {}};
         aw.tempo = t;
+        aw.proportions = proportions;
         aw.windows = stream::stream_clip(lc, settings, analyzers, parts);
         out.push_back(std::move(aw));
       }
@@ -117,6 +121,8 @@ stream::ModelOptions parse_train_options(cli::Args& args) {
   return o;
 }
 
+namespace {
+
 std::vector<double> parse_tempos(cli::Args& args, const stream::ModelOptions& opts) {
   std::vector<double> out;
   const auto list = args.value("tempo");
@@ -140,6 +146,23 @@ std::vector<double> parse_tempos(cli::Args& args, const stream::ModelOptions& op
     begin = end + 1;
   }
   return out;
+}
+
+}  // namespace
+
+const char* const kClipSetHelp =
+    "  --no-alt              leave out the alternates DIR/alt/<source>/<category>/\n"
+    "  --profile FILE        the joint mapping of every clip (ROLE JOINT a line, as `kinespec\n"
+    "                        profile CLIP` prints it) instead of a profile.txt beside the clips\n"
+    "                        or the mapping found from the joint names and topology\n";
+
+ClipSetOptions parse_clip_set_options(cli::Args& args, const stream::ModelOptions* training) {
+  ClipSetOptions o;
+  o.alternates = !args.flag("no-alt");
+  o.profile_file = args.value_or("profile", "");
+  if (!o.profile_file.empty()) (void)mocap::read_profile_file(o.profile_file);  // its errors first
+  if (training) o.tempos = parse_tempos(args, *training);
+  return o;
 }
 
 }  // namespace kinespec::tools

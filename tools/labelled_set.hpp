@@ -10,20 +10,32 @@
 
 namespace kinespec::tools {
 
-/// Streams every clip of DIR (alternates too unless --no-alt) through the pipeline; clips that
-/// cannot be read are reported on stderr and skipped (`who` names the command). `parts`: the
-/// embedding parts computed per window (stream::stream_clip). `tempos` (train --tempo): every
-/// clip also streamed at each factor x its frame rate, as a clip of its take with that tempo.
+/// Which clips of a folder are streamed, and how.
+struct ClipSetOptions {
+  bool alternates = true;    ///< DIR/alt/<source>/<category>/ too (not with --no-alt)
+  std::string profile_file;  ///< --profile: every clip's joint mapping ("": profile.txt, detection)
+  /// --tempo (training only): every clip also streamed at each factor x its frame rate, as a
+  /// clip of its take with that tempo
+  std::vector<double> tempos;
+};
+
+/// Streams every clip of DIR through the pipeline; clips that cannot be read are reported on
+/// stderr and skipped (`who` names the command). `parts`: the embedding parts computed per
+/// window (stream::stream_clip). Recordings with labelled ranges keep their own profiles.
 [[nodiscard]] std::vector<stream::LabelledWindows> stream_clip_set(
-    const std::string& dir, bool with_alternates, const stream::PipelineSettings& settings,
-    const char* who, dsp::PartMask parts = {}, const std::vector<double>& tempos = {});
+    const std::string& dir, const ClipSetOptions& clips, const stream::PipelineSettings& settings,
+    const char* who, dsp::PartMask parts = {});
+
+/// --no-alt, --profile FILE and, for a training (`training` given), --tempo LIST: the
+/// augmentation factors. Throws cli::UsageError on a factor outside [0.25, 4], 1 or one given
+/// twice, and with `training->false_unknown` set.
+[[nodiscard]] ClipSetOptions parse_clip_set_options(cli::Args& args,
+                                                    const stream::ModelOptions* training);
+extern const char* const kClipSetHelp;
 
 /// --embedding, --classifier, --shrinkage, --unknown-factor, --still-speed, --min-spread,
 /// --smooth-s, --lead, --hold-s, and the pipeline options.
 [[nodiscard]] stream::ModelOptions parse_train_options(cli::Args& args);
 extern const char* const kTrainHelp;
-/// --tempo LIST: the augmentation factors (none without it). Throws cli::UsageError on a factor
-/// outside [0.25, 4], 1 or one given twice, and with `opts.false_unknown` set.
-[[nodiscard]] std::vector<double> parse_tempos(cli::Args& args, const stream::ModelOptions& opts);
 
 }  // namespace kinespec::tools
