@@ -4,7 +4,8 @@
 # (KINESPEC_CMU_DIR overrides), its primary clips and their alternates in alt/, and from the
 # second studio's walk, run and punch takes in ../shared/bandai-1 (KINESPEC_BANDAI_DIR; CC BY-NC
 # 4.0, see its README), with the node's default settings, the embedding
-# features,posture_mean,joint_speed,travel and copies of every clip at 0.7 and 1.43 x its tempo.
+# features,posture_mean,joint_speed,travel, copies of every clip at 0.7 and 1.43 x its tempo,
+# LDA shrinkage 0.3 and 'unknown' beyond 5 x a category's spread (what carries across studios).
 # `kinespec evaluate DIR --cv take` and tests/cross_studio_test.py --table measure what it is
 # worth on takes and styles it did not see. KINESPEC_CMU_ONLY=1 leaves the second studio out (a
 # model free of its licence).
@@ -34,4 +35,4 @@ if [ "${KINESPEC_CMU_ONLY:-0}" != 1 ]; then
 fi
 cd "$tmp"
 "$K" train "cmu+bandai-1" -o "$OUT" --embedding features,posture_mean,joint_speed,travel \
-  --tempo 0.7,1.43
+  --tempo 0.7,1.43 --shrinkage 0.3 --unknown-factor 5

@@ -13,6 +13,7 @@ usage: /usr/bin/python3 tests/cross_studio_test.py KINESPEC MODEL            the
 import json
 import os
 import random
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -26,7 +27,8 @@ KINESPEC = None
 MODEL = None
 CATEGORIES = ("walk", "run", "punch")  # bandai-1's contents that are CMU categories
 # as scripts/train_default_model.sh trains the shipped model
-DEFAULT_RECIPE = ["--embedding", "features,posture_mean,joint_speed,travel", "--tempo", "0.7,1.43"]
+DEFAULT_RECIPE = ["--embedding", "features,posture_mean,joint_speed,travel", "--tempo", "0.7,1.43", "--shrinkage",
+                  "0.3", "--unknown-factor", "5"]
 # CMU alone: one performer's runs of 1.1-1.3 s, faster than most of another studio's: movement
 # parts only (no joint coordinates), the tempo copies, a wider 'unknown' and more shrinkage
 CMU_ONLY_RECIPE = ["--embedding", "features,joint_speed,travel", "--tempo", "0.7,1.43", "--shrinkage", "0.3",
@@ -34,12 +36,12 @@ CMU_ONLY_RECIPE = ["--embedding", "features,joint_speed,travel", "--tempo", "0.7
 OLD_DEFAULT = []  # the shipped model before issue 22: kinespec train's defaults on CMU alone
 
 
-def bandai_clips(styles=None):
-    """(content, style, path) of bandai-1's walk, run and punch takes."""
+def bandai_clips(styles=None, contents=CATEGORIES):
+    """(content, style, path) of bandai-1's walk, run and punch takes (or of `contents`)."""
     out = []
     for f in sorted(os.listdir(os.path.join(BANDAI, "data"))):
         _, content, style, _ = f[:-4].split("_")  # dataset-1_{content}_{style}_{id}.bvh
-        if content in CATEGORIES and (styles is None or style in styles):
+        if (contents is None or content in contents) and (styles is None or style in styles):
             out.append((content, style, os.path.join(BANDAI, "data", f)))
     return out
 
@@ -75,6 +77,20 @@ def cmu_alone(recipe):
         kinespec("train", CMU, "-o", model, *recipe)
         link_clips(os.path.join(d, "bandai"), bandai_clips())
         return [json.loads(kinespec("evaluate", os.path.join(d, "bandai"), "--model", model, "--json"))]
+
+
+def bandai_alone(recipe):
+    """The other way: a model of all 16 of bandai-1's contents scoring CMU's walk, run and punch
+    clips (primary and alternates): [evaluate's JSON]."""
+    with tempfile.TemporaryDirectory() as d:
+        model, cmu = os.path.join(d, "model.json"), os.path.join(d, "cmu")
+        link_clips(os.path.join(d, "bandai"), bandai_clips(contents=None))
+        kinespec("train", os.path.join(d, "bandai"), "-o", model, *recipe)
+        link_cmu(cmu)
+        for c in os.listdir(cmu):
+            if c not in CATEGORIES and os.path.isdir(os.path.join(cmu, c)) and c != "alt":
+                shutil.rmtree(os.path.join(cmu, c))
+        return [json.loads(kinespec("evaluate", cmu, "--model", model, "--json"))]
 
 
 def styles_held_out(recipe, styles):
@@ -141,6 +157,8 @@ def table():
     rows = [("CMU alone", "kinespec train's defaults (the model before)", cmu_alone(OLD_DEFAULT)),
             ("CMU alone", "the default recipe", cmu_alone(DEFAULT_RECIPE)),
             ("CMU alone", "the CMU-alone recipe", cmu_alone(CMU_ONLY_RECIPE)),
+            ("bandai-1 alone (16 contents), scoring CMU", "kinespec train's defaults", bandai_alone(OLD_DEFAULT)),
+            ("bandai-1 alone (16 contents), scoring CMU", "the default recipe", bandai_alone(DEFAULT_RECIPE)),
             ("CMU + bandai-1, each style held out", "kinespec train's defaults", styles_held_out(OLD_DEFAULT, STYLES)),
             ("CMU + bandai-1, each style held out", "the default recipe", styles_held_out(DEFAULT_RECIPE, STYLES))]
     print("| trained on | options | walk windows | run windows | punch windows | walk + run clips |")
