@@ -59,6 +59,12 @@ inline constexpr std::array<Segment, kSegments> kSegmentJoints = {{
     {14, 15},  // head: neck -> head
     {0, 1},    // shoulder girdle: left -> right shoulder
 }};
+/// The segments' names, in kSegmentJoints order (messages).
+inline constexpr std::array<const char*, kSegments> kSegmentNames = {
+    "left upper arm", "right upper arm", "left forearm", "right forearm",
+    "left thigh",     "right thigh",     "left shank",   "right shank",
+    "left foot",      "right foot",      "trunk",        "head",
+    "shoulder girdle"};
 
 inline constexpr std::size_t kEmbeddingParts = 6;
 inline constexpr std::size_t kTravelDims = 3;

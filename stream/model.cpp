@@ -219,11 +219,6 @@ void Model::save(const std::string& path) const {
 }
 
 std::string Model::unlike_skeleton(const Proportions& p) const {
-  static constexpr std::array<const char*, dsp::kSegments> kNames = {
-      "left upper arm", "right upper arm", "left forearm", "right forearm",
-      "left thigh",     "right thigh",     "left shank",   "right shank",
-      "left foot",      "right foot",      "trunk",        "head",
-      "shoulder girdle"};
   std::string out;
   if (proportion_range.size() != dsp::kSegments) return out;
   char buf[160];
@@ -231,7 +226,7 @@ std::string Model::unlike_skeleton(const Proportions& p) const {
     const auto [lo, hi] = proportion_range[s];
     if (p[s] >= lo / kProportionSlack && p[s] <= hi * kProportionSlack) continue;
     std::snprintf(buf, sizeof buf, "%s%s %.2f of the body height, the model's skeletons %.2f-%.2f",
-                  out.empty() ? "" : "; ", kNames[s], p[s], lo, hi);
+                  out.empty() ? "" : "; ", dsp::kSegmentNames[s], p[s], lo, hi);
     out += buf;
   }
   return out;

@@ -21,8 +21,8 @@ const std::string kDashboardUsage =
 The rehearsal room's view of a running node: subscribes to it like any client and
   - serves a live dashboard to browsers (--http, default 127.0.0.1:8080; open http://HOST:PORT/):
     every performer's label (smoothed) with its confidence and runner-up, its labels over the
-    last 5 minutes as coloured bands, window fill, q1 and qc over the last 60 s, the (q1, qc) plane with the model's category centroids and each
-    performer's trail, the node's status (rates, drops by reason, latency); ended streams are
+    last 5 minutes as coloured bands, window fill, q1 and qc over the last 60 s, the (q1, qc)
+    plane with the model's category centroids and each performer's trail, the node's status (rates, drops by reason, latency); ended streams are
     greyed. The page needs no build step, redraws 10 times a second whatever the update rate,
     and reconnects by itself when the node or the dashboard restarts;
   - sends OSC to creative tools (--osc, repeatable), per update one bundle (within 2 ms):

@@ -44,7 +44,7 @@ and prints the confusion matrix (rows: true category, columns: published label).
                     and published label
   --windows FILE    also write every labelled window's embedding as CSV (for own analysis)
 )") +
-    kClipSetHelp + R"(
+    kNoAltHelp + kProfileFileHelp + R"(
 training options (with --cv; the defaults of `kinespec train`):
 )" + kPipelineHelp +
     kTrainHelp;

@@ -58,10 +58,8 @@ clips.csv (used and skipped clips, with reasons), optimized.csv, report.md and f
   --ripple-db D         Chebyshev I ripple (default 0.5)
   --resample-hz R       bring every clip to R Hz before the features
   --pelvis root|hips    pelvis frame orientation (default root)
-  --profile FILE        the joint mapping of every clip (ROLE JOINT a line, as `kinespec profile
-                        CLIP` prints it) instead of a profile.txt beside the clips or the
-                        mapping found from the joint names and topology
-  --threads N           worker threads (default: all cores)
+)" + std::string(kProfileFileHelp) +
+                                R"(  --threads N           worker threads (default: all cores)
   --no-plots            skip the figures
   --python PATH         interpreter for the figures (default /usr/bin/python3)
 )";
@@ -279,8 +277,7 @@ StudyOptions parse_options(cli::Args& args) {
   o.resample_hz = args.number("resample-hz");
   if (o.resample_hz && *o.resample_hz <= 0) throw cli::UsageError("--resample-hz must be > 0");
   o.pelvis = parse_pelvis(args);
-  o.profile_file = args.value_or("profile", "");
-  if (!o.profile_file.empty()) (void)mocap::read_profile_file(o.profile_file);  // its errors first
+  o.profile_file = parse_profile_file(args);
   o.threads = int(args.integer_or("threads", std::max(1u, std::thread::hardware_concurrency())));
   o.plots = !args.flag("no-plots");
   o.python = args.value_or("python", "/usr/bin/python3");

@@ -30,7 +30,7 @@ streamed as the node streamed it and counts as a clip of that label, named
 label/NAME.kspec#stream@start-end in the model (evaluate reads them the same way).
 
 )") +
-    kClipSetHelp + kPipelineHelp + kTrainHelp;
+    kNoAltHelp + kProfileFileHelp + kPipelineHelp + kTrainHelp;
 
 int cmd_train(cli::Args& args) {
   std::string cmdline = "kinespec train";

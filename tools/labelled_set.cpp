@@ -7,7 +7,6 @@
 
 #include "clip_set.hpp"
 #include "live_options.hpp"
-#include "mocap/profile.hpp"
 
 namespace kinespec::tools {
 
@@ -150,17 +149,10 @@ std::vector<double> parse_tempos(cli::Args& args, const stream::ModelOptions& op
 
 }  // namespace
 
-const char* const kClipSetHelp =
-    "  --no-alt              leave out the alternates DIR/alt/<source>/<category>/\n"
-    "  --profile FILE        the joint mapping of every clip (ROLE JOINT a line, as `kinespec\n"
-    "                        profile CLIP` prints it) instead of a profile.txt beside the clips\n"
-    "                        or the mapping found from the joint names and topology\n";
-
 ClipSetOptions parse_clip_set_options(cli::Args& args, const stream::ModelOptions* training) {
   ClipSetOptions o;
   o.alternates = !args.flag("no-alt");
-  o.profile_file = args.value_or("profile", "");
-  if (!o.profile_file.empty()) (void)mocap::read_profile_file(o.profile_file);  // its errors first
+  o.profile_file = parse_profile_file(args);
   if (training) o.tempos = parse_tempos(args, *training);
   return o;
 }

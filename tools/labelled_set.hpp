@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "offline_options.hpp"
 #include "stream/training.hpp"
 
 namespace kinespec::tools {
@@ -31,7 +32,9 @@ struct ClipSetOptions {
 /// twice, and with `training->false_unknown` set.
 [[nodiscard]] ClipSetOptions parse_clip_set_options(cli::Args& args,
                                                     const stream::ModelOptions* training);
-extern const char* const kClipSetHelp;
+/// The help of --no-alt (then kProfileFileHelp, offline_options.hpp).
+inline constexpr const char* kNoAltHelp =
+    "  --no-alt              leave out the alternates DIR/alt/<source>/<category>/\n";
 
 /// --embedding, --classifier, --shrinkage, --unknown-factor, --still-speed, --min-spread,
 /// --smooth-s, --lead, --hold-s, and the pipeline options.

@@ -2,6 +2,12 @@
 
 namespace kinespec::tools {
 
+std::string parse_profile_file(cli::Args& args) {
+  std::string file = args.value_or("profile", "");
+  if (!file.empty()) (void)mocap::read_profile_file(file);
+  return file;
+}
+
 ClipOptions ClipOptions::parse(cli::Args& args) {
   ClipOptions o;
   o.rate_hz = args.number("rate-hz");

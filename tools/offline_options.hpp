@@ -17,6 +17,14 @@ namespace kinespec::tools {
 /// --pelvis root|hips (default root).
 [[nodiscard]] mocap::PelvisOrientation parse_pelvis(cli::Args& args);
 
+/// --profile FILE for the commands that read clip folders (train, evaluate, study): "" without
+/// it; the file is read once here so that its errors name it before any clip is.
+[[nodiscard]] std::string parse_profile_file(cli::Args& args);
+inline constexpr const char* kProfileFileHelp =
+    "  --profile FILE        the joint mapping of every clip (ROLE JOINT a line, as `kinespec\n"
+    "                        profile CLIP` prints it) instead of a profile.txt beside the clips\n"
+    "                        or the mapping found from the joint names and topology\n";
+
 /// Clip loading options: --rate-hz, --profile, --pelvis.
 struct ClipOptions {
   std::optional<double> rate_hz;
