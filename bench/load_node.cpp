@@ -5,11 +5,13 @@
 // losses. Prints one line of figures per run.
 //
 //   build/bench/load_node --kinespec build/tools/kinespec [--performers N] [--rate-hz R]
-//                         [--seconds S] [--hop H] [--coalesce-us U] [--burst] [--search]
+//                         [--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U] [--burst]
+//                         [--search]
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -50,6 +52,7 @@ struct Options {
   bool search = false;
   std::string coalesce_us = "200";  // node --coalesce-us
   std::string threads = "2";        // node --threads
+  std::string max_delay_us;         // node --max-delay-us (empty: the node's default)
   std::string slow_file;            // --slow FILE: every update over 2 ms, for a timeline
   std::string udp_key;     // --udp-key FILE: the node checks, the load tool signs every datagram
   bool dashboard = false;  // --dashboard: a kinespec dashboard (HTTP + OSC) follows the node too
@@ -65,6 +68,7 @@ struct Result {
   std::uint64_t sent = 0, node_in = 0, updates = 0, expected = 0, node_drops = 0;
   double p50 = 0, p90 = 0, p99 = 0, max = 0;
   double node_cpu_s = 0, wall_s = 0, dashboard_cpu_s = -1;
+  double tool_cpu_s = 0;  // the load tool's own (sender and subscriber threads), same interval
   double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
   double node_max_round_us = 0;          // the node's longest processing round (its status)
@@ -121,6 +125,14 @@ double cpu_seconds(pid_t pid) {
   return (std::stod(v.at(11)) + std::stod(v.at(12))) / double(::sysconf(_SC_CLK_TCK));
 }
 
+// This process's CPU (every thread): the load tool's share of the 2 cores.
+double own_cpu_seconds() {
+  rusage u{};
+  ::getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const int udp_port = free_port(SOCK_DGRAM), pub_port = free_port(SOCK_STREAM);
   const std::string udp = "127.0.0.1:" + std::to_string(udp_port);
@@ -134,6 +146,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         pub.c_str(),           "--hop",     hop.c_str(),      "--log-level", "warn",
         "--max-streams",       "100000",    "--pub-hwm",      "1000000",     "--coalesce-us",
         o.coalesce_us.c_str(), "--threads", o.threads.c_str()};
+    if (!o.max_delay_us.empty()) {
+      argv.push_back("--max-delay-us");
+      argv.push_back(o.max_delay_us.c_str());
+    }
     if (!o.udp_key.empty()) {
       argv.push_back("--udp-key");
       argv.push_back(o.udp_key.c_str());
@@ -301,7 +317,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     });
   }
 
-  const double cpu0 = cpu_seconds(node);
+  const double cpu0 = cpu_seconds(node), tool0 = own_cpu_seconds();
   const double dash0 = dash > 0 ? cpu_seconds(dash) : 0;
   const auto total = static_cast<std::uint64_t>(o.seconds * o.rate);
   wire::Envelope env;
@@ -402,7 +418,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const double wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
-  const double cpu1 = cpu_seconds(node);
+  const double cpu1 = cpu_seconds(node), tool1 = own_cpu_seconds();
   const double dash1 = dash > 0 ? cpu_seconds(dash) : 0;
   done = true;
   reader.join();
@@ -448,6 +464,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.p99 = pct(0.99);
   r.max = lat.empty() ? 0 : double(lat.back());
   r.node_cpu_s = cpu1 - cpu0;
+  r.tool_cpu_s = tool1 - tool0;
   if (dash > 0) r.dashboard_cpu_s = dash1 - dash0;
   r.wall_s = wall;
   r.sender_late_max_us = sender_late_max_us;
@@ -476,13 +493,14 @@ void print(const Result& r, const Options& o) {
       1e6 * r.node_cpu_s / std::max(1.0, frames_per_s * r.wall_s), r.ok() ? "HOLDS" : "FAILS",
       o.burst ? " (burst)" : "");
   std::printf(
-      "    load tool: worst sender wake-up %.0f us late, %llu of its send groups over 1 ms late; "
-      "node: longest processing round %.0f us; first 2 s (not in the percentiles): worst "
-      "latency %.0f us\n"
+      "    load tool: cpu %.1f%% of a core, worst sender wake-up %.0f us late, %llu of its send "
+      "groups over 1 ms late; node: longest processing round %.0f us; first 2 s (not in the "
+      "percentiles): worst latency %.0f us\n"
       "    latency p50/p99 us: send->node %.0f/%.0f, node receive->publish %.0f/%.0f, "
       "publish->subscriber %.0f/%.0f\n",
-      r.sender_late_max_us, (unsigned long long)r.sender_late_groups, r.node_max_round_us,
-      r.warmup_max_us, r.in_p50, r.in_p99, r.proc_p50, r.proc_p99, r.out_p50, r.out_p99);
+      100 * r.tool_cpu_s / r.wall_s, r.sender_late_max_us, (unsigned long long)r.sender_late_groups,
+      r.node_max_round_us, r.warmup_max_us, r.in_p50, r.in_p99, r.proc_p50, r.proc_p99, r.out_p50,
+      r.out_p99);
   if (!o.swap_models.empty()) {
     std::printf(
         "    model swaps: %d answered ok, %d refused; streams ended during the run: %llu; "
@@ -527,6 +545,8 @@ int main(int argc, char** argv) {
       o.burst = true;
     else if (a == "--coalesce-us")
       o.coalesce_us = next();
+    else if (a == "--max-delay-us")
+      o.max_delay_us = next();
     else if (a == "--threads")
       o.threads = next();
     else if (a == "--slow")
@@ -542,7 +562,8 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
                    "[--seconds S] "
-                   "[--hop H] [--coalesce-us U] [--burst] [--search] [--threads N] [--slow FILE] "
+                   "[--hop H] [--coalesce-us U] [--max-delay-us U] [--burst] [--search] [--threads "
+                   "N] [--slow FILE] "
                    "[--udp-key FILE] [--swap-models A.json,B.json]\n");
       return 2;
     }

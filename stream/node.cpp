@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <thread>
 #include <zmq_addon.hpp>
 
 #include "dsp/spectrum.hpp"
@@ -21,8 +22,6 @@ namespace {
 constexpr std::size_t kUdpBatch = 64;               // datagrams per recvmmsg
 constexpr int kUdpBatchesPerRound = 64;             // recvmmsg calls per UDP socket and round
 constexpr std::size_t kZmqMessagesPerRound = 4096;  // per ZeroMQ socket and round
-/// Heavy load: more messages a second than this over the last kLoadWindow.
-constexpr double kBusyMessagesPerSecond = 20000;
 constexpr auto kLoadWindow = std::chrono::milliseconds(10);
 constexpr int kIdleWaitMs = 20;  // poll timeout with nothing pending
 constexpr int kBusyWaitMs = 1;   // under heavy load, for a batch to gather
@@ -328,7 +327,9 @@ void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>
       const auto& batch = udp_[i]->receive_batch(kUdpBatch);
       const std::uint64_t t = now_ns();
       const auto& from = udp_[i]->batch_sources();
-      for (std::size_t k = 0; k < batch.size(); ++k) take_datagram(*udp_[i], batch[k], t, from[k]);
+      const auto& arrived = udp_[i]->batch_times();  // (a batch may have gathered a while)
+      for (std::size_t k = 0; k < batch.size(); ++k)
+        take_datagram(*udp_[i], batch[k], arrived[k] && arrived[k] < t ? arrived[k] : t, from[k]);
       // A short batch drained the socket: what arrives later wakes the poll (a system call
       // saved per round; they are what costs most on a virtual machine).
       if (batch.size() < kUdpBatch) break;
@@ -401,9 +402,9 @@ void Node::run_shares_here(std::size_t claimed) {
 
 bool Node::LoadEstimate::update(std::uint64_t received_now, steady::time_point now) {
   if (now - window_start >= kLoadWindow) {
-    busy = double(received_now - window_start_count) /
-               std::chrono::duration<double>(now - window_start).count() >
-           kBusyMessagesPerSecond;
+    messages_per_s = double(received_now - window_start_count) /
+                     std::chrono::duration<double>(now - window_start).count();
+    busy = messages_per_s > kBusyMessagesPerSecond;
     window_start_count = received_now;
     window_start = now;
   }
@@ -455,9 +456,16 @@ void Node::run(const std::atomic<bool>& stop) {
   loop_.next_sweep = steady::now() + kIdleSweepPeriod;
   loop_.load.window_start = steady::now();
   while (!stop.load(std::memory_order_relaxed)) {
-    // Light load: flush as soon as the inputs are idle (poll 0). Heavy load: wait up to 1 ms
-    // for more, so a batch gathers. Nothing pending: sleep until something arrives.
-    int wait_ms = !pending_count_ ? kIdleWaitMs : (loop_.load.busy ? kBusyWaitMs : 0);
+    // --max-delay-us: the next batch gathers while this thread sleeps (no wake-up a message).
+    if (loop_.gathering) std::this_thread::sleep_until(loop_.gather_until);
+    // Nothing pending: sleep until something arrives. A gathered batch: take it. Else (0 us
+    // budget) light load: flush as soon as the inputs are idle (poll 0); heavy load: wait up
+    // to 1 ms for more, so a batch gathers.
+    int wait_ms = kIdleWaitMs;
+    if (loop_.gathering)
+      wait_ms = 0;
+    else if (pending_count_)
+      wait_ms = loop_.load.busy ? kBusyWaitMs : 0;
     sleeping_.store(true);  // from here on a worker with output wakes this thread
     if (workers_have_output()) wait_ms = 0;
     const bool idle = !poller.wait(wait_ms);
@@ -467,11 +475,15 @@ void Node::run(const std::atomic<bool>& stop) {
       std::uint64_t n;
       (void)!::read(wake_fd_, &n, sizeof n);
     }
+    const std::uint64_t received_before = loop_.received;
     receive_round(poller, zs, udp_first);
     if (control_ && poller.readable(control_item)) serve_control();
     if (training_.valid()) finish_training();
     run_shares_here(hand_out_shares());
-    end_of_round(round_start, idle);
+    const auto gather = gather_time(config_.max_delay_us, loop_.load.messages_per_s);
+    loop_.gathering = gather.count() > 0 && loop_.received > received_before;
+    loop_.gather_until = round_start + gather;
+    end_of_round(round_start, idle || loop_.gathering);  // a gathered batch is published whole
   }
   ShardRunner& own = receivers_shard();
   stop_workers();  // each ends its streams ('ended' after their last updates)

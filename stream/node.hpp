@@ -11,9 +11,10 @@
 /// small share, while the worker is idle, the node's thread runs itself (ShardRunner: the claim).
 /// A shard is run by one thread at a time, so a stream's messages are handled, and its updates
 /// published, in arrival order. With threads = 1 the node's thread
-/// does all. A slow subscriber cannot slow ingest: the PUB socket never blocks; past its
-/// high-water mark (--pub-hwm messages queued for that subscriber) ZeroMQ drops further messages
-/// to that subscriber only.
+/// does all. At light load a round waits out a latency budget (--max-delay-us) so frames are
+/// taken, analysed and published in batches, not one wake-up each. A slow subscriber cannot slow
+/// ingest: the PUB socket never blocks; past its high-water mark (--pub-hwm messages queued for
+/// that subscriber) ZeroMQ drops further messages to that subscriber only.
 
 #include <array>
 #include <atomic>
@@ -55,6 +56,21 @@ inline constexpr std::size_t kCoalesceMaxUpdates = 64;
                          oldest_waited >= std::chrono::duration<double, std::micro>(coalesce_us));
 }
 
+/// Heavy load: more messages a second than this (over the last 10 ms).
+inline constexpr double kBusyMessagesPerSecond = 20000;
+
+/// How long the receiving thread sleeps after a round that took messages, arriving at
+/// `messages_per_s`, before it looks again (NodeConfig::max_delay_us): the whole budget at light
+/// load; none under heavy load, where a batch gathers while the round before it is analysed
+/// and waiting would only add latency (500 performers at 120 Hz: p50 0.43 -> 0.56-0.86 ms with
+/// a wait for 16 messages, for no CPU measurably saved).
+[[nodiscard]] inline std::chrono::steady_clock::duration gather_time(
+    double max_delay_us, double messages_per_s) noexcept {
+  if (messages_per_s > kBusyMessagesPerSecond || !(max_delay_us > 0)) return {};
+  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double, std::micro>(max_delay_us));
+}
+
 struct NodeConfig {
   std::vector<std::string> udp;       ///< HOST:PORT to bind
   std::vector<std::string> zmq_sub;   ///< endpoints to connect a SUB to (all topics)
@@ -71,6 +87,14 @@ struct NodeConfig {
   /// ZeroMQ's I/O thread once per batch instead of once per update, which under load costs less CPU
   /// than it adds latency.
   double coalesce_us = 200;
+  /// Latency budget of a round at light load (0 = a round per wake-up, as it comes): after a
+  /// round that took messages, the receiving thread sleeps until this long after that round
+  /// began before it looks again (gather_time()), so what arrives meanwhile is received,
+  /// analysed and published as one batch. The first message after a quiet spell is taken at
+  /// once. A light node then wakes once per max_delay_us instead of once or twice a frame
+  /// (each wake-up costs system calls here and in ZeroMQ's I/O thread, which sends to the
+  /// subscribers: far more than a frame's analysis), for at most this much more latency.
+  double max_delay_us = 2000;
   /// Threads that share the streams (spread by stream id): the receiving thread runs one share,
   /// threads - 1 workers the others. 1 = everything on the receiving thread.
   int threads = 2;
@@ -183,6 +207,7 @@ class Node {
     std::uint64_t window_start_count = 0;
     std::chrono::steady_clock::time_point window_start;
     bool busy = false;
+    double messages_per_s = 0;  // over the last full window
     bool update(std::uint64_t received_now, std::chrono::steady_clock::time_point now);
   };
   /// run()'s state between rounds.
@@ -190,6 +215,9 @@ class Node {
     std::uint64_t received = 0;
     LoadEstimate load;
     std::chrono::steady_clock::time_point next_status, next_sweep;
+    /// NodeConfig::max_delay_us: the last round took messages; the next begins at gather_until.
+    bool gathering = false;
+    std::chrono::steady_clock::time_point gather_until;
     zmq::message_t msg;
   };
   LoopState loop_;

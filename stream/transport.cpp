@@ -10,6 +10,7 @@
 #include <boost/asio/ip/udp.hpp>
 #include <boost/system/error_code.hpp>
 #include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <regex>
 #include <sstream>
@@ -224,6 +225,10 @@ UdpReceiver::UdpReceiver(const std::string& hp, int rcvbuf) : socket_(io_) {
   }
   if (ec) throw std::runtime_error("udp " + hp + ": cannot bind: " + ec.message());
   socket_.non_blocking(true);
+  // The kernel stamps each datagram as it arrives: a node that lets a batch gather
+  // (--max-delay-us) then still knows, and reports, when each frame came in.
+  const int on = 1;
+  (void)::setsockopt(socket_.native_handle(), SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on);
 }
 
 const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max) {
@@ -232,9 +237,11 @@ const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max)
   batch_buf_.resize(64 * kSlot);
   batch_.clear();
   sources_.clear();
+  times_.clear();
   mmsghdr msgs[64];
   iovec iov[64];
   sockaddr_storage from[64];
+  alignas(cmsghdr) char control[64][CMSG_SPACE(sizeof(timespec))];
   for (std::size_t i = 0; i < max; ++i) {
     iov[i] = {batch_buf_.data() + i * kSlot, kSlot};
     msgs[i] = {};
@@ -242,11 +249,21 @@ const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max)
     msgs[i].msg_hdr.msg_iovlen = 1;
     msgs[i].msg_hdr.msg_name = &from[i];
     msgs[i].msg_hdr.msg_namelen = sizeof from[i];
+    msgs[i].msg_hdr.msg_control = control[i];
+    msgs[i].msg_hdr.msg_controllen = sizeof control[i];
   }
   const int n = ::recvmmsg(socket_.native_handle(), msgs, unsigned(max), MSG_DONTWAIT, nullptr);
   for (int i = 0; i < n; ++i) {
     batch_.emplace_back(batch_buf_.data() + std::size_t(i) * kSlot, msgs[i].msg_len);
     sources_.push_back(source_key(from[i]));
+    std::uint64_t t = 0;
+    for (cmsghdr* c = CMSG_FIRSTHDR(&msgs[i].msg_hdr); c; c = CMSG_NXTHDR(&msgs[i].msg_hdr, c))
+      if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_TIMESTAMPNS) {
+        timespec ts;
+        std::memcpy(&ts, CMSG_DATA(c), sizeof ts);
+        t = std::uint64_t(ts.tv_sec) * 1000000000u + std::uint64_t(ts.tv_nsec);
+      }
+    times_.push_back(t);
   }
   return batch_;
 }

@@ -73,6 +73,9 @@ class UdpReceiver {
   /// The sender of each datagram of the last receive_batch() (address and port as one key,
   /// source_key(); never 0).
   [[nodiscard]] const std::vector<std::uint64_t>& batch_sources() const { return sources_; }
+  /// When each datagram of the last receive_batch() arrived, as the kernel stamped it (ns since
+  /// the epoch, the clock of now_ns()); 0 where the kernel gave no stamp.
+  [[nodiscard]] const std::vector<std::uint64_t>& batch_times() const { return times_; }
   [[nodiscard]] int native_handle() { return socket_.native_handle(); }
   [[nodiscard]] unsigned short port() const { return socket_.local_endpoint().port(); }
   [[nodiscard]] std::string describe() const;
@@ -83,6 +86,7 @@ class UdpReceiver {
   std::vector<char> batch_buf_;  // receive_batch(): 64 slots of 64 KiB
   std::vector<std::string_view> batch_;
   std::vector<std::uint64_t> sources_;
+  std::vector<std::uint64_t> times_;
   int granted_ = 0;
 };
 

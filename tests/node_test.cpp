@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
+#include <set>
 #include <sstream>
 #include <thread>
 #include <zmq_addon.hpp>
@@ -849,6 +850,40 @@ TEST(Node, StallLosesNothingTheBufferHolds) {
   EXPECT_EQ(c.updates_out, n - 3 * kStreams);
   for (std::size_t r = 0; r < ks::kDropReasons; ++r) EXPECT_EQ(c.drops[r], 0u) << r;
   RecordProperty("frames_held", int(n));
+}
+
+// The latency budget (--max-delay-us): frames arriving 1 ms apart at a light load are taken
+// in batches (the node wakes once per budget, not per frame, and publishes each batch at
+// once), none waits longer than the budget, and each keeps the time it arrived (the kernel's
+// stamp), not the time its batch was read: what the updates, the status and a recording say.
+TEST(Node, ALightLoadGathersBatchesWithinTheBudget) {
+  ks::NodeConfig cfg;
+  cfg.max_delay_us = 20000;
+  NodeHarness h(cfg);
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "gather", 1);
+  h.send(description(c.info));
+  constexpr std::size_t kFrames = 90;
+  for (std::size_t f = 0; f < kFrames; ++f) {
+    h.send(frame(c, f, f));
+    std::this_thread::sleep_for(1ms);  // the sender's pace, 1000 frames a second
+  }
+  h.wait_updates("gather", kFrames - 3);
+  const auto ups = h.of("gather");
+  ASSERT_EQ(ups.size(), kFrames - 3);
+  std::set<std::uint64_t> flushes;
+  for (std::size_t i = 0; i < ups.size(); ++i) {
+    const auto& u = ups[i];
+    EXPECT_LE(u.capture_time_ns(), u.receive_time_ns()) << i;
+    EXPECT_LE(u.receive_time_ns(), u.publish_time_ns()) << i;
+    EXPECT_LT(u.publish_time_ns() - u.receive_time_ns(), 1'000'000'000u) << i;  // (ASan, a VM)
+    if (i > 0) {
+      EXPECT_GT(u.receive_time_ns(), ups[i - 1].receive_time_ns()) << i;
+    }
+    flushes.insert(u.publish_time_ns());
+  }
+  // ~20 frames a batch; one flush a frame without the budget
+  EXPECT_LT(flushes.size(), ups.size() / 4);
+  RecordProperty("flushes", int(flushes.size()));
 }
 
 // The wire budget of issue 3: a frame of a 31-joint skeleton (cgspeed MotionBuilder, 38 joints

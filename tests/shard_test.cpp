@@ -246,6 +246,17 @@ TEST(Coalescing, WhenTheUpdatesGoOut) {
   EXPECT_TRUE(coalesced_flush_due(1, false, 0us, 0));  // off
 }
 
+// The latency budget (--max-delay-us): a light load waits the whole budget for its batch, a
+// heavy one (where batches form while the round before is analysed) not at all; 0 never waits.
+TEST(Gathering, OnlyALightLoadWaitsForItsBatch) {
+  using ks::gather_time;
+  EXPECT_EQ(gather_time(2000, 6000), 2000us);  // 50 performers x 120 Hz: 12 a batch
+  EXPECT_EQ(gather_time(2000, 0), 2000us);     // the first message after a quiet spell
+  EXPECT_EQ(gather_time(300, ks::kBusyMessagesPerSecond), 300us);
+  EXPECT_EQ(gather_time(2000, ks::kBusyMessagesPerSecond + 1), 0us);  // heavy load
+  EXPECT_EQ(gather_time(0, 6000), 0us);                               // off
+}
+
 // ShardRunner's hand-over (shard_runner.hpp): a stream's frames staged round after round, each
 // round's share either handed to the worker thread or claimed and run by the calling thread
 // (the node's choice by share size, here alternated), come out as exactly the updates one shard

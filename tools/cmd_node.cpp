@@ -72,6 +72,11 @@ Operation:
   --config FILE         read options from FILE (`key = value` per line); the command line wins
   --log-level L         error | warn | info (default) | debug, to stderr
   --duration S          stop by itself after S seconds (default: run until SIGINT/SIGTERM)
+  --max-delay-us U      latency budget at light load (up to 20000 frames/s): after a round
+                        that took frames, wait until U microseconds after it began, then take,
+                        analyse and publish what arrived meanwhile as one batch (default 2000:
+                        at 50 performers x 120 Hz a third of the CPU, ~1.3 ms more latency at
+                        p50; every frame keeps its arrival time). 0: a round per wake-up
   --coalesce-us U       under load (> 20000 frames/s), hand updates to ZeroMQ in batches of up
                         to 64 or U microseconds (default 200; 0 sends each at once)
   --status-interval-s T status message period in seconds (default 1)
@@ -116,6 +121,9 @@ int cmd_node(cli::Args& args) {
   cfg.status_interval_s = args.number_or("status-interval-s", 1.0);
   if (!(cfg.status_interval_s > 0)) throw cli::UsageError("--status-interval-s must be > 0");
   cfg.coalesce_us = args.number_or("coalesce-us", cfg.coalesce_us);
+  cfg.max_delay_us = args.number_or("max-delay-us", cfg.max_delay_us);
+  if (!(cfg.max_delay_us >= 0 && cfg.max_delay_us <= 100000))
+    throw cli::UsageError("--max-delay-us must be 0..100000");
   const auto threads = args.integer_or("threads", cfg.threads);
   if (threads < 1 || threads > 64) throw cli::UsageError("--threads must be 1..64");
   cfg.threads = int(threads);
