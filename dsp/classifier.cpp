@@ -154,11 +154,14 @@ constexpr int kCalibrationFolds = 5;
 EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<const int> labels,
                                                std::span<const int> groups,
                                                const std::vector<std::string>& names,
-                                               const ClassifierSpec& spec) {
+                                               const ClassifierSpec& spec,
+                                               std::span<const int> takes) {
   const Eigen::Index n = z.rows();
   const auto c = Eigen::Index(names.size());
   if (std::size_t(n) != labels.size() || std::size_t(n) != groups.size())
     bad("one label and group per row");
+  if (takes.empty()) takes = groups;
+  if (takes.size() != groups.size()) bad("one take per row");
   if (c < 2) bad("at least 2 categories are needed");
   if (spec.indices.empty()) bad("no embedding dimensions");
   if (!(spec.shrinkage >= 0 && spec.shrinkage <= 1)) bad("shrinkage must be in [0, 1]");
@@ -202,18 +205,18 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
   m.within_var = std::max(ss / double(n) / double(y.cols()), 1e-12);
 
   if (spec.false_unknown > 0) {
-    // Folds of whole clips: each category's clips dealt to the folds in turn. A model learnt
+    // Folds of whole takes: each category's takes dealt to the folds in turn. A model learnt
     // without a fold (projection and centroids) measures how far its clips' windows lie from
     // their category: how far a take the model has not seen falls.
-    std::map<int, int> fold_of, dealt;  // clip -> fold; category -> clips dealt
+    std::map<int, int> fold_of, dealt;  // take -> fold; category -> takes dealt
     for (Eigen::Index r = 0; r < n; ++r)
-      if (const int g = groups[std::size_t(r)]; !fold_of.count(g))
-        fold_of[g] = dealt[labels[std::size_t(r)]]++ % kCalibrationFolds;
+      if (const int t = takes[std::size_t(r)]; !fold_of.count(t))
+        fold_of[t] = dealt[labels[std::size_t(r)]]++ % kCalibrationFolds;
     std::vector<double> held_out;
     for (int fold = 0; fold < kCalibrationFolds; ++fold) {
       std::vector<Eigen::Index> in, out;
       for (Eigen::Index r = 0; r < n; ++r)
-        (fold_of[groups[std::size_t(r)]] == fold ? out : in).push_back(r);
+        (fold_of[takes[std::size_t(r)]] == fold ? out : in).push_back(r);
       if (out.empty()) continue;
       // With one clip a category, a fold can hold every clip (nothing left to fit) or all but
       // one category's (LDA has no direction between categories then): no measure there.

@@ -57,8 +57,8 @@ struct EmbeddingClassifier {
   std::vector<std::size_t> counts;  ///< training windows per category
   double within_var = 1.0;          ///< posterior temperature (see file comment), > 0
   /// The distance that `1 - false_unknown` of the windows of clips held out of their own
-  /// category lie within (each clip's windows against the centroid of the category's other
-  /// clips, in the trained projection): how far a new take of a known category falls, where
+  /// category lie within (each take's windows against the centroid of the category's other
+  /// takes, in the trained projection): how far a new take of a known category falls, where
   /// the spreads say how far the training windows fall. 0: not calibrated (no category has two
   /// clips, or not asked).
   double held_out_radius = 0;
@@ -89,12 +89,15 @@ struct EmbeddingClassifier {
 
   /// Learns from the rows of `x`: column j holds embedding dimension spec.indices[j] (x is
   /// taken by value and standardised in place); labels[r] in [0, names.size()) and every
-  /// category present; groups[r] the clip of row r. Throws std::invalid_argument on mismatched
-  /// sizes, non-finite values, a missing category or fewer than 2 categories.
+  /// category present; groups[r] the clip of row r. `takes` (empty: each clip its own): the
+  /// take of row r's clip; the held-out radius deals whole takes to its folds, so copies of a
+  /// take (another format, a tempo copy) never calibrate each other. Throws
+  /// std::invalid_argument on mismatched sizes, non-finite values, a missing category or fewer
+  /// than 2 categories.
   static EmbeddingClassifier train(Eigen::MatrixXd x, std::span<const int> labels,
                                    std::span<const int> groups,
                                    const std::vector<std::string>& names,
-                                   const ClassifierSpec& spec);
+                                   const ClassifierSpec& spec, std::span<const int> takes = {});
 };
 
 }  // namespace kinespec::dsp

@@ -241,9 +241,11 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const ModelO
   const auto indices = dsp::embedding_indices(o.parts);
   Eigen::MatrixXd x(Eigen::Index(rows), Eigen::Index(indices.size()));
 
-  std::vector<int> labels, groups;
+  std::vector<int> labels, groups, takes;
   labels.reserve(rows);
   groups.reserve(rows);
+  takes.reserve(rows);
+  std::map<std::string, int> take_index;  // a clip's copies (formats, tempos) share its take
   Model m;
   for (std::size_t ci = 0; ci < clips.size(); ++ci) {
     bool used = false;
@@ -254,6 +256,8 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const ModelO
         x(r, Eigen::Index(d)) = w.embedding[std::size_t(indices[d])];
       labels.push_back(cat_index.at(clips[ci]->category));
       groups.push_back(int(ci));
+      const std::string& take = clips[ci]->take.empty() ? clips[ci]->name : clips[ci]->take;
+      takes.push_back(take_index.try_emplace(take, int(take_index.size())).first->second);
       used = true;
     }
     if (used) m.clips.push_back(clips[ci]->name);
@@ -282,8 +286,8 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const ModelO
   const auto fc = dsp::mean_of_group_means(q, labels, groups, all, Eigen::Index(names.size()));
   for (Eigen::Index i = 0; i < fc.centroids.rows(); ++i)
     m.feature_centroids.push_back({fc.centroids(i, 0), fc.centroids(i, 1)});
-  m.classifier = dsp::EmbeddingClassifier::train(std::move(x), labels, groups, names,
-                                                 {indices, o.lda, o.shrinkage, o.false_unknown});
+  m.classifier = dsp::EmbeddingClassifier::train(
+      std::move(x), labels, groups, names, {indices, o.lda, o.shrinkage, o.false_unknown}, takes);
   return m;
 }
 

@@ -261,6 +261,47 @@ TEST(EmbeddingClassifier, HeldOutRadiusWorkedByHand) {
   }
 }
 
+// Copies of a take (another format, a tempo copy: each its own clip) are held out together:
+// the hand-worked set above with every clip of a copied 0.25 higher, the copy its own group of
+// the same take. Each fold measures a take's four windows against the mean of the other takes'
+// eight clip means. Dealt clip by clip instead, a copy in the training fold calibrates its own
+// take: another radius (on CMU with its second formats: 2.8% of held-out windows unknown
+// instead of 1.1%).
+TEST(EmbeddingClassifier, CopiesOfATakeCalibrateTogether) {
+  Eigen::MatrixXd x(26, 1);
+  std::vector<int> labels, groups, takes;
+  for (int g = 0; g < 6; ++g)
+    for (const double copy : {0.0, 0.25})
+      for (const double d : {-0.5, 0.5}) {
+        x(Eigen::Index(labels.size()), 0) = 2.0 * g + copy + d;
+        labels.push_back(0);
+        groups.push_back(2 * g + (copy > 0));
+        takes.push_back(g);
+      }
+  x(24, 0) = 40, x(25, 0) = 41;
+  labels.insert(labels.end(), {1, 1});
+  groups.insert(groups.end(), {12, 12});
+  takes.insert(takes.end(), {6, 6});
+  const kd::ClassifierSpec spec{{0}, false, 0, 0.2};
+  const auto m = kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, spec, takes);
+  std::vector<double> d;
+  for (double w : {-0.5, 0.5, -0.25, 0.75, 9.5, 10.5, 9.75, 10.75})
+    d.push_back(std::abs(w - 5.125));  // fold 0: takes 0 and 5 out, takes 1..4 in
+  for (int f = 1; f <= 4; ++f) {
+    const double others = (30.0 - 2.0 * f) / 5.0 + 0.125;
+    for (double w : {-0.5, 0.5, -0.25, 0.75}) d.push_back(std::abs(2.0 * f + w - others));
+  }
+  std::sort(d.begin(), d.end());
+  EXPECT_EQ(m.held_out_windows, 24u);
+  EXPECT_NEAR(m.held_out_radius * m.scale[0], d[19], 1e-9);  // ceil(0.8 x 24) = the 20th
+  const auto leaky = kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, spec);
+  EXPECT_GT(std::abs(leaky.held_out_radius - m.held_out_radius), 1e-3);
+  EXPECT_EQ(leaky.centroids, m.centroids);  // only the radius depends on the takes
+  EXPECT_THROW((void)kd::EmbeddingClassifier::train(x, labels, groups, {"a", "b"}, spec,
+                                                    std::span<const int>(takes).first(3)),
+               std::invalid_argument);
+}
+
 // A clean switch: one-hot evidence for class 0 for 5 s, then class 1. The smoothed label
 // changes exactly once, tau ln(2 / (1 - lead)) + hold after the switch (to one update).
 TEST(LabelSmoother, FollowsACleanSwitchWithinTheDocumentedDelay) {
@@ -346,11 +387,11 @@ TEST(LabelSmoother, ResetStartsFromTheNextWindowAndValidates) {
 // means, not of their windows. Worked by hand; only the rows given count.
 TEST(EmbeddingClassifier, MeanOfGroupMeansWorkedByHand) {
   Eigen::MatrixXd z(6, 2);
-  z << 0, 0,  //  group 0 (label 0): one row, mean (0, 0)
-      4, 2,   //  group 1 (label 0): three rows, mean (5, 3)
-      5, 3,   //
-      6, 4,   //
-      9, 9,   //  group 2 (label 1)
+  z << 0, 0,     //  group 0 (label 0): one row, mean (0, 0)
+      4, 2,      //  group 1 (label 0): three rows, mean (5, 3)
+      5, 3,      //
+      6, 4,      //
+      9, 9,      //  group 2 (label 1)
       100, 100;  // group 2 too, but not among the rows
   const std::vector<int> labels = {0, 0, 0, 0, 1, 1}, groups = {0, 1, 1, 1, 2, 2};
   const std::vector<Eigen::Index> rows = {0, 1, 2, 3, 4};

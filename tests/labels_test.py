@@ -199,6 +199,10 @@ class Evaluate(unittest.TestCase):
             self.assertEqual(r.returncode, 0, r.stderr)
             self.assertEqual(sorted(c["clip"] for c in json.loads(r.stdout)["clips"]),
                              ["run/09_01.bvh", "salsa/60_02.bvh", "walk/35_02.bvh"])
+            # with the held-out radius too: calibrated on whole takes, a clip and its copies together
+            r = run("train", os.path.join(d, "plain"), "-o", os.path.join(d, "radius.json"), "--tempo", "0.7",
+                    "--false-unknown", "0.05")
+            self.assertEqual(r.returncode, 0, r.stderr)
         tempo, copies = models
         self.assertIn("walk/35_02.bvh@tempo0.7", tempo["clips"])
         self.assertEqual(len(tempo["clips"]), len(copies["clips"]))
@@ -209,9 +213,6 @@ class Evaluate(unittest.TestCase):
         r = run("evaluate", os.path.join(d, "missing"), "--cv", "take", "--tempo", "1")
         self.assertEqual(r.returncode, 2)
         self.assertIn("other than 1", r.stderr)
-        r = run("train", CMU, "-o", "/dev/null", "--tempo", "0.7", "--false-unknown", "0.05")
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("--tempo and --false-unknown", r.stderr)
 
     def test_profile_option_maps_every_clip(self):
         """train, evaluate and study --profile FILE map every clip as a profile.txt beside them

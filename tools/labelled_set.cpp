@@ -88,8 +88,8 @@ const char* const kTrainHelp =
     "                        0.7,1.43: each clip again at 0.7 and 1.43 x its frame rate (the\n"
     "                        movement at 0.7 and 1.43 x its tempo), as a clip of its take\n"
     "                        named CLIP@tempo0.7 (evaluate --cv scores only the clips as\n"
-    "                        recorded); factors in [0.25, 4] (default: none; not with\n"
-    "                        --false-unknown yet)\n"
+    "                        recorded; the --false-unknown radius is calibrated on whole\n"
+    "                        takes, copies together); factors in [0.25, 4] (default: none)\n"
     "  --smooth-s T          time constant of the label smoothing, s (default 1; 0 = none)\n"
     "  --lead L              evidence lead a new label needs, 0..1 (default 0.2)\n"
     "  --hold-s H            ... held for H s before the label changes (default 0.3)\n";
@@ -122,15 +122,10 @@ stream::ModelOptions parse_train_options(cli::Args& args) {
 
 namespace {
 
-std::vector<double> parse_tempos(cli::Args& args, const stream::ModelOptions& opts) {
+std::vector<double> parse_tempos(cli::Args& args) {
   std::vector<double> out;
   const auto list = args.value("tempo");
   if (!list) return out;
-  // the held-out radius deals clips to folds one by one: a clip's copies would calibrate it
-  if (opts.false_unknown > 0)
-    throw cli::UsageError(
-        "--tempo and --false-unknown together are not supported yet (the "
-        "held-out radius would be calibrated on copies of its own clips)");
   std::size_t begin = 0;
   while (begin <= list->size()) {
     const std::size_t end = std::min(list->find(',', begin), list->size());
@@ -153,7 +148,7 @@ ClipSetOptions parse_clip_set_options(cli::Args& args, const stream::ModelOption
   ClipSetOptions o;
   o.alternates = !args.flag("no-alt");
   o.profile_file = parse_profile_file(args);
-  if (training) o.tempos = parse_tempos(args, *training);
+  if (training) o.tempos = parse_tempos(args);
   return o;
 }
 
