@@ -325,11 +325,10 @@ void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>
     if (!poller.readable(udp_first + i)) continue;
     for (int n = 0; n < kUdpBatchesPerRound; ++n) {
       const auto& batch = udp_[i]->receive_batch(kUdpBatch);
-      const std::uint64_t t = now_ns();
       const auto& from = udp_[i]->batch_sources();
       const auto& arrived = udp_[i]->batch_times();  // (a batch may have gathered a while)
       for (std::size_t k = 0; k < batch.size(); ++k)
-        take_datagram(*udp_[i], batch[k], arrived[k] && arrived[k] < t ? arrived[k] : t, from[k]);
+        take_datagram(*udp_[i], batch[k], arrived[k], from[k]);
       // A short batch drained the socket: what arrives later wakes the poll (a system call
       // saved per round; they are what costs most on a virtual machine).
       if (batch.size() < kUdpBatch) break;

@@ -16,6 +16,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "wire.hpp"
+
 namespace kinespec::stream {
 
 namespace asio = boost::asio;
@@ -253,6 +255,7 @@ const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max)
     msgs[i].msg_hdr.msg_controllen = sizeof control[i];
   }
   const int n = ::recvmmsg(socket_.native_handle(), msgs, unsigned(max), MSG_DONTWAIT, nullptr);
+  const std::uint64_t read_ns = now_ns();
   for (int i = 0; i < n; ++i) {
     batch_.emplace_back(batch_buf_.data() + std::size_t(i) * kSlot, msgs[i].msg_len);
     sources_.push_back(source_key(from[i]));
@@ -263,7 +266,7 @@ const std::vector<std::string_view>& UdpReceiver::receive_batch(std::size_t max)
         std::memcpy(&ts, CMSG_DATA(c), sizeof ts);
         t = std::uint64_t(ts.tv_sec) * 1000000000u + std::uint64_t(ts.tv_nsec);
       }
-    times_.push_back(t);
+    times_.push_back(t && t <= read_ns ? t : read_ns);  // (no stamp, or the clock stepped back)
   }
   return batch_;
 }

@@ -74,7 +74,8 @@ class UdpReceiver {
   /// source_key(); never 0).
   [[nodiscard]] const std::vector<std::uint64_t>& batch_sources() const { return sources_; }
   /// When each datagram of the last receive_batch() arrived, as the kernel stamped it (ns since
-  /// the epoch, the clock of now_ns()); 0 where the kernel gave no stamp.
+  /// the epoch, the clock of now_ns()): however long it waited in the socket to be read. The
+  /// time of the read where the kernel gave no stamp or its stamp is later.
   [[nodiscard]] const std::vector<std::uint64_t>& batch_times() const { return times_; }
   [[nodiscard]] int native_handle() { return socket_.native_handle(); }
   [[nodiscard]] unsigned short port() const { return socket_.local_endpoint().port(); }

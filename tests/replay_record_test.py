@@ -100,14 +100,20 @@ class ReplayRecord(unittest.TestCase):
         span_b = eb[-1].receive_time_ns - eb[0].receive_time_ns
         self.assertLess(abs(span_a - span_b), 0.05 * span_a)
 
-    def test_interrupted_recording_is_complete(self):
-        """SIGINT in the middle of a stream: every frame received is in the file, in order."""
-        import kspec_file
-        out = os.path.join(self.d, "int.kspec")
+    @staticmethod
+    def _record_a_long_clip(out):
+        """A recorder on a UDP port and a replay of a 10 s clip at 120 Hz into it, both running."""
         port = free_port()
         rec = Recorder(["--udp", f"127.0.0.1:{port}"], out)
         rp = subprocess.Popen([KINESPEC, "replay", os.path.join(CMU, "modern", "05_04.bvh"), "--udp",
                                f"127.0.0.1:{port}", "--quiet"])
+        return rec, rp
+
+    def test_interrupted_recording_is_complete(self):
+        """SIGINT in the middle of a stream: every frame received is in the file, in order."""
+        import kspec_file
+        out = os.path.join(self.d, "int.kspec")
+        rec, rp = self._record_a_long_clip(out)
         time.sleep(2.0)
         err = rec.stop(signal.SIGINT)
         rp.send_signal(signal.SIGINT)
@@ -118,6 +124,31 @@ class ReplayRecord(unittest.TestCase):
         self.assertGreater(len(seqs), 100)
         self.assertEqual(seqs, list(range(len(seqs))))
         self.assertIn(f"{len(entries)} records", err)
+
+    def test_a_recorder_held_up_keeps_when_each_frame_came(self):
+        """The recorder stopped (SIGSTOP) for 0.6 s while a clip streams at 120 Hz: the frames
+        that waited in its socket are recorded with the time each arrived (the kernel's stamp),
+        not the time they were read, so a replay of the recording keeps the sender's pace. Read
+        stamps put ~70 frames within microseconds of each other, 0.6 s after they were sent."""
+        import kspec_file
+        out = os.path.join(self.d, "held.kspec")
+        rec, rp = self._record_a_long_clip(out)
+        time.sleep(0.5)
+        rec.proc.send_signal(signal.SIGSTOP)
+        time.sleep(0.6)  # the hold-up the recorder must see through
+        rec.proc.send_signal(signal.SIGCONT)
+        time.sleep(0.5)
+        rp.send_signal(signal.SIGINT)
+        rp.wait(timeout=10)
+        rec.stop()
+        entries, tail = kspec_file.read(out)
+        self.assertIsNone(tail)
+        fr = [(e.receive_time_ns, e.envelope.frame.capture_time_ns) for e in entries if e.envelope.HasField("frame")]
+        self.assertGreater(len(fr), 150)  # 1.6 s at 120 Hz
+        # replay stamps each frame as it sends it: arrival - send is the loopback's transit
+        lag_ms = sorted((r - c) / 1e6 for r, c in fr)
+        self.assertLess(lag_ms[-1], 100, lag_ms[-10:])
+        self.assertGreaterEqual(lag_ms[0], 0)
 
     def test_torn_tail_is_reported_and_skipped(self):
         import kspec_file

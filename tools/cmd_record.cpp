@@ -14,7 +14,8 @@ const std::string kRecordUsage =
     R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT)... -o FILE
                        [--udp-key FILE] [--max-bytes N] [--duration S] [--quiet]
 
-Writes every description and frame received, with its receive time, to FILE: an append-only
+Writes every description and frame received, with the time it arrived (over UDP the kernel's
+stamp, however long it waited to be read), to FILE: an append-only
 .kspec file (format 2, proto/README.md): records that each hold a message's bytes exactly as
 received and carry a CRC-32C, so a reader can step over a damaged one. What arrives is written
 once per receive round (at most 50 ms after it arrived), so SIGINT/SIGTERM, answered within that
@@ -97,8 +98,7 @@ int cmd_record(cli::Args& args) {
   wire::Envelope env;
   std::uint64_t frames = 0, descriptions = 0;
   std::array<std::uint64_t, stream::kDropReasons> drops{};
-  auto handle = [&](std::string_view bytes) {
-    const auto t = stream::now_ns();
+  auto handle = [&](std::string_view bytes, std::uint64_t t) {
     if (auto why = stream::parse_envelope(bytes, env)) {
       ++drops[std::size_t(*why)];
       return;
@@ -121,18 +121,21 @@ int cmd_record(cli::Args& args) {
       if (!poller.readable(i)) continue;
       zmq::message_t m;
       for (int n = 0; n < 4096 && zp[i]->recv(m, zmq::recv_flags::dontwait); ++n)
-        handle(std::string_view(static_cast<const char*>(m.data()), m.size()));
+        handle(std::string_view(static_cast<const char*>(m.data()), m.size()), stream::now_ns());
     }
     for (std::size_t i = 0; i < udp.size(); ++i) {
       if (!poller.readable(zp.size() + i)) continue;
       for (int n = 0; n < 64; ++n) {
         const auto& batch = udp[i]->receive_batch();
-        for (const auto d : batch) {
+        const auto& arrived = udp[i]->batch_times();
+        for (std::size_t k = 0; k < batch.size(); ++k) {
+          const std::uint64_t t = arrived[k];  // when it came, however long it waited to be read
+          const std::string_view d = batch[k];
           if (keys.empty()) {
-            handle(d);
+            handle(d, t);
           } else if (const auto s = keys.open(d)) {
-            if (window.take(*s, stream::now_ns()))
-              handle(s->envelope);
+            if (window.take(*s, t))
+              handle(s->envelope, t);
             else
               ++drops[std::size_t(stream::DropReason::replayed)];
           } else {
