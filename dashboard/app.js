@@ -129,13 +129,16 @@ function buildPlane() {
         ctx.fillStyle = "#cfd8dc";
         ctx.font = `${11 * devicePixelRatio}px system-ui`;
         // centroids close together (charleston, indian, modern, walk): each name moves down
-        // until it overlaps none placed before it
-        const placed = [], lineH = 13 * devicePixelRatio;
+        // until it overlaps none placed before it; a name that would run past the plot's right
+        // edge (a centroid at the edge: run) goes on the left of its point
+        const placed = [], lineH = 13 * devicePixelRatio, gap = 6 * devicePixelRatio;
+        const left = u.bbox.left, right = u.bbox.left + u.bbox.width;
         for (const c of categories) {
           const x = u.valToPos(c.q1, "x", true);
           let y = u.valToPos(c.qc, "y", true);
           if (!isFinite(x) || !isFinite(y)) continue;
-          const box = { x0: x + 6 * devicePixelRatio, w: ctx.measureText(c.name).width };
+          const w = ctx.measureText(c.name).width;
+          const box = { x0: x + gap + w <= right ? x + gap : Math.max(left, x - gap - w), w };
           y -= 4 * devicePixelRatio;
           const hits = yy => placed.some(p => box.x0 < p.x0 + p.w && p.x0 < box.x0 + box.w && Math.abs(p.y - yy) < lineH);
           for (let k = 0; k < categories.length && hits(y); k++) y += lineH;
@@ -143,6 +146,7 @@ function buildPlane() {
           ctx.fillText(c.name, box.x0, y);
         }
         $("#plane").dataset.names = JSON.stringify(placed);  // (for the browser test)
+        $("#plane").dataset.plot = JSON.stringify({ left, right });
         ctx.restore();
       }],
     },

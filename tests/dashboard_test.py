@@ -132,9 +132,13 @@ class Dashboard(unittest.TestCase):
         self.assertRegex(r["second"]["status_text"], r"modelcmu_default:[0-9a-f]{16}")  # the node's model
         self.assertTrue(r["first"]["plane_canvas"])
         self.assertFalse(r["first"]["teach_shown"])
-        # the category names in the plane: all there, none on another
+        # the category names in the plane: all there, inside the plot (run's centroid sits at
+        # its right edge: its name was cut off), none on another
         names = r["names"]
         self.assertEqual(len(names), 7, names)
+        for a in names:
+            self.assertGreaterEqual(a["x0"], r["plot"]["left"] - 0.5, (a, r["plot"]))
+            self.assertLessEqual(a["x0"] + a["w"], r["plot"]["right"] + 0.5, (a, r["plot"]))
         for i, a in enumerate(names):
             for b in names[i + 1:]:
                 overlap_x = a["x0"] < b["x0"] + b["w"] and b["x0"] < a["x0"] + a["w"]

@@ -133,18 +133,28 @@ class ReplayRecord(unittest.TestCase):
         import kspec_file
         out = os.path.join(self.d, "held.kspec")
         rec, rp = self._record_a_long_clip(out)
-        time.sleep(0.5)
+
+        def wait_for_records(more_than):
+            until = time.monotonic() + 20
+            while time.monotonic() < until and (not os.path.exists(out) or os.path.getsize(out) <= more_than):
+                time.sleep(0.02)
+            return os.path.getsize(out) if os.path.exists(out) else 0
+
+        size = wait_for_records(8)  # the stream flows (more than the file's header)
         rec.proc.send_signal(signal.SIGSTOP)
+        stopped_ns = time.time_ns()
         time.sleep(0.6)  # the hold-up the recorder must see through
+        resumed_ns = time.time_ns()
         rec.proc.send_signal(signal.SIGCONT)
-        time.sleep(0.5)
+        wait_for_records(size)
         rp.send_signal(signal.SIGINT)
         rp.wait(timeout=10)
         rec.stop()
         entries, tail = kspec_file.read(out)
         self.assertIsNone(tail)
         fr = [(e.receive_time_ns, e.envelope.frame.capture_time_ns) for e in entries if e.envelope.HasField("frame")]
-        self.assertGreater(len(fr), 150)  # 1.6 s at 120 Hz
+        held = [c for _, c in fr if stopped_ns < c < resumed_ns]
+        self.assertGreater(len(held), 30)  # sent while the recorder was stopped (~70 at 120 Hz)
         # replay stamps each frame as it sends it: arrival - send is the loopback's transit
         lag_ms = sorted((r - c) / 1e6 for r, c in fr)
         self.assertLess(lag_ms[-1], 100, lag_ms[-10:])

@@ -48,6 +48,7 @@ const puppeteer = require("puppeteer-core");
     out.last = await read();
     // where the plane wrote the category names (none may overlap another)
     out.names = await page.evaluate(() => JSON.parse(document.querySelector("#plane").dataset.names || "[]"));
+    out.plot = await page.evaluate(() => JSON.parse(document.querySelector("#plane").dataset.plot || "{}"));
     // the card of a performer labelled unknown, drawn by the page from a tick given to it
     out.unknown_text = await page.evaluate(() => {
       onTick({ type: "tick", t: 1e6, node_silent_s: 0, samples: {}, status: null,
