@@ -711,7 +711,10 @@ TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
 // subscribers: ZeroMQ drops its messages past the high-water mark instead of blocking the node.
 TEST(Node, StuckSubscriberSlowsNobody) {
   ks::NodeConfig cfg;
-  cfg.pub_hwm = 5000;  // per subscriber: room for the healthy one to fall behind briefly
+  // per subscriber: room for the healthy one to fall behind for a while (1-2 s of these
+  // updates: under ASan, beside another test's trainings on 2 cores, its I/O thread was starved
+  // past 5000 once), half of what the stuck one is sent
+  cfg.pub_hwm = 20000;
   cfg.stream_timeout_s = 30;
   NodeHarness h(cfg);
   zmq::context_t ctx(1);
