@@ -78,10 +78,14 @@ ks::NodeConfig bench_config() {
 }
 
 // One iteration = one frame period: a frame of each of N performers (hop 1: an update each).
-void BM_NodeFramePeriod(benchmark::State& state) {
+// `control`: a node with --control, whose streams compute every part of the embedding (any
+// model may be loaded), not only the default model's.
+void node_frame_period(benchmark::State& state, bool control) {
   const Fixture& fx = fixture();
   const int n = int(state.range(0));
-  ks::Node node(bench_config(), ks::Model::load(KINESPEC_DEFAULT_MODEL));
+  ks::NodeConfig config = bench_config();
+  if (control) config.control = "tcp://127.0.0.1:0";
+  ks::Node node(config, ks::Model::load(KINESPEC_DEFAULT_MODEL));
   for (int p = 0; p < n; ++p) node.ingest(fx.description(p), ks::now_ns());
   std::vector<std::string> frames(static_cast<std::size_t>(n));
   std::uint64_t seq = 0;
@@ -98,7 +102,10 @@ void BM_NodeFramePeriod(benchmark::State& state) {
   }
   state.counters["us_per_frame"] = 1e6 * total_s / (double(state.iterations()) * n);
 }
+void BM_NodeFramePeriod(benchmark::State& state) { node_frame_period(state, false); }
+void BM_NodeFramePeriodAllParts(benchmark::State& state) { node_frame_period(state, true); }
 BENCHMARK(BM_NodeFramePeriod)->Arg(1)->Arg(500)->UseManualTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_NodeFramePeriodAllParts)->Arg(500)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
 // The first frame periods of N streams that start together: the windows fill (and their memory
 // is touched for the first time). Reports the slowest of the first 240 periods (2 s).

@@ -8,8 +8,16 @@ namespace kinespec::dsp {
 
 namespace {
 constexpr std::array<std::string_view, kEmbeddingParts> kNames = {
-    "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel"};
+    "features",   "posture_mean",  "posture_std", "joint_speed", "segment_dirs", "travel",
+    "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape"};
+
+// 0.5 ln(max(ms, 1e-12)) of n mean squares, less their mean: the shape of a level profile
+void log_rms_shape(const double* ms, std::size_t n, double* out) noexcept {
+  double sum = 0;
+  for (std::size_t j = 0; j < n; ++j) sum += out[j] = 0.5 * std::log(std::max(ms[j], 1e-12));
+  for (std::size_t j = 0; j < n; ++j) out[j] -= sum / double(n);
 }
+}  // namespace
 
 void segment_directions(std::span<const double> coords, std::span<double> out) noexcept {
   for (std::size_t s = 0; s < kSegments; ++s) {
@@ -30,9 +38,9 @@ std::string_view to_string(EmbeddingPart p) noexcept { return kNames[std::size_t
 EmbeddingPart parse_embedding_part(std::string_view s) {
   for (std::size_t i = 0; i < kNames.size(); ++i)
     if (s == kNames[i]) return EmbeddingPart(i);
-  throw std::invalid_argument("embedding part '" + std::string(s) +
-                              "' is not one of features, posture_mean, posture_std, joint_speed, "
-                              "segment_dirs, travel");
+  std::string choices;
+  for (const auto n : kNames) choices += (choices.empty() ? "" : ", ") + std::string(n);
+  throw std::invalid_argument("embedding part '" + std::string(s) + "' is not one of " + choices);
 }
 
 std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list) {
@@ -66,6 +74,22 @@ PartMask PartMask::of(const std::vector<EmbeddingPart>& parts) noexcept {
   return m;
 }
 
+bool PartMask::travel() const noexcept {
+  return (*this)[EmbeddingPart::travel] || (*this)[EmbeddingPart::travel_dir] ||
+         (*this)[EmbeddingPart::travel_spread];
+}
+
+bool PartMask::segments() const noexcept {
+  return (*this)[EmbeddingPart::segment_dirs] || (*this)[EmbeddingPart::swing_shape];
+}
+
+std::size_t PartMask::sample_dims() const noexcept {
+  return (*this)[EmbeddingPart::accel_shape] ? kPostureSampleDims
+         : segments()                        ? kAccelSampleOffset
+         : travel()                          ? kSegmentSampleOffset
+                                             : kTravelSampleOffset;
+}
+
 void window_embedding(double q1, double qc, std::span<const double> mean,
                       std::span<const double> variance, const PartMask& mask,
                       std::span<double> out) noexcept {
@@ -91,6 +115,33 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
     std::copy(mean.begin() + std::ptrdiff_t(kTravelSampleOffset),
               mean.begin() + std::ptrdiff_t(kTravelSampleOffset + kTravelDims),
               out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::travel).offset));
+  if (mask[EmbeddingPart::travel_dir]) {
+    const double* v = mean.data() + kTravelSampleOffset;
+    const double inv = 1.0 / std::max(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 0.05);
+    double* t = out.data() + part_range(EmbeddingPart::travel_dir).offset;
+    for (std::size_t a = 0; a < kTravelDims; ++a) t[a] = v[a] * inv;
+  }
+  if (mask[EmbeddingPart::travel_spread]) {
+    double* t = out.data() + part_range(EmbeddingPart::travel_spread).offset;
+    for (std::size_t a = 0; a < kTravelDims; ++a)
+      t[a] = std::sqrt(variance[kTravelSampleOffset + a]);
+  }
+  if (mask[EmbeddingPart::speed_shape])
+    log_rms_shape(mean.data() + kFeatureChannels, kMajorJoints,
+                  out.data() + part_range(EmbeddingPart::speed_shape).offset);
+  if (mask[EmbeddingPart::accel_shape])
+    log_rms_shape(mean.data() + kAccelSampleOffset, kMajorJoints,
+                  out.data() + part_range(EmbeddingPart::accel_shape).offset);
+  if (mask[EmbeddingPart::swing_shape]) {
+    double* w = out.data() + part_range(EmbeddingPart::swing_shape).offset;
+    double ss = 0;
+    for (std::size_t i = 0; i < 3 * kSegments; ++i) {
+      w[i] = std::sqrt(variance[kSegmentSampleOffset + i]);
+      ss += w[i] * w[i];
+    }
+    const double inv = ss > 0 ? 1.0 / std::sqrt(ss) : 0.0;
+    for (std::size_t i = 0; i < 3 * kSegments; ++i) w[i] *= inv;
+  }
 }
 
 std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts) {

@@ -20,6 +20,23 @@
 ///                            of the frame): where the body goes relative to where it faces
 ///                            (forward, back, sideways, on the spot), which no joint
 ///                            coordinate in the pelvis frame sees
+///   [156, 159) travel_dir    travel / max(|travel|, 0.05): the direction the body goes in the
+///                            pelvis frame whatever its pace (shorter than 1 when on the spot)
+///   [159, 162) travel_spread the standard deviation of the pelvis velocity's components over the
+///                            posture window (body heights per second): the stride's sway, bob
+///                            and surge
+///   [162, 178) speed_shape   joint_speed less its mean over the 16 joints: which joints carry
+///                            the movement, whatever its energy (a tired and an eager wave differ
+///                            in level, not in shape)
+///   [178, 194) accel_shape   the same for the joints' RMS acceleration, ln(max(ma, 1e-12)) / 2
+///                            less its mean: with speed_shape, how fast each joint turns back
+///   [194, 233) swing_shape   the standard deviation of each segment direction component over
+///                            the posture window, divided by the root sum of squares of all 39
+///                            (0 if all are 0): which segments swing, and which way, whatever
+///                            how far
+/// The last five parts describe a movement's shape apart from its energy and pace, what stays
+/// when the same movement is performed in another mood: the few-shot options read them (README,
+/// "Teaching from a few examples").
 /// The posture window is the speed window's latest whole eighths (dsp::WindowStats with 8
 /// blocks): 7/8 to all of it.
 ///
@@ -36,7 +53,19 @@
 
 namespace kinespec::dsp {
 
-enum class EmbeddingPart { features, posture_mean, posture_std, joint_speed, segment_dirs, travel };
+enum class EmbeddingPart {
+  features,
+  posture_mean,
+  posture_std,
+  joint_speed,
+  segment_dirs,
+  travel,
+  travel_dir,
+  travel_spread,
+  speed_shape,
+  accel_shape,
+  swing_shape
+};
 
 /// A body segment from major joint `from` to `to` (dsp::kMajorJointNames indices; -1 = the
 /// pelvis, the frame's origin).
@@ -66,17 +95,19 @@ inline constexpr std::array<const char*, kSegments> kSegmentNames = {
     "left foot",      "right foot",      "trunk",        "head",
     "shoulder girdle"};
 
-inline constexpr std::size_t kEmbeddingParts = 6;
+inline constexpr std::size_t kEmbeddingParts = 11;
 inline constexpr std::size_t kTravelDims = 3;
 inline constexpr std::size_t kEmbeddingDims =
-    2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments + kTravelDims;
+    2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims;
 /// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds, the 3 components of the
-/// pelvis's velocity and 39 segment direction components in its WindowStats, in this order: a
-/// model without segment_dirs keeps the first 64 or 67 (with travel) sums a frame, not 106.
+/// pelvis's velocity, 39 segment direction components and 16 squared joint accelerations in its
+/// WindowStats, in this order, as far as its parts need (posture_sample_dims): the default
+/// model's parts keep 64 sums a frame, not 122.
 inline constexpr std::size_t kPostureSampleDims =
-    kFeatureChannels + kMajorJoints + kTravelDims + 3 * kSegments;
+    kFeatureChannels + 2 * kMajorJoints + kTravelDims + 3 * kSegments;
 inline constexpr std::size_t kTravelSampleOffset = kFeatureChannels + kMajorJoints;
 inline constexpr std::size_t kSegmentSampleOffset = kTravelSampleOffset + kTravelDims;
+inline constexpr std::size_t kAccelSampleOffset = kSegmentSampleOffset + 3 * kSegments;
 
 /// Writes the 13 segments' unit directions (3 x kSegments values; a segment of zero length gives
 /// zeros) of the 48 pelvis-frame coordinates `coords` into `out`. Never allocates.
@@ -99,14 +130,28 @@ struct PartRange {
       return {2 + 2 * kFeatureChannels + kMajorJoints, 3 * kSegments};
     case EmbeddingPart::travel:
       return {2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments, kTravelDims};
+    case EmbeddingPart::travel_dir:
+      return {2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments + kTravelDims, kTravelDims};
+    case EmbeddingPart::travel_spread:
+      return {2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments + 2 * kTravelDims,
+              kTravelDims};
+    case EmbeddingPart::speed_shape:
+      return {2 + 2 * kFeatureChannels + kMajorJoints + 3 * kSegments + 3 * kTravelDims,
+              kMajorJoints};
+    case EmbeddingPart::accel_shape:
+      return {2 + 2 * kFeatureChannels + 2 * kMajorJoints + 3 * kSegments + 3 * kTravelDims,
+              kMajorJoints};
+    case EmbeddingPart::swing_shape:
+      return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 3 * kSegments + 3 * kTravelDims,
+              3 * kSegments};
   }
   return {0, 0};
 }
 
 [[nodiscard]] std::string_view to_string(EmbeddingPart p) noexcept;
-/// "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel". Throws
-/// std::invalid_argument
-/// naming the value and the choices.
+/// "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel",
+/// "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape". Throws
+/// std::invalid_argument naming the value and the choices.
 [[nodiscard]] EmbeddingPart parse_embedding_part(std::string_view s);
 /// A comma-separated list of parts, e.g. "features,posture_mean". Throws std::invalid_argument
 /// on an empty list, an unknown or a repeated part.
@@ -114,15 +159,29 @@ struct PartRange {
 [[nodiscard]] std::string to_string(const std::vector<EmbeddingPart>& parts);
 /// Which parts of the embedding are computed (the others are left as they are).
 struct PartMask {
-  std::array<bool, kEmbeddingParts> on{true, true, true, true, true, true};
+  std::array<bool, kEmbeddingParts> on = all();
   [[nodiscard]] static PartMask of(const std::vector<EmbeddingPart>& parts) noexcept;
   [[nodiscard]] bool operator[](EmbeddingPart p) const noexcept { return on[std::size_t(p)]; }
+  /// The pelvis velocity is sampled (travel, travel_dir, travel_spread).
+  [[nodiscard]] bool travel() const noexcept;
+  /// The segment directions are sampled (segment_dirs, swing_shape).
+  [[nodiscard]] bool segments() const noexcept;
+  /// How many of the per-frame posture sample's values (kPostureSampleDims layout) the parts
+  /// read: 64, 67 (the pelvis velocity), 106 (the segment directions) or all 122 (accel_shape).
+  [[nodiscard]] std::size_t sample_dims() const noexcept;
+
+ private:
+  static constexpr std::array<bool, kEmbeddingParts> all() noexcept {
+    std::array<bool, kEmbeddingParts> a{};
+    a.fill(true);
+    return a;
+  }
 };
 
 /// Writes the embedding of a window (file comment) from its features and the mean and variance
 /// of its per-frame posture samples (kPostureSampleDims values: the 48 coordinates, the 16
-/// squared joint speeds, the pelvis velocity, the 39 segment direction components), for the
-/// parts in `mask`. Never allocates.
+/// squared joint speeds, the pelvis velocity, the 39 segment direction components, the 16
+/// squared joint accelerations), for the parts in `mask`. Never allocates.
 void window_embedding(double q1, double qc, std::span<const double> mean,
                       std::span<const double> variance, const PartMask& mask,
                       std::span<double> out) noexcept;

@@ -56,12 +56,9 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
       filter_(dsp::design({s.filter, s.order, s.cutoff_hz, rate_hz, s.ripple_db}),
               dsp::kFeatureChannels),
       window_(s.window_frames(rate_hz)),
-      // the pelvis velocity and the segment directions only where the model reads them: 64
-      // sums a frame without either, 67 with travel (the default model), 106 with both
-      posture_(parts[dsp::EmbeddingPart::segment_dirs] ? dsp::kPostureSampleDims
-               : parts[dsp::EmbeddingPart::travel]     ? dsp::kSegmentSampleOffset
-                                                       : dsp::kTravelSampleOffset,
-               window_) {
+      // the pelvis velocity, the segment directions and the accelerations only where the model
+      // reads them: 64 sums a frame without any (the default model), up to 122 with all
+      posture_(parts.sample_dims(), window_) {
   s.validate();
   if (!(body_height > 0))
     throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
@@ -70,6 +67,7 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
   tmp_ = raw_;
   filtered_ = raw_;
   prev_filtered_ = raw_;
+  prev_step_ = raw_;
   ring_.assign(2 * window_, 0.0);
   sample_.assign(posture_.dims(), 0.0);
   embedding_.assign(dsp::kEmbeddingDims, 0.0);
@@ -98,7 +96,7 @@ void PerformerPipeline::reset() noexcept {
   head_ = count_ = 0;
   speed_sum_ = 0;
   posture_.reset();
-  have_prev_ = false;
+  have_prev_ = have_step_ = false;
   since_update_ = 0;
 }
 
@@ -117,10 +115,11 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
       sample_[dsp::kFeatureChannels + j] = sj * inv_dt2;
       s += sj;
     }
-    if (parts_[dsp::EmbeddingPart::segment_dirs])
+    if (parts_.segments())
       dsp::segment_directions(filtered_, std::span<double>(sample_).subspan(
                                              dsp::kSegmentSampleOffset, 3 * dsp::kSegments));
-    if (parts_[dsp::EmbeddingPart::travel])
+    if (parts_[dsp::EmbeddingPart::accel_shape]) sample_accelerations();
+    if (parts_.travel())
       std::copy(travel_.begin(), travel_.end(),
                 sample_.begin() + std::ptrdiff_t(dsp::kTravelSampleOffset));
     posture_.push(sample_);
@@ -138,6 +137,22 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
   have_prev_ = true;
 }
 
+void PerformerPipeline::sample_accelerations() noexcept {
+  // the second difference of the filtered coordinates: 0 at the first step of the stream
+  const double inv_dt4 = 1.0 / (dt_s_ * dt_s_ * dt_s_ * dt_s_);
+  for (std::size_t j = 0; j < dsp::kMajorJoints; ++j) {
+    double aj = 0;
+    for (std::size_t c = 3 * j; c < 3 * j + 3; ++c) {
+      const double step = filtered_[c] - prev_filtered_[c];
+      const double dd = have_step_ ? step - prev_step_[c] : 0.0;
+      aj += dd * dd;
+      prev_step_[c] = step;
+    }
+    sample_[dsp::kAccelSampleOffset + j] = aj * inv_dt4;
+  }
+  have_step_ = true;
+}
+
 PipelineOutput PerformerPipeline::push(std::span<const float> world, const float* quat,
                                        unsigned missing, dsp::SpectrumAnalyzer& analyzer) noexcept {
   const auto& pj = profile_;
@@ -151,7 +166,7 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
           ? Eigen::Quaterniond(quat[0], quat[1], quat[2], quat[3]).normalized().toRotationMatrix()
           : dsp::pelvis_frame_from_points(point(pj.left_hip), point(pj.right_hip), point(pj.spine));
   dsp::to_pelvis_frame(world, pj.major, r, origin, height_, raw_);
-  if (parts_[dsp::EmbeddingPart::travel]) {
+  if (parts_.travel()) {
     // the pelvis's velocity since the last frame in this frame's pelvis axes, body heights per
     // second; frames bridged over a gap share the gap's displacement
     const Eigen::Vector3d v = have_prev_ ? Eigen::Vector3d(r.transpose() * (origin - prev_origin_) /

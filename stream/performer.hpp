@@ -136,6 +136,7 @@ class PerformerPipeline {
 
  private:
   void feed(std::span<const double> raw) noexcept;
+  void sample_accelerations() noexcept;
 
   PipelineSettings settings_;
   dsp::PartMask parts_;
@@ -145,14 +146,17 @@ class PerformerPipeline {
   dsp::SosFilterBank filter_;
   std::size_t window_;
   std::vector<double> raw_, prev_raw_, tmp_, filtered_, prev_filtered_;
-  std::vector<double> ring_;  // speeds, mirrored: ring_[i] == ring_[i + window_]
-  dsp::WindowStats posture_;  // per speed sample: the 48 coordinates, 16 squared joint speeds
-                              // (and 39 segment direction components if parts_ has them)
-                              // (block sums: eighths of the window)
+  std::vector<double> prev_step_;  // filtered_ - prev_filtered_ at the last frame (accel_shape)
+  std::vector<double> ring_;       // speeds, mirrored: ring_[i] == ring_[i + window_]
+  dsp::WindowStats posture_;       // per speed sample: the 48 coordinates, 16 squared joint speeds
+                                   // and as far as parts_ read them the pelvis velocity, 39 segment
+                                   // direction components, 16 squared joint accelerations (block
+                                   // sums: eighths of the window)
   std::vector<double> sample_, embedding_, stat_mean_, stat_var_;
   std::size_t head_ = 0, count_ = 0;
   double speed_sum_ = 0;
   bool have_prev_ = false;
+  bool have_step_ = false;                                 // prev_step_ is valid
   Eigen::Vector3d prev_origin_ = Eigen::Vector3d::Zero();  // the pelvis, last frame (world)
   std::array<double, dsp::kTravelDims> travel_{};          // its velocity in the pelvis frame
   unsigned since_update_ = 0;

@@ -233,9 +233,10 @@ std::string TeachingSession::state_json(std::uint64_t now) const {
 ModelOptions few_shot_options(const PipelineSettings& settings) {
   ModelOptions o;
   o.settings = settings;
-  o.parts = {dsp::EmbeddingPart::features, dsp::EmbeddingPart::segment_dirs,
-             dsp::EmbeddingPart::posture_std, dsp::EmbeddingPart::joint_speed,
-             dsp::EmbeddingPart::travel};
+  o.parts = {dsp::EmbeddingPart::features,    dsp::EmbeddingPart::speed_shape,
+             dsp::EmbeddingPart::travel_dir,  dsp::EmbeddingPart::travel,
+             dsp::EmbeddingPart::swing_shape, dsp::EmbeddingPart::travel_spread,
+             dsp::EmbeddingPart::accel_shape};
   o.false_unknown = 0.05;
   return o;
 }

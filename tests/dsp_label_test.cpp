@@ -86,10 +86,35 @@ TEST(Embedding, PartsParseAndIndex) {
             kd::part_range(kd::EmbeddingPart::segment_dirs).offset);
   EXPECT_EQ(kd::part_range(kd::EmbeddingPart::segment_dirs).offset + 39,
             kd::part_range(kd::EmbeddingPart::travel).offset);
-  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::travel).offset + 3, kd::kEmbeddingDims);
+  // the parts lie one after the other in declaration order and fill the embedding
+  for (std::size_t p = 1; p < kd::kEmbeddingParts; ++p)
+    EXPECT_EQ(kd::part_range(kd::EmbeddingPart(p - 1)).offset +
+                  kd::part_range(kd::EmbeddingPart(p - 1)).size,
+              kd::part_range(kd::EmbeddingPart(p)).offset)
+        << kd::to_string(kd::EmbeddingPart(p));
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::swing_shape).offset + 39, kd::kEmbeddingDims);
+  EXPECT_EQ(kd::kEmbeddingDims, 233u);
+  // what a pipeline samples a frame for its parts
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,posture_mean,joint_speed"))
+                .sample_dims(),
+            64u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,travel_spread")).sample_dims(),
+            67u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("swing_shape")).sample_dims(), 106u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("accel_shape")).sample_dims(), 122u);
+  EXPECT_EQ(kd::PartMask{}.sample_dims(), kd::kPostureSampleDims);
   EXPECT_EQ(kd::parse_embedding_parts("travel,features")[0], kd::EmbeddingPart::travel);
   EXPECT_THROW((void)kd::parse_embedding_parts("features,features"), std::invalid_argument);
-  EXPECT_THROW((void)kd::parse_embedding_parts("posture"), std::invalid_argument);
+  try {
+    (void)kd::parse_embedding_parts("posture");
+    ADD_FAILURE() << "no throw";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("'posture' is not one of features, posture_mean"),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("accel_shape, swing_shape"), std::string::npos)
+        << e.what();
+  }
   EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);
 }
 

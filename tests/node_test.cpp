@@ -963,10 +963,40 @@ TEST(Node, LabelsStreamingEqualOffline) {
   EXPECT_GT(double(right) / double(labelled), 0.8);
 }
 
+namespace {
+/// The reference of the parts that are functions of others (dsp/embedding.hpp's definitions):
+/// travel_dir from travel; speed_shape, accel_shape from ln RMS speed and the mean squared
+/// accelerations `accel_ms`; swing_shape from the segment directions' standard deviations `swing`.
+void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel_ms,
+                      const std::vector<double>& swing) {
+  using P = kd::EmbeddingPart;
+  const std::size_t tr = kd::part_range(P::travel).offset;
+  const double norm = std::hypot(ref[tr], ref[tr + 1], ref[tr + 2]);
+  for (std::size_t a = 0; a < 3; ++a)
+    ref[kd::part_range(P::travel_dir).offset + a] = ref[tr + a] / std::max(norm, 0.05);
+  double speed_mean = 0, accel_mean = 0;
+  for (std::size_t j = 0; j < kd::kMajorJoints; ++j) {
+    speed_mean += ref[kd::part_range(P::joint_speed).offset + j] / double(kd::kMajorJoints);
+    accel_mean += 0.5 * std::log(std::max(accel_ms[j], 1e-12)) / double(kd::kMajorJoints);
+  }
+  for (std::size_t j = 0; j < kd::kMajorJoints; ++j) {
+    ref[kd::part_range(P::speed_shape).offset + j] =
+        ref[kd::part_range(P::joint_speed).offset + j] - speed_mean;
+    ref[kd::part_range(P::accel_shape).offset + j] =
+        0.5 * std::log(std::max(accel_ms[j], 1e-12)) - accel_mean;
+  }
+  double ss = 0;
+  for (const double w : swing) ss += w * w;
+  for (std::size_t i = 0; i < swing.size(); ++i)
+    ref[kd::part_range(P::swing_shape).offset + i] = swing[i] / std::sqrt(ss);
+}
+}  // namespace
+
 // The pipeline's label embedding equals an independent two-pass computation over the offline
 // channels (same float frames, sosfilt from steady state): the mean and standard deviation of
 // each coordinate and ln RMS speed of each joint over the frames the posture window covers (the
-// latest whole eighths of the window, README), to 1e-9, filling and after.
+// latest whole eighths of the window, README), the segments' directions, the pelvis velocity,
+// the joints' accelerations and the shape parts made of them, to 1e-9, filling and after.
 TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "w", 1);
   ks::PipelineSettings s;
@@ -1005,8 +1035,18 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
         }
       ref[2 + 2 * nc + j] = 0.5 * std::log(ms / double(m));
     }
+    // the joints' mean squared acceleration: second differences, 0 at the stream's first step
+    std::vector<double> accel_ms(kd::kMajorJoints, 0.0);
+    for (std::size_t j = 0; j < kd::kMajorJoints; ++j)
+      for (std::size_t t = f + 1 - m; t <= f; ++t)
+        for (std::size_t a = 0; t >= 2 && a < 3; ++a) {
+          const auto& x = ch[3 * j + a];
+          const double dd = (x[t] - 2 * x[t - 1] + x[t - 2]) * rate * rate;
+          accel_ms[j] += dd * dd / double(m);
+        }
     // the segments' mean unit directions (pelvis -> knee, neck -> head, ...)
     const std::size_t so = kd::part_range(kd::EmbeddingPart::segment_dirs).offset;
+    std::vector<double> swing(3 * kd::kSegments, 0.0);  // their mean square, then deviation
     for (std::size_t g = 0; g < kd::kSegments; ++g) {
       const auto [from, to] = kd::kSegmentJoints[g];
       for (std::size_t t = f + 1 - m; t <= f; ++t) {
@@ -1016,11 +1056,17 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
               ch[3 * std::size_t(to) + a][t] - (from < 0 ? 0.0 : ch[3 * std::size_t(from) + a][t]);
           n2 += d[a] * d[a];
         }
-        for (std::size_t a = 0; a < 3; ++a) ref[so + 3 * g + a] += d[a] / std::sqrt(n2) / double(m);
+        for (std::size_t a = 0; a < 3; ++a) {
+          ref[so + 3 * g + a] += d[a] / std::sqrt(n2) / double(m);
+          swing[3 * g + a] += d[a] * d[a] / n2 / double(m);
+        }
       }
     }
+    for (std::size_t i = 0; i < swing.size(); ++i)
+      swing[i] = std::sqrt(std::max(0.0, swing[i] - ref[so + i] * ref[so + i]));
     // travel: the pelvis's displacement per frame in that frame's pelvis axes, mean over them
     const std::size_t to = kd::part_range(kd::EmbeddingPart::travel).offset;
+    const std::size_t ts = kd::part_range(kd::EmbeddingPart::travel_spread).offset;
     const std::size_t pv = 3 * std::size_t(c.profile.pelvis);
     for (std::size_t t = f + 1 - m; t <= f; ++t) {
       const auto& q = c.quats[t];
@@ -1031,8 +1077,14 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
         d[a] = double(c.positions[t][pv + std::size_t(a)]) -
                double(c.positions[t - 1][pv + std::size_t(a)]);
       const Eigen::Vector3d v = r.transpose() * d * rate / c.info.body_height;
-      for (std::size_t a = 0; a < 3; ++a) ref[to + a] += v[Eigen::Index(a)] / double(m);
+      for (std::size_t a = 0; a < 3; ++a) {
+        ref[to + a] += v[Eigen::Index(a)] / double(m);
+        ref[ts + a] += v[Eigen::Index(a)] * v[Eigen::Index(a)] / double(m);
+      }
     }
+    for (std::size_t a = 0; a < 3; ++a)
+      ref[ts + a] = std::sqrt(std::max(0.0, ref[ts + a] - ref[to + a] * ref[to + a]));
+    reference_shapes(ref, accel_ms, swing);
     for (std::size_t d = 2; d < kd::kEmbeddingDims; ++d) {
       const double e = std::abs(out.embedding[d] - ref[d]) / std::max(1.0, std::abs(ref[d]));
       worst = std::max(worst, e);
@@ -1045,7 +1097,7 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
     EXPECT_EQ(out.embedding[0], out.features.q1);
     EXPECT_EQ(out.embedding[1], out.features.qc);
   }
-  EXPECT_GT(checked, 90u * 112u);
+  EXPECT_GT(checked, 90u * 231u);
   RecordProperty("worst_relative_error", sci(worst));
 }
 

@@ -23,6 +23,7 @@ import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from loopback import free_port, interrupt  # noqa: E402
+from few_shot_test import FEW_SHOT  # noqa: E402
 
 KINESPEC = None
 SHOT = None
@@ -142,8 +143,7 @@ class TeachInTheBrowser(unittest.TestCase):
             self.assertGreater(float(l[2]) - float(l[1]), plan["hold_s"] - 0.5, l)
         # kinespec train reads the folder to the same model as the node's (same options)
         again = os.path.join(tmp, "again.json")
-        t = subprocess.run([KINESPEC, "train", room, "-o", again, "--embedding",
-                            "features,segment_dirs,posture_std,joint_speed,travel", "--false-unknown", "0.05"],
+        t = subprocess.run([KINESPEC, "train", room, "-o", again, *FEW_SHOT],
                            capture_output=True, text=True, timeout=120)
         self.assertEqual(t.returncode, 0, t.stderr)
         with open(again) as f, open(os.path.join(room, "taught-1.json")) as g:

@@ -6,6 +6,7 @@
 #include "live_options.hpp"
 #include "stream/control_client.hpp"
 #include "stream/model.hpp"
+#include "stream/teaching.hpp"
 #include "stream/transport.hpp"
 
 namespace kinespec::tools {
@@ -35,8 +36,9 @@ Live teaching, with a node run with --teach DIR (docs/control.md, "Teaching"):
   examples        what is open and kept, and every label's examples in DIR
   train           a model from every example in DIR (saved as DIR/taught-N.json), which the
                   node labels with as soon as it is made; the one before it stays for rollback.
-                  Default options: the few-shot ones (README, "Few examples"):
-    --embedding LIST      default features,segment_dirs,posture_std,joint_speed,travel
+                  Default options: the few-shot ones (README, "Teaching from a few examples"):
+    --embedding LIST      default )" +
+                dsp::to_string(stream::few_shot_options({}).parts) + R"(
     --false-unknown R     default 0.05
 
   --node ENDPOINT the node's --control endpoint

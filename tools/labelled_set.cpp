@@ -71,7 +71,9 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir,
 
 const char* const kTrainHelp =
     "  --embedding LIST      parts of the label embedding, comma-separated, from features,\n"
-    "                        posture_mean, posture_std, joint_speed, segment_dirs, travel\n"
+    "                        posture_mean, posture_std, joint_speed, segment_dirs, travel,\n"
+    "                        travel_dir, travel_spread, speed_shape, accel_shape,\n"
+    "                        swing_shape (README, \"The label embedding\")\n"
     "                        (default: features,posture_mean,joint_speed)\n"
     "  --classifier C        lda (shrinkage LDA, then nearest centroid; default) | centroid\n"
     "                        (nearest centroid of the standardised embedding)\n"
