@@ -56,9 +56,18 @@ class ClipTrack final : public Track {
   }
   std::optional<std::uint64_t> next_offset_ns() const override {
     if (!loop_ && n_ >= frames_) return std::nullopt;
+    if (n_ / frames_ != pass_) return frame_offset(n_);  // a new pass: its description first
     return std::min<std::uint64_t>(frame_offset(n_), desc_k_ * 1000000000ull);
   }
   bool next(std::string& out, std::uint64_t now) override {
+    if (n_ / frames_ != pass_) {
+      // The clip starts again: as a new session (a restarted sender), so the node starts its
+      // window again instead of taking the jump from the last frame to the first for movement.
+      pass_ = n_ / frames_;
+      desc_env_.mutable_description()->set_session(info_.session + std::uint32_t(pass_));
+      desc_env_.SerializeToString(&out);
+      return false;
+    }
     if (desc_k_ * 1'000'000'000ull <= frame_offset(n_)) {
       ++desc_k_;
       desc_env_.SerializeToString(&out);
@@ -67,7 +76,7 @@ class ClipTrack final : public Track {
     const std::size_t f = n_ % frames_;
     auto* fr = env_.mutable_frame();
     fr->set_stream_id(id_);
-    fr->set_session(info_.session);
+    fr->set_session(info_.session + std::uint32_t(pass_));
     fr->set_sequence(n_);
     fr->set_capture_time_ns(now);
     fr->mutable_positions()->Clear();
@@ -98,6 +107,7 @@ class ClipTrack final : public Track {
   std::size_t per_frame_ = 0;
   wire::Envelope desc_env_, env_;
   std::uint64_t n_ = 0, desc_k_ = 0;
+  std::uint64_t pass_ = 0;  // of the last message sent (its session: info_.session + pass_)
 };
 
 class RecordingTrack final : public Track {

@@ -36,8 +36,10 @@ class Track {
 
 /// A clip as one performer: its world joint positions and root orientation per frame, frame n
 /// at n / rate, the description at 0 and every second, sequence numbers from 0, capture time =
-/// send time. With `loop`, passes repeat (sequence numbers keep counting). The session id is
-/// random per track.
+/// send time. With `loop`, passes repeat (sequence numbers keep counting) and each pass after
+/// the first is a new session (the track's session id plus the pass number, its description
+/// sent before its first frame): the node starts the window again rather than analyse the jump
+/// from the clip's last frame to its first as movement. The session id is random per track.
 [[nodiscard]] std::unique_ptr<Track> make_clip_track(const mocap::LoadedClip& clip,
                                                      const std::string& stream_id, bool loop);
 

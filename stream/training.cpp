@@ -157,35 +157,50 @@ std::vector<LabelledWindows> stream_recorded_ranges(const std::string& path,
     };
     const auto from = t0 + std::uint64_t(range.start_s * 1e9);
     const auto to = t0 + std::uint64_t(range.end_s * 1e9);
-    // its description: the last one sent before the range ends
-    std::optional<StreamInfo> info;
-    if (const auto d = descriptions.find(range.stream); d != descriptions.end())
-      for (const auto& [t, i] : d->second)
-        if (t <= to) info = i;
-    if (!info) fail("the recording has no description of it");
-    const auto profile = profile_for(*info);
-    if (!profile) fail("its joint names match no skeleton profile");
-    // its frames of that session, in sequence order (a repeated sequence once)
-    std::map<std::uint64_t, wire::SkeletonFrame> frames;
+    const auto described_ever = descriptions.find(range.stream);
+    if (described_ever == descriptions.end() || described_ever->second.front().first > to)
+      fail("the recording has no description of it");
+    // its frames per session (a sender that restarted, a looping replay), each session's in
+    // sequence order (a repeated sequence once), the sessions in the order they began
+    std::map<std::uint32_t, std::map<std::uint64_t, wire::SkeletonFrame>> frames;
+    std::vector<std::uint32_t> order;
     for (const auto& r : index.records) {
       if (!r.frame || r.receive_time_ns < from || r.receive_time_ns > to) continue;
       reader.read(r, entry);
       const auto& f = entry.envelope().frame();
-      if (f.stream_id() == range.stream && f.session() == info->session &&
-          !validate_frame(f, info->joint_names.size()))
-        frames.emplace(f.sequence(), f);
+      if (f.stream_id() != range.stream) continue;
+      auto [it, fresh] = frames.try_emplace(f.session());
+      if (fresh) order.push_back(f.session());
+      it->second.emplace(f.sequence(), f);
     }
-    if (frames.empty()) fail("no frame of it was received then");
-    SessionStreamer streamer(*info, *profile, settings, analyzers, parts);
     LabelledWindows lw;
     lw.category = range.label;
     lw.name = range.label + "/" + file + "#" + range.stream + "@" + seconds_text(range.start_s) +
               "-" + seconds_text(range.end_s);
     lw.take = lw.name;
     lw.subject = range.stream;
-    lw.rate_hz = info->rate_hz;
-    for (const auto& [seq, f] : frames)
-      if (const auto o = streamer.push(seq, f)) lw.windows.push_back(window_of(seq, *o));
+    std::size_t streamed = 0;
+    bool described = false;
+    for (const std::uint32_t session : order) {
+      // as the node streamed it: each session from its description (the last one sent before
+      // the range ends), its window started again
+      std::optional<StreamInfo> info;
+      for (const auto& [t, i] : described_ever->second)
+        if (t <= to && i.session == session) info = i;
+      if (!info) continue;  // (the node dropped these frames too)
+      described = true;
+      const auto profile = profile_for(*info);
+      if (!profile) fail("its joint names match no skeleton profile");
+      SessionStreamer streamer(*info, *profile, settings, analyzers, parts);
+      lw.rate_hz = info->rate_hz;
+      for (const auto& [seq, f] : frames[session]) {
+        if (validate_frame(f, info->joint_names.size())) continue;
+        ++streamed;
+        if (const auto o = streamer.push(seq, f)) lw.windows.push_back(window_of(seq, *o));
+      }
+    }
+    if (!described && !frames.empty()) fail("the recording has no description of it");
+    if (streamed == 0) fail("no frame of it was received then");
     out.push_back(std::move(lw));
   }
   return out;

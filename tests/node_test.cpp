@@ -1101,6 +1101,37 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   RecordProperty("worst_relative_error", sci(worst));
 }
 
+// A looping clip starts each pass as a new session, described before its first frame: the node
+// starts the window again at the clip's start instead of analysing the jump from its last frame
+// to its first (a bow of bandai-1 looped was labelled walk for 1.5 s after each seam).
+TEST(Replay, ALoopedClipIsANewSessionEachPass) {
+  const auto track = ks::make_clip_track(km::load_clip(cmu("walk/35_02.bvh")), "w", true);
+  const std::uint64_t n = track->frames_total();
+  std::string out;
+  wire::Envelope e;
+  std::optional<std::uint32_t> first, described;
+  std::uint64_t frames = 0, last_offset = 0;
+  while (frames < 2 * n + 10) {
+    const auto offset = track->next_offset_ns();
+    ASSERT_TRUE(offset);
+    ASSERT_GE(*offset, last_offset);  // in schedule order
+    last_offset = *offset;
+    const bool is_frame = track->next(out, 0);
+    ASSERT_TRUE(e.ParseFromString(out));
+    if (!is_frame) {
+      ASSERT_TRUE(e.has_description());
+      described = e.description().session();
+      continue;
+    }
+    const auto& f = e.frame();
+    if (!first) first = f.session();
+    EXPECT_EQ(f.sequence(), frames);  // sequence numbers keep counting
+    ASSERT_EQ(f.session(), *first + std::uint32_t(frames / n)) << "frame " << frames;
+    ASSERT_EQ(described, f.session()) << "frame " << frames << ": its session undescribed";
+    ++frames;
+  }
+}
+
 // A .kspec whose receive times lie years apart (a damaged record) made the replay schedule's
 // start + offset overflow (undefined behaviour); it is refused, naming the record.
 TEST(Replay, ARecordYearsFromTheOthersIsRefused) {

@@ -109,9 +109,10 @@ class TeachInTheBrowser(unittest.TestCase):
         self.assertIn("before: cmu_default", r["status_after_train"])
         self.assertEqual(sorted(r["plane_categories"]), ["bow", "walk"])
         # Each performance is labelled mostly with its movement, seldom with the other, and the
-        # four together in 3 of 4 samples at least. (Where in its loop each example was taken
-        # changes the model a little from run to run: in 5 runs 62-100% per performance, the
-        # rest `unknown`, never the other movement; 85-96% together.)
+        # four together in 3 of 4 samples at least. (With the shape parts and each pass of a looping
+        # clip a session of its own: 100% of every performance in 3 runs. With the shape parts and
+        # the loop's seam analysed as movement, the proud bow was 26% walk: the windows over each
+        # seam. Before the shape parts: 62-100% per performance in 5 runs, the rest `unknown`.)
         expected = {"eve": "walk", "fay": "bow", "gus": "walk", "hal": "bow"}
         right = total = 0
         for sid, want in expected.items():

@@ -151,3 +151,41 @@ TEST(Teaching, TrainsFromEveryRecordingInTheFolderAndNeedsTwoMovements) {
   EXPECT_EQ(m.model.classifier.names, (std::vector<std::string>{"walk", "run"}));
   EXPECT_EQ(fs::path(ks::train_from_folder(room, opts).path).filename(), "taught-2.json");
 }
+
+// A range over a sender's restart (or a looping replay's next pass) streams each session as the
+// node did: from its own description, the window started again; it used to keep only the last
+// session's frames.
+TEST(Teaching, ARangeOverASendersRestartStreamsEachSession) {
+  TempDir dir;
+  fs::create_directories(dir.path);
+  const std::string path = (dir.path / "r.kspec").string();
+  const SentClip a = sent_clip(cmu("walk/35_02.bvh"), "ann", 1);
+  const SentClip b = sent_clip(cmu("walk/35_02.bvh"), "ann", 2);
+  {
+    ks::RecordingWriter w(path);
+    std::uint64_t ns = 1'000'000'000;
+    w.add(ns, bytes_of(description(a.info)));
+    for (std::size_t f = 0; f < 300; ++f, ns += 8'333'333)
+      w.add(ns, bytes_of(frame(a, f % a.positions.size(), f)));
+    w.add(ns, bytes_of(description(b.info)));
+    for (std::size_t f = 300; f < 600; ++f, ns += 8'333'333)
+      w.add(ns, bytes_of(frame(b, (f - 300) % b.positions.size(), f)));
+    w.flush();
+  }
+  const ks::PipelineSettings settings;
+  ks::AnalyzerCache analyzers(settings.weights);
+  const auto windows = [&](double from, double to) {
+    return ks::stream_recorded_ranges(path, {{"ann", "walk", from, to, 1}}, settings, analyzers)[0]
+        .windows;
+  };
+  const auto whole = windows(0, 10), first = windows(0, 2.495), second = windows(2.495, 10);
+  ASSERT_FALSE(first.empty());
+  ASSERT_FALSE(second.empty());
+  ASSERT_EQ(whole.size(), first.size() + second.size());
+  EXPECT_EQ(whole[first.size() - 1].frame, 299u);
+  // the second session's first window as long after its first frame (300) as the first's
+  EXPECT_EQ(whole[first.size()].frame, second.front().frame);
+  EXPECT_EQ(second.front().frame - 300, first.front().frame);
+  for (std::size_t i = 0; i < second.size(); ++i)
+    ASSERT_EQ(whole[first.size() + i].embedding, second[i].embedding) << i;
+}

@@ -35,7 +35,9 @@ AMC files have no rate), else the file's (AMC: 120 Hz).
                       with --zmq: connect with CURVE to a node run with --curve-key (FILE.pub
                       of the node, this sender's secret key; its .pub on the node's allow-list)
   --speed X           time scale: 2 = twice as fast; 0 = as fast as possible (default 1)
-  --loop              start every file again when it ends (until SIGINT/SIGTERM)
+  --loop              start every file again when it ends (until SIGINT/SIGTERM), as a new
+                      session: the node starts its window again rather than take the jump
+                      from the last frame to the first for movement
   --rate-hz R         frame rate for every clip without @RATE
   --id ID             stream id of the n-th clip (repeat per clip; default: the file name stem)
   --profile FILE      joint mapping file for clips of an unknown skeleton
