@@ -5,7 +5,8 @@
 // losses. Prints one line of figures per run.
 //
 //   build/bench/load_node --kinespec build/tools/kinespec [--performers N] [--rate-hz R]
-//                         [--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U] [--burst]
+//                         [--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U]
+//                         [--publish-hz R] [--burst]
 //                         [--search]
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
 #include <arpa/inet.h>
@@ -53,6 +54,7 @@ struct Options {
   std::string coalesce_us = "200";  // node --coalesce-us
   std::string threads = "2";        // node --threads
   std::string max_delay_us;         // node --max-delay-us (empty: the node's default)
+  std::string publish_hz;           // node --publish-hz (empty: every update)
   std::string slow_file;            // --slow FILE: every update over 2 ms, for a timeline
   std::string udp_key;     // --udp-key FILE: the node checks, the load tool signs every datagram
   bool dashboard = false;  // --dashboard: a kinespec dashboard (HTTP + OSC) follows the node too
@@ -149,6 +151,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     if (!o.max_delay_us.empty()) {
       argv.push_back("--max-delay-us");
       argv.push_back(o.max_delay_us.c_str());
+    }
+    if (!o.publish_hz.empty()) {
+      argv.push_back("--publish-hz");
+      argv.push_back(o.publish_hz.c_str());
     }
     if (!o.udp_key.empty()) {
       argv.push_back("--udp-key");
@@ -448,6 +454,9 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.expected = std::uint64_t(n) *
                ((total - 3) / std::uint64_t(o.hop) + ((total - 3) % std::uint64_t(o.hop) ? 1 : 0));
   if (o.hop == 1) r.expected = std::uint64_t(n) * (total - 3);
+  // with --publish-hz the node publishes as labels change too: no count to expect, the frames
+  // the node took (node in = sent) are what is checked
+  if (!o.publish_hz.empty()) r.expected = updates;
   for (auto* v : {&lat, &lat_in, &lat_proc, &lat_out}) std::sort(v->begin(), v->end());
   auto pct_of = [](const std::vector<std::uint32_t>& v, double q) {
     return v.empty() ? 0.0 : double(v[std::min(v.size() - 1, std::size_t(q * double(v.size())))]);
@@ -547,6 +556,8 @@ int main(int argc, char** argv) {
       o.coalesce_us = next();
     else if (a == "--max-delay-us")
       o.max_delay_us = next();
+    else if (a == "--publish-hz")
+      o.publish_hz = next();
     else if (a == "--threads")
       o.threads = next();
     else if (a == "--slow")
@@ -559,12 +570,14 @@ int main(int argc, char** argv) {
     } else if (a == "--dashboard")
       o.dashboard = true;
     else {
-      std::fprintf(stderr,
-                   "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
-                   "[--seconds S] "
-                   "[--hop H] [--coalesce-us U] [--max-delay-us U] [--burst] [--search] [--threads "
-                   "N] [--slow FILE] "
-                   "[--udp-key FILE] [--swap-models A.json,B.json]\n");
+      std::fprintf(
+          stderr,
+          "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
+          "[--seconds S] "
+          "[--hop H] [--coalesce-us U] [--max-delay-us U] [--publish-hz R] [--burst] [--search] "
+          "[--threads "
+          "N] [--slow FILE] "
+          "[--udp-key FILE] [--swap-models A.json,B.json]\n");
       return 2;
     }
   }

@@ -30,8 +30,9 @@ class OscOut {
   OscOut(const OscOut&) = delete;
   OscOut& operator=(const OscOut&) = delete;
 
-  /// Sends the update's bundle unless its stream sent one less than 1 / max_hz ago ('ended'
-  /// always goes out). Returns false if the datagram could not be sent (counted in errors()).
+  /// Sends the update's bundle if its stream's next is due (one every 1 / max_hz on average,
+  /// never more than a quarter period early; 'ended' always goes out). Returns false if the
+  /// datagram could not be sent (counted in errors()).
   bool send(const wire::FeatureUpdate& u, std::chrono::steady_clock::time_point now);
   [[nodiscard]] std::uint64_t sent() const noexcept { return sent_; }
   [[nodiscard]] std::uint64_t errors() const noexcept { return errors_; }
@@ -41,7 +42,7 @@ class OscOut {
   void* address_ = nullptr;  // lo_address (liblo stays out of the header)
   std::string where_;
   std::chrono::steady_clock::duration min_gap_{};
-  std::unordered_map<std::string, std::chrono::steady_clock::time_point> last_;
+  std::unordered_map<std::string, std::chrono::steady_clock::time_point> last_;  // next due
   std::uint64_t sent_ = 0, errors_ = 0;
 };
 

@@ -48,6 +48,10 @@ Node::Node(NodeConfig config, Model model)
   const auto& pl = config_.pipeline;
   shard_context_.pipeline = pl;
   shard_context_.stream_timeout_s = config_.stream_timeout_s;
+  if (!(config_.publish_hz >= 0 && config_.publish_hz <= 10000))
+    throw std::invalid_argument("publish_hz must be 0..10000, not " +
+                                std::to_string(config_.publish_hz));
+  shard_context_.publish_hz = config_.publish_hz;
   shard_context_.max_streams = config_.max_streams;
   shard_context_.models = &models_;
   // a model that can change needs every part computed: all of them (PartMask's default)

@@ -95,6 +95,13 @@ struct NodeConfig {
   /// (each wake-up costs system calls here and in ZeroMQ's I/O thread, which sends to the
   /// subscribers: far more than a frame's analysis), for at most this much more latency.
   double max_delay_us = 2000;
+  /// Updates published per stream and second at most (0 = every update, the default): a
+  /// stream's update is published when it is at least rate / publish_hz frames after its last
+  /// published one (on average: 100 Hz at 30 publishes every 3rd or 4th), or its label differs
+  /// from the last published one's; the others are analysed and labelled, not sent. A
+  /// published update carries the newest values; a subscriber that draws at 30 Hz reads a
+  /// quarter of the messages of a 120 Hz stream, and the node sends a quarter.
+  double publish_hz = 0;
   /// Threads that share the streams (spread by stream id): the receiving thread runs one share,
   /// threads - 1 workers the others. 1 = everything on the receiving thread.
   int threads = 2;

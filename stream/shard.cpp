@@ -48,6 +48,9 @@ struct Shard::StreamState {
   steady::time_point last_heard;
   std::uint64_t source = 0;          // the sender it is bound to
   bool proportions_checked = false;  // its skeleton against the model's, at its first frame
+  // --publish-hz: the sequence from which the next update is due, the last published label
+  double publish_due = 0;
+  int published_label = -2;  // (none yet)
 };
 
 std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
@@ -287,6 +290,20 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, Ana
   if (out.update) publish_update(s, out, f, receive_ns);
 }
 
+bool Shard::publish_due(StreamState& s, std::uint64_t seq, int label) const noexcept {
+  const double period = s.info.rate_hz / context_.publish_hz;  // frames
+  const double at = double(seq);
+  if (at + 1e-9 >= s.publish_due) {
+    // due a period later; from this frame on if the stream skipped a period or more (a gap)
+    s.publish_due = at - s.publish_due >= period ? at + period : s.publish_due + period;
+    s.published_label = label;
+    return true;
+  }
+  if (label == s.published_label) return false;
+  s.published_label = label;  // a label change goes out at once (the schedule stays)
+  return true;
+}
+
 Outgoing& Shard::next_out() {
   if (out_count_ == out_.size()) out_.emplace_back();
   return out_[out_count_++];
@@ -295,6 +312,7 @@ Outgoing& Shard::next_out() {
 void Shard::publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
                            std::uint64_t receive_ns) {
   const WindowLabel& l = s.labeller->label(out, context_.pipeline.min_fill);
+  if (context_.publish_hz > 0 && !publish_due(s, f.sequence(), l.smoothed)) return;
   UpdateContent c;
   c.stream_id = s.info.stream_id;
   c.session = s.info.session;

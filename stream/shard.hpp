@@ -11,8 +11,8 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
-#include <optional>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -71,6 +71,7 @@ struct ShardContext {
   /// The embedding parts every stream's pipeline computes: the model's, or all of them where
   /// the model can change (a model that needs another part would need the windows again).
   dsp::PartMask parts;
+  double publish_hz = 0;                ///< NodeConfig::publish_hz
   wire::PipelineSettings settings_msg;  ///< `pipeline` as every update carries it
 };
 
@@ -119,6 +120,8 @@ class Shard {
   void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
                       std::uint64_t receive_ns);
   void publish_ended(StreamState& s, const std::string& reason);
+  /// --publish-hz: whether the update of frame `seq`, labelled `label`, is published.
+  [[nodiscard]] bool publish_due(StreamState& s, std::uint64_t seq, int label) const noexcept;
   Outgoing& next_out();
   void remember_description(StreamState& s, std::string_view bytes);
   void erase_stream(Streams::iterator it);

@@ -889,6 +889,54 @@ TEST(Node, ALightLoadGathersBatchesWithinTheBudget) {
   RecordProperty("flushes", int(flushes.size()));
 }
 
+// --publish-hz: a stream's update goes out once a period (rate / publish_hz frames, on average)
+// and whenever its label changes; what goes out is the update an unthinned node publishes for
+// that frame (the newest values). Worked here by hand from the unthinned node's updates.
+TEST(Node, APublishRateSendsEachStreamsNewestUpdateOncePerPeriod) {
+  const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "thin", 1);  // 30 Hz, 102 frames
+  const auto stream_all = [&](NodeHarness& h, std::size_t updates) {
+    h.send(description(c.info));
+    for (std::size_t f = 0; f < c.positions.size(); ++f) {
+      h.send(frame(c, f, f));
+      if (f % 20 == 19) h.wait_taken(f + 1);  // (the socket's buffer stays shallow)
+    }
+    h.wait_updates("thin", updates);
+    return h.of("thin");
+  };
+  ks::NodeConfig cfg;
+  NodeHarness every(cfg);
+  const auto all = stream_all(every, c.positions.size() - 3);
+  ASSERT_EQ(all.size(), c.positions.size() - 3);
+  // the rule: 30 Hz / 7 Hz = a period of 4.29 frames
+  const double period = c.info.rate_hz / 7.0;
+  std::vector<const wire::FeatureUpdate*> want;
+  double due = 0;
+  std::string last_label = "(none)";
+  for (const auto& u : all) {
+    const double at = double(u.sequence());
+    if (at + 1e-9 >= due) {
+      due = at - due >= period ? at + period : due + period;
+    } else if (u.label() == last_label) {
+      continue;
+    }
+    last_label = u.label();
+    want.push_back(&u);
+  }
+  cfg.publish_hz = 7;
+  NodeHarness thinned(cfg);
+  const auto got = stream_all(thinned, want.size());
+  ASSERT_EQ(got.size(), want.size());
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    EXPECT_EQ(got[i].sequence(), want[i]->sequence()) << i;
+    EXPECT_EQ(got[i].q1(), want[i]->q1()) << i;
+    EXPECT_EQ(got[i].label(), want[i]->label()) << i;
+  }
+  // ~7 a second over 3.3 s, and every label change of the stream among them
+  EXPECT_GE(got.size(), 22u);
+  EXPECT_LT(got.size(), all.size() / 3);
+  RecordProperty("published", int(got.size()));
+}
+
 // The wire budget of issue 3: a frame of a 31-joint skeleton (cgspeed MotionBuilder, 38 joints
 // with its End Sites, and a root orientation) fits in one 1400-byte datagram.
 TEST(Wire, FrameOf31JointsFitsOneDatagram) {

@@ -74,3 +74,25 @@ TEST(OscOut, ThinnedPerStream) {
   while (!r.next(200).empty()) ++bundles;
   EXPECT_EQ(bundles, 3);
 }
+
+// The rate holds on average: a 120 Hz stream thinned to 30 a second gives 30 bundles a second,
+// and a stream that arrives at 30 a second with a millisecond of jitter keeps every update (a
+// rule of "at least 1 / max_hz since the last" dropped each one that came a little early: 26
+// a second measured from a 120 Hz node, 18 from a node publishing at 30 Hz).
+TEST(OscOut, ThinnedToTheRateOnAverage) {
+  Receiver r;
+  kinespec::room::OscOut out("127.0.0.1:" + std::to_string(r.port), 30);
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto at = [&](double ms) {
+    return t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                    std::chrono::duration<double, std::milli>(ms));
+  };
+  // 10 s at 120 Hz: 300 (one more where the last comes a quarter period early)
+  for (int k = 0; k < 1200; ++k) ASSERT_TRUE(out.send(update("fast"), at(k * 1000.0 / 120)));
+  const std::uint64_t fast = out.sent();
+  EXPECT_GE(fast, 300u);
+  EXPECT_LE(fast, 301u);
+  for (int k = 0; k < 30; ++k)
+    ASSERT_TRUE(out.send(update("jitter"), at(k * 1000.0 / 30 + (k % 2 ? -1.0 : 1.0))));
+  EXPECT_EQ(out.sent(), fast + 30);  // (what is sent reaches a receiver: the test above)
+}

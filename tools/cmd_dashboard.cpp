@@ -29,7 +29,8 @@ The rehearsal room's view of a running node: subscribes to it like any client an
       /kinespec/<stream>/features  f q1  f qc  f window_fill
       /kinespec/<stream>/label     s label  f confidence  s runner_up
       /kinespec/<stream>/ended     s reason        (when the stream closes)
-    thinned to --osc-hz bundles per second and stream (default 30; 0 = every update).
+    thinned to --osc-hz bundles per second and stream on average (default 30; 0 = every
+    update).
 
 Both live here, not in the node, because a subscriber costs the node nothing more than one
 more subscriber, and the node keeps doing one thing.

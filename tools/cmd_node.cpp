@@ -77,6 +77,10 @@ Operation:
                         analyse and publish what arrived meanwhile as one batch (default 2000:
                         at 50 performers x 120 Hz a third of the CPU, ~1.3 ms more latency at
                         p50; every frame keeps its arrival time). 0: a round per wake-up
+  --publish-hz R        publish each stream's update at most R times a second (default 0:
+                        every update), and whenever its label changes: the others are
+                        analysed and labelled, not sent (a dashboard drawing at 30 Hz needs a
+                        quarter of a 120 Hz stream's updates)
   --coalesce-us U       under load (> 20000 frames/s), hand updates to ZeroMQ in batches of up
                         to 64 or U microseconds (default 200; 0 sends each at once)
   --status-interval-s T status message period in seconds (default 1)
@@ -122,6 +126,9 @@ int cmd_node(cli::Args& args) {
   if (!(cfg.status_interval_s > 0)) throw cli::UsageError("--status-interval-s must be > 0");
   cfg.coalesce_us = args.number_or("coalesce-us", cfg.coalesce_us);
   cfg.max_delay_us = args.number_or("max-delay-us", cfg.max_delay_us);
+  cfg.publish_hz = args.number_or("publish-hz", cfg.publish_hz);
+  if (!(cfg.publish_hz >= 0 && cfg.publish_hz <= 10000))
+    throw cli::UsageError("--publish-hz must be 0..10000");
   if (!(cfg.max_delay_us >= 0 && cfg.max_delay_us <= 100000))
     throw cli::UsageError("--max-delay-us must be 0..100000");
   const auto threads = args.integer_or("threads", cfg.threads);
