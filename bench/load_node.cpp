@@ -570,14 +570,11 @@ int main(int argc, char** argv) {
     } else if (a == "--dashboard")
       o.dashboard = true;
     else {
-      std::fprintf(
-          stderr,
-          "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
-          "[--seconds S] "
-          "[--hop H] [--coalesce-us U] [--max-delay-us U] [--publish-hz R] [--burst] [--search] "
-          "[--threads "
-          "N] [--slow FILE] "
-          "[--udp-key FILE] [--swap-models A.json,B.json]\n");
+      std::fprintf(stderr,
+                   "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
+                   "[--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U] [--publish-hz R] "
+                   "[--burst] [--search] [--threads N] [--slow FILE] [--udp-key FILE] "
+                   "[--swap-models A.json,B.json]\n");
       return 2;
     }
   }

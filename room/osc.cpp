@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "stream/rate_schedule.hpp"
 #include "stream/wire.hpp"
 
 namespace kinespec::room {
@@ -44,24 +45,23 @@ bool OscOut::send(const wire::FeatureUpdate& u, std::chrono::steady_clock::time_
     ++errors_;
     return false;
   }
+  if (u.ended()) {
+    last_.erase(u.stream_id());
+  } else {
+    // each stream's bundles on a schedule of 1 / max_hz: one that comes up to a quarter period
+    // early still goes out (updates that arrive at the rate itself, with jitter, all do); the
+    // others cost a lookup, no bundle
+    auto& due = last_.try_emplace(u.stream_id(), now).first->second;
+    if (!stream::take_if_due(due, now, min_gap_, min_gap_ / 4)) return true;
+  }
   const std::string base = "/kinespec/" + u.stream_id();
   lo_timetag immediately{0, 1};  // LO_TT_IMMEDIATE, a C compound literal C++ lacks
   lo_bundle b = lo_bundle_new(immediately);
   if (u.ended()) {
-    last_.erase(u.stream_id());
     lo_message m = lo_message_new();
     lo_message_add_string(m, u.end_reason().c_str());
     lo_bundle_add_message(b, (base + "/ended").c_str(), m);
   } else {
-    // each stream's bundles on a schedule of 1 / max_hz: one a period on average, one that
-    // comes up to a quarter period early still goes out (updates that arrive at the rate
-    // itself, with jitter, all do), and after a pause the schedule starts again from now
-    auto [it, fresh] = last_.try_emplace(u.stream_id(), now);
-    if (!fresh && now + min_gap_ / 4 < it->second) {
-      lo_bundle_free_recursive(b);
-      return true;
-    }
-    it->second = now - it->second >= min_gap_ ? now + min_gap_ : it->second + min_gap_;
     lo_message f = lo_message_new();
     lo_message_add_float(f, float(u.q1()));
     lo_message_add_float(f, float(u.qc()));

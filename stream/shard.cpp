@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "log.hpp"
+#include "rate_schedule.hpp"
 #include "sequence_tracker.hpp"
 
 namespace kinespec::stream {
@@ -292,15 +293,10 @@ void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, Ana
 
 bool Shard::publish_due(StreamState& s, std::uint64_t seq, int label) const noexcept {
   const double period = s.info.rate_hz / context_.publish_hz;  // frames
-  const double at = double(seq);
-  if (at + 1e-9 >= s.publish_due) {
-    // due a period later; from this frame on if the stream skipped a period or more (a gap)
-    s.publish_due = at - s.publish_due >= period ? at + period : s.publish_due + period;
-    s.published_label = label;
-    return true;
-  }
-  if (label == s.published_label) return false;
-  s.published_label = label;  // a label change goes out at once (the schedule stays)
+  // on the schedule, or a label change (which goes out at once; the schedule stays)
+  if (!take_if_due(s.publish_due, double(seq), period, 1e-9) && label == s.published_label)
+    return false;
+  s.published_label = label;
   return true;
 }
 
