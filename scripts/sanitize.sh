@@ -20,7 +20,7 @@ export ASAN_OPTIONS=abort_on_error=1:detect_leaks=1
 export KINESPEC_SANITIZED=1  # (tests that exhaust file descriptors skip themselves: see dashboard_test)
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 ctest --test-dir "$B" --output-on-failure -j "$(nproc)" --timeout 900 \
-  -E '^(replay_timing_60s|operations|labels|cross_studio|Node\.AnalyzerMemoryIsBoundedWhateverTheRates|Node\.WorstCaseMemoryWithinTheReadmeFormula)$'
+  -E '^(replay_timing_60s|nats_cluster|operations|labels|cross_studio|Node\.AnalyzerMemoryIsBoundedWhateverTheRates|Node\.WorstCaseMemoryWithinTheReadmeFormula)$'
 # side by side (one core each): operations, but for its RSS bound
 # (HostileSenders.test_huge_zeromq_messages_are_refused), and labels, but for what reads
 # leave-one-take-out (its floors, scikit-learn's figures and the two-format agreement: the same

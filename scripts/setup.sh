@@ -7,6 +7,7 @@ PACKAGES=(
   g++ cmake make pkg-config
   libzmq3-dev cppzmq-dev libboost-dev libeigen3-dev libfftw3-dev
   libprotobuf-dev protobuf-compiler nlohmann-json3-dev liblo-dev libsodium-dev
+  libnats-dev nats-server
   libgtest-dev libbenchmark-dev
   python3 python3-numpy python3-scipy python3-sklearn python3-zmq python3-protobuf
   python3-matplotlib

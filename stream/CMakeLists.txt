@@ -1,11 +1,14 @@
 find_package(cppzmq REQUIRED)
 find_package(Boost 1.74 REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+# NATS between machines (docs/nats.md): Debian's libnats-dev, the C client
+pkg_check_modules(NATS REQUIRED IMPORTED_TARGET libnats)
 
 add_library(kinespec_stream
   log.cpp
   evaluation.cpp
   model.cpp
+  nats.cpp
   node.cpp
   shard.cpp
   shard_runner.cpp
@@ -25,4 +28,4 @@ add_library(kinespec_stream
 add_library(kinespec::stream ALIAS kinespec_stream)
 target_include_directories(kinespec_stream PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(kinespec_stream PUBLIC kinespec::dsp kinespec::mocap kinespec::proto
-                      cppzmq Boost::headers Threads::Threads PRIVATE nlohmann_json::nlohmann_json PkgConfig::SODIUM)
+                      cppzmq Boost::headers Threads::Threads PRIVATE nlohmann_json::nlohmann_json PkgConfig::SODIUM PkgConfig::NATS)

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <thread>
 #include <zmq_addon.hpp>
@@ -83,14 +84,20 @@ Node::Node(NodeConfig config, Model model)
     if (!is_local_endpoint(where))
       log(LogLevel::warn, where + " can be reached from other machines and " + what);
   };
-  pub_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
-  pub_->set(zmq::sockopt::sndhwm, config_.pub_hwm);
-  pub_->set(zmq::sockopt::linger, 500);
-  if (zap_) make_curve_server(*pub_, curve);
-  pub_endpoint_ = bind_socket(*pub_, config_.pub);
-  if (zap_) zap_->watch(*pub_, "the PUB " + pub_endpoint_);
-  if (!zap_)
-    open_to_all(pub_endpoint_, "has no --curve-key: anyone who reaches it reads every performer");
+  if (!config_.pub.empty()) {
+    auto pub = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
+    pub->set(zmq::sockopt::sndhwm, config_.pub_hwm);
+    pub->set(zmq::sockopt::linger, 500);
+    if (zap_) make_curve_server(*pub, curve);
+    pub_endpoint_ = bind_socket(*pub, config_.pub);
+    if (zap_) zap_->watch(*pub, "the PUB " + pub_endpoint_);
+    if (!zap_)
+      open_to_all(pub_endpoint_, "has no --curve-key: anyone who reaches it reads every performer");
+    outputs_.push_back(make_zmq_pub_output(std::move(pub), pub_endpoint_));
+  }
+  if (!config_.nats.empty()) open_nats();
+  if (outputs_.empty())
+    throw std::runtime_error("the node has no output: give a PUB endpoint or a NATS URL");
   if (!config_.record_path.empty())
     recorder_ = std::make_unique<RecordingWriter>(config_.record_path);
   if (!config_.teach_dir.empty()) {
@@ -204,9 +211,46 @@ void Node::collect() {
 }
 
 void Node::send_message(const std::string& topic, const std::string& body) {
-  (void)pub_->send(zmq::buffer(topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-  (void)pub_->send(zmq::buffer(body), zmq::send_flags::dontwait);
+  for (auto& o : outputs_) o->send(topic, body);
 }
+
+void Node::open_nats() {
+  if (config_.node_name.empty()) {
+    char host[256] = "node";
+    (void)::gethostname(host, sizeof host - 1);
+    config_.node_name = std::string(host) + "-" + std::to_string(::getpid());
+  }
+  if (!valid_stream_id(config_.node_name))
+    throw std::runtime_error("node name '" + config_.node_name +
+                             "' is not 1-64 of A-Z a-z 0-9 _ . : -");
+  nats_ = std::make_unique<nats::Connection>(config_.nats, "kinespec node " + config_.node_name);
+  nats_in_ = std::make_unique<nats::FrameInput>(*nats_, config_.nats_partitions);
+  outputs_.push_back(std::make_unique<nats::UpdatePublisher>(*nats_, config_.node_name));
+  if (config_.nats_own.empty()) {
+    nats::LeaseConfig lc;
+    lc.node_name = config_.node_name;
+    lc.ttl_s = config_.lease_ttl_s;
+    lc.replicas = config_.lease_replicas;
+    leases_ = std::make_unique<nats::PartitionLeases>(*nats_, *nats_in_, lc);
+  } else {
+    for (unsigned p : config_.nats_own) {
+      if (p >= config_.nats_partitions)
+        throw std::runtime_error("partition " + std::to_string(p) + " is not below " +
+                                 std::to_string(config_.nats_partitions));
+      nats_in_->own(p, std::numeric_limits<std::int64_t>::max());
+    }
+  }
+  log(LogLevel::info, "node " + config_.node_name + ": frames from NATS " + config_.nats + " (" +
+                          std::to_string(config_.nats_partitions) + " partitions, " +
+                          (leases_ ? "leased" : "a static share") + ")");
+}
+
+unsigned Node::nats_partitions_held() const noexcept {
+  if (leases_) return leases_->held();
+  return unsigned(config_.nats_own.size());
+}
+
+unsigned Node::nats_live_nodes() const noexcept { return leases_ ? leases_->live_nodes() : 0; }
 
 void Node::flush_pending() {
   const std::uint64_t pub_ns = now_ns();
@@ -338,6 +382,9 @@ void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>
       if (batch.size() < kUdpBatch) break;
     }
   }
+  if (nats_in_ && poller.readable(loop_.nats_item))
+    (void)nats_in_->drain(
+        [&](std::string_view bytes, std::uint64_t receive_ns) { take(bytes, receive_ns, 0); });
   flush_recording();  // this round's records: one write()
   if (teaching_) teaching_->flush();
 }
@@ -447,11 +494,13 @@ void Node::run(const std::atomic<bool>& stop) {
   std::vector<int> fds;
   for (auto& u : udp_) fds.push_back(u->native_handle());
   fds.push_back(wake_fd_);
-  // polled: the inputs, the control socket, the UDP sockets, the eventfd
+  if (nats_in_) fds.push_back(nats_in_->fd());
+  // polled: the inputs, the control socket, the UDP sockets, the eventfd, NATS's eventfd
   std::vector<zmq::socket_t*> polled = zs;
   if (control_) polled.push_back(control_.get());
   const std::size_t control_item = zs.size(), udp_first = polled.size();
   const std::size_t wake_item = udp_first + udp_.size();
+  loop_.nats_item = wake_item + 1;
   Poller poller(polled, fds);
   start_workers();
   claimed_ids_.assign(shards_.size(), 0);

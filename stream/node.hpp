@@ -30,6 +30,7 @@
 #include "datagram_keys.hpp"
 #include "latency_histogram.hpp"
 #include "model.hpp"
+#include "nats.hpp"
 #include "performer.hpp"
 #include "recording.hpp"
 #include "shard.hpp"
@@ -127,6 +128,16 @@ struct NodeConfig {
   /// If set (with `control`), a session folder for live teaching (teaching.hpp): through the
   /// control socket, examples are marked on the live streams and a model trained from them.
   std::string teach_dir;
+  /// If set, NATS server URL(s) (nats://HOST:PORT[,...]; docs/nats.md): frames are also taken
+  /// from the partition subjects this node owns, and updates and status are published there
+  /// (kinespec.f.<stream>, kinespec.status.<node_name>). `pub` may then be empty (no ZeroMQ).
+  std::string nats;
+  std::string node_name;          ///< unique among the nodes of a NATS (default: host-pid)
+  unsigned nats_partitions = 16;  ///< of the server's mapping (docs/nats/*.conf)
+  /// Partitions taken without leases (a static split); empty: leased (nats::PartitionLeases).
+  std::vector<unsigned> nats_own;
+  double lease_ttl_s = 2.0;  ///< a dead node's partitions are taken by the others after this
+  int lease_replicas = 1;    ///< of the lease bucket when this node creates it (3 in a cluster)
 };
 
 class Node {
@@ -153,8 +164,11 @@ class Node {
   std::string roll_back_model();
   [[nodiscard]] std::shared_ptr<const Model> model() const { return models_.get(); }
 
-  /// Where the sockets actually are (ports chosen by the system for port 0).
+  /// Where the sockets actually are (ports chosen by the system for port 0); "" without PUB.
   [[nodiscard]] std::string pub_endpoint() const { return pub_endpoint_; }
+  /// NATS partitions held now (--nats), and the live nodes the leases count.
+  [[nodiscard]] unsigned nats_partitions_held() const noexcept;
+  [[nodiscard]] unsigned nats_live_nodes() const noexcept;
   [[nodiscard]] std::string control_endpoint() const { return control_endpoint_; }
   [[nodiscard]] std::vector<std::string> udp_endpoints() const;
   [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
@@ -225,6 +239,7 @@ class Node {
     /// NodeConfig::max_delay_us: the last round took messages; the next begins at gather_until.
     bool gathering = false;
     std::chrono::steady_clock::time_point gather_until;
+    std::size_t nats_item = 0;  // the poll item of NATS's eventfd (--nats)
     zmq::message_t msg;
   };
   LoopState loop_;
@@ -249,7 +264,12 @@ class Node {
   std::vector<std::size_t> claimed_ids_;  // the shards this thread claimed in a round
   zmq::context_t ctx_;
   std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
-  std::unique_ptr<zmq::socket_t> pub_;
+  std::vector<std::unique_ptr<MessageOutput>> outputs_;  // ZeroMQ PUB, NATS
+  // --nats: the connection, its input and output, the leases (destroyed in reverse order)
+  std::unique_ptr<nats::Connection> nats_;
+  std::unique_ptr<nats::FrameInput> nats_in_;
+  std::unique_ptr<nats::PartitionLeases> leases_;
+  void open_nats();
   std::unique_ptr<zmq::socket_t> control_;  // --control: ROUTER (a `train` is answered later)
   std::string control_endpoint_;
   std::unique_ptr<TeachingSession> teaching_;  // --teach

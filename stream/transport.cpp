@@ -58,6 +58,31 @@ udp::endpoint parse_udp_endpoint(const std::string& hp) {
   return {h.address, h.port};
 }
 
+namespace {
+class ZmqPubOutput final : public MessageOutput {
+ public:
+  ZmqPubOutput(std::unique_ptr<zmq::socket_t> pub, std::string endpoint)
+      : pub_(std::move(pub)), endpoint_(std::move(endpoint)) {}
+  void send(std::string_view topic, std::string_view body) noexcept override {
+    try {
+      (void)pub_->send(zmq::buffer(topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+      (void)pub_->send(zmq::buffer(body), zmq::send_flags::dontwait);
+    } catch (const zmq::error_t&) {  // (the context is terminating)
+    }
+  }
+  std::string describe() const override { return endpoint_; }
+
+ private:
+  std::unique_ptr<zmq::socket_t> pub_;
+  std::string endpoint_;
+};
+}  // namespace
+
+std::unique_ptr<MessageOutput> make_zmq_pub_output(std::unique_ptr<zmq::socket_t> pub,
+                                                   std::string endpoint) {
+  return std::make_unique<ZmqPubOutput>(std::move(pub), std::move(endpoint));
+}
+
 std::uint64_t source_key(const sockaddr_storage& a) noexcept {
   if (a.ss_family == AF_INET) {
     const auto& v4 = reinterpret_cast<const sockaddr_in&>(a);

@@ -49,6 +49,21 @@ class Sink {
 [[nodiscard]] std::unique_ptr<Sink> make_zmq_pub_sink(zmq::context_t& ctx,
                                                       const std::string& endpoint);
 
+/// Where a node's messages go: a topic ("f/<stream>" for a FeatureUpdate, "status" for the
+/// NodeStatus) and the protobuf body. send() never blocks: a message the transport cannot take
+/// now is dropped for it (ZeroMQ: per subscriber past its high-water mark). One thread.
+/// ZeroMQ PUB here; NATS in nats.hpp.
+class MessageOutput {
+ public:
+  virtual ~MessageOutput() = default;
+  virtual void send(std::string_view topic, std::string_view body) noexcept = 0;
+  [[nodiscard]] virtual std::string describe() const = 0;
+};
+/// A bound ZeroMQ PUB socket (set up by its owner: high-water mark, CURVE) as an output: the
+/// topic as the first frame, the body as the second.
+[[nodiscard]] std::unique_ptr<MessageOutput> make_zmq_pub_output(std::unique_ptr<zmq::socket_t> pub,
+                                                                 std::string endpoint);
+
 /// A sender's address and port as one key: IPv4 (1 << 48 | address << 16 | port), IPv6 a hash
 /// of both with the top bit set; 0 is kept for "unknown" (ZeroMQ inputs).
 [[nodiscard]] std::uint64_t source_key(const sockaddr_storage& a) noexcept;

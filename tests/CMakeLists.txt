@@ -39,7 +39,7 @@ get_filename_component(KINESPEC_DEFAULT_PROTOCOLS_DIR "${CMAKE_SOURCE_DIR}/../sh
 target_compile_definitions(bridge_tests PRIVATE KINESPEC_DEFAULT_PROTOCOLS_DIR="${KINESPEC_DEFAULT_PROTOCOLS_DIR}")
 gtest_discover_tests(bridge_tests DISCOVERY_TIMEOUT 60)
 
-add_executable(node_tests node_test.cpp shard_test.cpp teaching_test.cpp)
+add_executable(node_tests node_test.cpp shard_test.cpp teaching_test.cpp nats_unit_test.cpp)
 target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)
 target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
   KINESPEC_DEFAULT_BANDAI_DIR="${KINESPEC_DEFAULT_BANDAI_DIR}"
@@ -70,6 +70,14 @@ set_tests_properties(report PROPERTIES TIMEOUT 180)
 add_test(NAME teach COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/teach_test.py $<TARGET_FILE:kinespec>
          ${CMAKE_BINARY_DIR}/teach.png)
 set_tests_properties(teach PROPERTIES TIMEOUT 240)
+# past one machine: nats-server processes started by the test (docs/nats/*.conf)
+add_test(NAME nats_one_server COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/nats_test.py
+         $<TARGET_FILE:kinespec> OneServer)
+set_tests_properties(nats_one_server PROPERTIES TIMEOUT 120)
+# (alone: it times a failover and counts every frame of 60 performers at 120 Hz)
+add_test(NAME nats_cluster COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/nats_test.py
+         $<TARGET_FILE:kinespec> Cluster)
+set_tests_properties(nats_cluster PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE)
 add_test(NAME install COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/install_test.py ${CMAKE_BINARY_DIR})
 set_tests_properties(install PROPERTIES TIMEOUT 120)
 

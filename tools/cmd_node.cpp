@@ -26,6 +26,19 @@ Inputs and outputs:
   --zmq-sub ENDPOINT    connect a SUB socket to a sender's PUB (repeatable)
   --zmq-pull ENDPOINT   bind a PULL socket for senders' PUSH (repeatable)
   --pub ENDPOINT        bind the PUB socket (default tcp://127.0.0.1:45455)
+  --nats URL            also take frames from a NATS server (nats://HOST:PORT, or several
+                        comma-separated: a cluster) and publish there instead of on --pub
+                        (unless --pub is given too): updates on kinespec.f.<stream>, status
+                        on kinespec.status.<name>. Frames come from the partitions this node
+                        holds: leased through the server's JetStream (a node that dies is
+                        replaced by the others within --lease-ttl-s), or --nats-own
+                        (docs/nats.md)
+  --name NAME           this node's name among the nodes of a NATS (default: host-pid)
+  --nats-partitions N   partitions of the server's mapping (default 16, as docs/nats/*.conf)
+  --nats-own LIST       take these partitions without leases (e.g. 0-7,12; no JetStream)
+  --lease-ttl-s T       a lease not renewed for T s lapses (default 2)
+  --lease-replicas R    replicas of the lease bucket when this node creates it (default 1;
+                        3 in a cluster of three, so a server's loss keeps the leases)
   --pub-hwm N           updates queued per subscriber before ZeroMQ drops for it (default 10000)
   --udp-buffer-mb M     kernel receive buffer per UDP socket (default 32: ~0.85 s of 500
                         performers at 120 Hz, which rides out a stall of the node); beyond
@@ -93,15 +106,57 @@ SIGINT/SIGTERM: stops ingest, publishes an 'ended' update for every stream and a
 and exits 0 within a second.
 )";
 
+namespace {
+
+/// "0-7,12" -> 0..7, 12.
+std::vector<unsigned> parse_partition_list(const std::string& text) {
+  std::vector<unsigned> out;
+  std::size_t at = 0;
+  while (at <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', at), text.size());
+    const std::string item = text.substr(at, comma - at);
+    unsigned a = 0, b = 0;
+    char dash = 0;
+    int used = 0;
+    const int n = std::sscanf(item.c_str(), "%u%n%c%u%n", &a, &used, &dash, &b, &used);
+    const bool one = n == 1, range = n == 3 && dash == '-' && a <= b;
+    if (item.empty() || !(one || range) || std::size_t(used) != item.size())
+      throw cli::UsageError("--nats-own: '" + item + "' is not N or N-M (e.g. 0-7,12)");
+    for (unsigned p = a; p <= (range ? b : a); ++p) out.push_back(p);
+    at = comma + 1;
+  }
+  return out;
+}
+
+void parse_nats_options(cli::Args& args, stream::NodeConfig& cfg) {
+  cfg.node_name = args.value_or("name", "");
+  const auto parts = args.integer_or("nats-partitions", cfg.nats_partitions);
+  if (parts < 1 || parts > 100000) throw cli::UsageError("--nats-partitions must be 1..100000");
+  cfg.nats_partitions = unsigned(parts);
+  if (const auto own = args.value("nats-own")) cfg.nats_own = parse_partition_list(*own);
+  cfg.lease_ttl_s = args.number_or("lease-ttl-s", cfg.lease_ttl_s);
+  if (!(cfg.lease_ttl_s >= 0.5 && cfg.lease_ttl_s <= 3600))
+    throw cli::UsageError("--lease-ttl-s must be 0.5..3600");
+  const auto replicas = args.integer_or("lease-replicas", cfg.lease_replicas);
+  if (replicas < 1 || replicas > 5) throw cli::UsageError("--lease-replicas must be 1..5");
+  cfg.lease_replicas = int(replicas);
+  if (cfg.nats.empty() && (!cfg.node_name.empty() || !cfg.nats_own.empty()))
+    throw cli::UsageError("--name and --nats-own are for --nats");
+}
+
+}  // namespace
+
 int cmd_node(cli::Args& args) {
   args.load_config();
   stream::NodeConfig cfg;
   cfg.udp = args.values("udp");
   cfg.zmq_sub = args.values("zmq-sub");
   cfg.zmq_pull = args.values("zmq-pull");
-  if (cfg.udp.empty() && cfg.zmq_sub.empty() && cfg.zmq_pull.empty())
+  cfg.nats = args.value_or("nats", "");
+  if (cfg.udp.empty() && cfg.zmq_sub.empty() && cfg.zmq_pull.empty() && cfg.nats.empty())
     cfg.udp.push_back("127.0.0.1:45454");
-  cfg.pub = args.value_or("pub", cfg.pub);
+  cfg.pub = args.value_or("pub", cfg.nats.empty() ? cfg.pub : "");
+  parse_nats_options(args, cfg);
   cfg.record_path = args.value_or("record", "");
   cfg.control = args.value_or("control", "");
   cfg.teach_dir = args.value_or("teach", "");
@@ -149,16 +204,20 @@ int cmd_node(cli::Args& args) {
   for (const auto& u : node.udp_endpoints()) where += " " + u;
   for (const auto& p : node.pull_endpoints()) where += " zmq-pull " + p;
   for (const auto& s : cfg.zmq_sub) where += " zmq-sub " + s;
+  if (!cfg.nats.empty()) where += " nats " + cfg.nats;
+  const std::string out = node.pub_endpoint().empty() ? "nats " + cfg.nats
+                          : cfg.nats.empty()          ? node.pub_endpoint()
+                                                      : node.pub_endpoint() + " and nats";
   if (print_endpoints) {
     for (const auto& u : node.udp_endpoints()) std::printf("udp %s\n", u.substr(4).c_str());
     for (const auto& p : node.pull_endpoints()) std::printf("pull %s\n", p.c_str());
-    std::printf("pub %s\n", node.pub_endpoint().c_str());
+    if (!node.pub_endpoint().empty()) std::printf("pub %s\n", node.pub_endpoint().c_str());
     if (!cfg.control.empty()) std::printf("control %s\n", node.control_endpoint().c_str());
     if (!cfg.teach_dir.empty()) std::printf("teach %s\n", cfg.teach_dir.c_str());
     std::fflush(stdout);
   }
   stream::log(stream::LogLevel::info,
-              "node: listening on" + where + ", publishing on " + node.pub_endpoint() + ", model " +
+              "node: listening on" + where + ", publishing on " + out + ", model " +
                   node.model()->id +
                   (cfg.control.empty() ? "" : ", control on " + node.control_endpoint()) +
                   (cfg.record_path.empty() ? "" : ", recording to " + cfg.record_path));

@@ -7,12 +7,13 @@
 #include "live_options.hpp"
 #include "offline_options.hpp"
 #include "signals.hpp"
+#include "stream/nats.hpp"
 #include "stream/replay.hpp"
 
 namespace kinespec::tools {
 
 const std::string kReplayUsage =
-    R"(usage: kinespec replay FILE[@RATE]... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT)
+    R"(usage: kinespec replay FILE[@RATE]... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT | --nats URL)
                        [--udp-key FILE | --curve-server FILE --curve-key FILE] [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
 
 Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf beside it) is one
@@ -30,6 +31,8 @@ AMC files have no rate), else the file's (AMC: 120 Hz).
   --udp HOST:PORT     send UDP datagrams (e.g. to a node's --udp)
   --zmq ENDPOINT      ZeroMQ PUSH, connecting to ENDPOINT (a node's --zmq-pull or kinespec record --zmq)
   --zmq-pub ENDPOINT  ZeroMQ PUB, bound to ENDPOINT (a node's --zmq-sub connects to it)
+  --nats URL          publish on a NATS server (nats://HOST:PORT[,...]), each stream on
+                      kinespec.frames.<stream>, for the nodes that hold its partition
   --udp-key FILE      sign every datagram with the first key of FILE (for a node's --udp-key)
   --curve-server FILE --curve-key FILE
                       with --zmq: connect with CURVE to a node run with --curve-key (FILE.pub
@@ -51,6 +54,7 @@ int cmd_replay(cli::Args& args) {
   const auto udp = args.value("udp");
   const auto zmq_push = args.value("zmq");
   const auto zmq_pub = args.value("zmq-pub");
+  const auto nats = args.value("nats");
   const auto key_file = args.value("udp-key");
   const stream::CurveClient curve = parse_curve_client(args);
   if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
@@ -62,8 +66,8 @@ int cmd_replay(cli::Args& args) {
   const ClipOptions co = ClipOptions::parse(args);
   const auto files = args.positionals();
   if (files.empty()) throw cli::UsageError("no file to replay");
-  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(zmq_pub)) != 1)
-    throw cli::UsageError("give exactly one of --udp, --zmq, --zmq-pub");
+  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(zmq_pub)) + int(bool(nats)) != 1)
+    throw cli::UsageError("give exactly one of --udp, --zmq, --zmq-pub, --nats");
 
   std::vector<std::unique_ptr<stream::Track>> tracks;
   std::size_t clip_n = 0;
@@ -88,10 +92,15 @@ int cmd_replay(cli::Args& args) {
   if (key_file && !udp) throw cli::UsageError("--udp-key signs UDP datagrams: give --udp");
   stream::DatagramKeys keys;
   if (key_file) keys = stream::DatagramKeys::load(*key_file);
-  std::unique_ptr<stream::Sink> sink = udp ? stream::make_udp_sink(*udp, std::move(keys))
-                                       : zmq_push
-                                           ? stream::make_zmq_push_sink(ctx, *zmq_push, curve)
-                                           : stream::make_zmq_pub_sink(ctx, *zmq_pub);
+  std::unique_ptr<stream::Sink> sink;
+  if (udp)
+    sink = stream::make_udp_sink(*udp, std::move(keys));
+  else if (zmq_push)
+    sink = stream::make_zmq_push_sink(ctx, *zmq_push, curve);
+  else if (zmq_pub)
+    sink = stream::make_zmq_pub_sink(ctx, *zmq_pub);
+  else
+    sink = stream::nats::make_nats_sink(*nats, "kinespec replay");
   install_stop_handlers();
   double total = 0;
   for (const auto& t : tracks) total = std::max(total, t->duration_s());

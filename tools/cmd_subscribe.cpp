@@ -13,6 +13,7 @@
 #include "live_options.hpp"
 #include "room/update_json.hpp"
 #include "signals.hpp"
+#include "stream/nats.hpp"
 #include "stream/transport.hpp"
 #include "stream/wire.hpp"
 
@@ -20,7 +21,7 @@ namespace kinespec::tools {
 
 const std::string kSubscribeUsage =
     R"(usage: kinespec subscribe [ENDPOINT] [--stream PREFIX] [--json] [--count N] [--duration S]
-                          [--curve-server FILE --curve-key FILE]
+                          [--curve-server FILE --curve-key FILE] [--nats URL]
 
 Subscribes to a node's feature updates (default endpoint tcp://127.0.0.1:45455) and shows, per
 performer, the label (smoothed) with its confidence, the runner-up, q1, qc, window fill and
@@ -36,6 +37,8 @@ otherwise it is printed once a second.
                    distances {category: distance}
   --count N        exit after N updates
   --duration S     exit after S seconds
+  --nats URL       read every node's updates and status from a NATS server (nats://HOST:PORT,
+                   or several comma-separated) instead of one node's ENDPOINT
 )" + std::string(kCurveClientHelp) +
     R"(
 Says on stderr when nothing has arrived for 2 s; exits 1 if nothing ever arrived.
@@ -94,18 +97,57 @@ int cmd_subscribe(cli::Args& args) {
   const auto count = args.integer_or("count", -1);
   const double duration = args.number_or("duration", -1);
   const stream::CurveClient curve = parse_curve_client(args);
+  const auto nats_url = args.value("nats");
   auto pos = args.positionals();
   if (pos.size() > 1) throw cli::UsageError("expected at most one ENDPOINT");
   const std::string ep = pos.empty() ? "tcp://127.0.0.1:45455" : pos[0];
 
+  if (nats_url && (!pos.empty() || curve.enabled()))
+    throw cli::UsageError("--nats reads from a NATS server: no ENDPOINT or CURVE keys with it");
+  const std::string where = nats_url ? "nats " + *nats_url : ep;
+
   install_stop_handlers();
+  // One of two sources: a node's ZeroMQ PUB, or every node's updates on a NATS server.
   zmq::context_t ctx(1);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
-  stream::make_curve_client(sub, curve);
-  sub.set(zmq::sockopt::subscribe, "f/" + prefix);
-  sub.set(zmq::sockopt::subscribe, "status");  // the table's footer; and the sign we are connected
-  sub.set(zmq::sockopt::rcvhwm, 100000);
-  stream::connect_socket(sub, ep);
+  std::unique_ptr<stream::nats::Connection> nats;
+  std::unique_ptr<stream::nats::UpdateReader> reader;
+  if (nats_url) {
+    nats = std::make_unique<stream::nats::Connection>(*nats_url, "kinespec subscribe");
+    reader = std::make_unique<stream::nats::UpdateReader>(*nats);
+  } else {
+    stream::make_curve_client(sub, curve);
+    sub.set(zmq::sockopt::subscribe, "f/" + prefix);
+    sub.set(zmq::sockopt::subscribe, "status");  // the footer; and the sign we are connected
+    sub.set(zmq::sockopt::rcvhwm, 100000);
+    stream::connect_socket(sub, ep);
+  }
+  zmq::message_t topic_msg, body_msg;
+  std::string topic_s, body_s;
+  // The next message (waiting up to 50 ms for the first of a batch), as topic and body views.
+  auto next = [&](bool first, std::string_view& topic, std::string_view& body) {
+    if (reader) {
+      if (!reader->next(topic_s, body_s, std::chrono::milliseconds(first ? 50 : 0))) return false;
+      topic = topic_s;
+      body = body_s;
+      return true;
+    }
+    if (first) {
+      zmq::pollitem_t item{sub.handle(), 0, ZMQ_POLLIN, 0};
+      try {
+        zmq::poll(&item, 1, std::chrono::milliseconds(50));
+      } catch (const zmq::error_t&) {
+        return false;
+      }
+    }
+    while (sub.recv(topic_msg, zmq::recv_flags::dontwait)) {
+      if (!topic_msg.more() || !sub.recv(body_msg, zmq::recv_flags::none)) continue;
+      topic = std::string_view(static_cast<const char*>(topic_msg.data()), topic_msg.size());
+      body = std::string_view(static_cast<const char*>(body_msg.data()), body_msg.size());
+      return true;
+    }
+    return false;
+  };
   const bool tty = !json && ::isatty(STDOUT_FILENO);
   std::map<std::string, Row> rows;
   wire::FeatureUpdate u;
@@ -114,7 +156,6 @@ int cmd_subscribe(cli::Args& args) {
   long long seen = 0;
   const auto start = std::chrono::steady_clock::now();
   auto next_draw = start;
-  zmq::message_t topic, body;
   auto last_heard = start;
   bool warned = false, heard = false;
   while (!stop_requested().load()) {
@@ -123,8 +164,9 @@ int cmd_subscribe(cli::Args& args) {
       // ZeroMQ connects in the background and says nothing when no node is there
       std::fprintf(stderr,
                    "kinespec subscribe: nothing from %s for 2 s: is a node publishing there "
-                   "(kinespec node --pub %s) and is anything streaming to it?%s\n",
-                   ep.c_str(), ep.c_str(),
+                   "(kinespec node --%s %s) and is anything streaming to it?%s\n",
+                   where.c_str(), nats_url ? "nats" : "pub",
+                   nats_url ? nats_url->c_str() : ep.c_str(),
                    curve.enabled() ? " (with CURVE: is this client's key on the node's "
                                      "--curve-allow list, and the server key the node's?)"
                                    : "");
@@ -136,24 +178,18 @@ int cmd_subscribe(cli::Args& args) {
       print_table(rows, tty, have_status ? &status : nullptr);
       next_draw = now + std::chrono::milliseconds(tty ? 500 : 1000);
     }
-    zmq::pollitem_t item{sub.handle(), 0, ZMQ_POLLIN, 0};
-    try {
-      zmq::poll(&item, 1, std::chrono::milliseconds(50));
-    } catch (const zmq::error_t&) {
-      continue;
-    }
-    while (sub.recv(topic, zmq::recv_flags::dontwait)) {
+    std::string_view t, body;
+    for (bool first = true; next(first, t, body); first = false) {
       last_heard = std::chrono::steady_clock::now();
       warned = false;
       if (!heard)  // (scripts wait for this line instead of guessing how long connecting takes)
-        std::fprintf(stderr, "kinespec subscribe: receiving from %s\n", ep.c_str());
+        std::fprintf(stderr, "kinespec subscribe: receiving from %s\n", where.c_str());
       heard = true;
-      if (!topic.more() || !sub.recv(body, zmq::recv_flags::none)) continue;
-      const std::string_view t(static_cast<const char*>(topic.data()), topic.size());
       if (t == "status") {
         have_status = status.ParseFromArray(body.data(), int(body.size()));
         continue;
       }
+      if (t.substr(2, prefix.size()) != prefix) continue;  // (NATS: every stream comes)
       if (!u.ParseFromArray(body.data(), int(body.size()))) continue;
       const double lat = u.receive_time_ns()
                              ? (double(stream::now_ns()) - double(u.receive_time_ns())) / 1000.0

@@ -1,0 +1,575 @@
+#include "nats.hpp"
+
+#include <nats/nats.h>
+#include <sys/eventfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <stdexcept>
+
+#include "log.hpp"
+#include "wire.hpp"
+
+namespace kinespec::stream::nats {
+
+namespace {
+
+std::string status_text(natsStatus s) { return natsStatus_GetText(s); }
+
+void append_token(std::string& subject, std::string_view stream_id) {
+  for (char c : stream_id) {
+    if (c == '.')
+      subject += "%2E";
+    else
+      subject += c;
+  }
+}
+
+}  // namespace
+
+std::int64_t mono_ns() noexcept {
+  timespec ts{};
+  ::clock_gettime(CLOCK_MONOTONIC, &ts);
+  return std::int64_t(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+std::string subject_token(std::string_view stream_id) {
+  std::string t;
+  append_token(t, stream_id);
+  return t;
+}
+
+std::string stream_of_token(std::string_view token) {
+  std::string id;
+  id.reserve(token.size());
+  for (std::size_t i = 0; i < token.size(); ++i) {
+    if (token.compare(i, 3, "%2E") == 0) {
+      id += '.';
+      i += 2;
+    } else {
+      id += token[i];
+    }
+  }
+  return id;
+}
+
+int partition_of_subject(std::string_view subject) noexcept {
+  if (subject.substr(0, kPartitionPrefix.size()) != kPartitionPrefix) return -1;
+  subject.remove_prefix(kPartitionPrefix.size());
+  int p = 0;
+  std::size_t i = 0;
+  for (; i < subject.size() && subject[i] >= '0' && subject[i] <= '9' && i < 6; ++i)
+    p = p * 10 + (subject[i] - '0');
+  if (i == 0 || i >= subject.size() || subject[i] != '.') return -1;
+  return p;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Connection
+
+struct ConnectionEvents {
+  static void disconnected(natsConnection* nc, void* self) {
+    auto& c = *static_cast<Connection*>(self);
+    if (natsConnection_IsClosed(nc)) return;  // (closed by us)
+    c.disconnects_.fetch_add(1, std::memory_order_relaxed);
+    log(LogLevel::warn, "nats: lost the connection to the server; reconnecting (" + c.urls_ + ")");
+  }
+  static void reconnected(natsConnection* nc, void* self) {
+    auto& c = *static_cast<Connection*>(self);
+    c.reconnects_.fetch_add(1, std::memory_order_relaxed);
+    char url[256] = "";
+    (void)natsConnection_GetConnectedUrl(nc, url, sizeof url);
+    log(LogLevel::warn, std::string("nats: reconnected to ") + url);
+  }
+  static void error(natsConnection*, natsSubscription*, natsStatus s, void* self) {
+    auto& c = *static_cast<Connection*>(self);
+    if (s == NATS_SLOW_CONSUMER) {
+      if (c.slow_consumer_.fetch_add(1, std::memory_order_relaxed) == 0)
+        log(LogLevel::warn,
+            "nats: messages dropped because they were not taken fast enough (slow consumer); "
+            "further ones are only counted");
+      return;
+    }
+    log(LogLevel::warn, "nats: " + status_text(s));
+  }
+};
+
+Connection::Connection(const std::string& urls, const std::string& name) : urls_(urls) {
+  natsOptions* opts = nullptr;
+  auto check = [&](natsStatus s, const char* what) {
+    if (s == NATS_OK) return;
+    if (opts) natsOptions_Destroy(opts);
+    throw std::runtime_error(std::string("nats ") + urls + ": " + what + ": " + status_text(s));
+  };
+  check(natsOptions_Create(&opts), "options");
+  std::vector<std::string> list;
+  for (std::size_t at = 0; at <= urls.size();) {
+    const std::size_t comma = std::min(urls.find(',', at), urls.size());
+    if (comma > at) list.push_back(urls.substr(at, comma - at));
+    at = comma + 1;
+  }
+  std::vector<const char*> servers;
+  for (const auto& u : list) servers.push_back(u.c_str());
+  if (servers.empty()) throw std::runtime_error("nats: no server URL given");
+  check(natsOptions_SetServers(opts, servers.data(), int(servers.size())), "the server URL(s)");
+  check(natsOptions_SetName(opts, name.c_str()), "name");
+  check(natsOptions_SetMaxReconnect(opts, -1), "reconnect");
+  check(natsOptions_SetReconnectWait(opts, 250), "reconnect wait");
+  check(natsOptions_SetReconnectBufSize(opts, 8 << 20), "reconnect buffer");
+  check(natsOptions_SetTimeout(opts, 2000), "timeout");
+  // every subscription's messages delivered by one shared thread, not one thread each
+  check(natsOptions_UseGlobalMessageDelivery(opts, true), "message delivery");
+  check(natsOptions_SetDisconnectedCB(opts, &ConnectionEvents::disconnected, this), "callback");
+  check(natsOptions_SetReconnectedCB(opts, &ConnectionEvents::reconnected, this), "callback");
+  check(natsOptions_SetErrorHandler(opts, &ConnectionEvents::error, this), "callback");
+  const natsStatus s = natsConnection_Connect(&nc_, opts);
+  natsOptions_Destroy(opts);
+  if (s != NATS_OK)
+    throw std::runtime_error("nats: cannot connect to " + urls + ": " + status_text(s) +
+                             " (is nats-server running there? docs/nats.md)");
+}
+
+Connection::~Connection() {
+  if (!nc_) return;
+  (void)natsConnection_FlushTimeout(nc_, 500);
+  natsConnection_Destroy(nc_);  // (closes: subscriptions and callbacks end here)
+}
+
+bool Connection::publish(const std::string& subject, std::string_view bytes) noexcept {
+  if (natsConnection_Publish(nc_, subject.c_str(), bytes.data(), int(bytes.size())) == NATS_OK)
+    return true;
+  publish_failures_.fetch_add(1, std::memory_order_relaxed);
+  return false;
+}
+
+bool Connection::flush(std::chrono::milliseconds timeout) noexcept {
+  return natsConnection_FlushTimeout(nc_, timeout.count()) == NATS_OK;
+}
+
+bool Connection::connected() const noexcept {
+  return natsConnection_Status(nc_) == NATS_CONN_STATUS_CONNECTED;
+}
+
+ConnectionCounters Connection::counters() const noexcept {
+  ConnectionCounters c;
+  c.disconnects = disconnects_.load(std::memory_order_relaxed);
+  c.reconnects = reconnects_.load(std::memory_order_relaxed);
+  c.publish_failures = publish_failures_.load(std::memory_order_relaxed);
+  c.slow_consumer = slow_consumer_.load(std::memory_order_relaxed);
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The sender's side
+
+namespace {
+
+class NatsSink final : public Sink {
+ public:
+  NatsSink(const std::string& urls, const std::string& name) : conn_(urls, name) {}
+  ~NatsSink() override { (void)conn_.flush(std::chrono::milliseconds(2000)); }
+  bool send(std::string_view bytes) override {
+    const std::string_view id = peek_stream_id(bytes);
+    if (id.empty()) return false;
+    subject_.assign(kFramesPrefix);
+    append_token(subject_, id);
+    return conn_.publish(subject_, bytes);
+  }
+  std::string describe() const override { return "nats " + conn_.urls(); }
+
+ private:
+  Connection conn_;
+  std::string subject_;
+};
+
+}  // namespace
+
+std::unique_ptr<Sink> make_nats_sink(const std::string& urls, const std::string& name) {
+  return std::make_unique<NatsSink>(urls, name);
+}
+
+// ---------------------------------------------------------------------------------------------
+// FrameInput
+
+struct InputEvents {
+  static void message(natsConnection*, natsSubscription*, natsMsg* m, void* self) {
+    auto& in = *static_cast<FrameInput*>(self);
+    const int p = partition_of_subject(natsMsg_GetSubject(m));
+    if (p >= 0 && unsigned(p) < in.partitions())
+      in.push(unsigned(p), natsMsg_GetData(m), std::size_t(natsMsg_GetDataLength(m)));
+    natsMsg_Destroy(m);
+  }
+  static void complete(void* self) {  // after the subscription's last message callback
+    auto& in = *static_cast<FrameInput*>(self);
+    std::lock_guard lk(in.subs_mutex_);
+    --in.live_subs_;
+    in.subs_done_.notify_all();
+  }
+};
+
+FrameInput::FrameInput(Connection& conn, unsigned partitions, std::size_t max_queued)
+    : conn_(conn), parts_(partitions), max_queued_(max_queued) {
+  if (partitions == 0 || partitions > 100000)
+    throw std::invalid_argument("nats: the number of partitions must be 1..100000");
+  fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+  if (fd_ < 0) throw std::runtime_error("nats: cannot create an eventfd");
+}
+
+FrameInput::~FrameInput() {
+  std::unique_lock lk(subs_mutex_);
+  for (auto& p : parts_)
+    if (p.sub) {
+      natsSubscription_Unsubscribe(p.sub);
+      natsSubscription_Destroy(p.sub);
+      p.sub = nullptr;
+    }
+  // a callback under way still pushes to this object: wait until each has returned
+  subs_done_.wait_for(lk, std::chrono::seconds(5), [&] { return live_subs_ == 0; });
+  lk.unlock();
+  ::close(fd_);
+}
+
+void FrameInput::own(unsigned p, std::int64_t until_ns) {
+  Partition& part = parts_.at(p);
+  part.until_ns.store(until_ns, std::memory_order_release);
+  std::lock_guard lk(subs_mutex_);
+  if (part.sub) return;
+  const std::string subject = std::string(kPartitionPrefix) + std::to_string(p) + ".*";
+  const natsStatus s = natsConnection_Subscribe(&part.sub, conn_.get(), subject.c_str(),
+                                                &InputEvents::message, this);
+  if (s != NATS_OK) {
+    part.sub = nullptr;
+    part.until_ns.store(0, std::memory_order_release);
+    throw std::runtime_error("nats: cannot subscribe to " + subject + ": " + status_text(s));
+  }
+  ++live_subs_;
+  (void)natsSubscription_SetOnCompleteCB(part.sub, &InputEvents::complete, this);
+  // what the delivery thread may hold for us before the client drops (counted, logged)
+  (void)natsSubscription_SetPendingLimits(part.sub, 1 << 20, 512 << 20);
+}
+
+void FrameInput::disown(unsigned p) {
+  Partition& part = parts_.at(p);
+  part.until_ns.store(0, std::memory_order_release);
+  std::lock_guard lk(subs_mutex_);
+  if (!part.sub) return;
+  natsSubscription_Unsubscribe(part.sub);
+  natsSubscription_Destroy(part.sub);
+  part.sub = nullptr;
+}
+
+bool FrameInput::owns(unsigned p) const noexcept {
+  return p < parts_.size() && parts_[p].until_ns.load(std::memory_order_acquire) >= mono_ns();
+}
+
+void FrameInput::push(unsigned partition, const char* data, std::size_t size) {
+  const std::uint64_t t = now_ns();
+  bool was_empty;
+  {
+    std::lock_guard lk(queue_mutex_);
+    if (items_in_.size() >= max_queued_) {
+      overflowed_.fetch_add(1, std::memory_order_relaxed);
+      return;
+    }
+    was_empty = items_in_.empty();
+    items_in_.push_back({bytes_in_.size(), size, t, partition});
+    bytes_in_.append(data, size);
+  }
+  if (was_empty) {  // one write per batch: the reader takes everything queued when it wakes
+    const std::uint64_t one = 1;
+    (void)!::write(fd_, &one, sizeof one);
+  }
+}
+
+void FrameInput::swap_queue() {
+  std::uint64_t n;
+  (void)!::read(fd_, &n, sizeof n);  // before the swap: a push after it signals again
+  items_out_.clear();
+  bytes_out_.clear();
+  std::lock_guard lk(queue_mutex_);
+  items_in_.swap(items_out_);
+  bytes_in_.swap(bytes_out_);
+}
+
+// ---------------------------------------------------------------------------------------------
+// UpdateReader
+
+namespace {
+constexpr std::size_t kReaderQueue = 100000;
+}
+
+struct ReaderEvents {
+  static void message(natsConnection*, natsSubscription*, natsMsg* m, void* self) {
+    auto& r = *static_cast<UpdateReader*>(self);
+    const std::string_view subject = natsMsg_GetSubject(m);
+    {
+      std::lock_guard lk(r.mutex_);
+      if (r.size_ == kReaderQueue) {
+        r.dropped_.fetch_add(1, std::memory_order_relaxed);
+      } else {
+        auto& [topic, body] = r.queue_[(r.head_ + r.size_) % kReaderQueue];
+        if (subject.substr(0, kUpdatesPrefix.size()) == kUpdatesPrefix)
+          topic = "f/" + stream_of_token(subject.substr(kUpdatesPrefix.size()));
+        else
+          topic = "status";
+        body.assign(natsMsg_GetData(m), std::size_t(natsMsg_GetDataLength(m)));
+        ++r.size_;
+      }
+    }
+    r.arrived_.notify_one();
+    natsMsg_Destroy(m);
+  }
+  static void complete(void* self) {
+    auto& r = *static_cast<UpdateReader*>(self);
+    std::lock_guard lk(r.mutex_);
+    --r.live_subs_;
+    r.arrived_.notify_all();
+  }
+};
+
+UpdateReader::UpdateReader(Connection& conn) : queue_(kReaderQueue) {
+  for (const std::string& subject :
+       {std::string(kUpdatesPrefix) + "*", std::string(kStatusPrefix) + "*"}) {
+    natsSubscription* sub = nullptr;
+    const natsStatus s =
+        natsConnection_Subscribe(&sub, conn.get(), subject.c_str(), &ReaderEvents::message, this);
+    if (s != NATS_OK) {
+      close();
+      throw std::runtime_error("nats: cannot subscribe to " + subject + ": " + status_text(s));
+    }
+    {
+      std::lock_guard lk(mutex_);
+      ++live_subs_;
+    }
+    (void)natsSubscription_SetOnCompleteCB(sub, &ReaderEvents::complete, this);
+    subs_.push_back(sub);
+  }
+}
+
+UpdateReader::~UpdateReader() { close(); }
+
+void UpdateReader::close() noexcept {
+  for (auto* sub : subs_) {
+    natsSubscription_Unsubscribe(sub);
+    natsSubscription_Destroy(sub);
+  }
+  subs_.clear();
+  std::unique_lock lk(mutex_);
+  arrived_.wait_for(lk, std::chrono::seconds(5), [&] { return live_subs_ == 0; });
+}
+
+bool UpdateReader::next(std::string& topic, std::string& body, std::chrono::milliseconds timeout) {
+  std::unique_lock lk(mutex_);
+  if (!arrived_.wait_for(lk, timeout, [&] { return size_ > 0; })) return false;
+  auto& [t, b] = queue_[head_];
+  topic.swap(t);
+  body.swap(b);
+  head_ = (head_ + 1) % kReaderQueue;
+  --size_;
+  return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+// UpdatePublisher
+
+UpdatePublisher::UpdatePublisher(Connection& conn, const std::string& node_name)
+    : conn_(conn), status_subject_(std::string(kStatusPrefix) + subject_token(node_name)) {}
+
+void UpdatePublisher::send(std::string_view topic, std::string_view body) noexcept {
+  if (topic.substr(0, 2) == "f/") {
+    subject_.assign(kUpdatesPrefix);
+    append_token(subject_, topic.substr(2));
+    (void)conn_.publish(subject_, body);
+  } else {
+    (void)conn_.publish(status_subject_, body);
+  }
+}
+
+}  // namespace kinespec::stream::nats
+
+// ---------------------------------------------------------------------------------------------
+// PartitionLeases
+
+namespace kinespec::stream::nats {
+
+namespace {
+
+std::string lease_key(unsigned p) { return "part." + std::to_string(p); }
+
+/// The live nodes: the `node.` keys of the bucket (expired ones are gone), 0 if unknown.
+unsigned count_live_nodes(kvStore* kv) {
+  kvKeysList keys{};
+  kvWatchOptions o;
+  kvWatchOptions_Init(&o);
+  o.Timeout = 1000;
+  if (kvStore_Keys(&keys, kv, &o) != NATS_OK) return 0;
+  unsigned n = 0;
+  for (int i = 0; i < keys.Count; ++i)
+    if (std::string_view(keys.Keys[i]).substr(0, 5) == "node.") ++n;
+  kvKeysList_Destroy(&keys);
+  return n;
+}
+
+}  // namespace
+
+PartitionLeases::PartitionLeases(Connection& conn, FrameInput& input, LeaseConfig config)
+    : conn_(conn),
+      input_(input),
+      config_(std::move(config)),
+      revision_(input.partitions(), 0),
+      start_(unsigned(std::hash<std::string>{}(config_.node_name) % input.partitions())) {
+  if (!(config_.ttl_s >= 0.5 && config_.ttl_s <= 3600))
+    throw std::invalid_argument("nats: the lease TTL must be 0.5..3600 s");
+  const std::string where = "nats " + conn.urls() + ", bucket " + config_.bucket;
+  if (natsConnection_JetStream(&js_, conn.get(), nullptr) != NATS_OK)
+    throw std::runtime_error(where + ": no JetStream context");
+  // A cluster that has just started elects its JetStream leader first: try for a while.
+  natsStatus s = NATS_OK;
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  do {
+    s = natsStatus(open_bucket());
+    if (s == NATS_OK) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  } while (std::chrono::steady_clock::now() < give_up);
+  if (s != NATS_OK) {
+    const char* last = nats_GetLastError(nullptr);
+    const std::string why = last && *last ? last : natsStatus_GetText(s);
+    jsCtx_Destroy(js_);
+    const bool no_js = s == NATS_NO_RESPONDERS || s == NATS_TIMEOUT;
+    throw std::runtime_error(where + ": cannot open or create the lease bucket: " + why +
+                             (no_js ? " (is JetStream enabled in the server's configuration? "
+                                      "docs/nats/*.conf; or give --nats-own)"
+                                    : ""));
+  }
+  kvStatus* st = nullptr;
+  if (kvStore_Status(&st, leases_) == NATS_OK) {
+    const double bucket_ttl_s = double(kvStatus_TTL(st)) / 1e9;
+    kvStatus_Destroy(st);
+    if (std::abs(bucket_ttl_s - config_.ttl_s) > 1e-3) {
+      kvStore_Destroy(leases_);
+      jsCtx_Destroy(js_);
+      throw std::runtime_error(where + " has a lease TTL of " + std::to_string(bucket_ttl_s) +
+                               " s, not the " + std::to_string(config_.ttl_s) +
+                               " s of --lease-ttl-s: every node of a NATS takes the same");
+    }
+  }
+  thread_ = std::thread([this] { run(); });
+}
+
+int PartitionLeases::open_bucket() {
+  if (js_KeyValue(&leases_, js_, config_.bucket.c_str()) == NATS_OK) return NATS_OK;
+  kvConfig kc;
+  kvConfig_Init(&kc);
+  kc.Bucket = config_.bucket.c_str();
+  kc.Description = "kinespec partition leases (docs/nats.md)";
+  kc.History = 1;
+  kc.TTL = std::int64_t(std::llround(config_.ttl_s * 1e9));  // ns
+  kc.StorageType = js_MemoryStorage;
+  kc.Replicas = config_.replicas;
+  return js_CreateKeyValue(&leases_, js_, &kc);  // (two nodes at once: the same bucket)
+}
+
+PartitionLeases::~PartitionLeases() {
+  stop_.store(true);
+  {
+    std::lock_guard lk(wake_mutex_);
+    wake_.notify_all();
+  }
+  thread_.join();
+  for (unsigned p = 0; p < revision_.size(); ++p)
+    if (revision_[p]) let_go(p);
+  const std::string me = "node." + config_.node_name;
+  (void)kvStore_Delete(leases_, me.c_str());
+  kvStore_Destroy(leases_);
+  jsCtx_Destroy(js_);
+}
+
+void PartitionLeases::run() {
+  const auto period = std::chrono::duration<double>(config_.ttl_s / 4);
+  std::unique_lock lk(wake_mutex_);
+  while (!stop_.load()) {
+    lk.unlock();
+    try {
+      round();
+    } catch (const std::exception& e) {
+      log(LogLevel::warn, std::string("nats leases: ") + e.what());
+    }
+    lk.lock();
+    wake_.wait_for(lk, period, [&] { return stop_.load(); });
+  }
+}
+
+void PartitionLeases::round() {
+  const std::int64_t asked = mono_ns();
+  const std::string me = "node." + config_.node_name;
+  if (kvStore_PutString(nullptr, leases_, me.c_str(), "") != NATS_OK) return;  // out of reach
+  renew(asked);
+  const unsigned live = std::max(1u, count_live_nodes(leases_));
+  live_.store(live);
+  const unsigned parts = input_.partitions();
+  const unsigned share = (parts + live - 1) / live;
+  take_free(share, asked);
+  // Holding more than a share (a node joined): let the last ones go, from the end of our walk.
+  for (unsigned k = parts; k-- > 0 && held_.load() > share;) {
+    const unsigned p = (start_ + k) % parts;
+    if (!revision_[p]) continue;
+    let_go(p);
+    log(LogLevel::info, "nats leases: " + config_.node_name + " lets partition " +
+                            std::to_string(p) + " go (" + std::to_string(live) +
+                            " nodes: a share is " + std::to_string(share) + ")");
+  }
+}
+
+std::int64_t PartitionLeases::fence(std::int64_t asked_ns) const {
+  // The lease expires TTL after the server stored the write, which was after `asked_ns`.
+  return asked_ns + std::int64_t(config_.ttl_s * 0.9e9);
+}
+
+void PartitionLeases::renew(std::int64_t asked_ns) {
+  for (unsigned p = 0; p < revision_.size(); ++p) {
+    if (!revision_[p]) continue;
+    std::uint64_t rev = 0;
+    const natsStatus s = kvStore_UpdateString(&rev, leases_, lease_key(p).c_str(),
+                                              config_.node_name.c_str(), revision_[p]);
+    if (s == NATS_OK) {
+      revision_[p] = rev;
+      input_.own(p, fence(asked_ns));
+    } else if (s == NATS_ERR) {  // the revision moved: another node holds it
+      log(LogLevel::warn, "nats leases: " + config_.node_name + " lets partition " +
+                              std::to_string(p) + " go: another node holds it now");
+      input_.disown(p);
+      revision_[p] = 0;
+      held_.fetch_sub(1);
+    }
+    // (a timeout: the fence set at the last renewal lapses by itself)
+  }
+}
+
+void PartitionLeases::take_free(unsigned share, std::int64_t asked_ns) {
+  const unsigned parts = input_.partitions();
+  for (unsigned k = 0; k < parts && held_.load() < share; ++k) {
+    const unsigned p = (start_ + k) % parts;
+    if (revision_[p]) continue;
+    std::uint64_t rev = 0;
+    if (kvStore_CreateString(&rev, leases_, lease_key(p).c_str(), config_.node_name.c_str()) !=
+        NATS_OK)
+      continue;  // held by another
+    revision_[p] = rev;
+    held_.fetch_add(1);
+    input_.own(p, fence(asked_ns));
+    log(LogLevel::info,
+        "nats leases: " + config_.node_name + " takes partition " + std::to_string(p));
+  }
+}
+
+void PartitionLeases::let_go(unsigned p) {
+  input_.disown(p);  // fenced first: nothing of it is analysed from here on
+  (void)kvStore_Delete(leases_, lease_key(p).c_str());
+  revision_[p] = 0;
+  held_.fetch_sub(1);
+}
+
+}  // namespace kinespec::stream::nats
