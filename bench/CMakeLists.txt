@@ -8,7 +8,8 @@ target_compile_definitions(bench_mocap PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINES
 
 add_executable(load_node load_node.cpp)
 target_link_libraries(load_node PRIVATE kinespec::stream)
-target_compile_definitions(load_node PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")
+target_compile_definitions(load_node PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
+  KINESPEC_NATS_CONF="${PROJECT_SOURCE_DIR}/docs/nats/single.conf")
 
 add_executable(bench_node bench_node.cpp)
 target_link_libraries(bench_node PRIVATE kinespec::stream benchmark::benchmark)

@@ -6,8 +6,9 @@
 //
 //   build/bench/load_node --kinespec build/tools/kinespec [--performers N] [--rate-hz R]
 //                         [--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U]
-//                         [--publish-hz R] [--burst]
+//                         [--publish-hz R] [--burst] [--nats]
 //                         [--search]
+// --nats: the same load through a nats-server the tool starts (docs/nats/single.conf).
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -34,6 +35,7 @@
 
 #include "mocap/feature_input.hpp"
 #include "stream/model.hpp"
+#include "stream/nats.hpp"
 #include "stream/replay.hpp"
 #include "stream/transport.hpp"
 #include "stream/wire.hpp"
@@ -63,6 +65,11 @@ struct Options {
   // --swap-models A.json,B.json: the node runs with --control, and 10 times during the run the
   // load tool sends it the next of these models (kinespec model load)
   std::vector<std::string> swap_models;
+  // --nats: frames, updates and status through a nats-server this tool starts (docs/nats/
+  // single.conf on a free port): the load sends with libnats, the node runs --nats (leases),
+  // the subscriber reads kinespec.f.* and kinespec.status.*
+  bool nats = false;
+  std::string nats_conf = KINESPEC_NATS_CONF;
 };
 
 struct Result {
@@ -70,7 +77,8 @@ struct Result {
   std::uint64_t sent = 0, node_in = 0, updates = 0, expected = 0, node_drops = 0;
   double p50 = 0, p90 = 0, p99 = 0, max = 0;
   double node_cpu_s = 0, wall_s = 0, dashboard_cpu_s = -1;
-  double tool_cpu_s = 0;  // the load tool's own (sender and subscriber threads), same interval
+  double tool_cpu_s = 0;     // the load tool's own (sender and subscriber threads), same interval
+  double server_cpu_s = -1;  // --nats: the nats-server's, same interval
   double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
   double node_max_round_us = 0;          // the node's longest processing round (its status)
@@ -135,7 +143,36 @@ double own_cpu_seconds() {
          1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
+/// nats-server -c CONF on a free loopback port (its JetStream in a fresh folder); waits until
+/// it takes connections.
+pid_t start_nats_server(const Options& o, std::string& url) {
+  const int port = free_port(SOCK_STREAM);
+  url = "nats://127.0.0.1:" + std::to_string(port);
+  static std::string store;
+  store = "/tmp/load_node_nats_" + std::to_string(::getpid());
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const std::string p = std::to_string(port);
+    ::execlp("nats-server", "nats-server", "-c", o.nats_conf.c_str(), "-p", p.c_str(), "-sd",
+             store.c_str(), "-l", "/dev/null", nullptr);
+    std::perror("exec nats-server");
+    std::_Exit(127);
+  }
+  for (int i = 0; i < 100; ++i) {
+    try {
+      ks::nats::Connection probe(url, "load_node probe");
+      return pid;
+    } catch (const std::exception&) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  }
+  std::fprintf(stderr, "load_node: nats-server did not start on %s\n", url.c_str());
+  std::exit(1);
+}
+
 Result run(const Options& o, int n, const km::LoadedClip& clip) {
+  std::string nats_url;
+  const pid_t server = o.nats ? start_nats_server(o, nats_url) : -1;
   const int udp_port = free_port(SOCK_DGRAM), pub_port = free_port(SOCK_STREAM);
   const std::string udp = "127.0.0.1:" + std::to_string(udp_port);
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(pub_port);
@@ -143,11 +180,15 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   const pid_t node = ::fork();
   if (node == 0) {
     const std::string hop = std::to_string(o.hop);
-    std::vector<const char*> argv{
-        o.kinespec.c_str(),    "node",      "--udp",          udp.c_str(),   "--pub",
-        pub.c_str(),           "--hop",     hop.c_str(),      "--log-level", "warn",
-        "--max-streams",       "100000",    "--pub-hwm",      "1000000",     "--coalesce-us",
-        o.coalesce_us.c_str(), "--threads", o.threads.c_str()};
+    std::vector<const char*> argv{o.kinespec.c_str(), "node",           "--hop",
+                                  hop.c_str(),        "--log-level",    "warn",
+                                  "--max-streams",    "100000",         "--pub-hwm",
+                                  "1000000",          "--coalesce-us",  o.coalesce_us.c_str(),
+                                  "--threads",        o.threads.c_str()};
+    for (const char* a : o.nats
+                             ? std::vector<const char*>{"--nats", nats_url.c_str()}
+                             : std::vector<const char*>{"--udp", udp.c_str(), "--pub", pub.c_str()})
+      argv.push_back(a);
     if (!o.max_delay_us.empty()) {
       argv.push_back("--max-delay-us");
       argv.push_back(o.max_delay_us.c_str());
@@ -187,12 +228,19 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   zmq::context_t ctx(1);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
-  sub.set(zmq::sockopt::subscribe, "f/");
-  sub.set(zmq::sockopt::subscribe, "status");
-  sub.set(zmq::sockopt::rcvhwm, 0);
-  sub.set(zmq::sockopt::rcvbuf, 8 << 20);
-  sub.connect(pub);
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  std::unique_ptr<ks::nats::Connection> nats;
+  std::unique_ptr<ks::nats::UpdateReader> nats_reader;
+  if (o.nats) {
+    nats = std::make_unique<ks::nats::Connection>(nats_url, "load_node");
+    nats_reader = std::make_unique<ks::nats::UpdateReader>(*nats);
+  } else {
+    sub.set(zmq::sockopt::subscribe, "f/");
+    sub.set(zmq::sockopt::subscribe, "status");
+    sub.set(zmq::sockopt::rcvhwm, 0);
+    sub.set(zmq::sockopt::rcvbuf, 8 << 20);
+    sub.connect(pub);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(o.nats ? 1500 : 300));  // (leases)
 
   std::atomic<bool> done{false};
   // Set 2 s into the run: the start (500 windows filling, connections warming up) is not in the
@@ -207,18 +255,35 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::map<std::string, std::uint64_t> by_model;
   double node_max_round_us = 0;
   std::thread reader([&] {
-    zmq::message_t topic, body;
+    zmq::message_t zt, zb;
+    std::string nt, nb;
+    std::string_view topic, body;
+    // the next message of either transport (waiting up to 20 ms for the first of a batch)
+    auto next = [&](bool first) {
+      if (nats_reader) {
+        if (!nats_reader->next(nt, nb, std::chrono::milliseconds(first ? 20 : 0))) return false;
+        topic = nt;
+        body = nb;
+        return true;
+      }
+      if (first) {
+        zmq::pollitem_t it{sub.handle(), 0, ZMQ_POLLIN, 0};
+        zmq::poll(&it, 1, std::chrono::milliseconds(20));
+      }
+      if (!sub.recv(zt, zmq::recv_flags::dontwait)) return false;
+      (void)sub.recv(zb);
+      topic = std::string_view(static_cast<const char*>(zt.data()), zt.size());
+      body = std::string_view(static_cast<const char*>(zb.data()), zb.size());
+      return true;
+    };
     wire::FeatureUpdate u;
     wire::NodeStatus st;
     auto quiet_since = std::chrono::steady_clock::now();
     while (true) {
-      zmq::pollitem_t it{sub.handle(), 0, ZMQ_POLLIN, 0};
-      zmq::poll(&it, 1, std::chrono::milliseconds(20));
       bool got = false;
-      while (sub.recv(topic, zmq::recv_flags::dontwait)) {
-        (void)sub.recv(body);
+      for (bool first = true; next(first); first = false) {
         const auto now = ks::now_ns();
-        if (topic.size() == 6 && std::memcmp(topic.data(), "status", 6) == 0) {
+        if (topic == "status") {
           st.ParseFromArray(body.data(), int(body.size()));
           node_in = st.frames_in();
           if (st.time_ns() >= measure_from_ns.load())
@@ -269,7 +334,13 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   ks::DatagramKeys keys;
   if (!o.udp_key.empty()) keys = ks::DatagramKeys::load(o.udp_key);
-  auto send_desc = [&](std::string d) {
+  std::vector<std::string> subjects(static_cast<std::size_t>(n));  // --nats
+  for (int p = 0; p < n; ++p) subjects[std::size_t(p)] = "kinespec.frames.p" + std::to_string(p);
+  auto send_desc = [&](int p, std::string d) {
+    if (nats) {
+      (void)nats->publish(subjects[std::size_t(p)], d);
+      return;
+    }
     if (!keys.empty()) keys.sign(d);
     (void)::sendto(fd, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
   };
@@ -291,7 +362,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     ks::to_wire(info, e.mutable_description());
     e.SerializeToString(&descs[std::size_t(p)]);
   }
-  for (const auto& d : descs) send_desc(d);
+  for (int p = 0; p < n; ++p) send_desc(p, descs[std::size_t(p)]);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
 
   // --swap-models: 10 loads over the run, from 2 s on, each answered before the next
@@ -324,6 +395,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   }
 
   const double cpu0 = cpu_seconds(node), tool0 = own_cpu_seconds();
+  const double server0 = server > 0 ? cpu_seconds(server) : 0;
   const double dash0 = dash > 0 ? cpu_seconds(dash) : 0;
   const auto total = static_cast<std::uint64_t>(o.seconds * o.rate);
   wire::Envelope env;
@@ -376,6 +448,15 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::vector<mmsghdr> msgs(static_cast<std::size_t>(n));
   std::vector<iovec> iov(static_cast<std::size_t>(n));
   auto flush = [&](int from, int to_p) {
+    if (nats) {  // (libnats buffers; its flusher thread writes)
+      for (int q = from; q < to_p; ++q) {
+        if (nats->publish(subjects[std::size_t(q)], bufs[std::size_t(q)]))
+          ++sent;
+        else
+          ++refused;
+      }
+      return;
+    }
     for (int q = from; q < to_p; ++q) {
       iov[std::size_t(q)] = {bufs[std::size_t(q)].data(), bufs[std::size_t(q)].size()};
       msgs[std::size_t(q)] = {};
@@ -398,7 +479,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   for (std::uint64_t k = 0; k < total; ++k) {
     if (k == std::uint64_t(2 * o.rate)) measure_from_ns = ks::now_ns();
     if (k % std::uint64_t(o.rate) == 0 && k > 0)
-      for (const auto& d : descs) send_desc(d);
+      for (int p = 0; p < n; ++p) send_desc(p, descs[std::size_t(p)]);
     int group_start = 0;
     for (int p = 0; p < n; ++p) {
       if (p * groups % n < groups) {  // first performer of a group: send the previous group, wait
@@ -425,6 +506,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
   const double cpu1 = cpu_seconds(node), tool1 = own_cpu_seconds();
+  const double server1 = server > 0 ? cpu_seconds(server) : 0;
   const double dash1 = dash > 0 ? cpu_seconds(dash) : 0;
   done = true;
   reader.join();
@@ -434,6 +516,12 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   if (dash > 0) {
     ::kill(dash, SIGINT);
     ::waitpid(dash, &status, 0);
+  }
+  nats_reader.reset();
+  nats.reset();
+  if (server > 0) {
+    ::kill(server, SIGTERM);
+    ::waitpid(server, &status, 0);
   }
 
   if (!o.slow_file.empty()) {
@@ -474,6 +562,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.max = lat.empty() ? 0 : double(lat.back());
   r.node_cpu_s = cpu1 - cpu0;
   r.tool_cpu_s = tool1 - tool0;
+  if (server > 0) r.server_cpu_s = server1 - server0;
   if (dash > 0) r.dashboard_cpu_s = dash1 - dash0;
   r.wall_s = wall;
   r.sender_late_max_us = sender_late_max_us;
@@ -519,6 +608,10 @@ void print(const Result& r, const Options& o) {
       std::printf(" %s %llu", id.c_str(), (unsigned long long)count);
     std::printf("\n");
   }
+  if (r.server_cpu_s >= 0)
+    std::printf("    nats-server cpu %.2f s = %.1f%% of a core, %.2f us per message in or out\n",
+                r.server_cpu_s, 100 * r.server_cpu_s / r.wall_s,
+                1e6 * r.server_cpu_s / double(std::max<std::uint64_t>(1, r.sent + r.updates)));
   if (r.dashboard_cpu_s >= 0)
     std::printf("    dashboard (HTTP + OSC at 30 Hz per stream) cpu %.2f s = %.1f%% of a core\n",
                 r.dashboard_cpu_s, 100 * r.dashboard_cpu_s / r.wall_s);
@@ -567,14 +660,18 @@ int main(int argc, char** argv) {
     else if (a == "--swap-models") {
       std::stringstream list(next());
       for (std::string f; std::getline(list, f, ',');) o.swap_models.push_back(f);
-    } else if (a == "--dashboard")
+    } else if (a == "--nats")
+      o.nats = true;
+    else if (a == "--nats-conf")
+      o.nats_conf = next();
+    else if (a == "--dashboard")
       o.dashboard = true;
     else {
       std::fprintf(stderr,
                    "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
                    "[--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U] [--publish-hz R] "
                    "[--burst] [--search] [--threads N] [--slow FILE] [--udp-key FILE] "
-                   "[--swap-models A.json,B.json]\n");
+                   "[--swap-models A.json,B.json] [--nats [--nats-conf FILE]]\n");
       return 2;
     }
   }

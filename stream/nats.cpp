@@ -1,7 +1,7 @@
 #include "nats.hpp"
 
 #include <nats/nats.h>
-#include <sys/eventfd.h>
+#include <poll.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -98,6 +98,41 @@ struct ConnectionEvents {
 };
 
 Connection::Connection(const std::string& urls, const std::string& name) : urls_(urls) {
+  connect(name);
+}
+
+Connection::Connection(const std::string& urls, const std::string& name, Driven driven)
+    : urls_(urls), driven_(true), wake_fd_(driven.wake_fd) {
+  connect(name);
+}
+
+// libnats's event-loop adapter for a driven connection (as its libevent adapter, with the
+// caller's poll loop for the event loop): the socket and whether it is to be polled for writing.
+struct LoopEvents {
+  static natsStatus attach(void** user, void* loop, natsConnection*, natsSock socket) {
+    auto& c = *static_cast<Connection*>(loop);
+    *user = &c;
+    c.fd_.store(int(socket), std::memory_order_release);
+    c.wake_loop();  // (a reconnect: the loop polls the new socket)
+    return NATS_OK;
+  }
+  static natsStatus read(void*, bool) { return NATS_OK; }  // (always polled for reading)
+  static natsStatus write(void* user, bool add) {
+    auto& c = *static_cast<Connection*>(user);
+    const bool was = c.want_write_.exchange(add, std::memory_order_acq_rel);
+    if (add && !was) c.wake_loop();
+    return NATS_OK;
+  }
+  static natsStatus detach(void* user) {
+    auto& c = *static_cast<Connection*>(user);
+    c.fd_.store(-1, std::memory_order_release);
+    c.want_write_.store(false, std::memory_order_release);
+    return NATS_OK;
+  }
+};
+
+void Connection::connect(const std::string& name) {
+  const std::string& urls = urls_;
   natsOptions* opts = nullptr;
   auto check = [&](natsStatus s, const char* what) {
     if (s == NATS_OK) return;
@@ -125,6 +160,15 @@ Connection::Connection(const std::string& urls, const std::string& name) : urls_
   check(natsOptions_SetDisconnectedCB(opts, &ConnectionEvents::disconnected, this), "callback");
   check(natsOptions_SetReconnectedCB(opts, &ConnectionEvents::reconnected, this), "callback");
   check(natsOptions_SetErrorHandler(opts, &ConnectionEvents::error, this), "callback");
+  if (driven_) {
+    check(natsOptions_SetEventLoop(opts, this, &LoopEvents::attach, &LoopEvents::read,
+                                   &LoopEvents::write, &LoopEvents::detach),
+          "event loop");
+    // With an event loop, "as soon as possible" means: ask the loop for a write (the next
+    // round's end) rather than kick libnats's flusher thread, which sleeps 1 ms and then asks
+    // the same (a thread wake-up a round, and the millisecond)
+    check(natsOptions_SetSendAsap(opts, true), "send asap");
+  }
   const natsStatus s = natsConnection_Connect(&nc_, opts);
   natsOptions_Destroy(opts);
   if (s != NATS_OK)
@@ -134,8 +178,33 @@ Connection::Connection(const std::string& urls, const std::string& name) : urls_
 
 Connection::~Connection() {
   if (!nc_) return;
-  (void)natsConnection_FlushTimeout(nc_, 500);
+  if (driven_)
+    drain_writes(std::chrono::milliseconds(500));
+  else
+    (void)natsConnection_FlushTimeout(nc_, 500);
   natsConnection_Destroy(nc_);  // (closes: subscriptions and callbacks end here)
+}
+
+void Connection::wake_loop() noexcept {
+  if (wake_fd_ < 0 || std::this_thread::get_id() == loop_thread_) return;
+  const std::uint64_t one = 1;
+  (void)!::write(wake_fd_, &one, sizeof one);
+}
+
+void Connection::process_read() noexcept {
+  if (fd() >= 0) natsConnection_ProcessReadEvent(nc_);
+}
+
+void Connection::process_write() noexcept {
+  if (fd() >= 0 && wants_write()) natsConnection_ProcessWriteEvent(nc_);
+}
+
+void Connection::drain_writes(std::chrono::milliseconds timeout) noexcept {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (wants_write() && fd() >= 0 && std::chrono::steady_clock::now() < end) {
+    pollfd p{fd(), POLLOUT, 0};
+    if (::poll(&p, 1, 10) > 0) process_write();
+  }
 }
 
 bool Connection::publish(const std::string& subject, std::string_view bytes) noexcept {
@@ -194,42 +263,20 @@ std::unique_ptr<Sink> make_nats_sink(const std::string& urls, const std::string&
 // ---------------------------------------------------------------------------------------------
 // FrameInput
 
-struct InputEvents {
-  static void message(natsConnection*, natsSubscription*, natsMsg* m, void* self) {
-    auto& in = *static_cast<FrameInput*>(self);
-    const int p = partition_of_subject(natsMsg_GetSubject(m));
-    if (p >= 0 && unsigned(p) < in.partitions())
-      in.push(unsigned(p), natsMsg_GetData(m), std::size_t(natsMsg_GetDataLength(m)));
-    natsMsg_Destroy(m);
-  }
-  static void complete(void* self) {  // after the subscription's last message callback
-    auto& in = *static_cast<FrameInput*>(self);
-    std::lock_guard lk(in.subs_mutex_);
-    --in.live_subs_;
-    in.subs_done_.notify_all();
-  }
-};
-
-FrameInput::FrameInput(Connection& conn, unsigned partitions, std::size_t max_queued)
-    : conn_(conn), parts_(partitions), max_queued_(max_queued) {
+FrameInput::FrameInput(Connection& conn, unsigned partitions) : conn_(conn), parts_(partitions) {
+  if (!conn.driven()) throw std::invalid_argument("nats: a FrameInput needs a driven connection");
   if (partitions == 0 || partitions > 100000)
     throw std::invalid_argument("nats: the number of partitions must be 1..100000");
-  fd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
-  if (fd_ < 0) throw std::runtime_error("nats: cannot create an eventfd");
 }
 
 FrameInput::~FrameInput() {
-  std::unique_lock lk(subs_mutex_);
+  std::lock_guard lk(subs_mutex_);
   for (auto& p : parts_)
     if (p.sub) {
       natsSubscription_Unsubscribe(p.sub);
       natsSubscription_Destroy(p.sub);
       p.sub = nullptr;
     }
-  // a callback under way still pushes to this object: wait until each has returned
-  subs_done_.wait_for(lk, std::chrono::seconds(5), [&] { return live_subs_ == 0; });
-  lk.unlock();
-  ::close(fd_);
 }
 
 void FrameInput::own(unsigned p, std::int64_t until_ns) {
@@ -238,16 +285,16 @@ void FrameInput::own(unsigned p, std::int64_t until_ns) {
   std::lock_guard lk(subs_mutex_);
   if (part.sub) return;
   const std::string subject = std::string(kPartitionPrefix) + std::to_string(p) + ".*";
-  const natsStatus s = natsConnection_Subscribe(&part.sub, conn_.get(), subject.c_str(),
-                                                &InputEvents::message, this);
+  // Synchronous: the messages wait in the subscription until drain() takes them on the loop's
+  // thread (no delivery thread, no wake-up a message).
+  const natsStatus s = natsConnection_SubscribeSync(&part.sub, conn_.get(), subject.c_str());
   if (s != NATS_OK) {
     part.sub = nullptr;
     part.until_ns.store(0, std::memory_order_release);
     throw std::runtime_error("nats: cannot subscribe to " + subject + ": " + status_text(s));
   }
-  ++live_subs_;
-  (void)natsSubscription_SetOnCompleteCB(part.sub, &InputEvents::complete, this);
-  // what the delivery thread may hold for us before the client drops (counted, logged)
+  // what may wait for drain() before the client drops (counted, logged): a stall of ~1 s of
+  // 1000 performers at 120 Hz, a partition of 16 holding them all
   (void)natsSubscription_SetPendingLimits(part.sub, 1 << 20, 512 << 20);
 }
 
@@ -265,33 +312,30 @@ bool FrameInput::owns(unsigned p) const noexcept {
   return p < parts_.size() && parts_[p].until_ns.load(std::memory_order_acquire) >= mono_ns();
 }
 
-void FrameInput::push(unsigned partition, const char* data, std::size_t size) {
-  const std::uint64_t t = now_ns();
-  bool was_empty;
-  {
-    std::lock_guard lk(queue_mutex_);
-    if (items_in_.size() >= max_queued_) {
-      overflowed_.fetch_add(1, std::memory_order_relaxed);
-      return;
+std::size_t FrameInput::drain(const std::function<void(std::string_view, std::uint64_t)>& take) {
+  const std::int64_t now = mono_ns();
+  const std::uint64_t receive_ns = now_ns();
+  std::size_t taken = 0;
+  std::lock_guard lk(subs_mutex_);
+  for (auto& part : parts_) {
+    if (!part.sub) continue;
+    int pending = 0, bytes = 0;
+    if (natsSubscription_GetPending(part.sub, &pending, &bytes) != NATS_OK) continue;
+    const bool fenced = part.until_ns.load(std::memory_order_acquire) < now;
+    for (int i = 0; i < pending; ++i) {
+      natsMsg* m = nullptr;
+      if (natsSubscription_NextMsg(&m, part.sub, 1) != NATS_OK) break;  // (there: no wait)
+      if (fenced) {
+        fenced_.fetch_add(1, std::memory_order_relaxed);
+      } else {
+        take(std::string_view(natsMsg_GetData(m), std::size_t(natsMsg_GetDataLength(m))),
+             receive_ns);
+        ++taken;
+      }
+      natsMsg_Destroy(m);
     }
-    was_empty = items_in_.empty();
-    items_in_.push_back({bytes_in_.size(), size, t, partition});
-    bytes_in_.append(data, size);
   }
-  if (was_empty) {  // one write per batch: the reader takes everything queued when it wakes
-    const std::uint64_t one = 1;
-    (void)!::write(fd_, &one, sizeof one);
-  }
-}
-
-void FrameInput::swap_queue() {
-  std::uint64_t n;
-  (void)!::read(fd_, &n, sizeof n);  // before the swap: a push after it signals again
-  items_out_.clear();
-  bytes_out_.clear();
-  std::lock_guard lk(queue_mutex_);
-  items_in_.swap(items_out_);
-  bytes_in_.swap(bytes_out_);
+  return taken;
 }
 
 // ---------------------------------------------------------------------------------------------

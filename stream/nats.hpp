@@ -10,15 +10,16 @@
 /// protobuf messages as over UDP and ZeroMQ. `<token>` is the stream id with each '.' written as
 /// "%2E" (a subject's token cannot hold one; no stream id holds a '%').
 ///
-/// Threads: libnats runs its own (reading, flushing, delivering subscriptions). A Connection may
-/// be published on from any thread; FrameInput hands what its subscriptions deliver to the one
-/// thread that drains it through a queue and an eventfd that is readable while the queue holds
-/// messages, so the node's poll loop waits on NATS as on a socket.
+/// Threads: a node's frames and updates go over a connection its own loop drives (Connection::
+/// Driven: the socket is polled with the node's others, no libnats thread between), its leases
+/// over a connection of their own with libnats's threads (blocking requests on the lease
+/// thread); senders and readers use libnats's threads.
 
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -60,9 +61,21 @@ struct ConnectionCounters {
 /// or of the cluster the server announced) and logs every loss and return; while it is away,
 /// publishing buffers up to 8 MiB and then fails (counted). Throws std::runtime_error naming
 /// the URLs when no server answers at start.
+///
+/// Threads: by default libnats reads and writes the socket on threads of its own and hands
+/// each message over (a thread wake-up a message or two at light load: 20 us a frame on the
+/// project's machine, more than the analysis). A connection made `Driven{wake_fd}` has none:
+/// the caller's loop polls fd() (for writing too while wants_write()), and calls
+/// process_read() / process_write(); what another thread (libnats's timer, reconnect, a
+/// subscribe) needs written wakes that loop by writing 1 to `wake_fd` (an eventfd it polls).
+/// flush() cannot be used on a driven connection from its loop's thread.
 class Connection {
  public:
+  struct Driven {
+    int wake_fd = -1;
+  };
   Connection(const std::string& urls, const std::string& name);
+  Connection(const std::string& urls, const std::string& name, Driven driven);
   ~Connection();
   Connection(const Connection&) = delete;
   Connection& operator=(const Connection&) = delete;
@@ -76,10 +89,32 @@ class Connection {
   [[nodiscard]] const std::string& urls() const noexcept { return urls_; }
   [[nodiscard]] __natsConnection* get() const noexcept { return nc_; }
 
+  // A driven connection's loop (one thread; call set_loop_thread() from it first):
+  [[nodiscard]] bool driven() const noexcept { return driven_; }
+  void set_loop_thread() noexcept { loop_thread_ = std::this_thread::get_id(); }
+  /// The socket to poll (-1 while reconnecting), and whether for writing too.
+  [[nodiscard]] int fd() const noexcept { return fd_.load(std::memory_order_acquire); }
+  [[nodiscard]] bool wants_write() const noexcept {
+    return want_write_.load(std::memory_order_acquire);
+  }
+  void process_read() noexcept;
+  /// Writes what is buffered if there is (the loop's own publishing asks for it: wants_write).
+  void process_write() noexcept;
+  /// Writes what is buffered, waiting up to `timeout` for the socket (a driven loop's end).
+  void drain_writes(std::chrono::milliseconds timeout) noexcept;
+
  private:
   friend struct ConnectionEvents;  // libnats's callbacks (nats.cpp)
+  friend struct LoopEvents;        // its event-loop adapter (a driven connection)
+  void connect(const std::string& name);
+  void wake_loop() noexcept;  // from another thread than the loop's
   std::string urls_;
   __natsConnection* nc_ = nullptr;
+  bool driven_ = false;
+  int wake_fd_ = -1;
+  std::thread::id loop_thread_;
+  std::atomic<int> fd_{-1};
+  std::atomic<bool> want_write_{false};
   std::atomic<std::uint64_t> disconnects_{0}, reconnects_{0}, publish_failures_{0},
       slow_consumer_{0};
 };
@@ -89,79 +124,44 @@ class Connection {
 [[nodiscard]] std::unique_ptr<Sink> make_nats_sink(const std::string& urls,
                                                    const std::string& name);
 
-/// The partition subjects a node takes frames from. own() subscribes to a partition and sets
-/// until when its messages may be taken (the lease's fence; forever for a static list); a
-/// message of a partition whose fence has passed is dropped when drained, not analysed (counted
-/// as fenced). Subscribing runs on libnats's delivery thread; drain() on one other thread.
+/// The partition subjects a node takes frames from, on a driven connection (its loop reads
+/// them). own() subscribes to a partition and sets until when its messages may be taken (the
+/// lease's fence; forever for a static split); the messages of a partition whose fence has
+/// passed are dropped when drained, not analysed (counted as fenced). own() and disown() from
+/// any thread, drain() from the connection's loop.
 class FrameInput {
  public:
-  /// At most `max_queued` messages wait for drain(); more are dropped (counted as overflowed).
-  FrameInput(Connection& conn, unsigned partitions, std::size_t max_queued = 200000);
+  FrameInput(Connection& conn, unsigned partitions);
   ~FrameInput();
   FrameInput(const FrameInput&) = delete;
   FrameInput& operator=(const FrameInput&) = delete;
 
   [[nodiscard]] unsigned partitions() const noexcept { return unsigned(parts_.size()); }
   /// Takes partition p's messages until `until_ns` (CLOCK_MONOTONIC, mono_ns()); subscribes if
-  /// it was not. Any thread.
+  /// it was not.
   void own(unsigned p, std::int64_t until_ns);
   /// Stops taking partition p (its queued messages are dropped as fenced) and unsubscribes.
   void disown(unsigned p);
   [[nodiscard]] bool owns(unsigned p) const noexcept;
-  /// Readable while messages are queued.
-  [[nodiscard]] int fd() const noexcept { return fd_; }
-  /// Calls take(bytes, receive_ns) for each queued message of a partition still owned, in
-  /// arrival order. The bytes live until the next drain(). Returns the messages taken.
-  template <class F>
-  std::size_t drain(F&& take);
+  /// Calls take(bytes, receive_ns) for each message the connection has read for a partition
+  /// still owned, each partition's in arrival order. Returns the messages taken.
+  std::size_t drain(const std::function<void(std::string_view, std::uint64_t)>& take);
 
-  [[nodiscard]] std::uint64_t overflowed() const noexcept { return overflowed_.load(); }
   [[nodiscard]] std::uint64_t fenced() const noexcept { return fenced_.load(); }
 
  private:
-  struct Item {
-    std::size_t offset, size;
-    std::uint64_t receive_ns;
-    unsigned partition;
-  };
   struct Partition {
     std::atomic<std::int64_t> until_ns{0};
-    __natsSubscription* sub = nullptr;  // (guarded by subs_mutex_)
+    __natsSubscription* sub = nullptr;  // (subs_mutex_)
   };
-  friend struct InputEvents;  // libnats's callback (nats.cpp)
-  void push(unsigned partition, const char* data, std::size_t size);
-  void swap_queue();
   Connection& conn_;
   std::vector<Partition> parts_;
   std::mutex subs_mutex_;
-  std::condition_variable subs_done_;
-  int live_subs_ = 0;  // subscriptions whose completion callback has not run (subs_mutex_)
-  int fd_ = -1;
-  std::size_t max_queued_;
-  std::mutex queue_mutex_;
-  std::string bytes_in_, bytes_out_;  // the producer's and the consumer's side
-  std::vector<Item> items_in_, items_out_;
-  std::atomic<std::uint64_t> overflowed_{0}, fenced_{0};
+  std::atomic<std::uint64_t> fenced_{0};
 };
 
 /// CLOCK_MONOTONIC in ns (the fences' clock).
 [[nodiscard]] std::int64_t mono_ns() noexcept;
-
-template <class F>
-std::size_t FrameInput::drain(F&& take) {
-  swap_queue();
-  const std::int64_t now = mono_ns();
-  std::size_t taken = 0;
-  for (const Item& it : items_out_) {
-    if (parts_[it.partition].until_ns.load(std::memory_order_acquire) < now) {
-      fenced_.fetch_add(1, std::memory_order_relaxed);
-      continue;
-    }
-    take(std::string_view(bytes_out_).substr(it.offset, it.size), it.receive_ns);
-    ++taken;
-  }
-  return taken;
-}
 
 /// Where a node's updates and status go over NATS: topic "f/<stream>" on `kinespec.f.<token>`,
 /// "status" on `kinespec.status.<node>`.

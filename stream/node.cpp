@@ -223,7 +223,11 @@ void Node::open_nats() {
   if (!valid_stream_id(config_.node_name))
     throw std::runtime_error("node name '" + config_.node_name +
                              "' is not 1-64 of A-Z a-z 0-9 _ . : -");
-  nats_ = std::make_unique<nats::Connection>(config_.nats, "kinespec node " + config_.node_name);
+  // frames and updates on a connection this node's thread drives (no thread hand-over a message);
+  // the leases on one of their own (blocking requests, on the lease thread)
+  const std::string client = "kinespec node " + config_.node_name;
+  nats_ =
+      std::make_unique<nats::Connection>(config_.nats, client, nats::Connection::Driven{wake_fd_});
   nats_in_ = std::make_unique<nats::FrameInput>(*nats_, config_.nats_partitions);
   outputs_.push_back(std::make_unique<nats::UpdatePublisher>(*nats_, config_.node_name));
   if (config_.nats_own.empty()) {
@@ -231,7 +235,8 @@ void Node::open_nats() {
     lc.node_name = config_.node_name;
     lc.ttl_s = config_.lease_ttl_s;
     lc.replicas = config_.lease_replicas;
-    leases_ = std::make_unique<nats::PartitionLeases>(*nats_, *nats_in_, lc);
+    nats_leases_ = std::make_unique<nats::Connection>(config_.nats, client + " leases");
+    leases_ = std::make_unique<nats::PartitionLeases>(*nats_leases_, *nats_in_, lc);
   } else {
     for (unsigned p : config_.nats_own) {
       if (p >= config_.nats_partitions)
@@ -382,9 +387,12 @@ void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>
       if (batch.size() < kUdpBatch) break;
     }
   }
-  if (nats_in_ && poller.readable(loop_.nats_item))
+  if (nats_in_) {
+    if (poller.writable(loop_.nats_item)) nats_->process_write();
+    if (poller.readable(loop_.nats_item)) nats_->process_read();
     (void)nats_in_->drain(
         [&](std::string_view bytes, std::uint64_t receive_ns) { take(bytes, receive_ns, 0); });
+  }
   flush_recording();  // this round's records: one write()
   if (teaching_) teaching_->flush();
 }
@@ -494,13 +502,14 @@ void Node::run(const std::atomic<bool>& stop) {
   std::vector<int> fds;
   for (auto& u : udp_) fds.push_back(u->native_handle());
   fds.push_back(wake_fd_);
-  if (nats_in_) fds.push_back(nats_in_->fd());
+  if (nats_) fds.push_back(-1);  // (its socket: set each round, it changes on a reconnect)
   // polled: the inputs, the control socket, the UDP sockets, the eventfd, NATS's eventfd
   std::vector<zmq::socket_t*> polled = zs;
   if (control_) polled.push_back(control_.get());
   const std::size_t control_item = zs.size(), udp_first = polled.size();
   const std::size_t wake_item = udp_first + udp_.size();
   loop_.nats_item = wake_item + 1;
+  if (nats_) nats_->set_loop_thread();
   Poller poller(polled, fds);
   start_workers();
   claimed_ids_.assign(shards_.size(), 0);
@@ -520,6 +529,7 @@ void Node::run(const std::atomic<bool>& stop) {
       wait_ms = loop_.load.busy ? kBusyWaitMs : 0;
     sleeping_.store(true);  // from here on a worker with output wakes this thread
     if (workers_have_output()) wait_ms = 0;
+    if (nats_) poller.set_fd(loop_.nats_item, nats_->fd(), nats_->wants_write());
     const bool idle = !poller.wait(wait_ms);
     sleeping_.store(false, std::memory_order_relaxed);
     const auto round_start = steady::now();
@@ -536,6 +546,7 @@ void Node::run(const std::atomic<bool>& stop) {
     loop_.gathering = gather.count() > 0 && loop_.received > received_before;
     loop_.gather_until = round_start + gather;
     end_of_round(round_start, idle || loop_.gathering);  // a gathered batch is published whole
+    if (nats_) nats_->process_write();  // what this round published (the socket is writable)
   }
   ShardRunner& own = receivers_shard();
   stop_workers();  // each ends its streams ('ended' after their last updates)
@@ -545,6 +556,7 @@ void Node::run(const std::atomic<bool>& stop) {
   collect();
   flush_pending();
   publish_status();
+  if (nats_) nats_->drain_writes(std::chrono::milliseconds(500));
   if (training_.valid()) training_.wait();  // (its answer goes nowhere: the socket closes)
   if (recorder_) {
     record_retry_ = steady::now();  // a last try

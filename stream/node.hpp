@@ -239,7 +239,7 @@ class Node {
     /// NodeConfig::max_delay_us: the last round took messages; the next begins at gather_until.
     bool gathering = false;
     std::chrono::steady_clock::time_point gather_until;
-    std::size_t nats_item = 0;  // the poll item of NATS's eventfd (--nats)
+    std::size_t nats_item = 0;  // the poll item of the NATS socket (--nats)
     zmq::message_t msg;
   };
   LoopState loop_;
@@ -266,8 +266,9 @@ class Node {
   std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
   std::vector<std::unique_ptr<MessageOutput>> outputs_;  // ZeroMQ PUB, NATS
   // --nats: the connection, its input and output, the leases (destroyed in reverse order)
-  std::unique_ptr<nats::Connection> nats_;
+  std::unique_ptr<nats::Connection> nats_;  // driven by run()'s loop
   std::unique_ptr<nats::FrameInput> nats_in_;
+  std::unique_ptr<nats::Connection> nats_leases_;  // the lease thread's
   std::unique_ptr<nats::PartitionLeases> leases_;
   void open_nats();
   std::unique_ptr<zmq::socket_t> control_;  // --control: ROUTER (a `train` is answered later)

@@ -113,8 +113,17 @@ class Poller {
   Poller(const std::vector<zmq::socket_t*>& zmq_sockets, const std::vector<int>& fds);
   /// Blocks up to `timeout_ms` until an item is readable; false if none is (timeout, EINTR).
   bool wait(int timeout_ms);
-  /// Whether item i was readable at the last wait().
+  /// Whether item i was readable (writable) at the last wait().
   [[nodiscard]] bool readable(std::size_t i) const { return (items_[i].revents & ZMQ_POLLIN) != 0; }
+  [[nodiscard]] bool writable(std::size_t i) const {
+    return (items_[i].revents & ZMQ_POLLOUT) != 0;
+  }
+  /// Item i (a file descriptor's) polls `fd` from the next wait() on (-1: nothing), for writing
+  /// too if `write` (a socket that changes: a reconnect).
+  void set_fd(std::size_t i, int fd, bool write) {
+    items_[i].fd = fd;
+    items_[i].events = short(fd < 0 ? 0 : ZMQ_POLLIN | (write ? ZMQ_POLLOUT : 0));
+  }
 
  private:
   std::vector<zmq::pollitem_t> items_;
