@@ -468,7 +468,13 @@ PartitionLeases::PartitionLeases(Connection& conn, FrameInput& input, LeaseConfi
   if (!(config_.ttl_s >= 0.5 && config_.ttl_s <= 3600))
     throw std::invalid_argument("nats: the lease TTL must be 0.5..3600 s");
   const std::string where = "nats " + conn.urls() + ", bucket " + config_.bucket;
-  if (natsConnection_JetStream(&js_, conn.get(), nullptr) != NATS_OK)
+  // Each request waits at most a quarter of the TTL: a renewal that cannot be answered in time
+  // is of no use, and the next round (or the next partition's) should not wait behind it
+  // (the default, 5 s, while a cluster elects a new JetStream leader, held every lease back)
+  jsOptions jo;
+  jsOptions_Init(&jo);
+  jo.Wait = std::max<std::int64_t>(250, std::llround(config_.ttl_s * 250));
+  if (natsConnection_JetStream(&js_, conn.get(), &jo) != NATS_OK)
     throw std::runtime_error(where + ": no JetStream context");
   // A cluster that has just started elects its JetStream leader first: try for a while.
   natsStatus s = NATS_OK;
@@ -572,16 +578,34 @@ std::int64_t PartitionLeases::fence(std::int64_t asked_ns) const {
   return asked_ns + std::int64_t(config_.ttl_s * 0.9e9);
 }
 
+std::uint64_t PartitionLeases::revision_if_ours(unsigned p) {
+  kvEntry* e = nullptr;
+  if (kvStore_Get(&e, leases_, lease_key(p).c_str()) != NATS_OK) return 0;
+  const bool ours = kvEntry_ValueString(e) == config_.node_name;
+  const std::uint64_t rev = kvEntry_Revision(e);
+  kvEntry_Destroy(e);
+  return ours ? rev : 0;
+}
+
 void PartitionLeases::renew(std::int64_t asked_ns) {
   for (unsigned p = 0; p < revision_.size(); ++p) {
     if (!revision_[p]) continue;
     std::uint64_t rev = 0;
-    const natsStatus s = kvStore_UpdateString(&rev, leases_, lease_key(p).c_str(),
-                                              config_.node_name.c_str(), revision_[p]);
+    natsStatus s = kvStore_UpdateString(&rev, leases_, lease_key(p).c_str(),
+                                        config_.node_name.c_str(), revision_[p]);
+    if (s == NATS_ERR) {
+      // The revision moved. A renewal whose answer timed out may have been written all the
+      // same: then the lease is still ours, at the revision it wrote.
+      if (const std::uint64_t mine = revision_if_ours(p)) {
+        revision_[p] = mine;
+        s = kvStore_UpdateString(&rev, leases_, lease_key(p).c_str(), config_.node_name.c_str(),
+                                 mine);
+      }
+    }
     if (s == NATS_OK) {
       revision_[p] = rev;
       input_.own(p, fence(asked_ns));
-    } else if (s == NATS_ERR) {  // the revision moved: another node holds it
+    } else if (s == NATS_ERR) {  // another node holds it
       log(LogLevel::warn, "nats leases: " + config_.node_name + " lets partition " +
                               std::to_string(p) + " go: another node holds it now");
       input_.disown(p);
@@ -599,8 +623,15 @@ void PartitionLeases::take_free(unsigned share, std::int64_t asked_ns) {
     if (revision_[p]) continue;
     std::uint64_t rev = 0;
     if (kvStore_CreateString(&rev, leases_, lease_key(p).c_str(), config_.node_name.c_str()) !=
-        NATS_OK)
-      continue;  // held by another
+        NATS_OK) {
+      // held by another, or by us: a create whose answer timed out (renewed next round, the
+      // fence then set from that renewal)
+      if (const std::uint64_t mine = revision_if_ours(p)) {
+        revision_[p] = mine;
+        held_.fetch_add(1);
+      }
+      continue;
+    }
     revision_[p] = rev;
     held_.fetch_add(1);
     input_.own(p, fence(asked_ns));

@@ -239,6 +239,9 @@ class PartitionLeases {
   void renew(std::int64_t asked_ns);
   void take_free(unsigned share, std::int64_t asked_ns);
   void let_go(unsigned p);
+  /// The lease's revision if the bucket says this node holds it (a write whose answer was
+  /// lost), else 0.
+  [[nodiscard]] std::uint64_t revision_if_ours(unsigned p);
   /// Until when a lease written after `asked_ns` is surely ours.
   [[nodiscard]] std::int64_t fence(std::int64_t asked_ns) const;
   Connection& conn_;
