@@ -20,9 +20,10 @@ namespace kinespec::room {
 
 struct DashboardConfig {
   std::string node = "tcp://127.0.0.1:45455";  ///< the node's PUB endpoint
-  std::string http = "127.0.0.1:8080";         ///< HOST:PORT to serve on; "" = no HTTP
-  std::string assets;                          ///< folder with index.html, app.js, vendor/
-  std::string model;                           ///< model file: category centroids in (q1, qc)
+  std::string nats;  ///< or a NATS server's URL(s): every node's updates (docs/nats.md)
+  std::string http = "127.0.0.1:8080";  ///< HOST:PORT to serve on; "" = no HTTP
+  std::string assets;                   ///< folder with index.html, app.js, vendor/
+  std::string model;                    ///< model file: category centroids in (q1, qc)
   /// The node's --control endpoint ("" = none): the page then teaches (examples, train, roll
   /// back) and the plane shows the centroids of the model the node labels with.
   std::string control;

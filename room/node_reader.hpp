@@ -1,6 +1,7 @@
 #pragma once
 /// \file node_reader.hpp
-/// The node's PUB, followed on a thread of its own: each update goes out over OSC the moment it
+/// The node's PUB (or every node's updates on a NATS server: --nats), followed on a thread of
+/// its own: each update goes out over OSC the moment it
 /// arrives (within kRound: 2 ms; thinned per stream to --osc-hz), and the updates and status
 /// messages are handed to the dashboard's thread in batches (take(), every 20 ms: the page
 /// redraws 10 times a second).
@@ -8,6 +9,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -16,6 +18,7 @@
 #include "dashboard.hpp"
 #include "kinespec.pb.h"
 #include "osc.hpp"
+#include "stream/nats.hpp"
 
 namespace kinespec::room {
 
@@ -30,7 +33,8 @@ class NodeReader {
     std::size_t n_updates = 0, n_statuses = 0;
     std::uint64_t dropped = 0;  ///< updates not kept: the dashboard's thread fell behind
   };
-  /// Connects to cfg.node (CURVE with cfg.curve) and opens cfg.osc; reads once start()ed.
+  /// Connects to cfg.node (CURVE with cfg.curve), or to cfg.nats, and opens cfg.osc; reads once
+  /// start()ed.
   /// Throws what the connection or an OSC destination throws, naming it.
   NodeReader(const DashboardConfig& cfg, DashboardCounters& counters);
   ~NodeReader();  ///< stops the thread
@@ -48,8 +52,16 @@ class NodeReader {
 
  private:
   void run();
+  /// Waits up to 100 ms for the next message (`first` of a round), else takes one that is there.
+  bool next(bool first, std::string_view& topic, std::string_view& body);
+  /// One message into the batch (the lock held), and each update out over OSC.
+  void handle(std::string_view topic, std::string_view body, Batch& b);
   zmq::context_t ctx_{1};
   zmq::socket_t sub_{ctx_, zmq::socket_type::sub};
+  zmq::message_t topic_msg_, body_msg_;
+  std::unique_ptr<stream::nats::Connection> nats_;  // --nats
+  std::unique_ptr<stream::nats::UpdateReader> nats_reader_;
+  std::string topic_s_, body_s_;
   std::vector<OscOut> osc_;
   DashboardCounters& counters_;
   std::mutex mutex_;

@@ -338,6 +338,33 @@ std::size_t FrameInput::drain(const std::function<void(std::string_view, std::ui
   return taken;
 }
 
+namespace {
+class NatsInput final : public MessageInput {
+ public:
+  NatsInput(Connection& conn, FrameInput& in) : conn_(conn), in_(in) {}
+  zmq::pollitem_t poll_item() override {
+    const int fd = conn_.fd();
+    return {nullptr, fd, short(fd < 0 ? 0 : ZMQ_POLLIN | (conn_.wants_write() ? ZMQ_POLLOUT : 0)),
+            0};
+  }
+  void receive(short revents, const Take& take) override {
+    if (revents & ZMQ_POLLOUT) conn_.process_write();
+    if (revents & ZMQ_POLLIN) conn_.process_read();
+    (void)in_.drain([&](std::string_view bytes, std::uint64_t t) { take(bytes, t, 0); });
+  }
+  void end_round() override { conn_.process_write(); }
+  std::string describe() const override { return "nats " + conn_.urls(); }
+
+ private:
+  Connection& conn_;
+  FrameInput& in_;
+};
+}  // namespace
+
+std::unique_ptr<MessageInput> make_frame_input(Connection& conn, FrameInput& in) {
+  return std::make_unique<NatsInput>(conn, in);
+}
+
 // ---------------------------------------------------------------------------------------------
 // UpdateReader
 

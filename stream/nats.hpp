@@ -160,6 +160,11 @@ class FrameInput {
   std::atomic<std::uint64_t> fenced_{0};
 };
 
+/// A node's NATS input: its driven connection's socket polled with the node's others, what it
+/// reads for the owned partitions taken each round, and what the round published written at
+/// its end (MessageInput::end_round).
+[[nodiscard]] std::unique_ptr<MessageInput> make_frame_input(Connection& conn, FrameInput& in);
+
 /// CLOCK_MONOTONIC in ns (the fences' clock).
 [[nodiscard]] std::int64_t mono_ns() noexcept;
 

@@ -20,9 +20,6 @@ namespace kinespec::stream {
 using steady = std::chrono::steady_clock;
 
 namespace {
-constexpr std::size_t kUdpBatch = 64;               // datagrams per recvmmsg
-constexpr int kUdpBatchesPerRound = 64;             // recvmmsg calls per UDP socket and round
-constexpr std::size_t kZmqMessagesPerRound = 4096;  // per ZeroMQ socket and round
 constexpr auto kLoadWindow = std::chrono::milliseconds(10);
 constexpr int kIdleWaitMs = 20;  // poll timeout with nothing pending
 constexpr int kBusyWaitMs = 1;   // under heavy load, for a batch to gather
@@ -132,7 +129,7 @@ Node::Node(NodeConfig config, Model model)
     if (!zap_)
       open_to_all(pull_endpoints_.back(),
                   "has no --curve-key: anyone who reaches it can send frames");
-    inputs_.push_back(std::move(s));
+    add_input(make_zmq_input(std::move(s), "zmq pull " + pull_endpoints_.back()));
   }
   for (const auto& ep : config_.zmq_sub) {
     auto s = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::sub);
@@ -141,21 +138,27 @@ Node::Node(NodeConfig config, Model model)
     s->set(zmq::sockopt::linger, 0);
     s->set(zmq::sockopt::subscribe, "");
     connect_socket(*s, ep);
-    inputs_.push_back(std::move(s));
+    add_input(make_zmq_input(std::move(s), "zmq sub " + ep));
   }
   if (!config_.udp_key_file.empty()) {
     udp_keys_ = DatagramKeys::load(config_.udp_key_file);  // (refuses a key others can read)
   }
   for (const auto& ep : config_.udp) {
-    udp_.push_back(std::make_unique<UdpReceiver>(ep, config_.udp_buffer_bytes));
+    auto input =
+        std::make_unique<UdpInput>(std::make_unique<UdpReceiver>(ep, config_.udp_buffer_bytes));
+    UdpReceiver& r = input->receiver();
+    udp_.push_back(&r);
+    // (a datagram is checked with --udp-key before it is taken)
+    add_input(std::move(input), [this, &r](std::string_view d, std::uint64_t t, std::uint64_t src) {
+      take_datagram(r, d, t, src);
+    });
     if (udp_keys_.empty())
       open_to_all(ep, "has no --udp-key: anyone who reaches it can send frames");
     // Without privilege the kernel sets at most net.core.rmem_max.
-    const int got = udp_.back()->receive_buffer_bytes();
+    const int got = r.receive_buffer_bytes();
     if (got < config_.udp_buffer_bytes)
-      log(LogLevel::warn, udp_.back()->describe() + ": receive buffer of " +
-                              std::to_string(got >> 20) + " MiB, not the " +
-                              std::to_string(config_.udp_buffer_bytes >> 20) +
+      log(LogLevel::warn, r.describe() + ": receive buffer of " + std::to_string(got >> 20) +
+                              " MiB, not the " + std::to_string(config_.udp_buffer_bytes >> 20) +
                               " MiB asked: a stall of the node loses datagrams sooner (raise "
                               "net.core.rmem_max, or run with CAP_NET_ADMIN)");
   }
@@ -229,6 +232,7 @@ void Node::open_nats() {
   nats_ =
       std::make_unique<nats::Connection>(config_.nats, client, nats::Connection::Driven{wake_fd_});
   nats_in_ = std::make_unique<nats::FrameInput>(*nats_, config_.nats_partitions);
+  add_input(nats::make_frame_input(*nats_, *nats_in_));
   outputs_.push_back(std::make_unique<nats::UpdatePublisher>(*nats_, config_.node_name));
   if (config_.nats_own.empty()) {
     nats::LeaseConfig lc;
@@ -364,35 +368,18 @@ void Node::take_datagram(UdpReceiver& from, std::string_view datagram, std::uint
             config_.udp_key_file + "; further drops are only counted (see the status topic)");
 }
 
-void Node::receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zs,
-                         std::size_t udp_first) {
-  // At most a bounded batch per socket and round, so no input starves the others.
-  for (std::size_t i = 0; i < zs.size(); ++i) {
-    if (!poller.readable(i)) continue;
-    for (std::size_t n = 0;
-         n < kZmqMessagesPerRound && zs[i]->recv(loop_.msg, zmq::recv_flags::dontwait); ++n)
-      take(std::string_view(static_cast<const char*>(loop_.msg.data()), loop_.msg.size()), now_ns(),
-           0);
-  }
-  for (std::size_t i = 0; i < udp_.size(); ++i) {
-    if (!poller.readable(udp_first + i)) continue;
-    for (int n = 0; n < kUdpBatchesPerRound; ++n) {
-      const auto& batch = udp_[i]->receive_batch(kUdpBatch);
-      const auto& from = udp_[i]->batch_sources();
-      const auto& arrived = udp_[i]->batch_times();  // (a batch may have gathered a while)
-      for (std::size_t k = 0; k < batch.size(); ++k)
-        take_datagram(*udp_[i], batch[k], arrived[k], from[k]);
-      // A short batch drained the socket: what arrives later wakes the poll (a system call
-      // saved per round; they are what costs most on a virtual machine).
-      if (batch.size() < kUdpBatch) break;
-    }
-  }
-  if (nats_in_) {
-    if (poller.writable(loop_.nats_item)) nats_->process_write();
-    if (poller.readable(loop_.nats_item)) nats_->process_read();
-    (void)nats_in_->drain(
-        [&](std::string_view bytes, std::uint64_t receive_ns) { take(bytes, receive_ns, 0); });
-  }
+void Node::add_input(std::unique_ptr<MessageInput> input, MessageInput::Take take) {
+  if (!take)
+    take = [this](std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source) {
+      this->take(bytes, receive_ns, source);
+    };
+  inputs_.push_back({std::move(input), std::move(take)});
+}
+
+void Node::receive_round(const Poller& poller) {
+  // Each input takes at most a bounded batch a round, so none starves the others.
+  for (std::size_t i = 0; i < inputs_.size(); ++i)
+    if (const short ready = poller.revents(i)) inputs_[i].input->receive(ready, inputs_[i].take);
   flush_recording();  // this round's records: one write()
   if (teaching_) teaching_->flush();
 }
@@ -497,20 +484,15 @@ steady::duration Node::status_period() const {
 }
 
 void Node::run(const std::atomic<bool>& stop) {
-  std::vector<zmq::socket_t*> zs;
-  for (auto& s : inputs_) zs.push_back(s.get());
-  std::vector<int> fds;
-  for (auto& u : udp_) fds.push_back(u->native_handle());
-  fds.push_back(wake_fd_);
-  if (nats_) fds.push_back(-1);  // (its socket: set each round, it changes on a reconnect)
-  // polled: the inputs, the control socket, the UDP sockets, the eventfd, NATS's eventfd
-  std::vector<zmq::socket_t*> polled = zs;
-  if (control_) polled.push_back(control_.get());
-  const std::size_t control_item = zs.size(), udp_first = polled.size();
-  const std::size_t wake_item = udp_first + udp_.size();
-  loop_.nats_item = wake_item + 1;
+  // polled: the inputs, the control socket, the workers' eventfd
   if (nats_) nats_->set_loop_thread();
-  Poller poller(polled, fds);
+  std::vector<zmq::pollitem_t> items;
+  for (auto& in : inputs_) items.push_back(in.input->poll_item());
+  const std::size_t control_item = items.size();
+  if (control_) items.push_back({control_->handle(), 0, ZMQ_POLLIN, 0});
+  const std::size_t wake_item = items.size();
+  items.push_back({nullptr, wake_fd_, ZMQ_POLLIN, 0});
+  Poller poller(std::move(items));
   start_workers();
   claimed_ids_.assign(shards_.size(), 0);
   loop_.next_status = steady::now() + status_period();
@@ -529,7 +511,8 @@ void Node::run(const std::atomic<bool>& stop) {
       wait_ms = loop_.load.busy ? kBusyWaitMs : 0;
     sleeping_.store(true);  // from here on a worker with output wakes this thread
     if (workers_have_output()) wait_ms = 0;
-    if (nats_) poller.set_fd(loop_.nats_item, nats_->fd(), nats_->wants_write());
+    for (std::size_t i = 0; i < inputs_.size(); ++i)
+      poller.set_item(i, inputs_[i].input->poll_item());  // (a NATS socket changes)
     const bool idle = !poller.wait(wait_ms);
     sleeping_.store(false, std::memory_order_relaxed);
     const auto round_start = steady::now();
@@ -538,7 +521,7 @@ void Node::run(const std::atomic<bool>& stop) {
       (void)!::read(wake_fd_, &n, sizeof n);
     }
     const std::uint64_t received_before = loop_.received;
-    receive_round(poller, zs, udp_first);
+    receive_round(poller);
     if (control_ && poller.readable(control_item)) serve_control();
     if (training_.valid()) finish_training();
     run_shares_here(hand_out_shares());
@@ -546,7 +529,7 @@ void Node::run(const std::atomic<bool>& stop) {
     loop_.gathering = gather.count() > 0 && loop_.received > received_before;
     loop_.gather_until = round_start + gather;
     end_of_round(round_start, idle || loop_.gathering);  // a gathered batch is published whole
-    if (nats_) nats_->process_write();  // what this round published (the socket is writable)
+    for (auto& in : inputs_) in.input->end_round();      // (NATS: what the round published)
   }
   ShardRunner& own = receivers_shard();
   stop_workers();  // each ends its streams ('ended' after their last updates)

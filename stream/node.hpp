@@ -1,8 +1,9 @@
 #pragma once
 /// \file node.hpp
-/// The live node: ingest over UDP (Boost.Asio sockets) and ZeroMQ (SUB connects, PULL binds),
-/// one PerformerPipeline per stream, feature updates and a status message published over a
-/// ZeroMQ PUB socket.
+/// The live node: ingest over UDP (Boost.Asio sockets), ZeroMQ (SUB connects, PULL binds) and
+/// NATS (the partitions it leases: nats.hpp), each a MessageInput; one PerformerPipeline per
+/// stream; feature updates and a status message published through MessageOutputs (a ZeroMQ PUB
+/// socket, NATS subjects).
 ///
 /// Threading: the node's own thread (run()) owns every socket: it receives, stages each message
 /// for the shard that owns its stream (streams are spread over --threads shards by a hash of
@@ -207,9 +208,11 @@ class Node {
   void stop_workers();
   [[nodiscard]] bool workers_have_output() const;
   // The steps of a run() round, in order (all on the receiving thread):
-  /// Drains the inputs (a bounded batch per socket), staging each message for its shard.
-  void receive_round(const Poller& poller, const std::vector<zmq::socket_t*>& zmq_inputs,
-                     std::size_t udp_first);  // the poll item of the first UDP socket
+  /// Drains the inputs that are ready (a bounded batch each), staging each message for its
+  /// shard. The inputs are the first items of `poller`, in order.
+  void receive_round(const Poller& poller);
+  /// An input, and what takes its messages (default: take()).
+  void add_input(std::unique_ptr<MessageInput> input, MessageInput::Take take = {});
   void take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source);
   void take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
                      std::uint64_t source);  // checks the signature with --udp-key
@@ -239,8 +242,6 @@ class Node {
     /// NodeConfig::max_delay_us: the last round took messages; the next begins at gather_until.
     bool gathering = false;
     std::chrono::steady_clock::time_point gather_until;
-    std::size_t nats_item = 0;  // the poll item of the NATS socket (--nats)
-    zmq::message_t msg;
   };
   LoopState loop_;
 
@@ -276,9 +277,13 @@ class Node {
   std::unique_ptr<TeachingSession> teaching_;  // --teach
   std::future<TaughtModel> training_;          // a `train` under way
   std::string training_client_;                // the ROUTER identity of the one who asked
-  std::vector<std::unique_ptr<zmq::socket_t>> inputs_;
-  std::vector<std::unique_ptr<UdpReceiver>> udp_;
-  DatagramKeys udp_keys_;                          // --udp-key (empty: datagrams taken as they are)
+  struct Input {
+    std::unique_ptr<MessageInput> input;
+    MessageInput::Take take;
+  };
+  std::vector<Input> inputs_;      // NATS, ZeroMQ PULL and SUB, UDP: polled in this order
+  std::vector<UdpReceiver*> udp_;  // (the UDP inputs' receivers)
+  DatagramKeys udp_keys_;          // --udp-key (empty: datagrams taken as they are)
   std::atomic<std::uint64_t> unauthenticated_{0};  // datagrams udp_keys_ refused
   ReplayWindow replay_{now_ns()};                  // signed datagrams taken (--udp-key)
   std::atomic<std::uint64_t> replayed_{0};         // signed datagrams it refused

@@ -78,6 +78,53 @@ class ZmqPubOutput final : public MessageOutput {
 };
 }  // namespace
 
+namespace {
+constexpr std::size_t kZmqMessagesPerRound = 4096;  // per ZeroMQ input and round
+constexpr std::size_t kUdpBatch = 64;               // datagrams per recvmmsg
+constexpr int kUdpBatchesPerRound = 64;             // recvmmsg calls per UDP input and round
+
+class ZmqInput final : public MessageInput {
+ public:
+  ZmqInput(std::unique_ptr<zmq::socket_t> s, std::string describe)
+      : socket_(std::move(s)), describe_(std::move(describe)) {}
+  zmq::pollitem_t poll_item() override { return {socket_->handle(), 0, ZMQ_POLLIN, 0}; }
+  void receive(short, const Take& take) override {
+    for (std::size_t n = 0;
+         n < kZmqMessagesPerRound && socket_->recv(msg_, zmq::recv_flags::dontwait); ++n)
+      take(std::string_view(static_cast<const char*>(msg_.data()), msg_.size()), now_ns(), 0);
+  }
+  std::string describe() const override { return describe_; }
+
+ private:
+  std::unique_ptr<zmq::socket_t> socket_;
+  std::string describe_;
+  zmq::message_t msg_;
+};
+}  // namespace
+
+std::unique_ptr<MessageInput> make_zmq_input(std::unique_ptr<zmq::socket_t> socket,
+                                             std::string describe) {
+  return std::make_unique<ZmqInput>(std::move(socket), std::move(describe));
+}
+
+zmq::pollitem_t UdpInput::poll_item() {
+  return {nullptr, receiver_->native_handle(), ZMQ_POLLIN, 0};
+}
+
+void UdpInput::receive(short, const Take& take) {
+  for (int n = 0; n < kUdpBatchesPerRound; ++n) {
+    const auto& batch = receiver_->receive_batch(kUdpBatch);
+    const auto& from = receiver_->batch_sources();
+    const auto& arrived = receiver_->batch_times();  // (a batch may have gathered a while)
+    for (std::size_t k = 0; k < batch.size(); ++k) take(batch[k], arrived[k], from[k]);
+    // A short batch drained the socket: what arrives later wakes the poll (a system call
+    // saved per round; they are what costs most on a virtual machine).
+    if (batch.size() < kUdpBatch) break;
+  }
+}
+
+std::string UdpInput::describe() const { return receiver_->describe(); }
+
 std::unique_ptr<MessageOutput> make_zmq_pub_output(std::unique_ptr<zmq::socket_t> pub,
                                                    std::string endpoint) {
   return std::make_unique<ZmqPubOutput>(std::move(pub), std::move(endpoint));

@@ -6,6 +6,7 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/udp.hpp>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -106,11 +107,56 @@ class UdpReceiver {
   int granted_ = 0;
 };
 
+/// Where a node's messages come from: a ZeroMQ socket (PULL, SUB), a UDP socket, a NATS
+/// connection (nats.hpp). The node's loop polls each input's item with its others and lets the
+/// inputs that are ready take what is there, a bounded batch a round, so that no input starves
+/// the others. A new transport is one more implementation. One thread (the loop's).
+class MessageInput {
+ public:
+  /// A message's bytes as received, when it arrived (now_ns()'s clock), and its sender
+  /// (source_key(); 0 where the transport does not tell).
+  using Take =
+      std::function<void(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source)>;
+  virtual ~MessageInput() = default;
+  /// What to poll, asked before each wait: a ZeroMQ socket, or a file descriptor (-1: none
+  /// now); ZMQ_POLLIN, and ZMQ_POLLOUT while the input has something to write.
+  [[nodiscard]] virtual zmq::pollitem_t poll_item() = 0;
+  /// After a wait that found the item ready (`revents`): takes what is there.
+  virtual void receive(short revents, const Take& take) = 0;
+  /// After the round's updates were published: an input whose connection also carries the
+  /// node's output writes them (NATS).
+  virtual void end_round() {}
+  [[nodiscard]] virtual std::string describe() const = 0;
+};
+
+/// A bound or connected ZeroMQ socket (PULL, SUB: set up by its owner) as an input: up to 4096
+/// messages a round, each stamped when it is read.
+[[nodiscard]] std::unique_ptr<MessageInput> make_zmq_input(std::unique_ptr<zmq::socket_t> socket,
+                                                           std::string describe);
+
+/// A UDP socket as an input: up to 64 recvmmsg calls of 64 datagrams a round, each with the
+/// kernel's arrival stamp and its sender.
+class UdpInput final : public MessageInput {
+ public:
+  explicit UdpInput(std::unique_ptr<UdpReceiver> receiver) : receiver_(std::move(receiver)) {}
+  [[nodiscard]] zmq::pollitem_t poll_item() override;
+  void receive(short revents, const Take& take) override;
+  [[nodiscard]] std::string describe() const override;
+  [[nodiscard]] UdpReceiver& receiver() noexcept { return *receiver_; }
+
+ private:
+  std::unique_ptr<UdpReceiver> receiver_;
+};
+
 /// zmq_poll over a fixed set of ZeroMQ sockets and file descriptors, its item list built once
 /// (no allocation per wait). Items are numbered zmq sockets first, then fds. One thread.
 class Poller {
  public:
   Poller(const std::vector<zmq::socket_t*>& zmq_sockets, const std::vector<int>& fds);
+  explicit Poller(std::vector<zmq::pollitem_t> items) : items_(std::move(items)) {}
+  /// Item i polls `item` from the next wait() on (an input's, which may change: MessageInput).
+  void set_item(std::size_t i, const zmq::pollitem_t& item) { items_[i] = item; }
+  [[nodiscard]] short revents(std::size_t i) const { return items_[i].revents; }
   /// Blocks up to `timeout_ms` until an item is readable; false if none is (timeout, EINTR).
   bool wait(int timeout_ms);
   /// Whether item i was readable (writable) at the last wait().

@@ -10,6 +10,8 @@ nodes, a replay and a subscriber.
   token, computed here apart), no frame is analysed twice, none is lost; `kill -9` of a node:
   its streams are updated again by the others within 5 s, the others' streams go on untouched;
   `kill -9` of a server: the clients move to the others, every stream goes on, the loss stated.
+- A room's server as a leaf node of a hub: the room goes on while the hub is gone, and the hub
+  sees it again when it returns.
 
 usage: nats_test.py KINESPEC
 """
@@ -24,15 +26,19 @@ import tempfile
 import threading
 import time
 import unittest
+import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from loopback import CMU, free_port, interrupt, wait_for_line  # noqa: E402
 
 KINESPEC = None
+PYTHON_DIR = None  # the build's kinespec_pb2.py
 HERE = os.path.dirname(os.path.abspath(__file__))
 CONF = os.path.join(HERE, "..", "docs", "nats")
 NATS_SERVER = shutil.which("nats-server") or "/usr/bin/nats-server"
 PARTITIONS = 16
+# The cluster test's steady phase, in seconds (KINESPEC_NATS_STEADY_S=60 for the issue's minute)
+STEADY_S = int(os.environ.get("KINESPEC_NATS_STEADY_S", "8"))
 
 
 def fnv1a32(text):
@@ -64,23 +70,31 @@ def read(path):
 class Server:
     """nats-server -c CONF on a free loopback port, its log in DIR."""
 
-    def __init__(self, tmp, conf, name, cluster_port=None, routes=()):
-        self.port = free_port(socket.SOCK_STREAM)
+    def __init__(self, tmp, conf, name, cluster_port=None, routes=(), conf_dir=CONF, port=None):
+        self.port = port or free_port(socket.SOCK_STREAM)
         self.url = f"nats://127.0.0.1:{self.port}"
+        self.monitor = free_port(socket.SOCK_STREAM)  # (on the listen address: loopback)
         self.log = os.path.join(tmp, f"{name}.log")
-        args = [NATS_SERVER, "-c", os.path.join(CONF, conf), "-n", name, "-p", str(self.port),
-                "-sd", os.path.join(tmp, name)]
+        args = [NATS_SERVER, "-c", os.path.join(conf_dir, conf), "-n", name, "-p", str(self.port),
+                "-sd", os.path.join(tmp, name), "-m", str(self.monitor)]
         if cluster_port:
             args += ["--cluster", f"nats://127.0.0.1:{cluster_port}", "--cluster_name", "kinespec",
                      "--routes", ",".join(f"nats-route://127.0.0.1:{r}" for r in routes)]
-        with open(self.log, "w") as out:
+        with open(self.log, "a") as out:  # (a server started again appends)
+            start = out.tell()
             self.proc = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT)
-        assert wait_until(lambda: "Server is ready" in read(self.log), 10), read(self.log)
+        assert wait_until(lambda: "Server is ready" in read(self.log)[start:], 10), read(self.log)
 
     def stop(self):
         if self.proc.poll() is None:
             self.proc.terminate()
             self.proc.wait(timeout=10)
+
+    def subscriptions(self, client):
+        """How many subscriptions the server holds for the client named `client`."""
+        with urllib.request.urlopen(f"http://127.0.0.1:{self.monitor}/connz?subs=1", timeout=5) as r:
+            conns = json.load(r).get("connections") or []
+        return sum(len(c.get("subscriptions_list") or []) for c in conns if c.get("name") == client)
 
 
 class Process:
@@ -178,7 +192,8 @@ class OneServer(unittest.TestCase):
     def test_nats_gives_the_updates_of_udp(self):
         """The rehearsal recording replayed as fast as it goes over NATS (a node holding every
         partition by lease) and over UDP (a node of its own): the same updates (every frame's,
-        the same labels, q1 and qc to 1e-12)."""
+        the same labels, q1 and qc to 1e-12); the Python client reads the same labels over NATS,
+        and `record --nats` records every message sent."""
         rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
         with tempfile.TemporaryDirectory() as tmp:
             srv = Server(tmp, "single.conf", "single")
@@ -187,13 +202,38 @@ class OneServer(unittest.TestCase):
                 self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 10), node.text())
                 sub = UpdateLog(srv.url, 60)
                 self.assertIsNotNone(wait_for_line(sub.proc.stderr, "receiving from", 10))  # (the status)
-                r = subprocess.run([KINESPEC, "replay", rec, "--nats", srv.url, "--speed", "0", "--quiet"],
+                # the Python client too, which speaks the NATS protocol itself
+                py = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "..", "tools", "python_subscriber.py"),
+                                       "--nats", srv.url, "--proto-dir", PYTHON_DIR, "--seconds", "60"],
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                self.assertIsNotNone(wait_for_line(py.stderr, "receiving from", 10))
+                py_lines = []
+                py_thread = threading.Thread(target=lambda: py_lines.extend(py.stdout), daemon=True)
+                py_thread.start()
+                # and a recorder of every partition
+                recording = os.path.join(tmp, "from_nats.kspec")
+                recorder = subprocess.Popen([KINESPEC, "record", "--nats", srv.url, "-o", recording],
+                                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                self.assertIsNotNone(wait_for_line(recorder.stderr, "recording on", 10))
+                self.assertTrue(wait_until(lambda: srv.subscriptions("kinespec record") == PARTITIONS, 10))
+                r = subprocess.run([KINESPEC, "replay", rec, "--nats", srv.url, "--speed", "0"],
                                    capture_output=True, text=True, timeout=60)
                 self.assertEqual(r.returncode, 0, r.stderr)
+                sent = int(r.stderr.split("replay: done, ")[1].split(" ")[0])
                 settled(lambda: len(sub.snapshot()))
+                settled(lambda: len(py_lines))  # (it may read behind)
                 interrupt(node.proc)
                 sub.stop()
+                py.send_signal(signal.SIGINT)
+                py.wait(timeout=10)
+                py_thread.join(timeout=10)
+                py.stdout.close()
+                py.stderr.close()
+                _, rec_err = interrupt(recorder)
+                self.assertIn(f"record: {sent} records", rec_err)
                 over_nats = [u for _, u in sub.snapshot() if not u["ended"]]
+                by_python = {(w[0], int(w[1])): w[2] for w in map(str.split, py_lines) if len(w) == 7}
+                self.assertEqual(by_python, {(u["stream_id"], u["seq"]): u["label"] or "-" for u in over_nats})
             finally:
                 srv.stop()
         over_udp = updates_over_udp(rec)
@@ -256,15 +296,18 @@ class Cluster(unittest.TestCase):
                 self.assertTrue(wait_until(lambda: len({u["stream_id"] for _, u in sub.snapshot()}) ==
                                            self.PERFORMERS, 15))
                 steady_from = time.time_ns() + 1_000_000_000  # (descriptions: a stream's first second)
-                steady_to = steady_from + 8_000_000_000
-                self.assertTrue(sub.wait_past(ids, steady_to, 40), "the updates stopped")
+                steady_to = steady_from + STEADY_S * 1_000_000_000
+                self.assertTrue(sub.wait_past(ids, steady_to, STEADY_S + 30), "the updates stopped")
                 owner = {i: k for k, h in enumerate(held) for p in h for i in ids if partition_of(i) == p}
                 for k, n in enumerate(nodes):
                     self.assertEqual(n.streams(), {i for i in ids if owner[i] == k},
                                      f"node n{k} analysed other streams than its partitions': "
                                      + "\n".join(l for m in nodes for l in m.text().splitlines()
                                                  if "partition" in l))
-                self.check_once_each(sub.between(steady_from, steady_to), ids)
+                steady = sub.between(steady_from, steady_to)
+                self.check_once_each(steady, ids)
+                print(f"\nsteady state, {STEADY_S} s: {len(steady)} frames of {len(ids)} streams analysed, "
+                      f"each once, none missing", file=sys.stderr)
                 # kill -9 the node holding most partitions
                 victim = max(range(3), key=lambda k: len(held[k]))
                 moved = {i for i in ids if owner[i] == victim}
@@ -307,18 +350,7 @@ class Cluster(unittest.TestCase):
                 self.assertLess(worst_gap, 8.0)
                 self.assertLessEqual(sub.bad, 1, "lines of the subscriber that are no JSON")
             finally:
-                if sub:
-                    sub.stop()
-                for p in procs:
-                    if p.poll() is None:
-                        p.send_signal(signal.SIGINT)
-                for p in procs:
-                    try:
-                        p.wait(timeout=10)
-                    except subprocess.TimeoutExpired:
-                        p.kill()
-                for s in servers:
-                    s.stop()
+                stop_all([sub] if sub else [], procs, servers)
 
     def check_once_each(self, updates, ids, max_gap_s=None, contiguous=True):
         """Each stream's updates: no sequence twice (no frame analysed by two nodes) and, if
@@ -335,6 +367,118 @@ class Cluster(unittest.TestCase):
                 times = sorted(u["capture_time_ns"] for u in us)
                 gap = max(b - a for a, b in zip(times, times[1:])) / 1e9
                 self.assertLess(gap, max_gap_s, f"{i}: no frame analysed for {gap:.2f} s")
+
+
+class Dashboard(unittest.TestCase):
+    def test_the_dashboard_follows_the_nodes_over_nats(self):
+        """kinespec dashboard --nats: every node's updates reach its OSC output (a UDP socket of
+        the test's: each performer's address in the bundles)."""
+        with tempfile.TemporaryDirectory() as tmp:
+            srv = Server(tmp, "single.conf", "single")
+            procs = []
+            osc = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                osc.bind(("127.0.0.1", 0))
+                osc.settimeout(0.5)
+                node = Process(tmp, "node", "node", "--nats", srv.url, "--name", "solo")
+                procs.append(node.proc)
+                self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 10), node.text())
+                dash = Process(tmp, "dashboard", "dashboard", "--nats", srv.url, "--no-http",
+                               "--osc", f"127.0.0.1:{osc.getsockname()[1]}")
+                procs.append(dash.proc)
+                rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
+                procs.append(subprocess.Popen([KINESPEC, "replay", rec, "--nats", srv.url, "--loop", "--quiet"],
+                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                seen = set()
+                end = time.monotonic() + 20
+                while time.monotonic() < end and len(seen) < 3:
+                    try:
+                        data = osc.recv(65536)
+                    except socket.timeout:
+                        continue
+                    for s_id in ("dancer_a", "boxer_b", "walker_c"):
+                        if b"/kinespec/" + s_id.encode() + b"/" in data:
+                            seen.add(s_id)
+                self.assertEqual(seen, {"dancer_a", "boxer_b", "walker_c"}, dash.text())
+            finally:
+                osc.close()
+                for p in procs:
+                    interrupt(p)
+                srv.stop()
+
+
+class LeafNode(unittest.TestCase):
+    def test_a_room_goes_on_while_its_link_is_cut(self):
+        """A room's own server, a leaf node of the building's hub (docs/nats/leaf.conf and
+        hub.conf, their ports made free): the room's node labels its performers; the hub's
+        reader sees them; the hub dies (kill -9): the room's updates go on without a pause; the
+        hub comes back: its reader sees the room again."""
+        with tempfile.TemporaryDirectory() as tmp:
+            hub_port, leaf_port, room_port = (free_port(socket.SOCK_STREAM) for _ in range(3))
+            for name in ("hub.conf", "leaf.conf", "partitions.conf"):
+                text = read(os.path.join(CONF, name))
+                text = (text.replace("127.0.0.1:4222", f"127.0.0.1:{hub_port}")
+                            .replace("127.0.0.1:7422", f"127.0.0.1:{leaf_port}")
+                            .replace("127.0.0.1:4232", f"127.0.0.1:{room_port}"))
+                with open(os.path.join(tmp, name), "w") as f:
+                    f.write(text)
+            servers, procs, readers = [], [], []
+            try:
+                def start_hub():
+                    servers.append(Server(tmp, "hub.conf", "hub", conf_dir=tmp, port=hub_port))
+                start_hub()
+                servers.append(Server(tmp, "leaf.conf", "room", conf_dir=tmp, port=room_port))
+                self.assertTrue(wait_until(lambda: "Leafnode connection created" in read(servers[1].log), 10),
+                                read(servers[1].log))
+                hub, room = servers[0].url, servers[1].url
+                node = Process(tmp, "room-node", "node", "--nats", room, "--name", "room-node")
+                procs.append(node.proc)
+                self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text())
+                central, local = UpdateLog(hub, 120), UpdateLog(room, 120)
+                readers += [central, local]
+                ids = [f"r{k}" for k in range(5)]
+                clips = [os.path.join(CMU, Cluster.CLIPS[k % 3]) for k in range(5)]
+                procs.append(subprocess.Popen([KINESPEC, "replay", *clips, *sum([["--id", i] for i in ids], []),
+                                               "--nats", room, "--loop", "--quiet"],
+                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                self.assertTrue(central.wait_past(ids, time.time_ns() + 1_000_000_000, 20),
+                                "the hub never saw the room")
+                cut = time.time_ns()
+                servers[0].proc.kill()
+                servers[0].proc.wait(timeout=10)
+                self.assertTrue(local.wait_past(ids, cut + 5_000_000_000, 30))
+                back = time.time_ns()
+                start_hub()
+                self.assertTrue(central.wait_past(ids, back, 30), "the hub never saw the room again")
+                seen_again = min(u["capture_time_ns"] for u in central.between(back, time.time_ns() + 10**10))
+                print(f"\nthe room seen again at the hub {(seen_again - back) / 1e9:.2f} s after the hub "
+                      f"restarted (the frames' capture time)", file=sys.stderr)
+                self.check_room_goes_on(local.between(cut - 1_000_000_000, cut + 5_000_000_000), ids)
+            finally:
+                stop_all(readers, procs, servers)
+
+    def check_room_goes_on(self, updates, ids):
+        by = by_stream(updates)
+        self.assertEqual(set(by), set(ids))
+        for i, us in by.items():
+            seqs = sorted(u["seq"] for u in us)
+            self.assertEqual(seqs, list(range(seqs[0], seqs[-1] + 1)), f"{i}: frames lost while the link was cut")
+
+
+def stop_all(readers, procs, servers):
+    """The readers, then every process (SIGINT, killed after 10 s), then the servers."""
+    for r in readers:
+        r.stop()
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+    for srv in servers:
+        srv.stop()
 
 
 def by_stream(updates):
@@ -361,4 +505,5 @@ def updates_over_udp(rec):
 
 if __name__ == "__main__":
     KINESPEC = sys.argv.pop(1)
+    PYTHON_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(KINESPEC))), "python")
     unittest.main()

@@ -7,14 +7,15 @@
 #include "live_options.hpp"
 #include "signals.hpp"
 #include "stream/log.hpp"
+#include "stream/nats.hpp"
 
 namespace kinespec::tools {
 
 const std::string kBridgeUsage =
     std::string(
-        R"(usage: kinespec bridge qtm --host HOST [--port PORT] (--udp HOST:PORT | --zmq ENDPOINT) [...]
+        R"(usage: kinespec bridge qtm --host HOST [--port PORT] (--udp HOST:PORT | --zmq ENDPOINT | --nats URL) [...]
        kinespec bridge natnet --server HOST [--multicast ADDR | --unicast] [--rate-hz R] [--bind ADDR]
-                              (--udp HOST:PORT | --zmq ENDPOINT) [...]
+                              (--udp HOST:PORT | --zmq ENDPOINT | --nats URL) [...]
 common: [--udp-key FILE | --curve-server FILE --curve-key FILE] [--id-prefix P]
         [--body-height M] [--duration S] [--quiet]
 
@@ -51,6 +52,8 @@ in global coordinates.
 
   --udp HOST:PORT       send UDP datagrams (a node's --udp)
   --zmq ENDPOINT        ZeroMQ PUSH to a node's --zmq-pull
+  --nats URL            publish on a NATS server, each skeleton on kinespec.frames.<stream>
+                        (docs/nats.md)
   --udp-key FILE        sign every datagram with the first key of FILE (a node's --udp-key)
   --id-prefix P         stream id = P + skeleton name (default none)
   --body-height M       standing height in metres for every skeleton (default: from each
@@ -105,17 +108,24 @@ int cmd_bridge(cli::Args& args) {
   const bool quiet = args.flag("quiet");
   const auto udp = args.value("udp");
   const auto zmq_push = args.value("zmq");
+  const auto nats = args.value("nats");
   const auto key_file = args.value("udp-key");
   const stream::CurveClient curve = parse_curve_client(args);
-  if (int(bool(udp)) + int(bool(zmq_push)) != 1) throw cli::UsageError("give one of --udp, --zmq");
+  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(nats)) != 1)
+    throw cli::UsageError("give one of --udp, --zmq, --nats");
   if (key_file && !udp) throw cli::UsageError("--udp-key signs UDP datagrams: give --udp");
   if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
   if (args.positionals().size() != 1) throw cli::UsageError("expected one system (qtm, natnet)");
   zmq::context_t ctx(1);
   stream::DatagramKeys keys;
   if (key_file) keys = stream::DatagramKeys::load(*key_file);
-  auto sink = udp ? stream::make_udp_sink(*udp, std::move(keys))
-                  : stream::make_zmq_push_sink(ctx, *zmq_push, curve);
+  std::unique_ptr<stream::Sink> sink;
+  if (udp)
+    sink = stream::make_udp_sink(*udp, std::move(keys));
+  else if (zmq_push)
+    sink = stream::make_zmq_push_sink(ctx, *zmq_push, curve);
+  else
+    sink = stream::nats::make_nats_sink(*nats, "kinespec bridge");
   install_stop_handlers();
   std::jthread timer = stop_after(duration);
   auto status = [&](const bridge::BridgeCounters& c) {

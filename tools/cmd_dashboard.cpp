@@ -12,7 +12,8 @@
 namespace kinespec::tools {
 
 const std::string kDashboardUsage =
-    std::string(R"(usage: kinespec dashboard [--node ENDPOINT] [--http HOST:PORT | --no-http]
+    std::string(
+        R"(usage: kinespec dashboard [--node ENDPOINT | --nats URL] [--http HOST:PORT | --no-http]
                           [--allow-origin ORIGIN]... [--max-clients N]
                           [--osc HOST:PORT]... [--osc-hz R] [--model FILE] [--assets DIR]
                           [--control ENDPOINT]
@@ -36,6 +37,8 @@ Both live here, not in the node, because a subscriber costs the node nothing mor
 more subscriber, and the node keeps doing one thing.
 
   --node ENDPOINT   the node's PUB (default tcp://127.0.0.1:45455)
+  --nats URL        or every node's updates and status on a NATS server (nats://HOST:PORT,
+                    or several comma-separated; docs/nats.md)
   --http HOST:PORT  where to serve the page (port 0 picks one; printed at start). The live
                     data go only to pages of the dashboard's own origin (http://HOST:PORT,
                     and localhost for a loopback one) or of --allow-origin, asking by its
@@ -57,7 +60,9 @@ more subscriber, and the node keeps doing one thing.
 int cmd_dashboard(cli::Args& args) {
   args.load_config();
   room::DashboardConfig cfg;
-  cfg.node = args.value_or("node", cfg.node);
+  const auto node = args.value("node");
+  if (node) cfg.node = *node;
+  cfg.nats = args.value_or("nats", "");
   cfg.http = args.value_or("http", cfg.http);
   if (args.flag("no-http")) cfg.http.clear();
   cfg.osc = args.values("osc");
@@ -71,6 +76,8 @@ int cmd_dashboard(cli::Args& args) {
   const double duration = args.number_or("duration", -1);
   cfg.curve = parse_curve_client(args);
   args.finish();
+  if (!cfg.nats.empty() && (node || cfg.curve.enabled()))
+    throw cli::UsageError("--nats follows every node on a NATS server: no --node or CURVE keys");
   if (cfg.http.empty() && cfg.osc.empty())
     throw cli::UsageError("--no-http and no --osc: nothing to do");
   room::Dashboard d(cfg);
@@ -78,7 +85,8 @@ int cmd_dashboard(cli::Args& args) {
   if (!d.http_endpoint().empty()) std::printf("dashboard http://%s/\n", d.http_endpoint().c_str());
   for (const auto& o : cfg.osc) std::printf("osc %s\n", o.c_str());
   std::fflush(stdout);
-  std::fprintf(stderr, "kinespec dashboard: following %s\n", cfg.node.c_str());
+  std::fprintf(stderr, "kinespec dashboard: following %s\n",
+               cfg.nats.empty() ? cfg.node.c_str() : ("nats " + cfg.nats).c_str());
   std::jthread timer = stop_after(duration);
   d.run(stop_requested());
   if (timer.joinable()) timer.join();

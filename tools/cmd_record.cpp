@@ -1,9 +1,11 @@
 #include <chrono>
 #include <cstdio>
 #include <iostream>
+#include <limits>
 
 #include "commands.hpp"
 #include "signals.hpp"
+#include "stream/nats.hpp"
 #include "stream/recording.hpp"
 #include "stream/transport.hpp"
 #include "stream/wire.hpp"
@@ -11,7 +13,7 @@
 namespace kinespec::tools {
 
 const std::string kRecordUsage =
-    R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT)... -o FILE
+    R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT | --nats URL)... -o FILE
                        [--udp-key FILE] [--max-bytes N] [--duration S] [--quiet]
 
 Writes every description and frame received, with the time it arrived (over UDP the kernel's
@@ -25,6 +27,8 @@ whole record. `kinespec replay FILE` plays it back with the recorded timing. Mes
   --udp HOST:PORT     receive UDP datagrams on HOST:PORT (bind)
   --zmq ENDPOINT      ZeroMQ PULL bound to ENDPOINT (senders: kinespec replay --zmq)
   --zmq-sub ENDPOINT  ZeroMQ SUB connected to ENDPOINT (a sender's PUB)
+  --nats URL          every stream's frames on a NATS server (all its partitions; docs/nats.md)
+  --nats-partitions N the server's partitions (default 16, as docs/nats/*.conf)
   -o, --output FILE   the recording to write (replaced if it exists)
   --udp-key FILE      record only UDP datagrams signed with a key of FILE (as a node's
                       --udp-key); the envelope is recorded, without its signature
@@ -38,6 +42,10 @@ int cmd_record(cli::Args& args) {
   const auto udps = args.values("udp");
   const auto pulls = args.values("zmq");
   const auto subs = args.values("zmq-sub");
+  const auto nats_url = args.value("nats");
+  const auto partitions = args.integer_or("nats-partitions", stream::nats::kDefaultPartitions);
+  if (partitions < 1 || partitions > 100000)
+    throw cli::UsageError("--nats-partitions must be 1..100000");
   args.alias("-o", "output");
   const auto out = args.value("output");
   if (!out) throw cli::UsageError("-o FILE is required");
@@ -52,8 +60,8 @@ int cmd_record(cli::Args& args) {
   stream::DatagramKeys keys;
   if (key_file) keys = stream::DatagramKeys::load(*key_file);
   stream::ReplayWindow window(stream::now_ns());  // signed datagrams: once each, fresh
-  if (udps.empty() && pulls.empty() && subs.empty())
-    throw cli::UsageError("give --udp, --zmq or --zmq-sub");
+  if (udps.empty() && pulls.empty() && subs.empty() && !nats_url)
+    throw cli::UsageError("give --udp, --zmq, --zmq-sub or --nats");
 
   install_stop_handlers();
   std::vector<std::unique_ptr<stream::UdpReceiver>> udp;
@@ -74,6 +82,18 @@ int cmd_record(cli::Args& args) {
     stream::connect_socket(*zs.back(), s);
     where.push_back("zmq sub " + s);
   }
+  // NATS: every partition's frames, on a connection this loop drives (as a node's)
+  std::unique_ptr<stream::nats::Connection> nats;
+  std::unique_ptr<stream::nats::FrameInput> nats_in;
+  if (nats_url) {
+    nats = std::make_unique<stream::nats::Connection>(*nats_url, "kinespec record",
+                                                      stream::nats::Connection::Driven{});
+    nats->set_loop_thread();
+    nats_in = std::make_unique<stream::nats::FrameInput>(*nats, unsigned(partitions));
+    for (unsigned p = 0; p < unsigned(partitions); ++p)
+      nats_in->own(p, std::numeric_limits<std::int64_t>::max());
+    where.push_back("nats " + *nats_url);
+  }
   auto writer_ptr = std::make_unique<stream::RecordingWriter>(*out);
   std::uint64_t records_before = 0;  // in the files already closed
   int file_no = 0;
@@ -93,6 +113,8 @@ int cmd_record(cli::Args& args) {
   for (auto& s : zs) zp.push_back(s.get());
   std::vector<int> fds;
   for (auto& u : udp) fds.push_back(u->native_handle());
+  const std::size_t nats_item = zp.size() + fds.size();
+  if (nats) fds.push_back(-1);  // (its socket: set each round, it changes on a reconnect)
   stream::Poller poller(zp, fds);
 
   wire::Envelope env;
@@ -114,7 +136,14 @@ int cmd_record(cli::Args& args) {
     if (duration >= 0 &&
         std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration))
       break;
+    if (nats) poller.set_fd(nats_item, nats->fd(), nats->wants_write());
     poller.wait(50);
+    if (nats) {
+      if (poller.writable(nats_item)) nats->process_write();
+      if (poller.readable(nats_item)) nats->process_read();
+      nats_in->drain(handle);
+      nats->process_write();
+    }
     // Bounded batches per round, so that under a continuous flood the loop still comes round
     // to the stop check (SIGINT); written with one write() a round.
     for (std::size_t i = 0; i < zp.size(); ++i) {
