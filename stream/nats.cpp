@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <set>
 #include <stdexcept>
 
 #include "log.hpp"
@@ -477,9 +478,11 @@ unsigned count_live_nodes(kvStore* kv) {
   kvWatchOptions_Init(&o);
   o.Timeout = 1000;
   if (kvStore_Keys(&keys, kv, &o) != NATS_OK) return 0;
-  unsigned n = 0;
+  // (a key written while the list is read comes twice: the list is the bucket's messages)
+  std::set<std::string_view> nodes;
   for (int i = 0; i < keys.Count; ++i)
-    if (std::string_view(keys.Keys[i]).substr(0, 5) == "node.") ++n;
+    if (std::string_view(keys.Keys[i]).substr(0, 5) == "node.") nodes.insert(keys.Keys[i]);
+  const auto n = unsigned(nodes.size());
   kvKeysList_Destroy(&keys);
   return n;
 }

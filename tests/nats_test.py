@@ -354,7 +354,8 @@ class Cluster(unittest.TestCase):
 
     def check_once_each(self, updates, ids, max_gap_s=None, contiguous=True):
         """Each stream's updates: no sequence twice (no frame analysed by two nodes) and, if
-        contiguous, none missing between the first and the last (no frame lost); no two
+        contiguous, none missing between the first and the last (no frame lost; but the first 3
+        of each pass of the looping clip, a new session whose speeds start again); no two
         analysed frames further apart in capture time than max_gap_s."""
         by = by_stream(updates)
         self.assertEqual(set(by), set(ids))
@@ -362,7 +363,9 @@ class Cluster(unittest.TestCase):
             seqs = [u["seq"] for u in us]
             self.assertEqual(len(set(seqs)), len(seqs), f"{i}: a frame analysed twice")
             if contiguous:
-                self.assertEqual(sorted(seqs), list(range(min(seqs), max(seqs) + 1)), f"{i}: frames lost")
+                frames = clip_frames(self.CLIPS[int(i[1:]) % len(self.CLIPS)])  # (p<k> plays clip k % 3)
+                want = [q for q in range(min(seqs), max(seqs) + 1) if q % frames >= 3]
+                self.assertEqual(sorted(seqs), want, f"{i}: frames lost")
             if max_gap_s is not None:
                 times = sorted(u["capture_time_ns"] for u in us)
                 gap = max(b - a for a, b in zip(times, times[1:])) / 1e9
@@ -479,6 +482,16 @@ def stop_all(readers, procs, servers):
             p.kill()
     for srv in servers:
         srv.stop()
+
+
+def clip_frames(clip):
+    """A CMU clip's frames (its MANIFEST.tsv line): the length of one pass of a looping replay."""
+    stem = os.path.splitext(os.path.basename(clip))[0]
+    for line in read(os.path.join(CMU, "MANIFEST.tsv")).splitlines()[1:]:
+        f = line.split("\t")
+        if f[1] == stem and f[3]:
+            return int(f[3])
+    raise AssertionError(f"{clip} is not in the CMU MANIFEST.tsv")
 
 
 def by_stream(updates):
