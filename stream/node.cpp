@@ -291,6 +291,12 @@ void Node::publish_status() {
   sc.max_round_us = max_round;
   const auto current = models_.get();
   sc.model = current->id;
+  if (nats_in_) {
+    sc.node = config_.node_name;
+    for (unsigned p = 0; p < nats_in_->partitions(); ++p)
+      if (nats_in_->owns(p)) sc.partitions.push_back(p);
+    sc.fenced = nats_in_->fenced();
+  }
   if (previous_) sc.previous_model = previous_->id;
   if (recorder_)
     sc.recording = RecordingContent{config_.record_path,

@@ -330,6 +330,9 @@ void encode_status(const StatusContent& c, wire::NodeStatus& st, std::string& ou
   }
   st.set_model(c.model.data(), c.model.size());
   st.set_previous_model(c.previous_model.data(), c.previous_model.size());
+  st.set_node(c.node.data(), c.node.size());
+  for (std::uint32_t p : c.partitions) st.add_partitions(p);
+  st.set_fenced(c.fenced);
   if (c.recording) {
     const RecordingContent& r = *c.recording;
     auto* rs = st.mutable_recording();

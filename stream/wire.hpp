@@ -164,6 +164,9 @@ struct StatusContent {
   double latency_p50_us = 0, latency_p90_us = 0, latency_p99_us = 0, latency_max_us = 0;
   std::optional<RecordingContent> recording;  ///< set when the node records
   std::string_view model, previous_model;     ///< Model::id of the current and the previous model
+  std::string_view node;                      ///< --nats: the node's name, partitions, fenced
+  std::vector<std::uint32_t> partitions;
+  std::uint64_t fenced = 0;
 };
 void encode_status(const StatusContent& c, wire::NodeStatus& scratch, std::string& out);
 

@@ -283,6 +283,13 @@ class Cluster(unittest.TestCase):
                                     [n.text()[-2000:] for n in nodes])
                 held = [n.partitions() for n in nodes]
                 self.assertEqual(sorted(p for h in held for p in h), list(range(PARTITIONS)), held)
+                # a reader's table shows each node with the partitions it holds (its status)
+                table = subprocess.run([KINESPEC, "subscribe", "--nats", urls, "--duration", "2.5"],
+                                       capture_output=True, text=True, timeout=30).stdout
+                for k, h in enumerate(held):
+                    want = ",".join(str(p) for p in sorted(h))
+                    self.assertIn(f"node n{k}: 0 streams, ", table)
+                    self.assertIn(f"partitions [{want}]", table)
                 sub = UpdateLog(urls, 120)
                 self.assertIsNotNone(wait_for_line(sub.proc.stderr, "receiving from", 10))
                 ids = [f"p{k:02d}" for k in range(self.PERFORMERS)]

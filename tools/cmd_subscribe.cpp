@@ -54,7 +54,12 @@ struct Row {
   std::string end_reason;
 };
 
-void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::NodeStatus* st) {
+void print_status(const wire::NodeStatus& st);
+
+/// The table, and a footer per node (one over ZeroMQ; over NATS each node heard from in the last
+/// 5 s: one that stopped or died drops out).
+void print_table(const std::map<std::string, Row>& rows, bool tty,
+                 const std::map<std::string, wire::NodeStatus>& nodes) {
   if (tty) std::printf("\033[H\033[2J");
   std::printf("%-20s %-12s %5s %-12s %9s %9s %6s %10s %8s\n", "stream", "label", "conf",
               "runner-up", "q1", "qc", "fill", "latency", "updates");
@@ -66,28 +71,41 @@ void print_table(const std::map<std::string, Row>& rows, bool tty, const wire::N
                 label.c_str(), 100 * r.confidence, r.runner_up.c_str(), r.q1, r.qc, 100 * r.fill,
                 r.latency_us, (unsigned long long)r.updates);
   }
-  if (st) {
-    std::printf("node: %u streams, %llu frames in, %llu updates out", st->active_streams(),
-                (unsigned long long)st->frames_in(), (unsigned long long)st->updates_out());
-    // the node's own receive -> publish latency over its last second (none if nothing was sent)
-    if (st->latency_max_us() > 0)
-      std::printf(", node latency p50 %.0f us p99 %.0f us", st->latency_p50_us(),
-                  st->latency_p99_us());
-    std::printf("\n");
-    if (st->has_recording()) {  // the node's --record
-      const auto& r = st->recording();
-      std::printf("recording %s: %llu records, %llu bytes%s", r.path().c_str(),
-                  (unsigned long long)r.records(), (unsigned long long)r.bytes(),
-                  r.failing() ? ", FAILING: " : "");
-      if (r.failing()) std::printf("%s", r.error().c_str());
-      if (r.lost_records())
-        std::printf("; not recorded: %llu messages, %llu bytes",
-                    (unsigned long long)r.lost_records(), (unsigned long long)r.lost_bytes());
-      std::printf("\n");
-    }
-  }
+  const std::uint64_t now = stream::now_ns();
+  for (const auto& [name, st] : nodes)
+    if (st.time_ns() + 5'000'000'000ull >= now) print_status(st);
   if (!tty) std::printf("\n");
   std::fflush(stdout);
+}
+
+void print_status(const wire::NodeStatus& st) {
+  std::printf("node%s%s: %u streams, %llu frames in, %llu updates out",
+              st.node().empty() ? "" : " ", st.node().c_str(), st.active_streams(),
+              (unsigned long long)st.frames_in(), (unsigned long long)st.updates_out());
+  if (!st.node().empty()) {  // (over NATS)
+    std::string parts;
+    for (auto p : st.partitions()) {
+      if (!parts.empty()) parts += ',';
+      parts += std::to_string(p);
+    }
+    std::printf(", partitions [%s]", parts.c_str());
+    if (st.fenced()) std::printf(", %llu fenced", (unsigned long long)st.fenced());
+  }
+  // the node's own receive -> publish latency over its last second (none if nothing was sent)
+  if (st.latency_max_us() > 0)
+    std::printf(", node latency p50 %.0f us p99 %.0f us", st.latency_p50_us(), st.latency_p99_us());
+  std::printf("\n");
+  if (st.has_recording()) {  // the node's --record
+    const auto& r = st.recording();
+    std::printf("recording %s: %llu records, %llu bytes%s", r.path().c_str(),
+                (unsigned long long)r.records(), (unsigned long long)r.bytes(),
+                r.failing() ? ", FAILING: " : "");
+    if (r.failing()) std::printf("%s", r.error().c_str());
+    if (r.lost_records())
+      std::printf("; not recorded: %llu messages, %llu bytes", (unsigned long long)r.lost_records(),
+                  (unsigned long long)r.lost_bytes());
+    std::printf("\n");
+  }
 }
 }  // namespace
 
@@ -152,7 +170,7 @@ int cmd_subscribe(cli::Args& args) {
   std::map<std::string, Row> rows;
   wire::FeatureUpdate u;
   wire::NodeStatus status;
-  bool have_status = false;
+  std::map<std::string, wire::NodeStatus> nodes;  // the last status of each (by its name)
   long long seen = 0;
   const auto start = std::chrono::steady_clock::now();
   auto next_draw = start;
@@ -175,7 +193,7 @@ int cmd_subscribe(cli::Args& args) {
     if (duration >= 0 && now - start >= std::chrono::duration<double>(duration)) break;
     if (count >= 0 && seen >= count) break;
     if (!json && now >= next_draw) {
-      print_table(rows, tty, have_status ? &status : nullptr);
+      print_table(rows, tty, nodes);
       next_draw = now + std::chrono::milliseconds(tty ? 500 : 1000);
     }
     std::string_view t, body;
@@ -186,7 +204,7 @@ int cmd_subscribe(cli::Args& args) {
         std::fprintf(stderr, "kinespec subscribe: receiving from %s\n", where.c_str());
       heard = true;
       if (t == "status") {
-        have_status = status.ParseFromArray(body.data(), int(body.size()));
+        if (status.ParseFromArray(body.data(), int(body.size()))) nodes[status.node()] = status;
         continue;
       }
       if (t.substr(2, prefix.size()) != prefix) continue;  // (NATS: every stream comes)
@@ -219,7 +237,7 @@ int cmd_subscribe(cli::Args& args) {
       if (count >= 0 && seen >= count) break;
     }
   }
-  if (!json) print_table(rows, false, have_status ? &status : nullptr);
+  if (!json) print_table(rows, false, nodes);
   return heard ? 0 : 1;  // nothing ever arrived: the endpoint is wrong or the node is not there
 }
 
