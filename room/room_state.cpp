@@ -1,5 +1,6 @@
 #include "room_state.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "update_json.hpp"
@@ -39,11 +40,63 @@ void RoomState::add(const wire::FeatureUpdate& u, double t) {
 void RoomState::add(const wire::NodeStatus& s, double t) {
   last_heard_t_ = t;
   status_ = s;
-  if (last_status_t_ >= 0 && t > last_status_t_)
-    frames_per_s_ = double(status_.frames_in() - last_frames_in_) / (t - last_status_t_);
-  last_frames_in_ = status_.frames_in();
-  last_status_t_ = t;
+  NodeSeen& n = nodes_[s.node()];
+  if (n.t >= 0 && t > n.t)  // (a node that started again counts from 0: no rate across it)
+    n.frames_per_s = s.frames_in() >= n.status.frames_in()
+                         ? double(s.frames_in() - n.status.frames_in()) / (t - n.t)
+                         : 0;
+  n.status = s;
+  n.t = t;
   fresh_status_ = true;
+}
+
+json RoomState::status_json(double t) const {
+  json drops = json::object();
+  std::uint64_t active = 0, frames_in = 0, updates_out = 0, refused = 0, closed = 0;
+  double rate = 0, p50 = 0, p90 = 0, p99 = 0, max = 0;
+  int heard = 0;
+  for (const auto& [name, n] : nodes_) {
+    if (t - n.t > 5) continue;  // a node that stopped or died (over NATS)
+    const wire::NodeStatus& s = n.status;
+    ++heard;
+    active += s.active_streams();
+    frames_in += s.frames_in();
+    updates_out += s.updates_out();
+    refused += s.streams_refused();
+    closed += s.streams_closed();
+    rate += n.frames_per_s;
+    p50 = std::max(p50, s.latency_p50_us());
+    p90 = std::max(p90, s.latency_p90_us());
+    p99 = std::max(p99, s.latency_p99_us());
+    max = std::max(max, s.latency_max_us());
+    for (const auto& d : s.drops())
+      drops[d.reason()] = drops.value(d.reason(), std::uint64_t(0)) + d.count();
+  }
+  json st = {{"active_streams", active},
+             {"frames_in", frames_in},
+             {"updates_out", updates_out},
+             {"frames_per_s", rate},
+             {"latency_p50_us", p50},
+             {"latency_p90_us", p90},
+             {"latency_p99_us", p99},
+             {"latency_max_us", max},
+             {"streams_refused", refused},
+             {"streams_closed", closed},
+             {"drops", drops},
+             {"model", status_.model()},
+             {"previous_model", status_.previous_model()},
+             {"nodes", heard}};
+  if (status_.has_recording()) {
+    const auto& r = status_.recording();
+    st["recording"] = {{"path", r.path()},
+                       {"failing", r.failing()},
+                       {"error", r.error()},
+                       {"records", r.records()},
+                       {"bytes", r.bytes()},
+                       {"lost_records", r.lost_records()},
+                       {"lost_bytes", r.lost_bytes()}};
+  }
+  return st;
 }
 
 json RoomState::sample_list(const auto& samples) {
@@ -107,31 +160,7 @@ std::string RoomState::tick(double t) {
   }
   json st = nullptr;
   if (fresh_status_) {
-    json drops = json::object();
-    for (const auto& d : status_.drops()) drops[d.reason()] = d.count();
-    st = {{"active_streams", status_.active_streams()},
-          {"frames_in", status_.frames_in()},
-          {"updates_out", status_.updates_out()},
-          {"frames_per_s", frames_per_s_},
-          {"latency_p50_us", status_.latency_p50_us()},
-          {"latency_p90_us", status_.latency_p90_us()},
-          {"latency_p99_us", status_.latency_p99_us()},
-          {"latency_max_us", status_.latency_max_us()},
-          {"streams_refused", status_.streams_refused()},
-          {"streams_closed", status_.streams_closed()},
-          {"drops", drops},
-          {"model", status_.model()},
-          {"previous_model", status_.previous_model()}};
-    if (status_.has_recording()) {
-      const auto& r = status_.recording();
-      st["recording"] = {{"path", r.path()},
-                         {"failing", r.failing()},
-                         {"error", r.error()},
-                         {"records", r.records()},
-                         {"bytes", r.bytes()},
-                         {"lost_records", r.lost_records()},
-                         {"lost_bytes", r.lost_bytes()}};
-    }
+    st = status_json(t);
     fresh_status_ = false;
   }
   return json{

@@ -67,10 +67,18 @@ class RoomState {
   std::string node_;
   double history_s_;
   std::map<std::string, PerformerState> performers_;
-  wire::NodeStatus status_;
+  /// The status panel: the last status, or over NATS the sum over the nodes heard from in the
+  /// last 5 s (streams, frames, drops, the rates; the worst latency), the last one's model.
+  [[nodiscard]] nlohmann::json status_json(double t) const;
+  wire::NodeStatus status_;  // the last one
   bool fresh_status_ = false;
-  std::uint64_t last_frames_in_ = 0;
-  double last_status_t_ = -1, frames_per_s_ = 0, last_heard_t_ = 0;
+  double last_heard_t_ = 0;
+  /// Each node's last status (by NodeStatus.node: "" for one node over ZeroMQ) and its rate.
+  struct NodeSeen {
+    wire::NodeStatus status;
+    double t = -1, frames_per_s = 0;
+  };
+  std::map<std::string, NodeSeen> nodes_;
 };
 
 }  // namespace kinespec::room

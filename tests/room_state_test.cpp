@@ -84,6 +84,40 @@ TEST(RoomState, TicksHelloBandsAndEndedStreams) {
   EXPECT_EQ(json::parse(room.tick(67.0))["performers"][0]["updates"], 1);
 }
 
+TEST(RoomState, StatusOfSeveralNodesIsTheirSum) {
+  // Over NATS the statuses of every node arrive: the panel sums them (streams, frames, rates,
+  // drops), shows the worst latency, and leaves out a node not heard from for 5 s.
+  kr::RoomState room("n", 60);
+  auto status = [](const char* node, std::uint64_t frames, unsigned streams, double p99,
+                   std::uint64_t late) {
+    wire::NodeStatus s;
+    s.set_node(node);
+    s.set_frames_in(frames);
+    s.set_active_streams(streams);
+    s.set_latency_p99_us(p99);
+    auto* d = s.add_drops();
+    d->set_reason("late");
+    d->set_count(late);
+    return s;
+  };
+  room.add(status("a", 1000, 10, 300, 1), 1.0);
+  room.add(status("b", 5000, 20, 900, 2), 1.2);
+  room.add(status("a", 1600, 10, 300, 1), 2.0);  // a: 600 frames/s
+  room.add(status("b", 5300, 20, 900, 2), 2.2);  // b: 300 frames/s
+  json st = json::parse(room.tick(2.2))["status"];
+  EXPECT_EQ(st["nodes"], 2);
+  EXPECT_EQ(st["active_streams"], 30u);
+  EXPECT_EQ(st["frames_in"], 6900u);
+  EXPECT_DOUBLE_EQ(st["frames_per_s"].get<double>(), 900.0);
+  EXPECT_DOUBLE_EQ(st["latency_p99_us"].get<double>(), 900.0);
+  EXPECT_EQ(st["drops"]["late"], 3u);
+  room.add(status("a", 2200, 10, 300, 1), 8.0);  // b silent since 2.2
+  st = json::parse(room.tick(8.0))["status"];
+  EXPECT_EQ(st["nodes"], 1);
+  EXPECT_EQ(st["active_streams"], 10u);
+  EXPECT_DOUBLE_EQ(st["frames_per_s"].get<double>(), 100.0);  // (600 frames over 6 s)
+}
+
 TEST(RoomState, StatusRateFromConsecutiveStatuses) {
   kr::RoomState room("n", 60);
   wire::NodeStatus s;
