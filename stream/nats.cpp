@@ -219,10 +219,6 @@ bool Connection::flush(std::chrono::milliseconds timeout) noexcept {
   return natsConnection_FlushTimeout(nc_, timeout.count()) == NATS_OK;
 }
 
-bool Connection::connected() const noexcept {
-  return natsConnection_Status(nc_) == NATS_CONN_STATUS_CONNECTED;
-}
-
 ConnectionCounters Connection::counters() const noexcept {
   ConnectionCounters c;
   c.disconnects = disconnects_.load(std::memory_order_relaxed);
@@ -460,12 +456,8 @@ void UpdatePublisher::send(std::string_view topic, std::string_view body) noexce
   }
 }
 
-}  // namespace kinespec::stream::nats
-
 // ---------------------------------------------------------------------------------------------
 // PartitionLeases
-
-namespace kinespec::stream::nats {
 
 namespace {
 

@@ -84,7 +84,6 @@ class Connection {
   bool publish(const std::string& subject, std::string_view bytes) noexcept;
   /// Sends what is buffered and waits up to `timeout` for the server's answer.
   bool flush(std::chrono::milliseconds timeout) noexcept;
-  [[nodiscard]] bool connected() const noexcept;
   [[nodiscard]] ConnectionCounters counters() const noexcept;
   [[nodiscard]] const std::string& urls() const noexcept { return urls_; }
   [[nodiscard]] __natsConnection* get() const noexcept { return nc_; }

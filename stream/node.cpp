@@ -254,13 +254,6 @@ void Node::open_nats() {
                           (leases_ ? "leased" : "a static share") + ")");
 }
 
-unsigned Node::nats_partitions_held() const noexcept {
-  if (leases_) return leases_->held();
-  return unsigned(config_.nats_own.size());
-}
-
-unsigned Node::nats_live_nodes() const noexcept { return leases_ ? leases_->live_nodes() : 0; }
-
 void Node::flush_pending() {
   const std::uint64_t pub_ns = now_ns();
   for (std::size_t i = 0; i < pending_count_; ++i) {

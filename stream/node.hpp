@@ -167,9 +167,6 @@ class Node {
 
   /// Where the sockets actually are (ports chosen by the system for port 0); "" without PUB.
   [[nodiscard]] std::string pub_endpoint() const { return pub_endpoint_; }
-  /// NATS partitions held now (--nats), and the live nodes the leases count.
-  [[nodiscard]] unsigned nats_partitions_held() const noexcept;
-  [[nodiscard]] unsigned nats_live_nodes() const noexcept;
   [[nodiscard]] std::string control_endpoint() const { return control_endpoint_; }
   [[nodiscard]] std::vector<std::string> udp_endpoints() const;
   [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
