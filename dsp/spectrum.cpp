@@ -6,6 +6,11 @@
 #include <stdexcept>
 #include <string>
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define KINESPEC_AVX512_CURVATURE 1
+#endif
+
 namespace kinespec::dsp {
 namespace {
 constexpr std::size_t kMinZeroPad = 2048;
@@ -32,27 +37,88 @@ double hann(std::size_t i, std::size_t n) {
   return 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * double(i) / double(n - 1)));
 }
 
+#ifdef KINESPEC_AVX512_CURVATURE
+// sc of feature_sums() eight bins at a time, without a square root or a division: (1 + c1^2)^-1/2
+// from AVX-512's reciprocal square root (relative error < 2^-14) and two Newton steps
+// (y <- y (3/2 - s y^2 / 2): 2^-28, then the rounding of the arithmetic). Each term is then within
+// 4 units in the last place of curvature_at()'s, and the sum, of terms >= 0, within 1e-15
+// relative: q1 and qc differ from the other builds' in their last bits, not in what they say.
+// A vector where 1 + c1^2 exceeds 2^500 (y^3 would leave the range of doubles) or is not finite
+// is computed as curvature_at() does.
+// 0.35 us a spectrum of 1025 bins against 0.84 us with the vectorised sqrt and division.
+// (GCC 12 warns of the intrinsics' own undefined vectors, its bug 105593.)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+__attribute__((target("avx512f"))) double curvature_sum_avx512(const double* P, const double* w2,
+                                                               std::size_t bins, double inv_2df,
+                                                               double inv_df2) {
+  const __m512d a = _mm512_set1_pd(inv_2df), b = _mm512_set1_pd(inv_df2);
+  const __m512d one = _mm512_set1_pd(1.0), two = _mm512_set1_pd(2.0);
+  const __m512d half = _mm512_set1_pd(0.5), three_halves = _mm512_set1_pd(1.5);
+  const __m512d large = _mm512_set1_pd(0x1p500);
+  __m512d acc = _mm512_setzero_pd();
+  std::size_t m = 1;
+  for (; m + 8 < bins; m += 8) {
+    const __m512d before = _mm512_loadu_pd(P + m - 1), at = _mm512_loadu_pd(P + m);
+    const __m512d after = _mm512_loadu_pd(P + m + 1);
+    const __m512d c1 = _mm512_mul_pd(_mm512_sub_pd(after, before), a);
+    // (in curvature_at()'s order: the second difference cancels, its rounding must be the same)
+    const __m512d c2 =
+        _mm512_mul_pd(_mm512_add_pd(_mm512_sub_pd(after, _mm512_mul_pd(two, at)), before), b);
+    const __m512d s = _mm512_add_pd(_mm512_mul_pd(c1, c1), one);
+    __m512d inv_s15;
+    if (_mm512_cmp_pd_mask(s, large, _CMP_LE_OQ) == 0xFF) {
+      const __m512d hs = _mm512_mul_pd(half, s);
+      __m512d y = _mm512_rsqrt14_pd(s);
+      y = _mm512_mul_pd(y, _mm512_fnmadd_pd(hs, _mm512_mul_pd(y, y), three_halves));
+      y = _mm512_mul_pd(y, _mm512_fnmadd_pd(hs, _mm512_mul_pd(y, y), three_halves));
+      inv_s15 = _mm512_mul_pd(_mm512_mul_pd(y, y), y);
+    } else {
+      inv_s15 = _mm512_div_pd(one, _mm512_mul_pd(s, _mm512_sqrt_pd(s)));
+    }
+    acc = _mm512_fmadd_pd(_mm512_mul_pd(_mm512_abs_pd(c2), inv_s15), _mm512_loadu_pd(w2 + m), acc);
+  }
+  double sc = _mm512_reduce_add_pd(acc);
+  for (; m + 1 < bins; ++m) sc += curvature_at(P, m, inv_2df, inv_df2) * w2[m];
+  return sc;
+}
+#pragma GCC diagnostic pop
+
+const bool kAvx512 = __builtin_cpu_supports("avx512f");
+#endif
+
 // The two weighted sums of features(): s1 = sum P w1, sc = sum |c2| w2 / (1 + c1^2)^1.5.
-// Four partial sums each, so the loops vectorise without reassociating floating point; built for
-// AVX-512, AVX2 and baseline x86-64, picked at load time (the sqrt and division dominate).
+// Partial sums, so the loops vectorise without reassociating floating point (the same sums on
+// every instruction set); built for AVX-512, AVX2 and baseline x86-64, picked at load time (the
+// sqrt and division dominate; with AVX-512, curvature_sum_avx512() has neither).
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 __attribute__((target_clones("avx512f", "avx2", "default")))
 #endif
 void feature_sums(const double* P, const double* w1, const double* w2, std::size_t bins,
                   double inv_2df, double inv_df2, double& s1_out, double& sc_out) {
-  double s1[4] = {0, 0, 0, 0};
+  // (16 partial sums: with 4 the loop waited on its additions, 0.39 us against 0.13 us)
+  double s1[16] = {};
   std::size_t m = 0;
-  for (; m + 4 <= bins; m += 4) {
-    for (int k = 0; k < 4; ++k) s1[k] += P[m + k] * w1[m + k];
+  for (; m + 16 <= bins; m += 16) {
+    for (int k = 0; k < 16; ++k) s1[k] += P[m + k] * w1[m + k];
   }
   for (; m < bins; ++m) s1[0] += P[m] * w1[m];
+  for (int half = 8; half > 0; half /= 2)
+    for (int k = 0; k < half; ++k) s1[k] += s1[k + half];
+  s1_out = s1[0];
+#ifdef KINESPEC_AVX512_CURVATURE
+  if (kAvx512) {
+    sc_out = curvature_sum_avx512(P, w2, bins, inv_2df, inv_df2);
+    return;
+  }
+#endif
   double sc[4] = {0, 0, 0, 0};
   m = 1;
   for (; m + 4 < bins; m += 4) {
     for (int k = 0; k < 4; ++k) sc[k] += curvature_at(P, m + k, inv_2df, inv_df2) * w2[m + k];
   }
   for (; m + 1 < bins; ++m) sc[0] += curvature_at(P, m, inv_2df, inv_df2) * w2[m];
-  s1_out = (s1[0] + s1[1]) + (s1[2] + s1[3]);
   sc_out = (sc[0] + sc[1]) + (sc[2] + sc[3]);
 }
 

@@ -168,3 +168,35 @@ TEST(Spectrum, ReuseAfterALongerSeries) {
   EXPECT_EQ(a.qc, b.qc);
   for (std::size_t m = 0; m < pb.size(); ++m) ASSERT_EQ(pa[m], pb[m]) << m;
 }
+
+// features() sums the curvature with a reciprocal square root and Newton steps where the CPU has
+// AVX-512; curvature_density() computes each bin as METHOD.md writes it. They agree to 1e-14
+// relative in qc for speeds from 1e-6 to 1e40 (from 1e37 on, 1 + c1^2 passes 2^500 and those
+// vectors are summed the plain way; past 1e50 the definition's (1 + c1^2)^1.5 overflows and qc is
+// -inf), 300 random series at 120 Hz. With one Newton step less they are 1e-9 apart.
+TEST(Spectrum, FastCurvatureSumEqualsTheDefinition) {
+  std::uint64_t state = 12345;
+  auto uniform = [&state] {  // (a fixed LCG: the same series on every run)
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return double(state >> 11) * 0x1p-53;
+  };
+  double worst = 0;
+  for (int t = 0; t < 300; ++t) {
+    const double scale = std::pow(10.0, -6.0 + 46.0 * double(t) / 299.0);
+    std::vector<double> v(240);
+    const double f = 0.2 + 10 * uniform(), phase = 6.28 * uniform();
+    for (std::size_t i = 0; i < v.size(); ++i)
+      v[i] = scale * (1.0 + 0.5 * std::sin(2 * std::numbers::pi * f * double(i) / 120.0 + phase) +
+                      0.2 * uniform());
+    kd::SpectrumAnalyzer an(v.size(), 1.0 / 120.0, {0, 1});
+    const double qc = an.features(v).qc;
+    const std::vector<double> P(an.psd(v).begin(), an.psd(v).end());
+    const double ref =
+        kd::weighted_log_integral(kd::curvature_density(P, an.df_hz()), an.df_hz(), 1);
+    ASSERT_TRUE(std::isfinite(ref)) << scale;
+    // qc is a log: its absolute error is the sum's relative error, until qc's own rounding (1e-14
+    // relative: qc reaches -290 here) is larger
+    worst = std::max(worst, std::abs(qc - ref) / std::max(1.0, std::abs(ref)));
+  }
+  EXPECT_LT(worst, 1e-14);
+}

@@ -25,6 +25,7 @@ add_executable(kinespec
   offline_options.cpp
   series_file.cpp
   resources.cpp
+  pid_cache.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream kinespec::bridge kinespec::room
