@@ -88,10 +88,23 @@ __attribute__((target("avx512f"))) double curvature_sum_avx512(const double* P, 
 const bool kAvx512 = __builtin_cpu_supports("avx512f");
 #endif
 
+// P(m) = 2 scale |X(m)|^2 of the FFT's interleaved re, im; DC and Nyquist bins counted once.
+// Built like feature_sums(): baseline x86-64 takes two bins at a time, AVX-512 eight.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+void one_sided_power(const double* out, std::size_t bins, double scale, double* P) {
+  for (std::size_t m = 0; m < bins; ++m) {
+    P[m] = 2.0 * scale * (out[2 * m] * out[2 * m] + out[2 * m + 1] * out[2 * m + 1]);
+  }
+  P[0] *= 0.5;
+  P[bins - 1] *= 0.5;
+}
+
 // The two weighted sums of features(): s1 = sum P w1, sc = sum |c2| w2 / (1 + c1^2)^1.5.
-// Partial sums, so the loops vectorise without reassociating floating point (the same sums on
-// every instruction set); built for AVX-512, AVX2 and baseline x86-64, picked at load time (the
-// sqrt and division dominate; with AVX-512, curvature_sum_avx512() has neither).
+// Partial sums, so the loops vectorise without reassociating floating point; built for AVX-512,
+// AVX2 and baseline x86-64, picked at load time (the sqrt and division dominate; with AVX-512,
+// curvature_sum_avx512() has neither).
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 __attribute__((target_clones("avx512f", "avx2", "default")))
 #endif
@@ -214,13 +227,7 @@ std::span<const double> SpectrumAnalyzer::psd(std::span<const double> v) {
   // Interleaved re, im of the n_zp/2 + 1 outputs.
   const double* out = reinterpret_cast<const double*>(p.fft.output().data());
   const std::size_t bins = p.psd.size();
-  const double scale = dt_s_ / s2_;
-  double* P = p.psd.data();
-  for (std::size_t m = 0; m < bins; ++m) {
-    P[m] = 2.0 * scale * (out[2 * m] * out[2 * m] + out[2 * m + 1] * out[2 * m + 1]);
-  }
-  P[0] *= 0.5;  // DC and Nyquist bins are counted once
-  P[bins - 1] *= 0.5;
+  one_sided_power(out, bins, dt_s_ / s2_, p.psd.data());
   return p.psd;
 }
 
