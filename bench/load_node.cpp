@@ -38,6 +38,7 @@
 #include "stream/nats.hpp"
 #include "stream/replay.hpp"
 #include "stream/transport.hpp"
+#include "stream/update_source.hpp"
 #include "stream/wire.hpp"
 
 namespace ks = kinespec::stream;
@@ -226,20 +227,16 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::fprintf(stderr, "load_node: node pid %d udp %s pub %s\n", int(node), udp.c_str(),
                pub.c_str());
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  zmq::context_t ctx(1);
-  zmq::socket_t sub(ctx, zmq::socket_type::sub);
-  std::unique_ptr<ks::nats::Connection> nats;
-  std::unique_ptr<ks::nats::UpdateReader> nats_reader;
-  if (o.nats) {
-    nats = std::make_unique<ks::nats::Connection>(nats_url, "load_node");
-    nats_reader = std::make_unique<ks::nats::UpdateReader>(*nats);
-  } else {
-    sub.set(zmq::sockopt::subscribe, "f/");
-    sub.set(zmq::sockopt::subscribe, "status");
-    sub.set(zmq::sockopt::rcvhwm, 0);
-    sub.set(zmq::sockopt::rcvbuf, 8 << 20);
-    sub.connect(pub);
-  }
+  zmq::context_t ctx(1);                       // (--swap-models' control socket)
+  std::unique_ptr<ks::nats::Connection> nats;  // --nats: the senders' connection
+  if (o.nats) nats = std::make_unique<ks::nats::Connection>(nats_url, "load_node senders");
+  ks::UpdateSourceOptions so;  // the subscriber
+  so.endpoint = pub;
+  so.rcvhwm = 0;
+  so.rcvbuf = 8 << 20;
+  if (o.nats) so.nats_url = nats_url;
+  so.client_name = "load_node";
+  auto source = std::make_unique<ks::UpdateSource>(so);
   std::this_thread::sleep_for(std::chrono::milliseconds(o.nats ? 1500 : 300));  // (leases)
 
   std::atomic<bool> done{false};
@@ -255,26 +252,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::map<std::string, std::uint64_t> by_model;
   double node_max_round_us = 0;
   std::thread reader([&] {
-    zmq::message_t zt, zb;
-    std::string nt, nb;
     std::string_view topic, body;
     // the next message of either transport (waiting up to 20 ms for the first of a batch)
     auto next = [&](bool first) {
-      if (nats_reader) {
-        if (!nats_reader->next(nt, nb, std::chrono::milliseconds(first ? 20 : 0))) return false;
-        topic = nt;
-        body = nb;
-        return true;
-      }
-      if (first) {
-        zmq::pollitem_t it{sub.handle(), 0, ZMQ_POLLIN, 0};
-        zmq::poll(&it, 1, std::chrono::milliseconds(20));
-      }
-      if (!sub.recv(zt, zmq::recv_flags::dontwait)) return false;
-      (void)sub.recv(zb);
-      topic = std::string_view(static_cast<const char*>(zt.data()), zt.size());
-      body = std::string_view(static_cast<const char*>(zb.data()), zb.size());
-      return true;
+      return source->next(first, std::chrono::milliseconds(20), topic, body);
     };
     wire::FeatureUpdate u;
     wire::NodeStatus st;
@@ -517,7 +498,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     ::kill(dash, SIGINT);
     ::waitpid(dash, &status, 0);
   }
-  nats_reader.reset();
+  source.reset();
   nats.reset();
   if (server > 0) {
     ::kill(server, SIGTERM);

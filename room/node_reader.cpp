@@ -2,25 +2,21 @@
 
 #include <chrono>
 
-#include "stream/curve.hpp"
-#include "stream/transport.hpp"
-
 namespace kinespec::room {
 
 NodeReader::NodeReader(const DashboardConfig& cfg, DashboardCounters& counters)
-    : counters_(counters) {
+    : source_(source_options(cfg)), counters_(counters) {
   for (const auto& o : cfg.osc) osc_.emplace_back(o, cfg.osc_hz);
-  if (!cfg.nats.empty()) {
-    nats_ = std::make_unique<stream::nats::Connection>(cfg.nats, "kinespec dashboard");
-    nats_reader_ = std::make_unique<stream::nats::UpdateReader>(*nats_);
-    return;
-  }
-  sub_.set(zmq::sockopt::subscribe, "f/");
-  sub_.set(zmq::sockopt::subscribe, "status");
-  sub_.set(zmq::sockopt::rcvhwm, 200000);
-  sub_.set(zmq::sockopt::linger, 0);
-  stream::make_curve_client(sub_, cfg.curve);
-  stream::connect_socket(sub_, cfg.node);
+}
+
+stream::UpdateSourceOptions NodeReader::source_options(const DashboardConfig& cfg) {
+  stream::UpdateSourceOptions o;
+  o.endpoint = cfg.node;
+  o.curve = cfg.curve;
+  o.rcvhwm = 200000;
+  o.nats_url = cfg.nats;
+  o.client_name = "kinespec dashboard";
+  return o;
 }
 
 NodeReader::~NodeReader() {
@@ -39,27 +35,6 @@ void NodeReader::take(Batch& out) {
   std::swap(out, pending_);
 }
 
-bool NodeReader::next(bool first, std::string_view& topic, std::string_view& body) {
-  if (nats_reader_) {
-    if (!nats_reader_->next(topic_s_, body_s_, std::chrono::milliseconds(first ? 100 : 0)))
-      return false;
-    topic = topic_s_;
-    body = body_s_;
-    return true;
-  }
-  if (first) {
-    zmq::pollitem_t item{sub_.handle(), 0, ZMQ_POLLIN, 0};
-    if (zmq::poll(&item, 1, std::chrono::milliseconds(100)) <= 0) return false;
-  }
-  while (sub_.recv(topic_msg_, zmq::recv_flags::dontwait)) {
-    if (!topic_msg_.more() || !sub_.recv(body_msg_, zmq::recv_flags::none)) continue;
-    topic = std::string_view(static_cast<const char*>(topic_msg_.data()), topic_msg_.size());
-    body = std::string_view(static_cast<const char*>(body_msg_.data()), body_msg_.size());
-    return true;
-  }
-  return false;
-}
-
 void NodeReader::run() {
   auto next_round = std::chrono::steady_clock::now();
   std::string_view topic, body;
@@ -68,13 +43,14 @@ void NodeReader::run() {
     // wake-up per update cost the dashboard twice the CPU of the 20 ms poll it replaces (50
     // performers x 120 Hz: 37% of a core, 18% before). OSC then leaves within kRound.
     std::this_thread::sleep_until(next_round);
-    if (!next(true, topic, body)) continue;
+    if (!source_.next(true, std::chrono::milliseconds(100), topic, body)) continue;
     next_round = std::chrono::steady_clock::now() + kRound;
     // a round of at most 1024 messages, parsed straight into the batch (the dashboard's thread
     // only swaps batches under the lock)
     std::lock_guard lock(mutex_);
     handle(topic, body, pending_);
-    for (int n = 1; n < 1024 && next(false, topic, body); ++n) handle(topic, body, pending_);
+    for (int n = 1; n < 1024 && source_.next(false, {}, topic, body); ++n)
+      handle(topic, body, pending_);
   }
 }
 

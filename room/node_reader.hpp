@@ -13,12 +13,11 @@
 #include <mutex>
 #include <thread>
 #include <vector>
-#include <zmq.hpp>
 
 #include "dashboard.hpp"
 #include "kinespec.pb.h"
 #include "osc.hpp"
-#include "stream/nats.hpp"
+#include "stream/update_source.hpp"
 
 namespace kinespec::room {
 
@@ -52,16 +51,10 @@ class NodeReader {
 
  private:
   void run();
-  /// Waits up to 100 ms for the next message (`first` of a round), else takes one that is there.
-  bool next(bool first, std::string_view& topic, std::string_view& body);
+  static stream::UpdateSourceOptions source_options(const DashboardConfig& cfg);
   /// One message into the batch (the lock held), and each update out over OSC.
   void handle(std::string_view topic, std::string_view body, Batch& b);
-  zmq::context_t ctx_{1};
-  zmq::socket_t sub_{ctx_, zmq::socket_type::sub};
-  zmq::message_t topic_msg_, body_msg_;
-  std::unique_ptr<stream::nats::Connection> nats_;  // --nats
-  std::unique_ptr<stream::nats::UpdateReader> nats_reader_;
-  std::string topic_s_, body_s_;
+  stream::UpdateSource source_;  // the node's PUB, or --nats
   std::vector<OscOut> osc_;
   DashboardCounters& counters_;
   std::mutex mutex_;

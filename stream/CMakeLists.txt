@@ -23,6 +23,7 @@ add_library(kinespec_stream
   replay.cpp
   report.cpp
   transport.cpp
+  update_source.cpp
   wire.cpp
 )
 add_library(kinespec::stream ALIAS kinespec_stream)

@@ -6,15 +6,13 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
-#include <zmq.hpp>
 
 #include "commands.hpp"
 #include "kinespec.pb.h"
 #include "live_options.hpp"
 #include "room/update_json.hpp"
 #include "signals.hpp"
-#include "stream/nats.hpp"
-#include "stream/transport.hpp"
+#include "stream/update_source.hpp"
 #include "stream/wire.hpp"
 
 namespace kinespec::tools {
@@ -126,45 +124,16 @@ int cmd_subscribe(cli::Args& args) {
 
   install_stop_handlers();
   // One of two sources: a node's ZeroMQ PUB, or every node's updates on a NATS server.
-  zmq::context_t ctx(1);
-  zmq::socket_t sub(ctx, zmq::socket_type::sub);
-  std::unique_ptr<stream::nats::Connection> nats;
-  std::unique_ptr<stream::nats::UpdateReader> reader;
-  if (nats_url) {
-    nats = std::make_unique<stream::nats::Connection>(*nats_url, "kinespec subscribe");
-    reader = std::make_unique<stream::nats::UpdateReader>(*nats);
-  } else {
-    stream::make_curve_client(sub, curve);
-    sub.set(zmq::sockopt::subscribe, "f/" + prefix);
-    sub.set(zmq::sockopt::subscribe, "status");  // the footer; and the sign we are connected
-    sub.set(zmq::sockopt::rcvhwm, 100000);
-    stream::connect_socket(sub, ep);
-  }
-  zmq::message_t topic_msg, body_msg;
-  std::string topic_s, body_s;
-  // The next message (waiting up to 50 ms for the first of a batch), as topic and body views.
-  auto next = [&](bool first, std::string_view& topic, std::string_view& body) {
-    if (reader) {
-      if (!reader->next(topic_s, body_s, std::chrono::milliseconds(first ? 50 : 0))) return false;
-      topic = topic_s;
-      body = body_s;
-      return true;
-    }
-    if (first) {
-      zmq::pollitem_t item{sub.handle(), 0, ZMQ_POLLIN, 0};
-      try {
-        zmq::poll(&item, 1, std::chrono::milliseconds(50));
-      } catch (const zmq::error_t&) {
-        return false;
-      }
-    }
-    while (sub.recv(topic_msg, zmq::recv_flags::dontwait)) {
-      if (!topic_msg.more() || !sub.recv(body_msg, zmq::recv_flags::none)) continue;
-      topic = std::string_view(static_cast<const char*>(topic_msg.data()), topic_msg.size());
-      body = std::string_view(static_cast<const char*>(body_msg.data()), body_msg.size());
-      return true;
-    }
-    return false;
+  stream::UpdateSourceOptions so;
+  so.endpoint = ep;
+  so.curve = curve;
+  so.stream_prefix = prefix;
+  if (nats_url) so.nats_url = *nats_url;
+  so.client_name = "kinespec subscribe";
+  stream::UpdateSource source(so);
+  // the next message, waiting up to 50 ms for the first of a batch
+  auto next = [&source](bool first, std::string_view& topic, std::string_view& body) {
+    return source.next(first, std::chrono::milliseconds(50), topic, body);
   };
   const bool tty = !json && ::isatty(STDOUT_FILENO);
   std::map<std::string, Row> rows;
