@@ -5,6 +5,24 @@
 #include <stdexcept>
 
 namespace kinespec::dsp {
+namespace {
+// One section over every channel (x may be y: the previous section's output). The channels are
+// independent, so the loop takes 8, 4 or 2 at a time: built for AVX-512, AVX2 and baseline
+// x86-64, picked at load time (a frame filters 48 coordinates through each section).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+void filter_section(const Biquad q, const double* x, double* y, double* __restrict z1,
+                    double* __restrict z2, std::size_t n) noexcept {
+  for (std::size_t c = 0; c < n; ++c) {
+    const double xc = x[c];
+    const double yc = q.b0 * xc + z1[c];
+    z1[c] = q.b1 * xc - q.a1 * yc + z2[c];
+    z2[c] = q.b2 * xc - q.a2 * yc;
+    y[c] = yc;
+  }
+}
+}  // namespace
 
 SosFilterBank::SosFilterBank(Sos sos, std::size_t channels)
     : sos_(std::move(sos)), channels_(channels) {
@@ -47,18 +65,8 @@ void SosFilterBank::process(std::span<const double> in, std::span<double> out) n
   const double* x = in.data();
   double* y = out.data();
   for (std::size_t s = 0; s < sos_.sections.size(); ++s) {
-    const Biquad q = sos_.sections[s];
-    double* __restrict z1 = z1_.data() + s * n;
-    double* __restrict z2 = z2_.data() + s * n;
-    // After the first section the input is the previous section's output, already in y.
-    for (std::size_t c = 0; c < n; ++c) {
-      const double xc = x[c];
-      const double yc = q.b0 * xc + z1[c];
-      z1[c] = q.b1 * xc - q.a1 * yc + z2[c];
-      z2[c] = q.b2 * xc - q.a2 * yc;
-      y[c] = yc;
-    }
-    x = y;
+    filter_section(sos_.sections[s], x, y, z1_.data() + s * n, z2_.data() + s * n, n);
+    x = y;  // after the first section the input is the previous section's output, in y
   }
 }
 

@@ -47,9 +47,11 @@ double hann(std::size_t i, std::size_t n) {
 // is computed as curvature_at() does.
 // 0.35 us a spectrum of 1025 bins against 0.84 us with the vectorised sqrt and division.
 // (GCC 12 warns of the intrinsics' own undefined vectors, its bug 105593.)
+#if !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 __attribute__((target("avx512f"))) double curvature_sum_avx512(const double* P, const double* w2,
                                                                std::size_t bins, double inv_2df,
                                                                double inv_df2) {
@@ -83,7 +85,9 @@ __attribute__((target("avx512f"))) double curvature_sum_avx512(const double* P, 
   for (; m + 1 < bins; ++m) sc += curvature_at(P, m, inv_2df, inv_df2) * w2[m];
   return sc;
 }
+#if !defined(__clang__)
 #pragma GCC diagnostic pop
+#endif
 
 const bool kAvx512 = __builtin_cpu_supports("avx512f");
 #endif

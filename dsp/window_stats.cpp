@@ -5,6 +5,35 @@
 #include <string>
 
 namespace kinespec::dsp {
+namespace {
+// The loops of push() and compute() over the dimensions (64 or 122 a frame), built for AVX-512,
+// AVX2 and baseline x86-64 like the filters': each element on its own, nothing reassociated.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define KINESPEC_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define KINESPEC_CLONES
+#endif
+KINESPEC_CLONES void add_sample(const double* sample, double* __restrict s, double* __restrict q,
+                                std::size_t dims) noexcept {
+  for (std::size_t d = 0; d < dims; ++d) {
+    s[d] += sample[d];
+    q[d] += sample[d] * sample[d];
+  }
+}
+
+KINESPEC_CLONES void window_moments(const double* p, const double* total, const double* oldest,
+                                    double* __restrict mean, double* __restrict variance,
+                                    std::size_t dims, std::size_t n) noexcept {
+  const double inv = 1.0 / double(n);
+  for (std::size_t d = 0; d < dims; ++d) {
+    const double m = (p[d] + total[d] - (oldest ? oldest[d] : 0.0)) * inv;
+    const double v = p[dims + d] + total[dims + d] - (oldest ? oldest[dims + d] : 0.0);
+    mean[d] = m;
+    variance[d] = std::max(0.0, v * inv - m * m);
+  }
+}
+#undef KINESPEC_CLONES
+}  // namespace
 
 WindowStats::WindowStats(std::size_t dims, std::size_t window, std::size_t blocks)
     : dims_(dims), window_(window) {
@@ -24,11 +53,7 @@ void WindowStats::reset() noexcept {
 
 void WindowStats::push(std::span<const double> sample) noexcept {
   double* s = sums_.data() + blocks_ * 2 * dims_;  // the partial block
-  double* q = s + dims_;
-  for (std::size_t d = 0; d < dims_; ++d) {
-    s[d] += sample[d];
-    q[d] += sample[d] * sample[d];
-  }
+  add_sample(sample.data(), s, s + dims_, dims_);
   if (++partial_ < block_) return;
   // the block is complete: into the ring (over the oldest) and the total, a new partial block
   double* slot = sums_.data() + head_ * 2 * dims_;
@@ -70,16 +95,7 @@ void WindowStats::compute(std::span<double> mean, std::span<double> variance) co
   // the total of the complete blocks, less the oldest when it does not fit beside the partial
   const double* oldest = fit < complete_ ? sums_.data() + head_ * 2 * dims_ : nullptr;
   if (complete_ < blocks_) oldest = nullptr;  // nothing evicted yet: fit == complete_
-  for (std::size_t d = 0; d < dims_; ++d) {
-    mean[d] = p[d] + total[d] - (oldest ? oldest[d] : 0.0);
-    variance[d] = p[dims_ + d] + total[dims_ + d] - (oldest ? oldest[dims_ + d] : 0.0);
-  }
-  const double inv = 1.0 / double(n);
-  for (std::size_t d = 0; d < dims_; ++d) {
-    const double m = mean[d] * inv;
-    mean[d] = m;
-    variance[d] = std::max(0.0, variance[d] * inv - m * m);
-  }
+  window_moments(p, total, oldest, mean.data(), variance.data(), dims_, n);
 }
 
 }  // namespace kinespec::dsp
