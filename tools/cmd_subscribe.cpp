@@ -105,6 +105,32 @@ void print_status(const wire::NodeStatus& st) {
     std::printf("\n");
   }
 }
+
+// One update: a JSON line, or into its stream's row of the table.
+void show_update(const wire::FeatureUpdate& u, bool json, std::map<std::string, Row>& rows) {
+  const double lat =
+      u.receive_time_ns() ? (double(stream::now_ns()) - double(u.receive_time_ns())) / 1000.0 : 0.0;
+  if (json) {
+    nlohmann::json j = room::update_json(u);
+    j["latency_us"] = lat;
+    std::printf("%s\n", j.dump().c_str());
+    std::fflush(stdout);
+    return;
+  }
+  Row& r = rows[u.stream_id()];
+  r.ended = u.ended();
+  r.end_reason = u.end_reason();
+  if (u.ended()) return;
+  r.label = u.label();
+  r.confidence = u.confidence();
+  r.runner_up = u.runner_up();
+  r.q1 = u.q1();
+  r.qc = u.qc();
+  r.fill = u.window_fill();
+  r.latency_us = lat;
+  r.seq = u.sequence();
+  ++r.updates;
+}
 }  // namespace
 
 int cmd_subscribe(cli::Args& args) {
@@ -178,31 +204,8 @@ int cmd_subscribe(cli::Args& args) {
       }
       if (t.substr(2, prefix.size()) != prefix) continue;  // (NATS: every stream comes)
       if (!u.ParseFromArray(body.data(), int(body.size()))) continue;
-      const double lat = u.receive_time_ns()
-                             ? (double(stream::now_ns()) - double(u.receive_time_ns())) / 1000.0
-                             : 0.0;
       ++seen;
-      if (json) {
-        nlohmann::json j = room::update_json(u);
-        j["latency_us"] = lat;
-        std::printf("%s\n", j.dump().c_str());
-        std::fflush(stdout);
-      } else {
-        Row& r = rows[u.stream_id()];
-        r.ended = u.ended();
-        r.end_reason = u.end_reason();
-        if (!u.ended()) {
-          r.label = u.label();
-          r.confidence = u.confidence();
-          r.runner_up = u.runner_up();
-          r.q1 = u.q1();
-          r.qc = u.qc();
-          r.fill = u.window_fill();
-          r.latency_us = lat;
-          r.seq = u.sequence();
-          ++r.updates;
-        }
-      }
+      show_update(u, json, rows);
       if (count >= 0 && seen >= count) break;
     }
   }
