@@ -31,7 +31,9 @@ void SharedState::load_assets(const std::string& assets) {
     std::ifstream in(e.path(), std::ios::binary);
     std::ostringstream ss;
     ss << in.rdbuf();
-    files_["/" + fs::relative(e.path(), assets).generic_string()] = {ss.str(), mime_of(e.path())};
+    std::string url(1, '/');  // (not "/" + ...: GCC 12 warns of a -Wrestrict it imagines)
+    url += fs::relative(e.path(), assets).generic_string();
+    files_[url] = {ss.str(), mime_of(e.path())};
   }
 }
 
