@@ -4,16 +4,16 @@
 #include <cassert>
 #include <stdexcept>
 
+#include "simd.hpp"
+
 namespace kinespec::dsp {
 namespace {
 // One section over every channel (x may be y: the previous section's output). The channels are
 // independent, so the loop takes 8, 4 or 2 at a time: built for AVX-512, AVX2 and baseline
 // x86-64, picked at load time (a frame filters 48 coordinates through each section).
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx512f", "avx2", "default")))
-#endif
-void filter_section(const Biquad q, const double* x, double* y, double* __restrict z1,
-                    double* __restrict z2, std::size_t n) noexcept {
+KINESPEC_CLONES void filter_section(const Biquad q, const double* x, double* y,
+                                    double* __restrict z1, double* __restrict z2,
+                                    std::size_t n) noexcept {
   for (std::size_t c = 0; c < n; ++c) {
     const double xc = x[c];
     const double yc = q.b0 * xc + z1[c];

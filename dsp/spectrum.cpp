@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "simd.hpp"
+
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>
 #define KINESPEC_AVX512_CURVATURE 1
@@ -38,7 +40,7 @@ double hann(std::size_t i, std::size_t n) {
 }
 
 #ifdef KINESPEC_AVX512_CURVATURE
-// sc of feature_sums() eight bins at a time, without a square root or a division: (1 + c1^2)^-1/2
+// sc of curvature_sum() eight bins at a time, without a square root or a division: (1 + c1^2)^-1/2
 // from AVX-512's reciprocal square root (relative error < 2^-14) and two Newton steps
 // (y <- y (3/2 - s y^2 / 2): 2^-28, then the rounding of the arithmetic). Each term is then within
 // 4 units in the last place of curvature_at()'s, and the sum, of terms >= 0, within 1e-15
@@ -89,14 +91,15 @@ __attribute__((target("avx512f"))) double curvature_sum_avx512(const double* P, 
 #pragma GCC diagnostic pop
 #endif
 
-const bool kAvx512 = __builtin_cpu_supports("avx512f");
+const bool kAvx512 = [] {
+  __builtin_cpu_init();  // (this runs as a static initialiser)
+  return __builtin_cpu_supports("avx512f") != 0;
+}();
 #endif
 
 // P(m) = 2 scale |X(m)|^2 of the FFT's interleaved re, im; DC and Nyquist bins counted once.
-// Built like feature_sums(): baseline x86-64 takes two bins at a time, AVX-512 eight.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx512f", "avx2", "default")))
-#endif
+// (KINESPEC_CLONES: baseline x86-64 takes two bins at a time, AVX-512 eight.)
+KINESPEC_CLONES
 void one_sided_power(const double* out, std::size_t bins, double scale, double* P) {
   for (std::size_t m = 0; m < bins; ++m) {
     P[m] = 2.0 * scale * (out[2 * m] * out[2 * m] + out[2 * m + 1] * out[2 * m + 1]);
@@ -105,16 +108,9 @@ void one_sided_power(const double* out, std::size_t bins, double scale, double* 
   P[bins - 1] *= 0.5;
 }
 
-// The two weighted sums of features(): s1 = sum P w1, sc = sum |c2| w2 / (1 + c1^2)^1.5.
-// Partial sums, so the loops vectorise without reassociating floating point; built for AVX-512,
-// AVX2 and baseline x86-64, picked at load time (the sqrt and division dominate; with AVX-512,
-// curvature_sum_avx512() has neither).
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx512f", "avx2", "default")))
-#endif
-void feature_sums(const double* P, const double* w1, const double* w2, std::size_t bins,
-                  double inv_2df, double inv_df2, double& s1_out, double& sc_out) {
-  // (16 partial sums: with 4 the loop waited on its additions, 0.39 us against 0.13 us)
+// s1 = sum P w1 of features(), in 16 partial sums so the loop vectorises without reassociating
+// floating point (with 4 it waited on its additions: 0.39 us against 0.13 us).
+KINESPEC_CLONES double weighted_sum(const double* P, const double* w1, std::size_t bins) {
   double s1[16] = {};
   std::size_t m = 0;
   for (; m + 16 <= bins; m += 16) {
@@ -123,20 +119,20 @@ void feature_sums(const double* P, const double* w1, const double* w2, std::size
   for (; m < bins; ++m) s1[0] += P[m] * w1[m];
   for (int half = 8; half > 0; half /= 2)
     for (int k = 0; k < half; ++k) s1[k] += s1[k + half];
-  s1_out = s1[0];
-#ifdef KINESPEC_AVX512_CURVATURE
-  if (kAvx512) {
-    sc_out = curvature_sum_avx512(P, w2, bins, inv_2df, inv_df2);
-    return;
-  }
-#endif
+  return s1[0];
+}
+
+// sc = sum |c2| w2 / (1 + c1^2)^1.5 of features() where AVX-512 is missing, in 4 partial sums
+// (the sqrt and division dominate).
+KINESPEC_CLONES double curvature_sum(const double* P, const double* w2, std::size_t bins,
+                                     double inv_2df, double inv_df2) {
   double sc[4] = {0, 0, 0, 0};
-  m = 1;
+  std::size_t m = 1;
   for (; m + 4 < bins; m += 4) {
     for (int k = 0; k < 4; ++k) sc[k] += curvature_at(P, m + k, inv_2df, inv_df2) * w2[m + k];
   }
   for (; m + 1 < bins; ++m) sc[0] += curvature_at(P, m, inv_2df, inv_df2) * w2[m];
-  sc_out = (sc[0] + sc[1]) + (sc[2] + sc[3]);
+  return (sc[0] + sc[1]) + (sc[2] + sc[3]);
 }
 
 // f^k with 0^0 = 1.
@@ -240,8 +236,13 @@ Features SpectrumAnalyzer::features(std::span<const double> v) {
   const Plan& p = plans_[current_];
   const std::size_t bins = p.psd.size();
   const double df = 1.0 / (double(p.fft.size()) * dt_s_);
-  double s1 = 0.0, sc = 0.0;
-  feature_sums(P, p.w1.data(), p.w2.data(), bins, 0.5 / df, 1.0 / (df * df), s1, sc);
+  const double s1 = weighted_sum(P, p.w1.data(), bins);
+#ifdef KINESPEC_AVX512_CURVATURE
+  const double sc = kAvx512 ? curvature_sum_avx512(P, p.w2.data(), bins, 0.5 / df, 1.0 / (df * df))
+                            : curvature_sum(P, p.w2.data(), bins, 0.5 / df, 1.0 / (df * df));
+#else
+  const double sc = curvature_sum(P, p.w2.data(), bins, 0.5 / df, 1.0 / (df * df));
+#endif
   return {std::log(s1), std::log(sc)};
 }
 

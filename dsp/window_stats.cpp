@@ -4,15 +4,12 @@
 #include <stdexcept>
 #include <string>
 
+#include "simd.hpp"
+
 namespace kinespec::dsp {
 namespace {
 // The loops of push() and compute() over the dimensions (64 or 122 a frame), built for AVX-512,
-// AVX2 and baseline x86-64 like the filters': each element on its own, nothing reassociated.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define KINESPEC_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define KINESPEC_CLONES
-#endif
+// AVX2 and baseline x86-64 (KINESPEC_CLONES): each element on its own.
 KINESPEC_CLONES void add_sample(const double* sample, double* __restrict s, double* __restrict q,
                                 std::size_t dims) noexcept {
   for (std::size_t d = 0; d < dims; ++d) {
@@ -32,7 +29,6 @@ KINESPEC_CLONES void window_moments(const double* p, const double* total, const 
     variance[d] = std::max(0.0, v * inv - m * m);
   }
 }
-#undef KINESPEC_CLONES
 }  // namespace
 
 WindowStats::WindowStats(std::size_t dims, std::size_t window, std::size_t blocks)
