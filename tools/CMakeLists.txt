@@ -26,6 +26,7 @@ add_executable(kinespec
   series_file.cpp
   resources.cpp
   pid_cache.cpp
+  nats_free.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream kinespec::bridge kinespec::room
