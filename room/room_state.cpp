@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 
 #include "update_json.hpp"
 
@@ -54,11 +55,11 @@ json RoomState::status_json(double t) const {
   json drops = json::object();
   std::uint64_t active = 0, frames_in = 0, updates_out = 0, refused = 0, closed = 0;
   double rate = 0, p50 = 0, p90 = 0, p99 = 0, max = 0;
-  int heard = 0;
+  std::vector<const wire::NodeStatus*> live;
   for (const auto& [name, n] : nodes_) {
     if (t - n.t > 5) continue;  // a node that stopped or died (over NATS)
     const wire::NodeStatus& s = n.status;
-    ++heard;
+    live.push_back(&s);
     active += s.active_streams();
     frames_in += s.frames_in();
     updates_out += s.updates_out();
@@ -72,31 +73,54 @@ json RoomState::status_json(double t) const {
     for (const auto& d : s.drops())
       drops[d.reason()] = drops.value(d.reason(), std::uint64_t(0)) + d.count();
   }
-  json st = {{"active_streams", active},
-             {"frames_in", frames_in},
-             {"updates_out", updates_out},
-             {"frames_per_s", rate},
-             {"latency_p50_us", p50},
-             {"latency_p90_us", p90},
-             {"latency_p99_us", p99},
-             {"latency_max_us", max},
-             {"streams_refused", refused},
-             {"streams_closed", closed},
-             {"drops", drops},
-             {"model", status_.model()},
-             {"previous_model", status_.previous_model()},
-             {"nodes", heard}};
-  if (status_.has_recording()) {
-    const auto& r = status_.recording();
-    st["recording"] = {{"path", r.path()},
-                       {"failing", r.failing()},
-                       {"error", r.error()},
-                       {"records", r.records()},
-                       {"bytes", r.bytes()},
-                       {"lost_records", r.lost_records()},
-                       {"lost_bytes", r.lost_bytes()}};
-  }
+  json st = {{"active_streams", active}, {"frames_in", frames_in}, {"updates_out", updates_out},
+             {"frames_per_s", rate},     {"latency_p50_us", p50},  {"latency_p90_us", p90},
+             {"latency_p99_us", p99},    {"latency_max_us", max},  {"streams_refused", refused},
+             {"streams_closed", closed}, {"drops", drops},         {"nodes", live.size()}};
+  if (live.empty()) live.push_back(&status_);  // (none heard lately: what the last one said)
+  add_models_and_recordings(st, live);
   return st;
+}
+
+void RoomState::add_models_and_recordings(json& st, std::span<const wire::NodeStatus* const> live) {
+  // each node's model and recording; nodes that agree show one
+  std::set<std::string> models, previous, paths;
+  std::string errors;
+  bool recording = false, failing = false;
+  std::uint64_t records = 0, bytes = 0, lost_records = 0, lost_bytes = 0;
+  for (const wire::NodeStatus* s : live) {
+    if (!s->model().empty()) models.insert(s->model());
+    if (!s->previous_model().empty()) previous.insert(s->previous_model());
+    if (!s->has_recording()) continue;
+    const auto& r = s->recording();
+    recording = true;
+    paths.insert(r.path());
+    failing = failing || r.failing();
+    if (!r.error().empty()) {
+      if (!errors.empty()) errors += "; ";
+      if (!s->node().empty()) errors.append(s->node()).append(": ");
+      errors += r.error();
+    }
+    records += r.records();
+    bytes += r.bytes();
+    lost_records += r.lost_records();
+    lost_bytes += r.lost_bytes();
+  }
+  auto joined = [](const std::set<std::string>& names, const char* between) {
+    std::string out;
+    for (const auto& n : names) {
+      if (!out.empty()) out += between;
+      out += n;
+    }
+    return out;
+  };
+  st["model"] = joined(models, " / ");
+  st["previous_model"] = joined(previous, " / ");
+  if (recording)
+    st["recording"] = {
+        {"path", joined(paths, ", ")}, {"failing", failing}, {"error", errors},
+        {"records", records},          {"bytes", bytes},     {"lost_records", lost_records},
+        {"lost_bytes", lost_bytes}};
 }
 
 json RoomState::sample_list(const auto& samples) {

@@ -10,6 +10,7 @@
 #include <deque>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -68,8 +69,12 @@ class RoomState {
   double history_s_;
   std::map<std::string, PerformerState> performers_;
   /// The status panel: the last status, or over NATS the sum over the nodes heard from in the
-  /// last 5 s (streams, frames, drops, the rates; the worst latency), the last one's model.
+  /// last 5 s (streams, frames, drops, the rates; the worst latency).
   [[nodiscard]] nlohmann::json status_json(double t) const;
+  /// The nodes' models and previous models (each distinct one, joined by " / ") and their
+  /// recordings (the counts summed, failing if one is, each error with its node's name).
+  static void add_models_and_recordings(nlohmann::json& st,
+                                        std::span<const wire::NodeStatus* const> live);
   wire::NodeStatus status_;  // the last one
   bool fresh_status_ = false;
   double last_heard_t_ = 0;

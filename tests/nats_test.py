@@ -379,7 +379,36 @@ class Cluster(unittest.TestCase):
                 self.assertLess(gap, max_gap_s, f"{i}: no frame analysed for {gap:.2f} s")
 
 
-class Dashboard(unittest.TestCase):
+class Readers(unittest.TestCase):
+    """What reads every node over NATS: subscribe's table, the dashboard."""
+
+    def test_a_readers_table_shows_a_node_whose_clock_is_off(self):
+        """kinespec subscribe --nats shows each node heard from in the last 5 s by its own clock:
+        a node on another machine whose clock is an hour behind (its status stamped so) is
+        shown, with its figures."""
+        sys.path.insert(0, PYTHON_DIR)
+        import kinespec_pb2  # noqa: E402 (the build's)
+        with tempfile.TemporaryDirectory() as tmp:
+            srv = Server(tmp, "single.conf", "single")
+            pub = socket.create_connection(("127.0.0.1", srv.port), timeout=5)
+            try:
+                pub.recv(4096)  # INFO
+                pub.sendall(b'CONNECT {"verbose":false,"pedantic":false}\r\n')
+                table = subprocess.Popen([KINESPEC, "subscribe", "--nats", srv.url, "--duration", "3"],
+                                         stdout=subprocess.PIPE, text=True)
+                st = kinespec_pb2.NodeStatus(node="behind", active_streams=7, frames_in=1234)
+                end = time.monotonic() + 10
+                while table.poll() is None and time.monotonic() < end:  # a status a second, as a node
+                    st.time_ns = time.time_ns() - 3600 * 10**9
+                    body = st.SerializeToString()
+                    pub.sendall(b"PUB kinespec.status.behind %d\r\n%s\r\n" % (len(body), body))
+                    time.sleep(0.3)
+                out, _ = table.communicate(timeout=10)
+                self.assertIn("node behind: 7 streams, 1234 frames in", out)
+            finally:
+                pub.close()
+                srv.stop()
+
     def test_the_dashboard_follows_the_nodes_over_nats(self):
         """kinespec dashboard --nats: every node's updates reach its OSC output (a UDP socket of
         the test's: each performer's address in the bundles)."""

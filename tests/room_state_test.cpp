@@ -118,6 +118,36 @@ TEST(RoomState, StatusOfSeveralNodesIsTheirSum) {
   EXPECT_DOUBLE_EQ(st["frames_per_s"].get<double>(), 100.0);  // (600 frames over 6 s)
 }
 
+TEST(RoomState, StatusOfSeveralNodesShowsEachModelAndRecording) {
+  // Nodes that run one model show it once; nodes that disagree show each. Their recordings are
+  // summed, and one that fails makes the panel's recording fail, with that node's error.
+  kr::RoomState room("n", 60);
+  auto status = [](const char* node, const char* model, std::uint64_t records, const char* error) {
+    wire::NodeStatus s;
+    s.set_node(node);
+    s.set_model(model);
+    auto* r = s.mutable_recording();
+    r->set_path(std::string("/rec/") + node + ".kspec");
+    r->set_records(records);
+    r->set_failing(*error != 0);
+    r->set_error(error);
+    return s;
+  };
+  room.add(status("a", "room-1", 100, ""), 1.0);
+  room.add(status("b", "room-1", 50, ""), 1.1);
+  json st = json::parse(room.tick(1.2))["status"];
+  EXPECT_EQ(st["model"], "room-1");
+  EXPECT_EQ(st["recording"]["records"], 150u);
+  EXPECT_EQ(st["recording"]["path"], "/rec/a.kspec, /rec/b.kspec");
+  EXPECT_FALSE(st["recording"]["failing"].get<bool>());
+  room.add(status("b", "room-2", 60, "disk full"), 2.0);
+  st = json::parse(room.tick(2.0))["status"];
+  EXPECT_EQ(st["model"], "room-1 / room-2");
+  EXPECT_EQ(st["recording"]["records"], 160u);
+  EXPECT_TRUE(st["recording"]["failing"].get<bool>());
+  EXPECT_EQ(st["recording"]["error"], "b: disk full");
+}
+
 TEST(RoomState, StatusRateFromConsecutiveStatuses) {
   kr::RoomState room("n", 60);
   wire::NodeStatus s;

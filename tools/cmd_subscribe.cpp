@@ -36,7 +36,9 @@ otherwise it is printed once a second.
   --count N        exit after N updates
   --duration S     exit after S seconds
   --nats URL       read every node's updates and status from a NATS server (nats://HOST:PORT,
-                   or several comma-separated) instead of one node's ENDPOINT
+                   or several comma-separated) instead of one node's ENDPOINT; a footer per
+                   node whose status arrived in the last 5 s (by this machine's clock). A node
+                   on another machine: the latency column includes the two clocks' offset
 )" + std::string(kCurveClientHelp) +
     R"(
 Says on stderr when nothing has arrived for 2 s; exits 1 if nothing ever arrived.
@@ -54,10 +56,17 @@ struct Row {
 
 void print_status(const wire::NodeStatus& st);
 
+/// A node's last status and when this reader received it (its own clock: the node's time_ns
+/// comes from another machine's clock over NATS).
+struct HeardStatus {
+  wire::NodeStatus status;
+  std::chrono::steady_clock::time_point heard;
+};
+
 /// The table, and a footer per node (one over ZeroMQ; over NATS each node heard from in the last
 /// 5 s: one that stopped or died drops out).
 void print_table(const std::map<std::string, Row>& rows, bool tty,
-                 const std::map<std::string, wire::NodeStatus>& nodes) {
+                 const std::map<std::string, HeardStatus>& nodes) {
   if (tty) std::printf("\033[H\033[2J");
   std::printf("%-20s %-12s %5s %-12s %9s %9s %6s %10s %8s\n", "stream", "label", "conf",
               "runner-up", "q1", "qc", "fill", "latency", "updates");
@@ -69,9 +78,9 @@ void print_table(const std::map<std::string, Row>& rows, bool tty,
                 label.c_str(), 100 * r.confidence, r.runner_up.c_str(), r.q1, r.qc, 100 * r.fill,
                 r.latency_us, (unsigned long long)r.updates);
   }
-  const std::uint64_t now = stream::now_ns();
-  for (const auto& [name, st] : nodes)
-    if (st.time_ns() + 5'000'000'000ull >= now) print_status(st);
+  const auto now = std::chrono::steady_clock::now();
+  for (const auto& [name, n] : nodes)
+    if (now - n.heard <= std::chrono::seconds(5)) print_status(n.status);
   if (!tty) std::printf("\n");
   std::fflush(stdout);
 }
@@ -165,7 +174,7 @@ int cmd_subscribe(cli::Args& args) {
   std::map<std::string, Row> rows;
   wire::FeatureUpdate u;
   wire::NodeStatus status;
-  std::map<std::string, wire::NodeStatus> nodes;  // the last status of each (by its name)
+  std::map<std::string, HeardStatus> nodes;  // the last status of each (by its name)
   long long seen = 0;
   const auto start = std::chrono::steady_clock::now();
   auto next_draw = start;
@@ -199,7 +208,8 @@ int cmd_subscribe(cli::Args& args) {
         std::fprintf(stderr, "kinespec subscribe: receiving from %s\n", where.c_str());
       heard = true;
       if (t == "status") {
-        if (status.ParseFromArray(body.data(), int(body.size()))) nodes[status.node()] = status;
+        if (status.ParseFromArray(body.data(), int(body.size())))
+          nodes[status.node()] = {status, last_heard};
         continue;
       }
       if (t.substr(2, prefix.size()) != prefix) continue;  // (NATS: every stream comes)
