@@ -332,6 +332,10 @@ class Recorder(unittest.TestCase):
             again = subprocess.Popen([KINESPEC, "replay", clip, "--id", "after", "--udp", f"127.0.0.1:{udp}",
                                       "--loop", "--quiet"])
             resumed = wait_for_line(node.stderr, "resumed", 20)
+            # and goes on past where the limit stopped it (not only the first records after it)
+            end = time.monotonic() + 20
+            while resumed and os.path.getsize(out) <= 65536 and time.monotonic() < end:
+                time.sleep(0.05)
             again.send_signal(2)
             again.wait(timeout=10)
             self.assertIsNotNone(resumed)
