@@ -64,37 +64,8 @@ Node::Node(NodeConfig config, Model model)
   if (wake_fd_ < 0) throw std::runtime_error("node: cannot create an eventfd");
 
   route_protobuf_log();  // before any thread parses
-  CurveKeyPair curve;
-  if (!config_.curve_key_file.empty()) {
-    if (config_.curve_allow.empty())
-      throw std::runtime_error(
-          "--curve-key needs --curve-allow FILE: the client public keys "
-          "that may connect");
-    if (!config_.zmq_sub.empty())
-      throw std::runtime_error(
-          "--zmq-sub cannot be combined with --curve-key (the node would be "
-          "a CURVE client there); senders connect to --zmq-pull instead");
-    curve = load_curve_secret(config_.curve_key_file);
-    zap_ = std::make_unique<ZapAllowList>(ctx_, load_curve_allow(config_.curve_allow));
-  }
-  const auto open_to_all = [&](const std::string& where, const std::string& what) {
-    if (!is_local_endpoint(where))
-      log(LogLevel::warn, where + " can be reached from other machines and " + what);
-  };
-  if (!config_.pub.empty()) {
-    auto pub = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
-    pub->set(zmq::sockopt::sndhwm, config_.pub_hwm);
-    pub->set(zmq::sockopt::linger, 500);
-    if (zap_) make_curve_server(*pub, curve);
-    pub_endpoint_ = bind_socket(*pub, config_.pub);
-    if (zap_) zap_->watch(*pub, "the PUB " + pub_endpoint_);
-    if (!zap_)
-      open_to_all(pub_endpoint_, "has no --curve-key: anyone who reaches it reads every performer");
-    outputs_.push_back(make_zmq_pub_output(std::move(pub), pub_endpoint_));
-  }
-  if (!config_.nats.empty()) open_nats();
-  if (outputs_.empty())
-    throw std::runtime_error("the node has no output: give a PUB endpoint or a NATS URL");
+  const CurveKeyPair curve = load_curve();
+  open_outputs(curve);
   if (!config_.record_path.empty())
     recorder_ = std::make_unique<RecordingWriter>(config_.record_path);
   if (!config_.teach_dir.empty()) {
@@ -103,17 +74,62 @@ Node::Node(NodeConfig config, Model model)
     teaching_ = std::make_unique<TeachingSession>(config_.teach_dir);
     log(LogLevel::info, "node: teaching session " + teaching_->recording_path());
   }
-  if (!config_.control.empty()) {
-    control_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::router);
-    control_->set(zmq::sockopt::linger, 0);
-    control_->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxControlMessageBytes));
-    if (zap_) make_curve_server(*control_, curve);
-    control_endpoint_ = bind_socket(*control_, config_.control);
-    if (zap_) zap_->watch(*control_, "the control socket " + control_endpoint_);
+  if (!config_.control.empty()) open_control(curve);
+  open_zmq_inputs(curve);
+  open_udp_inputs();
+}
+
+void Node::warn_if_open(const std::string& where, const std::string& what) {
+  if (!is_local_endpoint(where))
+    log(LogLevel::warn, where + " can be reached from other machines and " + what);
+}
+
+CurveKeyPair Node::load_curve() {
+  if (config_.curve_key_file.empty()) return {};
+  if (config_.curve_allow.empty())
+    throw std::runtime_error(
+        "--curve-key needs --curve-allow FILE: the client public keys "
+        "that may connect");
+  if (!config_.zmq_sub.empty())
+    throw std::runtime_error(
+        "--zmq-sub cannot be combined with --curve-key (the node would be "
+        "a CURVE client there); senders connect to --zmq-pull instead");
+  CurveKeyPair curve = load_curve_secret(config_.curve_key_file);
+  zap_ = std::make_unique<ZapAllowList>(ctx_, load_curve_allow(config_.curve_allow));
+  return curve;
+}
+
+void Node::open_outputs(const CurveKeyPair& curve) {
+  if (!config_.pub.empty()) {
+    auto pub = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
+    pub->set(zmq::sockopt::sndhwm, config_.pub_hwm);
+    pub->set(zmq::sockopt::linger, 500);
+    if (zap_) make_curve_server(*pub, curve);
+    pub_endpoint_ = bind_socket(*pub, config_.pub);
+    if (zap_) zap_->watch(*pub, "the PUB " + pub_endpoint_);
     if (!zap_)
-      open_to_all(control_endpoint_,
-                  "has no --curve-key: anyone who reaches it can change the node's model");
+      warn_if_open(pub_endpoint_,
+                   "has no --curve-key: anyone who reaches it reads every performer");
+    outputs_.push_back(make_zmq_pub_output(std::move(pub), pub_endpoint_));
   }
+  if (!config_.nats.empty()) open_nats();
+  if (outputs_.empty())
+    throw std::runtime_error("the node has no output: give a PUB endpoint or a NATS URL");
+}
+
+void Node::open_control(const CurveKeyPair& curve) {
+  control_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::router);
+  control_->set(zmq::sockopt::linger, 0);
+  control_->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxControlMessageBytes));
+  if (zap_) make_curve_server(*control_, curve);
+  control_endpoint_ = bind_socket(*control_, config_.control);
+  if (zap_) zap_->watch(*control_, "the control socket " + control_endpoint_);
+  if (!zap_)
+    warn_if_open(control_endpoint_,
+                 "has no --curve-key: anyone who reaches it can change the node's model");
+}
+
+void Node::open_zmq_inputs(const CurveKeyPair& curve) {
   for (const auto& ep : config_.zmq_pull) {
     auto s = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pull);
     // per connected peer: PUSH waits when it is reached (nothing is lost), and it bounds what a
@@ -127,8 +143,8 @@ Node::Node(NodeConfig config, Model model)
     pull_endpoints_.push_back(bind_socket(*s, ep));
     if (zap_) zap_->watch(*s, "the PULL " + pull_endpoints_.back());
     if (!zap_)
-      open_to_all(pull_endpoints_.back(),
-                  "has no --curve-key: anyone who reaches it can send frames");
+      warn_if_open(pull_endpoints_.back(),
+                   "has no --curve-key: anyone who reaches it can send frames");
     add_input(make_zmq_input(std::move(s), "zmq pull " + pull_endpoints_.back()));
   }
   for (const auto& ep : config_.zmq_sub) {
@@ -140,6 +156,9 @@ Node::Node(NodeConfig config, Model model)
     connect_socket(*s, ep);
     add_input(make_zmq_input(std::move(s), "zmq sub " + ep));
   }
+}
+
+void Node::open_udp_inputs() {
   if (!config_.udp_key_file.empty()) {
     udp_keys_ = DatagramKeys::load(config_.udp_key_file);  // (refuses a key others can read)
   }
@@ -153,7 +172,7 @@ Node::Node(NodeConfig config, Model model)
       take_datagram(r, d, t, src);
     });
     if (udp_keys_.empty())
-      open_to_all(ep, "has no --udp-key: anyone who reaches it can send frames");
+      warn_if_open(ep, "has no --udp-key: anyone who reaches it can send frames");
     // Without privilege the kernel sets at most net.core.rmem_max.
     const int got = r.receive_buffer_bytes();
     if (got < config_.udp_buffer_bytes)

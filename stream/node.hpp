@@ -269,6 +269,14 @@ class Node {
   std::unique_ptr<nats::Connection> nats_leases_;  // the lease thread's
   std::unique_ptr<nats::PartitionLeases> leases_;
   void open_nats();
+  // the constructor's steps: the CURVE key pair (none without --curve-key; the ZAP allow-list
+  // set up), the PUB and NATS outputs, the control socket, the ZeroMQ and UDP inputs
+  CurveKeyPair load_curve();
+  void open_outputs(const CurveKeyPair& curve);
+  void open_control(const CurveKeyPair& curve);
+  void open_zmq_inputs(const CurveKeyPair& curve);
+  void open_udp_inputs();
+  void warn_if_open(const std::string& where, const std::string& what);  // not loopback
   std::unique_ptr<zmq::socket_t> control_;  // --control: ROUTER (a `train` is answered later)
   std::string control_endpoint_;
   std::unique_ptr<TeachingSession> teaching_;  // --teach
