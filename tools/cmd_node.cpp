@@ -144,10 +144,8 @@ void parse_nats_options(cli::Args& args, stream::NodeConfig& cfg) {
     throw cli::UsageError("--name and --nats-own are for --nats");
 }
 
-}  // namespace
-
-int cmd_node(cli::Args& args) {
-  args.load_config();
+/// The node's settings from the command line (and --config), checked.
+stream::NodeConfig node_config(cli::Args& args) {
   stream::NodeConfig cfg;
   cfg.udp = args.values("udp");
   cfg.zmq_sub = args.values("zmq-sub");
@@ -190,16 +188,11 @@ int cmd_node(cli::Args& args) {
   if (threads < 1 || threads > 64) throw cli::UsageError("--threads must be 1..64");
   cfg.threads = int(threads);
   if (cfg.coalesce_us < 0) throw cli::UsageError("--coalesce-us must be >= 0");
-  const std::string model_path = args.value_or("model", default_model_path());
-  stream::log_level() = stream::parse_log_level(args.value_or("log-level", "info"));
-  const double duration = args.number_or("duration", -1);
-  const bool print_endpoints = args.flag("print-endpoints");
-  cfg.pipeline = parse_pipeline(args);
-  args.finish();
+  return cfg;
+}
 
-  stream::Model model = stream::Model::load(model_path);
-  install_stop_handlers();
-  stream::Node node(cfg, std::move(model));
+/// Where the node listens and publishes: --print-endpoints on stdout, and the log's first line.
+void announce(const stream::Node& node, const stream::NodeConfig& cfg, bool print_endpoints) {
   std::string where;
   for (const auto& u : node.udp_endpoints()) where += " " + u;
   for (const auto& p : node.pull_endpoints()) where += " zmq-pull " + p;
@@ -221,9 +214,10 @@ int cmd_node(cli::Args& args) {
                   node.model()->id +
                   (cfg.control.empty() ? "" : ", control on " + node.control_endpoint()) +
                   (cfg.record_path.empty() ? "" : ", recording to " + cfg.record_path));
-  std::jthread timer = stop_after(duration);
-  node.run(stop_requested());
-  if (timer.joinable()) timer.join();
+}
+
+/// The log's last lines: what went in and out, what was recorded and what was not.
+void log_stopped(const stream::Node& node, const stream::NodeConfig& cfg) {
   const auto& c = node.counters();
   std::uint64_t dropped = 0;
   for (auto d : c.drops) dropped += d;
@@ -245,6 +239,28 @@ int cmd_node(cli::Args& args) {
                  ? "; NOT recorded after a write failure: " + std::to_string(node.lost_records()) +
                        " messages, " + std::to_string(node.lost_bytes()) + " bytes"
                  : ""));
+}
+
+}  // namespace
+
+int cmd_node(cli::Args& args) {
+  args.load_config();
+  stream::NodeConfig cfg = node_config(args);
+  const std::string model_path = args.value_or("model", default_model_path());
+  stream::log_level() = stream::parse_log_level(args.value_or("log-level", "info"));
+  const double duration = args.number_or("duration", -1);
+  const bool print_endpoints = args.flag("print-endpoints");
+  cfg.pipeline = parse_pipeline(args);
+  args.finish();
+
+  stream::Model model = stream::Model::load(model_path);
+  install_stop_handlers();
+  stream::Node node(cfg, std::move(model));
+  announce(node, cfg, print_endpoints);
+  std::jthread timer = stop_after(duration);
+  node.run(stop_requested());
+  if (timer.joinable()) timer.join();
+  log_stopped(node, cfg);
   return 0;
 }
 
