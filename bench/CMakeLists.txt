@@ -6,7 +6,8 @@ add_executable(bench_mocap bench_mocap.cpp)
 target_link_libraries(bench_mocap PRIVATE kinespec::mocap benchmark::benchmark)
 target_compile_definitions(bench_mocap PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}")
 
-add_executable(load_node load_node.cpp)
+# (its NATS messages freed as the kinespec program frees them: tools/nats_free.cpp)
+add_executable(load_node load_node.cpp ${CMAKE_SOURCE_DIR}/tools/nats_free.cpp)
 target_link_libraries(load_node PRIVATE kinespec::stream)
 target_compile_definitions(load_node PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
   KINESPEC_NATS_CONF="${PROJECT_SOURCE_DIR}/docs/nats/single.conf")
