@@ -97,6 +97,17 @@ class Server:
         return sum(len(c.get("subscriptions_list") or []) for c in conns if c.get("name") == client)
 
 
+def bucket_leader(server):
+    """The name of the server that leads the lease bucket's stream (its monitoring port)."""
+    with urllib.request.urlopen(f"http://127.0.0.1:{server.monitor}/jsz?accounts=true&streams=true",
+                                timeout=5) as r:
+        for account in json.load(r).get("account_details") or []:
+            for stream in account.get("stream_detail") or []:
+                if stream.get("name") == "KV_kinespec_leases":
+                    return (stream.get("cluster") or {}).get("leader")
+    return None
+
+
 class Process:
     """A kinespec command with its stderr in a file."""
 
@@ -336,6 +347,7 @@ class Cluster(unittest.TestCase):
                 self.check_once_each([u for u in after if u["stream_id"] in moved], sorted(moved),
                                      contiguous=False)
                 # kill -9 a server: its clients move to the others; what is lost is counted
+                leader = bucket_leader(servers[1])
                 server_killed_at = time.time_ns()
                 os.kill(servers[0].proc.pid, signal.SIGKILL)
                 final_to = server_killed_at + 10_000_000_000
@@ -349,8 +361,10 @@ class Cluster(unittest.TestCase):
                     total += max(seqs) - min(seqs) + 1
                     times = sorted(u["capture_time_ns"] for u in us)
                     worst_gap = max(worst_gap, max(b - a for a, b in zip(times, times[1:])) / 1e9)
-                print(f"kill -9 of a server: {lost} of {total} frames not analysed in the 11 s around it "
-                      f"(60 streams), the longest a stream went without {worst_gap:.2f} s", file=sys.stderr)
+                role = "the lease bucket's leader" if leader == "kinespec-a" else f"not the leader ({leader} was)"
+                print(f"kill -9 of a server, {role}: {lost} of {total} frames not analysed in the 11 s "
+                      f"around it (60 streams), the longest a stream went without {worst_gap:.2f} s",
+                      file=sys.stderr)
                 # Bounded by the lease bucket's outage: when the server was its JetStream leader,
                 # renewals fail until the others elect one (2-4 s), and a node stops analysing
                 # a partition whose lease it could not renew for 1.8 s (docs/nats.md).
