@@ -84,6 +84,18 @@ void Node::warn_if_open(const std::string& where, const std::string& what) {
     log(LogLevel::warn, where + " can be reached from other machines and " + what);
 }
 
+std::string Node::bind_server(zmq::socket_t& s, const std::string& endpoint,
+                              const CurveKeyPair& curve, const std::string& name,
+                              const std::string& anyone_who_reaches_it) {
+  if (zap_) make_curve_server(s, curve);
+  std::string bound = bind_socket(s, endpoint);
+  if (zap_)
+    zap_->watch(s, name + " " + bound);
+  else
+    warn_if_open(bound, "has no --curve-key: anyone who reaches it " + anyone_who_reaches_it);
+  return bound;
+}
+
 CurveKeyPair Node::load_curve() {
   if (config_.curve_key_file.empty()) return {};
   if (config_.curve_allow.empty())
@@ -104,12 +116,7 @@ void Node::open_outputs(const CurveKeyPair& curve) {
     auto pub = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pub);
     pub->set(zmq::sockopt::sndhwm, config_.pub_hwm);
     pub->set(zmq::sockopt::linger, 500);
-    if (zap_) make_curve_server(*pub, curve);
-    pub_endpoint_ = bind_socket(*pub, config_.pub);
-    if (zap_) zap_->watch(*pub, "the PUB " + pub_endpoint_);
-    if (!zap_)
-      warn_if_open(pub_endpoint_,
-                   "has no --curve-key: anyone who reaches it reads every performer");
+    pub_endpoint_ = bind_server(*pub, config_.pub, curve, "the PUB", "reads every performer");
     outputs_.push_back(make_zmq_pub_output(std::move(pub), pub_endpoint_));
   }
   if (!config_.nats.empty()) open_nats();
@@ -121,12 +128,8 @@ void Node::open_control(const CurveKeyPair& curve) {
   control_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::router);
   control_->set(zmq::sockopt::linger, 0);
   control_->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxControlMessageBytes));
-  if (zap_) make_curve_server(*control_, curve);
-  control_endpoint_ = bind_socket(*control_, config_.control);
-  if (zap_) zap_->watch(*control_, "the control socket " + control_endpoint_);
-  if (!zap_)
-    warn_if_open(control_endpoint_,
-                 "has no --curve-key: anyone who reaches it can change the node's model");
+  control_endpoint_ = bind_server(*control_, config_.control, curve, "the control socket",
+                                  "can change the node's model");
 }
 
 void Node::open_zmq_inputs(const CurveKeyPair& curve) {
@@ -139,12 +142,7 @@ void Node::open_zmq_inputs(const CurveKeyPair& curve) {
     // the limit they are buffered whole (a PUSH peer's 300 MiB messages: 730 MiB of node)
     s->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxMessageBytes));
     s->set(zmq::sockopt::linger, 0);
-    if (zap_) make_curve_server(*s, curve);
-    pull_endpoints_.push_back(bind_socket(*s, ep));
-    if (zap_) zap_->watch(*s, "the PULL " + pull_endpoints_.back());
-    if (!zap_)
-      warn_if_open(pull_endpoints_.back(),
-                   "has no --curve-key: anyone who reaches it can send frames");
+    pull_endpoints_.push_back(bind_server(*s, ep, curve, "the PULL", "can send frames"));
     add_input(make_zmq_input(std::move(s), "zmq pull " + pull_endpoints_.back()));
   }
   for (const auto& ep : config_.zmq_sub) {

@@ -277,6 +277,10 @@ class Node {
   void open_zmq_inputs(const CurveKeyPair& curve);
   void open_udp_inputs();
   void warn_if_open(const std::string& where, const std::string& what);  // not loopback
+  /// Binds a socket that clients reach: a CURVE server on the allow-list with --curve-key,
+  /// else warned about when it is not on loopback. Returns the endpoint bound.
+  std::string bind_server(zmq::socket_t& s, const std::string& endpoint, const CurveKeyPair& curve,
+                          const std::string& name, const std::string& anyone_who_reaches_it);
   std::unique_ptr<zmq::socket_t> control_;  // --control: ROUTER (a `train` is answered later)
   std::string control_endpoint_;
   std::unique_ptr<TeachingSession> teaching_;  // --teach
