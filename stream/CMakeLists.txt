@@ -6,6 +6,7 @@ pkg_check_modules(NATS REQUIRED IMPORTED_TARGET libnats)
 
 add_library(kinespec_stream
   log.cpp
+  colocation.cpp
   evaluation.cpp
   model.cpp
   nats.cpp

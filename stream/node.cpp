@@ -23,12 +23,24 @@ namespace {
 constexpr auto kLoadWindow = std::chrono::milliseconds(10);
 constexpr int kIdleWaitMs = 20;  // poll timeout with nothing pending
 constexpr int kBusyWaitMs = 1;   // under heavy load, for a batch to gather
+
+/// Names the I/O threads of `ctx` (before its first socket) "<n>/ZMQbg/IO/<i>", n apart from the
+/// other nodes' of this process, and returns n.
+int name_zmq_threads(zmq::context_t& ctx) {
+  static std::atomic<int> nodes{0};
+  const int n = 1 + nodes.fetch_add(1) % 9999;
+  if (zmq_ctx_set(ctx.handle(), ZMQ_THREAD_NAME_PREFIX, n) != 0)
+    throw std::runtime_error("node: cannot name ZeroMQ's threads");
+  return n;
+}
 }  // namespace
 
 Node::Node(NodeConfig config, Model model)
     : config_(std::move(config)),
       models_(std::make_shared<const Model>(std::move(model))),
-      ctx_(1) {
+      ctx_(1),
+      zmq_thread_prefix_(name_zmq_threads(ctx_)),
+      colocation_(zmq_thread_prefix_, config_.colocate) {
   config_.pipeline.validate();
   if (config_.threads < 1 || config_.threads > 64)
     throw std::invalid_argument("threads must be 1..64, not " + std::to_string(config_.threads));
@@ -462,14 +474,13 @@ void Node::run_shares_here(std::size_t claimed) {
 }
 
 bool Node::LoadEstimate::update(std::uint64_t received_now, steady::time_point now) {
-  if (now - window_start >= kLoadWindow) {
-    messages_per_s = double(received_now - window_start_count) /
-                     std::chrono::duration<double>(now - window_start).count();
-    busy = messages_per_s > kBusyMessagesPerSecond;
-    window_start_count = received_now;
-    window_start = now;
-  }
-  return busy;
+  if (now - window_start < kLoadWindow) return false;
+  messages_per_s = double(received_now - window_start_count) /
+                   std::chrono::duration<double>(now - window_start).count();
+  busy = messages_per_s > kBusyMessagesPerSecond;
+  window_start_count = received_now;
+  window_start = now;
+  return true;
 }
 
 void Node::end_of_round(steady::time_point round_start, bool idle) {
@@ -484,7 +495,7 @@ void Node::end_of_round(steady::time_point round_start, bool idle) {
   collect();
   max_round_us_ =
       std::max(max_round_us_, std::chrono::duration<double, std::micro>(now - round_start).count());
-  loop_.load.update(loop_.received, now);
+  if (loop_.load.update(loop_.received, now)) colocation_.update(loop_.load.messages_per_s, now);
   if (coalesced_flush_due(pending_count_, idle, now - pending_since_, config_.coalesce_us))
     flush_pending();
   if (now >= loop_.next_status) {
@@ -547,6 +558,7 @@ void Node::run(const std::atomic<bool>& stop) {
     end_of_round(round_start, idle || loop_.gathering);  // a gathered batch is published whole
     for (auto& in : inputs_) in.input->end_round();      // (NATS: what the round published)
   }
+  colocation_.stop();
   ShardRunner& own = receivers_shard();
   stop_workers();  // each ends its streams ('ended' after their last updates)
   own.shard().end_all("shutdown");

@@ -27,6 +27,7 @@
 #include <string_view>
 #include <vector>
 
+#include "colocation.hpp"
 #include "curve.hpp"
 #include "datagram_keys.hpp"
 #include "latency_histogram.hpp"
@@ -139,6 +140,11 @@ struct NodeConfig {
   std::vector<unsigned> nats_own;
   double lease_ttl_s = 2.0;  ///< a dead node's partitions are taken by the others after this
   int lease_replicas = 1;    ///< of the lease bucket when this node creates it (3 in a cluster)
+  /// At light load (under 10000 messages a second for a second), the receiving thread and
+  /// ZeroMQ's I/O thread run on one CPU, the one the receiving thread is on, until the load
+  /// rises over 20000 a second or another program waits for that CPU (colocation.hpp): on two
+  /// CPUs a round's wake-up of the I/O thread on the other one costs more than its work.
+  bool colocate = true;
 };
 
 class Node {
@@ -167,6 +173,8 @@ class Node {
 
   /// Where the sockets actually are (ports chosen by the system for port 0); "" without PUB.
   [[nodiscard]] std::string pub_endpoint() const { return pub_endpoint_; }
+  /// n of its ZeroMQ I/O threads' names, "<n>/ZMQbg/IO/<i>" (ThreadColocation::io_threads()).
+  [[nodiscard]] int zmq_thread_name_prefix() const { return zmq_thread_prefix_; }
   [[nodiscard]] std::string control_endpoint() const { return control_endpoint_; }
   [[nodiscard]] std::vector<std::string> udp_endpoints() const;
   [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
@@ -229,6 +237,7 @@ class Node {
     std::chrono::steady_clock::time_point window_start;
     bool busy = false;
     double messages_per_s = 0;  // over the last full window
+    /// True when a window closed (messages_per_s is new).
     bool update(std::uint64_t received_now, std::chrono::steady_clock::time_point now);
   };
   /// run()'s state between rounds.
@@ -261,6 +270,8 @@ class Node {
   std::vector<std::unique_ptr<ShardRunner>> shards_;
   std::vector<std::size_t> claimed_ids_;  // the shards this thread claimed in a round
   zmq::context_t ctx_;
+  int zmq_thread_prefix_;              // ctx_'s I/O threads' names: apart from other nodes'
+  LightLoadColocation colocation_;     // --colocate: finds ctx_'s I/O thread by that name
   std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
   std::vector<std::unique_ptr<MessageOutput>> outputs_;  // ZeroMQ PUB, NATS
   // --nats: the connection, its input and output, the leases (destroyed in reverse order)

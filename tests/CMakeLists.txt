@@ -39,7 +39,7 @@ get_filename_component(KINESPEC_DEFAULT_PROTOCOLS_DIR "${CMAKE_SOURCE_DIR}/../sh
 target_compile_definitions(bridge_tests PRIVATE KINESPEC_DEFAULT_PROTOCOLS_DIR="${KINESPEC_DEFAULT_PROTOCOLS_DIR}")
 gtest_discover_tests(bridge_tests DISCOVERY_TIMEOUT 60)
 
-add_executable(node_tests node_test.cpp shard_test.cpp teaching_test.cpp nats_unit_test.cpp pid_cache_test.cpp
+add_executable(node_tests node_test.cpp colocation_test.cpp shard_test.cpp teaching_test.cpp nats_unit_test.cpp pid_cache_test.cpp
   nats_free_test.cpp ${CMAKE_SOURCE_DIR}/tools/nats_free.cpp
   ${CMAKE_SOURCE_DIR}/tools/pid_cache.cpp)
 target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)

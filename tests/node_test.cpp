@@ -4,6 +4,7 @@
 #include "stream/node.hpp"
 
 #include <gtest/gtest.h>
+#include <sched.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -887,6 +888,43 @@ TEST(Node, ALightLoadGathersBatchesWithinTheBudget) {
   // ~20 frames a batch; one flush a frame without the budget
   EXPECT_LT(flushes.size(), ups.size() / 4);
   RecordProperty("flushes", int(flushes.size()));
+}
+
+// One CPU for a light node (colocation.hpp): with nothing or little to take, the node is light,
+// and after a second its receiving thread and ZeroMQ's I/O thread share the CPU it is on (read
+// back from the kernel). A burst over 20000 datagrams a second lets them go at once; the end of
+// run() leaves them as they were.
+TEST(Node, ALightNodeSharesOneCpuWithZeroMqsIoThread) {
+  cpu_set_t all;
+  ASSERT_EQ(::sched_getaffinity(0, sizeof all, &all), 0);
+  if (CPU_COUNT(&all) < 2) GTEST_SKIP() << "this process may run on one CPU only";
+  auto cpus = [](pid_t tid) {
+    cpu_set_t s;
+    CPU_ZERO(&s);
+    return ::sched_getaffinity(tid, sizeof s, &s) == 0 ? CPU_COUNT(&s) : -1;
+  };
+  for (const bool burst : {true, false}) {
+    NodeHarness h{ks::NodeConfig{}};
+    const auto io = ks::ThreadColocation(h.node().zmq_thread_name_prefix()).io_threads();
+    ASSERT_EQ(io.size(), 1u);
+    const auto until = std::chrono::steady_clock::now() + 10s;
+    while (std::chrono::steady_clock::now() < until && cpus(io[0]) != 1) h.poll(10ms);
+    ASSERT_EQ(cpus(io[0]), 1) << "not pinned in 10 s";
+    if (burst) {
+      // malformed datagrams, counted and dropped: 200 a millisecond is 10 times the limit
+      while (std::chrono::steady_clock::now() < until && cpus(io[0]) == 1) {
+        for (int i = 0; i < 200; ++i) h.send_raw("not an envelope");
+        std::this_thread::sleep_for(1ms);
+      }
+      EXPECT_EQ(cpus(io[0]), CPU_COUNT(&all)) << "still pinned under a burst";
+      std::uint64_t dropped = 0;
+      for (const auto d : h.node().counters().drops) dropped += d;
+      EXPECT_GT(dropped, 200u);
+    } else {
+      h.stop();
+      EXPECT_EQ(cpus(io[0]), CPU_COUNT(&all)) << "still pinned after run()";
+    }
+  }
 }
 
 // --publish-hz: a stream's update goes out once a period (rate / publish_hz frames, on average)

@@ -97,6 +97,11 @@ Operation:
   --coalesce-us U       under load (> 20000 frames/s), hand updates to ZeroMQ in batches of up
                         to 64 or U microseconds (default 200; 0 sends each at once)
   --status-interval-s T status message period in seconds (default 1)
+  --colocate auto|off   auto (default): while the node is light (under 10000 frames/s for a
+                        second), its receiving thread and ZeroMQ's I/O thread run on one CPU,
+                        the one it is on, until the load passes 20000 frames/s or another
+                        program waits for that CPU (then not for 30 s): at 50 performers x 120
+                        Hz 6-20% less CPU on a 2-core VM. off: left to the scheduler
   --threads N           threads that share the streams, spread by stream id (default 2): the
                         receiving thread runs one share, and the others too while they are
                         small; a worker thread runs its share when a round brings 16 or more
@@ -188,6 +193,10 @@ stream::NodeConfig node_config(cli::Args& args) {
   if (threads < 1 || threads > 64) throw cli::UsageError("--threads must be 1..64");
   cfg.threads = int(threads);
   if (cfg.coalesce_us < 0) throw cli::UsageError("--coalesce-us must be >= 0");
+  const std::string colocate = args.value_or("colocate", "auto");
+  if (colocate != "auto" && colocate != "off")
+    throw cli::UsageError("--colocate must be auto or off, not '" + colocate + "'");
+  cfg.colocate = colocate == "auto";
   return cfg;
 }
 
