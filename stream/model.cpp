@@ -279,7 +279,7 @@ const WindowLabel& Labeller::label(const PipelineOutput& out, double min_fill) n
   if (!out.update) return r;  // no new window: the labels stand
   const int nearest = m.classifier.classify(out.embedding, scratch_, distances_);
   r.raw_confidence = 0;
-  if (!full_enough(out.fill, min_fill)) {
+  if (!full_enough(out.fill, std::max(min_fill, m.settings.min_fill))) {
     smoother_.reset();
     r.raw = r.smoothed = r.runner_up = -1;
     r.confidence = 0;

@@ -124,7 +124,9 @@ class Labeller {
   /// `update_interval_s`: hop / rate of the stream (> 0).
   Labeller(const Model& model, double update_interval_s);
   /// Labels an update's window (`out.update`; without one the last labels are returned as
-  /// they are). A window below `min_fill` is "" and resets the smoothing.
+  /// they are). A window below `min_fill`, or below the model's own settings.min_fill (it
+  /// learned from windows at least that full and knows no emptier ones), is "" and resets the
+  /// smoothing.
   const WindowLabel& label(const PipelineOutput& out, double min_fill) noexcept;
   void reset() noexcept { smoother_.reset(); }
 

@@ -582,6 +582,14 @@ TEST(Labeller, StillUnknownAndNearest) {
   EXPECT_EQ(label(0.1, 0.1), "still");
   EXPECT_FALSE(ks::is_still(1.0, 0.001, {0.1, 0.1}, 0.05, 0.0009));
   EXPECT_TRUE(ks::is_still(0.01, 0.001, {0.1, 0.1}, 0.05, 0.0009));
+  // a model that learned from whole windows (settings.min_fill 1) labels no emptier one, whatever
+  // the node's own --min-fill
+  o.posture_spread = 1;
+  m.settings.min_fill = 1;
+  o.fill = 0.9;
+  EXPECT_EQ(label(0.1, 0.1), "");
+  o.fill = 1;
+  EXPECT_EQ(label(0.1, 0.1), "near");
 }
 
 // Through a live node: a performer who stands (the same pose every frame) is labelled still,
