@@ -238,10 +238,6 @@ ModelOptions few_shot_options(const PipelineSettings& settings) {
              dsp::EmbeddingPart::swing_shape, dsp::EmbeddingPart::travel_spread,
              dsp::EmbeddingPart::accel_shape};
   o.false_unknown = 0.05;
-  // Labels from whole windows only: a stream's first, half-full windows are the ones a model of
-  // a few examples gets wrong most, and the label smoothing then holds their label (bandai-1,
-  // 2 styles taught: 0.755 -> 0.773 balanced, 0.767 -> 0.793 of clips; README).
-  o.settings.min_fill = 1;
   return o;
 }
 

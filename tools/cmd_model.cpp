@@ -40,8 +40,6 @@ Live teaching, with a node run with --teach DIR (docs/control.md, "Teaching"):
     --embedding LIST      default )" +
                 dsp::to_string(stream::few_shot_options({}).parts) + R"(
     --false-unknown R     default 0.05
-    (and labels from whole windows only, --min-fill 1: the model's first label on a
-    stream comes when its window is full)
 
   --node ENDPOINT the node's --control endpoint
   --timeout-s T   how long to wait for the node's answer (default 5; train 60)
