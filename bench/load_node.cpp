@@ -83,6 +83,7 @@ struct Result {
   double sender_late_max_us = 0;         // the load tool's own worst wake-up delay
   std::uint64_t sender_late_groups = 0;  // sends that started more than 1 ms late
   double node_max_round_us = 0;          // the node's longest processing round (its status)
+  int statuses = 0, colocated = 0;       // the node's statuses in the measured interval; on one CPU
   double warmup_max_us = 0;              // worst latency in the first 2 s (not in the percentiles)
   // where the latency goes, p50 / p99 (us): send -> node receive (socket queue, node busy),
   // node receive -> publish (processing, coalescing), publish -> subscriber (ZeroMQ, TCP, reader)
@@ -242,7 +243,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::atomic<bool> done{false};
   // Set 2 s into the run: the start (500 windows filling, connections warming up) is not in the
   // percentiles (nor in the node's longest round); its worst latency is reported on its own.
-  std::atomic<std::uint64_t> measure_from_ns{~0ull};
+  std::atomic<std::uint64_t> measure_from_ns{~0ull}, measure_until_ns{~0ull};
   std::uint64_t warmup_max_us = 0;
   std::vector<std::uint32_t> lat, lat_in, lat_proc, lat_out;
   std::vector<std::array<std::uint64_t, 4>> slow;  // capture, node receive, publish, subscriber
@@ -251,6 +252,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::uint64_t updates = 0, node_in = 0, node_drops = 0, ended = 0;
   std::map<std::string, std::uint64_t> by_model;
   double node_max_round_us = 0;
+  int statuses = 0, colocated = 0;
   std::thread reader([&] {
     std::string_view topic, body;
     // the next message of either transport (waiting up to 20 ms for the first of a batch)
@@ -267,8 +269,13 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         if (topic == "status") {
           st.ParseFromArray(body.data(), int(body.size()));
           node_in = st.frames_in();
-          if (st.time_ns() >= measure_from_ns.load())
+          if (st.time_ns() >= measure_from_ns.load()) {
             node_max_round_us = std::max(node_max_round_us, st.max_round_us());
+            if (st.time_ns() <= measure_until_ns.load()) {  // (idle after it, it may pin again)
+              ++statuses;
+              colocated += st.has_colocated_cpu();
+            }
+          }
           node_drops = 0;
           for (const auto& d : st.drops()) node_drops += d.count();
           continue;
@@ -481,6 +488,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
     }
     flush(group_start, n);
   }
+  measure_until_ns = ks::now_ns();
   ::close(fd);
   if (swapper.joinable()) swapper.join();
   const double wall =
@@ -549,6 +557,8 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   r.sender_late_max_us = sender_late_max_us;
   r.sender_late_groups = sender_late_groups;
   r.node_max_round_us = node_max_round_us;
+  r.statuses = statuses;
+  r.colocated = colocated;
   r.warmup_max_us = double(warmup_max_us);
   r.swaps_ok = swaps_ok;
   r.swaps_failed = swaps_failed;
@@ -573,13 +583,13 @@ void print(const Result& r, const Options& o) {
       o.burst ? " (burst)" : "");
   std::printf(
       "    load tool: cpu %.1f%% of a core, worst sender wake-up %.0f us late, %llu of its send "
-      "groups over 1 ms late; node: longest processing round %.0f us; first 2 s (not in the "
-      "percentiles): worst latency %.0f us\n"
+      "groups over 1 ms late; node: longest processing round %.0f us, on one CPU with its I/O "
+      "thread in %d of %d statuses; first 2 s (not in the percentiles): worst latency %.0f us\n"
       "    latency p50/p99 us: send->node %.0f/%.0f, node receive->publish %.0f/%.0f, "
       "publish->subscriber %.0f/%.0f\n",
       100 * r.tool_cpu_s / r.wall_s, r.sender_late_max_us, (unsigned long long)r.sender_late_groups,
-      r.node_max_round_us, r.warmup_max_us, r.in_p50, r.in_p99, r.proc_p50, r.proc_p99, r.out_p50,
-      r.out_p99);
+      r.node_max_round_us, r.colocated, r.statuses, r.warmup_max_us, r.in_p50, r.in_p99, r.proc_p50,
+      r.proc_p99, r.out_p50, r.out_p99);
   if (!o.swap_models.empty()) {
     std::printf(
         "    model swaps: %d answered ok, %d refused; streams ended during the run: %llu; "

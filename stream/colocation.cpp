@@ -81,6 +81,7 @@ int ThreadColocation::pin() {
   }
   saved_.push_back({::gettid(), mine});
   mean_run_queue_wait_us();  // from now on
+  cpu_ = cpu;
   return cpu;
 }
 

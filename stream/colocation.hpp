@@ -80,6 +80,8 @@ class ThreadColocation {
   /// /proc/thread-self/schedstat), or -1 where the kernel does not say.
   double mean_run_queue_wait_us();
   [[nodiscard]] bool pinned() const { return !saved_.empty(); }
+  /// The CPU they share while pinned, else -1.
+  [[nodiscard]] int cpu() const { return pinned() ? cpu_ : -1; }
 
   /// The thread ids of the context's I/O threads (for tests and pin()).
   [[nodiscard]] std::vector<pid_t> io_threads() const;
@@ -90,6 +92,7 @@ class ThreadColocation {
     cpu_set_t cpus;
   };
   int prefix_;
+  int cpu_ = -1;
   std::vector<Saved> saved_;
   std::uint64_t last_wait_ns_ = 0, last_runs_ = 0;
 };
@@ -104,7 +107,8 @@ class LightLoadColocation {
   /// The threads' CPU sets as they were (the end of the node's run).
   void stop();
   [[nodiscard]] bool pinned() const { return threads_.pinned(); }
-  [[nodiscard]] std::uint64_t pins() const { return pins_; }
+  /// The CPU the two share now, -1 while they are free (the node's status says it).
+  [[nodiscard]] int cpu() const { return threads_.cpu(); }
 
  private:
   void act(ColocationPolicy::Action a);

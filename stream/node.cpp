@@ -311,6 +311,7 @@ void Node::publish_status() {
   sc.streams_refused = c.streams_refused;
   sc.streams_closed = c.streams_closed;
   sc.max_round_us = max_round;
+  sc.colocated_cpu = colocation_.cpu();
   const auto current = models_.get();
   sc.model = current->id;
   if (nats_in_) {

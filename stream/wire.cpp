@@ -333,6 +333,7 @@ void encode_status(const StatusContent& c, wire::NodeStatus& st, std::string& ou
   st.set_node(c.node.data(), c.node.size());
   for (std::uint32_t p : c.partitions) st.add_partitions(p);
   st.set_fenced(c.fenced);
+  if (c.colocated_cpu >= 0) st.set_colocated_cpu(std::uint32_t(c.colocated_cpu));
   if (c.recording) {
     const RecordingContent& r = *c.recording;
     auto* rs = st.mutable_recording();

@@ -167,6 +167,7 @@ struct StatusContent {
   std::string_view node;                      ///< --nats: the node's name, partitions, fenced
   std::vector<std::uint32_t> partitions;
   std::uint64_t fenced = 0;
+  int colocated_cpu = -1;  ///< the CPU shared with ZeroMQ's I/O thread, -1 while free
 };
 void encode_status(const StatusContent& c, wire::NodeStatus& scratch, std::string& out);
 

@@ -96,7 +96,11 @@ TEST(ThreadColocation, PinsTheContextsIoThreadBesideTheCallerAndPutsThemBack) {
   pub.bind("tcp://127.0.0.1:*");  // (the I/O thread starts with the first socket)
   pub2.bind("tcp://127.0.0.1:*");
   ks::ThreadColocation c(4321);
-  const auto io = c.io_threads();
+  // (the I/O thread names itself once it runs)
+  auto io = c.io_threads();
+  for (const auto until = std::chrono::steady_clock::now() + 5s;
+       io.empty() && std::chrono::steady_clock::now() < until; io = c.io_threads())
+    std::this_thread::sleep_for(1ms);
   ASSERT_EQ(io.size(), 1u);
   EXPECT_TRUE(ks::ThreadColocation(1234).io_threads().empty());
   std::thread([&] {

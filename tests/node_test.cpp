@@ -900,8 +900,8 @@ TEST(Node, ALightLoadGathersBatchesWithinTheBudget) {
 
 // One CPU for a light node (colocation.hpp): with nothing or little to take, the node is light,
 // and after a second its receiving thread and ZeroMQ's I/O thread share the CPU it is on (read
-// back from the kernel). A burst over 20000 datagrams a second lets them go at once; the end of
-// run() leaves them as they were.
+// back from the kernel, and in its status). A burst over 20000 datagrams a second lets them go
+// at once; the end of run() leaves them as they were.
 TEST(Node, ALightNodeSharesOneCpuWithZeroMqsIoThread) {
   cpu_set_t all;
   ASSERT_EQ(::sched_getaffinity(0, sizeof all, &all), 0);
@@ -918,6 +918,13 @@ TEST(Node, ALightNodeSharesOneCpuWithZeroMqsIoThread) {
     const auto until = std::chrono::steady_clock::now() + 10s;
     while (std::chrono::steady_clock::now() < until && cpus(io[0]) != 1) h.poll(10ms);
     ASSERT_EQ(cpus(io[0]), 1) << "not pinned in 10 s";
+    // the status says which CPU
+    while (std::chrono::steady_clock::now() < until && !h.status()->has_colocated_cpu())
+      h.poll(10ms);
+    ASSERT_TRUE(h.status()->has_colocated_cpu());
+    cpu_set_t on;
+    ASSERT_EQ(::sched_getaffinity(io[0], sizeof on, &on), 0);
+    EXPECT_TRUE(CPU_ISSET(int(h.status()->colocated_cpu()), &on));
     if (burst) {
       // malformed datagrams, counted and dropped: 200 a millisecond is 10 times the limit
       while (std::chrono::steady_clock::now() < until && cpus(io[0]) == 1) {
@@ -925,6 +932,8 @@ TEST(Node, ALightNodeSharesOneCpuWithZeroMqsIoThread) {
         std::this_thread::sleep_for(1ms);
       }
       EXPECT_EQ(cpus(io[0]), CPU_COUNT(&all)) << "still pinned under a burst";
+      h.poll(200ms);  // (a status or more after it)
+      EXPECT_FALSE(h.status()->has_colocated_cpu());
       std::uint64_t dropped = 0;
       for (const auto d : h.node().counters().drops) dropped += d;
       EXPECT_GT(dropped, 200u);

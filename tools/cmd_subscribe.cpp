@@ -101,6 +101,8 @@ void print_status(const wire::NodeStatus& st) {
   // the node's own receive -> publish latency over its last second (none if nothing was sent)
   if (st.latency_max_us() > 0)
     std::printf(", node latency p50 %.0f us p99 %.0f us", st.latency_p50_us(), st.latency_p99_us());
+  if (st.has_colocated_cpu())  // (light load: the receiving and I/O threads on one CPU)
+    std::printf(", on CPU %u", st.colocated_cpu());
   std::printf("\n");
   if (st.has_recording()) {  // the node's --record
     const auto& r = st.recording();
