@@ -4,9 +4,10 @@
 // At light load a round ends with a send that wakes ZeroMQ's I/O thread. Left to the
 // scheduler, that thread often runs on another CPU, and the wake-up (an inter-processor
 // interrupt to an idle, halted CPU; under a hypervisor, a VM exit on each side) costs more than
-// the I/O thread's work: on the project's 2-core VM, 50 performers x 120 Hz take 17-18 us of node
-// CPU a frame free and 14 us with the two threads on one CPU (bench/README, "One core for a
-// light node"). Under heavy load one CPU is not enough for both, and a pinned thread cannot move
+// the I/O thread's work: on the project's 2-core VM, 50 performers x 120 Hz took 17-18 us of node
+// CPU a frame free and 14 us with the two threads on one CPU in a slow phase of the VM, 11.4 and
+// 10.6 us in a fast one (bench/README, "One core for a light node", "One CPU by itself at light
+// load"). Under heavy load one CPU is not enough for both, and a pinned thread cannot move
 // away from another busy program. So the node pins them only while it is light and the CPU it
 // is on is free for it, and lets them go as soon as either stops being true.
 #include <sched.h>
@@ -26,7 +27,8 @@ class ColocationPolicy {
 
   /// Pinned only after the load stayed under this for kSettle...
   static constexpr double kLightMessagesPerSecond = 10000;
-  /// ...and let go as soon as one load window (10 ms) is over this (the node's "busy").
+  /// ...and let go as soon as one load window (10 ms) is over this (node.hpp's
+  /// kBusyMessagesPerSecond: where rounds stop waiting for the latency budget).
   static constexpr double kHeavyMessagesPerSecond = 20000;
   static constexpr auto kSettle = std::chrono::seconds(1);
   /// While pinned, the receiving thread's mean wait for its CPU (run queue) per time it ran
@@ -55,8 +57,8 @@ class ColocationPolicy {
  private:
   bool pinned_ = false;
   bool gave_up_ = false;
-  bool light_ = false;             // every window since light_since_ was light
-  clock::time_point light_since_;  //
+  bool light_ = false;  // every window since light_since_ was light
+  clock::time_point light_since_;
   clock::time_point backed_off_until_;
   clock::time_point next_check_;
 };
