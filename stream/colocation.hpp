@@ -108,7 +108,6 @@ class LightLoadColocation {
   void update(double messages_per_s, ColocationPolicy::clock::time_point now);
   /// The threads' CPU sets as they were (the end of the node's run).
   void stop();
-  [[nodiscard]] bool pinned() const { return threads_.pinned(); }
   /// The CPU the two share now, -1 while they are free (the node's status says it).
   [[nodiscard]] int cpu() const { return threads_.cpu(); }
 

@@ -23,6 +23,8 @@ namespace {
 constexpr auto kLoadWindow = std::chrono::milliseconds(10);
 constexpr int kIdleWaitMs = 20;  // poll timeout with nothing pending
 constexpr int kBusyWaitMs = 1;   // under heavy load, for a batch to gather
+static_assert(ColocationPolicy::kHeavyMessagesPerSecond == kBusyMessagesPerSecond,
+              "the threads are let go where rounds stop waiting for the budget");
 
 /// Names the I/O threads of `ctx` (before its first socket) "<n>/ZMQbg/IO/<i>", n apart from the
 /// other nodes' of this process, and returns n.
