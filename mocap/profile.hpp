@@ -80,6 +80,19 @@ inline constexpr std::size_t kProfileRoles = dsp::kMajorJoints + 4;
 /// their rest-pose extent (neutral_height; tested). 0 for a skeleton without length.
 [[nodiscard]] double body_height(const Skeleton& sk, const ResolvedProfile& profile);
 
+/// How far beyond the wrist the fingers role lies, in forearm lengths (elbow to wrist), where a
+/// skeleton has no finger joint and its wrist's End Site has no length: where the CMU skeleton's
+/// fingers joint lies (its lwrist and lhand bones against its lradius: (1.80 + 0.45) / 3.60).
+inline constexpr double kFingersPerForearm = 0.6;
+
+/// Gives the End Site of no length that a fingers role names a length: kFingersPerForearm times
+/// its wrist's own offset (the forearm; in a BVH's rest pose the hand continues it), so the
+/// wrist's rotation moves the fingers as it moves a hand. Without it a hand's turn (a wave, a
+/// beckoning) is in the file, in the wrist's rotation channels, but in no joint's position
+/// (bandai-1's hands end so). Only where the End Site's parent is the wrist role and has rotation
+/// channels; returns how many End Sites it placed.
+int place_fingers(Skeleton& sk, const ResolvedProfile& p) noexcept;
+
 /// Standing height in the neutral pose (every channel zero): the extent of all joints, End
 /// Sites included, along the up axis (Y for every file here). Where the highest point is an End
 /// Site of zero length (the SMPL-like skeleton: its head ends at the head joint, mid-head), the

@@ -208,9 +208,10 @@ class Mapper {
   }
   // the pose's size, for the tolerances of "coincides" and "degenerate"
   double scale() const { return std::max(scale_, 1e-300); }
-  int end_child(int j) const {
+  // j's End Site child that has a length (zero_length: that has none), -1 if none
+  int end_child(int j, bool zero_length = false) const {
     for (int c : children_[std::size_t(j)])
-      if (info_[std::size_t(c)].end && !coincides(c)) return c;
+      if (info_[std::size_t(c)].end && coincides(c) == zero_length) return c;
     return -1;
   }
   // The candidates of `parts` on `side` under `under` (-1: anywhere) nearest the root. -1 if
@@ -346,6 +347,15 @@ void Mapper::tip(Builder& b, char side, Part part, int base, const char* role, c
   if (j == -2 && strict) return b.set(r, -1, missing_name(-2, side_name(side) + " " + what));
   if (const int e = end_site && j == -1 ? end_child(base) : -1; e >= 0)
     return b.set(r, e, "no " + lower(what) + " joint: the foot's End Site");
+  if (part == Part::finger && j == -1) {
+    if (const int e = end_child(base); e >= 0)
+      return b.set(r, e, "no " + lower(what) + " joint: the wrist's End Site");
+    if (const int e = end_child(base, /*zero_length=*/true); e >= 0)
+      return b.set(r, e,
+                   "no " + lower(what) +
+                       " joint: the wrist's End Site, of no length in the file: put 0.6 forearm "
+                       "lengths on (place_fingers), where the wrist's rotation turns it");
+  }
   b.set(r, base, "no " + lower(what) + " joint: the " + (part == Part::toe ? "ankle" : "wrist") +
                      " again");
 }

@@ -12,7 +12,9 @@
 /// name the part (UpperArm/Arm/UArm/Humerus/Shldr, ForeArm/LowerArm/Elbow, Hand/Wrist, UpLeg/
 /// UpperLeg/Thigh/Hip, Leg/LowerLeg/Shin/Calf/Knee, Foot/Ankle, Toe/Toes/ToeBase/Ball, Shoulder/
 /// Clavicle/Collar, Spine/Chest/Abdomen/Ab, Hips/Hip/Pelvis/Root, Neck, Head, and a middle
-/// finger's base). Along each limb the roles must follow each other parent to child.
+/// finger's base). Along each limb the roles must follow each other parent to child. No toe
+/// joint: the foot's End Site; no finger joint: the wrist's End Site (one of no length too, which
+/// load_clip then places: place_fingers), else the wrist again.
 ///
 /// By topology (where names fail, given a pose): the pelvis is the joint nearest the root with
 /// three branches of 3+ joints; the largest is the spine (it carries the arms and the head),

@@ -12,6 +12,7 @@ import bisect
 import collections
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -222,12 +223,11 @@ class Evaluate(unittest.TestCase):
         clips = [os.path.join(BANDAI, "data", f"dataset-1_{c}_happy_001.bvh") for c in ("walk", "run", "bow")]
         r = run("profile", clips[0])
         self.assertEqual(r.returncode, 0, r.stderr)
-        swap = {"_L": "_R", "_R": "_L"}
         lines = []
         for line in r.stdout.splitlines():
             role, _, joint = line.partition("#")[0].strip().partition(" ")
-            if role.split("_")[-1] in ("shoulder", "elbow", "wrist", "fingers"):
-                joint = joint.strip()[:-2] + swap[joint.strip()[-2:]]
+            if role.split("_")[-1] in ("shoulder", "elbow", "wrist", "fingers"):  # Hand_L, Hand_L_end
+                joint = re.sub(r"_([LR])(?=$|_end$)", lambda m: "_" + {"L": "R", "R": "L"}[m.group(1)], joint.strip())
             if role:
                 lines.append(f"{role} {joint.strip()}")
         with tempfile.TemporaryDirectory() as d:

@@ -36,7 +36,10 @@ def rot(axis, deg):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-def bvh_positions(path, frames):
+def bvh_positions(path, frames, fingers=()):
+    """World positions of `frames`. `fingers`: joints whose End Site of no length kinespec puts 0.6
+    of the joint's own offset on (the fingers role where a skeleton has no finger joint, README
+    "Bring your own skeleton"); the file's offsets otherwise."""
     with open(path) as fh:
         toks = fh.read().split()
     i = 0
@@ -65,6 +68,9 @@ def bvh_positions(path, frames):
             i += 2 + n
         else:
             i += 1
+    for j in joints:
+        if j[0].endswith("_end") and j[0][:-4] in fingers and not j[2].any():
+            j[2] = 0.6 * joints[j[1]][2]
     nframes = int(toks[i + 2])
     i += 6  # MOTION Frames: N Frame Time: T
     nch = sum(len(j[3]) for j in joints)
@@ -223,10 +229,17 @@ class ForwardKinematics(unittest.TestCase):
                 frames = [0, 1, 17, 40]
                 mine = kinespec_positions(path, 0, 41)
                 mine = {f: mine[f] for f in frames}
-                self.compare(mine, bvh_positions(path, frames), match_by_name=False)
+                self.compare(mine, bvh_positions(path, frames, fingers=("Hand_L", "Hand_R")),
+                             match_by_name=False)
                 # bones have their own length (the reader once added the channels to the offset)
-                spine = dict(mine[0])
-                self.assertAlmostEqual(np.linalg.norm(spine["Spine"] - spine["Hips"]), 15.7357, places=3)
+                at = dict(mine[0])
+                self.assertAlmostEqual(np.linalg.norm(at["Spine"] - at["Hips"]), 15.7357, places=3)
+                # the hands' End Sites have no length in the file: the fingers are put 0.6 forearm
+                # lengths (22.29) beyond the wrist, and turn with it
+                for side in "LR":
+                    self.assertAlmostEqual(np.linalg.norm(at[f"Hand_{side}_end"] - at[f"Hand_{side}"]),
+                                           0.6 * 22.2916, places=3)
+                    self.assertAlmostEqual(np.linalg.norm(at[f"Toes_{side}_end"] - at[f"Toes_{side}"]), 0)
 
     def test_asf_amc(self):
         for asf, amc in (("walk/35.asf", "walk/35_01.amc"), ("salsa/60.asf", "salsa/60_01.amc")):

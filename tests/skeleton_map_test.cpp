@@ -64,12 +64,25 @@ TEST(SkeletonMap, BandaiIsMappedByItsNames) {
   const std::map<std::string, std::string> want = {
       {"left_shoulder", "UpperArm_L"}, {"right_shoulder", "UpperArm_R"}, {"left_elbow", "LowerArm_L"},
       {"right_elbow", "LowerArm_R"},   {"left_wrist", "Hand_L"},         {"right_wrist", "Hand_R"},
-      {"left_fingers", "Hand_L"},      {"right_fingers", "Hand_R"},      {"left_knee", "LowerLeg_L"},
+      {"left_fingers", "Hand_L_end"},  {"right_fingers", "Hand_R_end"},  {"left_knee", "LowerLeg_L"},
       {"right_knee", "LowerLeg_R"},    {"left_ankle", "Foot_L"},         {"right_ankle", "Foot_R"},
       {"left_toes", "Toes_L"},         {"right_toes", "Toes_R"},         {"neck", "Neck"},
       {"head", "Head"},                {"pelvis", "Hips"},               {"left_hip", "UpperLeg_L"},
       {"right_hip", "UpperLeg_R"},     {"spine", "Spine"}};
   EXPECT_EQ(r, want);
+  // The hands' End Sites have no length in the file: load_clip put the fingers 0.6 forearm
+  // lengths beyond the wrist (place_fingers); the file's skeleton is mapped alike
+  EXPECT_EQ(km::role_joints(lc.profile),
+            km::role_joints(*km::resolve(m.profile, km::joint_names(lc.clip.skeleton))));
+  const km::Clip file = km::read_clip(bandai("dataset-1_walk_normal_001.bvh"));
+  EXPECT_EQ(roles_of(map_clip(file, km::joint_names(file.skeleton)).profile), want);
+  const auto& sk = lc.clip.skeleton;
+  for (const std::string side : {"L", "R"}) {
+    const auto& tip = sk.joints[std::size_t(sk.find("Hand_" + side + "_end"))];
+    const auto& hand = sk.joints[std::size_t(sk.find("Hand_" + side))];
+    EXPECT_NEAR((tip.offset - km::kFingersPerForearm * hand.offset).norm(), 0, 1e-12) << side;
+    EXPECT_GT(tip.offset.norm(), 13);
+  }
   // Its rest pose lies along +X; the pelvis joint's x runs up the spine: the body's axes (left,
   // up, forward) are -y, +x, +z of the joint.
   Eigen::Matrix3d axes;
