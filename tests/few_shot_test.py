@@ -73,7 +73,9 @@ class FewShot(unittest.TestCase):
         """Before (the defaults of `kinespec train`): 0.21 balanced on these choices, almost every
         window `unknown` (the rejection radius came from the taught clips' own windows) and walk-back
         taken for walk (no part of the embedding saw where the body goes). The few-shot options before
-        the shape parts: 0.69 balanced and 0.70 of clips on average, the worst choice 0.47."""
+        the shape parts: 0.69 balanced and 0.70 of clips on average, the worst choice 0.47. With the
+        shape parts and bandai-1's fingers at the wrist (its hands' End Sites have no length): 0.768
+        balanced, 0.787 of clips on these four choices; the fingers turned with the hand 0.782 / 0.801."""
         few, plain = [], []
         for seed in range(4):
             j = run(2, seed, FEW_SHOT)
@@ -84,9 +86,9 @@ class FewShot(unittest.TestCase):
                   f"{plain[-1]['balanced_accuracy']:.3f})", file=sys.stderr)
             self.assertEqual(j["clips_trained_on"], 0)  # scored on clips it never saw
         mean = lambda js, key: sum(j[key] for j in js) / len(js)  # noqa: E731
-        self.assertGreater(mean(few, "balanced_accuracy"), 0.74)  # issue 19's floor: 0.75 (8 choices)
-        self.assertGreater(mean(few, "clip_majority_accuracy"), 0.74)
-        self.assertGreater(min(j["balanced_accuracy"] for j in few), 0.70)
+        self.assertGreater(mean(few, "balanced_accuracy"), 0.775)  # issue 19's floor: 0.75 (8 choices)
+        self.assertGreater(mean(few, "clip_majority_accuracy"), 0.795)  # the fingers at the wrist: 0.787
+        self.assertGreater(min(j["balanced_accuracy"] for j in few), 0.74)
         self.assertGreater(mean(few, "balanced_accuracy"), mean(plain, "balanced_accuracy") + 0.3)
         self.assertLess(max(unknown_share(j) for j in few), 0.08)  # calibrated for 5% on held-out clips
 
