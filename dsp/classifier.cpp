@@ -167,6 +167,10 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
   if (!(spec.shrinkage >= 0 && spec.shrinkage <= 1)) bad("shrinkage must be in [0, 1]");
   if (!(spec.false_unknown >= 0 && spec.false_unknown < 1)) bad("false_unknown must be in [0, 1)");
   const auto k = Eigen::Index(spec.indices.size());
+  if (!spec.weights.empty() && spec.weights.size() != spec.indices.size())
+    bad("one weight per index");
+  for (double w : spec.weights)
+    if (!(w > 0 && std::isfinite(w))) bad("weights must be finite and > 0");
   if (z.cols() != k) bad("x needs one column per index");
   if (!z.allFinite()) bad("non-finite training value");
   for (int l : labels)
@@ -180,6 +184,7 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
   m.scale = (z.array().square().colwise().sum() / double(n)).sqrt().transpose();
   for (Eigen::Index j = 0; j < k; ++j)
     if (!(m.scale[j] > 1e-12)) m.scale[j] = 1.0;  // a constant dimension carries nothing
+  for (std::size_t j = 0; j < spec.weights.size(); ++j) m.scale[Eigen::Index(j)] /= spec.weights[j];
   z.array().rowwise() /= m.scale.transpose().array();
 
   std::vector<Eigen::Index> all(static_cast<std::size_t>(n));

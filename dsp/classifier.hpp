@@ -4,7 +4,8 @@
 /// optionally after a shrinkage-LDA projection, with a posterior for the confidence.
 ///
 /// From a full embedding x (embedding.hpp), the classifier takes the dimensions `indices`,
-/// standardises them, z_i = (x_i - mean_i) / scale_i (training mean and standard deviation),
+/// standardises them, z_i = (x_i - mean_i) / scale_i (training mean; standard deviation over
+/// the dimension's weight, 1 unless ClassifierSpec::weights says),
 /// projects y = W^T z (W = identity without LDA) and measures the Euclidean distance d_c from y
 /// to each category centroid. Posterior: p_c proportional to exp(-d_c^2 / (2 within_var)),
 /// within_var the mean per-dimension within-category variance of the training windows in that
@@ -44,6 +45,12 @@ struct ClassifierSpec {
   double shrinkage = 0.1;    ///< a in [0, 1]
   /// > 0: calibrate held_out_radius for this rate of held-out windows beyond it, in (0, 1)
   double false_unknown = 0;
+  /// Per index (empty: all 1) the weight of that dimension in the standardised space:
+  /// scale_i = (standard deviation of dimension i) / weights_i, finite and > 0. Without LDA it
+  /// weighs the dimension's share of the distance; with LDA, whose projection whitens the
+  /// within-category scatter whatever the scales, it acts through the shrinkage target: a
+  /// dimension of weight w gets 1/w^2 of the identity's share (the trace / d term) of the others.
+  std::vector<double> weights = {};
 };
 
 /// A trained classifier: a copyable value, classify() is const and thread-safe.

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <stdexcept>
 
 namespace kinespec::dsp {
@@ -63,6 +65,43 @@ std::string to_string(const std::vector<EmbeddingPart>& parts) {
   for (const auto p : parts) {
     if (!s.empty()) s += ',';
     s += to_string(p);
+  }
+  return s;
+}
+
+std::vector<PartWeight> parse_part_weights(std::string_view list) {
+  std::vector<PartWeight> out;
+  if (list.empty()) return out;
+  for (std::size_t start = 0; start <= list.size();) {
+    const std::size_t end = std::min(list.find(',', start), list.size());
+    const std::string_view item = list.substr(start, end - start);
+    const std::size_t eq = item.find('=');
+    if (eq == std::string_view::npos)
+      throw std::invalid_argument("part weight '" + std::string(item) +
+                                  "' is not PART=WEIGHT (e.g. swing_shape=0.4)");
+    const EmbeddingPart p = parse_embedding_part(item.substr(0, eq));
+    const std::string value(item.substr(eq + 1));
+    char* rest = nullptr;
+    const double w = std::strtod(value.c_str(), &rest);
+    if (value.empty() || *rest != '\0' || !(w > 0) || !std::isfinite(w))
+      throw std::invalid_argument("the weight of '" + std::string(to_string(p)) + "' is '" + value +
+                                  "'; expected a number > 0");
+    for (const auto& pw : out)
+      if (pw.part == p)
+        throw std::invalid_argument("part '" + std::string(to_string(p)) + "' is weighted twice");
+    out.push_back({p, w});
+    start = end + 1;
+  }
+  return out;
+}
+
+std::string to_string(const std::vector<PartWeight>& weights) {
+  std::string s;
+  for (const auto& [p, w] : weights) {
+    if (!s.empty()) s += ',';
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.10g", w);
+    s.append(to_string(p)).append("=").append(buf);
   }
   return s;
 }

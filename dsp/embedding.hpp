@@ -157,6 +157,16 @@ struct PartRange {
 /// on an empty list, an unknown or a repeated part.
 [[nodiscard]] std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list);
 [[nodiscard]] std::string to_string(const std::vector<EmbeddingPart>& parts);
+/// A part's weight in the classifier's standardised space (ClassifierSpec::weights).
+struct PartWeight {
+  EmbeddingPart part;
+  double weight;
+  bool operator==(const PartWeight&) const = default;
+};
+/// "swing_shape=0.4,travel=2" (empty: none). Throws std::invalid_argument on an unknown or
+/// repeated part, or a weight that is not a finite number > 0.
+[[nodiscard]] std::vector<PartWeight> parse_part_weights(std::string_view list);
+[[nodiscard]] std::string to_string(const std::vector<PartWeight>& weights);
 /// Which parts of the embedding are computed (the others are left as they are).
 struct PartMask {
   std::array<bool, kEmbeddingParts> on = all();

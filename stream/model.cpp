@@ -126,6 +126,11 @@ Model Model::parse(std::string_view text, const std::string& path) {
     m.smoothing.hold_s = sm.at("hold_s").get<double>();
     m.smoothing.validate();
     m.parts = dsp::parse_embedding_parts(j.at("embedding").get<std::string>());
+    m.part_weights = dsp::parse_part_weights(j.value("part_weights", std::string()));
+    for (const auto& [part, w] : m.part_weights)
+      if (std::find(m.parts.begin(), m.parts.end(), part) == m.parts.end())
+        throw std::runtime_error("part_weights weighs '" + std::string(dsp::to_string(part)) +
+                                 "', which the embedding does not hold");
     const json& c = j.at("classifier");
     auto& k = m.classifier;
     m.lda = c.at("lda").get<bool>();
@@ -185,6 +190,7 @@ void Model::save(const std::string& path) const {
         {"k2", settings.weights.k2},
         {"min_fill", settings.min_fill}}},
       {"embedding", dsp::to_string(parts)},
+      {"part_weights", dsp::to_string(part_weights)},
       {"unknown_factor", unknown_factor},
       {"still_speed", still_speed},
       {"still_spread", still_spread},

@@ -44,6 +44,9 @@ struct ModelOptions {
   std::vector<dsp::EmbeddingPart> parts = {dsp::EmbeddingPart::features,
                                            dsp::EmbeddingPart::posture_mean,
                                            dsp::EmbeddingPart::joint_speed};
+  /// weights of parts in the classifier's standardised space (ClassifierSpec::weights); a part
+  /// not named weighs 1. The model's scales hold them; kept for what it was trained with.
+  std::vector<dsp::PartWeight> part_weights;
   bool lda = true;         ///< shrinkage LDA before the nearest centroid
   double shrinkage = 0.1;  ///< [0, 1]
   double unknown_factor = 3.0;

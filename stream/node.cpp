@@ -712,16 +712,27 @@ void Node::start_training(const std::string& client, const std::string& options_
     const auto j = nlohmann::json::parse(options_json, nullptr, false);
     if (!j.is_object()) throw std::runtime_error("train: the options are not a JSON object");
     for (const auto& [key, value] : j.items()) {
-      if (key == "embedding" && value.is_string())
+      if (key == "embedding" && value.is_string()) {
         options.parts = dsp::parse_embedding_parts(value.get<std::string>());
+        std::erase_if(options.part_weights, [&](const dsp::PartWeight& w) {  // (keys in order)
+          return std::find(options.parts.begin(), options.parts.end(), w.part) ==
+                 options.parts.end();
+        });
+      } else if (key == "part_weights" && value.is_string())
+        options.part_weights = dsp::parse_part_weights(value.get<std::string>());
       else if (key == "false_unknown" && value.is_number() && value.get<double>() >= 0 &&
                value.get<double>() < 1)
         options.false_unknown = value.get<double>();
       else
         throw std::runtime_error("train: option '" + key +
-                                 "' is none (embedding: \"a,b\", false_unknown: 0..1)");
+                                 "' is none (embedding: \"a,b\", part_weights: \"a=0.4\", "
+                                 "false_unknown: 0..1)");
     }
   }
+  for (const auto& w : options.part_weights)
+    if (std::find(options.parts.begin(), options.parts.end(), w.part) == options.parts.end())
+      throw std::runtime_error("train: part_weights weighs " + std::string(dsp::to_string(w.part)) +
+                               ", which the embedding does not hold");
   teaching_->flush();  // every example's frames on disk before the thread reads them
   training_client_ = client;
   training_ = std::async(std::launch::async, [dir = teaching_->dir(), options, fd = wake_fd_] {

@@ -118,6 +118,20 @@ TEST(Embedding, PartsParseAndIndex) {
   EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);
 }
 
+TEST(Embedding, PartWeightsParse) {
+  const auto w = kd::parse_part_weights("swing_shape=0.3,travel=2");
+  ASSERT_EQ(w.size(), 2u);
+  EXPECT_EQ(w[0], (kd::PartWeight{kd::EmbeddingPart::swing_shape, 0.3}));
+  EXPECT_EQ(w[1], (kd::PartWeight{kd::EmbeddingPart::travel, 2.0}));
+  EXPECT_EQ(kd::to_string(w), "swing_shape=0.3,travel=2");
+  EXPECT_EQ(kd::parse_part_weights(kd::to_string(w)), w);
+  EXPECT_TRUE(kd::parse_part_weights("").empty());
+  for (const char* bad : {"swing_shape", "swing_shape=", "swing_shape=0", "swing_shape=-1",
+                          "swing_shape=x", "swing_shape=1e999", "swing_shape=nan",
+                          "swing_shape=1,swing_shape=2", "posture=1", "swing_shape=1,"})
+    EXPECT_THROW((void)kd::parse_part_weights(bad), std::invalid_argument) << bad;
+}
+
 namespace {
 /// Three Gaussian categories in 6 dimensions whose means differ only along dimension 0, which
 /// also carries a large nuisance shared with dimensions 2..5: nearest centroid of the
@@ -202,6 +216,67 @@ TEST(EmbeddingClassifier, LdaWhitensAndClassifies) {
   EXPECT_THROW(
       (void)kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, {"a"}, spec),
       std::invalid_argument);
+}
+
+// A weight divides a dimension's scale: without LDA the standardised space, its centroids and
+// distances scale with it (worked from the unweighted model); with LDA and no shrinkage nothing
+// changes (the projection whitens the within-category scatter whatever the scales); with
+// shrinkage the weights move the identity's share and so the labels.
+TEST(EmbeddingClassifier, WeightsScaleTheStandardisedSpace) {
+  const auto train = synthetic(1, 50), test = synthetic(2, 20);
+  const std::vector<std::string> names = {"a", "b", "c"};
+  const std::vector<double> w = {1.0, 0.01, 0.5, 0.5, 2.0, 2.0};
+  kd::ClassifierSpec plain{{0, 1, 2, 3, 4, 5}, false, 0.0}, weighted = plain;
+  weighted.weights = w;
+  const auto m1 = kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, names, plain);
+  const auto mw =
+      kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, names, weighted);
+  std::vector<double> d(3);
+  auto s = mw.make_scratch();
+  for (Eigen::Index j = 0; j < 6; ++j) {
+    EXPECT_NEAR(mw.scale[j], m1.scale[j] / w[std::size_t(j)], 1e-12 * m1.scale[j]);
+    for (Eigen::Index c = 0; c < 3; ++c)
+      EXPECT_NEAR(mw.centroids(c, j), m1.centroids(c, j) * w[std::size_t(j)], 1e-9);
+  }
+  for (Eigen::Index r = 0; r < test.x.rows(); ++r) {
+    const Eigen::VectorXd row = test.x.row(r).transpose();
+    (void)mw.classify(std::span<const double>(row.data(), 6), s, d);
+    for (Eigen::Index c = 0; c < 3; ++c) {
+      double d2 = 0;
+      for (Eigen::Index j = 0; j < 6; ++j) {
+        const double z = (row[j] - m1.mean[j]) / m1.scale[j] * w[std::size_t(j)];
+        d2 += std::pow(z - m1.centroids(c, j) * w[std::size_t(j)], 2);
+      }
+      EXPECT_NEAR(d[std::size_t(c)], std::sqrt(d2), 1e-9);
+    }
+  }
+  // LDA without shrinkage: the same labels and distances; with shrinkage: other distances
+  auto labels_of = [&](double shrinkage, const std::vector<double>& weights) {
+    kd::ClassifierSpec spec{{0, 1, 2, 3, 4, 5}, true, shrinkage};
+    spec.weights = weights;
+    const auto m = kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, names, spec);
+    auto sc = m.make_scratch();
+    std::vector<double> all;
+    for (Eigen::Index r = 0; r < test.x.rows(); ++r) {
+      const Eigen::VectorXd row = test.x.row(r).transpose();
+      (void)m.classify(std::span<const double>(row.data(), 6), sc, d);
+      all.insert(all.end(), d.begin(), d.end());
+    }
+    return all;
+  };
+  const auto a = labels_of(0.0, {}), b = labels_of(0.0, w);
+  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 1e-6 * (1 + a[i]));
+  const auto c = labels_of(0.5, {}), e = labels_of(0.5, w);
+  double most = 0;
+  for (std::size_t i = 0; i < c.size(); ++i) most = std::max(most, std::abs(c[i] - e[i]));
+  EXPECT_GT(most, 0.01);
+  for (const std::vector<double>& bad : std::vector<std::vector<double>>{
+           {1, 1, 1}, {1, 1, 1, 1, 1, 0}, {1, 1, 1, 1, 1, -1}, {1, 1, 1, 1, 1, NAN}}) {
+    weighted.weights = bad;
+    EXPECT_THROW(
+        (void)kd::EmbeddingClassifier::train(train.x, train.labels, train.groups, names, weighted),
+        std::invalid_argument);
+  }
 }
 
 TEST(EmbeddingClassifier, CentroidIsMeanOfClipMeans) {

@@ -280,6 +280,36 @@ class Evaluate(unittest.TestCase):
         r = run("train", CMU, "-o", "/dev/null", "--embedding", "posture")
         self.assertEqual(r.returncode, 2)
         self.assertIn("posture", r.stderr)
+        for weights, why in (("travel=2", "--embedding does not list"), ("joint_speed=0", "a number > 0"),
+                             ("joint_speed", "PART=WEIGHT")):
+            r = run("train", CMU, "-o", "/dev/null", "--part-weights", weights)
+            self.assertEqual(r.returncode, 2, weights)
+            self.assertIn(why, r.stderr, weights)
+
+    def test_part_weights_divide_the_scales(self):
+        """--part-weights PART=W: the model's scale of each of that part's dimensions is the
+        unweighted model's over W (the rest as they were), the file says what it was trained with,
+        and a model weighing a part its embedding lacks is refused naming it."""
+        with tempfile.TemporaryDirectory() as d:
+            models = {}
+            for name, extra in (("plain", []), ("weighted", ["--part-weights", "joint_speed=0.25"])):
+                out = os.path.join(d, name + ".json")
+                r = run("train", CMU, "-o", out, "--no-alt", "--embedding", "features,joint_speed", *extra)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                with open(out) as f:
+                    models[name] = json.load(f)
+            self.assertEqual(models["plain"]["part_weights"], "")
+            self.assertEqual(models["weighted"]["part_weights"], "joint_speed=0.25")
+            plain, weighted = (np.array(models[n]["classifier"]["scale"]) for n in ("plain", "weighted"))
+            np.testing.assert_allclose(weighted[:2], plain[:2], rtol=1e-12)  # q1, qc
+            np.testing.assert_allclose(weighted[2:], plain[2:] / 0.25, rtol=1e-12)  # 16 joint speeds
+            models["weighted"]["part_weights"] = "travel=2"
+            bad = os.path.join(d, "bad.json")
+            with open(bad, "w") as f:
+                json.dump(models["weighted"], f)
+            r = run("node", "--model", bad, "--duration", "0.1")
+            self.assertEqual(r.returncode, 1)
+            self.assertIn("part_weights weighs 'travel'", r.stderr)
 
 
 if __name__ == "__main__":

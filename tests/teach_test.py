@@ -94,12 +94,18 @@ class TeachInTheBrowser(unittest.TestCase):
                 learners = replay(udp, [("eve", take("walk", "happy")), ("fay", take("bow", "happy")),
                                         ("gus", take("walk", "tired")), ("hal", take("bow", "proud"))])
             out, err = check.communicate(timeout=120)
+            # options the node cannot train with are refused before it starts, naming them
+            refused = subprocess.run([KINESPEC, "model", "train", "--node", control, "--embedding",
+                                      "features,joint_speed", "--part-weights", "travel=2"],
+                                     capture_output=True, text=True, timeout=30)
         finally:
             for p in (learners, teachers, dash):
                 if p:
                     interrupt(p)
             node_out, node_err = interrupt(node)
         self.assertEqual(check.returncode, 0, err + node_err[-3000:])
+        self.assertEqual(refused.returncode, 1, refused.stdout + refused.stderr)
+        self.assertIn("part_weights weighs travel", refused.stderr)
         r = json.loads(out)
         print("\nbrowser saw:", json.dumps({k: v for k, v in r.items() if k != "labels"}), file=sys.stderr)
         self.assertEqual(r["errors"], [])

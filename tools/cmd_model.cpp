@@ -16,7 +16,8 @@ const std::string kModelUsage =
        kinespec model show [--node ENDPOINT] [--json]
        kinespec model rollback [--node ENDPOINT]
        kinespec model example STREAM LABEL | stop STREAM | undo | examples [--node ENDPOINT]
-       kinespec model train [--embedding LIST] [--false-unknown R] [--node ENDPOINT]
+       kinespec model train [--embedding LIST] [--part-weights LIST] [--false-unknown R]
+                            [--node ENDPOINT]
        [--curve-server NODE.pub --curve-key MINE.key]
 
 Talks to the control socket of a node run with --control ENDPOINT (default endpoint
@@ -39,6 +40,9 @@ Live teaching, with a node run with --teach DIR (docs/control.md, "Teaching"):
                   Default options: the few-shot ones (README, "Teaching from a few examples"):
     --embedding LIST      default )" +
                 dsp::to_string(stream::few_shot_options({}).parts) + R"(
+    --part-weights LIST   default )" +
+                dsp::to_string(stream::few_shot_options({}).part_weights) + R"( (parts the
+                          --embedding given leaves out are dropped)
     --false-unknown R     default 0.05
 
   --node ENDPOINT the node's --control endpoint
@@ -73,6 +77,7 @@ int cmd_model(cli::Args& args) {
   const std::optional<double> timeout_given = args.number("timeout-s");
   if (timeout_given && !(*timeout_given > 0)) throw cli::UsageError("--timeout-s must be > 0");
   const std::string embedding = args.value_or("embedding", "");
+  const std::optional<std::string> part_weights = args.value("part-weights");
   const double false_unknown = args.number_or("false-unknown", -1);
   const auto pos = args.positionals();
   const std::string command = pos.empty() ? "" : pos[0];
@@ -94,6 +99,10 @@ int cmd_model(cli::Args& args) {
   } else if (command == "train" && pos.size() == 1) {
     nlohmann::json options = nlohmann::json::object();
     if (!embedding.empty()) options["embedding"] = embedding;
+    if (part_weights) {
+      (void)dsp::parse_part_weights(*part_weights);  // what the node would refuse, said here
+      options["part_weights"] = *part_weights;
+    }
     if (false_unknown >= 0) {
       if (!(false_unknown < 1)) throw cli::UsageError("--false-unknown must be in [0, 1)");
       options["false_unknown"] = false_unknown;

@@ -75,6 +75,9 @@ const char* const kTrainHelp =
     "                        travel_dir, travel_spread, speed_shape, accel_shape,\n"
     "                        swing_shape (README, \"The label embedding\")\n"
     "                        (default: features,posture_mean,joint_speed)\n"
+    "  --part-weights LIST   weights of parts in the standardised space, e.g.\n"
+    "                        swing_shape=0.4 (a part not named weighs 1; with LDA they act\n"
+    "                        through the shrinkage: README, \"Teaching from a few examples\")\n"
     "  --classifier C        lda (shrinkage LDA, then nearest centroid; default) | centroid\n"
     "                        (nearest centroid of the standardised embedding)\n"
     "  --shrinkage A         LDA shrinkage towards the identity, 0..1 (default 0.1)\n"
@@ -101,6 +104,11 @@ stream::ModelOptions parse_train_options(cli::Args& args) {
   o.settings = parse_pipeline(args);
   o.parts =
       dsp::parse_embedding_parts(args.value_or("embedding", "features,posture_mean,joint_speed"));
+  o.part_weights = dsp::parse_part_weights(args.value_or("part-weights", ""));
+  for (const auto& [part, w] : o.part_weights)
+    if (std::find(o.parts.begin(), o.parts.end(), part) == o.parts.end())
+      throw cli::UsageError("--part-weights weighs " + std::string(dsp::to_string(part)) +
+                            ", which --embedding does not list");
   const std::string c = args.value_or("classifier", "lda");
   if (c != "lda" && c != "centroid")
     throw cli::UsageError("--classifier is '" + c + "'; expected lda or centroid");
