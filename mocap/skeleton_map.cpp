@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 #include <map>
 #include <set>
 
@@ -350,11 +351,14 @@ void Mapper::tip(Builder& b, char side, Part part, int base, const char* role, c
   if (part == Part::finger && j == -1) {
     if (const int e = end_child(base); e >= 0)
       return b.set(r, e, "no " + lower(what) + " joint: the wrist's End Site");
-    if (const int e = end_child(base, /*zero_length=*/true); e >= 0)
+    if (const int e = end_child(base, /*zero_length=*/true); e >= 0) {
+      char on[96];
+      std::snprintf(on, sizeof on, "put %g forearm lengths on (place_fingers)", kFingersPerForearm);
       return b.set(r, e,
                    "no " + lower(what) +
-                       " joint: the wrist's End Site, of no length in the file: put 0.6 forearm "
-                       "lengths on (place_fingers), where the wrist's rotation turns it");
+                       " joint: the wrist's End Site, of no length in the file: " + on +
+                       ", where the wrist's rotation turns it");
+    }
   }
   b.set(r, base, "no " + lower(what) + " joint: the " + (part == Part::toe ? "ankle" : "wrist") +
                      " again");
