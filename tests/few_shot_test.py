@@ -7,7 +7,8 @@ the model never saw moving in moods it was never shown. The styles taught are dr
 random choice, so every figure can be made again.
 
 usage: /usr/bin/python3 tests/few_shot_test.py KINESPEC            the test (k = 2, 4 choices)
-       /usr/bin/python3 tests/few_shot_test.py KINESPEC --table    the README's table
+       /usr/bin/python3 tests/few_shot_test.py KINESPEC --table    the README's table (seeds 0-7 per
+                                                                   k, and k = 2 on seeds 8-23)
 """
 import json
 import os
@@ -98,13 +99,14 @@ def table():
     print("| styles taught (k) | choices | defaults: balanced / clip majority | few-shot options: balanced "
           "(min-max) / clip majority / unknown |")
     print("|---|---|---|---|")
-    for k in (1, 2, 3, 5):
-        seeds = range(8)
+    # the choices of styles the options were chosen on (seeds 0-7), then for k = 2 the 16 never
+    # used to choose
+    for k, seeds in ((1, range(8)), (2, range(8)), (3, range(8)), (5, range(8)), (2, range(8, 24))):
         plain = [run(k, s, []) for s in seeds]
         few = [run(k, s, FEW_SHOT) for s in seeds]
         b = [j["balanced_accuracy"] for j in few]
         m = lambda js, key: sum(j[key] for j in js) / len(js)  # noqa: E731
-        print(f"| {k} | {len(seeds)} | {m(plain, 'balanced_accuracy'):.3f} / {m(plain, 'clip_majority_accuracy'):.3f} "
+        print(f"| {k} | {len(seeds)}{'' if seeds.start == 0 else f' (seeds {seeds.start}-{seeds.stop - 1})'} | {m(plain, 'balanced_accuracy'):.3f} / {m(plain, 'clip_majority_accuracy'):.3f} "
               f"| {m(few, 'balanced_accuracy'):.3f} ({min(b):.3f}-{max(b):.3f}) / "
               f"{m(few, 'clip_majority_accuracy'):.3f} / {sum(map(unknown_share, few)) / len(few):.3f} |", flush=True)
 
