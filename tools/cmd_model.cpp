@@ -41,8 +41,8 @@ Live teaching, with a node run with --teach DIR (docs/control.md, "Teaching"):
     --embedding LIST      default )" +
                 dsp::to_string(stream::few_shot_options({}).parts) + R"(
     --part-weights LIST   default )" +
-                dsp::to_string(stream::few_shot_options({}).part_weights) + R"( (parts the
-                          --embedding given leaves out are dropped)
+                dsp::to_string(stream::few_shot_options({}).part_weights) + R"( (a weight of a
+                          part that --embedding leaves out is dropped)
     --false-unknown R     default 0.05
 
   --node ENDPOINT the node's --control endpoint
