@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <optional>
 #include <stdexcept>
 
 namespace kinespec::dsp {
@@ -45,17 +46,27 @@ EmbeddingPart parse_embedding_part(std::string_view s) {
   throw std::invalid_argument("embedding part '" + std::string(s) + "' is not one of " + choices);
 }
 
+namespace {
+// The comma-separated items of `list` ("" is one empty item).
+std::vector<std::string_view> items_of(std::string_view list) {
+  std::vector<std::string_view> items;
+  for (std::size_t start = 0; start <= list.size();) {
+    const std::size_t end = std::min(list.find(',', start), list.size());
+    items.push_back(list.substr(start, end - start));
+    start = end + 1;
+  }
+  return items;
+}
+}  // namespace
+
 std::vector<EmbeddingPart> parse_embedding_parts(std::string_view list) {
   std::vector<EmbeddingPart> parts;
-  std::size_t start = 0;
-  while (start <= list.size()) {
-    const std::size_t end = std::min(list.find(',', start), list.size());
-    const auto p = parse_embedding_part(list.substr(start, end - start));
+  for (const std::string_view item : items_of(list)) {
+    const auto p = parse_embedding_part(item);
     if (std::find(parts.begin(), parts.end(), p) != parts.end())
       throw std::invalid_argument("embedding part '" + std::string(to_string(p)) +
                                   "' is listed twice");
     parts.push_back(p);
-    start = end + 1;
   }
   return parts;
 }
@@ -72,9 +83,7 @@ std::string to_string(const std::vector<EmbeddingPart>& parts) {
 std::vector<PartWeight> parse_part_weights(std::string_view list) {
   std::vector<PartWeight> out;
   if (list.empty()) return out;
-  for (std::size_t start = 0; start <= list.size();) {
-    const std::size_t end = std::min(list.find(',', start), list.size());
-    const std::string_view item = list.substr(start, end - start);
+  for (const std::string_view item : items_of(list)) {
     const std::size_t eq = item.find('=');
     if (eq == std::string_view::npos)
       throw std::invalid_argument("part weight '" + std::string(item) +
@@ -90,9 +99,15 @@ std::vector<PartWeight> parse_part_weights(std::string_view list) {
       if (pw.part == p)
         throw std::invalid_argument("part '" + std::string(to_string(p)) + "' is weighted twice");
     out.push_back({p, w});
-    start = end + 1;
   }
   return out;
+}
+
+std::optional<EmbeddingPart> unheld_weight(const std::vector<EmbeddingPart>& parts,
+                                           const std::vector<PartWeight>& weights) {
+  for (const auto& w : weights)
+    if (std::find(parts.begin(), parts.end(), w.part) == parts.end()) return w.part;
+  return std::nullopt;
 }
 
 std::string to_string(const std::vector<PartWeight>& weights) {
@@ -181,6 +196,21 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
     const double inv = ss > 0 ? 1.0 / std::sqrt(ss) : 0.0;
     for (std::size_t i = 0; i < 3 * kSegments; ++i) w[i] *= inv;
   }
+}
+
+std::vector<double> index_weights(const std::vector<EmbeddingPart>& parts,
+                                  const std::vector<PartWeight>& weights) {
+  if (weights.empty()) return {};
+  if (const auto p = unheld_weight(parts, weights))
+    throw std::invalid_argument("part '" + std::string(to_string(*p)) +
+                                "' is weighted but not in the embedding");
+  std::vector<double> out;
+  for (const auto p : parts) {
+    const auto w = std::find_if(weights.begin(), weights.end(),
+                                [p](const PartWeight& pw) { return pw.part == p; });
+    out.insert(out.end(), part_range(p).size, w == weights.end() ? 1.0 : w->weight);
+  }
+  return out;
 }
 
 std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts) {

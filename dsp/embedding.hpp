@@ -44,6 +44,7 @@
 
 #include <array>
 #include <cstddef>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -167,6 +168,9 @@ struct PartWeight {
 /// repeated part, or a weight that is not a finite number > 0.
 [[nodiscard]] std::vector<PartWeight> parse_part_weights(std::string_view list);
 [[nodiscard]] std::string to_string(const std::vector<PartWeight>& weights);
+/// The first part `weights` weighs that `parts` does not hold, if any.
+[[nodiscard]] std::optional<EmbeddingPart> unheld_weight(const std::vector<EmbeddingPart>& parts,
+                                                         const std::vector<PartWeight>& weights);
 /// Which parts of the embedding are computed (the others are left as they are).
 struct PartMask {
   std::array<bool, kEmbeddingParts> on = all();
@@ -198,5 +202,9 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
 
 /// The indices into the full embedding that `parts` select, in the order given.
 [[nodiscard]] std::vector<int> embedding_indices(const std::vector<EmbeddingPart>& parts);
+/// ClassifierSpec::weights for embedding_indices(parts): each index its part's weight, else 1
+/// (empty if `weights` is). Throws std::invalid_argument on a weighted part `parts` lacks.
+[[nodiscard]] std::vector<double> index_weights(const std::vector<EmbeddingPart>& parts,
+                                                const std::vector<PartWeight>& weights);
 
 }  // namespace kinespec::dsp

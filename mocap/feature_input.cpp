@@ -113,7 +113,7 @@ LoadedClip load_clip(const std::string& path, std::optional<double> rate_hz,
       throw std::runtime_error(path + ": " + e.what());
     }
   }
-  (void)place_fingers(lc.clip.skeleton, lc.profile);
+  place_fingers(lc.clip.skeleton, lc.profile);
   lc.pelvis_axes = pelvis_axes(lc.clip.skeleton, lc.profile);
   lc.body_height = body_height(lc.clip.skeleton, lc.profile);
   return lc;

@@ -236,8 +236,7 @@ double body_height(const Skeleton& sk, const ResolvedProfile& p) {
   return leg + drop + trunk + crown(sk, head);
 }
 
-int place_fingers(Skeleton& sk, const ResolvedProfile& p) noexcept {
-  int placed = 0;
+void place_fingers(Skeleton& sk, const ResolvedProfile& p) noexcept {
   for (int side = 0; side < 2; ++side) {
     const int wrist = p.major[std::size_t(4 + side)], fingers = p.major[std::size_t(6 + side)];
     if (wrist < 0 || fingers < 0 || std::size_t(fingers) >= sk.joints.size()) continue;
@@ -249,9 +248,7 @@ int place_fingers(Skeleton& sk, const ResolvedProfile& p) noexcept {
     if (!turns || w.offset.norm() == 0) continue;
     // in the wrist's frame, along the forearm as the rest pose holds it (pre: ASF's bone axes)
     f.offset = kFingersPerForearm * (w.pre.transpose() * w.offset);
-    ++placed;
   }
-  return placed;
 }
 
 double neutral_height(const Skeleton& sk, int up_axis) {

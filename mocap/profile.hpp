@@ -90,8 +90,8 @@ inline constexpr double kFingersPerForearm = 0.6;
 /// wrist's rotation moves the fingers as it moves a hand. Without it a hand's turn (a wave, a
 /// beckoning) is in the file, in the wrist's rotation channels, but in no joint's position
 /// (bandai-1's hands end so). Only where the End Site's parent is the wrist role and has rotation
-/// channels; returns how many End Sites it placed.
-int place_fingers(Skeleton& sk, const ResolvedProfile& p) noexcept;
+/// channels.
+void place_fingers(Skeleton& sk, const ResolvedProfile& p) noexcept;
 
 /// Standing height in the neutral pose (every channel zero): the extent of all joints, End
 /// Sites included, along the up axis (Y for every file here). Where the highest point is an End

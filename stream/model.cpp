@@ -127,10 +127,9 @@ Model Model::parse(std::string_view text, const std::string& path) {
     m.smoothing.validate();
     m.parts = dsp::parse_embedding_parts(j.at("embedding").get<std::string>());
     m.part_weights = dsp::parse_part_weights(j.value("part_weights", std::string()));
-    for (const auto& [part, w] : m.part_weights)
-      if (std::find(m.parts.begin(), m.parts.end(), part) == m.parts.end())
-        throw std::runtime_error("part_weights weighs '" + std::string(dsp::to_string(part)) +
-                                 "', which the embedding does not hold");
+    if (const auto part = dsp::unheld_weight(m.parts, m.part_weights))
+      throw std::runtime_error("part_weights weighs '" + std::string(dsp::to_string(*part)) +
+                               "', which the embedding does not hold");
     const json& c = j.at("classifier");
     auto& k = m.classifier;
     m.lda = c.at("lda").get<bool>();

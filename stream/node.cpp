@@ -715,8 +715,7 @@ void Node::start_training(const std::string& client, const std::string& options_
       if (key == "embedding" && value.is_string()) {
         options.parts = dsp::parse_embedding_parts(value.get<std::string>());
         std::erase_if(options.part_weights, [&](const dsp::PartWeight& w) {  // (keys in order)
-          return std::find(options.parts.begin(), options.parts.end(), w.part) ==
-                 options.parts.end();
+          return dsp::unheld_weight(options.parts, {w}).has_value();
         });
       } else if (key == "part_weights" && value.is_string())
         options.part_weights = dsp::parse_part_weights(value.get<std::string>());
@@ -729,10 +728,9 @@ void Node::start_training(const std::string& client, const std::string& options_
                                  "false_unknown: 0..1)");
     }
   }
-  for (const auto& w : options.part_weights)
-    if (std::find(options.parts.begin(), options.parts.end(), w.part) == options.parts.end())
-      throw std::runtime_error("train: part_weights weighs " + std::string(dsp::to_string(w.part)) +
-                               ", which the embedding does not hold");
+  if (const auto part = dsp::unheld_weight(options.parts, options.part_weights))
+    throw std::runtime_error("train: part_weights weighs " + std::string(dsp::to_string(*part)) +
+                             ", which the embedding does not hold");
   teaching_->flush();  // every example's frames on disk before the thread reads them
   training_client_ = client;
   training_ = std::async(std::launch::async, [dir = teaching_->dir(), options, fd = wake_fd_] {

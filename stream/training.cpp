@@ -30,26 +30,6 @@ ClipWindow window_of(std::uint64_t frame, const PipelineOutput& o) {
   return w;
 }
 
-// The classifier's weight of each index of embedding_indices(parts): its part's, else 1. Throws
-// std::invalid_argument on a weighted part the embedding does not hold.
-std::vector<double> index_weights(const std::vector<dsp::EmbeddingPart>& parts,
-                                  const std::vector<dsp::PartWeight>& weights) {
-  if (weights.empty()) return {};
-  std::vector<double> out;
-  for (const auto p : parts)
-    for (std::size_t i = 0; i < dsp::part_range(p).size; ++i) out.push_back(1.0);
-  for (const auto& [part, w] : weights) {
-    const auto at = std::find(parts.begin(), parts.end(), part);
-    if (at == parts.end())
-      throw std::invalid_argument("part '" + std::string(dsp::to_string(part)) +
-                                  "' is weighted but not in the embedding");
-    std::size_t offset = 0;
-    for (auto p = parts.begin(); p != at; ++p) offset += dsp::part_range(*p).size;
-    for (std::size_t i = 0; i < dsp::part_range(part).size; ++i) out[offset + i] = w;
-  }
-  return out;
-}
-
 std::string seconds_text(double s) {
   char b[32];
   std::snprintf(b, sizeof b, "%.1f", s);
@@ -323,7 +303,7 @@ Model train_model(const std::vector<const LabelledWindows*>& clips, const ModelO
     m.feature_centroids.push_back({fc.centroids(i, 0), fc.centroids(i, 1)});
   m.classifier = dsp::EmbeddingClassifier::train(
       std::move(x), labels, groups, names,
-      {indices, o.lda, o.shrinkage, o.false_unknown, index_weights(o.parts, o.part_weights)},
+      {indices, o.lda, o.shrinkage, o.false_unknown, dsp::index_weights(o.parts, o.part_weights)},
       takes);
   return m;
 }

@@ -106,10 +106,9 @@ stream::ModelOptions parse_train_options(cli::Args& args) {
   o.parts =
       dsp::parse_embedding_parts(args.value_or("embedding", "features,posture_mean,joint_speed"));
   o.part_weights = dsp::parse_part_weights(args.value_or("part-weights", ""));
-  for (const auto& [part, w] : o.part_weights)
-    if (std::find(o.parts.begin(), o.parts.end(), part) == o.parts.end())
-      throw cli::UsageError("--part-weights weighs " + std::string(dsp::to_string(part)) +
-                            ", which --embedding does not list");
+  if (const auto part = dsp::unheld_weight(o.parts, o.part_weights))
+    throw cli::UsageError("--part-weights weighs " + std::string(dsp::to_string(*part)) +
+                          ", which --embedding does not list");
   const std::string c = args.value_or("classifier", "lda");
   if (c != "lda" && c != "centroid")
     throw cli::UsageError("--classifier is '" + c + "'; expected lda or centroid");
