@@ -43,9 +43,12 @@ int LabelSmoother::push(std::span<const double> p) noexcept {
     label_ = int(std::max_element(evidence_.begin(), evidence_.end()) - evidence_.begin());
     challenger_ = -1;
     leading_s_ = 0;
+    weight_ = alpha_;
     return label_;
   }
-  for (std::size_t c = 0; c < n; ++c) evidence_[c] += alpha_ * (p[c] - evidence_[c]);
+  weight_ += alpha_ * (1 - weight_);
+  const double a = alpha_ / weight_;
+  for (std::size_t c = 0; c < n; ++c) evidence_[c] += a * (p[c] - evidence_[c]);
   const int top = int(std::max_element(evidence_.begin(), evidence_.end()) - evidence_.begin());
   if (top != label_ && evidence_[std::size_t(top)] - evidence_[std::size_t(label_)] >= lead_) {
     if (top != challenger_) {

@@ -3,13 +3,20 @@
 /// Temporal smoothing of per-window labels, so that a published label does not flicker.
 ///
 /// Evidence per class e (the categories, then 'still' and 'unknown') is an exponential moving
-/// average of each window's class probabilities p with time constant tau:
-///     e <- e + a (p - e),   a = 1 - exp(-dt / tau),   dt = the time between updates.
-/// The first window after a reset sets e = p and the label to argmax p. Afterwards the label
-/// changes to the class j with the most evidence only once e_j - e_label >= lead has held for
-/// hold_s without a break (hysteresis). For a clean switch (p jumps from one class to another
-/// and stays) the smoothed label follows after tau ln(2 / (1 - lead)) + hold_s: 1.22 s with the
-/// defaults (tau 1 s, lead 0.2, hold 0.3 s).
+/// average of the class probabilities p of the windows since the last reset, time constant tau,
+/// each window weighed as the average weighs it and the weights summing to 1:
+///     e_n = sum_{i=1..n} a (1 - a)^(n - i) p_i / (1 - (1 - a)^n),   a = 1 - exp(-dt / tau),
+/// dt the time between updates; in steps, w <- w + a (1 - w), e <- e + (a / w) (p - e). While
+/// n << 1 / a it is the mean of the windows so far, later the plain average. (An average that
+/// starts at the first window, e_1 = p_1 and then e <- e + a (p - e), counts that window as 1 / a
+/// windows, 30 at 30 Hz: the stream's emptiest window, the least often right, held the label for
+/// a second. On bandai-1's 2-5 s clips the few-shot clip majority rose 0.013 with the change
+/// (README, "Teaching from a few examples"); on CMU's longer takes it is the same.)
+/// The first window after a reset sets the label to argmax p. Afterwards the label changes to the
+/// class j with the most evidence only once e_j - e_label >= lead has held for hold_s without a
+/// break (hysteresis). For a clean switch (p jumps from one class to another and stays) long
+/// after a reset the smoothed label follows after tau ln(2 / (1 - lead)) + hold_s: 1.22 s with
+/// the defaults (tau 1 s, lead 0.2, hold 0.3 s); within the first tau after a reset, sooner.
 
 #include <cstddef>
 #include <span>
@@ -48,6 +55,7 @@ class LabelSmoother {
  private:
   std::vector<double> evidence_;
   double alpha_ = 1.0, lead_ = 0.0, hold_s_ = 0.0, dt_s_ = 0.0;
+  double weight_ = 0.0;     // w: 1 - (1 - a)^n after n windows since the reset
   double leading_s_ = 0.0;  // how long the current challenger has led by `lead`
   int label_ = -1, challenger_ = -1;
 };

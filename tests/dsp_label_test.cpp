@@ -4,8 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "dsp/classifier.hpp"
 #include "dsp/embedding.hpp"
@@ -112,7 +114,8 @@ TEST(Embedding, PartsParseAndIndex) {
     EXPECT_NE(std::string(e.what()).find("'posture' is not one of features, posture_mean"),
               std::string::npos)
         << e.what();
-    EXPECT_NE(std::string(e.what()).find("accel_shape, swing_shape"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("accel_shape, swing_shape"),
+              std::string::npos)
         << e.what();
   }
   EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);
@@ -465,6 +468,50 @@ TEST(LabelSmoother, DoesNotFlickerOnNoisyWindows) {
     last = l;
   }
   EXPECT_GT(changes, n / 3);
+}
+
+// The windows since a reset weigh as the exponential average weighs them, the first no more
+// than the rest: the evidence is the weighted mean sum a (1 - a)^(n - i) p_i / sum a (1 - a)^(n -
+// i), summed here directly, and a wrong first window gives way after hold_s and two windows, not
+// after tau ln(2 / (1 - lead)) + hold_s as a switch long after the reset does.
+TEST(LabelSmoother, TheFirstWindowWeighsAsOneWindow) {
+  const double dt = 1.0 / 30;
+  kd::SmoothingSpec spec;  // tau 1 s, lead 0.2, hold 0.3 s
+  kd::LabelSmoother sm(3, spec, dt);
+  const double alpha = 1 - std::exp(-dt / spec.time_constant_s);
+  std::vector<std::array<double, 3>> seen;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  int switched = -1;
+  for (int n = 0; n < 90; ++n) {
+    std::array<double, 3> p{};
+    if (n == 0) {
+      p = {0.8, 0.1, 0.1};  // a wrong first window
+    } else {
+      const double r = u(rng);  // then class 1, noisily
+      p = {0.3 * r, 0.6 + 0.1 * r, 0.4 - 0.4 * r};
+    }
+    seen.push_back(p);
+    const int l = sm.push(p);
+    if (n == 0) {
+      EXPECT_EQ(l, 0);
+    }
+    if (switched < 0 && l == 1) switched = n;
+    std::array<double, 3> ref{};
+    double wsum = 0;
+    for (std::size_t i = 0; i < seen.size(); ++i) {
+      const double w = alpha * std::pow(1 - alpha, double(seen.size() - 1 - i));
+      wsum += w;
+      for (std::size_t c = 0; c < 3; ++c) ref[c] += w * seen[i][c];
+    }
+    for (std::size_t c = 0; c < 3; ++c) EXPECT_NEAR(sm.evidence()[c], ref[c] / wsum, 1e-12) << n;
+  }
+  // the lead is reached within a few windows of class 1, then the hold (9 updates, 0.3 s)
+  const int hold = int(std::ceil(spec.hold_s / dt - 1e-9));
+  EXPECT_GE(switched, hold);
+  EXPECT_LE(switched, hold + 4);
+  EXPECT_LT(switched * dt, spec.switch_delay_s() / 2);
+  RecordProperty("switched_after_windows", std::to_string(switched));
 }
 
 TEST(LabelSmoother, ResetStartsFromTheNextWindowAndValidates) {
