@@ -12,7 +12,7 @@ namespace kinespec::dsp {
 namespace {
 constexpr std::array<std::string_view, kEmbeddingParts> kNames = {
     "features",   "posture_mean",  "posture_std", "joint_speed", "segment_dirs", "travel",
-    "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape"};
+    "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape",  "travel_pace"};
 
 // 0.5 ln(max(ms, 1e-12)) of n mean squares, less their mean: the shape of a level profile
 void log_rms_shape(const double* ms, std::size_t n, double* out) noexcept {
@@ -130,7 +130,7 @@ PartMask PartMask::of(const std::vector<EmbeddingPart>& parts) noexcept {
 
 bool PartMask::travel() const noexcept {
   return (*this)[EmbeddingPart::travel] || (*this)[EmbeddingPart::travel_dir] ||
-         (*this)[EmbeddingPart::travel_spread];
+         (*this)[EmbeddingPart::travel_spread] || (*this)[EmbeddingPart::travel_pace];
 }
 
 bool PartMask::segments() const noexcept {
@@ -169,11 +169,15 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
     std::copy(mean.begin() + std::ptrdiff_t(kTravelSampleOffset),
               mean.begin() + std::ptrdiff_t(kTravelSampleOffset + kTravelDims),
               out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::travel).offset));
-  if (mask[EmbeddingPart::travel_dir]) {
+  if (mask[EmbeddingPart::travel_dir] || mask[EmbeddingPart::travel_pace]) {
     const double* v = mean.data() + kTravelSampleOffset;
-    const double inv = 1.0 / std::max(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 0.05);
-    double* t = out.data() + part_range(EmbeddingPart::travel_dir).offset;
-    for (std::size_t a = 0; a < kTravelDims; ++a) t[a] = v[a] * inv;
+    const double pace = std::max(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 0.05);
+    if (mask[EmbeddingPart::travel_dir]) {
+      double* t = out.data() + part_range(EmbeddingPart::travel_dir).offset;
+      for (std::size_t a = 0; a < kTravelDims; ++a) t[a] = v[a] / pace;
+    }
+    if (mask[EmbeddingPart::travel_pace])
+      out[part_range(EmbeddingPart::travel_pace).offset] = std::log(pace);
   }
   if (mask[EmbeddingPart::travel_spread]) {
     double* t = out.data() + part_range(EmbeddingPart::travel_spread).offset;

@@ -34,9 +34,13 @@
 ///                            the posture window, divided by the root sum of squares of all 39
 ///                            (0 if all are 0): which segments swing, and which way, whatever
 ///                            how far
-/// The last five parts describe a movement's shape apart from its energy and pace, what stays
-/// when the same movement is performed in another mood: the few-shot options read them (README,
-/// "Teaching from a few examples").
+///   [233, 234) travel_pace   ln(max(|travel|, 0.05)): how fast the body goes, on a log scale,
+///                            where a mood that quickens or slows every movement shifts every
+///                            movement alike (a dash is faster than a run in every style, but one
+///                            style's run is as fast as another's dash)
+/// The parts from speed_shape to swing_shape describe a movement's shape apart from its energy and
+/// pace, what stays when the same movement is performed in another mood: the few-shot options read
+/// them with the travel parts (README, "Teaching from a few examples").
 /// The posture window is the speed window's latest whole eighths (dsp::WindowStats with 8
 /// blocks): 7/8 to all of it.
 ///
@@ -65,7 +69,8 @@ enum class EmbeddingPart {
   travel_spread,
   speed_shape,
   accel_shape,
-  swing_shape
+  swing_shape,
+  travel_pace
 };
 
 /// A body segment from major joint `from` to `to` (dsp::kMajorJointNames indices; -1 = the
@@ -96,10 +101,10 @@ inline constexpr std::array<const char*, kSegments> kSegmentNames = {
     "left foot",      "right foot",      "trunk",        "head",
     "shoulder girdle"};
 
-inline constexpr std::size_t kEmbeddingParts = 11;
+inline constexpr std::size_t kEmbeddingParts = 12;
 inline constexpr std::size_t kTravelDims = 3;
 inline constexpr std::size_t kEmbeddingDims =
-    2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims;
+    2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 1;
 /// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds, the 3 components of the
 /// pelvis's velocity, 39 segment direction components and 16 squared joint accelerations in its
 /// WindowStats, in this order, as far as its parts need (posture_sample_dims): the default
@@ -145,14 +150,16 @@ struct PartRange {
     case EmbeddingPart::swing_shape:
       return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 3 * kSegments + 3 * kTravelDims,
               3 * kSegments};
+    case EmbeddingPart::travel_pace:
+      return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims, 1};
   }
   return {0, 0};
 }
 
 [[nodiscard]] std::string_view to_string(EmbeddingPart p) noexcept;
 /// "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel",
-/// "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape". Throws
-/// std::invalid_argument naming the value and the choices.
+/// "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape", "travel_pace".
+/// Throws std::invalid_argument naming the value and the choices.
 [[nodiscard]] EmbeddingPart parse_embedding_part(std::string_view s);
 /// A comma-separated list of parts, e.g. "features,posture_mean". Throws std::invalid_argument
 /// on an empty list, an unknown or a repeated part.
@@ -176,7 +183,7 @@ struct PartMask {
   std::array<bool, kEmbeddingParts> on = all();
   [[nodiscard]] static PartMask of(const std::vector<EmbeddingPart>& parts) noexcept;
   [[nodiscard]] bool operator[](EmbeddingPart p) const noexcept { return on[std::size_t(p)]; }
-  /// The pelvis velocity is sampled (travel, travel_dir, travel_spread).
+  /// The pelvis velocity is sampled (travel, travel_dir, travel_spread, travel_pace).
   [[nodiscard]] bool travel() const noexcept;
   /// The segment directions are sampled (segment_dirs, swing_shape).
   [[nodiscard]] bool segments() const noexcept;

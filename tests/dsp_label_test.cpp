@@ -94,14 +94,17 @@ TEST(Embedding, PartsParseAndIndex) {
                   kd::part_range(kd::EmbeddingPart(p - 1)).size,
               kd::part_range(kd::EmbeddingPart(p)).offset)
         << kd::to_string(kd::EmbeddingPart(p));
-  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::swing_shape).offset + 39, kd::kEmbeddingDims);
-  EXPECT_EQ(kd::kEmbeddingDims, 233u);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::swing_shape).offset + 39,
+            kd::part_range(kd::EmbeddingPart::travel_pace).offset);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::travel_pace).offset + 1, kd::kEmbeddingDims);
+  EXPECT_EQ(kd::kEmbeddingDims, 234u);
   // what a pipeline samples a frame for its parts
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,posture_mean,joint_speed"))
                 .sample_dims(),
             64u);
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,travel_spread")).sample_dims(),
             67u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("travel_pace")).sample_dims(), 67u);
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("swing_shape")).sample_dims(), 106u);
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("accel_shape")).sample_dims(), 122u);
   EXPECT_EQ(kd::PartMask{}.sample_dims(), kd::kPostureSampleDims);
@@ -114,7 +117,7 @@ TEST(Embedding, PartsParseAndIndex) {
     EXPECT_NE(std::string(e.what()).find("'posture' is not one of features, posture_mean"),
               std::string::npos)
         << e.what();
-    EXPECT_NE(std::string(e.what()).find("accel_shape, swing_shape"),
+    EXPECT_NE(std::string(e.what()).find("accel_shape, swing_shape, travel_pace"),
               std::string::npos)
         << e.what();
   }

@@ -6,9 +6,12 @@ styles and scored with `kinespec evaluate` on the clips of the other 15 - k styl
 the model never saw moving in moods it was never shown. The styles taught are drawn by a seeded
 random choice, so every figure can be made again.
 
-usage: /usr/bin/python3 tests/few_shot_test.py KINESPEC            the test (k = 2, 4 choices)
-       /usr/bin/python3 tests/few_shot_test.py KINESPEC --table    the README's table (seeds 0-7 per
-                                                                   k, and k = 2 on seeds 8-23)
+usage: /usr/bin/python3 tests/few_shot_test.py KINESPEC              the test (k = 2, 4 choices)
+       /usr/bin/python3 tests/few_shot_test.py KINESPEC --table      the README's table (seeds 0-7
+                                                                     per k, and k = 2 on seeds 8-23)
+       /usr/bin/python3 tests/few_shot_test.py KINESPEC --untaught   the README's `unknown` rows:
+                                                                     bandai-1's other contents
+                                                                     against models of the ten
 """
 import json
 import os
@@ -25,7 +28,7 @@ CONTENTS = ["walk", "run", "dash", "walk-back", "walk-left", "walk-right", "bow"
 STYLES = ["normal", "happy", "sad", "angry", "proud", "not-confident", "masculinity", "feminine", "childish",
           "old", "tired", "active", "musical", "giant", "chimpira"]
 # what teaching from a few examples takes (README, "Teaching from a few examples")
-FEW_SHOT = ["--embedding", "features,speed_shape,travel_dir,travel,swing_shape,travel_spread,accel_shape",
+FEW_SHOT = ["--embedding", "features,speed_shape,travel_dir,travel,swing_shape,travel_spread,accel_shape,travel_pace",
             "--false-unknown", "0.05", "--part-weights", "swing_shape=0.3"]
 
 
@@ -42,15 +45,23 @@ def taught_styles(k, seed):
     return random.Random(seed).sample(STYLES, k)
 
 
-def run(k, seed, options):
-    """Teaches the styles of choice `seed` (k of them) and scores the others: evaluate's JSON."""
+def untaught_clips():
+    """bandai-1's contents other than the ten (respond, call, punch, kick, slash, dance-short)."""
+    return [(f.split("_")[1], os.path.join(BANDAI, "data", f)) for f in sorted(os.listdir(os.path.join(BANDAI, "data")))
+            if f.split("_")[1] not in CONTENTS]
+
+
+def run(k, seed, options, untaught=False):
+    """Teaches the styles of choice `seed` (k of them) and scores the others (with `untaught`,
+    the other contents in every style): evaluate's JSON."""
     clips, taught = clips_by_style(), taught_styles(k, seed)
+    scored = {"unseen": untaught_clips()} if untaught else \
+        {"unseen": [c for s in STYLES if s not in taught for c in clips[s]]}
     with tempfile.TemporaryDirectory() as d:
-        for part, styles in (("taught", taught), ("unseen", [s for s in STYLES if s not in taught])):
-            for s in styles:
-                for content, path in clips[s]:
-                    os.makedirs(os.path.join(d, part, content), exist_ok=True)
-                    os.symlink(path, os.path.join(d, part, content, os.path.basename(path)))
+        for part, chosen in (("taught", [c for s in taught for c in clips[s]]), *scored.items()):
+            for content, path in chosen:
+                os.makedirs(os.path.join(d, part, content), exist_ok=True)
+                os.symlink(path, os.path.join(d, part, content, os.path.basename(path)))
         model = os.path.join(d, "model.json")
         r = subprocess.run([KINESPEC, "train", os.path.join(d, "taught"), "-o", model, *options],
                            capture_output=True, text=True, timeout=300)
@@ -77,7 +88,8 @@ class FewShot(unittest.TestCase):
         the shape parts: 0.69 balanced and 0.70 of clips on average, the worst choice 0.47. With the
         shape parts and bandai-1's fingers at the wrist (its hands' End Sites have no length): 0.768
         balanced, 0.787 of clips on these four choices; the fingers turned with the hand 0.782 / 0.801;
-        and swing_shape weighted 0.3: 0.785 / 0.805 (the worst of the four 0.758 -> 0.738)."""
+        and swing_shape weighted 0.3: 0.785 / 0.805 (the worst of the four 0.758 -> 0.738); with
+        travel_pace and the smoothing's first window weighing one: 0.795 / 0.821."""
         few, plain = [], []
         for seed in range(4):
             j = run(2, seed, FEW_SHOT)
@@ -88,8 +100,8 @@ class FewShot(unittest.TestCase):
                   f"{plain[-1]['balanced_accuracy']:.3f})", file=sys.stderr)
             self.assertEqual(j["clips_trained_on"], 0)  # scored on clips it never saw
         mean = lambda js, key: sum(j[key] for j in js) / len(js)  # noqa: E731
-        self.assertGreater(mean(few, "balanced_accuracy"), 0.775)  # issue 19's floor: 0.75 (8 choices)
-        self.assertGreater(mean(few, "clip_majority_accuracy"), 0.795)  # the fingers at the wrist: 0.787
+        self.assertGreater(mean(few, "balanced_accuracy"), 0.79)  # issue 19's floor: 0.75 (8 choices)
+        self.assertGreater(mean(few, "clip_majority_accuracy"), 0.815)  # before travel_pace: 0.805
         self.assertGreater(min(j["balanced_accuracy"] for j in few), 0.73)
         self.assertGreater(mean(few, "balanced_accuracy"), mean(plain, "balanced_accuracy") + 0.3)
         self.assertLess(max(unknown_share(j) for j in few), 0.08)  # calibrated for 5% on held-out clips
@@ -111,9 +123,26 @@ def table():
               f"{m(few, 'clip_majority_accuracy'):.3f} / {sum(map(unknown_share, few)) / len(few):.3f} |", flush=True)
 
 
+def untaught():
+    """How much of bandai-1's untaught contents each rule calls `unknown`, against how the taught
+    ten fare in the other styles (k = 2, choices 0-3)."""
+    print("| rule | taught movements, other styles: balanced / `unknown` | untaught movements called `unknown` |")
+    print("|---|---|---|")
+    rules = (("the defaults of `kinespec train` (3 x spread)", []), ("the few-shot options", FEW_SHOT),
+             *((f"the few-shot options, `--false-unknown {r}`", [*FEW_SHOT, "--false-unknown", r]) for r in ("0.2", "0.4")))
+    for name, options in rules:
+        known = [run(2, s, options) for s in range(4)]
+        other = [run(2, s, options, untaught=True) for s in range(4)]
+        print(f"| {name} | {sum(j['balanced_accuracy'] for j in known) / 4:.2f} / "
+              f"{100 * sum(map(unknown_share, known)) / 4:.1f}% | {100 * sum(map(unknown_share, other)) / 4:.1f}% |",
+              flush=True)
+
+
 if __name__ == "__main__":
     KINESPEC = sys.argv.pop(1)
-    if "--table" in sys.argv:
+    if "--untaught" in sys.argv:
+        untaught()
+    elif "--table" in sys.argv:
         table()
     else:
         unittest.main()

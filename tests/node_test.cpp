@@ -1068,8 +1068,9 @@ TEST(Node, LabelsStreamingEqualOffline) {
 
 namespace {
 /// The reference of the parts that are functions of others (dsp/embedding.hpp's definitions):
-/// travel_dir from travel; speed_shape, accel_shape from ln RMS speed and the mean squared
-/// accelerations `accel_ms`; swing_shape from the segment directions' standard deviations `swing`.
+/// travel_dir and travel_pace from travel; speed_shape, accel_shape from ln RMS speed and the mean
+/// squared accelerations `accel_ms`; swing_shape from the segment directions' standard deviations
+/// `swing`.
 void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel_ms,
                       const std::vector<double>& swing) {
   using P = kd::EmbeddingPart;
@@ -1077,6 +1078,7 @@ void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel
   const double norm = std::hypot(ref[tr], ref[tr + 1], ref[tr + 2]);
   for (std::size_t a = 0; a < 3; ++a)
     ref[kd::part_range(P::travel_dir).offset + a] = ref[tr + a] / std::max(norm, 0.05);
+  ref[kd::part_range(P::travel_pace).offset] = std::log(std::max(norm, 0.05));
   double speed_mean = 0, accel_mean = 0;
   for (std::size_t j = 0; j < kd::kMajorJoints; ++j) {
     speed_mean += ref[kd::part_range(P::joint_speed).offset + j] / double(kd::kMajorJoints);

@@ -73,7 +73,7 @@ const char* const kTrainHelp =
     "  --embedding LIST      parts of the label embedding, comma-separated, from features,\n"
     "                        posture_mean, posture_std, joint_speed, segment_dirs, travel,\n"
     "                        travel_dir, travel_spread, speed_shape, accel_shape,\n"
-    "                        swing_shape (README, \"The label embedding\")\n"
+    "                        swing_shape, travel_pace (README, \"The label embedding\")\n"
     "                        (default: features,posture_mean,joint_speed)\n"
     "  --part-weights LIST   weights of parts in the standardised space, e.g.\n"
     "                        swing_shape=0.3 (a part not named weighs 1; with LDA they act\n"
