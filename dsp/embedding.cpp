@@ -11,8 +11,9 @@ namespace kinespec::dsp {
 
 namespace {
 constexpr std::array<std::string_view, kEmbeddingParts> kNames = {
-    "features",   "posture_mean",  "posture_std", "joint_speed", "segment_dirs", "travel",
-    "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape",  "travel_pace"};
+    "features",    "posture_mean", "posture_std",   "joint_speed", "segment_dirs",
+    "travel",      "travel_dir",   "travel_spread", "speed_shape", "accel_shape",
+    "swing_shape", "travel_pace",  "twist"};
 
 // 0.5 ln(max(ms, 1e-12)) of n mean squares, less their mean: the shape of a level profile
 void log_rms_shape(const double* ms, std::size_t n, double* out) noexcept {
@@ -134,7 +135,8 @@ bool PartMask::travel() const noexcept {
 }
 
 bool PartMask::segments() const noexcept {
-  return (*this)[EmbeddingPart::segment_dirs] || (*this)[EmbeddingPart::swing_shape];
+  return (*this)[EmbeddingPart::segment_dirs] || (*this)[EmbeddingPart::swing_shape] ||
+         (*this)[EmbeddingPart::twist];
 }
 
 std::size_t PartMask::sample_dims() const noexcept {
@@ -165,6 +167,13 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
     std::copy(mean.begin() + std::ptrdiff_t(kSegmentSampleOffset),
               mean.begin() + std::ptrdiff_t(kSegmentSampleOffset + 3 * kSegments),
               out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::segment_dirs).offset));
+  if (mask[EmbeddingPart::twist]) {
+    static_assert(kSegmentJoints[kSegments - 1].from == 0 && kSegmentJoints[kSegments - 1].to == 1,
+                  "twist reads the shoulder girdle, the last segment");
+    constexpr std::size_t girdle = kSegmentSampleOffset + 3 * (kSegments - 1);
+    std::copy(mean.begin() + std::ptrdiff_t(girdle), mean.begin() + std::ptrdiff_t(girdle + 3),
+              out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::twist).offset));
+  }
   if (mask[EmbeddingPart::travel])
     std::copy(mean.begin() + std::ptrdiff_t(kTravelSampleOffset),
               mean.begin() + std::ptrdiff_t(kTravelSampleOffset + kTravelDims),

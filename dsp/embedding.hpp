@@ -38,6 +38,11 @@
 ///                            where a mood that quickens or slows every movement shifts every
 ///                            movement alike (a dash is faster than a run in every style, but one
 ///                            style's run is as fast as another's dash)
+///   [234, 237) twist         the shoulder girdle's mean direction (left to right shoulder) in
+///                            the pelvis frame, segment_dirs' last three: how the shoulders are
+///                            turned and tilted against the hips (a walk to the side with the
+///                            chest kept to the front), without the 36 values of the limbs'
+///                            directions, which change with the mood
 /// The parts from speed_shape to swing_shape describe a movement's shape apart from its energy and
 /// pace, what stays when the same movement is performed in another mood: the few-shot options read
 /// them with the travel parts (README, "Teaching from a few examples").
@@ -70,7 +75,8 @@ enum class EmbeddingPart {
   speed_shape,
   accel_shape,
   swing_shape,
-  travel_pace
+  travel_pace,
+  twist
 };
 
 /// A body segment from major joint `from` to `to` (dsp::kMajorJointNames indices; -1 = the
@@ -101,10 +107,10 @@ inline constexpr std::array<const char*, kSegments> kSegmentNames = {
     "left foot",      "right foot",      "trunk",        "head",
     "shoulder girdle"};
 
-inline constexpr std::size_t kEmbeddingParts = 12;
+inline constexpr std::size_t kEmbeddingParts = 13;
 inline constexpr std::size_t kTravelDims = 3;
 inline constexpr std::size_t kEmbeddingDims =
-    2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 1;
+    2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 1 + 3;
 /// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds, the 3 components of the
 /// pelvis's velocity, 39 segment direction components and 16 squared joint accelerations in its
 /// WindowStats, in this order, as far as its parts need (posture_sample_dims): the default
@@ -152,14 +158,16 @@ struct PartRange {
               3 * kSegments};
     case EmbeddingPart::travel_pace:
       return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims, 1};
+    case EmbeddingPart::twist:
+      return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 1, 3};
   }
   return {0, 0};
 }
 
 [[nodiscard]] std::string_view to_string(EmbeddingPart p) noexcept;
 /// "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel",
-/// "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape", "travel_pace".
-/// Throws std::invalid_argument naming the value and the choices.
+/// "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape", "travel_pace",
+/// "twist". Throws std::invalid_argument naming the value and the choices.
 [[nodiscard]] EmbeddingPart parse_embedding_part(std::string_view s);
 /// A comma-separated list of parts, e.g. "features,posture_mean". Throws std::invalid_argument
 /// on an empty list, an unknown or a repeated part.
@@ -185,7 +193,7 @@ struct PartMask {
   [[nodiscard]] bool operator[](EmbeddingPart p) const noexcept { return on[std::size_t(p)]; }
   /// The pelvis velocity is sampled (travel, travel_dir, travel_spread, travel_pace).
   [[nodiscard]] bool travel() const noexcept;
-  /// The segment directions are sampled (segment_dirs, swing_shape).
+  /// The segment directions are sampled (segment_dirs, swing_shape, twist).
   [[nodiscard]] bool segments() const noexcept;
   /// How many of the per-frame posture sample's values (kPostureSampleDims layout) the parts
   /// read: 64, 67 (the pelvis velocity), 106 (the segment directions) or all 122 (accel_shape).

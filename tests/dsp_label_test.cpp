@@ -96,8 +96,8 @@ TEST(Embedding, PartsParseAndIndex) {
         << kd::to_string(kd::EmbeddingPart(p));
   EXPECT_EQ(kd::part_range(kd::EmbeddingPart::swing_shape).offset + 39,
             kd::part_range(kd::EmbeddingPart::travel_pace).offset);
-  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::travel_pace).offset + 1, kd::kEmbeddingDims);
-  EXPECT_EQ(kd::kEmbeddingDims, 234u);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::twist).offset + 3, kd::kEmbeddingDims);
+  EXPECT_EQ(kd::kEmbeddingDims, 237u);
   // what a pipeline samples a frame for its parts
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,posture_mean,joint_speed"))
                 .sample_dims(),
@@ -106,6 +106,7 @@ TEST(Embedding, PartsParseAndIndex) {
             67u);
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("travel_pace")).sample_dims(), 67u);
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("swing_shape")).sample_dims(), 106u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,twist")).sample_dims(), 106u);
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("accel_shape")).sample_dims(), 122u);
   EXPECT_EQ(kd::PartMask{}.sample_dims(), kd::kPostureSampleDims);
   EXPECT_EQ(kd::parse_embedding_parts("travel,features")[0], kd::EmbeddingPart::travel);
@@ -117,8 +118,7 @@ TEST(Embedding, PartsParseAndIndex) {
     EXPECT_NE(std::string(e.what()).find("'posture' is not one of features, posture_mean"),
               std::string::npos)
         << e.what();
-    EXPECT_NE(std::string(e.what()).find("accel_shape, swing_shape, travel_pace"),
-              std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("swing_shape, travel_pace, twist"), std::string::npos)
         << e.what();
   }
   EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);

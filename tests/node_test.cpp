@@ -1068,9 +1068,9 @@ TEST(Node, LabelsStreamingEqualOffline) {
 
 namespace {
 /// The reference of the parts that are functions of others (dsp/embedding.hpp's definitions):
-/// travel_dir and travel_pace from travel; speed_shape, accel_shape from ln RMS speed and the mean
-/// squared accelerations `accel_ms`; swing_shape from the segment directions' standard deviations
-/// `swing`.
+/// travel_dir and travel_pace from travel; twist from segment_dirs; speed_shape, accel_shape from
+/// ln RMS speed and the mean squared accelerations `accel_ms`; swing_shape from the segment
+/// directions' standard deviations `swing`.
 void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel_ms,
                       const std::vector<double>& swing) {
   using P = kd::EmbeddingPart;
@@ -1079,6 +1079,8 @@ void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel
   for (std::size_t a = 0; a < 3; ++a)
     ref[kd::part_range(P::travel_dir).offset + a] = ref[tr + a] / std::max(norm, 0.05);
   ref[kd::part_range(P::travel_pace).offset] = std::log(std::max(norm, 0.05));
+  for (std::size_t a = 0; a < 3; ++a)  // the shoulder girdle: segment 12 of 13
+    ref[kd::part_range(P::twist).offset + a] = ref[kd::part_range(P::segment_dirs).offset + 36 + a];
   double speed_mean = 0, accel_mean = 0;
   for (std::size_t j = 0; j < kd::kMajorJoints; ++j) {
     speed_mean += ref[kd::part_range(P::joint_speed).offset + j] / double(kd::kMajorJoints);
