@@ -10,8 +10,9 @@
 /// n << 1 / a it is the mean of the windows so far, later the plain average. (An average that
 /// starts at the first window, e_1 = p_1 and then e <- e + a (p - e), counts that window as 1 / a
 /// windows, 30 at 30 Hz: the stream's emptiest window, the least often right, held the label for
-/// a second. On bandai-1's 2-5 s clips the few-shot clip majority rose 0.013 with the change
-/// (README, "Teaching from a few examples"); on CMU's longer takes it is the same.)
+/// a second. On bandai-1's 2-5 s clips the few-shot clip majority rose 0.006 with the change
+/// alone, 0.014 with travel_pace (README, "Teaching from a few examples"); CMU's leave-one-take-
+/// out is the same to 0.1%.)
 /// The first window after a reset sets the label to argmax p. Afterwards the label changes to the
 /// class j with the most evidence only once e_j - e_label >= lead has held for hold_s without a
 /// break (hysteresis). For a clean switch (p jumps from one class to another and stays) long
