@@ -475,8 +475,8 @@ TEST(LabelSmoother, DoesNotFlickerOnNoisyWindows) {
 
 // The windows since a reset weigh as the exponential average weighs them, the first no more
 // than the rest: the evidence is the weighted mean sum a (1 - a)^(n - i) p_i / sum a (1 - a)^(n -
-// i), summed here directly, and a wrong first window gives way after hold_s and two windows, not
-// after tau ln(2 / (1 - lead)) + hold_s as a switch long after the reset does.
+// i), summed here directly, and a wrong first window gives way within a few windows and hold_s,
+// not after tau ln(2 / (1 - lead)) + hold_s as a switch long after the reset does.
 TEST(LabelSmoother, TheFirstWindowWeighsAsOneWindow) {
   const double dt = 1.0 / 30;
   kd::SmoothingSpec spec;  // tau 1 s, lead 0.2, hold 0.3 s

@@ -32,12 +32,18 @@ FEW_SHOT = ["--embedding", "features,speed_shape,travel_dir,travel,swing_shape,t
             "--false-unknown", "0.05", "--part-weights", "swing_shape=0.3,twist=0.5"]
 
 
+def bandai_clips():
+    """(content, style, path) of every clip of bandai-1, dataset-1_{content}_{style}_{id}.bvh."""
+    for f in sorted(os.listdir(os.path.join(BANDAI, "data"))):
+        _, content, style, _ = f[:-4].split("_")
+        yield content, style, os.path.join(BANDAI, "data", f)
+
+
 def clips_by_style():
     out = {s: [] for s in STYLES}
-    for f in sorted(os.listdir(os.path.join(BANDAI, "data"))):
-        _, content, style, _ = f[:-4].split("_")  # dataset-1_{content}_{style}_{id}.bvh
+    for content, style, path in bandai_clips():
         if content in CONTENTS:
-            out[style].append((content, os.path.join(BANDAI, "data", f)))
+            out[style].append((content, path))
     return out
 
 
@@ -47,18 +53,26 @@ def taught_styles(k, seed):
 
 def untaught_clips():
     """bandai-1's contents other than the ten (respond, call, punch, kick, slash, dance-short)."""
-    return [(f.split("_")[1], os.path.join(BANDAI, "data", f)) for f in sorted(os.listdir(os.path.join(BANDAI, "data")))
-            if f.split("_")[1] not in CONTENTS]
+    return [(content, path) for content, _, path in bandai_clips() if content not in CONTENTS]
+
+
+def mean(js, key):
+    """The mean of one figure of evaluate's JSONs."""
+    return sum(j[key] for j in js) / len(js)
+
+
+def mean_unknown(js):
+    """The mean of their `unknown` shares."""
+    return sum(map(unknown_share, js)) / len(js)
 
 
 def run(k, seed, options, untaught=False):
     """Teaches the styles of choice `seed` (k of them) and scores the others (with `untaught`,
     the other contents in every style): evaluate's JSON."""
     clips, taught = clips_by_style(), taught_styles(k, seed)
-    scored = {"unseen": untaught_clips()} if untaught else \
-        {"unseen": [c for s in STYLES if s not in taught for c in clips[s]]}
+    scored = untaught_clips() if untaught else [c for s in STYLES if s not in taught for c in clips[s]]
     with tempfile.TemporaryDirectory() as d:
-        for part, chosen in (("taught", [c for s in taught for c in clips[s]]), *scored.items()):
+        for part, chosen in (("taught", [c for s in taught for c in clips[s]]), ("unseen", scored)):
             for content, path in chosen:
                 os.makedirs(os.path.join(d, part, content), exist_ok=True)
                 os.symlink(path, os.path.join(d, part, content, os.path.basename(path)))
@@ -100,7 +114,6 @@ class FewShot(unittest.TestCase):
                   f"{j['clip_majority_accuracy']:.3f}, unknown {unknown_share(j):.3f} (defaults: "
                   f"{plain[-1]['balanced_accuracy']:.3f})", file=sys.stderr)
             self.assertEqual(j["clips_trained_on"], 0)  # scored on clips it never saw
-        mean = lambda js, key: sum(j[key] for j in js) / len(js)  # noqa: E731
         self.assertGreater(mean(few, "balanced_accuracy"), 0.805)  # issue 19's floor: 0.75 (8 choices)
         self.assertGreater(mean(few, "clip_majority_accuracy"), 0.83)  # before twist: 0.821
         self.assertGreater(min(j["balanced_accuracy"] for j in few), 0.745)
@@ -118,10 +131,9 @@ def table():
         plain = [run(k, s, []) for s in seeds]
         few = [run(k, s, FEW_SHOT) for s in seeds]
         b = [j["balanced_accuracy"] for j in few]
-        m = lambda js, key: sum(j[key] for j in js) / len(js)  # noqa: E731
-        print(f"| {k} | {len(seeds)}{'' if seeds.start == 0 else f' (seeds {seeds.start}-{seeds.stop - 1})'} | {m(plain, 'balanced_accuracy'):.3f} / {m(plain, 'clip_majority_accuracy'):.3f} "
-              f"| {m(few, 'balanced_accuracy'):.3f} ({min(b):.3f}-{max(b):.3f}) / "
-              f"{m(few, 'clip_majority_accuracy'):.3f} / {sum(map(unknown_share, few)) / len(few):.3f} |", flush=True)
+        print(f"| {k} | {len(seeds)}{'' if seeds.start == 0 else f' (seeds {seeds.start}-{seeds.stop - 1})'} | {mean(plain, 'balanced_accuracy'):.3f} / {mean(plain, 'clip_majority_accuracy'):.3f} "
+              f"| {mean(few, 'balanced_accuracy'):.3f} ({min(b):.3f}-{max(b):.3f}) / "
+              f"{mean(few, 'clip_majority_accuracy'):.3f} / {mean_unknown(few):.3f} |", flush=True)
 
 
 def untaught():
@@ -129,14 +141,15 @@ def untaught():
     ten fare in the other styles (k = 2, choices 0-3)."""
     print("| rule | taught movements, other styles: balanced / `unknown` | untaught movements called `unknown` |")
     print("|---|---|---|")
+    at = FEW_SHOT.index("--false-unknown") + 1
     rules = (("the defaults of `kinespec train` (3 x spread)", []), ("the few-shot options", FEW_SHOT),
-             *((f"the few-shot options, `--false-unknown {r}`", [*FEW_SHOT, "--false-unknown", r]) for r in ("0.2", "0.4")))
+             *((f"the few-shot options, `--false-unknown {r}`", [*FEW_SHOT[:at], r, *FEW_SHOT[at + 1:]])
+               for r in ("0.2", "0.4")))
     for name, options in rules:
         known = [run(2, s, options) for s in range(4)]
         other = [run(2, s, options, untaught=True) for s in range(4)]
-        print(f"| {name} | {sum(j['balanced_accuracy'] for j in known) / 4:.2f} / "
-              f"{100 * sum(map(unknown_share, known)) / 4:.1f}% | {100 * sum(map(unknown_share, other)) / 4:.1f}% |",
-              flush=True)
+        print(f"| {name} | {mean(known, 'balanced_accuracy'):.2f} / {100 * mean_unknown(known):.1f}% | "
+              f"{100 * mean_unknown(other):.1f}% |", flush=True)
 
 
 if __name__ == "__main__":
