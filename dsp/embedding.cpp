@@ -13,7 +13,7 @@ namespace {
 constexpr std::array<std::string_view, kEmbeddingParts> kNames = {
     "features",    "posture_mean", "posture_std",   "joint_speed", "segment_dirs",
     "travel",      "travel_dir",   "travel_spread", "speed_shape", "accel_shape",
-    "swing_shape", "travel_pace",  "twist"};
+    "swing_shape", "travel_pace",  "twist",         "tilt_swing"};
 
 // 0.5 ln(max(ms, 1e-12)) of n mean squares, less their mean: the shape of a level profile
 void log_rms_shape(const double* ms, std::size_t n, double* out) noexcept {
@@ -136,7 +136,7 @@ bool PartMask::travel() const noexcept {
 
 bool PartMask::segments() const noexcept {
   return (*this)[EmbeddingPart::segment_dirs] || (*this)[EmbeddingPart::swing_shape] ||
-         (*this)[EmbeddingPart::twist];
+         (*this)[EmbeddingPart::twist] || (*this)[EmbeddingPart::tilt_swing];
 }
 
 std::size_t PartMask::sample_dims() const noexcept {
@@ -174,6 +174,8 @@ void window_embedding(double q1, double qc, std::span<const double> mean,
     std::copy(mean.begin() + std::ptrdiff_t(girdle), mean.begin() + std::ptrdiff_t(girdle + 3),
               out.begin() + std::ptrdiff_t(part_range(EmbeddingPart::twist).offset));
   }
+  if (mask[EmbeddingPart::tilt_swing])
+    out[part_range(EmbeddingPart::tilt_swing).offset] = std::sqrt(variance[kTiltSampleOffset]);
   if (mask[EmbeddingPart::travel])
     std::copy(mean.begin() + std::ptrdiff_t(kTravelSampleOffset),
               mean.begin() + std::ptrdiff_t(kTravelSampleOffset + kTravelDims),

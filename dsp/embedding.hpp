@@ -43,6 +43,11 @@
 ///                            turned and tilted against the hips (a walk to the side with the
 ///                            chest kept to the front), without the 36 values of the limbs'
 ///                            directions, which change with the mood
+///   [237, 238) tilt_swing    the standard deviation over the posture window of the trunk's
+///                            (pelvis -> neck) component along the stream's world up axis, the
+///                            cosine of its tilt from the vertical: how much the trunk bends and
+///                            straightens against gravity (a bow), which the pelvis frame, tilting
+///                            with the trunk, does not see
 /// The parts from speed_shape to swing_shape describe a movement's shape apart from its energy and
 /// pace, what stays when the same movement is performed in another mood: the few-shot options read
 /// them with the travel parts (README, "Teaching from a few examples").
@@ -76,7 +81,8 @@ enum class EmbeddingPart {
   accel_shape,
   swing_shape,
   travel_pace,
-  twist
+  twist,
+  tilt_swing
 };
 
 /// A body segment from major joint `from` to `to` (dsp::kMajorJointNames indices; -1 = the
@@ -107,19 +113,23 @@ inline constexpr std::array<const char*, kSegments> kSegmentNames = {
     "left foot",      "right foot",      "trunk",        "head",
     "shoulder girdle"};
 
-inline constexpr std::size_t kEmbeddingParts = 13;
+inline constexpr std::size_t kEmbeddingParts = 14;
 inline constexpr std::size_t kTravelDims = 3;
 inline constexpr std::size_t kEmbeddingDims =
-    2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 1 + 3;
+    2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 1 + 3 + 1;
 /// Per frame the pipeline keeps 48 coordinates, 16 squared joint speeds, the 3 components of the
-/// pelvis's velocity, 39 segment direction components and 16 squared joint accelerations in its
-/// WindowStats, in this order, as far as its parts need (posture_sample_dims): the default
-/// model's parts keep 64 sums a frame, not 122.
+/// pelvis's velocity, 39 segment direction components, the trunk's up component and 16 squared
+/// joint accelerations in its WindowStats, in this order, as far as its parts need
+/// (PartMask::sample_dims): the default model's parts keep 64 sums a frame, not 123.
 inline constexpr std::size_t kPostureSampleDims =
-    kFeatureChannels + 2 * kMajorJoints + kTravelDims + 3 * kSegments;
+    kFeatureChannels + 2 * kMajorJoints + kTravelDims + 3 * kSegments + 1;
 inline constexpr std::size_t kTravelSampleOffset = kFeatureChannels + kMajorJoints;
 inline constexpr std::size_t kSegmentSampleOffset = kTravelSampleOffset + kTravelDims;
-inline constexpr std::size_t kAccelSampleOffset = kSegmentSampleOffset + 3 * kSegments;
+inline constexpr std::size_t kTiltSampleOffset = kSegmentSampleOffset + 3 * kSegments;
+inline constexpr std::size_t kAccelSampleOffset = kTiltSampleOffset + 1;
+/// The trunk among kSegmentJoints (pelvis -> neck): tilt_swing's segment.
+inline constexpr std::size_t kTrunkSegment = 10;
+static_assert(kSegmentJoints[kTrunkSegment].from == -1 && kSegmentJoints[kTrunkSegment].to == 14);
 
 /// Writes the 13 segments' unit directions (3 x kSegments values; a segment of zero length gives
 /// zeros) of the 48 pelvis-frame coordinates `coords` into `out`. Never allocates.
@@ -160,6 +170,8 @@ struct PartRange {
       return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims, 1};
     case EmbeddingPart::twist:
       return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 1, 3};
+    case EmbeddingPart::tilt_swing:
+      return {2 + 2 * kFeatureChannels + 3 * kMajorJoints + 6 * kSegments + 3 * kTravelDims + 4, 1};
   }
   return {0, 0};
 }
@@ -167,7 +179,7 @@ struct PartRange {
 [[nodiscard]] std::string_view to_string(EmbeddingPart p) noexcept;
 /// "features", "posture_mean", "posture_std", "joint_speed", "segment_dirs", "travel",
 /// "travel_dir", "travel_spread", "speed_shape", "accel_shape", "swing_shape", "travel_pace",
-/// "twist". Throws std::invalid_argument naming the value and the choices.
+/// "twist", "tilt_swing". Throws std::invalid_argument naming the value and the choices.
 [[nodiscard]] EmbeddingPart parse_embedding_part(std::string_view s);
 /// A comma-separated list of parts, e.g. "features,posture_mean". Throws std::invalid_argument
 /// on an empty list, an unknown or a repeated part.
@@ -193,10 +205,12 @@ struct PartMask {
   [[nodiscard]] bool operator[](EmbeddingPart p) const noexcept { return on[std::size_t(p)]; }
   /// The pelvis velocity is sampled (travel, travel_dir, travel_spread, travel_pace).
   [[nodiscard]] bool travel() const noexcept;
-  /// The segment directions are sampled (segment_dirs, swing_shape, twist).
+  /// The segment directions are sampled (segment_dirs, swing_shape, twist, tilt_swing), and with
+  /// them the trunk's up component.
   [[nodiscard]] bool segments() const noexcept;
   /// How many of the per-frame posture sample's values (kPostureSampleDims layout) the parts
-  /// read: 64, 67 (the pelvis velocity), 106 (the segment directions) or all 122 (accel_shape).
+  /// read: 64, 67 (the pelvis velocity), 107 (the segment directions and the trunk's up
+  /// component) or all 123 (accel_shape).
   [[nodiscard]] std::size_t sample_dims() const noexcept;
 
  private:
@@ -209,8 +223,9 @@ struct PartMask {
 
 /// Writes the embedding of a window (file comment) from its features and the mean and variance
 /// of its per-frame posture samples (kPostureSampleDims values: the 48 coordinates, the 16
-/// squared joint speeds, the pelvis velocity, the 39 segment direction components, the 16
-/// squared joint accelerations), for the parts in `mask`. Never allocates.
+/// squared joint speeds, the pelvis velocity, the 39 segment direction components, the trunk's
+/// component along the world up axis, the 16 squared joint accelerations), for the parts in
+/// `mask`. Never allocates.
 void window_embedding(double q1, double qc, std::span<const double> mean,
                       std::span<const double> variance, const PartMask& mask,
                       std::span<double> out) noexcept;

@@ -47,7 +47,8 @@ std::shared_ptr<dsp::SpectrumAnalyzer> AnalyzerCache::get(std::size_t window, do
 }
 
 PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
-                                     const mocap::ResolvedProfile& profile, dsp::PartMask parts)
+                                     const mocap::ResolvedProfile& profile, dsp::PartMask parts,
+                                     int up_axis)
     : settings_(s),
       parts_(parts),
       dt_s_(1.0 / rate_hz),
@@ -57,9 +58,12 @@ PerformerPipeline::PerformerPipeline(const PipelineSettings& s, double rate_hz, 
               dsp::kFeatureChannels),
       window_(s.window_frames(rate_hz)),
       // the pelvis velocity, the segment directions and the accelerations only where the model
-      // reads them: 64 sums a frame without any (the default model), up to 122 with all
-      posture_(parts.sample_dims(), window_) {
+      // reads them: 64 sums a frame without any (the default model), up to 123 with all
+      posture_(parts.sample_dims(), window_),
+      up_axis_(up_axis) {
   s.validate();
+  if (up_axis < 0 || up_axis > 2)
+    throw std::invalid_argument("up_axis = " + std::to_string(up_axis) + " is none of 0, 1, 2");
   if (!(body_height > 0))
     throw std::invalid_argument("body_height = " + std::to_string(body_height) + " must be > 0");
   raw_.assign(dsp::kFeatureChannels, 0.0);
@@ -115,9 +119,13 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
       sample_[dsp::kFeatureChannels + j] = sj * inv_dt2;
       s += sj;
     }
-    if (parts_.segments())
+    if (parts_.segments()) {
       dsp::segment_directions(filtered_, std::span<double>(sample_).subspan(
                                              dsp::kSegmentSampleOffset, 3 * dsp::kSegments));
+      // the trunk's unit direction along the world's up axis (both in the pelvis frame)
+      const double* trunk = sample_.data() + dsp::kSegmentSampleOffset + 3 * dsp::kTrunkSegment;
+      sample_[dsp::kTiltSampleOffset] = up_[0] * trunk[0] + up_[1] * trunk[1] + up_[2] * trunk[2];
+    }
     if (parts_[dsp::EmbeddingPart::accel_shape]) sample_accelerations();
     if (parts_.travel())
       std::copy(travel_.begin(), travel_.end(),
@@ -166,6 +174,7 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
           ? Eigen::Quaterniond(quat[0], quat[1], quat[2], quat[3]).normalized().toRotationMatrix()
           : dsp::pelvis_frame_from_points(point(pj.left_hip), point(pj.right_hip), point(pj.spine));
   dsp::to_pelvis_frame(world, pj.major, r, origin, height_, raw_);
+  if (parts_.segments()) up_ = r.row(up_axis_).transpose();  // R^T e_up
   if (parts_.travel()) {
     // the pelvis's velocity since the last frame in this frame's pelvis axes, body heights per
     // second; frames bridged over a gap share the gap's displacement

@@ -112,9 +112,12 @@ class PerformerPipeline {
   /// `profile` indexes the stream's joints. Throws std::invalid_argument if the filter cannot be
   /// designed at `rate_hz` (e.g. cut-off at or above Nyquist) or body_height <= 0.
   /// `parts`: which parts of the label embedding to compute per update (the others stay 0):
-  /// the node computes only what its model reads.
+  /// the node computes only what its model reads. `up_axis`: the world axis that points up in
+  /// the stream's coordinates (0 x, 1 y, 2 z; up_axis_index of its description), read by
+  /// tilt_swing alone: everything else is measured in the pelvis frame.
   PerformerPipeline(const PipelineSettings& s, double rate_hz, double body_height,
-                    const mocap::ResolvedProfile& profile, dsp::PartMask parts = {});
+                    const mocap::ResolvedProfile& profile, dsp::PartMask parts = {},
+                    int up_axis = 1);
 
   /// Feeds the next frame: world positions (3 per stream joint) and optionally the root
   /// orientation quaternion (w, x, y, z; nullptr if the stream sends none). `missing` frames
@@ -159,6 +162,8 @@ class PerformerPipeline {
   bool have_step_ = false;                                 // prev_step_ is valid
   Eigen::Vector3d prev_origin_ = Eigen::Vector3d::Zero();  // the pelvis, last frame (world)
   std::array<double, dsp::kTravelDims> travel_{};          // its velocity in the pelvis frame
+  int up_axis_ = 1;                                        // the world's up axis (0, 1, 2)
+  Eigen::Vector3d up_ = Eigen::Vector3d::UnitY();          // it in the pelvis frame, last frame
   unsigned since_update_ = 0;
   std::uint64_t bridged_ = 0;
 };

@@ -204,8 +204,9 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
   }
   auto st = std::make_unique<StreamState>();
   try {
-    st->pipeline = std::make_unique<PerformerPipeline>(context_.pipeline, info->rate_hz,
-                                                       info->body_height, *profile, context_.parts);
+    st->pipeline =
+        std::make_unique<PerformerPipeline>(context_.pipeline, info->rate_hz, info->body_height,
+                                            *profile, context_.parts, info->up_axis_index());
     st->analyzer = scratch.get(st->pipeline->window_length(), st->pipeline->dt_s());
     st->analyzer_from = &scratch;
   } catch (const std::exception& e) {

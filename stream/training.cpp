@@ -211,7 +211,7 @@ SessionStreamer::SessionStreamer(const StreamInfo& info, const mocap::ResolvedPr
                                  dsp::PartMask parts)
     : joints_(info.joint_names.size()),
       rate_hz_(info.rate_hz),
-      pipe_(settings, info.rate_hz, info.body_height, profile, parts),
+      pipe_(settings, info.rate_hz, info.body_height, profile, parts, info.up_axis_index()),
       analyzer_(analyzers.get(pipe_.window_length(), pipe_.dt_s())),
       sequence_(SequenceTracker::Limits::for_stream(info.rate_hz, settings.max_bridge_s,
                                                     settings.window_s + 1.0)) {}

@@ -45,8 +45,8 @@ struct LabelledWindows {
 /// The proportions of a clip's skeleton at its first frame (skeleton_proportions).
 [[nodiscard]] Proportions clip_proportions(const mocap::LoadedClip& clip);
 
-/// Streams every frame of `clip` through a PerformerPipeline (root orientation streamed, as
-/// replay does) and keeps every update. `parts`: the embedding parts to compute (all by
+/// Streams every frame of `clip` through a PerformerPipeline (root orientation streamed, Y up,
+/// as replay does) and keeps every update. `parts`: the embedding parts to compute (all by
 /// default; a model's parts are enough to train or score it, and cost less per frame).
 [[nodiscard]] std::vector<ClipWindow> stream_clip(const mocap::LoadedClip& clip,
                                                   const PipelineSettings& settings,

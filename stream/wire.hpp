@@ -61,6 +61,10 @@ struct StreamInfo {
   std::string skeleton_profile;
   std::vector<int> profile_joints;  ///< empty, or a joint index per profile role (20)
   bool operator==(const StreamInfo&) const = default;
+  /// The coordinate index of up_axis: 0 x, 1 y, 2 z (PerformerPipeline's up_axis).
+  [[nodiscard]] int up_axis_index() const noexcept {
+    return up_axis == wire::UP_X ? 0 : up_axis == wire::UP_Z ? 2 : 1;
+  }
 };
 
 [[nodiscard]] bool valid_stream_id(std::string_view id) noexcept;

@@ -96,8 +96,8 @@ TEST(Embedding, PartsParseAndIndex) {
         << kd::to_string(kd::EmbeddingPart(p));
   EXPECT_EQ(kd::part_range(kd::EmbeddingPart::swing_shape).offset + 39,
             kd::part_range(kd::EmbeddingPart::travel_pace).offset);
-  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::twist).offset + 3, kd::kEmbeddingDims);
-  EXPECT_EQ(kd::kEmbeddingDims, 237u);
+  EXPECT_EQ(kd::part_range(kd::EmbeddingPart::tilt_swing).offset + 1, kd::kEmbeddingDims);
+  EXPECT_EQ(kd::kEmbeddingDims, 238u);
   // what a pipeline samples a frame for its parts
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,posture_mean,joint_speed"))
                 .sample_dims(),
@@ -105,9 +105,10 @@ TEST(Embedding, PartsParseAndIndex) {
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,travel_spread")).sample_dims(),
             67u);
   EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("travel_pace")).sample_dims(), 67u);
-  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("swing_shape")).sample_dims(), 106u);
-  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,twist")).sample_dims(), 106u);
-  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("accel_shape")).sample_dims(), 122u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("swing_shape")).sample_dims(), 107u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("features,twist")).sample_dims(), 107u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("tilt_swing")).sample_dims(), 107u);
+  EXPECT_EQ(kd::PartMask::of(kd::parse_embedding_parts("accel_shape")).sample_dims(), 123u);
   EXPECT_EQ(kd::PartMask{}.sample_dims(), kd::kPostureSampleDims);
   EXPECT_EQ(kd::parse_embedding_parts("travel,features")[0], kd::EmbeddingPart::travel);
   EXPECT_THROW((void)kd::parse_embedding_parts("features,features"), std::invalid_argument);
@@ -118,7 +119,8 @@ TEST(Embedding, PartsParseAndIndex) {
     EXPECT_NE(std::string(e.what()).find("'posture' is not one of features, posture_mean"),
               std::string::npos)
         << e.what();
-    EXPECT_NE(std::string(e.what()).find("swing_shape, travel_pace, twist"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("swing_shape, travel_pace, twist, tilt_swing"),
+              std::string::npos)
         << e.what();
   }
   EXPECT_THROW((void)kd::parse_embedding_parts(""), std::invalid_argument);

@@ -1103,7 +1103,8 @@ void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel
 // channels (same float frames, sosfilt from steady state): the mean and standard deviation of
 // each coordinate and ln RMS speed of each joint over the frames the posture window covers (the
 // latest whole eighths of the window, README), the segments' directions, the pelvis velocity,
-// the joints' accelerations and the shape parts made of them, to 1e-9, filling and after.
+// the joints' accelerations, the trunk's tilt and the shape parts made of them, to 1e-9, filling
+// and after.
 TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "w", 1);
   ks::PipelineSettings s;
@@ -1171,6 +1172,21 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
     }
     for (std::size_t i = 0; i < swing.size(); ++i)
       swing[i] = std::sqrt(std::max(0.0, swing[i] - ref[so + i] * ref[so + i]));
+    // tilt_swing: the deviation of the trunk's (pelvis -> neck) unit direction along world Y,
+    // the frame's rotation applied to the direction in the pelvis frame
+    double tilt = 0, tilt2 = 0;
+    for (std::size_t t = f + 1 - m; t <= f; ++t) {
+      const auto& q = c.quats[t];
+      const Eigen::Matrix3d r =
+          Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+      Eigen::Vector3d neck;
+      for (Eigen::Index a = 0; a < 3; ++a) neck[a] = ch[3 * 14 + std::size_t(a)][t];
+      const double up = (r * neck.normalized())[1];
+      tilt += up / double(m);
+      tilt2 += up * up / double(m);
+    }
+    ref[kd::part_range(kd::EmbeddingPart::tilt_swing).offset] =
+        std::sqrt(std::max(0.0, tilt2 - tilt * tilt));
     // travel: the pelvis's displacement per frame in that frame's pelvis axes, mean over them
     const std::size_t to = kd::part_range(kd::EmbeddingPart::travel).offset;
     const std::size_t ts = kd::part_range(kd::EmbeddingPart::travel_spread).offset;
@@ -1205,6 +1221,47 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
     EXPECT_EQ(out.embedding[1], out.features.qc);
   }
   EXPECT_GT(checked, 90u * 231u);
+  RecordProperty("worst_relative_error", sci(worst));
+}
+
+// A stream's up axis: a bow of bandai-1 turned from Y up to Z up ((x, y, z) -> (x, -z, y), exact
+// in float) and described so gives the same embedding to 1e-8, tilt_swing included (the pelvis
+// frame from the points, as for a stream without orientations), filling and after; read as Y up,
+// its tilt_swing is another.
+TEST(PerformerPipeline, TheTrunksTiltIsMeasuredAlongTheStreamsUpAxis) {
+  const SentClip c = sent_clip(bandai("dataset-1_bow_normal_001.bvh"), "b", 1);
+  ks::PipelineSettings s;
+  ks::AnalyzerCache cache(s.weights);
+  ks::PerformerPipeline y_up(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 1);
+  ks::PerformerPipeline z_up(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 2);
+  ks::PerformerPipeline misread(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 1);
+  const auto analyzer = cache.get(y_up.window_length(), y_up.dt_s());
+  const std::size_t tilt = kd::part_range(kd::EmbeddingPart::tilt_swing).offset;
+  double worst = 0, apart = 0, level = 0;
+  std::size_t compared = 0;
+  for (const auto& p : c.positions) {
+    std::vector<float> turned(p.size());
+    for (std::size_t j = 0; j + 2 < p.size(); j += 3) {
+      turned[j] = p[j];
+      turned[j + 1] = -p[j + 2];
+      turned[j + 2] = p[j + 1];
+    }
+    const auto a = y_up.push(p, nullptr, 0, *analyzer);
+    const auto b = z_up.push(turned, nullptr, 0, *analyzer);
+    const auto wrong = misread.push(turned, nullptr, 0, *analyzer);
+    ASSERT_EQ(a.update, b.update);
+    if (!a.update) continue;
+    for (std::size_t d = 0; d < kd::kEmbeddingDims; ++d)
+      worst = std::max(worst, std::abs(a.embedding[d] - b.embedding[d]) /
+                                  std::max(1.0, std::abs(a.embedding[d])));
+    apart = std::max(apart, std::abs(wrong.embedding[tilt] - a.embedding[tilt]));
+    level = std::max(level, a.embedding[tilt]);
+    ++compared;
+  }
+  ASSERT_GT(compared, 100u);
+  EXPECT_LT(worst, 1e-8);  // rounding: the frame is built from turned points
+  EXPECT_GT(level, 0.05);  // a bow bends the trunk: its tilt swings
+  EXPECT_GT(apart, 0.02);  // what reading the wrong axis would give
   RecordProperty("worst_relative_error", sci(worst));
 }
 
