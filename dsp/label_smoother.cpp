@@ -36,7 +36,7 @@ void LabelSmoother::reset() noexcept {
   leading_s_ = 0;
 }
 
-int LabelSmoother::push(std::span<const double> p) noexcept {
+int LabelSmoother::push(std::span<const double> p, bool supersedes) noexcept {
   const std::size_t n = evidence_.size();
   if (label_ < 0) {
     std::copy(p.begin(), p.begin() + std::ptrdiff_t(n), evidence_.begin());
@@ -46,6 +46,7 @@ int LabelSmoother::push(std::span<const double> p) noexcept {
     weight_ = alpha_;
     return label_;
   }
+  if (supersedes) weight_ = 0;  // then a = 1: e = p
   weight_ += alpha_ * (1 - weight_);
   const double a = alpha_ / weight_;
   for (std::size_t c = 0; c < n; ++c) evidence_[c] += a * (p[c] - evidence_[c]);

@@ -13,6 +13,14 @@
 /// a second. On bandai-1's 2-5 s clips the few-shot clip majority rose 0.006 with the change
 /// alone, 0.014 with travel_pace (README, "Teaching from a few examples"); CMU's leave-one-take-
 /// out is the same to 0.1%.)
+/// A window that holds every frame of the one before it (the window still filling after a
+/// reset: push(p, true)) replaces the evidence, e = p, and counts as the first window: averaging
+/// such nested windows would count a stream's first frames once per window, its least telling
+/// ones (the movement not yet under way) the most. On bandai-1's 2-5 s clips, labelled from half
+/// a window on, the few-shot clip majority rose 0.017 (seeds 0-7) and 0.010 (8-23) with it, for
+/// 3.05 -> 3.59 label changes a minute on clips that are mostly start; CMU's leave-one-take-out
+/// 91.1 -> 91.0% balanced, 1.55 -> 1.63 changes a minute (README, "Teaching from a few
+/// examples").
 /// The first window after a reset sets the label to argmax p. Afterwards the label changes to the
 /// class j with the most evidence only once e_j - e_label >= lead has held for hold_s without a
 /// break (hysteresis). For a clean switch (p jumps from one class to another and stays) long
@@ -43,7 +51,9 @@ class LabelSmoother {
   LabelSmoother(std::size_t classes, const SmoothingSpec& spec, double dt_s);
 
   /// One window's class probabilities (size classes(), sum 1). Returns the smoothed class.
-  int push(std::span<const double> p) noexcept;
+  /// `supersedes`: the window holds every frame of the one before (it is still filling): its
+  /// probabilities replace the evidence instead of joining the average (file comment).
+  int push(std::span<const double> p, bool supersedes = false) noexcept;
   /// Forgets all evidence (the next push starts afresh).
   void reset() noexcept;
 

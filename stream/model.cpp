@@ -306,7 +306,7 @@ const WindowLabel& Labeller::label(const PipelineOutput& out, double min_fill) n
   } else {
     classes_[std::size_t(r.raw)] = 1.0;
   }
-  r.smoothed = smoother_.push(classes_);
+  r.smoothed = smoother_.push(classes_, out.fill < 1);  // a filling window holds the last one
   r.runner_up = smoother_.runner_up();
   r.confidence = smoother_.evidence()[std::size_t(r.smoothed)];
   return r;

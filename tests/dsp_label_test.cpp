@@ -519,6 +519,37 @@ TEST(LabelSmoother, TheFirstWindowWeighsAsOneWindow) {
   RecordProperty("switched_after_windows", std::to_string(switched));
 }
 
+// A window that holds the one before (still filling) replaces the evidence: 20 nested windows of
+// class 0 weigh nothing once a nested window of class 1 arrives (the evidence is its p, to 4 ulp),
+// and the label follows after the hold alone; the hysteresis still stands (a nested window that
+// leads by less than `lead` changes nothing). Once the windows slide, they are averaged again,
+// the last nested one counting as the first window after a reset.
+TEST(LabelSmoother, AFillingWindowReplacesTheEvidence) {
+  const double dt = 1.0 / 30;
+  kd::SmoothingSpec spec;  // tau 1 s, lead 0.2, hold 0.3 s
+  kd::LabelSmoother sm(3, spec, dt);
+  const std::array<double, 3> a{0.9, 0.05, 0.05}, close{0.45, 0.5, 0.05}, b{0.1, 0.85, 0.05};
+  for (int n = 0; n < 20; ++n) EXPECT_EQ(sm.push(a, n > 0), 0);
+  for (int n = 0; n < 12; ++n) {
+    EXPECT_EQ(sm.push(close, true), 0) << n;  // 0.05 ahead, less than the lead
+    for (std::size_t c = 0; c < 3; ++c) EXPECT_DOUBLE_EQ(sm.evidence()[c], close[c]);
+  }
+  const int hold = int(std::ceil(spec.hold_s / dt - 1e-9));
+  int switched = -1;
+  for (int n = 0; n < 20 && switched < 0; ++n) {
+    if (sm.push(b, true) == 1) switched = n;
+    for (std::size_t c = 0; c < 3; ++c) EXPECT_DOUBLE_EQ(sm.evidence()[c], b[c]);
+  }
+  EXPECT_EQ(switched, hold);  // the first window leads, the next `hold` hold it
+  // sliding windows join the average: a (the first after the nested b) weighs 1 - a of it
+  const double alpha = 1 - std::exp(-dt / spec.time_constant_s);
+  sm.push(a);
+  const double w_last = alpha / (alpha + alpha * (1 - alpha));
+  for (std::size_t c = 0; c < 3; ++c)
+    EXPECT_NEAR(sm.evidence()[c], b[c] + w_last * (a[c] - b[c]), 1e-15);
+  EXPECT_EQ(sm.label(), 1);
+}
+
 TEST(LabelSmoother, ResetStartsFromTheNextWindowAndValidates) {
   kd::LabelSmoother sm(2, {}, 0.01);
   const double a[] = {0.9, 0.1}, b[] = {0.2, 0.8};
