@@ -237,7 +237,7 @@ ModelOptions few_shot_options(const PipelineSettings& settings) {
              dsp::EmbeddingPart::travel_dir,  dsp::EmbeddingPart::travel,
              dsp::EmbeddingPart::swing_shape, dsp::EmbeddingPart::travel_spread,
              dsp::EmbeddingPart::accel_shape, dsp::EmbeddingPart::travel_pace,
-             dsp::EmbeddingPart::twist};
+             dsp::EmbeddingPart::twist,       dsp::EmbeddingPart::tilt_swing};
   o.part_weights = {{dsp::EmbeddingPart::swing_shape, 0.3}, {dsp::EmbeddingPart::twist, 0.5}};
   o.false_unknown = 0.05;
   return o;

@@ -28,7 +28,7 @@ CONTENTS = ["walk", "run", "dash", "walk-back", "walk-left", "walk-right", "bow"
 STYLES = ["normal", "happy", "sad", "angry", "proud", "not-confident", "masculinity", "feminine", "childish",
           "old", "tired", "active", "musical", "giant", "chimpira"]
 # what teaching from a few examples takes (README, "Teaching from a few examples")
-FEW_SHOT = ["--embedding", "features,speed_shape,travel_dir,travel,swing_shape,travel_spread,accel_shape,travel_pace,twist",
+FEW_SHOT = ["--embedding", "features,speed_shape,travel_dir,travel,swing_shape,travel_spread,accel_shape,travel_pace,twist,tilt_swing",
             "--false-unknown", "0.05", "--part-weights", "swing_shape=0.3,twist=0.5"]
 
 
@@ -104,7 +104,8 @@ class FewShot(unittest.TestCase):
         balanced, 0.787 of clips on these four choices; the fingers turned with the hand 0.782 / 0.801;
         and swing_shape weighted 0.3: 0.785 / 0.805 (the worst of the four 0.758 -> 0.738); with
         travel_pace and the smoothing's first window weighing one: 0.795 / 0.821; with twist 0.813 /
-        0.841 (the worst 0.741 -> 0.755)."""
+        0.841 (the worst 0.741 -> 0.755); with tilt_swing and a filling window replacing the
+        smoothing's evidence 0.837 / 0.878 (the worst 0.780)."""
         few, plain = [], []
         for seed in range(4):
             j = run(2, seed, FEW_SHOT)
@@ -114,9 +115,9 @@ class FewShot(unittest.TestCase):
                   f"{j['clip_majority_accuracy']:.3f}, unknown {unknown_share(j):.3f} (defaults: "
                   f"{plain[-1]['balanced_accuracy']:.3f})", file=sys.stderr)
             self.assertEqual(j["clips_trained_on"], 0)  # scored on clips it never saw
-        self.assertGreater(mean(few, "balanced_accuracy"), 0.805)  # issue 19's floor: 0.75 (8 choices)
-        self.assertGreater(mean(few, "clip_majority_accuracy"), 0.83)  # before twist: 0.821
-        self.assertGreater(min(j["balanced_accuracy"] for j in few), 0.745)
+        self.assertGreater(mean(few, "balanced_accuracy"), 0.825)  # issue 19's floor: 0.75 (8 choices)
+        self.assertGreater(mean(few, "clip_majority_accuracy"), 0.865)  # 0.85 (8); before: 0.841
+        self.assertGreater(min(j["balanced_accuracy"] for j in few), 0.77)
         self.assertGreater(mean(few, "balanced_accuracy"), mean(plain, "balanced_accuracy") + 0.3)
         self.assertLess(max(unknown_share(j) for j in few), 0.08)  # calibrated for 5% on held-out clips
 
