@@ -82,11 +82,14 @@ def node(*extra):
     return n, udp, pub
 
 
-def read_recording(path):
+def read_recording(path, live=False):
+    """The descriptions and frames of a node's recording, by stream. `live`: the node is still
+    writing it, so the last record may not be whole yet (it is left for the next read); a
+    recording the node has finished must end clean."""
     sys.path.insert(0, PROTO)
     import kspec_file
     entries, tail = kspec_file.read(path)
-    assert tail is None, tail
+    assert live or tail is None, tail
     desc, frames = {}, {}
     for e in entries:
         env = e.envelope
@@ -110,10 +113,10 @@ class SameStream:
         while time.monotonic() < deadline:
             time.sleep(0.5)
             if os.path.getsize(rec) > 0:
-                _, fr = read_recording(rec)
+                _, fr = read_recording(rec, live=True)
                 if len(fr.get(stream, [])) >= n:
                     return fr
-        return read_recording(rec)[1]
+        return read_recording(rec, live=True)[1]
 
     def restart_server(self, start, kind, bridged):
         """The server streams a while, is killed, and comes back on the same port: the bridge
@@ -130,11 +133,13 @@ class SameStream:
         sessions = set()
         while time.monotonic() < deadline and len(sessions) < 2:
             time.sleep(0.5)
-            _, fr = read_recording(rec)
+            _, fr = read_recording(rec, live=True)
             sessions = {f.session for f in fr.get(bridged, [])}
         code, _, berr = br.stop()
         sim.stop(signal.SIGTERM)
         n.stop()
+        _, fr = read_recording(rec)  # finished: whole to its end
+        sessions = {f.session for f in fr.get(bridged, [])}
         self.assertEqual(code, 0, berr)
         self.assertEqual(len(sessions), 2, berr[-3000:])
         return berr
@@ -244,11 +249,13 @@ class QtmBridge(SameStream, unittest.TestCase):
         sessions = set()
         while time.monotonic() < deadline and len(sessions) < 2:
             time.sleep(0.5)
-            _, fr = read_recording(rec)
+            _, fr = read_recording(rec, live=True)
             sessions = {f.session for f in fr.get("qtm-05_04", [])}
         code, _, berr = br.stop()
         sim.stop(signal.SIGTERM)
         n.stop()
+        _, fr = read_recording(rec)  # finished: whole to its end
+        sessions = {f.session for f in fr.get("qtm-05_04", [])}
         self.assertEqual(code, 0, berr)
         self.assertEqual(len(sessions), 2, berr[-2000:])
         self.assertIn("no frame for 3 s", berr)
@@ -320,7 +327,7 @@ class QtmBridge(SameStream, unittest.TestCase):
             time.sleep(0.5)
             if sim.p.poll() is not None:
                 break
-            _, fr = read_recording(rec)
+            _, fr = read_recording(rec, live=True)
             if len(fr.get("qtm-05_04", [])) >= 1200:
                 break
         # the absurd packet after the last frame: the bridge says so (and reconnects)
