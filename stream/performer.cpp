@@ -123,8 +123,8 @@ void PerformerPipeline::feed(std::span<const double> raw) noexcept {
       dsp::segment_directions(filtered_, std::span<double>(sample_).subspan(
                                              dsp::kSegmentSampleOffset, 3 * dsp::kSegments));
       // the trunk's unit direction along the world's up axis (both in the pelvis frame)
-      const double* trunk = sample_.data() + dsp::kSegmentSampleOffset + 3 * dsp::kTrunkSegment;
-      sample_[dsp::kTiltSampleOffset] = up_[0] * trunk[0] + up_[1] * trunk[1] + up_[2] * trunk[2];
+      sample_[dsp::kTiltSampleOffset] = up_.dot(Eigen::Map<const Eigen::Vector3d>(
+          sample_.data() + dsp::kSegmentSampleOffset + 3 * dsp::kTrunkSegment));
     }
     if (parts_[dsp::EmbeddingPart::accel_shape]) sample_accelerations();
     if (parts_.travel())

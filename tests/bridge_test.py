@@ -100,6 +100,20 @@ def read_recording(path, live=False):
     return desc, frames
 
 
+def sessions_in(rec, stream, live=False):
+    """The sessions of `stream`'s frames in the node's recording `rec` (read_recording's `live`)."""
+    return {f.session for f in read_recording(rec, live)[1].get(stream, [])}
+
+
+def wait_sessions(rec, stream, n, seconds):
+    """Polls the recording the node is writing until `stream` has n sessions (or `seconds` pass)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        time.sleep(0.5)
+        if len(sessions_in(rec, stream, live=True)) >= n:
+            return
+
+
 class SameStream:
     """The check both bridges pass: the bridged stream `bridged` in the node's recording `rec`
     equals the recording replayed beside it (stream 05_04): the same joints, parents and rate,
@@ -129,17 +143,11 @@ class SameStream:
         self.wait_frames(rec, bridged, 200, 10)
         sim.stop(signal.SIGKILL)
         sim, _ = start(self.clip, "--loop", port=port)
-        deadline = time.monotonic() + 20
-        sessions = set()
-        while time.monotonic() < deadline and len(sessions) < 2:
-            time.sleep(0.5)
-            _, fr = read_recording(rec, live=True)
-            sessions = {f.session for f in fr.get(bridged, [])}
+        wait_sessions(rec, bridged, 2, 20)
         code, _, berr = br.stop()
         sim.stop(signal.SIGTERM)
         n.stop()
-        _, fr = read_recording(rec)  # finished: whole to its end
-        sessions = {f.session for f in fr.get(bridged, [])}
+        sessions = sessions_in(rec, bridged)  # finished: whole to its end
         self.assertEqual(code, 0, berr)
         self.assertEqual(len(sessions), 2, berr[-3000:])
         return berr
@@ -245,17 +253,11 @@ class QtmBridge(SameStream, unittest.TestCase):
         n, udp, pub = node("--record", rec)
         sim, qport = simulator(self.clip, "--silent-after", "100")
         br = self.bridge(qport, udp)
-        deadline = time.monotonic() + 20
-        sessions = set()
-        while time.monotonic() < deadline and len(sessions) < 2:
-            time.sleep(0.5)
-            _, fr = read_recording(rec, live=True)
-            sessions = {f.session for f in fr.get("qtm-05_04", [])}
+        wait_sessions(rec, "qtm-05_04", 2, 20)
         code, _, berr = br.stop()
         sim.stop(signal.SIGTERM)
         n.stop()
-        _, fr = read_recording(rec)  # finished: whole to its end
-        sessions = {f.session for f in fr.get("qtm-05_04", [])}
+        sessions = sessions_in(rec, "qtm-05_04")  # finished: whole to its end
         self.assertEqual(code, 0, berr)
         self.assertEqual(len(sessions), 2, berr[-2000:])
         self.assertIn("no frame for 3 s", berr)

@@ -1180,7 +1180,8 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
       const Eigen::Matrix3d r =
           Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
       Eigen::Vector3d neck;
-      for (Eigen::Index a = 0; a < 3; ++a) neck[a] = ch[3 * 14 + std::size_t(a)][t];
+      const auto neck_joint = std::size_t(kd::kSegmentJoints[kd::kTrunkSegment].to);
+      for (Eigen::Index a = 0; a < 3; ++a) neck[a] = ch[3 * neck_joint + std::size_t(a)][t];
       const double up = (r * neck.normalized())[1];
       tilt += up / double(m);
       tilt2 += up * up / double(m);
