@@ -90,7 +90,7 @@ gtest_discover_tests(stream_tests DISCOVERY_TIMEOUT 60)
 # the bridge tests in two halves that run side by side (about 60 s each in Release, twice that
 # under ASan)
 add_test(NAME bridge_qtm COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bridge_test.py
-         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python QtmBridge QtmRtClient)
+         $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python QtmBridge QtmRtFacts)
 add_test(NAME bridge_natnet COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bridge_test.py
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python NatNetBridge)
 set_tests_properties(bridge_qtm bridge_natnet PROPERTIES TIMEOUT 400)

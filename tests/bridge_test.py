@@ -8,8 +8,8 @@ their size after the unit and axis conversion, the same labels update for update
 QTM streams local coordinates that the bridge composes; a server that restarts mid-stream is
 taken back with a new session; malformed packets are counted and dropped, an absurd packet size
 makes the bridge connect again, and nothing crashes. The simulators are checked against the
-vendors' side: the QTM simulator is driven by Qualisys's own client qtm_rt, the NatNet one
-serves a skeleton description a real Motive sent (../shared/protocols, KINESPEC_PROTOCOLS_DIR),
+vendors' side: the QTM simulator holds to what Qualisys's own client qtm_rt showed (QtmRtFacts),
+the NatNet one serves a skeleton description a real Motive sent (../shared/protocols, KINESPEC_PROTOCOLS_DIR),
 which the node labels as it labels the clip.
 
 usage: /usr/bin/python3 tests/bridge_test.py KINESPEC PYTHON_PROTO_DIR
@@ -350,56 +350,84 @@ class QtmBridge(SameStream, unittest.TestCase):
 
 
 
-class QtmRtClient(unittest.TestCase):
-    """tests/qtm_sim.py driven by Qualisys's own Python client, qtm_rt (../shared/protocols/qtm_rt,
-    MIT): it connects (welcome and version as the client checks them), reads the General and the
-    skeleton parameters (the nested 1.21+ form, and the flat form under 1.20), and streams
-    `skeleton:global` frames whose positions equal the recording's (mm, Z up) within 1e-3 mm, and
-    `skeleton` frames that, composed with scipy's rotations, give the same world positions."""
+class QtmRtFacts(unittest.TestCase):
+    """tests/qtm_sim.py holds to what Qualisys's own Python client, qtm_rt, showed of QTM (the simulator
+    was driven by qtm_rt in every CI run from 2026-12-16 to 2026-12-24; the client is no longer
+    kept in ../shared): a client written here from the QTM RT protocol document, speaking as qtm_rt
+    does (its commands in lower case), gets the welcome without a full stop, the version,
+    QTMVersion, ByteOrder, the General parameters and the skeleton parameters (the nested form
+    from version 1.21 on, the flat one with Parent_ID under it), and streams `skeleton:global`
+    frames whose positions equal the recording's (mm, Z up) within 1e-3 mm, and `skeleton` frames
+    that, composed with scipy's rotations, give the same world positions."""
+
+    COMMAND, XML, DATA = 1, 2, 3
 
     @classmethod
     def setUpClass(cls):
         QtmBridge.setUpClass.__func__(cls)
-        sys.path.insert(0, PROTOCOLS)
-        import qtm_rt  # noqa: F401
-        cls.qtm_rt = qtm_rt
-        import logging
-        logging.getLogger("qtm_rt").setLevel(logging.WARNING)
 
     @classmethod
     def tearDownClass(cls):
         cls.tmp.cleanup()
 
+    class Client:
+        """QTM RT over TCP: packets of u32 size (header included), u32 type, payload."""
+
+        def __init__(self, port):
+            self.s = socket.create_connection(("127.0.0.1", port), timeout=10)
+            self.buf = b""
+
+        def packet(self):
+            while len(self.buf) < 8 or len(self.buf) < struct.unpack_from("<I", self.buf)[0]:
+                chunk = self.s.recv(65536)
+                if not chunk:
+                    raise ConnectionError("the server closed the connection")
+                self.buf += chunk
+            size, kind = struct.unpack_from("<II", self.buf)
+            payload, self.buf = self.buf[8:size], self.buf[size:]
+            return kind, payload
+
+        def ask(self, text):
+            """Sends a command; returns the answer (type, payload without its NUL)."""
+            body = text.encode() + b"\0"
+            self.s.sendall(struct.pack("<II", 8 + len(body), QtmRtFacts.COMMAND) + body)
+            kind, payload = self.packet()
+            return kind, payload.rstrip(b"\0")
+
     def session(self, version, work):
-        """Runs `work(connection)` against a fresh simulator with qtm_rt; returns its result."""
-        import asyncio
+        """Runs `work(client)` against a fresh simulator after the welcome and `version V`."""
         sim, port = simulator(self.clip)
         try:
-            async def main():
-                c = await self.qtm_rt.connect("127.0.0.1", port=port, version=version, timeout=10)
-                self.assertIsNotNone(c, "qtm_rt did not connect")
-                try:
-                    return await asyncio.wait_for(work(c), 30)
-                finally:
-                    c.disconnect()
-            return asyncio.run(main())
+            c = self.Client(port)
+            try:
+                # the welcome as QTM sends it and qtm_rt compares it: no full stop
+                self.assertEqual(c.packet(), (self.COMMAND, b"QTM RT Interface connected\0"))
+                self.assertEqual(c.ask(f"version {version}"), (self.COMMAND, f"Version set to {version}".encode()))
+                return work(c)
+            finally:
+                c.s.close()
         finally:
             sim.stop(signal.SIGTERM)
 
-    @staticmethod
-    async def streamed(c, component, n):
+    def streamed(self, c, component, n):
         """The first n streamed frames: {frame number: [(id, (x, y, z), (qx, qy, qz, qw))]}."""
-        import asyncio
-        got, done = {}, asyncio.get_running_loop().create_future()
-
-        def on_packet(p):
-            _, skeletons = p.get_skeletons()
-            got[p.framenumber] = [(sid, tuple(pos), tuple(rot)) for sid, pos, rot in skeletons[0]]
-            if len(got) >= n and not done.done():
-                done.set_result(None)
-        await c.stream_frames(components=[component], on_packet=on_packet)
-        await done
-        await c.stream_frames_stop()
+        body = f"streamframes allframes {component}".encode() + b"\0"
+        c.s.sendall(struct.pack("<II", 8 + len(body), self.COMMAND) + body)
+        got = {}
+        while len(got) < n:
+            kind, p = c.packet()
+            self.assertEqual(kind, self.DATA)
+            _, frame, components = struct.unpack_from("<QII", p)
+            at, segs = 16, None
+            for _ in range(components):
+                size, ctype = struct.unpack_from("<II", p, at)
+                if ctype == 18:  # skeleton: count, then per skeleton its segments
+                    (count,) = struct.unpack_from("<I", p, at + 8)
+                    self.assertEqual(count, 1)
+                    (nseg,) = struct.unpack_from("<I", p, at + 12)
+                    segs = [struct.unpack_from("<I3f4f", p, at + 16 + 32 * k) for k in range(nseg)]
+                at += size
+            got[frame] = [(s[0], tuple(s[1:4]), tuple(s[4:8])) for s in segs]
         return got
 
     def served(self, i):
@@ -412,9 +440,14 @@ class QtmRtClient(unittest.TestCase):
 
     def test_parameters_nested_and_flat(self):
         import xml.etree.ElementTree as ET
-        async def work(c):
-            return (await c.qtm_version(), await c.byte_order(), await c.get_parameters(["general"]),
-                    await c.get_parameters(["skeleton:global"]))
+
+        def xml(c, what):
+            kind, text = c.ask(f"getparameters {what}")
+            self.assertEqual(kind, self.XML)
+            return text
+
+        def work(c):
+            return (c.ask("qtmversion")[1], c.ask("byteorder")[1], xml(c, "general"), xml(c, "skeleton:global"))
         version, order, general, skel = self.session("1.25", work)
         self.assertIn(b"QTM Version", version)
         self.assertEqual(order, b"Byte order is little endian")
@@ -435,7 +468,7 @@ class QtmRtClient(unittest.TestCase):
         for n, p in zip(names, parents):
             want = self.desc.parent_indices[order_of[n]]
             self.assertEqual(names[p] if p >= 0 else None, self.desc.joint_names[want] if want >= 0 else None)
-        flat = self.session("1.20", lambda c: c.get_parameters(["skeleton"]))
+        flat = self.session("1.20", lambda c: xml(c, "skeleton"))
         segs = ET.fromstring(flat).findall("Skeletons/Skeleton/Segment")
         self.assertEqual([s.get("Name") for s in segs], list(self.desc.joint_names))
         self.assertEqual(sum("Parent_ID" not in s.attrib for s in segs), 1)
@@ -471,7 +504,7 @@ class QtmRtClient(unittest.TestCase):
             scale = max(1.0, float(np.max(np.abs(self.served(i)))))
             worst = max(worst, float(np.max(np.abs(np.array(pos) - np.array(self.served(i))))) / scale)
         # float32 local transforms composed along chains of up to 9 segments: 1e-6 of the size
-        print(f"qtm_rt: world {len(world)} frames exact; local composed to {worst:.2e} of the size", file=sys.stderr)
+        print(f"qtm: world {len(world)} frames exact; local composed to {worst:.2e} of the size", file=sys.stderr)
         self.assertLess(worst, 1e-6)
         self.assertEqual(len(world), 240)
         self.assertEqual(len(local), 240)

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """A QTM real-time server for tests, written from the QTM RT protocol documentation (version
-1.25, little-endian port) and checked against Qualisys's own Python client, qtm_rt
-(../shared/protocols/qtm_rt; tests/bridge_test.py QtmRtClient): it serves the streams of a .kspec
+1.25, little-endian port) and checked against Qualisys's own Python client, qtm_rt, until
+2026-12-24 (since, tests/bridge_test.py QtmRtFacts asserts what it showed): it serves the streams of a .kspec
 recording as QTM skeletons.
 
 Packets: u32 size (header included) | u32 type | payload. On connect it sends the command
