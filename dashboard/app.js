@@ -341,9 +341,14 @@ document.addEventListener("keydown", e => {
   if (card) { e.preventDefault(); toggleExample(card.dataset.performer); }
 });
 
+// The teaching token of the address the dashboard printed (http://HOST:PORT/#teach=TOKEN): the
+// page offers it when the WebSocket opens, and only then may it teach; without it it watches.
+// (In the fragment: a browser never sends that part of the address to any server.)
+const teachToken = new URLSearchParams(location.hash.slice(1)).get("teach") || "";
+
 let backoff = 250;
 function connect() {
-  const ws = new WebSocket(`ws://${location.host}/ws`);
+  const ws = new WebSocket(`ws://${location.host}/ws` + (teachToken ? `?teach=${encodeURIComponent(teachToken)}` : ""));
   socket = ws;
   ws.onopen = () => { backoff = 250; };
   ws.onmessage = ev => {

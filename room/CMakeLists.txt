@@ -1,5 +1,6 @@
 find_package(Boost 1.74 REQUIRED)
 pkg_check_modules(LIBLO REQUIRED IMPORTED_TARGET liblo)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 
 # The rehearsal room: the dashboard server (Boost.Beast) and OSC out (liblo), a subscriber of
 # the node like any other client.
@@ -11,6 +12,7 @@ add_library(kinespec_room
   osc.cpp
   room_state.cpp
   shared_state.cpp
+  teach_gate.cpp
   teach_relay.cpp
   update_json.cpp
   websocket_session.cpp
@@ -18,5 +20,5 @@ add_library(kinespec_room
 add_library(kinespec::room ALIAS kinespec_room)
 target_include_directories(kinespec_room PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(kinespec_room PUBLIC kinespec::stream nlohmann_json::nlohmann_json
-                      PRIVATE PkgConfig::LIBLO Boost::headers)
+                      PRIVATE PkgConfig::LIBLO PkgConfig::SODIUM Boost::headers)
 target_compile_definitions(kinespec_room PRIVATE KINESPEC_VERSION="${PROJECT_VERSION}")

@@ -60,8 +60,13 @@ struct Dashboard::Impl {
 Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>(std::move(cfg))) {
   Impl& m = *impl_;
   m.pages.counters = &m.counters;
-  m.pages.hello = [&m] { return m.room.hello(m.relay.enabled()); };
-  m.pages.from_page = [&m](std::string_view text) { m.relay.from_page(text); };
+  m.pages.hello = [&m](bool may_teach) { return m.room.hello(may_teach && m.relay.enabled()); };
+  m.pages.teacher_says = [&m](std::string_view text) { m.relay.from_page(text); };
+  if (!m.cfg.control.empty())
+    m.pages.gate = TeachGate(m.cfg.teach_token.empty() ? TeachGate::make_token() : m.cfg.teach_token,
+                             m.cfg.remote_teach);
+  else if (!m.cfg.teach_token.empty() || m.cfg.remote_teach)
+    throw std::invalid_argument("a teaching token and --remote-teach are for --control");
   if (!m.cfg.model.empty()) {
     const auto model = stream::Model::load(m.cfg.model);
     for (std::size_t i = 0; i < model.categories() && i < model.feature_centroids.size(); ++i)
@@ -85,7 +90,12 @@ Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>(std::mo
                 "dashboard: --http " + m.cfg.http +
                     " serves every performer's labels beyond this machine, unencrypted; pages "
                     "of other origins are refused, but anyone who can reach the port can read "
-                    "them");
+                    "them" +
+                    (!m.pages.gate.enabled() ? std::string()
+                     : m.cfg.remote_teach
+                         ? "; with --remote-teach, anyone who holds the teaching token and "
+                           "reaches the port can change the room's model"
+                         : "; teaching only from pages on this machine (--remote-teach for others)"));
 }
 
 Dashboard::~Dashboard() = default;
@@ -94,6 +104,18 @@ std::string Dashboard::http_endpoint() const {
   if (!impl_->listener) return "";
   const auto ep = impl_->listener->endpoint();
   return ep.address().to_string() + ":" + std::to_string(ep.port());
+}
+
+std::string Dashboard::teach_url() const {
+  if (!impl_->pages.gate.enabled() || !impl_->listener) return "";
+  const auto ep = impl_->listener->endpoint();
+  // (bound to every address: this machine's own page is the one that may teach by default)
+  const auto a = ep.address();
+  const std::string host = a.is_unspecified() ? (a.is_v6() ? "[::1]" : "127.0.0.1")
+                           : a.is_v6()        ? "[" + a.to_string() + "]"
+                                              : a.to_string();
+  return "http://" + host + ":" + std::to_string(ep.port()) + "/#teach=" +
+         impl_->pages.gate.token();
 }
 
 const DashboardCounters& Dashboard::counters() const noexcept { return impl_->counters; }

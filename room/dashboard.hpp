@@ -24,9 +24,16 @@ struct DashboardConfig {
   std::string http = "127.0.0.1:8080";  ///< HOST:PORT to serve on; "" = no HTTP
   std::string assets;                   ///< folder with index.html, app.js, vendor/
   std::string model;                    ///< model file: category centroids in (q1, qc)
-  /// The node's --control endpoint ("" = none): the page then teaches (examples, train, roll
-  /// back) and the plane shows the centroids of the model the node labels with.
+  /// The node's --control endpoint ("" = none): pages that hold the teaching token then teach
+  /// (examples, train, roll back; teach_gate.hpp), and the plane shows the centroids of the
+  /// model the node labels with.
   std::string control;
+  /// The teaching token pages must offer (TeachGate::kTokenChars of hex); "" = a new one each
+  /// start. Only with `control`.
+  std::string teach_token;
+  /// Pages beyond this machine may teach too (with the token). Off: only pages whose connection
+  /// comes from loopback may, whatever address `http` binds.
+  bool remote_teach = false;
   std::vector<std::string> osc;  ///< OSC destinations HOST:PORT
   double osc_hz = 30;            ///< per stream; 0 = every update
   double history_s = 60;         ///< traces kept for the page
@@ -40,8 +47,11 @@ struct DashboardConfig {
 /// Counters of a running dashboard (any thread).
 struct DashboardCounters {
   std::atomic<std::uint64_t> updates{0}, osc_sent{0}, osc_errors{0}, ticks{0}, clients{0};
-  /// WebSocket upgrades refused: a foreign Origin or Host (403), over max_clients (503).
-  std::atomic<std::uint64_t> refused_origin{0}, refused_full{0};
+  /// WebSocket upgrades refused: a foreign Origin or Host (403), over max_clients (503), a
+  /// wrong teaching token or the right one from beyond loopback without remote_teach (403).
+  std::atomic<std::uint64_t> refused_origin{0}, refused_full{0}, refused_token{0};
+  /// Teaching commands from pages that may not teach (answered to that page only, not passed on).
+  std::atomic<std::uint64_t> refused_teach{0};
 };
 
 class Dashboard {
@@ -55,6 +65,8 @@ class Dashboard {
 
   /// The HTTP endpoint actually bound (port 0 picks one), "" without HTTP.
   [[nodiscard]] std::string http_endpoint() const;
+  /// The page's address for teaching (http://HOST:PORT/#teach=TOKEN), "" without teaching.
+  [[nodiscard]] std::string teach_url() const;
   /// Serves until `stop` is true.
   void run(const std::atomic<bool>& stop);
   [[nodiscard]] const DashboardCounters& counters() const noexcept;

@@ -38,13 +38,29 @@ void HttpSession::on_request() {
       ++state_.counters->refused_origin;
       return refuse(http::status::forbidden, why);
     }
+    beast::error_code ec;
+    const auto peer = stream_.socket().remote_endpoint(ec);
+    if (ec) return;  // (gone already)
+    const auto verdict = state_.gate.judge(
+        TeachGate::offered(std::string_view(req_.target().data(), req_.target().size())),
+        peer.address());
+    if (verdict == TeachGate::Verdict::wrong_token ||
+        verdict == TeachGate::Verdict::not_from_here) {
+      ++state_.counters->refused_token;
+      return refuse(http::status::forbidden,
+                    verdict == TeachGate::Verdict::wrong_token
+                        ? "not this dashboard's teaching token"
+                        : "teaching from other machines is off (dashboard --remote-teach)");
+    }
     if (state_.full()) {
       ++state_.counters->refused_full;
       return refuse(http::status::service_unavailable,
                     std::to_string(state_.max_clients()) + " clients already");
     }
     stream_.expires_never();
-    std::make_shared<WebSocketSession>(stream_.release_socket(), state_)->start(std::move(req_));
+    std::make_shared<WebSocketSession>(stream_.release_socket(), state_,
+                                       verdict == TeachGate::Verdict::teacher)
+        ->start(std::move(req_));
     return;
   }
   auto res = std::make_shared<Response>();

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <set>
 
+#include "stream/json_text.hpp"
 #include "update_json.hpp"
 
 namespace kinespec::room {
@@ -143,15 +144,14 @@ std::string RoomState::hello(bool teach) const {
     for (const auto& b : p.bands) bands.push_back({b.t0, b.t1, b.label});
     ps.push_back({{"stream_id", id}, {"samples", sample_list(p.samples)}, {"bands", bands}});
   }
-  return json{{"type", "hello"},
+  return stream::json_text(json{{"type", "hello"},
               {"version", KINESPEC_VERSION},
               {"node", node_},
               {"history_s", history_s_},
               {"categories", categories_json()},
               {"performers", ps},
               {"teach", teach},
-              {"teaching", teaching}}
-      .dump();
+              {"teaching", teaching}});
 }
 
 void RoomState::prune(double t) {
@@ -187,10 +187,9 @@ std::string RoomState::tick(double t) {
     st = status_json(t);
     fresh_status_ = false;
   }
-  return json{
+  return stream::json_text(json{
       {"type", "tick"},     {"t", t},      {"node_silent_s", t - last_heard_t_}, {"performers", ps},
-      {"samples", samples}, {"status", st}}
-      .dump();
+      {"samples", samples}, {"status", st}});
 }
 
 }  // namespace kinespec::room

@@ -5,6 +5,7 @@
 #include <sstream>
 #include <vector>
 
+#include "stream/json_text.hpp"
 #include "websocket_session.hpp"
 
 namespace kinespec::room {
@@ -64,7 +65,26 @@ std::string SharedState::refusal(
 void SharedState::join(const std::shared_ptr<WebSocketSession>& s) {
   sessions_.insert(s);
   counters->clients = sessions_.size();
-  s->send(std::make_shared<const std::string>(hello()));
+  s->send(std::make_shared<const std::string>(hello(s->may_teach())));
+}
+
+void SharedState::from_page(WebSocketSession& s, std::string_view text) {
+  if (s.may_teach()) {
+    if (teacher_says) teacher_says(text);
+    return;
+  }
+  const auto m = nlohmann::json::parse(text, nullptr, false);
+  if (!m.is_object() || m.value("type", "") != "teach") return;  // (nothing else is read)
+  ++counters->refused_teach;
+  s.send(std::make_shared<const std::string>(stream::json_text(
+      nlohmann::json{{"type", "teach"},
+                     {"command", m.value("command", "")},
+                     {"ok", false},
+                     {"message", gate.enabled()
+                                     ? "this page may only watch: teaching needs the address "
+                                       "the dashboard printed (with #teach=...)"
+                                     : "this dashboard was started without --control: it "
+                                       "cannot teach"}})));
 }
 
 void SharedState::leave(const std::shared_ptr<WebSocketSession>& s) {

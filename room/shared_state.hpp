@@ -15,6 +15,7 @@
 #include <utility>  // before Asio: boost 1.74 uses std::exchange without it
 
 #include "dashboard.hpp"
+#include "teach_gate.hpp"
 
 namespace kinespec::room {
 
@@ -36,14 +37,21 @@ class SharedState {
   [[nodiscard]] bool full() const noexcept { return sessions_.size() >= max_clients_; }
   [[nodiscard]] std::size_t max_clients() const noexcept { return max_clients_; }
 
+  /// Who may teach (a page offers the token when its WebSocket opens).
+  TeachGate gate;
+
   void join(const std::shared_ptr<WebSocketSession>& s);
   void leave(const std::shared_ptr<WebSocketSession>& s);
   /// The same text to every open WebSocket (each queues it; a slow page loses older ticks).
   void broadcast(const std::string& text);
   [[nodiscard]] bool anyone() const noexcept { return !sessions_.empty(); }
 
-  std::function<std::string()> hello;               // what a page gets when it connects
-  std::function<void(std::string_view)> from_page;  // a page's message
+  /// A page's message: a teacher's goes to `from_page`; a teaching command of a page that may
+  /// not teach is answered to that page alone (counted), never passed on.
+  void from_page(WebSocketSession& s, std::string_view text);
+
+  std::function<std::string(bool may_teach)> hello;  // what a page gets when it connects
+  std::function<void(std::string_view)> teacher_says;  // a teaching page's message
   DashboardCounters* counters = nullptr;
 
  private:

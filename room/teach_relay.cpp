@@ -2,9 +2,18 @@
 
 #include <nlohmann/json.hpp>
 
+#include "stream/json_text.hpp"
+#include "stream/text.hpp"
+
 namespace kinespec::room {
 
 using nlohmann::json;
+
+namespace {
+json refusal(const std::string& command, const std::string& why) {
+  return {{"type", "teach"}, {"command", command}, {"ok", false}, {"message", why}};
+}
+}  // namespace
 
 TeachRelay::TeachRelay(const std::string& endpoint, const stream::CurveClient& curve,
                        RoomState& room, SharedState& pages)
@@ -16,12 +25,8 @@ TeachRelay::TeachRelay(const std::string& endpoint, const stream::CurveClient& c
 
 void TeachRelay::command(const std::string& name, std::vector<std::string> request) {
   if (commands_.size() >= kMaxWaiting) {
-    pages_.broadcast(
-        json{{"type", "teach"},
-             {"command", name},
-             {"ok", false},
-             {"message", std::to_string(kMaxWaiting) + " commands wait for the node already"}}
-            .dump());
+    pages_.broadcast(stream::json_text(
+        refusal(name, std::to_string(kMaxWaiting) + " commands wait for the node already")));
     return;
   }
   commands_.emplace_back(name, std::move(request));
@@ -36,8 +41,7 @@ void TeachRelay::from_page(std::string_view text) {
     return it != m.end() && it->is_string() ? it->get<std::string>() : std::string();
   };
   const auto refuse = [&](const std::string& why) {
-    pages_.broadcast(
-        json{{"type", "teach"}, {"command", c}, {"ok", false}, {"message", why}}.dump());
+    pages_.broadcast(stream::json_text(refusal(c, why)));
   };
   if (!control_) return refuse("this dashboard was started without --control: it cannot teach");
   if (c == "example")
@@ -47,7 +51,7 @@ void TeachRelay::from_page(std::string_view text) {
   else if (c == "undo" || c == "examples" || c == "train" || c == "rollback")
     command(c, {c});
   else
-    refuse("'" + c + "' is no teaching command");
+    refuse("'" + stream::printable(c) + "' is no teaching command");
 }
 
 void TeachRelay::answer(const std::string& name, const stream::ControlClient::Reply& r) {
@@ -57,10 +61,9 @@ void TeachRelay::answer(const std::string& name, const stream::ControlClient::Re
     room_.categories.clear();
     for (const auto& c : j["model"].value("centroids", json::array()))
       room_.categories.push_back({c.value("name", ""), {c.value("q1", 0.0), c.value("qc", 0.0)}});
-    pages_.broadcast(json{{"type", "categories"},
-                          {"model", j["model"].value("id", "")},
-                          {"categories", room_.categories_json()}}
-                         .dump());
+    pages_.broadcast(stream::json_text(json{{"type", "categories"},
+                                            {"model", j["model"].value("id", "")},
+                                            {"categories", room_.categories_json()}}));
     return;
   }
   json out{{"type", "teach"}, {"command", name}, {"ok", r.ok}, {"message", r.text}};
@@ -75,7 +78,7 @@ void TeachRelay::answer(const std::string& name, const stream::ControlClient::Re
       if (j.contains("model")) out["model"] = j["model"];
     }
   }
-  pages_.broadcast(out.dump());
+  pages_.broadcast(stream::json_text(out));
 }
 
 void TeachRelay::poll() {

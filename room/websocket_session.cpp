@@ -7,8 +7,9 @@ namespace kinespec::room {
 namespace beast = boost::beast;
 namespace websocket = beast::websocket;
 
-WebSocketSession::WebSocketSession(boost::asio::ip::tcp::socket&& s, SharedState& state)
-    : ws_(std::move(s)), state_(state) {}
+WebSocketSession::WebSocketSession(boost::asio::ip::tcp::socket&& s, SharedState& state,
+                                   bool may_teach)
+    : ws_(std::move(s)), state_(state), may_teach_(may_teach) {}
 
 void WebSocketSession::start(beast::http::request<beast::http::string_body> req) {
   ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
@@ -34,7 +35,7 @@ void WebSocketSession::read() {
     }
     if (self->ws_.got_text())
       self->state_.from_page(
-          std::string_view(static_cast<const char*>(self->buf_.data().data()), n));
+          *self, std::string_view(static_cast<const char*>(self->buf_.data().data()), n));
     self->buf_.consume(n);
     self->read();
   });

@@ -19,7 +19,9 @@ class SharedState;
 
 class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
  public:
-  WebSocketSession(boost::asio::ip::tcp::socket&& s, SharedState& state);
+  /// `may_teach`: the page offered the teaching token and may teach (teach_gate.hpp).
+  WebSocketSession(boost::asio::ip::tcp::socket&& s, SharedState& state, bool may_teach);
+  [[nodiscard]] bool may_teach() const noexcept { return may_teach_; }
   /// Accepts the upgrade `req` (already checked by the HTTP session) and joins the room.
   void start(boost::beast::http::request<boost::beast::http::string_body> req);
   void send(std::shared_ptr<const std::string> message);
@@ -32,6 +34,7 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   std::deque<std::shared_ptr<const std::string>> queue_;
   bool writing_ = false;
   SharedState& state_;
+  const bool may_teach_;
 };
 
 }  // namespace kinespec::room

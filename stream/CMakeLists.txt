@@ -15,6 +15,7 @@ add_library(kinespec_stream
   shard_runner.cpp
   control_client.cpp
   teaching.cpp
+  text.cpp
   training.cpp
   performer.cpp
   crc32c.cpp

@@ -13,7 +13,9 @@
 #include <zmq_addon.hpp>
 
 #include "dsp/spectrum.hpp"
+#include "json_text.hpp"
 #include "log.hpp"
+#include "text.hpp"
 
 namespace kinespec::stream {
 
@@ -631,9 +633,23 @@ std::string teaching_answer(const std::string& message, const TeachingSession& t
                             nlohmann::json extra = nlohmann::json::object()) {
   extra["message"] = message;
   extra["teaching"] = nlohmann::json::parse(t.state_json(now_ns()));
-  return extra.dump();
+  return json_text(extra);
 }
 }  // namespace
+
+std::string Node::switch_limit_text(double wait_s) const {
+  char b[200];
+  std::snprintf(b, sizeof b,
+                "model switches are limited to %.0f at once and %.0f a second: the next one in "
+                "%.1f s",
+                switches_.burst(), switches_.per_s(), wait_s);
+  return b;
+}
+
+void Node::take_switch() {
+  const auto now = steady::now();
+  if (!switches_.try_take(now)) throw std::runtime_error(switch_limit_text(switches_.wait_s(now)));
+}
 
 void Node::serve_control() {
   // A few requests a round (each client has at most one outstanding: REQ), so a burst of
@@ -648,15 +664,16 @@ void Node::serve_control() {
     std::string status = "ok", answer;
     try {
       const std::string command = req[2].to_string();
+      if ((command == "load" && parts == 3) || (command == "rollback" && parts == 1))
+        take_switch();
       if (command == "load" && parts == 3) {
         answer = use_model(Model::parse(req[4].to_string_view(), req[3].to_string()));
       } else if (command == "rollback" && parts == 1) {
         answer = roll_back_model();
       } else if (command == "show" && parts == 1) {
-        answer = nlohmann::json{{"model", describe_model(*models_.get())},
-                                {"previous", previous_ ? describe_model(*previous_) : nullptr},
-                                {"teaching", teaching_ != nullptr}}
-                     .dump();
+        answer = json_text({{"model", describe_model(*models_.get())},
+                            {"previous", previous_ ? describe_model(*previous_) : nullptr},
+                            {"teaching", teaching_ != nullptr}});
       } else if (command == "train" && parts <= 2) {
         start_training(client, parts == 2 ? req[3].to_string() : "");
         continue;  // answered when it is done
@@ -678,7 +695,7 @@ std::string Node::teach_command(const std::vector<zmq::message_t>& req, std::siz
   const bool known = (command == "example" && parts == 3) || (command == "stop" && parts == 2) ||
                      (command == "undo" && parts == 1) || (command == "examples" && parts == 1);
   if (!known)
-    throw std::runtime_error("'" + command + "' with " + std::to_string(parts) +
+    throw std::runtime_error("'" + printable(command) + "' with " + std::to_string(parts) +
                              " parts is no command (load NAME JSON, show, rollback, example "
                              "STREAM LABEL, stop STREAM, undo, examples, train [OPTIONS])");
   if (!teaching_)
@@ -707,6 +724,8 @@ std::string Node::teach_command(const std::vector<zmq::message_t>& req, std::siz
 void Node::start_training(const std::string& client, const std::string& options_json) {
   if (!teaching_) throw std::runtime_error("'train' needs a node started with --teach DIR");
   if (training_.valid()) throw std::runtime_error("a training is under way already");
+  if (const double wait = switches_.wait_s(steady::now()); wait > 0)
+    throw std::runtime_error(switch_limit_text(wait));
   ModelOptions options = few_shot_options(config_.pipeline);
   if (!options_json.empty()) {
     const auto j = nlohmann::json::parse(options_json, nullptr, false);
@@ -755,6 +774,7 @@ void Node::finish_training() {
     const std::size_t examples = taught.examples;
     const double seconds = taught.seconds;
     const std::string path = taught.path;
+    switches_.take(steady::now());  // (asked for when the training started: it is made)
     const std::string id = use_model(std::move(taught.model));
     char b[200];
     std::snprintf(b, sizeof b, "labelling with %s (from %zu examples, trained in %.2f s)",

@@ -34,6 +34,7 @@
 #include "model.hpp"
 #include "nats.hpp"
 #include "performer.hpp"
+#include "rate_limit.hpp"
 #include "recording.hpp"
 #include "shard.hpp"
 #include "shard_runner.hpp"
@@ -45,6 +46,9 @@ namespace kinespec::stream {
 
 /// A command to the control socket is at most this long (a model file of many categories).
 inline constexpr std::size_t kMaxControlMessageBytes = 64u << 20;
+
+/// Model switches the control socket takes at once, and a second on average (RateLimit).
+inline constexpr double kModelSwitchBurst = 4, kModelSwitchesPerSecond = 1;
 
 /// Pending updates that are handed to ZeroMQ at once (NodeConfig::coalesce_us).
 inline constexpr std::size_t kCoalesceMaxUpdates = 64;
@@ -260,6 +264,13 @@ class Node {
   void finish_training();
   [[nodiscard]] std::string teach_command(const std::vector<zmq::message_t>& req,
                                           std::size_t first);
+  /// A model switch asked over the control socket (load, rollback), or std::runtime_error
+  /// when they come too often (switches_).
+  void take_switch();
+  [[nodiscard]] std::string switch_limit_text(double wait_s) const;
+  /// Model switches over the control socket: a client that loads or rolls back in a loop
+  /// would have every stream relabelled by two models in turn (497 switches in 10 s).
+  RateLimit switches_{kModelSwitchBurst, kModelSwitchesPerSecond};
 
   NodeConfig config_;
   ModelSlot models_;                       // the model the shards label with

@@ -29,7 +29,7 @@ add_test(NAME replay_timing_60s COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURC
          $<TARGET_FILE:kinespec> ${CMAKE_BINARY_DIR}/python --timing)
 set_tests_properties(replay_timing_60s PROPERTIES TIMEOUT 180)
 
-add_executable(room_tests osc_test.cpp room_state_test.cpp)
+add_executable(room_tests osc_test.cpp room_state_test.cpp teach_gate_test.cpp)
 target_link_libraries(room_tests PRIVATE kinespec::room GTest::gtest_main)
 gtest_discover_tests(room_tests DISCOVERY_TIMEOUT 60)
 

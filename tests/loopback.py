@@ -51,3 +51,84 @@ def interrupt(p, timeout=10):
     except subprocess.TimeoutExpired:
         p.kill()
         return p.communicate()
+
+
+class WebSocketClient:
+    """A WebSocket client by RFC 6455, by hand (Debian's python3 has no client library): text
+    frames out masked, as a client must; the server's frames read unmasked. `status` is the
+    upgrade's HTTP status (101 when it opened; else the socket is closed and `body` says why)."""
+
+    def __init__(self, port, path="/ws", origin=None, timeout=10):
+        import base64
+        self.s = socket.create_connection(("127.0.0.1", port), timeout=timeout)
+        key = base64.b64encode(os.urandom(16)).decode()
+        extra = f"Origin: {origin}\r\n" if origin else ""
+        self.s.sendall((f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+                        f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+                        f"{extra}\r\n").encode())
+        data = b""
+        while b"\r\n\r\n" not in data:
+            chunk = self.s.recv(65536)
+            if not chunk:
+                break
+            data += chunk
+        head, _, self.buf = data.partition(b"\r\n\r\n")
+        self.status = int(head.split(b" ")[1]) if head else 0
+        self.body = self.buf
+        if self.status != 101:
+            try:
+                while chunk := self.s.recv(65536):
+                    self.body += chunk
+            except OSError:
+                pass
+            self.s.close()
+
+    def send(self, text):
+        import struct
+        payload = text.encode() if isinstance(text, str) else text
+        mask = os.urandom(4)
+        n = len(payload)
+        head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0xFE]) + struct.pack(">H", n))
+        self.s.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
+
+    def recv(self, timeout=10):
+        """The next text message (str), or None if none came in `timeout` s or the server closed."""
+        import struct
+        end = time.monotonic() + timeout
+
+        def need(n):
+            while len(self.buf) < n:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self.s.settimeout(left)
+                try:
+                    chunk = self.s.recv(65536)
+                except socket.timeout:
+                    return False
+                if not chunk:
+                    return False
+                self.buf += chunk
+            return True
+        while True:
+            if not need(2):
+                return None
+            opcode, n, at = self.buf[0] & 0x0F, self.buf[1] & 0x7F, 2
+            if n == 126:
+                if not need(4):
+                    return None
+                n, at = struct.unpack(">H", self.buf[2:4])[0], 4
+            elif n == 127:
+                if not need(10):
+                    return None
+                n, at = struct.unpack(">Q", self.buf[2:10])[0], 10
+            if not need(at + n):
+                return None
+            payload, self.buf = self.buf[at:at + n], self.buf[at + n:]
+            if opcode == 8:
+                return None
+            if opcode == 1:
+                return payload.decode()
+
+    def close(self):
+        self.s.close()

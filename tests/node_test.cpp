@@ -716,6 +716,72 @@ TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
   }
 }
 
+namespace {
+/// A REQ client of the node's control socket: each command answered (status, text).
+struct ControlRequests {
+  explicit ControlRequests(const std::string& endpoint) {
+    req.set(zmq::sockopt::linger, 0);
+    req.connect(endpoint);
+  }
+  std::pair<std::string, std::string> operator()(const std::vector<std::string>& parts) {
+    std::vector<zmq::const_buffer> b;
+    for (const auto& p : parts) b.push_back(zmq::buffer(p));
+    (void)zmq::send_multipart(req, b);
+    std::vector<zmq::message_t> reply;
+    zmq::pollitem_t it{req.handle(), 0, ZMQ_POLLIN, 0};
+    EXPECT_EQ(zmq::poll(&it, 1, 5s), 1) << "no answer";
+    (void)zmq::recv_multipart(req, std::back_inserter(reply));
+    EXPECT_EQ(reply.size(), 2u);
+    return {reply[0].to_string(), reply[1].to_string()};
+  }
+  zmq::context_t ctx{1};
+  zmq::socket_t req{ctx, zmq::socket_type::req};
+};
+}  // namespace
+
+// A control client that loads and rolls back in a loop had every stream labelled by two models
+// in turn (497 switches in 10 s through the dashboard): switches over the control socket are
+// taken kModelSwitchBurst at once and kModelSwitchesPerSecond on average; more are refused with
+// the time to wait, and one is taken again once that time has passed.
+TEST(Node, ModelSwitchesAreRateLimited) {
+  ks::PipelineSettings s;
+  ks::NodeConfig cfg;
+  cfg.pipeline = s;
+  cfg.control = "tcp://127.0.0.1:0";
+  ks::Model first = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 1000);
+  first.id = "first:0";
+  NodeHarness h(cfg, first);
+  const std::string second = ::testing::TempDir() + "second.json";
+  plane_model(s, {"left", "right"}, {{0, 0}, {9, 9}}, 1000).save(second);
+  ControlRequests command(h.node().control_endpoint());
+  const auto t0 = std::chrono::steady_clock::now();
+  int ok = 0, limited = 0;
+  std::string why;
+  for (int i = 0; i < 20; ++i) {
+    const auto [status, text] = i == 0 ? command({"load", second, ks::Model::read_file(second)})
+                                       : command({"rollback"});
+    if (status == "ok") ++ok;
+    if (text.find("model switches are limited to 4 at once and 1 a second") != std::string::npos) {
+      ++limited;
+      why = text;
+    }
+  }
+  const double took_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_LE(ok, 4 + int(took_s) + 1);  // the burst and what a second a refill gives
+  EXPECT_GE(ok, 4);
+  EXPECT_EQ(ok + limited, 20);
+  EXPECT_NE(why.find("the next one in"), std::string::npos) << why;
+  // the next switch is taken once a second's refill has come, not before
+  const auto refused_at = std::chrono::steady_clock::now();
+  bool taken = false;
+  while (!taken && std::chrono::steady_clock::now() < refused_at + 3s) {
+    taken = command({"rollback"}).first == "ok";
+    if (!taken) std::this_thread::sleep_for(50ms);  // (asking again is what is paced)
+  }
+  EXPECT_TRUE(taken);
+  EXPECT_GE(std::chrono::steady_clock::now() - refused_at, 300ms);
+}
+
 // A stuck subscriber (connected, never reading, tiny buffers) must not slow ingest or the other
 // subscribers: ZeroMQ drops its messages past the high-water mark instead of blocking the node.
 TEST(Node, StuckSubscriberSlowsNobody) {

@@ -5,6 +5,7 @@ with keys (node --udp-key; the tags checked against Python's own BLAKE2b), and Z
 usage: /usr/bin/python3 tests/security_test.py KINESPEC PYTHON_PROTO_DIR
 """
 import hashlib
+import json
 import os
 import re
 import socket
@@ -16,7 +17,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import CMU, free_port  # noqa: E402
+from loopback import CMU, WebSocketClient, free_port  # noqa: E402
 
 KINESPEC = None
 
@@ -272,6 +273,103 @@ class UdpKeys(unittest.TestCase):
 def z85_file(path):
     with open(path) as f:
         return f.read().strip().encode()
+
+
+class DashboardDoor(unittest.TestCase):
+    """The dashboard's door to the model. Before, a local script with no key and no Origin
+    opened the dashboard's WebSocket and marked examples, trained and rolled back through a
+    node that takes only CURVE-allowed clients (the dashboard holds an allowed key): 3880 roll-
+    backs in 10 s made 497 model switches. Now a page teaches only with the dashboard's teaching
+    token (printed at start); an outsider without it, or with a guessed one, changes nothing."""
+
+    def refusal(self, m):
+        """Whether a message is the refusal of a watching page's command (the teaching state
+        the dashboard's own `examples` brought is shown to every page, and is no answer to it)."""
+        if m["type"] != "teach" or m["command"] == "examples":
+            return False
+        self.assertFalse(m["ok"], m)
+        self.assertIn("may only watch", m["message"])
+        return True
+
+    def test_a_keyless_outsider_cannot_teach_or_switch_the_model(self):
+        with tempfile.TemporaryDirectory() as d:
+            for base in ("node", "dash"):
+                self.assertEqual(run("keygen", "--curve", os.path.join(d, base)).returncode, 0)
+            allow = os.path.join(d, "allow.txt")
+            with open(allow, "w") as f:
+                f.write(z85_file(os.path.join(d, "dash.pub")).decode() + " the dashboard\n")
+            udp = free_port()
+            pub = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+            control = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+            node = subprocess.Popen([KINESPEC, "node", "--udp", f"127.0.0.1:{udp}", "--pub", pub, "--control",
+                                     control, "--teach", os.path.join(d, "room"), "--curve-key",
+                                     os.path.join(d, "node.key"), "--curve-allow", allow, "--print-endpoints"],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            self.assertTrue(node.stdout.readline().startswith("udp "))
+            dash = subprocess.Popen([KINESPEC, "dashboard", "--node", pub, "--control", control, "--http",
+                                     "127.0.0.1:0", "--curve-server", os.path.join(d, "node.pub"), "--curve-key",
+                                     os.path.join(d, "dash.key")],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            page = dash.stdout.readline().split()[1]
+            teach = dash.stdout.readline().split()
+            self.assertEqual(teach[0], "teach", teach)
+            port = int(page.rstrip("/").rsplit(":", 1)[1])
+            token = teach[1].split("#teach=")[1]
+            self.assertRegex(token, r"^[0-9a-f]{32}$")
+            clip = os.path.join(CMU, "walk", "35_02.bvh")
+            rp = subprocess.Popen([KINESPEC, "replay", clip, "--udp", f"127.0.0.1:{udp}", "--loop", "--quiet",
+                                   "--id", "anna"])
+            try:
+                # the outsider: no key, no Origin, no token. It reads (the page is read-only)...
+                out = WebSocketClient(port)
+                self.assertEqual(out.status, 101)
+                hello = json.loads(out.recv())
+                self.assertEqual((hello["type"], hello["teach"]), ("hello", False))
+                # ... and every teaching command it sends is refused to it alone, for 3 s
+                commands = [{"command": "example", "stream": "anna", "label": "walk"},
+                            {"command": "stop", "stream": "anna"}, {"command": "train"},
+                            {"command": "rollback"}, {"command": "undo"}]
+                sent = refused = 0
+                end = time.monotonic() + 3
+                while time.monotonic() < end:
+                    for c in commands:
+                        out.send(json.dumps({"type": "teach", **c}))
+                        sent += 1
+                    while (m := out.recv(0.01)) is not None:
+                        refused += self.refusal(json.loads(m))
+                while refused < sent and (m := out.recv(5)) is not None:
+                    refused += self.refusal(json.loads(m))
+                self.assertEqual(refused, sent)
+                out.close()
+                # a token guessed (of the right form, and of another) is refused at the door
+                for guess in ("0" * 32, token[:-1] + ("0" if token[-1] != "0" else "1"), "x", token + "0"):
+                    w = WebSocketClient(port, "/ws?teach=" + guess)
+                    self.assertEqual(w.status, 403, guess)
+                    self.assertIn(b"not this dashboard's teaching token", w.body)
+                # the page opened at the printed address teaches: its command reaches the node
+                t = WebSocketClient(port, "/ws?teach=" + token)
+                self.assertEqual(t.status, 101)
+                self.assertTrue(json.loads(t.recv())["teach"])
+                t.send(json.dumps({"type": "teach", "command": "rollback"}))
+                while (m := t.recv(10)) is not None and json.loads(m)["type"] != "teach":
+                    pass
+                self.assertEqual(json.loads(m)["message"], "there is no model to roll back to")
+                t.close()
+            finally:
+                rp.send_signal(2)
+                rp.wait(timeout=10)
+                dash.send_signal(2)
+                _, derr = dash.communicate(timeout=10)
+                node.send_signal(2)
+                _, nerr = node.communicate(timeout=10)
+            self.assertNotIn("labelling with", nerr)  # 0 model switches
+            self.assertNotIn("recording an example", nerr)
+            self.assertEqual(os.listdir(os.path.join(d, "room")), [f for f in os.listdir(os.path.join(d, "room"))
+                                                                    if not f.startswith("taught-")])
+            self.assertRegex(derr, rf"4 teaching tokens, {sent} teaching commands of watching pages")
+            with open(next(os.path.join(d, "room", f) for f in os.listdir(os.path.join(d, "room"))
+                           if f.endswith(".ranges.tsv"))) as f:
+                self.assertEqual(f.read(), "stream\tstart\tend\tlabel\n")  # no example kept
 
 
 class Curve(unittest.TestCase):

@@ -66,6 +66,9 @@ class TeachInTheBrowser(unittest.TestCase):
         self.assertTrue(node.stdout.readline().startswith("udp "))
         dash = start("dashboard", "--node", pub, "--control", control, "--http", f"127.0.0.1:{port}")
         self.assertIn(f"http://127.0.0.1:{port}/", dash.stdout.readline())
+        teach_url = dash.stdout.readline().split()  # the page may teach only at this address
+        self.assertEqual(teach_url[0], "teach")
+        self.assertRegex(teach_url[1], rf"^http://127\.0\.0\.1:{port}/#teach=[0-9a-f]{{32}}$")
         # the room: three performers walk, three bow, in three styles
         teachers = replay(udp, [("ann", take("walk", "normal")), ("ben", take("bow", "normal")),
                                 ("cat", take("walk", "active")), ("dan", take("bow", "active")),
@@ -76,7 +79,7 @@ class TeachInTheBrowser(unittest.TestCase):
                 "hold_s": 7, "watch": ["eve", "fay", "gus", "hal"], "watch_s": 12}
         with open(os.path.join(tmp, "plan.json"), "w") as f:
             json.dump(plan, f)
-        check = subprocess.Popen(["node", "teach_check.js", f"http://127.0.0.1:{port}/", SHOT,
+        check = subprocess.Popen(["node", "teach_check.js", teach_url[1], SHOT,
                                   os.path.join(tmp, "plan.json")],
                                  cwd=BROWSER_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         learners = None
@@ -109,6 +112,7 @@ class TeachInTheBrowser(unittest.TestCase):
         r = json.loads(out)
         print("\nbrowser saw:", json.dumps({k: v for k, v in r.items() if k != "labels"}), file=sys.stderr)
         self.assertEqual(r["errors"], [])
+        self.assertTrue(r["watcher_teach_hidden"])  # a page without the token only watches
         self.assertIn("walk", r["kept"])
         self.assertIn("3 examples", r["kept"])
         self.assertRegex(r["trained"], r"labelling with taught-1:[0-9a-f]{16} \(from 6 examples")

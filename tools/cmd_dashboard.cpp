@@ -7,6 +7,7 @@
 #include "live_options.hpp"
 #include "resources.hpp"
 #include "room/dashboard.hpp"
+#include "room/teach_gate.hpp"
 #include "signals.hpp"
 
 namespace kinespec::tools {
@@ -16,7 +17,7 @@ const std::string kDashboardUsage =
         R"(usage: kinespec dashboard [--node ENDPOINT | --nats URL] [--http HOST:PORT | --no-http]
                           [--allow-origin ORIGIN]... [--max-clients N]
                           [--osc HOST:PORT]... [--osc-hz R] [--model FILE] [--assets DIR]
-                          [--control ENDPOINT]
+                          [--control ENDPOINT [--teach-token-file FILE] [--remote-teach]]
                           [--curve-server FILE --curve-key FILE]
 
 The rehearsal room's view of a running node: subscribes to it like any client and
@@ -51,7 +52,15 @@ more subscriber, and the node keeps doing one thing.
   --control ENDPOINT  the node's --control endpoint: the page then teaches the room's own
                     movements (a node run with --teach DIR): per performer "example of
                     [label]" start / stop (button, or the performer's number key), undo,
-                    "train" (the node switches to the new model at once) and roll back
+                    "train" (the node switches to the new model at once) and roll back.
+                    Only a page opened at the teaching address may (printed at start:
+                    http://HOST:PORT/#teach=TOKEN, a new random token each start); every
+                    other page only watches, and pages on other machines only watch too
+  --teach-token-file FILE  the token from FILE instead (mode 600; kinespec keygen
+                    --teach-token FILE): a teaching address that outlives restarts
+  --remote-teach    pages on other machines that hold the token may teach as well (with
+                    --http on a network address; anyone on the path can read the token:
+                    a trusted network only)
   --assets DIR      the page's files (default: )") +
     dashboard_dir() + R"()
   --duration S      stop by itself after S seconds
@@ -73,16 +82,21 @@ int cmd_dashboard(cli::Args& args) {
   cfg.model = args.value_or("model", default_model_path());
   cfg.assets = args.value_or("assets", dashboard_dir());
   cfg.control = args.value_or("control", "");
+  if (const auto f = args.value("teach-token-file")) cfg.teach_token = room::TeachGate::load_token(*f);
+  cfg.remote_teach = args.flag("remote-teach");
   const double duration = args.number_or("duration", -1);
   cfg.curve = parse_curve_client(args);
   args.finish();
   if (!cfg.nats.empty() && (node || cfg.curve.enabled()))
     throw cli::UsageError("--nats follows every node on a NATS server: no --node or CURVE keys");
+  if (cfg.control.empty() && (!cfg.teach_token.empty() || cfg.remote_teach))
+    throw cli::UsageError("--teach-token-file and --remote-teach are for --control");
   if (cfg.http.empty() && cfg.osc.empty())
     throw cli::UsageError("--no-http and no --osc: nothing to do");
   room::Dashboard d(cfg);
   install_stop_handlers();
   if (!d.http_endpoint().empty()) std::printf("dashboard http://%s/\n", d.http_endpoint().c_str());
+  if (!d.teach_url().empty()) std::printf("teach %s\n", d.teach_url().c_str());
   for (const auto& o : cfg.osc) std::printf("osc %s\n", o.c_str());
   std::fflush(stdout);
   std::fprintf(stderr, "kinespec dashboard: following %s\n",
@@ -92,9 +106,13 @@ int cmd_dashboard(cli::Args& args) {
   if (timer.joinable()) timer.join();
   const auto& c = d.counters();
   std::fprintf(stderr,
-               "kinespec dashboard: stopped; %llu updates, %llu OSC bundles sent (%llu errors)\n",
+               "kinespec dashboard: stopped; %llu updates, %llu OSC bundles sent (%llu errors); "
+               "refused: %llu pages of other origins, %llu over the limit, %llu teaching tokens, "
+               "%llu teaching commands of watching pages\n",
                (unsigned long long)c.updates.load(), (unsigned long long)c.osc_sent.load(),
-               (unsigned long long)c.osc_errors.load());
+               (unsigned long long)c.osc_errors.load(), (unsigned long long)c.refused_origin.load(),
+               (unsigned long long)c.refused_full.load(), (unsigned long long)c.refused_token.load(),
+               (unsigned long long)c.refused_teach.load());
   return 0;
 }
 

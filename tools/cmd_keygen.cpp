@@ -12,12 +12,14 @@
 #include <string>
 
 #include "commands.hpp"
+#include "room/teach_gate.hpp"
 #include "stream/datagram_keys.hpp"
 
 namespace kinespec::tools {
 const std::string kKeygenUsage =
     R"(usage: kinespec keygen --udp-key FILE NAME
        kinespec keygen --curve BASE
+       kinespec keygen --teach-token FILE
 
 --udp-key FILE NAME  append a new random 32-byte key named NAME to the key file FILE (created
                      with mode 600). The node takes the whole file (--udp-key FILE: every
@@ -28,8 +30,11 @@ const std::string kKeygenUsage =
                      --curve-key; its clients need the node's BASE.pub (--curve-server) and a
                      pair of their own, whose .pub goes into the node's --curve-allow file.
 
+--teach-token FILE   a new random teaching token for the dashboard's page (128 bits in hex,
+                     mode 600; kinespec dashboard --control ... --teach-token-file FILE)
+
 Keys come from the kernel's random source (libsodium randombytes / libzmq). Neither file is
-ever overwritten: --curve refuses an existing BASE.key.
+ever overwritten: --curve refuses an existing BASE.key, --teach-token an existing FILE.
 )";
 
 namespace {
@@ -47,10 +52,17 @@ void write_new(const std::string& path, const std::string& text, int flags, mode
 int cmd_keygen(cli::Args& args) {
   const auto udp = args.value("udp-key");
   const auto curve = args.value("curve");
+  const auto token = args.value("teach-token");
   const auto names = args.positionals();
   args.finish();
-  if (bool(udp) == bool(curve))
-    throw cli::UsageError("give one of --udp-key FILE NAME, --curve BASE");
+  if (int(bool(udp)) + int(bool(curve)) + int(bool(token)) != 1)
+    throw cli::UsageError("give one of --udp-key FILE NAME, --curve BASE, --teach-token FILE");
+  if (token) {
+    if (!names.empty()) throw cli::UsageError("--teach-token FILE takes no other argument");
+    write_new(*token, room::TeachGate::make_token() + "\n", O_EXCL, 0600);
+    std::cerr << "keygen: teaching token in " << *token << " (dashboard --teach-token-file)\n";
+    return 0;
+  }
   if (udp) {
     if (names.size() != 1) throw cli::UsageError("--udp-key FILE NAME: one NAME");
     const std::string& name = names[0];

@@ -41,6 +41,13 @@ const sleep = ms => new Promise(r => setTimeout(r, ms));
     await page.setViewport({ width: 1400, height: 1000 });
     await page.goto(url, { waitUntil: "load", timeout: 20000 });
     await until(page, "the teaching panel", () => !document.querySelector("#teach").hidden);
+    // the same page opened without the teaching token watches: no teaching panel, no buttons
+    const watcher = await browser.newPage();
+    await watcher.goto(url.split("#")[0], { waitUntil: "load", timeout: 20000 });
+    await until(watcher, "the watching page's first tick", () => document.querySelector("#conn").dataset.state === "live");
+    out.watcher_teach_hidden = await watcher.evaluate(() => document.querySelector("#teach").hidden &&
+      [...document.querySelectorAll(".teachrow")].every(r => r.hidden));
+    await watcher.close();
     const streams = plan.rounds[0].map(e => e.stream);
     await until(page, "the performers", ids => ids.every(id =>
       document.querySelector(`.card[data-performer="${id}"] .teachrow`)), streams);
