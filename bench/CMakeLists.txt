@@ -10,7 +10,8 @@ target_compile_definitions(bench_mocap PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINES
 add_executable(load_node load_node.cpp ${CMAKE_SOURCE_DIR}/tools/nats_free.cpp)
 target_link_libraries(load_node PRIVATE kinespec::stream)
 target_compile_definitions(load_node PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
-  KINESPEC_NATS_CONF="${PROJECT_SOURCE_DIR}/docs/nats/single.conf")
+  KINESPEC_NATS_DIR="${PROJECT_SOURCE_DIR}/docs/nats"
+  KINESPEC_NATS_TLS_SCRIPT="${PROJECT_SOURCE_DIR}/scripts/nats_tls.sh")
 
 add_executable(bench_node bench_node.cpp)
 target_link_libraries(bench_node PRIVATE kinespec::stream benchmark::benchmark)

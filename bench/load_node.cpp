@@ -6,9 +6,11 @@
 //
 //   build/bench/load_node --kinespec build/tools/kinespec [--performers N] [--rate-hz R]
 //                         [--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U]
-//                         [--publish-hz R] [--burst] [--nats]
+//                         [--publish-hz R] [--burst] [--nats [--nats-tls]]
 //                         [--search]
-// --nats: the same load through a nats-server the tool starts (docs/nats/single.conf).
+// --nats: the same load through a nats-server the tool starts (docs/nats/single.conf, in a folder
+// of its own with `kinespec keygen --nats` keys: every client signs in with its role's NKey);
+// --nats-tls: and TLS on the clients' port (scripts/nats_tls.sh, its private CA).
 // --search doubles, then bisects N to find the largest N with zero loss and p99 < 2 ms.
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -67,10 +69,11 @@ struct Options {
   // load tool sends it the next of these models (kinespec model load)
   std::vector<std::string> swap_models;
   // --nats: frames, updates and status through a nats-server this tool starts (docs/nats/
-  // single.conf on a free port): the load sends with libnats, the node runs --nats (leases),
-  // the subscriber reads kinespec.f.* and kinespec.status.*
-  bool nats = false;
-  std::string nats_conf = KINESPEC_NATS_CONF;
+  // single.conf on a free port, authorization on: the node, the senders and the subscriber each
+  // with their role's key): the load sends with libnats, the node runs --nats (leases), the
+  // subscriber reads kinespec.f.* and kinespec.status.*; --nats-tls: over TLS too
+  bool nats = false, nats_tls = false;
+  std::string nats_dir;  // the configuration and keys (made at start)
 };
 
 struct Result {
@@ -147,22 +150,51 @@ double own_cpu_seconds() {
 
 /// nats-server -c CONF on a free loopback port (its JetStream in a fresh folder); waits until
 /// it takes connections.
+/// The shipped configurations in a folder of the tool's with keys of `kinespec keygen --nats`
+/// (and the certificates of scripts/nats_tls.sh, TLS switched on, with --nats-tls).
+void prepare_nats(Options& o) {
+  o.nats_dir = "/tmp/load_node_nats_keys_" + std::to_string(::getpid());
+  const std::string mk = "rm -rf " + o.nats_dir + " && mkdir -p " + o.nats_dir + " && cp " +
+                         KINESPEC_NATS_DIR + "/*.conf " + o.nats_dir + " && " + o.kinespec +
+                         " keygen --nats " + o.nats_dir + " 2>/dev/null";
+  if (std::system(mk.c_str()) != 0) {
+    std::fprintf(stderr, "load_node: cannot make the NATS keys (%s)\n", mk.c_str());
+    std::exit(1);
+  }
+  if (!o.nats_tls) return;
+  const std::string tls = std::string(KINESPEC_NATS_TLS_SCRIPT) + " " + o.nats_dir +
+                          " 127.0.0.1 2>/dev/null && sed -i 's/^# include \"tls.conf\"/include "
+                          "\"tls.conf\"/' " + o.nats_dir + "/single.conf";
+  if (std::system(tls.c_str()) != 0) {
+    std::fprintf(stderr, "load_node: cannot make the TLS certificates (%s)\n", tls.c_str());
+    std::exit(1);
+  }
+}
+
+ks::nats::Credentials nats_credentials(const Options& o, const char* role) {
+  ks::nats::Credentials c;
+  c.nkey_file = o.nats_dir + "/" + role + ".nk";
+  if (o.nats_tls) c.tls_ca = o.nats_dir + "/ca.pem";
+  return c;
+}
+
 pid_t start_nats_server(const Options& o, std::string& url) {
   const int port = free_port(SOCK_STREAM);
-  url = "nats://127.0.0.1:" + std::to_string(port);
+  url = std::string(o.nats_tls ? "tls" : "nats") + "://127.0.0.1:" + std::to_string(port);
+  const std::string conf = o.nats_dir + "/single.conf";
   static std::string store;
   store = "/tmp/load_node_nats_" + std::to_string(::getpid());
   const pid_t pid = ::fork();
   if (pid == 0) {
     const std::string p = std::to_string(port);
-    ::execlp("nats-server", "nats-server", "-c", o.nats_conf.c_str(), "-p", p.c_str(), "-sd",
+    ::execlp("nats-server", "nats-server", "-c", conf.c_str(), "-p", p.c_str(), "-sd",
              store.c_str(), "-l", "/dev/null", nullptr);
     std::perror("exec nats-server");
     std::_Exit(127);
   }
   for (int i = 0; i < 100; ++i) {
     try {
-      ks::nats::Connection probe(url, "load_node probe");
+      ks::nats::Connection probe(url, "load_node probe", nats_credentials(o, "reader"));
       return pid;
     } catch (const std::exception&) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -187,10 +219,16 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
                                   "--max-streams",    "100000",         "--pub-hwm",
                                   "1000000",          "--coalesce-us",  o.coalesce_us.c_str(),
                                   "--threads",        o.threads.c_str()};
+    const auto node_keys = nats_credentials(o, "node");
     for (const char* a : o.nats
-                             ? std::vector<const char*>{"--nats", nats_url.c_str()}
+                             ? std::vector<const char*>{"--nats", nats_url.c_str(), "--nats-nkey",
+                                                        node_keys.nkey_file.c_str()}
                              : std::vector<const char*>{"--udp", udp.c_str(), "--pub", pub.c_str()})
       argv.push_back(a);
+    if (o.nats_tls) {
+      argv.push_back("--nats-tls-ca");
+      argv.push_back(node_keys.tls_ca.c_str());
+    }
     if (!o.max_delay_us.empty()) {
       argv.push_back("--max-delay-us");
       argv.push_back(o.max_delay_us.c_str());
@@ -230,12 +268,17 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   zmq::context_t ctx(1);                       // (--swap-models' control socket)
   std::unique_ptr<ks::nats::Connection> nats;  // --nats: the senders' connection
-  if (o.nats) nats = std::make_unique<ks::nats::Connection>(nats_url, "load_node senders");
+  if (o.nats)
+    nats = std::make_unique<ks::nats::Connection>(nats_url, "load_node senders",
+                                                  nats_credentials(o, "sender"));
   ks::UpdateSourceOptions so;  // the subscriber
   so.endpoint = pub;
   so.rcvhwm = 0;
   so.rcvbuf = 8 << 20;
-  if (o.nats) so.nats_url = nats_url;
+  if (o.nats) {
+    so.nats_url = nats_url;
+    so.nats_credentials = nats_credentials(o, "reader");
+  }
   so.client_name = "load_node";
   auto source = std::make_unique<ks::UpdateSource>(so);
   std::this_thread::sleep_for(std::chrono::milliseconds(o.nats ? 1500 : 300));  // (leases)
@@ -323,7 +366,10 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
   ks::DatagramKeys keys;
   if (!o.udp_key.empty()) keys = ks::DatagramKeys::load(o.udp_key);
   std::vector<std::string> subjects(static_cast<std::size_t>(n));  // --nats
-  for (int p = 0; p < n; ++p) subjects[std::size_t(p)] = "kinespec.frames.p" + std::to_string(p);
+  const std::string sender =  // (under the sender's own name, as its permission says)
+      o.nats ? ks::nats::sender_name(nats_credentials(o, "sender")) : std::string();
+  for (int p = 0; p < n; ++p)
+    subjects[std::size_t(p)] = "kinespec.frames." + sender + ".p" + std::to_string(p);
   auto send_desc = [&](int p, std::string d) {
     if (nats) {
       (void)nats->publish(subjects[std::size_t(p)], d);
@@ -653,8 +699,8 @@ int main(int argc, char** argv) {
       for (std::string f; std::getline(list, f, ',');) o.swap_models.push_back(f);
     } else if (a == "--nats")
       o.nats = true;
-    else if (a == "--nats-conf")
-      o.nats_conf = next();
+    else if (a == "--nats-tls")
+      o.nats = o.nats_tls = true;
     else if (a == "--dashboard")
       o.dashboard = true;
     else {
@@ -662,10 +708,11 @@ int main(int argc, char** argv) {
                    "usage: load_node --kinespec PATH [--dashboard] [--performers N] [--rate-hz R] "
                    "[--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U] [--publish-hz R] "
                    "[--burst] [--search] [--threads N] [--slow FILE] [--udp-key FILE] "
-                   "[--swap-models A.json,B.json] [--nats [--nats-conf FILE]]\n");
+                   "[--swap-models A.json,B.json] [--nats [--nats-tls]]\n");
       return 2;
     }
   }
+  if (o.nats) prepare_nats(o);
   const char* env = std::getenv("KINESPEC_CMU_DIR");
   const auto clip =
       km::load_clip(std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/modern/05_04.bvh");

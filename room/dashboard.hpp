@@ -15,12 +15,14 @@
 #include <vector>
 
 #include "stream/curve.hpp"
+#include "stream/nats.hpp"
 
 namespace kinespec::room {
 
 struct DashboardConfig {
   std::string node = "tcp://127.0.0.1:45455";  ///< the node's PUB endpoint
   std::string nats;  ///< or a NATS server's URL(s): every node's updates (docs/nats.md)
+  stream::nats::Credentials nats_credentials;  ///< how it proves who it is to the servers
   std::string http = "127.0.0.1:8080";  ///< HOST:PORT to serve on; "" = no HTTP
   std::string assets;                   ///< folder with index.html, app.js, vendor/
   std::string model;                    ///< model file: category centroids in (q1, qc)

@@ -15,6 +15,7 @@ stream::UpdateSourceOptions NodeReader::source_options(const DashboardConfig& cf
   o.curve = cfg.curve;
   o.rcvhwm = 200000;
   o.nats_url = cfg.nats;
+  o.nats_credentials = cfg.nats_credentials;
   o.client_name = "kinespec dashboard";
   return o;
 }

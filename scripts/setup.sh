@@ -10,7 +10,7 @@ PACKAGES=(
   libnats-dev nats-server
   libgtest-dev libbenchmark-dev
   python3 python3-numpy python3-scipy python3-sklearn python3-zmq python3-protobuf
-  python3-matplotlib
+  python3-matplotlib python3-cryptography openssl
   chromium nodejs npm
   clang libclang-rt-14-dev
 )

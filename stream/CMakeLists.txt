@@ -6,10 +6,12 @@ pkg_check_modules(NATS REQUIRED IMPORTED_TARGET libnats)
 
 add_library(kinespec_stream
   log.cpp
+  atomic_file.cpp
   colocation.cpp
   evaluation.cpp
   model.cpp
   nats.cpp
+  nkeys.cpp
   node.cpp
   shard.cpp
   shard_runner.cpp

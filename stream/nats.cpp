@@ -5,12 +5,19 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <sodium.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <sstream>
 #include <functional>
 #include <set>
 #include <stdexcept>
 
+#include "datagram_keys.hpp"
 #include "log.hpp"
 #include "wire.hpp"
 
@@ -19,6 +26,12 @@ namespace kinespec::stream::nats {
 namespace {
 
 std::string status_text(natsStatus s) { return natsStatus_GetText(s); }
+
+std::string seconds_text(double s) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", s);
+  return b;
+}
 
 void append_token(std::string& subject, std::string_view stream_id) {
   for (char c : stream_id) {
@@ -57,15 +70,54 @@ std::string stream_of_token(std::string_view token) {
   return id;
 }
 
-int partition_of_subject(std::string_view subject) noexcept {
-  if (subject.substr(0, kPartitionPrefix.size()) != kPartitionPrefix) return -1;
+namespace {
+/// A partition subject's pieces: kinespec.p.<partition>.<sender>.<token>.
+struct PartitionSubject {
+  int partition = -1;
+  std::string_view sender, token;
+};
+
+PartitionSubject parse_partition_subject(std::string_view subject) noexcept {
+  PartitionSubject out;
+  if (subject.substr(0, kPartitionPrefix.size()) != kPartitionPrefix) return out;
   subject.remove_prefix(kPartitionPrefix.size());
   int p = 0;
   std::size_t i = 0;
   for (; i < subject.size() && subject[i] >= '0' && subject[i] <= '9' && i < 6; ++i)
     p = p * 10 + (subject[i] - '0');
-  if (i == 0 || i >= subject.size() || subject[i] != '.') return -1;
-  return p;
+  if (i == 0 || i >= subject.size() || subject[i] != '.') return out;
+  subject.remove_prefix(i + 1);
+  const std::size_t dot = subject.find('.');
+  if (dot == 0 || dot == std::string_view::npos || dot + 1 >= subject.size() ||
+      subject.find('.', dot + 1) != std::string_view::npos)
+    return out;
+  out.partition = p;
+  out.sender = subject.substr(0, dot);
+  out.token = subject.substr(dot + 1);
+  return out;
+}
+
+std::uint32_t fnv1a32(std::string_view s) noexcept {
+  std::uint32_t h = 0x811C9DC5u;
+  for (unsigned char c : s) h = (h ^ c) * 0x01000193u;
+  return h;
+}
+
+/// What stands for a sender in the shards' source binding: 64 bits of its name, never 0 (a
+/// sender's name is its NKey's public key: another sender cannot choose one that collides).
+std::uint64_t sender_source(std::string_view name) noexcept {
+  std::uint64_t h = 0xCBF29CE484222325ull;
+  for (unsigned char c : name) h = (h ^ c) * 0x100000001B3ull;
+  return h | 1;
+}
+}  // namespace
+
+int partition_of_subject(std::string_view subject) noexcept {
+  return parse_partition_subject(subject).partition;
+}
+
+unsigned partition_of_token(std::string_view token, unsigned partitions) noexcept {
+  return partitions ? fnv1a32(token) % partitions : 0;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -98,14 +150,85 @@ struct ConnectionEvents {
   }
 };
 
-Connection::Connection(const std::string& urls, const std::string& name) : urls_(urls) {
-  connect(name);
+Connection::Connection(const std::string& urls, const std::string& name,
+                       const Credentials& credentials)
+    : urls_(urls) {
+  connect(name, credentials);
 }
 
-Connection::Connection(const std::string& urls, const std::string& name, Driven driven)
+Connection::Connection(const std::string& urls, const std::string& name,
+                       const Credentials& credentials, Driven driven)
     : urls_(urls), driven_(true), wake_fd_(driven.wake_fd) {
-  connect(name);
+  connect(name, credentials);
 }
+
+std::string redacted(std::string_view urls) {
+  std::string out;
+  for (std::size_t at = 0; at <= urls.size();) {
+    const std::size_t comma = std::min(urls.find(',', at), urls.size());
+    std::string_view u = urls.substr(at, comma - at);
+    const std::size_t scheme = u.find("://");
+    const std::size_t host = scheme == std::string_view::npos ? 0 : scheme + 3;
+    const std::size_t userinfo = u.find('@', host);
+    if (!out.empty() || at > 0) out += ',';
+    if (userinfo != std::string_view::npos && u.find('/', host) > userinfo) {
+      out.append(u.substr(0, host)).append("***").append(u.substr(userinfo));
+    } else {
+      out.append(u);
+    }
+    at = comma + 1;
+  }
+  return out;
+}
+
+namespace {
+std::string first_line_of_private_file(const std::string& path, const char* what) {
+  require_private_key_file(path);
+  std::ifstream in(path);
+  std::string line;
+  if (!in || !std::getline(in, line)) throw std::runtime_error(path + ": cannot read " + what);
+  while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+  return line;
+}
+
+std::string read_whole(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+}  // namespace
+
+std::string sender_name(const Credentials& c) {
+  if (!c.nkey_file.empty()) return UserNKey::load(c.nkey_file).public_key();
+  if (!c.creds_file.empty()) {
+    require_private_key_file(c.creds_file);
+    return UserNKey::from_text(read_whole(c.creds_file), c.creds_file).public_key();
+  }
+  if (!c.user_file.empty()) {
+    const std::string line = first_line_of_private_file(c.user_file, "USER:PASSWORD");
+    return subject_token(line.substr(0, line.find(':')));
+  }
+  if (sodium_init() < 0) throw std::runtime_error("libsodium cannot be initialised");
+  char hex[9];
+  std::snprintf(hex, sizeof hex, "%08x", randombytes_random());
+  return std::string("anon-") + hex;
+}
+
+/// libnats's nonce signer for a connection with an NKey (natsOptions_SetNKey).
+struct NKeySigner {
+  static natsStatus sign(char** /*error*/, unsigned char** signature, int* length,
+                         const char* nonce, void* closure) {
+    const auto sig = static_cast<const UserNKey*>(closure)->sign(nonce);
+    auto* out = static_cast<unsigned char*>(std::malloc(sig.size()));  // (libnats frees it)
+    if (!out) return NATS_NO_MEMORY;
+    std::memcpy(out, sig.data(), sig.size());
+    *signature = out;
+    *length = int(sig.size());
+    return NATS_OK;
+  }
+};
 
 // libnats's event-loop adapter for a driven connection (as its libevent adapter, with the
 // caller's poll loop for the event loop): the socket and whether it is to be polled for writing.
@@ -132,13 +255,16 @@ struct LoopEvents {
   }
 };
 
-void Connection::connect(const std::string& name) {
-  const std::string& urls = urls_;
+void Connection::connect(const std::string& name, const Credentials& cr) {
+  const std::string urls = urls_;  // (as given; only their redacted form is kept and shown)
+  urls_ = redacted(urls);
   natsOptions* opts = nullptr;
   auto check = [&](natsStatus s, const char* what) {
     if (s == NATS_OK) return;
     if (opts) natsOptions_Destroy(opts);
-    throw std::runtime_error(std::string("nats ") + urls + ": " + what + ": " + status_text(s));
+    const char* last = nats_GetLastError(nullptr);
+    throw std::runtime_error(std::string("nats ") + urls_ + ": " + what + ": " + status_text(s) +
+                             (last && *last ? std::string(" (") + last + ")" : ""));
   };
   check(natsOptions_Create(&opts), "options");
   std::vector<std::string> list;
@@ -161,6 +287,42 @@ void Connection::connect(const std::string& name) {
   check(natsOptions_SetDisconnectedCB(opts, &ConnectionEvents::disconnected, this), "callback");
   check(natsOptions_SetReconnectedCB(opts, &ConnectionEvents::reconnected, this), "callback");
   check(natsOptions_SetErrorHandler(opts, &ConnectionEvents::error, this), "callback");
+  if (int(!cr.nkey_file.empty()) + int(!cr.creds_file.empty()) + int(!cr.user_file.empty()) > 1) {
+    natsOptions_Destroy(opts);
+    throw std::invalid_argument("nats: give one of --nats-nkey, --nats-creds, --nats-user-file");
+  }
+  if (!cr.nkey_file.empty()) {
+    nkey_ = std::make_unique<UserNKey>(UserNKey::load(cr.nkey_file));
+    check(natsOptions_SetNKey(opts, nkey_->public_key().c_str(), &NKeySigner::sign, nkey_.get()),
+          "the NKey");
+  } else if (!cr.creds_file.empty()) {
+    require_private_key_file(cr.creds_file);
+    check(natsOptions_SetUserCredentialsFromFiles(opts, cr.creds_file.c_str(), nullptr),
+          "the credentials file");
+  } else if (!cr.user_file.empty()) {
+    const std::string line = first_line_of_private_file(cr.user_file, "USER:PASSWORD");
+    const auto colon = line.find(':');
+    if (colon == std::string::npos || colon == 0) {
+      natsOptions_Destroy(opts);
+      throw std::runtime_error(cr.user_file + ": its first line is not USER:PASSWORD");
+    }
+    check(natsOptions_SetUserInfo(opts, line.substr(0, colon).c_str(), line.c_str() + colon + 1),
+          "the user");
+  }
+  if (cr.tls() || urls.find("tls://") != std::string::npos) {
+    check(natsOptions_SetSecure(opts, true), "TLS");
+    if (!cr.tls_ca.empty())
+      check(natsOptions_LoadCATrustedCertificates(opts, cr.tls_ca.c_str()), "the TLS CA file");
+    if (cr.tls_cert.empty() != cr.tls_key.empty()) {
+      natsOptions_Destroy(opts);
+      throw std::invalid_argument("nats: --nats-tls-cert and --nats-tls-key go together");
+    }
+    if (!cr.tls_cert.empty()) {
+      require_private_key_file(cr.tls_key);
+      check(natsOptions_LoadCertificatesChain(opts, cr.tls_cert.c_str(), cr.tls_key.c_str()),
+            "the TLS certificate and key");
+    }
+  }
   if (driven_) {
     check(natsOptions_SetEventLoop(opts, this, &LoopEvents::attach, &LoopEvents::read,
                                    &LoopEvents::write, &LoopEvents::detach),
@@ -172,9 +334,17 @@ void Connection::connect(const std::string& name) {
   }
   const natsStatus s = natsConnection_Connect(&nc_, opts);
   natsOptions_Destroy(opts);
-  if (s != NATS_OK)
-    throw std::runtime_error("nats: cannot connect to " + urls + ": " + status_text(s) +
-                             " (is nats-server running there? docs/nats.md)");
+  if (s != NATS_OK) {
+    const char* last = nats_GetLastError(nullptr);
+    const std::string detail = last && *last ? std::string(last) : status_text(s);
+    const bool auth = s == NATS_NOT_PERMITTED || detail.find("uthorization") != std::string::npos;
+    throw std::runtime_error(
+        "nats: cannot connect to " + urls_ + ": " + detail +
+        (auth ? " (the server refused these credentials: --nats-nkey, --nats-creds, "
+                "--nats-user-file; docs/nats.md, \"Who may do what\")"
+              : s == NATS_SSL_ERROR ? " (TLS: --nats-tls-ca FILE names the servers' CA)"
+                                    : " (is nats-server running there? docs/nats.md)"));
+  }
 }
 
 Connection::~Connection() {
@@ -235,12 +405,14 @@ namespace {
 
 class NatsSink final : public Sink {
  public:
-  NatsSink(const std::string& urls, const std::string& name) : conn_(urls, name) {}
+  NatsSink(const std::string& urls, const std::string& name, const Credentials& credentials)
+      : conn_(urls, name, credentials),
+        prefix_(std::string(kFramesPrefix) + sender_name(credentials) + ".") {}
   ~NatsSink() override { (void)conn_.flush(std::chrono::milliseconds(2000)); }
   bool send(std::string_view bytes) override {
     const std::string_view id = peek_stream_id(bytes);
     if (id.empty()) return false;
-    subject_.assign(kFramesPrefix);
+    subject_.assign(prefix_);
     append_token(subject_, id);
     return conn_.publish(subject_, bytes);
   }
@@ -248,13 +420,15 @@ class NatsSink final : public Sink {
 
  private:
   Connection conn_;
+  std::string prefix_;  // kinespec.frames.<sender>.
   std::string subject_;
 };
 
 }  // namespace
 
-std::unique_ptr<Sink> make_nats_sink(const std::string& urls, const std::string& name) {
-  return std::make_unique<NatsSink>(urls, name);
+std::unique_ptr<Sink> make_nats_sink(const std::string& urls, const std::string& name,
+                                     const Credentials& credentials) {
+  return std::make_unique<NatsSink>(urls, name, credentials);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -281,7 +455,7 @@ void FrameInput::own(unsigned p, std::int64_t until_ns) {
   part.until_ns.store(until_ns, std::memory_order_release);
   std::lock_guard lk(subs_mutex_);
   if (part.sub) return;
-  const std::string subject = std::string(kPartitionPrefix) + std::to_string(p) + ".*";
+  const std::string subject = std::string(kPartitionPrefix) + std::to_string(p) + ".*.*";
   // Synchronous: the messages wait in the subscription until drain() takes them on the loop's
   // thread (no delivery thread, no wake-up a message).
   const natsStatus s = natsConnection_SubscribeSync(&part.sub, conn_.get(), subject.c_str());
@@ -305,16 +479,23 @@ void FrameInput::disown(unsigned p) {
   part.sub = nullptr;
 }
 
+bool FrameInput::subscribed(unsigned p) {
+  std::lock_guard lk(subs_mutex_);
+  return p < parts_.size() && parts_[p].sub != nullptr;
+}
+
 bool FrameInput::owns(unsigned p) const noexcept {
   return p < parts_.size() && parts_[p].until_ns.load(std::memory_order_acquire) >= mono_ns();
 }
 
-std::size_t FrameInput::drain(const std::function<void(std::string_view, std::uint64_t)>& take) {
+std::size_t FrameInput::drain(
+    const std::function<void(std::string_view, std::uint64_t, std::uint64_t)>& take) {
   const std::int64_t now = mono_ns();
   const std::uint64_t receive_ns = now_ns();
   std::size_t taken = 0;
   std::lock_guard lk(subs_mutex_);
-  for (auto& part : parts_) {
+  for (unsigned p = 0; p < parts_.size(); ++p) {
+    Partition& part = parts_[p];
     if (!part.sub) continue;
     int pending = 0, bytes = 0;
     if (natsSubscription_GetPending(part.sub, &pending, &bytes) != NATS_OK) continue;
@@ -322,11 +503,17 @@ std::size_t FrameInput::drain(const std::function<void(std::string_view, std::ui
     for (int i = 0; i < pending; ++i) {
       natsMsg* m = nullptr;
       if (natsSubscription_NextMsg(&m, part.sub, 1) != NATS_OK) break;  // (there: no wait)
+      const auto subject = parse_partition_subject(natsMsg_GetSubject(m));
       if (fenced) {
         fenced_.fetch_add(1, std::memory_order_relaxed);
+      } else if (subject.partition != int(p) ||
+                 partition_of_token(subject.token, unsigned(parts_.size())) != p) {
+        // published on the partition subject itself, not mapped there: the stream may be
+        // another node's (two nodes would analyse it at once)
+        wrong_partition_.fetch_add(1, std::memory_order_relaxed);
       } else {
         take(std::string_view(natsMsg_GetData(m), std::size_t(natsMsg_GetDataLength(m))),
-             receive_ns);
+             receive_ns, sender_source(subject.sender));
         ++taken;
       }
       natsMsg_Destroy(m);
@@ -347,7 +534,9 @@ class NatsInput final : public MessageInput {
   void receive(short revents, const Take& take) override {
     if (revents & ZMQ_POLLOUT) conn_.process_write();
     if (revents & ZMQ_POLLIN) conn_.process_read();
-    (void)in_.drain([&](std::string_view bytes, std::uint64_t t) { take(bytes, t, 0); });
+    (void)in_.drain([&](std::string_view bytes, std::uint64_t t, std::uint64_t source) {
+      take(bytes, t, source);
+    });
   }
   void end_round() override { conn_.process_write(); }
   std::string describe() const override { return "nats " + conn_.urls(); }
@@ -528,7 +717,18 @@ PartitionLeases::PartitionLeases(Connection& conn, FrameInput& input, LeaseConfi
                                " s of --lease-ttl-s: every node of a NATS takes the same");
     }
   }
+  bucket_created_ = bucket_creation_time();
+  seen_reconnects_ = conn_.counters().reconnects;
   thread_ = std::thread([this] { run(); });
+}
+
+std::int64_t PartitionLeases::bucket_creation_time() {
+  jsStreamInfo* si = nullptr;
+  const std::string stream = "KV_" + config_.bucket;
+  if (js_GetStreamInfo(&si, js_, stream.c_str(), nullptr, nullptr) != NATS_OK) return 0;
+  const std::int64_t t = si->Created;
+  jsStreamInfo_Destroy(si);
+  return t;
 }
 
 int PartitionLeases::open_bucket() {
@@ -554,7 +754,7 @@ PartitionLeases::~PartitionLeases() {
   for (unsigned p = 0; p < revision_.size(); ++p)
     if (revision_[p]) let_go(p);
   const std::string me = "node." + config_.node_name;
-  (void)kvStore_Delete(leases_, me.c_str());
+  if (leases_) (void)kvStore_Delete(leases_, me.c_str());
   kvStore_Destroy(leases_);
   jsCtx_Destroy(js_);
 }
@@ -574,15 +774,77 @@ void PartitionLeases::run() {
   }
 }
 
+void PartitionLeases::lost_bucket(int status) {
+  if (!unreachable_)
+    log(LogLevel::warn, "nats leases: " + config_.node_name + " cannot write to the lease bucket " +
+                            config_.bucket + " (" + status_text(natsStatus(status)) +
+                            "): no partition is renewed or taken until it answers, and those "
+                            "held stop at their fences");
+  unreachable_ = true;
+  // Gone (a server that restarted without it: the shipped ones keep it in memory; or a client
+  // deleted it) rather than out of reach: made again, so the nodes go on.
+  kvStore* kv = nullptr;
+  const natsStatus s = js_KeyValue(&kv, js_, config_.bucket.c_str());
+  if (s == NATS_OK) {
+    kvStore_Destroy(kv);
+    return;
+  }
+  if (s != NATS_NOT_FOUND) return;  // (out of reach: tried again next round)
+  kvStore_Destroy(leases_);
+  leases_ = nullptr;
+  if (open_bucket() != NATS_OK) return;
+  unreachable_ = false;  // (made here: a new one for sure)
+  bucket_made_anew(mono_ns());
+  bucket_created_ = bucket_creation_time();
+  log(LogLevel::warn, "nats leases: the lease bucket " + config_.bucket +
+                          " was gone (a server restarted without it, or a client deleted it): " +
+                          config_.node_name + " made it again");
+}
+
+void PartitionLeases::bucket_made_anew(std::int64_t asked_ns) {
+  // Every fence set from the bucket before ended less than a TTL after its last write, which
+  // came before the new bucket: a partition taken a TTL from now is analysed by no one else.
+  hold_until_ = asked_ns + std::int64_t(config_.ttl_s * 1e9);
+  last_revision_ = 0;  // (the new bucket's revisions)
+  for (unsigned p = 0; p < revision_.size(); ++p)
+    if (revision_[p]) {
+      revision_[p] = 0;  // (its fence runs out by itself; nobody takes it before)
+      held_.fetch_sub(1);
+    }
+  log(LogLevel::warn, "nats leases: the lease bucket " + config_.bucket +
+                          " is a new one (its revisions started again): " + config_.node_name +
+                          " takes partitions again after the lease TTL (" +
+                          seconds_text(config_.ttl_s) + " s), so that none is analysed twice");
+}
+
 void PartitionLeases::round() {
   const std::int64_t asked = mono_ns();
   const std::string me = "node." + config_.node_name;
-  if (kvStore_PutString(nullptr, leases_, me.c_str(), "") != NATS_OK) return;  // out of reach
+  std::uint64_t rev = 0;
+  const natsStatus put =
+      leases_ ? kvStore_PutString(&rev, leases_, me.c_str(), "") : NATS_NOT_FOUND;
+  if (put != NATS_OK) return lost_bucket(put);
+  // After an outage or a reconnect, the bucket may be another one: its creation time tells
+  // (a bucket's revisions also grow for as long as it lives, and start at 1 in a new one).
+  const std::uint64_t reconnects = conn_.counters().reconnects;
+  const bool look = unreachable_ || reconnects != seen_reconnects_;
+  if (unreachable_)
+    log(LogLevel::info, "nats leases: " + config_.node_name + " reaches the lease bucket again");
+  unreachable_ = false;
+  seen_reconnects_ = reconnects;
+  std::int64_t created = bucket_created_;
+  if (look) created = bucket_creation_time();
+  if (rev <= last_revision_ || (created && created != bucket_created_)) bucket_made_anew(asked);
+  if (created) bucket_created_ = created;
+  last_revision_ = rev;
   renew(asked);
   const unsigned live = std::max(1u, count_live_nodes(leases_));
   live_.store(live);
   const unsigned parts = input_.partitions();
   const unsigned share = (parts + live - 1) / live;
+  for (unsigned p = 0; p < parts; ++p)  // a partition let run out (a new bucket): unsubscribed
+    if (!revision_[p] && input_.subscribed(p) && !input_.owns(p)) input_.disown(p);
+  if (asked < hold_until_) return;
   take_free(share, asked);
   // Holding more than a share (a node joined): let the last ones go, from the end of our walk.
   for (unsigned k = parts; k-- > 0 && held_.load() > share;) {
@@ -626,6 +888,7 @@ void PartitionLeases::renew(std::int64_t asked_ns) {
     }
     if (s == NATS_OK) {
       revision_[p] = rev;
+      last_revision_ = std::max(last_revision_, rev);
       input_.own(p, fence(asked_ns));
     } else if (s == NATS_ERR) {  // another node holds it
       log(LogLevel::warn, "nats leases: " + config_.node_name + " lets partition " +
@@ -655,6 +918,7 @@ void PartitionLeases::take_free(unsigned share, std::int64_t asked_ns) {
       continue;
     }
     revision_[p] = rev;
+    last_revision_ = std::max(last_revision_, rev);
     held_.fetch_add(1);
     input_.own(p, fence(asked_ns));
     log(LogLevel::info,

@@ -2,13 +2,16 @@
 /// \file nats.hpp
 /// NATS as a transport between machines (docs/nats.md), through the C client libnats.
 ///
-/// Subjects: a sender publishes each message of a stream on `kinespec.frames.<token>`, which the
-/// server maps (deterministic partitioning, docs/nats/*.conf) onto one of N partition subjects
-/// `kinespec.p.<i>.<token>`; a node takes the partitions it owns (a static list, or leased through
-/// a JetStream key-value bucket: PartitionLeases) and publishes each update on
-/// `kinespec.f.<token>` and its status on `kinespec.status.<node>`. The payloads are the same
-/// protobuf messages as over UDP and ZeroMQ. `<token>` is the stream id with each '.' written as
-/// "%2E" (a subject's token cannot hold one; no stream id holds a '%').
+/// Subjects: a sender publishes each message of a stream on `kinespec.frames.<sender>.<token>`,
+/// which the server maps (deterministic partitioning by the stream's token alone,
+/// docs/nats/*.conf) onto one of N partition subjects `kinespec.p.<i>.<sender>.<token>`; a node
+/// takes the partitions it owns (a static list, or leased through a JetStream key-value bucket:
+/// PartitionLeases) and publishes each update on `kinespec.f.<token>` and its status on
+/// `kinespec.status.<node>`. The payloads are the same protobuf messages as over UDP and ZeroMQ.
+/// `<token>` is the stream id with each '.' written as "%2E" (a subject's token cannot hold one;
+/// no stream id holds a '%'). `<sender>` is the sender's name (sender_name()): the servers'
+/// authorization lets each sender publish under its own name only, and a node binds a stream to
+/// the sender that described it, as it binds a UDP stream to its source address.
 ///
 /// Threads: a node's frames and updates go over a connection its own loop drives (Connection::
 /// Driven: the socket is polled with the node's others, no libnats thread between), its leases
@@ -27,6 +30,7 @@
 #include <thread>
 #include <vector>
 
+#include "nkeys.hpp"
 #include "transport.hpp"
 
 struct __natsConnection;
@@ -46,8 +50,36 @@ inline constexpr unsigned kDefaultPartitions = 16;
 /// The subject token of a stream id ('.' -> "%2E"), and back.
 [[nodiscard]] std::string subject_token(std::string_view stream_id);
 [[nodiscard]] std::string stream_of_token(std::string_view token);
-/// The partition of a subject `kinespec.p.<i>.<token>`, -1 if it is not one.
+/// The partition of a subject `kinespec.p.<i>.<sender>.<token>`, -1 if it is not one.
 [[nodiscard]] int partition_of_subject(std::string_view subject) noexcept;
+/// The partition the servers' mapping gives a stream's token: partition(N, ...) of nats-server,
+/// FNV-1a (32 bits) of the token, modulo N.
+[[nodiscard]] unsigned partition_of_token(std::string_view token, unsigned partitions) noexcept;
+
+/// How a client proves who it is to the servers, and which servers it trusts (docs/nats.md,
+/// "Who may do what"). Secrets come from files, never from the command line (where `ps` shows
+/// them to every user of the machine); a secret file others can read is refused.
+struct Credentials {
+  std::string nkey_file;   ///< a user NKey seed (kinespec keygen --nats DIR)
+  std::string creds_file;  ///< a user JWT and its seed (a server in operator mode)
+  std::string user_file;   ///< "USER:PASSWORD" on its first line
+  std::string tls_ca;      ///< the CA (PEM) the servers' certificates are checked against
+  std::string tls_cert;    ///< this client's certificate (PEM), for servers that verify clients
+  std::string tls_key;     ///< and its key (PEM)
+  [[nodiscard]] bool tls() const noexcept {
+    return !tls_ca.empty() || !tls_cert.empty() || !tls_key.empty();
+  }
+};
+
+/// The sender's name in its frames' subjects (kinespec.frames.<sender>.<token>), which the
+/// servers' authorization can tie to its credentials (each sender may publish only under its
+/// own name): the public key of its NKey (or of a credentials file's seed), the user of a user
+/// file, else "anon-" and 8 random hex digits (a server without authorization: any client may
+/// claim any name there).
+[[nodiscard]] std::string sender_name(const Credentials& c);
+
+/// `urls` with any user:password@ replaced by "***@": for logs and errors.
+[[nodiscard]] std::string redacted(std::string_view urls);
 
 /// What a connection has been through (any thread).
 struct ConnectionCounters {
@@ -74,8 +106,9 @@ class Connection {
   struct Driven {
     int wake_fd = -1;
   };
-  Connection(const std::string& urls, const std::string& name);
-  Connection(const std::string& urls, const std::string& name, Driven driven);
+  Connection(const std::string& urls, const std::string& name, const Credentials& credentials = {});
+  Connection(const std::string& urls, const std::string& name, const Credentials& credentials,
+             Driven driven);
   ~Connection();
   Connection(const Connection&) = delete;
   Connection& operator=(const Connection&) = delete;
@@ -105,9 +138,10 @@ class Connection {
  private:
   friend struct ConnectionEvents;  // libnats's callbacks (nats.cpp)
   friend struct LoopEvents;        // its event-loop adapter (a driven connection)
-  void connect(const std::string& name);
+  void connect(const std::string& name, const Credentials& credentials);
   void wake_loop() noexcept;  // from another thread than the loop's
-  std::string urls_;
+  std::string urls_;  // (redacted)
+  std::unique_ptr<UserNKey> nkey_;  // --nats-nkey: signs the server's nonce
   __natsConnection* nc_ = nullptr;
   bool driven_ = false;
   int wake_fd_ = -1;
@@ -118,16 +152,19 @@ class Connection {
       slow_consumer_{0};
 };
 
-/// Frames to `kinespec.frames.<token of the message's stream id>` (the sender side of the
-/// partition mapping). A message whose stream id cannot be read is refused (send() false).
+/// Frames to `kinespec.frames.<sender_name(credentials)>.<token of the message's stream id>`
+/// (the sender side of the partition mapping). A message whose stream id cannot be read is
+/// refused (send() false).
 [[nodiscard]] std::unique_ptr<Sink> make_nats_sink(const std::string& urls,
-                                                   const std::string& name);
+                                                   const std::string& name,
+                                                   const Credentials& credentials = {});
 
 /// The partition subjects a node takes frames from, on a driven connection (its loop reads
 /// them). own() subscribes to a partition and sets until when its messages may be taken (the
 /// lease's fence; forever for a static split); the messages of a partition whose fence has
-/// passed are dropped when drained, not analysed (counted as fenced). own() and disown() from
-/// any thread, drain() from the connection's loop.
+/// passed are dropped when drained, not analysed (counted as fenced), and so is a message on a
+/// partition its stream's token is not mapped to (published there directly: wrong_partition).
+/// own() and disown() from any thread, drain() from the connection's loop.
 class FrameInput {
  public:
   FrameInput(Connection& conn, unsigned partitions);
@@ -142,11 +179,16 @@ class FrameInput {
   /// Stops taking partition p (its queued messages are dropped as fenced) and unsubscribes.
   void disown(unsigned p);
   [[nodiscard]] bool owns(unsigned p) const noexcept;
-  /// Calls take(bytes, receive_ns) for each message the connection has read for a partition
-  /// still owned, each partition's in arrival order. Returns the messages taken.
-  std::size_t drain(const std::function<void(std::string_view, std::uint64_t)>& take);
+  /// Whether partition p has a subscription (owned, or its fence passed and not yet disowned).
+  [[nodiscard]] bool subscribed(unsigned p);
+  /// Calls take(bytes, receive_ns, source) for each message the connection has read for a
+  /// partition still owned, each partition's in arrival order; `source` stands for the sender
+  /// (a hash of its name in the subject, never 0). Returns the messages taken.
+  std::size_t drain(
+      const std::function<void(std::string_view, std::uint64_t, std::uint64_t)>& take);
 
   [[nodiscard]] std::uint64_t fenced() const noexcept { return fenced_.load(); }
+  [[nodiscard]] std::uint64_t wrong_partition() const noexcept { return wrong_partition_.load(); }
 
  private:
   struct Partition {
@@ -156,7 +198,7 @@ class FrameInput {
   Connection& conn_;
   std::vector<Partition> parts_;
   std::mutex subs_mutex_;
-  std::atomic<std::uint64_t> fenced_{0};
+  std::atomic<std::uint64_t> fenced_{0}, wrong_partition_{0};
 };
 
 /// A node's NATS input: its driven connection's socket polled with the node's others, what it
@@ -243,6 +285,14 @@ class PartitionLeases {
   void renew(std::int64_t asked_ns);
   void take_free(unsigned share, std::int64_t asked_ns);
   void let_go(unsigned p);
+  /// The bucket did not take this node's sign of life (`status`): said once per outage; a
+  /// bucket that is gone is made again.
+  void lost_bucket(int status);
+  /// The bucket is another than the one the leases held were written to (its revisions started
+  /// again): those leases are gone, and no partition is taken until every old fence has passed.
+  void bucket_made_anew(std::int64_t asked_ns);
+  /// When the bucket's stream was made (UTC ns), 0 if it cannot be asked.
+  [[nodiscard]] std::int64_t bucket_creation_time();
   /// The lease's revision if the bucket says this node holds it (a write whose answer was
   /// lost), else 0.
   [[nodiscard]] std::uint64_t revision_if_ours(unsigned p);
@@ -254,6 +304,11 @@ class PartitionLeases {
   __jsCtx* js_ = nullptr;
   __kvStore* leases_ = nullptr;
   std::vector<std::uint64_t> revision_;  // of each lease held (0: not held)
+  std::uint64_t last_revision_ = 0;      // the highest this node wrote to the bucket
+  std::int64_t hold_until_ = 0;          // a bucket made anew: take nothing before (mono_ns)
+  bool unreachable_ = false;             // the last sign of life was not taken
+  std::int64_t bucket_created_ = 0;      // the bucket's stream's creation time, as last seen
+  std::uint64_t seen_reconnects_ = 0;    // the lease connection's, at the last round
   unsigned start_;  // where this node's walk over the partitions begins (a hash of its name)
   std::atomic<unsigned> held_{0}, live_{1};
   std::atomic<bool> stop_{false};

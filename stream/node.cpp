@@ -215,6 +215,7 @@ NodeCounters Node::counters() const {
   c.drops[std::size_t(DropReason::unauthenticated)] +=
       unauthenticated_.load(std::memory_order_relaxed);
   c.drops[std::size_t(DropReason::replayed)] += replayed_.load(std::memory_order_relaxed);
+  if (nats_in_) c.drops[std::size_t(DropReason::wrong_partition)] += nats_in_->wrong_partition();
   return c;
 }
 
@@ -262,8 +263,8 @@ void Node::open_nats() {
   // frames and updates on a connection this node's thread drives (no thread hand-over a message);
   // the leases on one of their own (blocking requests, on the lease thread)
   const std::string client = "kinespec node " + config_.node_name;
-  nats_ =
-      std::make_unique<nats::Connection>(config_.nats, client, nats::Connection::Driven{wake_fd_});
+  nats_ = std::make_unique<nats::Connection>(config_.nats, client, config_.nats_credentials,
+                                             nats::Connection::Driven{wake_fd_});
   nats_in_ = std::make_unique<nats::FrameInput>(*nats_, config_.nats_partitions);
   add_input(nats::make_frame_input(*nats_, *nats_in_));
   outputs_.push_back(std::make_unique<nats::UpdatePublisher>(*nats_, config_.node_name));
@@ -272,7 +273,8 @@ void Node::open_nats() {
     lc.node_name = config_.node_name;
     lc.ttl_s = config_.lease_ttl_s;
     lc.replicas = config_.lease_replicas;
-    nats_leases_ = std::make_unique<nats::Connection>(config_.nats, client + " leases");
+    nats_leases_ =
+        std::make_unique<nats::Connection>(config_.nats, client + " leases", config_.nats_credentials);
     leases_ = std::make_unique<nats::PartitionLeases>(*nats_leases_, *nats_in_, lc);
   } else {
     for (unsigned p : config_.nats_own) {
@@ -282,7 +284,7 @@ void Node::open_nats() {
       nats_in_->own(p, std::numeric_limits<std::int64_t>::max());
     }
   }
-  log(LogLevel::info, "node " + config_.node_name + ": frames from NATS " + config_.nats + " (" +
+  log(LogLevel::info, "node " + config_.node_name + ": frames from NATS " + nats_->urls() + " (" +
                           std::to_string(config_.nats_partitions) + " partitions, " +
                           (leases_ ? "leased" : "a static share") + ")");
 }

@@ -138,6 +138,7 @@ struct NodeConfig {
   /// from the partition subjects this node owns, and updates and status are published there
   /// (kinespec.f.<stream>, kinespec.status.<node_name>). `pub` may then be empty (no ZeroMQ).
   std::string nats;
+  nats::Credentials nats_credentials;  ///< how the node proves who it is to the servers
   std::string node_name;          ///< unique among the nodes of a NATS (default: host-pid)
   unsigned nats_partitions = 16;  ///< of the server's mapping (docs/nats/*.conf)
   /// Partitions taken without leases (a static split); empty: leased (nats::PartitionLeases).

@@ -6,7 +6,7 @@ namespace kinespec::stream {
 
 UpdateSource::UpdateSource(const UpdateSourceOptions& o) {
   if (!o.nats_url.empty()) {
-    nats_ = std::make_unique<nats::Connection>(o.nats_url, o.client_name);
+    nats_ = std::make_unique<nats::Connection>(o.nats_url, o.client_name, o.nats_credentials);
     reader_ = std::make_unique<nats::UpdateReader>(*nats_);
     return;
   }

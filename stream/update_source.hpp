@@ -23,6 +23,7 @@ struct UpdateSourceOptions {
   int rcvhwm = 100000;        ///< (ZeroMQ) messages queued before ZeroMQ drops; 0: no limit
   int rcvbuf = -1;            ///< (ZeroMQ) the socket's kernel buffer, bytes; -1: the system's
   std::string nats_url;       ///< every node's updates on this NATS server instead
+  nats::Credentials nats_credentials;  ///< (NATS) how this reader proves who it is
   std::string client_name = "kinespec";  ///< (NATS) in the server's list of connections
 };
 

@@ -44,6 +44,8 @@ const char* to_string(DropReason r) noexcept {
       return "unauthenticated";
     case DropReason::replayed:
       return "replayed";
+    case DropReason::wrong_partition:
+      return "wrong_partition";
     case DropReason::stream_cap:
       return "stream_cap";
     case DropReason::count_:

@@ -42,6 +42,7 @@ enum class DropReason : int {
                     ///< (peek_stream_id gave up, e.g. on deeply nested unknown groups)
   unauthenticated,  ///< a UDP datagram without a valid tag of a known key (node --udp-key)
   replayed,         ///< a signed datagram seen already, or not fresh (stream::ReplayWindow)
+  wrong_partition,  ///< a NATS message on a partition that is not its stream's (not mapped there)
   count_            ///< number of reasons
 };
 inline constexpr std::size_t kDropReasons = static_cast<std::size_t>(DropReason::count_);

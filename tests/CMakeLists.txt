@@ -74,7 +74,7 @@ add_test(NAME teach COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/teach
 set_tests_properties(teach PROPERTIES TIMEOUT 240)
 # past one machine: nats-server processes started by the test (docs/nats/*.conf)
 add_test(NAME nats_servers COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/nats_test.py
-         $<TARGET_FILE:kinespec> OneServer Readers LeafNode)
+         $<TARGET_FILE:kinespec> OneServer Readers LeafNode Restart Doors)
 set_tests_properties(nats_servers PROPERTIES TIMEOUT 180)
 # (alone: it times a failover and counts every frame of 60 performers at 120 Hz)
 add_test(NAME nats_cluster COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/nats_test.py

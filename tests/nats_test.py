@@ -30,6 +30,8 @@ import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from loopback import CMU, free_port, interrupt, wait_for_line  # noqa: E402
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tools"))
+from python_subscriber import NatsClient, nkey_public  # noqa: E402
 
 KINESPEC = None
 PYTHON_DIR = None  # the build's kinespec_pb2.py
@@ -39,6 +41,34 @@ NATS_SERVER = shutil.which("nats-server") or "/usr/bin/nats-server"
 PARTITIONS = 16
 # The cluster test's steady phase, in seconds (KINESPEC_NATS_STEADY_S=60 for the issue's minute)
 STEADY_S = int(os.environ.get("KINESPEC_NATS_STEADY_S", "8"))
+
+
+KEYS = None  # a folder with the shipped configurations and the users' keys (setUpModule)
+
+
+def setUpModule():
+    """The shipped configurations copied to a folder with `kinespec keygen --nats` keys beside
+    them (the servers admit no client without one), as a user sets a server up."""
+    global KEYS
+    KEYS = tempfile.mkdtemp(prefix="kinespec-nats-keys-")
+    for name in os.listdir(CONF):
+        shutil.copy(os.path.join(CONF, name), KEYS)
+    r = subprocess.run([KINESPEC, "keygen", "--nats", KEYS, "node", "reader", "recorder", "sender", "sender-b"],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+
+
+def tearDownModule():
+    shutil.rmtree(KEYS, ignore_errors=True)
+
+
+def key(role):
+    return os.path.join(KEYS, role + ".nk")
+
+
+def nats(url, role):
+    """The options of a kinespec program on `url` in `role` (node, reader, recorder, sender)."""
+    return ["--nats", url, "--nats-nkey", key(role)]
 
 
 def fnv1a32(text):
@@ -70,7 +100,8 @@ def read(path):
 class Server:
     """nats-server -c CONF on a free loopback port, its log in DIR."""
 
-    def __init__(self, tmp, conf, name, cluster_port=None, routes=(), conf_dir=CONF, port=None):
+    def __init__(self, tmp, conf, name, cluster_port=None, routes=(), conf_dir=None, port=None):
+        conf_dir = conf_dir or KEYS
         self.port = port or free_port(socket.SOCK_STREAM)
         self.url = f"nats://127.0.0.1:{self.port}"
         self.monitor = free_port(socket.SOCK_STREAM)  # (on the listen address: loopback)
@@ -139,7 +170,7 @@ class UpdateLog:
     """kinespec subscribe --json read on a thread: (arrival time, update) for every update."""
 
     def __init__(self, url, duration, endpoint=None):
-        source = [endpoint] if endpoint else ["--nats", url]
+        source = [endpoint] if endpoint else nats(url, "reader")
         self.proc = subprocess.Popen([KINESPEC, "subscribe", *source, "--json", "--duration", str(duration)],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.updates = []
@@ -209,13 +240,14 @@ class OneServer(unittest.TestCase):
         with tempfile.TemporaryDirectory() as tmp:
             srv = Server(tmp, "single.conf", "single")
             try:
-                node = Process(tmp, "node", "node", "--nats", srv.url, "--name", "solo")
+                node = Process(tmp, "node", "node", *nats(srv.url, "node"), "--name", "solo")
                 self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 10), node.text())
                 sub = UpdateLog(srv.url, 60)
                 self.assertIsNotNone(wait_for_line(sub.proc.stderr, "receiving from", 10))  # (the status)
                 # the Python client too, which speaks the NATS protocol itself
                 py = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "..", "tools", "python_subscriber.py"),
-                                       "--nats", srv.url, "--proto-dir", PYTHON_DIR, "--seconds", "60"],
+                                       "--nats", srv.url, "--nats-nkey", key("reader"), "--proto-dir",
+                                       PYTHON_DIR, "--seconds", "60"],
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
                 self.assertIsNotNone(wait_for_line(py.stderr, "receiving from", 10))
                 py_lines = []
@@ -223,11 +255,11 @@ class OneServer(unittest.TestCase):
                 py_thread.start()
                 # and a recorder of every partition
                 recording = os.path.join(tmp, "from_nats.kspec")
-                recorder = subprocess.Popen([KINESPEC, "record", "--nats", srv.url, "-o", recording],
+                recorder = subprocess.Popen([KINESPEC, "record", *nats(srv.url, "recorder"), "-o", recording],
                                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                 self.assertIsNotNone(wait_for_line(recorder.stderr, "recording on", 10))
                 self.assertTrue(wait_until(lambda: srv.subscriptions("kinespec record") == PARTITIONS, 10))
-                r = subprocess.run([KINESPEC, "replay", rec, "--nats", srv.url, "--speed", "0"],
+                r = subprocess.run([KINESPEC, "replay", rec, *nats(srv.url, "sender"), "--speed", "0"],
                                    capture_output=True, text=True, timeout=60)
                 self.assertEqual(r.returncode, 0, r.stderr)
                 sent = int(r.stderr.split("replay: done, ")[1].split(" ")[0])
@@ -248,19 +280,231 @@ class OneServer(unittest.TestCase):
             finally:
                 srv.stop()
         over_udp = updates_over_udp(rec)
-        key = lambda u: (u["stream_id"], u["seq"])  # noqa: E731
+        by_seq = lambda u: (u["stream_id"], u["seq"])  # noqa: E731
         self.assertGreater(len(over_udp), 1700)
         self.assertEqual(len(over_nats), len(over_udp))
-        self.assertEqual(len({key(u) for u in over_nats}), len(over_nats), "an update came twice")
-        for a, b in zip(sorted(over_nats, key=key), sorted(over_udp, key=key)):
-            self.assertEqual(key(a), key(b))
-            self.assertEqual(a["label"], b["label"], key(a))
+        self.assertEqual(len({by_seq(u) for u in over_nats}), len(over_nats), "an update came twice")
+        for a, b in zip(sorted(over_nats, key=by_seq), sorted(over_udp, key=by_seq)):
+            self.assertEqual(by_seq(a), by_seq(b))
+            self.assertEqual(a["label"], b["label"], by_seq(a))
             # (to rounding: which thread's FFT plan a window is analysed with differs by run)
             for f in ("q1", "qc"):
                 if a[f] is None or b[f] is None:
-                    self.assertEqual(a[f], b[f], key(a))
+                    self.assertEqual(a[f], b[f], by_seq(a))
                 else:
-                    self.assertAlmostEqual(a[f], b[f], delta=1e-12 * max(1.0, abs(b[f])), msg=key(a))
+                    self.assertAlmostEqual(a[f], b[f], delta=1e-12 * max(1.0, abs(b[f])), msg=by_seq(a))
+
+
+class Restart(unittest.TestCase):
+    def test_a_server_restarted_empty_is_taken_up_again(self):
+        """The shipped single server keeps the lease bucket in memory. Before, after its
+        `kill -9` and a restart on the same port both nodes said "reconnected" and held no
+        partition for as long as one waited (the bucket was made only at a node's start), and
+        no log line said why. Now the bucket is made again, each node sees it is a new one,
+        waits out the old fences (one lease TTL: no stream analysed by two nodes), and the
+        updates are back to >= 95% of their rate within 5 s of the restart."""
+        with tempfile.TemporaryDirectory() as tmp:
+            srv = Server(tmp, "single.conf", "single")
+            procs, sub = [], None
+            try:
+                nodes = [Process(tmp, f"n{k}", "node", *nats(srv.url, "node"), "--name", f"n{k}",
+                                 "--threads", "1") for k in range(2)]
+                procs += [n.proc for n in nodes]
+                self.assertTrue(wait_until(lambda: sum(len(n.partitions()) for n in nodes) == PARTITIONS, 15))
+                sub = UpdateLog(srv.url, 120)
+                self.assertIsNotNone(wait_for_line(sub.proc.stderr, "receiving from", 10))
+                ids = ["r0", "r1", "r2"]  # (clips: their capture times are the sending's)
+                clips = [os.path.join(CMU, c) for c in Cluster.CLIPS]
+                procs.append(subprocess.Popen([KINESPEC, "replay", *clips, *sum([["--id", i] for i in ids], []),
+                                               *nats(srv.url, "sender"), "--loop", "--quiet"],
+                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                start = time.time_ns()
+                self.assertTrue(sub.wait_past(ids, start + 3_000_000_000, 20))
+                before = len(sub.between(start + 1_000_000_000, start + 3_000_000_000)) / 2.0
+                os.kill(srv.proc.pid, signal.SIGKILL)
+                srv.proc.wait(timeout=10)
+                srv = Server(tmp, "single.conf", "single", port=srv.port)  # (empty: memory storage)
+                restarted = time.time_ns()
+                self.assertTrue(sub.wait_past(ids, restarted + 6_000_000_000, 30), "the updates never came back")
+                # the first second after the restart whose rate is back to 95% of the one before
+                back = next((t for t in range(0, 6) if len(sub.between(restarted + t * 10**9, restarted + (t + 1) * 10**9))
+                             >= 0.95 * before), None)
+                rates = [len(sub.between(restarted + t * 10**9, restarted + (t + 1) * 10**9)) for t in range(-3, 6)]
+                print(f"\nupdates in each second from 3 s before the restart: {rates}", file=sys.stderr)
+                print(f"\nserver restarted empty: {before:.0f} updates/s before, back to >= 95% in the "
+                      f"second {back} to {back + 1 if back is not None else '-'} after the restart", file=sys.stderr)
+                self.assertIsNotNone(back)
+                self.assertLessEqual(back + 1, 5)
+                logs = [n.text() for n in nodes]
+                self.assertTrue(any("was gone (a server restarted without it" in t for t in logs), logs)
+                for t in logs:
+                    self.assertIn("is a new one (its revisions started again)", t)
+                # no frame analysed twice, before or after
+                seen = [(u["stream_id"], u["capture_time_ns"]) for _, u in sub.snapshot() if not u["ended"]]
+                self.assertEqual(len(seen), len(set(seen)), "a frame analysed twice")
+            finally:
+                stop_all([sub] if sub else [], procs, [srv])
+
+
+class Doors(unittest.TestCase):
+    """Who may do what on the shipped configurations, tried by hostile clients (the NATS
+    protocol spoken here, with the keys `kinespec keygen --nats` made). Before, the configs had
+    no authorization: any client restarted a stream with a forged description (21 times in
+    6 s), copied a stream onto another partition (analysed by two nodes), left each node one
+    partition with 40 fake node.* keys or none by overwriting part.* keys, and read everything
+    with a subscription to `>`."""
+
+    def setUp(self):
+        sys.path.insert(0, PYTHON_DIR)
+        import kinespec_pb2
+        self.pb = kinespec_pb2
+        self.tmp = tempfile.TemporaryDirectory()
+        self.srv = Server(self.tmp.name, "single.conf", "single")
+        self.procs = []
+
+    def tearDown(self):
+        stop_all([], self.procs, [self.srv])
+        self.tmp.cleanup()
+
+    def status(self, client, timeout=10):
+        """The next NodeStatus on the reader's subscription to kinespec.status.*."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = client.next(0.5)
+            if m and m[0].startswith("kinespec.status."):
+                st = self.pb.NodeStatus()
+                st.ParseFromString(m[1])
+                return st
+        raise AssertionError("no status")
+
+    def test_keys_and_roles(self):
+        import base64
+        # keygen's public keys are what the seeds give, by NKeys' encoding computed apart here
+        users = read(os.path.join(KEYS, "kinespec-users.conf"))
+        for role in ("node", "reader", "recorder", "sender", "sender-b"):
+            with open(key(role)) as f:
+                seed = f.read().strip()
+            pub, _ = nkey_public(seed)
+            self.assertIn(f'nkey: "{pub}"', users)
+            raw = base64.b32decode(pub + "=" * (-len(pub) % 8))
+            self.assertEqual(raw[0], 20 << 3)  # a user's public key
+            self.assertEqual(os.stat(key(role)).st_mode & 0o777, 0o600)
+        # no key: refused at connect
+        with self.assertRaisesRegex(ConnectionError, "Authorization Violation"):
+            NatsClient(self.srv.url, None).close()
+        r = subprocess.run([KINESPEC, "subscribe", "--nats", self.srv.url, "--count", "1"],
+                           capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("the server refused these credentials", r.stderr)
+        # a password in the URL is never printed, and `ps` is warned of
+        r = subprocess.run([KINESPEC, "subscribe", "--nats", f"nats://anna:s3cret@127.0.0.1:{self.srv.port}",
+                            "--count", "1"], capture_output=True, text=True, timeout=30)
+        self.assertNotIn("s3cret", r.stderr)
+        self.assertIn("nats://***@127.0.0.1", r.stderr)
+        self.assertIn("`ps` shows every user", r.stderr)
+
+    def test_hostile_clients_change_nothing(self):
+        node = Process(self.tmp.name, "node", "node", *nats(self.srv.url, "node"), "--name", "solo",
+                       "--status-interval-s", "0.5")
+        self.procs.append(node.proc)
+        self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text())
+        rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
+        self.procs.append(subprocess.Popen([KINESPEC, "replay", rec, *nats(self.srv.url, "sender"), "--loop",
+                                            "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        self.assertTrue(wait_until(lambda: "stream dancer_a (session" in node.text(), 15))
+        reader = NatsClient(self.srv.url, key("reader"), name="a curious reader")
+        reader.sub("kinespec.status.*")
+        # a reader may not read frames, nor everything
+        for subject in (">", "kinespec.p.>", "kinespec.frames.>"):
+            reader.sub(subject)
+            errors = reader.flush()
+            self.assertTrue(any("Permissions Violation for Subscription" in e for e in errors), (subject, errors))
+        # nor send frames, nor write the lease bucket: nothing of it reaches the node
+        desc = self.pb.Envelope()
+        desc.description.stream_id = "intruder"
+        desc.description.session = 7
+        desc.description.joint_names.append("root")
+        desc.description.parent_indices.append(-1)
+        desc.description.nominal_rate_hz = 60
+        desc.description.body_height = 1.7
+        body = desc.SerializeToString()
+        writer = NatsClient(self.srv.url, key("reader"), name="a reader that writes")
+        with open(key("sender")) as f:
+            sender_pk, _ = nkey_public(f.read().strip())
+        for subject in ("kinespec.frames.anyone.intruder", f"kinespec.frames.{sender_pk}.intruder",
+                        f"kinespec.p.3.{sender_pk}.intruder", "$KV.kinespec_leases.node.fake",
+                        "$KV.kinespec_leases.part.3", "$JS.API.STREAM.DELETE.KV_kinespec_leases"):
+            writer.pub(subject, body)
+            self.assertTrue(any("Permissions Violation for Publish" in e for e in writer.flush()), subject)
+        # a second sender: may publish under its own name only, and cannot take the first's
+        # stream over: 21 forged descriptions of dancer_a with new sessions are foreign_source
+        other = NatsClient(self.srv.url, key("sender-b"), name="another sender")
+        with open(key("sender-b")) as f:
+            other_pk, _ = nkey_public(f.read().strip())
+        other.pub(f"kinespec.frames.{sender_pk}.dancer_a", body)
+        self.assertTrue(any("Permissions Violation for Publish" in e for e in other.flush()))
+        forged = self.pb.Envelope()
+        forged.description.CopyFrom(desc.description)
+        forged.description.stream_id = "dancer_a"
+        for k in range(21):
+            forged.description.session = 1000 + k
+            other.pub(f"kinespec.frames.{other_pk}.dancer_a", forged.SerializeToString())
+        # ... nor have it analysed by a second node: its copy on another partition is dropped
+        wrong = next(p for p in range(PARTITIONS) if p != partition_of("walker_c"))
+        for _ in range(5):
+            other.pub(f"kinespec.p.{wrong}.{other_pk}.walker_c", body)
+        self.assertEqual(other.flush(), [])  # (its own name: the server lets it through)
+        deadline, drops = time.monotonic() + 10, {}
+        while time.monotonic() < deadline:
+            drops = {d.reason: d.count for d in self.status(reader).drops}
+            if drops.get("foreign_source", 0) >= 21 and drops.get("wrong_partition", 0) >= 5:
+                break
+        self.assertGreaterEqual(drops.get("foreign_source", 0), 21, drops)
+        self.assertGreaterEqual(drops.get("wrong_partition", 0), 5, drops)
+        st = self.status(reader)
+        self.assertEqual(len(st.partitions), PARTITIONS)  # no fake node took a share
+        for c in (reader, writer, other):
+            c.close()
+        text = node.text()
+        self.assertNotIn("intruder", text)
+        sessions = {l.split("(session ")[1].split(")")[0] for l in text.splitlines() if "stream dancer_a (session" in l}
+        self.assertFalse(sessions & {str(1000 + k) for k in range(21)}, "a forged session was taken")
+
+    def test_tls(self):
+        """The clients' port with TLS (docs/nats/tls.conf, the certificates of
+        scripts/nats_tls.sh): the node, a sender and readers over tls:// with the private CA;
+        a client without the CA is refused with a message that names the option."""
+        tls_dir = os.path.join(self.tmp.name, "tls")
+        shutil.copytree(KEYS, tls_dir)
+        subprocess.run([os.path.join(HERE, "..", "scripts", "nats_tls.sh"), tls_dir, "127.0.0.1"], check=True,
+                       capture_output=True, timeout=60)
+        with open(os.path.join(tls_dir, "single.conf")) as f:
+            conf = f.read().replace('# include "tls.conf"', 'include "tls.conf"')
+        self.assertIn('\ninclude "tls.conf"', conf)
+        with open(os.path.join(tls_dir, "single.conf"), "w") as f:
+            f.write(conf)
+        self.srv.stop()
+        self.srv = Server(self.tmp.name, "single.conf", "tls", conf_dir=tls_dir)
+        url = f"tls://127.0.0.1:{self.srv.port}"
+        ca = ["--nats-tls-ca", os.path.join(tls_dir, "ca.pem")]
+        node = Process(self.tmp.name, "node", "node", *nats(url, "node"), *ca, "--name", "solo")
+        self.procs.append(node.proc)
+        self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text())
+        py = NatsClient(url, key("reader"), tls_ca=os.path.join(tls_dir, "ca.pem"))
+        py.sub("kinespec.f.*")
+        rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
+        r = subprocess.run([KINESPEC, "replay", rec, *nats(url, "sender"), *ca, "--speed", "4", "--quiet"],
+                           capture_output=True, text=True, timeout=60)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        got = 0
+        while py.next(2) is not None:
+            got += 1
+        py.close()
+        self.assertGreater(got, 1000)
+        r = subprocess.run([KINESPEC, "subscribe", *nats(url, "reader"), "--count", "1"],
+                           capture_output=True, text=True, timeout=30)
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("--nats-tls-ca FILE names the servers' CA", r.stderr)
 
 
 class Cluster(unittest.TestCase):
@@ -285,7 +529,7 @@ class Cluster(unittest.TestCase):
                 urls = ",".join(s.url for s in servers)
                 nodes = []
                 for i in range(3):  # one by one: each joins a running set and takes its share
-                    nodes.append(Process(tmp, f"n{i}", "node", "--nats", urls, "--name", f"n{i}",
+                    nodes.append(Process(tmp, f"n{i}", "node", *nats(urls, "node"), "--name", f"n{i}",
                                          "--lease-replicas", "3", "--threads", "1"))
                     procs.append(nodes[-1].proc)
                     share = -(-PARTITIONS // (i + 1))
@@ -295,7 +539,7 @@ class Cluster(unittest.TestCase):
                 held = [n.partitions() for n in nodes]
                 self.assertEqual(sorted(p for h in held for p in h), list(range(PARTITIONS)), held)
                 # a reader's table shows each node with the partitions it holds (its status)
-                table = subprocess.run([KINESPEC, "subscribe", "--nats", urls, "--duration", "2.5"],
+                table = subprocess.run([KINESPEC, "subscribe", *nats(urls, "reader"), "--duration", "2.5"],
                                        capture_output=True, text=True, timeout=30).stdout
                 for k, h in enumerate(held):
                     want = ",".join(str(p) for p in sorted(h))
@@ -306,7 +550,7 @@ class Cluster(unittest.TestCase):
                 ids = [f"p{k:02d}" for k in range(self.PERFORMERS)]
                 clips = [os.path.join(CMU, self.CLIPS[k % len(self.CLIPS)]) for k in range(self.PERFORMERS)]
                 replay = subprocess.Popen([KINESPEC, "replay", *clips, *sum([["--id", i] for i in ids], []),
-                                           "--nats", urls, "--loop", "--quiet"],
+                                           *nats(urls, "sender"), "--loop", "--quiet"],
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 procs.append(replay)
                 # Every time below is a frame's capture time (the sender's clock, as it sent
@@ -404,18 +648,16 @@ class Readers(unittest.TestCase):
         import kinespec_pb2  # noqa: E402 (the build's)
         with tempfile.TemporaryDirectory() as tmp:
             srv = Server(tmp, "single.conf", "single")
-            pub = socket.create_connection(("127.0.0.1", srv.port), timeout=5)
+            pub = NatsClient(srv.url, key("node"), name="a node an hour behind")
             try:
-                pub.recv(4096)  # INFO
-                pub.sendall(b'CONNECT {"verbose":false,"pedantic":false}\r\n')
-                table = subprocess.Popen([KINESPEC, "subscribe", "--nats", srv.url, "--duration", "3"],
+                table = subprocess.Popen([KINESPEC, "subscribe", *nats(srv.url, "reader"), "--duration", "3"],
                                          stdout=subprocess.PIPE, text=True)
                 st = kinespec_pb2.NodeStatus(node="behind", active_streams=7, frames_in=1234)
                 end = time.monotonic() + 10
                 while table.poll() is None and time.monotonic() < end:  # a status a second, as a node
                     st.time_ns = time.time_ns() - 3600 * 10**9
                     body = st.SerializeToString()
-                    pub.sendall(b"PUB kinespec.status.behind %d\r\n%s\r\n" % (len(body), body))
+                    pub.pub("kinespec.status.behind", body)
                     time.sleep(0.3)
                 out, _ = table.communicate(timeout=10)
                 self.assertIn("node behind: 7 streams, 1234 frames in", out)
@@ -433,14 +675,14 @@ class Readers(unittest.TestCase):
             try:
                 osc.bind(("127.0.0.1", 0))
                 osc.settimeout(0.5)
-                node = Process(tmp, "node", "node", "--nats", srv.url, "--name", "solo")
+                node = Process(tmp, "node", "node", *nats(srv.url, "node"), "--name", "solo")
                 procs.append(node.proc)
                 self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 10), node.text())
-                dash = Process(tmp, "dashboard", "dashboard", "--nats", srv.url, "--no-http",
+                dash = Process(tmp, "dashboard", "dashboard", *nats(srv.url, "reader"), "--no-http",
                                "--osc", f"127.0.0.1:{osc.getsockname()[1]}")
                 procs.append(dash.proc)
                 rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
-                procs.append(subprocess.Popen([KINESPEC, "replay", rec, "--nats", srv.url, "--loop", "--quiet"],
+                procs.append(subprocess.Popen([KINESPEC, "replay", rec, *nats(srv.url, "sender"), "--loop", "--quiet"],
                                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
                 seen = set()
                 end = time.monotonic() + 20
@@ -468,8 +710,8 @@ class LeafNode(unittest.TestCase):
         hub comes back: its reader sees the room again."""
         with tempfile.TemporaryDirectory() as tmp:
             hub_port, leaf_port, room_port = (free_port(socket.SOCK_STREAM) for _ in range(3))
-            for name in ("hub.conf", "leaf.conf", "partitions.conf"):
-                text = read(os.path.join(CONF, name))
+            for name in ("hub.conf", "leaf.conf", "partitions.conf", "roles.conf", "kinespec-users.conf"):
+                text = read(os.path.join(KEYS, name))
                 text = (text.replace("127.0.0.1:4222", f"127.0.0.1:{hub_port}")
                             .replace("127.0.0.1:7422", f"127.0.0.1:{leaf_port}")
                             .replace("127.0.0.1:4232", f"127.0.0.1:{room_port}"))
@@ -484,7 +726,7 @@ class LeafNode(unittest.TestCase):
                 self.assertTrue(wait_until(lambda: "Leafnode connection created" in read(servers[1].log), 10),
                                 read(servers[1].log))
                 hub, room = servers[0].url, servers[1].url
-                node = Process(tmp, "room-node", "node", "--nats", room, "--name", "room-node")
+                node = Process(tmp, "room-node", "node", *nats(room, "node"), "--name", "room-node")
                 procs.append(node.proc)
                 self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text())
                 central, local = UpdateLog(hub, 120), UpdateLog(room, 120)
@@ -492,7 +734,7 @@ class LeafNode(unittest.TestCase):
                 ids = [f"r{k}" for k in range(5)]
                 clips = [os.path.join(CMU, Cluster.CLIPS[k % 3]) for k in range(5)]
                 procs.append(subprocess.Popen([KINESPEC, "replay", *clips, *sum([["--id", i] for i in ids], []),
-                                               "--nats", room, "--loop", "--quiet"],
+                                               *nats(room, "sender"), "--loop", "--quiet"],
                                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
                 self.assertTrue(central.wait_past(ids, time.time_ns() + 1_000_000_000, 20),
                                 "the hub never saw the room")

@@ -22,6 +22,7 @@ add_executable(kinespec
   cmd_study.cpp
   clip_set.cpp
   live_options.cpp
+  nats_options.cpp
   offline_options.cpp
   series_file.cpp
   resources.cpp

@@ -7,6 +7,7 @@
 #include "live_options.hpp"
 #include "signals.hpp"
 #include "stream/log.hpp"
+#include "nats_options.hpp"
 #include "stream/nats.hpp"
 
 namespace kinespec::tools {
@@ -52,9 +53,9 @@ in global coordinates.
 
   --udp HOST:PORT       send UDP datagrams (a node's --udp)
   --zmq ENDPOINT        ZeroMQ PUSH to a node's --zmq-pull
-  --nats URL            publish on a NATS server, each skeleton on kinespec.frames.<stream>
-                        (docs/nats.md)
-  --udp-key FILE        sign every datagram with the first key of FILE (a node's --udp-key)
+  --nats URL            publish on a NATS server, each skeleton on
+                        kinespec.frames.<sender>.<stream> (docs/nats.md)
+)") + kNatsCredentialsHelp + R"(  --udp-key FILE        sign every datagram with the first key of FILE (a node's --udp-key)
   --id-prefix P         stream id = P + skeleton name (default none)
   --body-height M       standing height in metres for every skeleton (default: from each
                         skeleton's first frame: its extent along the up axis plus its head
@@ -66,8 +67,7 @@ Prints a status line a second: connections, skeletons, frames sent and refused, 
 the latency it adds to each frame (its packet's arrival to the frame sent: p50, p99, max over the
 last second and over the whole run), and where the protocol reports it (NatNet) the capture
 system's own latency from mid-exposure to transmission.
-)") +
-    kCurveClientHelp;
+)" + kCurveClientHelp;
 
 int cmd_bridge(cli::Args& args) {
   const auto pos = args.positionals_raw();
@@ -108,10 +108,10 @@ int cmd_bridge(cli::Args& args) {
   const bool quiet = args.flag("quiet");
   const auto udp = args.value("udp");
   const auto zmq_push = args.value("zmq");
-  const auto nats = args.value("nats");
+  const NatsOptions nats = parse_nats_options(args);
   const auto key_file = args.value("udp-key");
   const stream::CurveClient curve = parse_curve_client(args);
-  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(nats)) != 1)
+  if (int(bool(udp)) + int(bool(zmq_push)) + int(!nats.urls.empty()) != 1)
     throw cli::UsageError("give one of --udp, --zmq, --nats");
   if (key_file && !udp) throw cli::UsageError("--udp-key signs UDP datagrams: give --udp");
   if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
@@ -125,7 +125,7 @@ int cmd_bridge(cli::Args& args) {
   else if (zmq_push)
     sink = stream::make_zmq_push_sink(ctx, *zmq_push, curve);
   else
-    sink = stream::nats::make_nats_sink(*nats, "kinespec bridge");
+    sink = stream::nats::make_nats_sink(nats.urls, "kinespec bridge", nats.credentials);
   install_stop_handlers();
   std::jthread timer = stop_after(duration);
   auto status = [&](const bridge::BridgeCounters& c) {

@@ -5,6 +5,7 @@
 
 #include "commands.hpp"
 #include "live_options.hpp"
+#include "nats_options.hpp"
 #include "resources.hpp"
 #include "room/dashboard.hpp"
 #include "room/teach_gate.hpp"
@@ -64,14 +65,16 @@ more subscriber, and the node keeps doing one thing.
   --assets DIR      the page's files (default: )") +
     dashboard_dir() + R"()
   --duration S      stop by itself after S seconds
-)" + kCurveClientHelp;
+)" + kNatsCredentialsHelp + kCurveClientHelp;
 
 int cmd_dashboard(cli::Args& args) {
   args.load_config();
   room::DashboardConfig cfg;
   const auto node = args.value("node");
   if (node) cfg.node = *node;
-  cfg.nats = args.value_or("nats", "");
+  const NatsOptions nats = parse_nats_options(args);
+  cfg.nats = nats.urls;
+  cfg.nats_credentials = nats.credentials;
   cfg.http = args.value_or("http", cfg.http);
   if (args.flag("no-http")) cfg.http.clear();
   cfg.osc = args.values("osc");
@@ -100,7 +103,8 @@ int cmd_dashboard(cli::Args& args) {
   for (const auto& o : cfg.osc) std::printf("osc %s\n", o.c_str());
   std::fflush(stdout);
   std::fprintf(stderr, "kinespec dashboard: following %s\n",
-               cfg.nats.empty() ? cfg.node.c_str() : ("nats " + cfg.nats).c_str());
+               cfg.nats.empty() ? cfg.node.c_str()
+                                : ("nats " + stream::nats::redacted(cfg.nats)).c_str());
   std::jthread timer = stop_after(duration);
   d.run(stop_requested());
   if (timer.joinable()) timer.join();

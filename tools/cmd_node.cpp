@@ -4,6 +4,7 @@
 
 #include "commands.hpp"
 #include "live_options.hpp"
+#include "nats_options.hpp"
 #include "resources.hpp"
 #include "signals.hpp"
 #include "stream/log.hpp"
@@ -34,6 +35,7 @@ Inputs and outputs:
                         replaced by the others within --lease-ttl-s), or --nats-own
                         (docs/nats.md)
   --name NAME           this node's name among the nodes of a NATS (default: host-pid)
+)") + kNatsCredentialsHelp + R"(
   --nats-partitions N   partitions of the server's mapping (default 16, as docs/nats/*.conf)
   --nats-own LIST       take these partitions without leases (e.g. 0-7,12; no JetStream)
   --lease-ttl-s T       a lease not renewed for T s lapses (default 2)
@@ -73,7 +75,7 @@ Control:
                         the node switches to at once (docs/control.md, "Teaching")
 
 Model and pipeline:
-  --model FILE          category model (default: the shipped )") +
+  --model FILE          category model (default: the shipped )" +
     default_model_path() + R"()
 )" + kPipelineHelp +
     R"(
@@ -133,7 +135,7 @@ std::vector<unsigned> parse_partition_list(const std::string& text) {
   return out;
 }
 
-void parse_nats_options(cli::Args& args, stream::NodeConfig& cfg) {
+void parse_nats_node_options(cli::Args& args, stream::NodeConfig& cfg) {
   cfg.node_name = args.value_or("name", "");
   const auto parts = args.integer_or("nats-partitions", cfg.nats_partitions);
   if (parts < 1 || parts > 100000) throw cli::UsageError("--nats-partitions must be 1..100000");
@@ -155,11 +157,13 @@ stream::NodeConfig node_config(cli::Args& args) {
   cfg.udp = args.values("udp");
   cfg.zmq_sub = args.values("zmq-sub");
   cfg.zmq_pull = args.values("zmq-pull");
-  cfg.nats = args.value_or("nats", "");
+  const NatsOptions nats = parse_nats_options(args);
+  cfg.nats = nats.urls;
+  cfg.nats_credentials = nats.credentials;
   if (cfg.udp.empty() && cfg.zmq_sub.empty() && cfg.zmq_pull.empty() && cfg.nats.empty())
     cfg.udp.push_back("127.0.0.1:45454");
   cfg.pub = args.value_or("pub", cfg.nats.empty() ? cfg.pub : "");
-  parse_nats_options(args, cfg);
+  parse_nats_node_options(args, cfg);
   cfg.record_path = args.value_or("record", "");
   cfg.control = args.value_or("control", "");
   cfg.teach_dir = args.value_or("teach", "");
@@ -206,8 +210,9 @@ void announce(const stream::Node& node, const stream::NodeConfig& cfg, bool prin
   for (const auto& u : node.udp_endpoints()) where += " " + u;
   for (const auto& p : node.pull_endpoints()) where += " zmq-pull " + p;
   for (const auto& s : cfg.zmq_sub) where += " zmq-sub " + s;
-  if (!cfg.nats.empty()) where += " nats " + cfg.nats;
-  const std::string out = node.pub_endpoint().empty() ? "nats " + cfg.nats
+  const std::string nats = stream::nats::redacted(cfg.nats);
+  if (!cfg.nats.empty()) where += " nats " + nats;
+  const std::string out = node.pub_endpoint().empty() ? "nats " + nats
                           : cfg.nats.empty()          ? node.pub_endpoint()
                                                       : node.pub_endpoint() + " and nats";
   if (print_endpoints) {

@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "commands.hpp"
+#include "nats_options.hpp"
 #include "signals.hpp"
 #include "stream/nats.hpp"
 #include "stream/recording.hpp"
@@ -13,7 +14,7 @@
 namespace kinespec::tools {
 
 const std::string kRecordUsage =
-    R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT | --nats URL)... -o FILE
+    std::string(R"(usage: kinespec record (--udp HOST:PORT | --zmq ENDPOINT | --zmq-sub ENDPOINT | --nats URL)... -o FILE
                        [--udp-key FILE] [--max-bytes N] [--duration S] [--quiet]
 
 Writes every description and frame received, with the time it arrived (over UDP the kernel's
@@ -29,7 +30,7 @@ whole record. `kinespec replay FILE` plays it back with the recorded timing. Mes
   --zmq-sub ENDPOINT  ZeroMQ SUB connected to ENDPOINT (a sender's PUB)
   --nats URL          every stream's frames on a NATS server (all its partitions; docs/nats.md)
   --nats-partitions N the server's partitions (default 16, as docs/nats/*.conf)
-  -o, --output FILE   the recording to write (replaced if it exists)
+)") + kNatsCredentialsHelp + R"(  -o, --output FILE   the recording to write (replaced if it exists)
   --udp-key FILE      record only UDP datagrams signed with a key of FILE (as a node's
                       --udp-key); the envelope is recorded, without its signature
   --max-bytes N       start a new file when one reaches N bytes: FILE, then FILE.1, FILE.2, ...
@@ -42,7 +43,9 @@ int cmd_record(cli::Args& args) {
   const auto udps = args.values("udp");
   const auto pulls = args.values("zmq");
   const auto subs = args.values("zmq-sub");
-  const auto nats_url = args.value("nats");
+  const NatsOptions nats_options = parse_nats_options(args);
+  const std::optional<std::string> nats_url =
+      nats_options.urls.empty() ? std::nullopt : std::optional<std::string>(nats_options.urls);
   const auto partitions = args.integer_or("nats-partitions", stream::nats::kDefaultPartitions);
   if (partitions < 1 || partitions > 100000)
     throw cli::UsageError("--nats-partitions must be 1..100000");
@@ -86,13 +89,13 @@ int cmd_record(cli::Args& args) {
   std::unique_ptr<stream::nats::Connection> nats;
   std::unique_ptr<stream::nats::FrameInput> nats_in;
   if (nats_url) {
-    nats = std::make_unique<stream::nats::Connection>(*nats_url, "kinespec record",
-                                                      stream::nats::Connection::Driven{});
+    nats = std::make_unique<stream::nats::Connection>(
+        *nats_url, "kinespec record", nats_options.credentials, stream::nats::Connection::Driven{});
     nats->set_loop_thread();
     nats_in = std::make_unique<stream::nats::FrameInput>(*nats, unsigned(partitions));
     for (unsigned p = 0; p < unsigned(partitions); ++p)
       nats_in->own(p, std::numeric_limits<std::int64_t>::max());
-    where.push_back("nats " + *nats_url);
+    where.push_back("nats " + nats->urls());
   }
   auto writer_ptr = std::make_unique<stream::RecordingWriter>(*out);
   std::uint64_t records_before = 0;  // in the files already closed
@@ -141,7 +144,7 @@ int cmd_record(cli::Args& args) {
     if (nats) {
       if (poller.writable(nats_item)) nats->process_write();
       if (poller.readable(nats_item)) nats->process_read();
-      nats_in->drain(handle);
+      nats_in->drain([&](std::string_view b, std::uint64_t t, std::uint64_t) { handle(b, t); });
       nats->process_write();
     }
     // Bounded batches per round, so that under a continuous flood the loop still comes round

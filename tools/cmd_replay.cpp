@@ -7,13 +7,14 @@
 #include "live_options.hpp"
 #include "offline_options.hpp"
 #include "signals.hpp"
+#include "nats_options.hpp"
 #include "stream/nats.hpp"
 #include "stream/replay.hpp"
 
 namespace kinespec::tools {
 
 const std::string kReplayUsage =
-    R"(usage: kinespec replay FILE[@RATE]... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT | --nats URL)
+    std::string(R"(usage: kinespec replay FILE[@RATE]... (--udp HOST:PORT | --zmq ENDPOINT | --zmq-pub ENDPOINT | --nats URL)
                        [--udp-key FILE | --curve-server FILE --curve-key FILE] [--speed X] [--loop] [--rate-hz R] [--id ID]... [--profile FILE] [--quiet]
 
 Streams recorded motion as if live. Each clip (.bvh, or .amc with its .asf beside it) is one
@@ -32,8 +33,9 @@ AMC files have no rate), else the file's (AMC: 120 Hz).
   --zmq ENDPOINT      ZeroMQ PUSH, connecting to ENDPOINT (a node's --zmq-pull or kinespec record --zmq)
   --zmq-pub ENDPOINT  ZeroMQ PUB, bound to ENDPOINT (a node's --zmq-sub connects to it)
   --nats URL          publish on a NATS server (nats://HOST:PORT[,...]), each stream on
-                      kinespec.frames.<stream>, for the nodes that hold its partition
-  --udp-key FILE      sign every datagram with the first key of FILE (for a node's --udp-key)
+                      kinespec.frames.<sender>.<stream>, for the nodes that hold its
+                      partition (<sender>: this sender's name, its NKey's public key)
+)") + kNatsCredentialsHelp + R"(  --udp-key FILE      sign every datagram with the first key of FILE (for a node's --udp-key)
   --curve-server FILE --curve-key FILE
                       with --zmq: connect with CURVE to a node run with --curve-key (FILE.pub
                       of the node, this sender's secret key; its .pub on the node's allow-list)
@@ -54,7 +56,7 @@ int cmd_replay(cli::Args& args) {
   const auto udp = args.value("udp");
   const auto zmq_push = args.value("zmq");
   const auto zmq_pub = args.value("zmq-pub");
-  const auto nats = args.value("nats");
+  const NatsOptions nats = parse_nats_options(args);
   const auto key_file = args.value("udp-key");
   const stream::CurveClient curve = parse_curve_client(args);
   if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
@@ -66,7 +68,7 @@ int cmd_replay(cli::Args& args) {
   const ClipOptions co = ClipOptions::parse(args);
   const auto files = args.positionals();
   if (files.empty()) throw cli::UsageError("no file to replay");
-  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(zmq_pub)) + int(bool(nats)) != 1)
+  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(zmq_pub)) + int(!nats.urls.empty()) != 1)
     throw cli::UsageError("give exactly one of --udp, --zmq, --zmq-pub, --nats");
 
   std::vector<std::unique_ptr<stream::Track>> tracks;
@@ -100,7 +102,7 @@ int cmd_replay(cli::Args& args) {
   else if (zmq_pub)
     sink = stream::make_zmq_pub_sink(ctx, *zmq_pub);
   else
-    sink = stream::nats::make_nats_sink(*nats, "kinespec replay");
+    sink = stream::nats::make_nats_sink(nats.urls, "kinespec replay", nats.credentials);
   install_stop_handlers();
   double total = 0;
   for (const auto& t : tracks) total = std::max(total, t->duration_s());

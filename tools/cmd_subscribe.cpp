@@ -11,6 +11,7 @@
 #include "kinespec.pb.h"
 #include "live_options.hpp"
 #include "room/update_json.hpp"
+#include "nats_options.hpp"
 #include "signals.hpp"
 #include "stream/update_source.hpp"
 #include "stream/wire.hpp"
@@ -39,7 +40,7 @@ otherwise it is printed once a second.
                    or several comma-separated) instead of one node's ENDPOINT; a footer per
                    node whose status arrived in the last 5 s (by this machine's clock). A node
                    on another machine: the latency column includes the two clocks' offset
-)" + std::string(kCurveClientHelp) +
+)" + std::string(kNatsCredentialsHelp) + kCurveClientHelp +
     R"(
 Says on stderr when nothing has arrived for 2 s; exits 1 if nothing ever arrived.
 )";
@@ -150,14 +151,15 @@ int cmd_subscribe(cli::Args& args) {
   const auto count = args.integer_or("count", -1);
   const double duration = args.number_or("duration", -1);
   const stream::CurveClient curve = parse_curve_client(args);
-  const auto nats_url = args.value("nats");
+  const NatsOptions nats = parse_nats_options(args);
   auto pos = args.positionals();
   if (pos.size() > 1) throw cli::UsageError("expected at most one ENDPOINT");
   const std::string ep = pos.empty() ? "tcp://127.0.0.1:45455" : pos[0];
 
-  if (nats_url && (!pos.empty() || curve.enabled()))
+  if (!nats.urls.empty() && (!pos.empty() || curve.enabled()))
     throw cli::UsageError("--nats reads from a NATS server: no ENDPOINT or CURVE keys with it");
-  const std::string where = nats_url ? "nats " + *nats_url : ep;
+  const std::string where =
+      !nats.urls.empty() ? "nats " + stream::nats::redacted(nats.urls) : ep;
 
   install_stop_handlers();
   // One of two sources: a node's ZeroMQ PUB, or every node's updates on a NATS server.
@@ -165,7 +167,8 @@ int cmd_subscribe(cli::Args& args) {
   so.endpoint = ep;
   so.curve = curve;
   so.stream_prefix = prefix;
-  if (nats_url) so.nats_url = *nats_url;
+  so.nats_url = nats.urls;
+  so.nats_credentials = nats.credentials;
   so.client_name = "kinespec subscribe";
   stream::UpdateSource source(so);
   // the next message, waiting up to 50 ms for the first of a batch
@@ -189,8 +192,8 @@ int cmd_subscribe(cli::Args& args) {
       std::fprintf(stderr,
                    "kinespec subscribe: nothing from %s for 2 s: is a node publishing there "
                    "(kinespec node --%s %s) and is anything streaming to it?%s\n",
-                   where.c_str(), nats_url ? "nats" : "pub",
-                   nats_url ? nats_url->c_str() : ep.c_str(),
+                   where.c_str(), !nats.urls.empty() ? "nats" : "pub",
+                   !nats.urls.empty() ? stream::nats::redacted(nats.urls).c_str() : ep.c_str(),
                    curve.enabled() ? " (with CURVE: is this client's key on the node's "
                                      "--curve-allow list, and the server key the node's?)"
                                    : "");

@@ -5,11 +5,14 @@ Uses Debian's python3-zmq and python3-protobuf and the module generated from pro
 (kinespec_pb2.py), found with --proto-dir, else beside this script (as `cmake --install` puts
 them: PREFIX/share/kinespec/python/), else in the build tree (build/python/):
 
-    /usr/bin/python3 python_subscriber.py [--endpoint tcp://127.0.0.1:45455 | --nats URL]
-        [--stream PREFIX] [--count N] [--seconds S] [--proto-dir DIR]
+    /usr/bin/python3 python_subscriber.py [--endpoint tcp://127.0.0.1:45455 | --nats URL
+        [--nats-nkey FILE] [--nats-tls-ca FILE]] [--stream PREFIX] [--count N] [--seconds S]
+        [--proto-dir DIR]
 
 With --nats nats://HOST:PORT it reads every node's updates from a NATS server instead
-(docs/nats.md), speaking the NATS client protocol itself (Debian has no Python NATS client).
+(docs/nats.md), speaking the NATS client protocol itself (Debian has no Python NATS client);
+--nats-nkey signs in with a reader's NKey (Debian's python3-cryptography), --nats-tls-ca checks
+the servers' certificates against a private CA (tls:// URLs or servers that ask for TLS).
 
 Prints one line per update: `stream_id seq label q1 qc fill confidence`, and
 `stream_id ended REASON`.
@@ -25,28 +28,102 @@ import time
 from urllib.parse import urlparse
 
 
-class NatsReader:
-    """The few commands of the NATS client protocol a reader needs (docs.nats.io, "Client
-    protocol"): CONNECT, SUB, PING/PONG, and MSG read back as (subject, payload)."""
+def nkey_public(seed_text):
+    """(public key text, Ed25519 private key) of a user NKey seed ("SU..."): base32 of two prefix
+    bytes, the 32-byte seed and a CRC-16 (docs.nats.io, "NKeys")."""
+    import base64
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+    from cryptography.hazmat.primitives import serialization
+    raw = base64.b32decode(seed_text + "=" * (-len(seed_text) % 8))
+    if len(raw) != 36 or crc16(raw[:-2]) != int.from_bytes(raw[-2:], "little"):
+        raise ValueError("not an NKey seed (length or checksum)")
+    key = Ed25519PrivateKey.from_private_bytes(raw[2:34])
+    pub = bytes([20 << 3]) + key.public_key().public_bytes(serialization.Encoding.Raw,
+                                                            serialization.PublicFormat.Raw)
+    pub += crc16(pub).to_bytes(2, "little")
+    return base64.b32encode(pub).decode().rstrip("="), key
 
-    def __init__(self, url):
+
+def crc16(data):
+    """CRC-16/XMODEM (polynomial 0x1021, initial 0), as NKeys check their text."""
+    crc = 0
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+class NatsClient:
+    """The few commands of the NATS client protocol a kinespec client needs (docs.nats.io,
+    "Client protocol"): CONNECT (with an NKey's signature of the server's nonce, and TLS when
+    the server asks for it), SUB, PUB, PING/PONG, and MSG read back as (subject, payload)."""
+
+    def __init__(self, url, nkey_file=None, tls_ca=None, name="kinespec python_subscriber"):
         u = urlparse(url.split(",")[0])
         self.sock = socket.create_connection((u.hostname or "127.0.0.1", u.port or 4222), timeout=5)
         self.buf = b""
         info = self._line()
         if not info.startswith(b"INFO "):
             raise ConnectionError(f"{url}: not a NATS server (it said {info[:60]!r})")
-        connect = {"verbose": False, "pedantic": False, "name": "kinespec python_subscriber",
+        info = json.loads(info[5:])
+        if info.get("tls_required") or tls_ca or u.scheme == "tls":
+            import ssl
+            ctx = ssl.create_default_context(cafile=tls_ca)
+            self.sock = ctx.wrap_socket(self.sock, server_hostname=u.hostname or "127.0.0.1")
+        connect = {"verbose": False, "pedantic": False, "name": name,
                    "lang": "python", "version": "1", "protocol": 1}
+        if nkey_file:
+            import base64
+            with open(nkey_file) as f:
+                seed = next(l.strip() for l in f if l.strip().startswith("SU"))
+            pub, key = nkey_public(seed)
+            sig = key.sign(info.get("nonce", "").encode())
+            connect.update(nkey=pub, sig=base64.urlsafe_b64encode(sig).decode().rstrip("="))
         self.sock.sendall(b"CONNECT " + json.dumps(connect).encode() + b"\r\nPING\r\n")
         while True:
             line = self._line()
             if line.startswith(b"-ERR"):
+                self.sock.close()
                 raise ConnectionError(f"{url}: {line.decode(errors='replace')}")
             if line == b"PONG":
                 break
-        self.sock.sendall(b"SUB kinespec.f.* 1\r\nSUB kinespec.status.* 2\r\n")
         self.sock.settimeout(None)
+        self.sids = 0
+
+    def close(self):
+        self.sock.close()
+
+    def sub(self, subject):
+        self.sids += 1
+        self.sock.sendall(f"SUB {subject} {self.sids}\r\n".encode())
+
+    def pub(self, subject, payload):
+        self.sock.sendall(b"PUB %s %d\r\n%s\r\n" % (subject.encode(), len(payload), payload))
+
+    def flush(self, timeout=5):
+        """PING, and what the server said before its PONG: its -ERR lines (a permissions
+        violation is one, and leaves the connection open). Messages that came are kept."""
+        self.sock.sendall(b"PING\r\n")
+        errors, kept, end = [], b"", time.monotonic() + timeout
+        self.sock.settimeout(timeout)
+        try:
+            while time.monotonic() < end:
+                line = self._line()
+                if line == b"PONG":
+                    break
+                if line.startswith(b"-ERR"):
+                    errors.append(line.decode(errors="replace"))
+                elif line.startswith(b"MSG "):
+                    size = int(line.split()[-1])
+                    while len(self.buf) < size + 2:
+                        self._fill()
+                    kept += line + b"\r\n" + self.buf[:size + 2]
+                    self.buf = self.buf[size + 2:]
+        finally:
+            self.sock.settimeout(None)
+        self.buf = kept + self.buf
+        return errors
 
     def _fill(self):
         data = self.sock.recv(1 << 16)
@@ -61,12 +138,14 @@ class NatsReader:
         return line
 
     def next(self, timeout):
-        """(subject, payload) of the next message, or None if none came within `timeout` s."""
+        """(subject, payload) of the next message, or None if none came within `timeout` s.
+        A server's error (-ERR, e.g. a permissions violation) raises ConnectionError."""
         end = time.monotonic() + timeout
         while True:
             if b"\r\n" not in self.buf:
                 left = end - time.monotonic()
-                if left <= 0 or not select.select([self.sock], [], [], left)[0]:
+                pending = getattr(self.sock, "pending", lambda: 0)()  # (TLS: already decrypted)
+                if not pending and (left <= 0 or not select.select([self.sock], [], [], left)[0]):
                     return None
                 self._fill()
                 continue
@@ -89,6 +168,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--endpoint", default="tcp://127.0.0.1:45455")
     ap.add_argument("--nats", default="", help="a NATS server's URL (every node's updates)")
+    ap.add_argument("--nats-nkey", default=None, help="this reader's NKey seed file (kinespec keygen --nats)")
+    ap.add_argument("--nats-tls-ca", default=None, help="the CA (PEM) of the servers' certificates")
     ap.add_argument("--stream", default="", help="stream id prefix")
     ap.add_argument("--proto-dir", default="", help="where kinespec_pb2.py is")
     ap.add_argument("--count", type=int, default=0, help="exit after N updates (0: never)")
@@ -156,7 +237,9 @@ def zmq_source(args):
 
 
 def nats_source(args):
-    reader = NatsReader(args.nats)
+    reader = NatsClient(args.nats, args.nats_nkey, args.nats_tls_ca)
+    reader.sub("kinespec.f.*")
+    reader.sub("kinespec.status.*")
 
     def receive():
         got = reader.next(0.1)
@@ -164,7 +247,7 @@ def nats_source(args):
             return None
         subject, body = got
         return subject.startswith("kinespec.status."), body
-    return receive, reader.sock.close
+    return receive, reader.close
 
 
 if __name__ == "__main__":
