@@ -26,7 +26,10 @@ void EmbeddingClassifier::validate(std::size_t full_dims) const {
       bad("embedding index " + std::to_string(i) + " is outside 0.." +
           std::to_string(full_dims - 1));
   if (mean.size() != k || scale.size() != k) bad("mean/scale need one value per index");
-  if (projection.rows() != k || projection.cols() < 1) bad("projection has the wrong shape");
+  if (projection.rows() != k || projection.cols() < 1 || projection.cols() > k)
+    bad("projection has the wrong shape (" + std::to_string(projection.rows()) + " x " +
+        std::to_string(projection.cols()) + " for " + std::to_string(k) +
+        " dimensions: at most as many out as in)");
   if (centroids.rows() != c || centroids.cols() != projection.cols())
     bad("centroids have the wrong shape");
   if (spreads.size() != c || counts.size() != std::size_t(c))

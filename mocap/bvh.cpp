@@ -1,5 +1,6 @@
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string_view>
@@ -12,11 +13,26 @@ namespace kinespec::mocap {
 
 namespace detail {
 std::string read_file(const std::string& path) {
+  // Only a regular file, and of a size a clip can have: a FIFO named .bvh would block for
+  // ever, a link to /dev/zero read until memory ran out, a 2 GB sparse file take 4 GB and 50 s.
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (ec) throw ParseError(path + ": cannot open: " + ec.message());
+  if (!std::filesystem::is_regular_file(status))
+    throw ParseError(path + ": not a regular file (a clip is read from a file, not a device, "
+                            "FIFO or folder)");
+  const auto size = std::filesystem::file_size(path, ec);
+  if (!ec && size > kMaxClipFileBytes)
+    throw ParseError(path + ": " + std::to_string(size >> 20) + " MiB, over the " +
+                     std::to_string(kMaxClipFileBytes >> 20) +
+                     " MiB a clip file may be (hours of capture: split it)");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw ParseError(path + ": cannot open");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  std::string text(std::size_t(size), '\0');
+  in.read(text.data(), std::streamsize(text.size()));
+  text.resize(std::size_t(in.gcount()));
+  // (it may have grown since: what is past its size then is left unread)
+  return text;
 }
 }  // namespace detail
 

@@ -1,6 +1,7 @@
 #pragma once
 // Whitespace tokenizer with line numbers, shared by the BVH and ASF/AMC readers.
 #include <charconv>
+#include <cstdint>
 #include <cmath>
 #include <string>
 #include <string_view>
@@ -105,6 +106,11 @@ class Scanner {
   std::size_t token_line_ = 1;
 };
 
+/// A clip file is at most this big (a BVH of 64 joints at 120 Hz for an hour is ~200 MB).
+inline constexpr std::uintmax_t kMaxClipFileBytes = 512ull << 20;
+
+/// The text of a clip file: a regular file of at most kMaxClipFileBytes, else ParseError
+/// naming the path and why.
 std::string read_file(const std::string& path);
 
 }  // namespace kinespec::mocap::detail

@@ -2,6 +2,8 @@
 
 #include <sodium.h>
 
+#include <cctype>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -10,6 +12,10 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
+
+#include "atomic_file.hpp"
+#include "json_text.hpp"
+#include "text.hpp"
 
 namespace kinespec::stream {
 
@@ -72,7 +78,13 @@ std::string model_id(std::string_view text, const std::string& name) {
   crypto_generichash(h, sizeof h, reinterpret_cast<const unsigned char*>(text.data()), text.size(),
                      nullptr, 0);
   static const char* hex = "0123456789abcdef";
-  std::string id = std::filesystem::path(name).stem().string() + ":";
+  // the file's name as the client sent it: only its plain characters (an id is published in
+  // every update: a byte that is not text there would make the subscribers' parsers refuse it)
+  std::string id;
+  for (const char c : std::filesystem::path(name).stem().string().substr(0, 64))
+    id += std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.' ? c : '_';
+  if (id.empty()) id = "model";
+  id += ":";
   for (unsigned char b : h) {
     id += hex[b >> 4];
     id += hex[b & 15];
@@ -80,6 +92,19 @@ std::string model_id(std::string_view text, const std::string& name) {
   return id;
 }
 }  // namespace
+
+std::string label_problem(std::string_view label) {
+  if (label.empty()) return "an empty label cannot name a category";
+  if (auto why = name_problem(label, "the movement name", kMaxLabelBytes); !why.empty())
+    return why;
+  const char* why = nullptr;
+  if (label == "still" || label == "unknown")
+    why = "the labeller's own name for a window";
+  else if (label.find('/') != std::string_view::npos)
+    why = "it holds '/'";
+  if (!why) return "";
+  return "'" + printable(label) + "' cannot name a category: " + why;
+}
 
 Model Model::parse(std::string_view text, const std::string& path) {
   json j;
@@ -135,9 +160,12 @@ Model Model::parse(std::string_view text, const std::string& path) {
     m.lda = c.at("lda").get<bool>();
     m.shrinkage = c.at("shrinkage").get<double>();
     k.names = c.at("categories").get<std::vector<std::string>>();
+    if (k.names.size() > kMaxCategories)
+      throw std::runtime_error(std::to_string(k.names.size()) + " categories, over the " +
+                               std::to_string(kMaxCategories) + " a model may have");
     for (const auto& n : k.names)
-      if (n.empty() || n == kStill || n == kUnknown)
-        throw std::runtime_error("category name '" + n + "' is reserved or empty");
+      if (const auto why = label_problem(n); !why.empty())
+        throw std::runtime_error("category: " + why);
     k.indices = dsp::embedding_indices(m.parts);
     k.mean = vector_from(c.at("mean"));
     k.scale = vector_from(c.at("scale"));
@@ -217,10 +245,7 @@ void Model::save(const std::string& path) const {
       {"clips", clips},
       {"trained_with", trained_with},
   };
-  std::ofstream out(path);
-  if (!out) throw std::runtime_error(path + ": cannot write");
-  out << j.dump(1) << "\n";
-  if (!out) throw std::runtime_error(path + ": write failed");
+  write_file_atomically(path, json_text(j, 1) + "\n");
 }
 
 std::string Model::unlike_skeleton(const Proportions& p) const {

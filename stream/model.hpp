@@ -37,6 +37,18 @@
 
 namespace kinespec::stream {
 
+/// A movement's name is at most this long (bytes of UTF-8).
+inline constexpr std::size_t kMaxLabelBytes = 64;
+
+/// Why `label` cannot name a category ("" if it can): empty, longer than kMaxLabelBytes, not
+/// UTF-8, with a control character or '/', or a name the labeller keeps for itself ("still",
+/// "unknown"). The answer shows the label printable (text.hpp): it never holds its bad bytes.
+[[nodiscard]] std::string label_problem(std::string_view label);
+
+/// A model holds at most this many categories: its cost a frame grows with them (the node
+/// labels every stream's every window), and no room teaches hundreds of movements.
+inline constexpr std::size_t kMaxCategories = 256;
+
 /// How a model is made and applied: what `kinespec train` is told, what the model file keeps.
 struct ModelOptions {
   PipelineSettings settings;

@@ -39,17 +39,26 @@ RecordingReport report_recording(const std::string& path, const Model& model) {
   std::map<Key, StreamInfo> descriptions;
   std::map<Key, std::map<std::uint64_t, std::size_t>> frames;  // sequence -> record
   wire::RecordEntry entry;
+  std::size_t bad_ids = 0;
   for (std::size_t k = 0; k < index.records.size(); ++k) {
     const RecordPlace& r = index.records[k];
     reader.read(r, entry);
     if (r.frame) {
       const auto& f = entry.envelope().frame();
+      if (!valid_stream_id(f.stream_id())) {  // (recorded as received: a hostile sender's too)
+        ++bad_ids;
+        continue;
+      }
       frames[{f.stream_id(), f.session()}].emplace(f.sequence(), k);
     } else if (auto i = from_wire(entry.envelope().description())) {
       const Key key{i->stream_id, i->session};
       descriptions.insert_or_assign(key, std::move(*i));
     }
   }
+  if (bad_ids)
+    out.problems.push_back(path + ": " + std::to_string(bad_ids) +
+                           " frames whose stream id is no stream id ([A-Za-z0-9_.:-]{1,64}): "
+                           "not labelled");
   AnalyzerCache analyzers(model.settings.weights);
   // pass 2: each session streamed and labelled
   for (const auto& [key, seqs] : frames) {

@@ -8,7 +8,10 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "atomic_file.hpp"
+#include "json_text.hpp"
 #include "log.hpp"
+#include "text.hpp"
 #include "wire.hpp"
 
 namespace kinespec::stream {
@@ -65,6 +68,7 @@ std::string range_line(const Example& e) {
 constexpr const char* kRangesHeader = "stream\tstart\tend\tlabel\n";
 
 void write_file(const std::string& path, const std::string& text, std::ios::openmode mode) {
+  // (appends and a new session's header; the whole file is replaced atomically: write_ranges)
   std::ofstream out(path, mode);
   out << text;
   out.flush();
@@ -134,6 +138,8 @@ void TeachingSession::flush() noexcept {
 }
 
 void TeachingSession::start(const std::string& stream, const std::string& label) {
+  if (!valid_stream_id(stream))
+    throw std::runtime_error("'" + printable(stream) + "' is no stream id");
   if (const auto why = label_problem(label); !why.empty()) throw std::runtime_error(why);
   if (const auto it = open_.find(stream); it != open_.end())
     throw std::runtime_error("an example of " + it->second.example.label + " is open on " + stream +
@@ -151,7 +157,7 @@ void TeachingSession::start(const std::string& stream, const std::string& label)
 
 Example TeachingSession::stop(const std::string& stream) {
   const auto it = open_.find(stream);
-  if (it == open_.end()) throw std::runtime_error("no example is open on " + stream);
+  if (it == open_.end()) throw std::runtime_error("no example is open on " + printable(stream));
   Open o = std::move(it->second);
   open_.erase(it);
   Example& e = o.example;
@@ -194,9 +200,7 @@ void TeachingSession::append_range(const Example& e) const {
 void TeachingSession::write_ranges() const {
   std::string text = kRangesHeader;
   for (const auto& e : examples_) text += range_line(e);
-  const std::string tmp = ranges_path_ + ".tmp";
-  write_file(tmp, text, std::ios::binary | std::ios::trunc);
-  fs::rename(tmp, ranges_path_);
+  write_file_atomically(ranges_path_, text);
 }
 
 std::string TeachingSession::state_json(std::uint64_t now) const {
@@ -222,12 +226,11 @@ std::string TeachingSession::state_json(std::uint64_t now) const {
       labels["(unreadable)"] = e.what();
     }
   }
-  return json{{"dir", dir_},
-              {"recording", recording_path_},
-              {"open", open},
-              {"examples", examples},
-              {"labels", labels}}
-      .dump();
+  return json_text(json{{"dir", dir_},
+                        {"recording", recording_path_},
+                        {"open", open},
+                        {"examples", examples},
+                        {"labels", labels}});
 }
 
 ModelOptions few_shot_options(const PipelineSettings& settings) {

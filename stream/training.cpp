@@ -1,5 +1,6 @@
 #include "training.hpp"
 
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +12,7 @@
 #include <stdexcept>
 
 #include "recording.hpp"
+#include "text.hpp"
 #include "sequence_tracker.hpp"
 #include "shard.hpp"
 #include "wire.hpp"
@@ -73,22 +75,6 @@ Proportions clip_proportions(const mocap::LoadedClip& lc) {
   return skeleton_proportions(xyz, lc.profile, lc.body_height);
 }
 
-std::string label_problem(std::string_view label) {
-  if (label.empty()) return "an empty label cannot name a category";
-  const char* why = nullptr;
-  if (label.size() > 64)
-    why = "longer than 64 bytes";
-  else if (label == "still" || label == "unknown")
-    why = "the labeller's own name for a window";
-  else
-    for (const char c : label)
-      if (c == '/' || static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
-        why = "it holds '/' or a control character";
-  if (!why) return "";
-  std::string out = "'";
-  out.append(label).append("' cannot name a category: ").append(why);
-  return out;
-}
 
 std::vector<LabelledRange> read_ranges(const std::string& path) {
   std::ifstream in(path);
@@ -107,7 +93,7 @@ std::vector<LabelledRange> read_ranges(const std::string& path) {
     };
     if (f.size() != 4) fail(std::to_string(f.size()) + " fields");
     LabelledRange r{f[0], f[3], 0, 0, n};
-    if (!valid_stream_id(r.stream)) fail("'" + r.stream + "' is no stream id");
+    if (!valid_stream_id(r.stream)) fail("'" + printable(r.stream) + "' is no stream id");
     if (const auto why = label_problem(r.label); !why.empty()) fail(why);
     const auto number = [&](const std::string& text, const char* what) {
       std::size_t used = 0;

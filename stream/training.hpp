@@ -61,9 +61,6 @@ struct LabelledRange {
   std::size_t line = 0;  ///< in its ranges file
 };
 
-/// Why `label` cannot name a category ("" if it can): empty, longer than 64 bytes, with a
-/// control character or '/', or a name the labeller keeps for itself ("still", "unknown").
-[[nodiscard]] std::string label_problem(std::string_view label);
 
 /// One recorded session of a stream streamed as the node streams it: its description's rate,
 /// body height and profile, frames taken in sequence order, short gaps bridged and long ones

@@ -9,6 +9,9 @@
 #include <stdexcept>
 #include <tuple>
 
+#include "stream/model.hpp"
+#include "stream/text.hpp"
+
 namespace kinespec::tools {
 
 namespace fs = std::filesystem;
@@ -65,6 +68,9 @@ std::optional<double> find_rate(const std::vector<ManifestRow>& rows, const std:
 void add_folder(const fs::path& folder, const std::string& category, const std::string& prefix,
                 const std::vector<ManifestRow>& manifest, const std::string& source,
                 std::vector<LabelledClip>& out) {
+  if (const auto why = stream::label_problem(category); !why.empty())
+    throw std::runtime_error(stream::printable(folder.string()) + ": the folder's name is its "
+                             "category: " + why);
   for (const auto& f : fs::directory_iterator(folder)) {
     const std::string ext = f.path().extension().string();
     if (ext != ".bvh" && ext != ".amc") continue;

@@ -10,7 +10,10 @@
 #include "commands.hpp"
 #include "resources.hpp"
 #include "room/update_json.hpp"
+#include "stream/atomic_file.hpp"
+#include "stream/json_text.hpp"
 #include "stream/report.hpp"
+#include "stream/text.hpp"
 
 namespace kinespec::tools {
 
@@ -42,7 +45,8 @@ std::string fixed(double v, int digits) {
   return b;
 }
 
-std::string xml_escape(const std::string& s) {
+std::string xml_escape(const std::string& text) {
+  const std::string s = stream::printable(text, 256);  // (no control character, UTF-8 only)
   std::string o;
   for (const char c : s) {
     switch (c) {
@@ -65,11 +69,23 @@ std::string xml_escape(const std::string& s) {
   return o;
 }
 
-std::string md_escape(const std::string& s) {
+/// Text for the Markdown page: printable (text.hpp), Markdown's marks escaped, and the
+/// characters of HTML written as entities (a Markdown viewer renders HTML: a movement named
+/// "<script>" must show as its name).
+std::string md_escape(const std::string& text) {
+  const std::string s = stream::printable(text, 256);
   std::string o;
   for (const char c : s) {
-    if (c == '|' || c == '*' || c == '_' || c == '`' || c == '\\') o += '\\';
-    o += c;
+    if (c == '<')
+      o += "&lt;";
+    else if (c == '>')
+      o += "&gt;";
+    else if (c == '&')
+      o += "&amp;";
+    else {
+      if (std::string_view("|*_`\\[]#!~").find(c) != std::string_view::npos) o += '\\';
+      o += c;
+    }
   }
   return o;
 }
@@ -147,10 +163,10 @@ std::string markdown(const stream::RecordingReport& r) {
   std::ostringstream s;
   s << "# Rehearsal report: " << md_escape(std::filesystem::path(r.recording).filename().string())
     << "\n\n"
-    << "Recording `" << r.recording << "`, " << fixed(r.duration_s, 1) << " s, "
+    << "Recording " << md_escape(r.recording) << ", " << fixed(r.duration_s, 1) << " s, "
     << r.performers.size() << " performer session" << (r.performers.size() == 1 ? "" : "s")
-    << "; labelled with model `" << r.model
-    << "` as the node labels (smoothed labels, windows full enough). Times in seconds "
+    << "; labelled with model " << md_escape(r.model)
+    << " as the node labels (smoothed labels, windows full enough). Times in seconds "
     << "from the recording's first record; level = mean, spread = standard deviation of q1 "
        "(intensity) and qc (complexity) over the updates of that label.\n\n"
     << "![labels over time](timeline.svg)\n\n";
@@ -207,10 +223,7 @@ nlohmann::json to_json(const stream::RecordingReport& r) {
 }
 
 void write_text(const std::filesystem::path& p, const std::string& text) {
-  std::ofstream out(p, std::ios::binary | std::ios::trunc);
-  out << text;
-  out.flush();
-  if (!out) throw std::runtime_error(p.string() + ": cannot write");
+  stream::write_file_atomically(p.string(), text);
 }
 
 }  // namespace
@@ -223,7 +236,8 @@ int cmd_report(cli::Args& args) {
   if (pos.size() != 1) throw cli::UsageError("expected one RECORDING");
   const auto model = stream::Model::load(model_path);
   const auto report = stream::report_recording(pos[0], model);
-  for (const auto& p : report.problems) std::fprintf(stderr, "kinespec report: %s\n", p.c_str());
+  for (const auto& p : report.problems)
+    std::fprintf(stderr, "kinespec report: %s\n", stream::printable(p, 4096).c_str());
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (!std::filesystem::is_directory(dir))
@@ -231,12 +245,13 @@ int cmd_report(cli::Args& args) {
   Colours colours;
   write_text(std::filesystem::path(dir) / "timeline.svg", timeline_svg(report, colours));
   write_text(std::filesystem::path(dir) / "report.md", markdown(report));
-  write_text(std::filesystem::path(dir) / "report.json", to_json(report).dump(1) + "\n");
+  write_text(std::filesystem::path(dir) / "report.json", stream::json_text(to_json(report), 1) + "\n");
   std::printf("%s: %zu performer sessions, %.1f s; report in %s/report.md\n", pos[0].c_str(),
               report.performers.size(), report.duration_s, dir.c_str());
   for (const auto& p : report.performers) {
-    std::printf("  %-16s", p.stream.c_str());
-    for (const auto& l : p.labels) std::printf(" %s %.1f s", l.label.c_str(), l.seconds);
+    std::printf("  %-16s", p.stream.c_str());  // (a valid stream id: plain characters)
+    for (const auto& l : p.labels)
+      std::printf(" %s %.1f s", stream::printable(l.label).c_str(), l.seconds);
     std::printf("\n");
   }
   return 0;

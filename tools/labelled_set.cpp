@@ -1,5 +1,7 @@
 #include "labelled_set.hpp"
 
+#include "stream/text.hpp"
+
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -50,7 +52,8 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir,
         out.push_back(std::move(aw));
       }
     } catch (const std::exception& e) {
-      std::fprintf(stderr, "kinespec %s: %s: skipped: %s\n", who, c.name.c_str(), e.what());
+      std::fprintf(stderr, "kinespec %s: %s: skipped: %s\n", who,
+                   stream::printable(c.name, 256).c_str(), stream::printable(e.what(), 1024).c_str());
     }
   }
   for (const auto& r : recordings) {
