@@ -14,6 +14,7 @@ struct BridgeCounters {
   std::uint64_t not_sent = 0;      ///< refused by the sink
   std::uint64_t bad_packets = 0;   ///< data packets that do not parse (dropped)
   std::uint64_t bad_frames = 0;    ///< skeleton frames that do not convert (untracked, ...)
+  std::uint64_t out_of_order = 0;  ///< frames late or twice (dropped: FrameOrder)
   std::uint64_t framing_lost = 0;  ///< connections dropped because the byte stream broke
   std::uint32_t skeletons = 0;     ///< in the current definitions
   /// Added latency of each frame: from its packet's bytes arriving to the frame handed to the

@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "capture_clock.hpp"
+#include "frame_order.hpp"
 #include "stream/log.hpp"
 #include "stream_ids.hpp"
 
@@ -54,22 +55,36 @@ std::vector<BridgedSkeleton> skeletons_of(const Definitions& d, const BridgeOpti
 /// Frames of one connection into the streams.
 class Session {
  public:
-  Session(Sender& out, std::vector<BridgedSkeleton> performers)
-      : out_(out), performers_(std::move(performers)) {}
+  Session(Sender& out, std::vector<BridgedSkeleton> performers, double rate_hz)
+      : out_(out),
+        performers_(std::move(performers)),
+        order_(rate_hz, std::chrono::duration<double>(kSilence).count()) {}
 
   void frame(const SystemFrame& f) {
-    if (last_ >= 0 && std::int64_t(f.number) < last_) {
-      log(LogLevel::info, "bridge: frame numbers went back (" + std::to_string(last_) + " -> " +
-                              std::to_string(f.number) +
-                              "; the system restarted its measurement?): a new session");
-      const std::uint32_t session = random_session();
-      for (auto& p : performers_) {
-        p.stream.set_session(session);
-        p.described = false;
+    const std::uint64_t before = order_.last();
+    switch (order_.next(f.number)) {
+      case FrameOrder::Verdict::drop:
+        if (out_.counters().out_of_order++ == 0)
+          log(LogLevel::warn, "bridge: frame " + std::to_string(f.number) + " came after frame " +
+                                  std::to_string(before) +
+                                  " (swapped on the way, or numbers that go back and forth): "
+                                  "dropped; further ones are counted (status line)");
+        return;
+      case FrameOrder::Verdict::new_session: {
+        log(LogLevel::info, "bridge: frame numbers went back and stayed back (" +
+                                std::to_string(before) + " -> " + std::to_string(f.number) +
+                                "; the system restarted its measurement?): a new session");
+        const std::uint32_t session = random_session();
+        for (auto& p : performers_) {
+          p.stream.set_session(session);
+          p.described = false;
+        }
+        clock_.reset();
+        break;
       }
-      clock_.reset();
+      case FrameOrder::Verdict::take:
+        break;
     }
-    last_ = std::int64_t(f.number);
     last_frame_ = std::chrono::steady_clock::now();
     ++frames_;
     const std::uint64_t capture_ns =
@@ -89,7 +104,7 @@ class Session {
   Sender& out_;
   std::vector<BridgedSkeleton> performers_;
   CaptureClock clock_;
-  std::int64_t last_ = -1;
+  FrameOrder order_;
   std::chrono::steady_clock::time_point last_frame_ = std::chrono::steady_clock::now();
   std::uint64_t frames_ = 0;
 };
@@ -107,7 +122,7 @@ void run_bridge(CaptureSystem& system, const BridgeOptions& options, stream::Sin
     std::optional<Session> session;
     if (auto defs = system.open(stop, why)) {
       try {
-        session.emplace(out, skeletons_of(*defs, options));
+        session.emplace(out, skeletons_of(*defs, options), defs->rate_hz);
         ++out.counters().connections;
         out.counters().skeletons = std::uint32_t(defs->skeletons.size());
         log(LogLevel::info, "bridge: " + defs->summary + ", streaming");

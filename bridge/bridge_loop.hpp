@@ -5,9 +5,10 @@
 /// later), read the skeleton definitions, make one SkeletonStream per skeleton (a new session),
 /// then take frames until the connection is over, and connect again. A system says what its
 /// protocol means through CaptureSystem; the loop decides what it means for the streams:
-/// - frame numbers that go back (the system restarted its measurement, or its playback looped)
-///   are a new session of every stream in place: each description is sent again before the
-///   next frame, the capture clock is taken again; the connection stays;
+/// - frame numbers that go back and stay back (the system restarted its measurement, or its
+///   playback looped: FrameOrder) are a new session of every stream in place: each description
+///   is sent again before the next frame, the capture clock is taken again; the connection
+///   stays. A frame that comes late (swapped on the way) or twice is dropped and counted;
 /// - a connection that is over (closed, broken framing, definitions that changed, or no frame
 ///   for kSilence, the same for every system) is logged with the reason and opened again at
 ///   once; a connection that cannot be opened is tried again after kReconnectPeriod;

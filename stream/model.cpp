@@ -61,6 +61,11 @@ const std::string& Model::class_name(int cls) const noexcept {
 }
 
 std::string Model::read_file(const std::string& path) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  if (!ec && size > kMaxModelBytes)
+    throw std::runtime_error(path + ": " + std::to_string(size >> 20) + " MiB, over the " +
+                             std::to_string(kMaxModelBytes >> 20) + " MiB a model file may be");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot open model file");
   std::ostringstream text;

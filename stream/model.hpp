@@ -2,7 +2,7 @@
 /// \file model.hpp
 /// The motion-category model: the pipeline settings it was trained with, the label embedding's
 /// parts and the classifier over them (dsp/classifier.hpp), the 'still' / 'unknown' rules and the
-/// temporal smoothing. Stored as JSON (format "kinespec-model/2"; README, "The model file").
+/// temporal smoothing. Stored as JSON (format "kinespec-model/2"; docs/labels.md, "The model file").
 ///
 /// Labelling a window (the raw label):
 ///   - ""        the window is less than min_fill full (warming up);
@@ -49,10 +49,14 @@ inline constexpr std::size_t kMaxLabelBytes = 64;
 /// labels every stream's every window), and no room teaches hundreds of movements.
 inline constexpr std::size_t kMaxCategories = 256;
 
+/// A model file is at most this big (the shipped one is 34 KB; a node takes control requests
+/// of up to 64 MiB, the model and its name).
+inline constexpr std::size_t kMaxModelBytes = 60u << 20;
+
 /// How a model is made and applied: what `kinespec train` is told, what the model file keeps.
 struct ModelOptions {
   PipelineSettings settings;
-  /// what the classifier reads of the embedding (README, "The label embedding")
+  /// what the classifier reads of the embedding (docs/labels.md, "The label embedding")
   std::vector<dsp::EmbeddingPart> parts = {dsp::EmbeddingPart::features,
                                            dsp::EmbeddingPart::posture_mean,
                                            dsp::EmbeddingPart::joint_speed};

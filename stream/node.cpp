@@ -1,12 +1,15 @@
 #include "node.hpp"
 
 #include <sys/eventfd.h>
+#include <sys/stat.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -146,6 +149,14 @@ void Node::open_control(const CurveKeyPair& curve) {
   control_->set(zmq::sockopt::maxmsgsize, std::int64_t(kMaxControlMessageBytes));
   control_endpoint_ = bind_server(*control_, config_.control, curve, "the control socket",
                                   "can change the node's model");
+  // ipc://PATH: only this node's user may connect (a socket file's write permission is what a
+  // local client needs); on tcp loopback without --curve-key every account of the machine may
+  if (control_endpoint_.rfind("ipc://", 0) == 0) {
+    const std::string path = control_endpoint_.substr(6);
+    if (::chmod(path.c_str(), 0600) != 0)
+      throw std::runtime_error("--control " + control_endpoint_ +
+                               ": cannot make it this user's only: " + std::strerror(errno));
+  }
 }
 
 void Node::open_zmq_inputs(const CurveKeyPair& curve) {
@@ -558,6 +569,7 @@ void Node::run(const std::atomic<bool>& stop) {
     receive_round(poller);
     if (control_ && poller.readable(control_item)) serve_control();
     if (training_.valid()) finish_training();
+    if (loading_.valid()) finish_loading();
     run_shares_here(hand_out_shares());
     const auto gather = gather_time(config_.max_delay_us, loop_.load.messages_per_s);
     loop_.gathering = gather.count() > 0 && loop_.received > received_before;
@@ -576,6 +588,7 @@ void Node::run(const std::atomic<bool>& stop) {
   publish_status();
   if (nats_) nats_->drain_writes(std::chrono::milliseconds(500));
   if (training_.valid()) training_.wait();  // (its answer goes nowhere: the socket closes)
+  if (loading_.valid()) loading_.wait();
   if (recorder_) {
     record_retry_ = steady::now();  // a last try
     flush_recording();
@@ -669,7 +682,8 @@ void Node::serve_control() {
       if ((command == "load" && parts == 3) || (command == "rollback" && parts == 1))
         take_switch();
       if (command == "load" && parts == 3) {
-        answer = use_model(Model::parse(req[4].to_string_view(), req[3].to_string()));
+        start_loading(client, req[3].to_string(), std::move(req[4]));
+        continue;  // answered when it is read
       } else if (command == "rollback" && parts == 1) {
         answer = roll_back_model();
       } else if (command == "show" && parts == 1) {
@@ -766,6 +780,38 @@ void Node::start_training(const std::string& client, const std::string& options_
     } wake{fd};
     return train_from_folder(dir, options);
   });
+}
+
+void Node::start_loading(const std::string& client, std::string name, zmq::message_t text) {
+  if (loading_.valid()) throw std::runtime_error("a model is being read already");
+  loading_client_ = client;
+  // Off the receiving thread: a model of tens of MB takes a second or two to parse, which
+  // would hold every stream's frames (updates paused 1.5 s for a 61 MB one)
+  loading_ = std::async(std::launch::async,
+                        [name = std::move(name), text = std::move(text), fd = wake_fd_] {
+                          struct Wake {
+                            int fd;
+                            ~Wake() {
+                              const std::uint64_t one = 1;
+                              (void)!::write(fd, &one, sizeof one);
+                            }
+                          } wake{fd};
+                          return Model::parse(text.to_string_view(), name);
+                        });
+}
+
+void Node::finish_loading() {
+  if (loading_.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+  std::string status = "ok", answer;
+  try {
+    answer = use_model(loading_.get());
+  } catch (const std::exception& e) {
+    status = "error";
+    answer = e.what();
+    log(LogLevel::warn, std::string("node: control command refused: ") + e.what());
+  }
+  loading_ = {};
+  answer_control(*control_, loading_client_, status, answer);
 }
 
 void Node::finish_training() {

@@ -46,6 +46,7 @@ namespace kinespec::stream {
 
 /// A command to the control socket is at most this long (a model file of many categories).
 inline constexpr std::size_t kMaxControlMessageBytes = 64u << 20;
+static_assert(kMaxControlMessageBytes > kMaxModelBytes + 4096, "a model fits in a request");
 
 /// Model switches the control socket takes at once, and a second on average (RateLimit).
 inline constexpr double kModelSwitchBurst = 4, kModelSwitchesPerSecond = 1;
@@ -263,6 +264,9 @@ class Node {
   void start_training(const std::string& client, const std::string& options_json);
   /// Answers the command that started it once the training thread is done (any round).
   void finish_training();
+  /// `load`: the model parsed on a thread of its own, then switched to (finish_loading).
+  void start_loading(const std::string& client, std::string name, zmq::message_t text);
+  void finish_loading();
   [[nodiscard]] std::string teach_command(const std::vector<zmq::message_t>& req,
                                           std::size_t first);
   /// A model switch asked over the control socket (load, rollback), or std::runtime_error
@@ -309,6 +313,8 @@ class Node {
   std::unique_ptr<TeachingSession> teaching_;  // --teach
   std::future<TaughtModel> training_;          // a `train` under way
   std::string training_client_;                // the ROUTER identity of the one who asked
+  std::future<Model> loading_;                 // a `load` being parsed
+  std::string loading_client_;
   struct Input {
     std::unique_ptr<MessageInput> input;
     MessageInput::Take take;

@@ -93,7 +93,9 @@ std::vector<LabelledRange> read_ranges(const std::string& path) {
     };
     if (f.size() != 4) fail(std::to_string(f.size()) + " fields");
     LabelledRange r{f[0], f[3], 0, 0, n};
-    if (!valid_stream_id(r.stream)) fail("'" + printable(r.stream) + "' is no stream id");
+    // (append, not "'" + ...: GCC 12 warns of a -Wrestrict it imagines, bug 105329)
+    if (!valid_stream_id(r.stream))
+      fail(std::string(1, '\'').append(printable(r.stream)).append("' is no stream id"));
     if (const auto why = label_problem(r.label); !why.empty()) fail(why);
     const auto number = [&](const std::string& text, const char* what) {
       std::size_t used = 0;

@@ -625,6 +625,29 @@ class NatNetBridge(SameStream, unittest.TestCase):
         berr = self.restart_server(natnet_simulator, socket.SOCK_DGRAM, "nn-05_04")
         self.assertIn("no frame for 3 s", berr)
 
+    def test_frames_out_of_order_are_dropped_not_a_new_session(self):
+        """Before, one reordered datagram (two frames swapped every 3 s) restarted every
+        performer of the bridge (18 restarts in 16 s), and a server whose frame numbers went
+        back and forth restarted them at every frame with a log line each. Now a late frame is
+        dropped and counted, with one log line: one session, every other frame in order."""
+        for extra, dropped in ((["--reorder-every", "360"], 3), (["--back-and-forth"], 0)):
+            rec = os.path.join(self.tmp.name, f"nn_order{len(extra)}.kspec")
+            n, udp, pub = node("--record", rec)
+            sim, cport = natnet_simulator(self.clip, *extra)
+            br = self.bridge(cport, udp)
+            fr = self.wait_frames(rec, "nn-05_04", 1200 - dropped, 30)
+            code, _, berr = br.stop()
+            sim.stop(signal.SIGTERM)
+            n.stop()
+            self.assertEqual(code, 0, berr)
+            seqs = [f.sequence for f in fr["nn-05_04"]]
+            self.assertEqual({f.session for f in fr["nn-05_04"]}.__len__(), 1, (extra, berr[-2000:]))
+            self.assertEqual(seqs, sorted(seqs), extra)  # in order, each once
+            self.assertGreaterEqual(len(seqs), 1200 - dropped, extra)
+            self.assertNotIn("a new session", berr, extra)
+            self.assertEqual(berr.count("came after frame"), 1, extra)  # one log line
+            self.assertRegex(berr, r"\b[1-9]\d* out of order", extra)
+
     def test_malformed_datagrams_are_counted_and_dropped(self):
         rec = os.path.join(self.tmp.name, "nn_bad.kspec")
         n, udp, pub = node("--record", rec)

@@ -18,6 +18,7 @@
 #include <string>
 
 #include "bridge/capture_clock.hpp"
+#include "bridge/frame_order.hpp"
 #include "bridge/natnet.hpp"
 #include "bridge/qtm.hpp"
 #include "bridge/skeleton_stream.hpp"
@@ -489,4 +490,38 @@ TEST(StreamIds, SanitisedAndBounded) {
   EXPECT_EQ(kb::stream_id_of("", "a.b:c-d_e/f"), "a.b:c-d_e_f");
   EXPECT_EQ(kb::stream_id_of("", std::string(100, 'x')).size(), 64u);
   EXPECT_EQ(kb::stream_id_of("", ""), "skeleton");
+}
+
+// One swapped pair of datagrams used to restart every performer of a bridge (a new session for
+// every frame number lower than the last), and numbers that went back and forth a restart at
+// every frame. FrameOrder takes the frames the node's SequenceTracker would: late ones and
+// repeats dropped; only numbers that go back far and stay back a new session.
+TEST(FrameOrder, LateFramesDropNumbersThatStayBackRestart) {
+  using V = kinespec::bridge::FrameOrder::Verdict;
+  kinespec::bridge::FrameOrder o(120, 3);
+  for (std::uint64_t i = 0; i < 100; ++i) ASSERT_EQ(o.next(i), V::take) << i;
+  EXPECT_EQ(o.next(101), V::take);  // (100 lost: a gap)
+  EXPECT_EQ(o.next(100), V::drop);  // swapped on the way
+  EXPECT_EQ(o.next(101), V::drop);  // twice
+  EXPECT_EQ(o.next(102), V::take);
+  // back and forth: a frame of 3 s before after every frame: all dropped, the rest taken
+  for (std::uint64_t i = 103; i < 1000; ++i) {
+    ASSERT_EQ(o.next(i), V::take) << i;
+    if (i >= 360) {
+      ASSERT_EQ(o.next(i - 360), V::drop) << i;
+    }
+  }
+  // a restart of the measurement: numbers from 0 again, and they stay there
+  int restarts = 0, dropped = 0;
+  for (std::uint64_t i = 0; i < 20; ++i) {
+    const V v = o.next(i);
+    restarts += v == V::new_session;
+    dropped += v == V::drop;
+  }
+  EXPECT_EQ(restarts, 1);
+  EXPECT_EQ(dropped, int(kinespec::stream::SequenceTracker::kEpochFrames));
+  EXPECT_EQ(o.last(), 19u);
+  // an absurd number ahead once: dropped, the stream goes on
+  EXPECT_EQ(o.next(1u << 30), V::drop);
+  EXPECT_EQ(o.next(20), V::take);
 }

@@ -21,13 +21,16 @@ taken as metres with Y up, as Motive streams them.
 --motive-description FILE serves FILE (a captured NAT_MODELDEF datagram of a real Motive, e.g.
 modeldef_packet_skeleton_v3.bin) as it is, and streams its skeletons' bones from the first
 stream's joints (a CMU skeleton with cgspeed-mb names: Motive's Hip is Hips, LUArm LeftArm, ...).
---copies N serves every stream N times; --corrupt sends, after every 10th frame, a malformed
+--reorder-every N swaps two frames every N (one datagram overtaking another on the way);
+--back-and-forth sends after every other frame one of 3 s before (numbers that go back and
+forth). --copies N serves every stream N times; --corrupt sends, after every 10th frame, a malformed
 datagram (a size field that disagrees with its length, a skeleton count the frame cannot hold,
 a bone count the frame cannot hold) and prints how many to stderr at the end of the clip, then
 stops streaming. Prints "listening PORT" when ready.
 
 usage: /usr/bin/python3 tests/natnet_sim.py RECORDING PROTO_DIR [--port P] [--copies N] [--corrupt]
                                             [--loop] [--motive-description FILE]
+                                            [--reorder-every N] [--back-and-forth]
 """
 import os
 import socket
@@ -177,7 +180,22 @@ class Server:
         return msg(FRAME, b"".join(out))
 
 
-def serve(server, port, corrupt, loop):
+def send_order(count, reorder_every, back_and_forth, rate):
+    """The frames to send, in order: 0..count-1, with frames i and i + 1 swapped where
+    i % reorder_every == reorder_every - 1 (a datagram overtaken on the way), and with
+    back_and_forth after every other frame one of 3 s before it (a server whose numbers go
+    back and forth)."""
+    order = list(range(count))
+    if reorder_every:
+        for i in range(reorder_every - 1, count - 1, reorder_every):
+            order[i], order[i + 1] = order[i + 1], order[i]
+    if back_and_forth:
+        stale = int(3 * rate)
+        order = [x for i in order for x in ([i, i - stale] if i % 2 and i >= stale else [i])]
+    return order
+
+
+def serve(server, port, corrupt, loop, reorder_every=0, back_and_forth=False):
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
     s.bind(("127.0.0.1", port))
@@ -199,10 +217,12 @@ def serve(server, port, corrupt, loop):
             client = addr
     malformed = 0
     s.setblocking(False)
+    order = send_order(len(server.frames), reorder_every, back_and_forth, server.rate)
     while True:
         t0 = time.monotonic()
-        for i, f in enumerate(server.frames):
-            wait = t0 + i / server.rate - time.monotonic()
+        for k, i in enumerate(order):
+            f = server.frames[i]
+            wait = t0 + k / server.rate - time.monotonic()
             if wait > 0:
                 time.sleep(wait)
             s.sendto(f, client)
@@ -230,5 +250,14 @@ def serve(server, port, corrupt, loop):
 
 
 if __name__ == "__main__":
-    qtm_sim.cli(lambda streams, a: Server(streams, a.copies, a.motive_description), serve,
-                lambda ap: ap.add_argument("--motive-description", metavar="FILE"))
+    def more(ap):
+        ap.add_argument("--motive-description", metavar="FILE")
+        ap.add_argument("--reorder-every", type=int, default=0, metavar="N")
+        ap.add_argument("--back-and-forth", action="store_true")
+
+    def make(streams, a):
+        server = Server(streams, a.copies, a.motive_description)
+        server.order_options = (a.reorder_every, a.back_and_forth)
+        return server
+    qtm_sim.cli(make, lambda server, port, corrupt, loop: serve(server, port, corrupt, loop, *server.order_options),
+                more)

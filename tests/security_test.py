@@ -625,6 +625,16 @@ class HostileModels(unittest.TestCase):
             many.pop("feature_centroids", None)
             wide = json.loads(json.dumps(base))
             wide["classifier"]["projection"] = [[0.0] * 100000 for _ in c["projection"]]
+            import zmq
+            ctx = zmq.Context()
+            req = ctx.socket(zmq.REQ)
+            req.connect(control)
+            big = os.path.join(d, "big.json")
+            with open(big, "w") as f:
+                f.truncate(61 << 20)
+            r = run("model", "load", big, "--node", control)
+            self.assertEqual(r.returncode, 1)
+            self.assertIn("61 MiB, over the 60 MiB a model file may be", r.stderr)  # not "no answer"
             cases = {"many.json": (many, "100000 categories, over the 256"),
                      "wide.json": (wide, "projection has the wrong shape")}
             try:
@@ -632,16 +642,67 @@ class HostileModels(unittest.TestCase):
                     path = os.path.join(d, name)
                     with open(path, "w") as f:
                         json.dump(m, f)
-                    r = run("model", "load", path, "--node", control, timeout=60)
+                    r = run("model", "load", path, "--node", control, timeout=60)  # refused here
                     self.assertEqual(r.returncode, 1, name)
                     self.assertIn(why, r.stderr, name)
+                    # ... and by the node, sent as a client of its own would (no check first)
+                    with open(path, "rb") as f:
+                        req.send_multipart([b"load", name.encode(), f.read()])
+                    self.assertTrue(req.poll(60000), "no answer from the node")
+                    status, answer = req.recv_multipart()
+                    self.assertEqual(status, b"error", name)
+                    self.assertIn(why.encode(), answer, name)
                 r = run("model", "show", "--node", control)
                 self.assertIn("cmu_default", r.stdout)
             finally:
+                req.close(0)
+                ctx.term()
                 node.send_signal(2)
                 _, err = node.communicate(timeout=10)
             self.assertNotIn("bad_alloc", err)
             self.assertEqual(node.returncode, 0)
+
+
+class LocalUsers(unittest.TestCase):
+    """Another account of the same machine. On tcp loopback without CURVE keys every local
+    account controls the node (load, teach, roll back), as docs/security.md now says; on
+    ipc://PATH only the node's own user may (the socket file is made mode 600). The other
+    account is `nobody`, the test's own process turned into it."""
+
+    def as_nobody(self, *args):
+        import pwd
+        nobody = pwd.getpwnam("nobody")
+
+        def demote():
+            os.setgid(nobody.pw_gid)
+            os.setuid(nobody.pw_uid)
+        return subprocess.run([KINESPEC, *args], capture_output=True, text=True, timeout=30, preexec_fn=demote,
+                              cwd="/")
+
+    def test_ipc_control_is_the_users_alone(self):
+        if os.geteuid() != 0:
+            self.fail("this test turns into another account: it needs root (as CI runs it)")
+        with tempfile.TemporaryDirectory() as d:
+            os.chmod(d, 0o755)  # (the folder lets anyone reach the socket file: its mode decides)
+            ipc = f"ipc://{d}/control"
+            tcp = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+            nodes = [subprocess.Popen([KINESPEC, "node", "--udp", "127.0.0.1:0", "--pub", "tcp://127.0.0.1:0",
+                                       "--control", c, "--print-endpoints"], stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True) for c in (ipc, tcp)]
+            try:
+                for n in nodes:
+                    self.assertTrue(n.stdout.readline().startswith("udp "))
+                self.assertEqual(os.stat(f"{d}/control").st_mode & 0o777, 0o600)
+                mine = run("model", "show", "--node", ipc)
+                self.assertEqual(mine.returncode, 0, mine.stderr)  # the node's own user
+                other = self.as_nobody("model", "show", "--node", ipc, "--timeout-s", "2")
+                self.assertEqual(other.returncode, 1, other.stdout)
+                loopback = self.as_nobody("model", "show", "--node", tcp, "--timeout-s", "5")
+                self.assertEqual(loopback.returncode, 0, loopback.stderr)  # what the docs warn of
+            finally:
+                for n in nodes:
+                    n.send_signal(2)
+                    n.communicate(timeout=10)
 
 
 class Curve(unittest.TestCase):

@@ -68,9 +68,11 @@ std::optional<double> find_rate(const std::vector<ManifestRow>& rows, const std:
 void add_folder(const fs::path& folder, const std::string& category, const std::string& prefix,
                 const std::vector<ManifestRow>& manifest, const std::string& source,
                 std::vector<LabelledClip>& out) {
-  if (const auto why = stream::label_problem(category); !why.empty())
-    throw std::runtime_error(stream::printable(folder.string()) + ": the folder's name is its "
-                             "category: " + why);
+  // (not label_problem: a folder `still` holds clips whose expected label is still)
+  if (const auto why = stream::name_problem(category, "the folder's name, its category,",
+                                            stream::kMaxLabelBytes);
+      !why.empty())
+    throw std::runtime_error(stream::printable(folder.string()) + ": " + why);
   for (const auto& f : fs::directory_iterator(folder)) {
     const std::string ext = f.path().extension().string();
     if (ext != ".bvh" && ext != ".amc") continue;

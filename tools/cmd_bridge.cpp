@@ -133,11 +133,12 @@ int cmd_bridge(cli::Args& args) {
     std::fprintf(
         stderr,
         "bridge: %llu connection(s), %u skeletons, %llu frames sent, %llu refused, "
-        "%llu packets dropped, %llu frames not convertible, latency p50 %u us p99 %u us "
+        "%llu packets dropped, %llu frames not convertible, %llu out of order, latency p50 %u us "
+        "p99 %u us "
         "max %u us (whole run: p50 %u p99 %u max %u)%s\n",
         (unsigned long long)c.connections, c.skeletons, (unsigned long long)c.frames_sent,
         (unsigned long long)c.not_sent, (unsigned long long)c.bad_packets,
-        (unsigned long long)c.bad_frames, c.latency_p50_us, c.latency_p99_us, c.latency_max_us,
+        (unsigned long long)c.bad_frames, (unsigned long long)c.out_of_order, c.latency_p50_us, c.latency_p99_us, c.latency_max_us,
         c.run_latency_p50_us, c.run_latency_p99_us, c.run_latency_max_us,
         c.has_system_latency
             ? (", system latency p50 " + std::to_string(c.system_latency_p50_us) + " us").c_str()
