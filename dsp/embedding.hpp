@@ -1,6 +1,6 @@
 #pragma once
 /// \file embedding.hpp
-/// The label embedding of a window (README, "The label embedding"): what the category label is
+/// The label embedding of a window (docs/labels.md, "The label embedding"): what the category label is
 /// computed from. q1 and qc stay the published features; the embedding holds them and adds what
 /// separates categories that overlap in the (q1, qc) plane. Layout of the full vector:
 ///
@@ -50,7 +50,7 @@
 ///                            with the trunk, does not see
 /// The parts from speed_shape to swing_shape describe a movement's shape apart from its energy and
 /// pace, what stays when the same movement is performed in another mood: the few-shot options read
-/// them with the travel parts (README, "Teaching from a few examples").
+/// them with the travel parts (docs/teaching.md).
 /// The posture window is the speed window's latest whole eighths (dsp::WindowStats with 8
 /// blocks): 7/8 to all of it.
 ///

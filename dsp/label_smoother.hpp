@@ -11,7 +11,7 @@
 /// starts at the first window, e_1 = p_1 and then e <- e + a (p - e), counts that window as 1 / a
 /// windows, 30 at 30 Hz: the stream's emptiest window, the least often right, held the label for
 /// a second. On bandai-1's 2-5 s clips the few-shot clip majority rose 0.006 with the change
-/// alone, 0.014 with travel_pace (README, "Teaching from a few examples"); CMU's leave-one-take-
+/// alone, 0.014 with travel_pace (docs/teaching.md); CMU's leave-one-take-
 /// out is the same to 0.1%.)
 /// A window that holds every frame of the one before it (the window still filling after a
 /// reset: push(p, true)) replaces the evidence, e = p, and counts as the first window: averaging
@@ -19,7 +19,7 @@
 /// ones (the movement not yet under way) the most. On bandai-1's 2-5 s clips, labelled from half
 /// a window on, the few-shot clip majority rose 0.017 (seeds 0-7) and 0.010 (8-23) with it, for
 /// 3.05 -> 3.59 label changes a minute on clips that are mostly start; CMU's leave-one-take-out
-/// 91.1 -> 91.0% balanced, 1.55 -> 1.63 changes a minute (README, "Teaching from a few
+/// 91.1 -> 91.0% balanced, 1.55 -> 1.63 changes a minute (docs/teaching.md, "Teaching from a few
 /// examples").
 /// The first window after a reset sets the label to argmax p. Afterwards the label changes to the
 /// class j with the most evidence only once e_j - e_label >= lead has held for hold_s without a

@@ -1,7 +1,7 @@
 #pragma once
 /// \file window_stats.hpp
 /// Running statistics of a sliding window of per-frame vectors: the posture part of the label
-/// embedding (README, "The label embedding").
+/// embedding (docs/labels.md, "The label embedding").
 ///
 /// The window is kept as block sums: the samples are summed (and their squares) in blocks of
 /// B = ceil(window / blocks) samples; the statistics cover the block being filled and as many

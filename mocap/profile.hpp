@@ -2,7 +2,7 @@
 /// \file profile.hpp
 /// Skeleton profiles: which joints of a skeleton are the 16 major joints of METHOD.md and the
 /// pelvis frame, for every skeleton convention in ../shared/cmu, detected from joint names, plus
-/// user mapping files for other skeletons. The table in the README documents each choice.
+/// user mapping files for other skeletons. The table in docs/capture.md documents each choice.
 
 #include <array>
 #include <optional>

@@ -1,7 +1,7 @@
 #pragma once
 /// \file skeleton_map.hpp
 /// The profile of a skeleton that no built-in profile names, found by itself: from the joint
-/// names in the conventions people use (README, "Bring your own skeleton") and, where the names
+/// names in the conventions people use (docs/capture.md, "Bring your own skeleton") and, where the names
 /// do not say, from the topology and one pose. It refuses rather than guesses: a role that
 /// neither way finds for certain is reported as unsure, with the reason.
 ///

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates models/cmu_default.json, the model the node uses by default (README, "Across
+# Regenerates models/cmu_default.json, the model the node uses by default (docs/labels.md, "Across
 # studios, and the default model"): the seven CMU categories learnt from ../shared/cmu
 # (KINESPEC_CMU_DIR overrides), its primary clips and their alternates in alt/, and from the
 # second studio's walk, run and punch takes in ../shared/bandai-1 (KINESPEC_BANDAI_DIR; CC BY-NC

@@ -36,7 +36,7 @@ using Proportions = std::array<double, dsp::kSegments>;
                                                const mocap::ResolvedProfile& profile,
                                                double body_height) noexcept;
 
-/// Settings of the live pipeline. Defaults and their reasons are in the README.
+/// Settings of the live pipeline. Defaults and their reasons: docs/pipeline.md.
 struct PipelineSettings {
   dsp::FilterKind filter = dsp::FilterKind::butterworth;
   int order = 4;

@@ -26,7 +26,7 @@ class SequenceTracker {
     /// The furthest ahead a frame may be: as many frames as a stream may be silent before it is
     /// closed. Further is refused (sequence_jump), and adopted only as a new epoch.
     std::uint64_t max_jump = 0;
-    /// The limits of a stream at `rate_hz` (README, "The live pipeline").
+    /// The limits of a stream at `rate_hz` (docs/pipeline.md).
     static Limits for_stream(double rate_hz, double max_bridge_s, double stream_timeout_s) {
       Limits l;
       l.max_bridge = static_cast<std::uint64_t>(std::floor(max_bridge_s * rate_hz));

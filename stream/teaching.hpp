@@ -101,7 +101,7 @@ struct TaughtModel {
 [[nodiscard]] TaughtModel train_from_folder(const std::string& dir, const ModelOptions& options);
 
 /// The options live teaching trains with unless told otherwise: the few-shot embedding and a
-/// held-out 'unknown' radius (README, "Teaching from a few examples").
+/// held-out 'unknown' radius (docs/teaching.md).
 [[nodiscard]] ModelOptions few_shot_options(const PipelineSettings& settings);
 
 }  // namespace kinespec::stream

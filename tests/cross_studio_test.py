@@ -8,7 +8,7 @@ performers, another skeleton, 15 styles), as those categories, with `kinespec tr
   bandai-1 style scored by a model that never saw it (every content of that style held out).
 
 usage: /usr/bin/python3 tests/cross_studio_test.py KINESPEC MODEL            the test
-       /usr/bin/python3 tests/cross_studio_test.py KINESPEC MODEL --table    the README's table
+       /usr/bin/python3 tests/cross_studio_test.py KINESPEC MODEL --table    docs/labels.md's table
 """
 import json
 import os

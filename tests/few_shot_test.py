@@ -7,9 +7,9 @@ the model never saw moving in moods it was never shown. The styles taught are dr
 random choice, so every figure can be made again.
 
 usage: /usr/bin/python3 tests/few_shot_test.py KINESPEC              the test (k = 2, 4 choices)
-       /usr/bin/python3 tests/few_shot_test.py KINESPEC --table      the README's table (seeds 0-7
+       /usr/bin/python3 tests/few_shot_test.py KINESPEC --table      docs/teaching.md's table (seeds 0-7
                                                                      per k, and k = 2 on seeds 8-23)
-       /usr/bin/python3 tests/few_shot_test.py KINESPEC --untaught   the README's `unknown` rows:
+       /usr/bin/python3 tests/few_shot_test.py KINESPEC --untaught   docs/teaching.md's `unknown` rows:
                                                                      bandai-1's other contents
                                                                      against models of the ten
 """
@@ -27,7 +27,7 @@ BANDAI = os.environ.get("KINESPEC_BANDAI_DIR",
 CONTENTS = ["walk", "run", "dash", "walk-back", "walk-left", "walk-right", "bow", "bye", "byebye", "guide"]
 STYLES = ["normal", "happy", "sad", "angry", "proud", "not-confident", "masculinity", "feminine", "childish",
           "old", "tired", "active", "musical", "giant", "chimpira"]
-# what teaching from a few examples takes (README, "Teaching from a few examples")
+# what teaching from a few examples takes (docs/teaching.md)
 FEW_SHOT = ["--embedding", "features,speed_shape,travel_dir,travel,swing_shape,travel_spread,accel_shape,travel_pace,twist,tilt_swing",
             "--false-unknown", "0.05", "--part-weights", "swing_shape=0.3,twist=0.5"]
 

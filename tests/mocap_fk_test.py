@@ -38,7 +38,7 @@ def rot(axis, deg):
 
 def bvh_positions(path, frames, fingers=()):
     """World positions of `frames`. `fingers`: joints whose End Site of no length kinespec puts 0.6
-    of the joint's own offset on (the fingers role where a skeleton has no finger joint, README
+    of the joint's own offset on (the fingers role where a skeleton has no finger joint, docs/capture.md,
     "Bring your own skeleton"); the file's offsets otherwise."""
     with open(path) as fh:
         toks = fh.read().split()

@@ -1168,7 +1168,7 @@ void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel
 // The pipeline's label embedding equals an independent two-pass computation over the offline
 // channels (same float frames, sosfilt from steady state): the mean and standard deviation of
 // each coordinate and ln RMS speed of each joint over the frames the posture window covers (the
-// latest whole eighths of the window, README), the segments' directions, the pelvis velocity,
+// latest whole eighths of the window, docs/labels.md), the segments' directions, the pelvis velocity,
 // the joints' accelerations, the trunk's tilt and the shape parts made of them, to 1e-9, filling
 // and after.
 TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
@@ -1529,7 +1529,7 @@ TEST(Node, AStreamIsBoundToItsSender) {
   EXPECT_EQ(h.node().counters().streams_closed, 1u);  // the old session ended (restart)
 }
 
-// README, "Memory": the worst case the configuration allows, driven. --max-streams streams, each
+// docs/pipeline.md, "Memory": the worst case the configuration allows, driven. --max-streams streams, each
 // with the biggest description a datagram carries (512 joints, long names) at the highest rate
 // (10000 Hz: the longest window, 20000 samples), each at another rate (every stream its own
 // analyzer: the cache holds its 8 and each stream keeps its own alive).
@@ -1563,7 +1563,7 @@ TEST(Node, WorstCaseMemoryWithinTheReadmeFormula) {
   ASSERT_EQ(node.counters().frames_in, 3 * cfg.max_streams);  // every stream was taken
   ASSERT_LT(description_bytes, ks::kMaxMessageBytes);
   const double grown = rss_mb() - before;
-  // README: per stream 2 D + 16 W + 256 J + 64 KB; per analyzer (here one per stream, at most
+  // docs/pipeline.md, "Memory": per stream 2 D + 16 W + 256 J + 64 KB; per analyzer (here one per stream, at most
   // 8 more in the thread's cache) 56 F + 8 W + 16 KB.
   const double window = 2.0 * 10000, fft = 32768, joints = double(ks::kMaxJoints);
   const double per_stream = 2.0 * double(description_bytes) + 16 * window + 256 * joints + 64e3;

@@ -37,7 +37,7 @@ Live teaching, with a node run with --teach DIR (docs/control.md, "Teaching"):
   examples        what is open and kept, and every label's examples in DIR
   train           a model from every example in DIR (saved as DIR/taught-N.json), which the
                   node labels with as soon as it is made; the one before it stays for rollback.
-                  Default options: the few-shot ones (README, "Teaching from a few examples"):
+                  Default options: the few-shot ones (docs/teaching.md):
     --embedding LIST      default )" +
                 dsp::to_string(stream::few_shot_options({}).parts) + R"(
     --part-weights LIST   default )" +

@@ -13,7 +13,7 @@ const std::string kPositionsUsage =
 Forward kinematics of a clip: prints world joint positions (file units), one line per frame and
 joint: `frame joint_index joint_name x y z`, full precision. End Sites are joints named
 <parent>_end; a wrist's End Site of no length that the profile takes for the fingers is put 0.6
-forearm lengths beyond the wrist (README, "Bring your own skeleton"). The first lines (starting
+forearm lengths beyond the wrist (docs/capture.md, "Bring your own skeleton"). The first lines (starting
 with #) give the skeleton profile and body height.
 
   --first N   first frame (0-based, default 0)

@@ -17,7 +17,7 @@ Learns the node's category model from labelled clips DIR/<category>/<clip>.<bvh|
 alternates DIR/alt/<source>/<category>/<clip> (unless --no-alt), frame rates from the manifests
 beside them. Every clip is streamed through exactly the pipeline the node runs (filter, window,
 hop, weights); every update whose window is at least --min-fill full and moving (mean speed >=
---still-speed) gives a label embedding (README, "The label embedding"). The classifier
+--still-speed) gives a label embedding (docs/labels.md, "The label embedding"). The classifier
 standardises the chosen parts, projects them with shrinkage LDA and keeps one centroid per
 category (the mean of its clips' means). MODEL (JSON) records settings, classifier, smoothing,
 the clips and this command line; the node refuses a model whose settings differ from its own.
