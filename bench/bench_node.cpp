@@ -16,11 +16,13 @@
 #include "mocap/feature_input.hpp"
 #include "stream/datagram_keys.hpp"
 #include "stream/log.hpp"
-#include "stream/node.hpp"
+#include "node/node.hpp"
 #include "stream/replay.hpp"
 #include "stream/wire.hpp"
 
 namespace ks = kinespec::stream;
+namespace kl = kinespec::learn;
+namespace kn = kinespec::node;
 namespace km = kinespec::mocap;
 namespace wire = kinespec::wire;
 
@@ -69,8 +71,8 @@ const Fixture& fixture() {
   return f;
 }
 
-ks::NodeConfig bench_config() {
-  ks::NodeConfig c;
+kn::NodeConfig bench_config() {
+  kn::NodeConfig c;
   c.pub = "tcp://127.0.0.1:0";
   c.max_streams = 100000;
   c.threads = std::getenv("BENCH_THREADS") ? std::atoi(std::getenv("BENCH_THREADS")) : 2;
@@ -83,9 +85,9 @@ ks::NodeConfig bench_config() {
 void node_frame_period(benchmark::State& state, bool control) {
   const Fixture& fx = fixture();
   const int n = int(state.range(0));
-  ks::NodeConfig config = bench_config();
+  kn::NodeConfig config = bench_config();
   if (control) config.control = "tcp://127.0.0.1:0";
-  ks::Node node(config, ks::Model::load(KINESPEC_DEFAULT_MODEL));
+  kn::Node node(config, kl::Model::load(KINESPEC_DEFAULT_MODEL));
   for (int p = 0; p < n; ++p) node.ingest(fx.description(p), ks::now_ns());
   std::vector<std::string> frames(static_cast<std::size_t>(n));
   std::uint64_t seq = 0;
@@ -116,7 +118,7 @@ void BM_NodeStartPeriods(benchmark::State& state) {
   double worst_first = 0, worst = 0, sum = 0;
   int periods = 0;
   for (auto _ : state) {
-    ks::Node node(bench_config(), ks::Model::load(KINESPEC_DEFAULT_MODEL));
+    kn::Node node(bench_config(), kl::Model::load(KINESPEC_DEFAULT_MODEL));
     for (int p = 0; p < n; ++p) node.ingest(fx.description(p), ks::now_ns());
     for (std::uint64_t seq = 0; seq < 240; ++seq) {
       for (int p = 0; p < n; ++p) fx.frame(p, seq, frames[std::size_t(p)]);
@@ -141,9 +143,9 @@ BENCHMARK(BM_NodeStartPeriods)->Arg(500)->Iterations(3)->Unit(benchmark::kMillis
 // 2000 streams, all open at the end.
 void BM_NodeNewStream(benchmark::State& state) {
   const Fixture& fx = fixture();
-  ks::NodeConfig c = bench_config();
+  kn::NodeConfig c = bench_config();
   c.threads = 1;
-  ks::Node node(c, ks::Model::load(KINESPEC_DEFAULT_MODEL));
+  kn::Node node(c, kl::Model::load(KINESPEC_DEFAULT_MODEL));
   std::vector<std::string> d;
   for (int p = 0; p < 2000; ++p) d.push_back(fx.description(p));
   node.ingest(fx.description(5000), ks::now_ns());  // the first stream plans the FFT
@@ -155,7 +157,7 @@ BENCHMARK(BM_NodeNewStream)->Iterations(2000)->Unit(benchmark::kMicrosecond);
 // A sender repeats its description every second: the repeat must be cheap.
 void BM_NodeRepeatedDescription(benchmark::State& state) {
   const Fixture& fx = fixture();
-  ks::Node node(bench_config(), ks::Model::load(KINESPEC_DEFAULT_MODEL));
+  kn::Node node(bench_config(), kl::Model::load(KINESPEC_DEFAULT_MODEL));
   const std::string d = fx.description(0);
   node.ingest(d, ks::now_ns());
   for (auto _ : state) node.ingest(d, ks::now_ns());

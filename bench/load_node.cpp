@@ -36,7 +36,7 @@
 #include <zmq.hpp>
 
 #include "mocap/feature_input.hpp"
-#include "stream/model.hpp"
+#include "learn/model.hpp"
 #include "stream/nats.hpp"
 #include "stream/replay.hpp"
 #include "stream/transport.hpp"
@@ -44,6 +44,7 @@
 #include "stream/wire.hpp"
 
 namespace ks = kinespec::stream;
+namespace kl = kinespec::learn;
 namespace km = kinespec::mocap;
 namespace wire = kinespec::wire;
 
@@ -413,7 +414,7 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
         std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::nanoseconds>(
                                                std::chrono::duration<double>(i * every_s)));
         const std::string& path = o.swap_models[std::size_t(i) % o.swap_models.size()];
-        const std::string cmd = "load", body = ks::Model::read_file(path);
+        const std::string cmd = "load", body = kl::Model::read_file(path);
         req.send(zmq::buffer(cmd), zmq::send_flags::sndmore);
         req.send(zmq::buffer(path), zmq::send_flags::sndmore);
         req.send(zmq::buffer(body));

@@ -19,6 +19,6 @@ add_library(kinespec_room
 )
 add_library(kinespec::room ALIAS kinespec_room)
 target_include_directories(kinespec_room PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
-target_link_libraries(kinespec_room PUBLIC kinespec::stream nlohmann_json::nlohmann_json
+target_link_libraries(kinespec_room PUBLIC kinespec::learn kinespec::stream nlohmann_json::nlohmann_json
                       PRIVATE PkgConfig::LIBLO PkgConfig::SODIUM Boost::headers)
 target_compile_definitions(kinespec_room PRIVATE KINESPEC_VERSION="${PROJECT_VERSION}")

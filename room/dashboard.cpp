@@ -15,7 +15,7 @@
 #include "room_state.hpp"
 #include "shared_state.hpp"
 #include "stream/log.hpp"
-#include "stream/model.hpp"
+#include "learn/model.hpp"
 #include "teach_relay.hpp"
 
 namespace kinespec::room {
@@ -68,7 +68,7 @@ Dashboard::Dashboard(DashboardConfig cfg) : impl_(std::make_unique<Impl>(std::mo
   else if (!m.cfg.teach_token.empty() || m.cfg.remote_teach)
     throw std::invalid_argument("a teaching token and --remote-teach are for --control");
   if (!m.cfg.model.empty()) {
-    const auto model = stream::Model::load(m.cfg.model);
+    const auto model = learn::Model::load(m.cfg.model);
     for (std::size_t i = 0; i < model.categories() && i < model.feature_centroids.size(); ++i)
       m.room.categories.push_back({model.classifier.names[i], model.feature_centroids[i]});
   }

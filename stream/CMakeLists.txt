@@ -1,31 +1,24 @@
 find_package(cppzmq REQUIRED)
 find_package(Boost 1.74 REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+# The wire and what carries it: the protocol's value types, UDP / ZeroMQ / NATS, keys,
+# recordings and replay, names and files from outside. Below learn/ and node/.
 # NATS between machines (docs/nats.md): Debian's libnats-dev, the C client
 pkg_check_modules(NATS REQUIRED IMPORTED_TARGET libnats)
 
 add_library(kinespec_stream
   log.cpp
   atomic_file.cpp
-  colocation.cpp
-  evaluation.cpp
-  model.cpp
   nats.cpp
   nkeys.cpp
-  node.cpp
-  shard.cpp
-  shard_runner.cpp
   control_client.cpp
-  teaching.cpp
   text.cpp
-  training.cpp
-  performer.cpp
   crc32c.cpp
   curve.cpp
   datagram_keys.cpp
   recording.cpp
   replay.cpp
-  report.cpp
+  settings.cpp
   transport.cpp
   update_source.cpp
   wire.cpp

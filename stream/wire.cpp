@@ -220,7 +220,8 @@ struct WireReader {
 
 }  // namespace
 
-std::string_view peek_stream_id(std::string_view bytes) noexcept {
+EnvelopePeek peek_envelope(std::string_view bytes) noexcept {
+  EnvelopePeek out;
   WireReader r{bytes};
   std::string_view id;
   std::uint64_t last_case = 0;
@@ -247,20 +248,11 @@ std::string_view peek_stream_id(std::string_view bytes) noexcept {
       return {};
     }
   }
-  return id;
-}
-
-wire::PipelineSettings encode_settings(const SettingsContent& c) {
-  wire::PipelineSettings m;
-  m.set_filter(c.filter.data(), c.filter.size());
-  m.set_order(c.order);
-  m.set_cutoff_hz(c.cutoff_hz);
-  m.set_ripple_db(c.ripple_db);
-  m.set_window_s(c.window_s);
-  m.set_hop_frames(c.hop_frames);
-  m.set_k1(c.k1);
-  m.set_k2(c.k2);
-  return m;
+  out.stream_id = id;
+  out.description = last_case == 1;
+  out.frame = last_case == 2;
+  out.well_formed = true;
+  return out;
 }
 
 void encode_update(const UpdateContent& c, const wire::PipelineSettings& settings,

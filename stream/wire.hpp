@@ -101,27 +101,31 @@ void to_wire(const FrameData& f, wire::SkeletonFrame* out);
 [[nodiscard]] std::optional<DropReason> parse_envelope(std::string_view bytes,
                                                        wire::Envelope& env) noexcept;
 
-/// The stream id of an Envelope's bytes without parsing the whole message (field 1 of its
-/// description or frame), with protobuf's rules for repeated fields (the last oneof case wins,
-/// occurrences of one case merge, the last stream_id wins). Empty if there is none or the bytes
-/// are not protobuf. The node routes messages to workers by it.
-[[nodiscard]] std::string_view peek_stream_id(std::string_view bytes) noexcept;
+/// What an Envelope's bytes hold, read without parsing the whole message: its stream id (field
+/// 1 of its description or frame), whether it is a description or a frame, with protobuf's
+/// rules for repeated fields (the last oneof case wins, occurrences of one case merge, the last
+/// stream_id wins), and whether the bytes are protobuf's wire format at all (well_formed). The
+/// node reads each message so once: it routes it to its shard by the id, records it if it is
+/// an envelope, offers it to teaching; the shard then parses it, once.
+struct EnvelopePeek {
+  std::string_view stream_id;  ///< a view into the bytes; empty if none
+  bool description = false, frame = false;
+  bool well_formed = false;
+  /// A description or a frame, in the wire format: what a recording keeps.
+  [[nodiscard]] bool is_envelope() const noexcept { return well_formed && (description || frame); }
+};
+[[nodiscard]] EnvelopePeek peek_envelope(std::string_view bytes) noexcept;
+
+/// peek_envelope(bytes).stream_id: empty if there is none or the bytes are not protobuf.
+[[nodiscard]] inline std::string_view peek_stream_id(std::string_view bytes) noexcept {
+  return peek_envelope(bytes).stream_id;
+}
 
 /// Whether an Envelope's bytes start with a description (field 1, length-delimited): a cheap
 /// test for the repeats senders send every second (the full parse decides the rest).
 [[nodiscard]] inline bool is_description(std::string_view bytes) noexcept {
   return !bytes.empty() && bytes[0] == 0x0A;
 }
-
-/// The node's pipeline settings as the message every update carries.
-struct SettingsContent {
-  std::string_view filter;
-  int order = 0;
-  double cutoff_hz = 0, ripple_db = 0, window_s = 0;
-  unsigned hop_frames = 0;
-  double k1 = 0, k2 = 0;
-};
-[[nodiscard]] wire::PipelineSettings encode_settings(const SettingsContent& c);
 
 /// What a feature update says (FeatureUpdate but for its settings and publish time).
 struct UpdateContent {

@@ -42,7 +42,7 @@ gtest_discover_tests(bridge_tests DISCOVERY_TIMEOUT 60)
 add_executable(node_tests node_test.cpp colocation_test.cpp shard_test.cpp teaching_test.cpp nats_unit_test.cpp pid_cache_test.cpp
   nats_free_test.cpp ${CMAKE_SOURCE_DIR}/tools/nats_free.cpp
   ${CMAKE_SOURCE_DIR}/tools/pid_cache.cpp)
-target_link_libraries(node_tests PRIVATE kinespec::stream GTest::gtest_main)
+target_link_libraries(node_tests PRIVATE kinespec::node GTest::gtest_main)
 target_compile_definitions(node_tests PRIVATE KINESPEC_DEFAULT_CMU_DIR="${KINESPEC_DEFAULT_CMU_DIR}"
   KINESPEC_DEFAULT_BANDAI_DIR="${KINESPEC_DEFAULT_BANDAI_DIR}"
   KINESPEC_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/cmu_default.json")
@@ -84,8 +84,9 @@ add_test(NAME install COMMAND ${KINESPEC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/ins
 set_tests_properties(install PROPERTIES TIMEOUT 120)
 
 # stream/ parts without sockets: recordings, sequence numbers, signed datagrams
-add_executable(stream_tests recording_test.cpp sequence_test.cpp replay_window_test.cpp evaluation_test.cpp)
-target_link_libraries(stream_tests PRIVATE kinespec::stream GTest::gtest_main)
+add_executable(stream_tests recording_test.cpp sequence_test.cpp replay_window_test.cpp evaluation_test.cpp
+  settings_test.cpp)
+target_link_libraries(stream_tests PRIVATE kinespec::learn GTest::gtest_main)
 gtest_discover_tests(stream_tests DISCOVERY_TIMEOUT 60)
 # the bridge tests in two halves that run side by side (about 60 s each in Release, twice that
 # under ASan)

@@ -1,7 +1,7 @@
 // One CPU for a light node (stream/colocation.hpp): when the policy pins and lets go, and what
 // the pinning does to real threads (a ZeroMQ context's I/O thread, the calling thread), read
 // back from the kernel.
-#include "stream/colocation.hpp"
+#include "node/colocation.hpp"
 
 #include <gtest/gtest.h>
 #include <sched.h>
@@ -10,8 +10,8 @@
 #include <thread>
 #include <zmq.hpp>
 
-namespace ks = kinespec::stream;
-using Policy = ks::ColocationPolicy;
+namespace kn = kinespec::node;
+using Policy = kn::ColocationPolicy;
 using Action = Policy::Action;
 using namespace std::chrono_literals;
 
@@ -95,14 +95,14 @@ TEST(ThreadColocation, PinsTheContextsIoThreadBesideTheCallerAndPutsThemBack) {
   zmq::socket_t pub(ctx, zmq::socket_type::pub), pub2(other, zmq::socket_type::pub);
   pub.bind("tcp://127.0.0.1:*");  // (the I/O thread starts with the first socket)
   pub2.bind("tcp://127.0.0.1:*");
-  ks::ThreadColocation c(4321);
+  kn::ThreadColocation c(4321);
   // (the I/O thread names itself once it runs)
   auto io = c.io_threads();
   for (const auto until = std::chrono::steady_clock::now() + 5s;
        io.empty() && std::chrono::steady_clock::now() < until; io = c.io_threads())
     std::this_thread::sleep_for(1ms);
   ASSERT_EQ(io.size(), 1u);
-  EXPECT_TRUE(ks::ThreadColocation(1234).io_threads().empty());
+  EXPECT_TRUE(kn::ThreadColocation(1234).io_threads().empty());
   std::thread([&] {
     const int cpu = c.pin();
     ASSERT_GE(cpu, 0);
@@ -124,7 +124,7 @@ TEST(ThreadColocation, PinsTheContextsIoThreadBesideTheCallerAndPutsThemBack) {
 
 TEST(ThreadColocation, NothingToBeBesideIsNoPin) {
   if (cpus_of(0) < 2) GTEST_SKIP() << "this process may run on one CPU only";
-  ks::ThreadColocation c(4322);  // no context has this name
+  kn::ThreadColocation c(4322);  // no context has this name
   EXPECT_EQ(c.pin(), -1);
   EXPECT_FALSE(c.pinned());
   EXPECT_EQ(cpus_of(0), cpus_of(::getpid()));

@@ -239,10 +239,13 @@ class OneServer(unittest.TestCase):
         rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
         with tempfile.TemporaryDirectory() as tmp:
             srv = Server(tmp, "single.conf", "single")
+            procs = []  # (stopped whatever happens: a node left running would load the machine)
             try:
                 node = Process(tmp, "node", "node", *nats(srv.url, "node"), "--name", "solo")
+                procs.append(node.proc)
                 self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 10), node.text())
                 sub = UpdateLog(srv.url, 60)
+                procs.append(sub.proc)
                 self.assertIsNotNone(wait_for_line(sub.proc.stderr, "receiving from", 10))  # (the status)
                 # the Python client too, which speaks the NATS protocol itself
                 py = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "..", "tools", "python_subscriber.py"),
@@ -257,7 +260,10 @@ class OneServer(unittest.TestCase):
                 recording = os.path.join(tmp, "from_nats.kspec")
                 recorder = subprocess.Popen([KINESPEC, "record", *nats(srv.url, "recorder"), "-o", recording],
                                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-                self.assertIsNotNone(wait_for_line(recorder.stderr, "recording on", 10))
+                procs += [py, recorder]
+                if wait_for_line(recorder.stderr, "recording on", 20) is None:  # (say why)
+                    recorder.kill()
+                    self.fail("record --nats did not start: " + recorder.communicate(timeout=10)[1])
                 self.assertTrue(wait_until(lambda: srv.subscriptions("kinespec record") == PARTITIONS, 10))
                 r = subprocess.run([KINESPEC, "replay", rec, *nats(srv.url, "sender"), "--speed", "0"],
                                    capture_output=True, text=True, timeout=60)
@@ -278,7 +284,7 @@ class OneServer(unittest.TestCase):
                 by_python = {(w[0], int(w[1])): w[2] for w in map(str.split, py_lines) if len(w) == 7}
                 self.assertEqual(by_python, {(u["stream_id"], u["seq"]): u["label"] or "-" for u in over_nats})
             finally:
-                srv.stop()
+                stop_all([], procs, [srv])
         over_udp = updates_over_udp(rec)
         by_seq = lambda u: (u["stream_id"], u["seq"])  # noqa: E731
         self.assertGreater(len(over_udp), 1700)

@@ -7,12 +7,13 @@
 #include <vector>
 
 #include "mocap/feature_input.hpp"
-#include "stream/model.hpp"
+#include "learn/model.hpp"
 #include "stream/replay.hpp"
 #include "stream/wire.hpp"
 
 namespace kinespec::test {
 namespace ks = kinespec::stream;
+namespace kl = kinespec::learn;
 namespace km = kinespec::mocap;
 namespace kd = kinespec::dsp;
 namespace wire = kinespec::wire;
@@ -27,9 +28,9 @@ inline std::string cmu(const std::string& rel) {
 }
 
 /// A model in the (q1, qc) plane: nearest centroid of the unscaled features, no smoothing.
-inline ks::Model plane_model(const ks::PipelineSettings& s, std::vector<std::string> names,
+inline kl::Model plane_model(const kl::PipelineSettings& s, std::vector<std::string> names,
                              const std::vector<std::array<double, 2>>& centroids, double spread) {
-  ks::Model m;
+  kl::Model m;
   m.settings = s;
   m.parts = {kd::EmbeddingPart::features};
   m.lda = false;
@@ -53,8 +54,8 @@ inline ks::Model plane_model(const ks::PipelineSettings& s, std::vector<std::str
   return m;
 }
 
-inline ks::Model test_model(const ks::PipelineSettings& s) {
-  ks::Model m = plane_model(s, {"slow", "fast"}, {{0.0, 0.0}, {3.0, 3.0}}, 1.0);
+inline kl::Model test_model(const kl::PipelineSettings& s) {
+  kl::Model m = plane_model(s, {"slow", "fast"}, {{0.0, 0.0}, {3.0, 3.0}}, 1.0);
   m.unknown_factor = 1000;  // nothing is 'unknown' unless a test wants it
   m.still_speed = 0.0;
   return m;

@@ -1,7 +1,7 @@
 // The node over real loopback sockets: an in-process Node on its own thread, frames sent by a
 // real UDP socket, updates read by a real ZeroMQ SUB socket. KINESPEC_CMU_DIR overrides
 // ../shared/cmu.
-#include "stream/node.hpp"
+#include "node/node.hpp"
 
 #include <gtest/gtest.h>
 #include <sched.h>
@@ -27,9 +27,11 @@
 #include "node_helpers.hpp"
 #include "stream/recording.hpp"
 #include "stream/replay.hpp"
-#include "stream/training.hpp"
+#include "learn/training.hpp"
 
 namespace ks = kinespec::stream;
+namespace kl = kinespec::learn;
+namespace kn = kinespec::node;
 namespace km = kinespec::mocap;
 namespace kd = kinespec::dsp;
 using namespace std::chrono_literals;
@@ -46,22 +48,22 @@ std::string sci(double v) {
 }
 
 /// A node with `threads` shards on ephemeral loopback ports, fed by Node::ingest() (no thread).
-ks::Node bare_node(int threads) {
-  ks::NodeConfig cfg;
+kn::Node bare_node(int threads) {
+  kn::NodeConfig cfg;
   cfg.threads = threads;
   cfg.udp = {"127.0.0.1:0"};
   cfg.pub = "tcp://127.0.0.1:0";
-  return ks::Node(cfg, test_model(cfg.pipeline));
+  return kn::Node(cfg, test_model(cfg.pipeline));
 }
 
 /// A node on a thread, a UDP sender and a SUB subscriber, all on 127.0.0.1.
 class NodeHarness {
  public:
-  explicit NodeHarness(ks::NodeConfig cfg, std::optional<ks::Model> model = {}) {
+  explicit NodeHarness(kn::NodeConfig cfg, std::optional<kl::Model> model = {}) {
     cfg.udp = {"127.0.0.1:0"};
     cfg.pub = "tcp://127.0.0.1:0";
     cfg.status_interval_s = 0.05;
-    node_ = std::make_unique<ks::Node>(cfg, model ? *model : test_model(cfg.pipeline));
+    node_ = std::make_unique<kn::Node>(cfg, model ? *model : test_model(cfg.pipeline));
     sink_ = ks::make_udp_sink(node_->udp_endpoints()[0].substr(4));
     sub_.set(zmq::sockopt::subscribe, "");
     sub_.set(zmq::sockopt::rcvhwm, 1000000);
@@ -137,7 +139,7 @@ class NodeHarness {
   void wait_taken(std::uint64_t frames) {
     const auto until = std::chrono::steady_clock::now() + 5s;
     auto taken = [&] {
-      const ks::NodeCounters c = node_->counters();
+      const kn::NodeCounters c = node_->counters();
       std::uint64_t n = c.frames_in;
       for (const auto d : c.drops) n += d;
       return n;
@@ -147,12 +149,12 @@ class NodeHarness {
   }
   std::uint64_t drops(ks::DropReason r) const { return node_->counters().drops[std::size_t(r)]; }
   const std::optional<wire::NodeStatus>& status() const { return last_status_; }
-  ks::Node& node() { return *node_; }
+  kn::Node& node() { return *node_; }
 
  private:
   zmq::context_t ctx_{1};
   zmq::socket_t sub_{ctx_, zmq::socket_type::sub};
-  std::unique_ptr<ks::Node> node_;
+  std::unique_ptr<kn::Node> node_;
   std::unique_ptr<ks::Sink> sink_;
   std::atomic<bool> stop_{false};
   std::thread thread_;
@@ -163,7 +165,7 @@ class NodeHarness {
 /// The offline channels of frames 0..last_frame: the same float frames -> pelvis frame ->
 /// causal filter from steady state, one series per channel.
 std::vector<std::vector<double>> offline_channels(const SentClip& c, std::size_t last_frame,
-                                                  const ks::PipelineSettings& s) {
+                                                  const kl::PipelineSettings& s) {
   std::vector<std::vector<double>> ch(kd::kFeatureChannels);
   std::vector<double> row(kd::kFeatureChannels);
   for (std::size_t f = 0; f <= last_frame; ++f) {
@@ -182,7 +184,7 @@ std::vector<std::vector<double>> offline_channels(const SentClip& c, std::size_t
 }
 
 /// The offline reference: offline_channels -> speeds -> the last `window` speeds -> features.
-kd::Features offline(const SentClip& c, std::size_t last_frame, const ks::PipelineSettings& s,
+kd::Features offline(const SentClip& c, std::size_t last_frame, const kl::PipelineSettings& s,
                      std::size_t window) {
   const auto ch = offline_channels(c, last_frame, s);
   const std::size_t n = last_frame + 1;
@@ -201,7 +203,7 @@ kd::Features offline(const SentClip& c, std::size_t last_frame, const ks::Pipeli
 // pipeline on the same frames to 1e-9, for a 30 Hz SMPL clip and a 120 Hz ASF/AMC clip, while
 // the window fills and after.
 TEST(Node, StreamingEqualsOffline) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.pipeline.hop_frames = 1;
   cfg.pipeline.window_s = 1.0;
   NodeHarness h(cfg);
@@ -240,7 +242,7 @@ TEST(Node, StreamingEqualsOffline) {
 class NodeThreads : public ::testing::TestWithParam<std::pair<int, std::size_t>> {};
 
 TEST_P(NodeThreads, EveryStreamInOrderAndEqualToOffline) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.threads = GetParam().first;
   cfg.spill_messages = GetParam().second;
   cfg.pipeline.window_s = 1.0;
@@ -283,7 +285,7 @@ TEST_P(NodeThreads, EveryStreamInOrderAndEqualToOffline) {
     }
   }
   h.poll(100ms);
-  const ks::NodeCounters c = h.node().counters();
+  const kn::NodeCounters c = h.node().counters();
   EXPECT_EQ(c.frames_in, clips.size() * kFrames);
   EXPECT_EQ(c.updates_out, clips.size() * (kFrames - 3));
   ASSERT_TRUE(h.status());
@@ -307,7 +309,7 @@ INSTANTIATE_TEST_SUITE_P(Threads, NodeThreads,
 // Duplicates and late frames are dropped and counted; a short gap is bridged by interpolation;
 // a long gap restarts the window.
 TEST(Node, SequenceGapsAndReordering) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.pipeline.max_bridge_s = 0.1;  // 3 frames at 30 Hz
   NodeHarness h(cfg);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "p", 1);
@@ -342,7 +344,7 @@ TEST(Node, SequenceGapsAndReordering) {
 // Malformed input of every kind is counted by reason and dropped, while a good stream sent in
 // between loses nothing.
 TEST(Node, MalformedInputIsCountedAndDropped) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   NodeHarness h(cfg);
   const SentClip c = sent_clip(cmu("run/09_01.bvh"), "good", 3);
   const SentClip other = sent_clip(cmu("run/09_02.bvh"), "other", 4);
@@ -425,7 +427,7 @@ TEST(Node, MalformedInputIsCountedAndDropped) {
 // A sender that restarts (new session, sequence from 0) gets a fresh window, not 'late' drops;
 // the old session's stream is ended with reason "restart".
 TEST(Node, SenderRestartGetsFreshWindow) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   NodeHarness h(cfg);
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "r", 1);
   h.send(description(c.info));
@@ -450,7 +452,7 @@ TEST(Node, SenderRestartGetsFreshWindow) {
 // Senders repeat their description every second; the node recognises an identical repeat by
 // its bytes. A repeat must keep the stream and its window as they are (not restart them).
 TEST(Node, RepeatedDescriptionKeepsTheWindow) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   NodeHarness h(cfg);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "rep", 5);
   const auto d = description(c.info);
@@ -469,7 +471,7 @@ TEST(Node, RepeatedDescriptionKeepsTheWindow) {
 // A silent stream is closed after the timeout with an 'ended' update; a cap bounds the number of
 // streams and refuses the one over it without disturbing the others.
 TEST(Node, TimeoutAndStreamCap) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.stream_timeout_s = 0.3;
   cfg.max_streams = 2;
   NodeHarness h(cfg);
@@ -545,13 +547,13 @@ TEST(LatencyHistogram, PercentilesEqualSorting) {
 // Labels: 'still' for a window without motion, 'unknown' far from every category, "" until the
 // window is min_fill full, else the nearest category; distances to every category are sent.
 TEST(Labeller, StillUnknownAndNearest) {
-  ks::PipelineSettings s;
-  ks::Model m = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 0.1);
+  kl::PipelineSettings s;
+  kl::Model m = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 0.1);
   m.still_speed = 0.05;
   m.unknown_factor = 3;
-  ks::Labeller labeller(m, 1.0 / 120);
+  kl::Labeller labeller(m, 1.0 / 120);
   std::vector<double> e(kd::kEmbeddingDims, 0.0);
-  ks::PipelineOutput o;
+  kl::PipelineOutput o;
   o.update = true;
   o.fill = 1;
   o.mean_speed = 1;
@@ -560,10 +562,10 @@ TEST(Labeller, StillUnknownAndNearest) {
     o.features = {q1, qc};
     e[0] = q1;
     e[1] = qc;
-    return m.class_name(labeller.label(o, 0.5).smoothed);
+    return m.class_name(labeller.label(o).smoothed);
   };
   EXPECT_EQ(label(0.1, 0.1), "near");
-  const auto& l = labeller.label(o, 0.5);
+  const auto& l = labeller.label(o);
   ASSERT_EQ(l.distances.size(), 2u);
   EXPECT_NEAR(l.distances[0], std::sqrt(0.02), 1e-15);
   EXPECT_EQ(m.class_name(l.raw), "near");
@@ -580,10 +582,10 @@ TEST(Labeller, StillUnknownAndNearest) {
   o.posture_spread = 0.001;
   m.still_spread = 0.002;
   EXPECT_EQ(label(0.1, 0.1), "still");
-  EXPECT_FALSE(ks::is_still(1.0, 0.001, {0.1, 0.1}, 0.05, 0.0009));
-  EXPECT_TRUE(ks::is_still(0.01, 0.001, {0.1, 0.1}, 0.05, 0.0009));
-  // a model that learned from whole windows (settings.min_fill 1) labels no emptier one, whatever
-  // the node's own --min-fill
+  EXPECT_FALSE(kl::is_still(1.0, 0.001, {0.1, 0.1}, 0.05, 0.0009));
+  EXPECT_TRUE(kl::is_still(0.01, 0.001, {0.1, 0.1}, 0.05, 0.0009));
+  // a model that learned from whole windows (settings.min_fill 1) labels no emptier one (a node
+  // uses it only with its own min_fill 1: the setting is bound, settings_test)
   o.posture_spread = 1;
   m.settings.min_fill = 1;
   o.fill = 0.9;
@@ -595,10 +597,10 @@ TEST(Labeller, StillUnknownAndNearest) {
 // Through a live node: a performer who stands (the same pose every frame) is labelled still,
 // with a distance to every category, and "" while the window is far from half full.
 TEST(Node, AStandingPerformerIsStill) {
-  ks::PipelineSettings s;
-  ks::Model m = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 0.1);
+  kl::PipelineSettings s;
+  kl::Model m = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 0.1);
   m.still_speed = 0.05;
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.pipeline = s;
   NodeHarness h(cfg, m);
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "statue", 1);
@@ -618,22 +620,22 @@ TEST(Node, AStandingPerformerIsStill) {
 // kept); the status names both models; rollback returns to the first; a model of other settings
 // and a command that is none are refused with a reason, and the node goes on serving.
 TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
-  ks::PipelineSettings s;
-  ks::NodeConfig cfg;
+  kl::PipelineSettings s;
+  kn::NodeConfig cfg;
   cfg.pipeline = s;
   cfg.threads = 2;
   cfg.control = "tcp://127.0.0.1:0";
-  ks::Model first = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 1000);
+  kl::Model first = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 1000);
   first.id = "first:0";
   NodeHarness h(cfg, first);
-  ks::Model second = plane_model(s, {"left", "centre", "right"}, {{0, 0}, {5, 5}, {9, 9}}, 1000);
+  kl::Model second = plane_model(s, {"left", "centre", "right"}, {{0, 0}, {5, 5}, {9, 9}}, 1000);
   const std::string second_path = ::testing::TempDir() + "second.json";
   second.save(second_path);
-  ks::PipelineSettings other = s;
+  kl::PipelineSettings other = s;
   other.window_s = 1.5;
   const std::string other_path = ::testing::TempDir() + "other.json";
   plane_model(other, {"x", "y"}, {{0, 0}, {1, 1}}, 1).save(other_path);
-  const auto text = ks::Model::read_file;
+  const auto text = kl::Model::read_file;
 
   zmq::context_t ctx(1);
   zmq::socket_t req(ctx, zmq::socket_type::req);
@@ -653,7 +655,7 @@ TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
 
   std::vector<std::string> ids = {"p0"};  // and one on the other shard
   for (int k = 1; ids.size() < 2; ++k)
-    if (ks::shard_of_stream("p" + std::to_string(k), 2) != ks::shard_of_stream("p0", 2))
+    if (kn::shard_of_stream("p" + std::to_string(k), 2) != kn::shard_of_stream("p0", 2))
       ids.push_back("p" + std::to_string(k));
   std::vector<SentClip> clips;
   for (const auto& id : ids) {
@@ -744,11 +746,11 @@ struct ControlRequests {
 // taken kModelSwitchBurst at once and kModelSwitchesPerSecond on average; more are refused with
 // the time to wait, and one is taken again once that time has passed.
 TEST(Node, ModelSwitchesAreRateLimited) {
-  ks::PipelineSettings s;
-  ks::NodeConfig cfg;
+  kl::PipelineSettings s;
+  kn::NodeConfig cfg;
   cfg.pipeline = s;
   cfg.control = "tcp://127.0.0.1:0";
-  ks::Model first = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 1000);
+  kl::Model first = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 1000);
   first.id = "first:0";
   NodeHarness h(cfg, first);
   const std::string second = ::testing::TempDir() + "second.json";
@@ -758,7 +760,7 @@ TEST(Node, ModelSwitchesAreRateLimited) {
   int ok = 0, limited = 0;
   std::string why;
   for (int i = 0; i < 20; ++i) {
-    const auto [status, text] = i == 0 ? command({"load", second, ks::Model::read_file(second)})
+    const auto [status, text] = i == 0 ? command({"load", second, kl::Model::read_file(second)})
                                        : command({"rollback"});
     if (status == "ok") ++ok;
     if (text.find("model switches are limited to 4 at once and 1 a second") != std::string::npos) {
@@ -785,7 +787,7 @@ TEST(Node, ModelSwitchesAreRateLimited) {
 // A stuck subscriber (connected, never reading, tiny buffers) must not slow ingest or the other
 // subscribers: ZeroMQ drops its messages past the high-water mark instead of blocking the node.
 TEST(Node, StuckSubscriberSlowsNobody) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   // per subscriber: room for the healthy one to fall behind for a while (1-2 s of these
   // updates: under ASan, beside another test's trainings on 2 cores, its I/O thread was starved
   // past 5000 once), half of what the stuck one is sent
@@ -896,11 +898,11 @@ TEST(Transport, UdpReceiveBufferAsAsked) {
 // memory: a 2 MiB buffer held 3266 of these), at most 16000 (the default 32 MiB holds ~50000,
 // ~0.85 s of 500 performers at 120 Hz).
 TEST(Node, StallLosesNothingTheBufferHolds) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.udp = {"127.0.0.1:0"};
   cfg.pub = "tcp://127.0.0.1:0";
   cfg.stream_timeout_s = 30;
-  ks::Node node(cfg, test_model(cfg.pipeline));
+  kn::Node node(cfg, test_model(cfg.pipeline));
   const int granted = ks::UdpReceiver("127.0.0.1:0").receive_buffer_bytes();
   const std::size_t n = std::min<std::size_t>(16000, std::size_t(granted) / 2048);
   ASSERT_GE(n, 1000u);
@@ -923,7 +925,7 @@ TEST(Node, StallLosesNothingTheBufferHolds) {
     std::this_thread::sleep_for(20ms);
   stop = true;
   t.join();
-  const ks::NodeCounters c = node.counters();
+  const kn::NodeCounters c = node.counters();
   EXPECT_EQ(c.frames_in, n);
   EXPECT_EQ(c.updates_out, n - 3 * kStreams);
   for (std::size_t r = 0; r < ks::kDropReasons; ++r) EXPECT_EQ(c.drops[r], 0u) << r;
@@ -935,7 +937,7 @@ TEST(Node, StallLosesNothingTheBufferHolds) {
 // once), none waits longer than the budget, and each keeps the time it arrived (the kernel's
 // stamp), not the time its batch was read: what the updates, the status and a recording say.
 TEST(Node, ALightLoadGathersBatchesWithinTheBudget) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.max_delay_us = 20000;
   NodeHarness h(cfg);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "gather", 1);
@@ -978,8 +980,8 @@ TEST(Node, ALightNodeSharesOneCpuWithZeroMqsIoThread) {
     return ::sched_getaffinity(tid, sizeof s, &s) == 0 ? CPU_COUNT(&s) : -1;
   };
   for (const bool burst : {true, false}) {
-    NodeHarness h{ks::NodeConfig{}};
-    const auto io = ks::ThreadColocation(h.node().zmq_thread_name_prefix()).io_threads();
+    NodeHarness h{kn::NodeConfig{}};
+    const auto io = kn::ThreadColocation(h.node().zmq_thread_name_prefix()).io_threads();
     ASSERT_EQ(io.size(), 1u);
     const auto until = std::chrono::steady_clock::now() + 10s;
     while (std::chrono::steady_clock::now() < until && cpus(io[0]) != 1) h.poll(10ms);
@@ -1024,7 +1026,7 @@ TEST(Node, APublishRateSendsEachStreamsNewestUpdateOncePerPeriod) {
     h.wait_updates("thin", updates);
     return h.of("thin");
   };
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   NodeHarness every(cfg);
   const auto all = stream_all(every, c.positions.size() - 3);
   ASSERT_EQ(all.size(), c.positions.size() - 3);
@@ -1068,14 +1070,14 @@ TEST(Wire, FrameOf31JointsFitsOneDatagram) {
 }
 
 TEST(Node, RefusesAModelTrainedWithOtherSettings) {
-  ks::NodeConfig cfg;
-  ks::Model m = test_model(cfg.pipeline);
+  kn::NodeConfig cfg;
+  kl::Model m = test_model(cfg.pipeline);
   m.settings.cutoff_hz = 4;
   m.settings.weights.k2 = 3;
   cfg.udp = {"127.0.0.1:0"};
   cfg.pub = "tcp://127.0.0.1:0";
   try {
-    ks::Node n(cfg, m);
+    kn::Node n(cfg, m);
     FAIL() << "accepted";
   } catch (const std::runtime_error& e) {
     const std::string w = e.what();
@@ -1089,8 +1091,8 @@ TEST(Node, RefusesAModelTrainedWithOtherSettings) {
 // `kinespec train` / `evaluate` compute for the same frames without sockets (stream_clip +
 // Labeller), and a clip of a category's motion is mostly labelled with it.
 TEST(Node, LabelsStreamingEqualOffline) {
-  const auto model = ks::Model::load(KINESPEC_DEFAULT_MODEL);
-  ks::NodeConfig cfg;
+  const auto model = kl::Model::load(KINESPEC_DEFAULT_MODEL);
+  kn::NodeConfig cfg;
   cfg.pipeline = model.settings;
   NodeHarness h(cfg, model);
   const std::string rel = "punch/144_13.bvh";
@@ -1105,13 +1107,13 @@ TEST(Node, LabelsStreamingEqualOffline) {
   const auto ups = h.of("boxer");
   ASSERT_EQ(ups.size(), expect);
 
-  ks::AnalyzerCache cache(model.settings.weights);
-  const auto windows = ks::stream_clip(km::load_clip(cmu(rel)), model.settings, cache);
+  kl::AnalyzerCache cache(model.settings.weights);
+  const auto windows = kl::stream_clip(km::load_clip(cmu(rel)), model.settings, cache);
   ASSERT_EQ(windows.size(), ups.size());
-  ks::Labeller labeller(model, double(model.settings.hop_frames) / c.info.rate_hz);
+  kl::Labeller labeller(model, double(model.settings.hop_frames) / c.info.rate_hz);
   std::size_t labelled = 0, right = 0;
   for (std::size_t i = 0; i < ups.size(); ++i) {
-    const auto& l = labeller.label(windows[i].output(), model.settings.min_fill);
+    const auto& l = labeller.label(windows[i].output());
     const auto& u = ups[i];
     ASSERT_EQ(u.label(), model.class_name(l.smoothed)) << "update " << i;
     ASSERT_EQ(u.raw_label(), model.class_name(l.raw)) << "update " << i;
@@ -1173,10 +1175,10 @@ void reference_shapes(std::vector<double>& ref, const std::vector<double>& accel
 // and after.
 TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "w", 1);
-  ks::PipelineSettings s;
+  kl::PipelineSettings s;
   s.window_s = 1.0;
-  ks::AnalyzerCache cache(s.weights);
-  ks::PerformerPipeline pipe(s, c.info.rate_hz, c.info.body_height, c.profile);
+  kl::AnalyzerCache cache(s.weights);
+  kl::PerformerPipeline pipe(s, c.info.rate_hz, c.info.body_height, c.profile);
   const auto analyzer = cache.get(pipe.window_length(), pipe.dt_s());
   const std::size_t n = c.positions.size(), nc = kd::kFeatureChannels;
   const auto ch = offline_channels(c, n - 1, s);
@@ -1297,11 +1299,11 @@ TEST(PerformerPipeline, EmbeddingEqualsTwoPassOffline) {
 // its tilt_swing is another.
 TEST(PerformerPipeline, TheTrunksTiltIsMeasuredAlongTheStreamsUpAxis) {
   const SentClip c = sent_clip(bandai("dataset-1_bow_normal_001.bvh"), "b", 1);
-  ks::PipelineSettings s;
-  ks::AnalyzerCache cache(s.weights);
-  ks::PerformerPipeline y_up(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 1);
-  ks::PerformerPipeline z_up(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 2);
-  ks::PerformerPipeline misread(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 1);
+  kl::PipelineSettings s;
+  kl::AnalyzerCache cache(s.weights);
+  kl::PerformerPipeline y_up(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 1);
+  kl::PerformerPipeline z_up(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 2);
+  kl::PerformerPipeline misread(s, c.info.rate_hz, c.info.body_height, c.profile, {}, 1);
   const auto analyzer = cache.get(y_up.window_length(), y_up.dt_s());
   const std::size_t tilt = kd::part_range(kd::EmbeddingPart::tilt_swing).offset;
   double worst = 0, apart = 0, level = 0;
@@ -1394,7 +1396,7 @@ TEST(Replay, ARecordYearsFromTheOthersIsRefused) {
 // had no id and analysed in another shard than its stream's (two streams with one id were
 // published). Now a message whose parsed id differs from the routed one is refused.
 TEST(Node, MessagesRoutingCannotReadAreRefused) {
-  ks::Node node = bare_node(2);
+  kn::Node node = bare_node(2);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
   node.ingest(description(c.info).SerializeAsString(), ks::now_ns());
   const std::string good = frame(c, 0, 0).SerializeAsString();
@@ -1432,7 +1434,7 @@ double rss_mb() {
 // cache (one FFT set per (window, rate), never freed): 300 rates took 220 MB that stayed after
 // the stream closed. The cache is bounded; a stream's analyzer lives as long as the stream.
 TEST(Node, AnalyzerMemoryIsBoundedWhateverTheRates) {
-  ks::AnalyzerCache cache(kd::FeatureWeights{1, 1}, 4);
+  kl::AnalyzerCache cache(kd::FeatureWeights{1, 1}, 4);
   const auto kept = cache.get(240, 1.0 / 120);
   for (int r = 0; r < 20; ++r) (void)cache.get(240, 1.0 / (30 + r));
   EXPECT_EQ(cache.size(), 4u);
@@ -1440,7 +1442,7 @@ TEST(Node, AnalyzerMemoryIsBoundedWhateverTheRates) {
   for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::sin(0.3 * double(i));
   EXPECT_TRUE(std::isfinite(kept->features(v).q1));  // evicted from the cache, still alive
 
-  ks::Node node = bare_node(1);
+  kn::Node node = bare_node(1);
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "shifty", 1);
   const double before = rss_mb();
   for (int k = 0; k < 300; ++k) {
@@ -1460,7 +1462,7 @@ TEST(Node, AnalyzerMemoryIsBoundedWhateverTheRates) {
 // honest frame was then 'late': the stream froze until its sender restarted. A jump further
 // than the stream can have been silent is dropped and never adopted.
 TEST(Node, AnAbsurdSequenceJumpIsNotAdopted) {
-  ks::Node node = bare_node(1);
+  kn::Node node = bare_node(1);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "victim", 1);
   node.ingest(description(c.info).SerializeAsString(), ks::now_ns());
   for (std::uint64_t f = 0; f < 10; ++f)
@@ -1484,7 +1486,7 @@ TEST(Node, AnAbsurdSequenceJumpIsNotAdopted) {
 // is now bound to the sender of its description: other senders are refused while it is alive,
 // and a sender that really restarts on a new port is taken back once its old port is quiet.
 TEST(Node, AStreamIsBoundToItsSender) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.pipeline.window_s = 1.0;
   NodeHarness h(cfg);
   const std::string where = h.node().udp_endpoints()[0].substr(4);
@@ -1534,12 +1536,12 @@ TEST(Node, AStreamIsBoundToItsSender) {
 // (10000 Hz: the longest window, 20000 samples), each at another rate (every stream its own
 // analyzer: the cache holds its 8 and each stream keeps its own alive).
 TEST(Node, WorstCaseMemoryWithinTheReadmeFormula) {
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.threads = 1;
   cfg.udp = {"127.0.0.1:0"};
   cfg.pub = "tcp://127.0.0.1:0";
   cfg.max_streams = 64;
-  ks::Node node(cfg, test_model(cfg.pipeline));
+  kn::Node node(cfg, test_model(cfg.pipeline));
   SentClip c = sent_clip(cmu("walk/35_02.bvh"), "big", 1);
   const std::size_t real = c.info.joint_names.size();
   while (c.info.joint_names.size() < ks::kMaxJoints) {
@@ -1586,7 +1588,7 @@ TEST(Node, TakesFramesFromAZeroMqPublisher) {
   zmq::socket_t pub(ctx, zmq::socket_type::pub);
   pub.set(zmq::sockopt::sndhwm, 100000);
   pub.bind("tcp://127.0.0.1:*");
-  ks::NodeConfig cfg;
+  kn::NodeConfig cfg;
   cfg.zmq_sub = {pub.get(zmq::sockopt::last_endpoint)};
   NodeHarness h(cfg);
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "over-zmq", 2);

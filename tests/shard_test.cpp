@@ -1,7 +1,7 @@
 // The parts of the node that need no socket: a Shard fed Envelope bytes and read through
 // take_out(), the wire encoders (publish time appended to a serialised update, an unknown up
 // axis), and the coalescing rule. KINESPEC_CMU_DIR overrides ../shared/cmu.
-#include "stream/shard.hpp"
+#include "node/shard.hpp"
 
 #include <gtest/gtest.h>
 #include <sys/eventfd.h>
@@ -13,35 +13,34 @@
 #include <thread>
 
 #include "node_helpers.hpp"
-#include "stream/node.hpp"
+#include "node/node.hpp"
 
 using namespace kinespec::test;
+namespace kn = kinespec::node;
 using namespace std::chrono_literals;
 
 namespace {
 
 /// A shard with the test model and its context, fed on the calling thread.
 struct ShardRig {
-  ks::Model model;
-  ks::ModelSlot models;
-  ks::ShardContext context;
-  ks::ShardShared shared;
-  ks::AnalyzerCache analyzers;
-  std::unique_ptr<ks::Shard> shard;
-  std::vector<ks::Outgoing> out;
+  kl::Model model;
+  kn::ModelSlot models;
+  kn::ShardContext context;
+  kn::ShardShared shared;
+  kl::AnalyzerCache analyzers;
+  std::unique_ptr<kn::Shard> shard;
+  std::vector<kn::Outgoing> out;
   std::size_t out_count = 0;
 
-  explicit ShardRig(ks::PipelineSettings s = {})
+  explicit ShardRig(kl::PipelineSettings s = {})
       : model(test_model(s)),
-        models(std::make_shared<const ks::Model>(model)),
+        models(std::make_shared<const kl::Model>(model)),
         analyzers(s.weights) {
     context.pipeline = s;
     context.models = &models;
     context.parts = model.needed_parts();
-    context.settings_msg =
-        ks::encode_settings({"butterworth", s.order, s.cutoff_hz, s.ripple_db, s.window_s,
-                             s.hop_frames, s.weights.k1, s.weights.k2});
-    shard = std::make_unique<ks::Shard>(context, shared);
+    context.settings_msg = ks::to_wire(s);
+    shard = std::make_unique<kn::Shard>(context, shared);
   }
   void ingest(const wire::Envelope& e, std::uint64_t receive_ns = 1) {
     shard->ingest(e.SerializeAsString(), receive_ns, analyzers, 7);
@@ -71,12 +70,12 @@ struct ShardRig {
 TEST(Shard, UpdatesAreThePipelinesOwn) {
   ShardRig rig;
   const SentClip c = sent_clip(cmu("walk/35_02.bvh"), "walker", 4);
-  ks::PerformerPipeline direct(rig.context.pipeline, c.info.rate_hz, c.info.body_height, c.profile,
+  kl::PerformerPipeline direct(rig.context.pipeline, c.info.rate_hz, c.info.body_height, c.profile,
                                rig.model.needed_parts());
-  ks::AnalyzerCache own(rig.context.pipeline.weights);
+  kl::AnalyzerCache own(rig.context.pipeline.weights);
   const auto analyzer = own.get(direct.window_length(), direct.dt_s());
   rig.ingest(description(c.info));
-  std::vector<ks::PipelineOutput> expected;
+  std::vector<kl::PipelineOutput> expected;
   const std::size_t n = c.positions.size();
   ASSERT_GT(n, 100u);
   for (std::size_t f = 0; f < n; ++f) {
@@ -146,7 +145,7 @@ TEST(Wire, PublishTimeAppendedToAnUpdate) {
   c.distances = distances;
   wire::FeatureUpdate scratch;
   std::string body;
-  ks::encode_update(c, ks::encode_settings({"butterworth", 4, 6, 0.5, 2, 1, 1, 1}), scratch, body);
+  ks::encode_update(c, ks::to_wire(ks::PipelineSettings{}), scratch, body);
   wire::FeatureUpdate before;
   ASSERT_TRUE(before.ParseFromString(body));
   EXPECT_EQ(before.publish_time_ns(), 0u);
@@ -236,24 +235,24 @@ TEST(Shard, AnotherStudiosSkeletonIsServed) {
 // Pending updates go out when the inputs are idle, when 64 are pending, when coalescing is off,
 // or when the oldest has waited coalesce_us; never with nothing pending.
 TEST(Coalescing, WhenTheUpdatesGoOut) {
-  using ks::coalesced_flush_due;
+  using kn::coalesced_flush_due;
   EXPECT_FALSE(coalesced_flush_due(0, true, 1s, 200));
   EXPECT_TRUE(coalesced_flush_due(1, true, 0us, 200));  // idle inputs: at once
   EXPECT_FALSE(coalesced_flush_due(1, false, 199us, 200));
   EXPECT_TRUE(coalesced_flush_due(1, false, 200us, 200));
-  EXPECT_FALSE(coalesced_flush_due(ks::kCoalesceMaxUpdates - 1, false, 0us, 200));
-  EXPECT_TRUE(coalesced_flush_due(ks::kCoalesceMaxUpdates, false, 0us, 200));
+  EXPECT_FALSE(coalesced_flush_due(kn::kCoalesceMaxUpdates - 1, false, 0us, 200));
+  EXPECT_TRUE(coalesced_flush_due(kn::kCoalesceMaxUpdates, false, 0us, 200));
   EXPECT_TRUE(coalesced_flush_due(1, false, 0us, 0));  // off
 }
 
 // The latency budget (--max-delay-us): a light load waits the whole budget for its batch, a
 // heavy one (where batches form while the round before is analysed) not at all; 0 never waits.
 TEST(Gathering, OnlyALightLoadWaitsForItsBatch) {
-  using ks::gather_time;
+  using kn::gather_time;
   EXPECT_EQ(gather_time(2000, 6000), 2000us);  // 50 performers x 120 Hz: 12 a batch
   EXPECT_EQ(gather_time(2000, 0), 2000us);     // the first message after a quiet spell
-  EXPECT_EQ(gather_time(300, ks::kBusyMessagesPerSecond), 300us);
-  EXPECT_EQ(gather_time(2000, ks::kBusyMessagesPerSecond + 1), 0us);  // heavy load
+  EXPECT_EQ(gather_time(300, kn::kBusyMessagesPerSecond), 300us);
+  EXPECT_EQ(gather_time(2000, kn::kBusyMessagesPerSecond + 1), 0us);  // heavy load
   EXPECT_EQ(gather_time(0, 6000), 0us);                               // off
 }
 
@@ -263,7 +262,7 @@ TEST(Gathering, OnlyALightLoadWaitsForItsBatch) {
 // fed on one thread makes, in order, none twice; stop() ends the stream after them.
 TEST(ShardRunner, HandOverAndClaimKeepOrderAndEqualOneThread) {
   ShardRig rig;  // the reference: the same frames through one shard on this thread
-  ks::ShardRunner runner(rig.context.pipeline.weights, rig.context, rig.shared);
+  kn::ShardRunner runner(rig.context.pipeline.weights, rig.context, rig.shared);
   const int wake = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   ASSERT_GE(wake, 0);
   std::atomic<bool> sleeping{false};
@@ -273,7 +272,7 @@ TEST(ShardRunner, HandOverAndClaimKeepOrderAndEqualOneThread) {
     runner.stage(e.SerializeAsString(), t, 7);
     rig.ingest(e, t);
   };
-  std::vector<ks::Outgoing> out;
+  std::vector<kn::Outgoing> out;
   std::size_t out_count = 0;
   stage(description(c.info), 1);
   std::size_t handed = 0, claimed = 0;

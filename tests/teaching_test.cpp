@@ -1,7 +1,7 @@
 // Live teaching's session folder (stream/teaching.hpp): what is kept of which stream, the
 // ranges it writes, the mistakes it refuses, and that training reads back exactly the frames of
 // each example.
-#include "stream/teaching.hpp"
+#include "learn/teaching.hpp"
 
 #include <gtest/gtest.h>
 
@@ -11,9 +11,10 @@
 
 #include "node_helpers.hpp"
 #include "stream/recording.hpp"
-#include "stream/training.hpp"
+#include "learn/training.hpp"
 
 namespace ks = kinespec::stream;
+namespace kl = kinespec::learn;
 namespace fs = std::filesystem;
 namespace wire = kinespec::wire;
 using namespace kinespec::test;
@@ -46,7 +47,7 @@ std::vector<std::string> lines_of(const std::string& path) {
 
 TEST(Teaching, KeepsDescriptionsOnceAndFramesOnlyOfOpenExamples) {
   TempDir dir;
-  ks::TeachingSession t((dir.path / "room").string());
+  kl::TeachingSession t((dir.path / "room").string());
   const SentClip a = sent_clip(cmu("walk/35_02.bvh"), "ann", 1);
   const SentClip b = sent_clip(cmu("run/09_01.bvh"), "ben", 2);
   // no description yet: an example cannot start
@@ -70,7 +71,7 @@ TEST(Teaching, KeepsDescriptionsOnceAndFramesOnlyOfOpenExamples) {
   t.start("ann", "walk");
   EXPECT_THROW(t.start("ann", "run"), std::runtime_error);  // one open example per stream
   send_frames(50, 290);
-  const ks::Example e = t.stop("ann");
+  const kl::Example e = t.stop("ann");
   EXPECT_EQ(e.frames, 240u);
   EXPECT_EQ(e.label, "walk");
   EXPECT_THROW(t.stop("ann"), std::runtime_error);  // none open now
@@ -92,13 +93,13 @@ TEST(Teaching, KeepsDescriptionsOnceAndFramesOnlyOfOpenExamples) {
   // each, the windows of a clip streamed from those frames
   fs::path ranges_path = t.recording_path();
   ranges_path.replace_extension(".ranges.tsv");
-  const auto ranges = ks::read_ranges(ranges_path.string());
+  const auto ranges = kl::read_ranges(ranges_path.string());
   ASSERT_EQ(ranges.size(), 2u);
   EXPECT_EQ(ranges[0].stream, "ann");
   EXPECT_EQ(ranges[1].label, "run");
-  const ks::PipelineSettings settings;
-  ks::AnalyzerCache analyzers(settings.weights);
-  const auto clips = ks::stream_recorded_ranges(t.recording_path(), ranges, settings, analyzers);
+  const kl::PipelineSettings settings;
+  kl::AnalyzerCache analyzers(settings.weights);
+  const auto clips = kl::stream_recorded_ranges(t.recording_path(), ranges, settings, analyzers);
   ASSERT_EQ(clips.size(), 2u);
   for (const auto& c : clips) {
     ASSERT_FALSE(c.windows.empty());
@@ -125,11 +126,11 @@ TEST(Teaching, KeepsDescriptionsOnceAndFramesOnlyOfOpenExamples) {
 TEST(Teaching, TrainsFromEveryRecordingInTheFolderAndNeedsTwoMovements) {
   TempDir dir;
   const std::string room = (dir.path / "room").string();
-  const auto opts = ks::few_shot_options(ks::PipelineSettings{});
+  const auto opts = kl::few_shot_options(kl::PipelineSettings{});
   // one example a session, each in a session of its own (its own files in the folder)
   const auto teach_one = [&](const std::string& path, const std::string& id, std::uint32_t session,
                              const std::string& label) {
-    ks::TeachingSession t(room);
+    kl::TeachingSession t(room);
     const SentClip c = sent_clip(cmu(path), id, session);
     t.offer(bytes_of(description(c.info)), 1);
     t.start(id, label);
@@ -139,17 +140,17 @@ TEST(Teaching, TrainsFromEveryRecordingInTheFolderAndNeedsTwoMovements) {
     (void)t.stop(id);
   };
   teach_one("walk/35_02.bvh", "ann", 1, "walk");
-  EXPECT_THROW((void)ks::train_from_folder(room, opts), std::runtime_error);  // one movement
+  EXPECT_THROW((void)kl::train_from_folder(room, opts), std::runtime_error);  // one movement
   teach_one("run/09_01.bvh", "ben", 2, "run");
   std::size_t recordings = 0;
   for (const auto& e : fs::directory_iterator(room)) recordings += e.path().extension() == ".kspec";
   EXPECT_EQ(recordings, 2u);
-  const ks::TaughtModel m = ks::train_from_folder(room, opts);
+  const kl::TaughtModel m = kl::train_from_folder(room, opts);
   EXPECT_EQ(m.examples, 2u);
   EXPECT_EQ(fs::path(m.path).filename(), "taught-1.json");
   EXPECT_EQ(m.model.id.substr(0, 8), "taught-1");
   EXPECT_EQ(m.model.classifier.names, (std::vector<std::string>{"walk", "run"}));
-  EXPECT_EQ(fs::path(ks::train_from_folder(room, opts).path).filename(), "taught-2.json");
+  EXPECT_EQ(fs::path(kl::train_from_folder(room, opts).path).filename(), "taught-2.json");
 }
 
 // A range over a sender's restart (or a looping replay's next pass) streams each session as the
@@ -172,10 +173,10 @@ TEST(Teaching, ARangeOverASendersRestartStreamsEachSession) {
       w.add(ns, bytes_of(frame(b, (f - 300) % b.positions.size(), f)));
     w.flush();
   }
-  const ks::PipelineSettings settings;
-  ks::AnalyzerCache analyzers(settings.weights);
+  const kl::PipelineSettings settings;
+  kl::AnalyzerCache analyzers(settings.weights);
   const auto windows = [&](double from, double to) {
-    return ks::stream_recorded_ranges(path, {{"ann", "walk", from, to, 1}}, settings, analyzers)[0]
+    return kl::stream_recorded_ranges(path, {{"ann", "walk", from, to, 1}}, settings, analyzers)[0]
         .windows;
   };
   const auto whole = windows(0, 10), first = windows(0, 2.495), second = windows(2.495, 10);

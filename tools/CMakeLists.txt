@@ -30,7 +30,7 @@ add_executable(kinespec
   nats_free.cpp
 )
 target_include_directories(kinespec PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream kinespec::bridge kinespec::room
+target_link_libraries(kinespec PRIVATE kinespec::dsp kinespec::mocap kinespec::stream kinespec::learn kinespec::node kinespec::bridge kinespec::room
                       nlohmann_json::nlohmann_json)
 target_compile_definitions(kinespec PRIVATE
   KINESPEC_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <tuple>
 
-#include "stream/model.hpp"
+#include "learn/model.hpp"
 #include "stream/text.hpp"
 
 namespace kinespec::tools {
@@ -70,7 +70,7 @@ void add_folder(const fs::path& folder, const std::string& category, const std::
                 std::vector<LabelledClip>& out) {
   // (not label_problem: a folder `still` holds clips whose expected label is still)
   if (const auto why = stream::name_problem(category, "the folder's name, its category,",
-                                            stream::kMaxLabelBytes);
+                                            learn::kMaxLabelBytes);
       !why.empty())
     throw std::runtime_error(stream::printable(folder.string()) + ": " + why);
   for (const auto& f : fs::directory_iterator(folder)) {

@@ -12,7 +12,7 @@
 #include "labelled_set.hpp"
 #include "live_options.hpp"
 #include "resources.hpp"
-#include "stream/evaluation.hpp"
+#include "learn/evaluation.hpp"
 
 namespace kinespec::tools {
 
@@ -53,7 +53,7 @@ namespace {
 using nlohmann::json;
 
 /// --windows: every labelled window's embedding, one CSV row each.
-void write_windows_csv(const std::string& path, const std::vector<stream::LabelledWindows>& clips,
+void write_windows_csv(const std::string& path, const std::vector<learn::LabelledWindows>& clips,
                        double min_fill) {
   std::ofstream out(path);
   if (!out) throw std::runtime_error(path + ": cannot write");
@@ -63,7 +63,7 @@ void write_windows_csv(const std::string& path, const std::vector<stream::Labell
   out.precision(17);
   for (const auto& c : clips)
     for (const auto& w : c.windows) {
-      if (!stream::full_enough(w.fill, min_fill)) continue;
+      if (!learn::full_enough(w.fill, min_fill)) continue;
       out << c.name << "," << c.category << "," << c.take << "," << c.subject << "," << w.frame
           << "," << w.fill << "," << w.mean_speed;
       for (double x : w.embedding) out << "," << x;
@@ -72,8 +72,8 @@ void write_windows_csv(const std::string& path, const std::vector<stream::Labell
   if (!out) throw std::runtime_error(path + ": cannot write");
 }
 
-json scores_json(const std::string& how, const stream::Scores& s,
-                 const std::vector<stream::ClipResult>& results, int hop_frames) {
+json scores_json(const std::string& how, const learn::Scores& s,
+                 const std::vector<learn::ClipResult>& results, int hop_frames) {
   json j;
   j["evaluation"] = how;
   j["balanced_accuracy"] = s.balanced;
@@ -109,7 +109,7 @@ json scores_json(const std::string& how, const stream::Scores& s,
   return j;
 }
 
-void print_scores(const std::string& how, const stream::Scores& s, std::size_t clips) {
+void print_scores(const std::string& how, const learn::Scores& s, std::size_t clips) {
   std::printf("evaluation: %s, %zu clips, %.1f labelled minutes\n", how.c_str(), clips,
               s.labelled_s / 60.0);
   if (s.clips_trained_on)
@@ -151,10 +151,10 @@ int cmd_evaluate(cli::Args& args) {
   if (model_path && cv) throw cli::UsageError("give either --model MODEL or --cv take|subject");
   if (cv && *cv != "take" && *cv != "subject")
     throw cli::UsageError("--cv is '" + *cv + "'; expected take or subject");
-  std::optional<stream::Model> fixed;
-  stream::ModelOptions opts;
+  std::optional<learn::Model> fixed;
+  learn::ModelOptions opts;
   if (model_path) {
-    fixed = stream::Model::load(*model_path);
+    fixed = learn::Model::load(*model_path);
     opts.settings = fixed->settings;
   } else {
     opts = parse_train_options(args);
@@ -173,23 +173,23 @@ int cmd_evaluate(cli::Args& args) {
   if (windows_csv) write_windows_csv(*windows_csv, clips, opts.settings.min_fill);
 
   // Each fold's model labels its held-out clips (a given model: one fold, every clip).
-  std::vector<stream::Fold> folds;
+  std::vector<learn::Fold> folds;
   try {
-    folds = stream::make_folds(clips, !cv             ? stream::HoldOut::nothing
-                                      : *cv == "take" ? stream::HoldOut::take
-                                                      : stream::HoldOut::subject);
+    folds = learn::make_folds(clips, !cv             ? learn::HoldOut::nothing
+                                      : *cv == "take" ? learn::HoldOut::take
+                                                      : learn::HoldOut::subject);
   } catch (const std::exception& e) {
     throw std::runtime_error(dirs[0] + ": " + e.what());
   }
-  std::vector<stream::ClipResult> results;
+  std::vector<learn::ClipResult> results;
   for (std::size_t fi = 0; fi < folds.size(); ++fi) {
-    const stream::Fold& f = folds[fi];
-    stream::Model trained;
+    const learn::Fold& f = folds[fi];
+    learn::Model trained;
     if (!fixed) {
-      std::vector<const stream::LabelledWindows*> train_set;
+      std::vector<const learn::LabelledWindows*> train_set;
       for (std::size_t i : f.train) train_set.push_back(&clips[i]);
       try {
-        trained = stream::train_model(train_set, opts);
+        trained = learn::train_model(train_set, opts);
       } catch (const std::exception& e) {
         throw std::runtime_error("fold holding out " + clips[f.test[0]].take + ": " + e.what());
       }
@@ -198,11 +198,11 @@ int cmd_evaluate(cli::Args& args) {
     }
     for (std::size_t i : f.test)
       if (clips[i].tempo == 1.0)  // a --tempo copy trains, it is not scored
-        results.push_back(stream::score_clip(fixed ? *fixed : trained, clips[i]));
+        results.push_back(learn::score_clip(fixed ? *fixed : trained, clips[i]));
   }
   if (!fixed && !as_json && isatty(2)) std::fprintf(stderr, "\n");
 
-  const stream::Scores sc = stream::score(results);
+  const learn::Scores sc = learn::score(results);
   const std::string how = fixed ? "model " + *model_path : "leave-one-" + *cv + "-out";
   if (as_json)
     std::cout << scores_json(how, sc, results, opts.settings.hop_frames).dump() << "\n";

@@ -5,8 +5,8 @@
 #include "commands.hpp"
 #include "live_options.hpp"
 #include "stream/control_client.hpp"
-#include "stream/model.hpp"
-#include "stream/teaching.hpp"
+#include "learn/model.hpp"
+#include "learn/teaching.hpp"
 #include "stream/transport.hpp"
 
 namespace kinespec::tools {
@@ -39,9 +39,9 @@ Live teaching, with a node run with --teach DIR (docs/control.md, "Teaching"):
                   node labels with as soon as it is made; the one before it stays for rollback.
                   Default options: the few-shot ones (docs/teaching.md):
     --embedding LIST      default )" +
-                dsp::to_string(stream::few_shot_options({}).parts) + R"(
+                dsp::to_string(learn::few_shot_options({}).parts) + R"(
     --part-weights LIST   default )" +
-                dsp::to_string(stream::few_shot_options({}).part_weights) + R"( (a weight of a
+                dsp::to_string(learn::few_shot_options({}).part_weights) + R"( (a weight of a
                           part that --embedding leaves out is dropped)
     --false-unknown R     default 0.05
 
@@ -85,8 +85,8 @@ int cmd_model(cli::Args& args) {
   std::vector<std::string> request;
   if (command == "load") {
     if (pos.size() != 2) throw cli::UsageError("model load takes one FILE");
-    std::string text = stream::Model::read_file(pos[1]);
-    (void)stream::Model::parse(text, pos[1]);  // what the node would refuse, said here
+    std::string text = learn::Model::read_file(pos[1]);
+    (void)learn::Model::parse(text, pos[1]);  // what the node would refuse, said here
     request = {"load", pos[1], std::move(text)};
   } else if ((command == "show" || command == "rollback" || command == "undo" ||
               command == "examples") &&

@@ -8,7 +8,7 @@
 #include "resources.hpp"
 #include "signals.hpp"
 #include "stream/log.hpp"
-#include "stream/node.hpp"
+#include "node/node.hpp"
 
 namespace kinespec::tools {
 
@@ -135,7 +135,7 @@ std::vector<unsigned> parse_partition_list(const std::string& text) {
   return out;
 }
 
-void parse_nats_node_options(cli::Args& args, stream::NodeConfig& cfg) {
+void parse_nats_node_options(cli::Args& args, node::NodeConfig& cfg) {
   cfg.node_name = args.value_or("name", "");
   const auto parts = args.integer_or("nats-partitions", cfg.nats_partitions);
   if (parts < 1 || parts > 100000) throw cli::UsageError("--nats-partitions must be 1..100000");
@@ -152,8 +152,8 @@ void parse_nats_node_options(cli::Args& args, stream::NodeConfig& cfg) {
 }
 
 /// The node's settings from the command line (and --config), checked.
-stream::NodeConfig node_config(cli::Args& args) {
-  stream::NodeConfig cfg;
+node::NodeConfig node_config(cli::Args& args) {
+  node::NodeConfig cfg;
   cfg.udp = args.values("udp");
   cfg.zmq_sub = args.values("zmq-sub");
   cfg.zmq_pull = args.values("zmq-pull");
@@ -205,7 +205,7 @@ stream::NodeConfig node_config(cli::Args& args) {
 }
 
 /// Where the node listens and publishes: --print-endpoints on stdout, and the log's first line.
-void announce(const stream::Node& node, const stream::NodeConfig& cfg, bool print_endpoints) {
+void announce(const node::Node& node, const node::NodeConfig& cfg, bool print_endpoints) {
   std::string where;
   for (const auto& u : node.udp_endpoints()) where += " " + u;
   for (const auto& p : node.pull_endpoints()) where += " zmq-pull " + p;
@@ -231,7 +231,7 @@ void announce(const stream::Node& node, const stream::NodeConfig& cfg, bool prin
 }
 
 /// The log's last lines: what went in and out, what was recorded and what was not.
-void log_stopped(const stream::Node& node, const stream::NodeConfig& cfg) {
+void log_stopped(const node::Node& node, const node::NodeConfig& cfg) {
   const auto& c = node.counters();
   std::uint64_t dropped = 0;
   for (auto d : c.drops) dropped += d;
@@ -242,16 +242,16 @@ void log_stopped(const stream::Node& node, const stream::NodeConfig& cfg) {
           (cfg.curve_key_file.empty()
                ? ""
                : ", " + std::to_string(node.clients_refused()) + " ZeroMQ clients refused"));
-  if (!cfg.record_path.empty())
+  if (const node::Recorder* r = node.recorder())
     stream::log(
         stream::LogLevel::info,
-        "node: recorded " + std::to_string(node.recorded()) + " messages to " + cfg.record_path +
-            (node.not_recorded() ? " (" + std::to_string(node.not_recorded()) +
-                                       " that were no Envelope not recorded)"
-                                 : "") +
-            (node.lost_records()
-                 ? "; NOT recorded after a write failure: " + std::to_string(node.lost_records()) +
-                       " messages, " + std::to_string(node.lost_bytes()) + " bytes"
+        "node: recorded " + std::to_string(r->recorded()) + " messages to " + cfg.record_path +
+            (r->not_recorded() ? " (" + std::to_string(r->not_recorded()) +
+                                     " that were no Envelope not recorded)"
+                               : "") +
+            (r->lost_records()
+                 ? "; NOT recorded after a write failure: " + std::to_string(r->lost_records()) +
+                       " messages, " + std::to_string(r->lost_bytes()) + " bytes"
                  : ""));
 }
 
@@ -259,7 +259,7 @@ void log_stopped(const stream::Node& node, const stream::NodeConfig& cfg) {
 
 int cmd_node(cli::Args& args) {
   args.load_config();
-  stream::NodeConfig cfg = node_config(args);
+  node::NodeConfig cfg = node_config(args);
   const std::string model_path = args.value_or("model", default_model_path());
   stream::log_level() = stream::parse_log_level(args.value_or("log-level", "info"));
   const double duration = args.number_or("duration", -1);
@@ -267,9 +267,9 @@ int cmd_node(cli::Args& args) {
   cfg.pipeline = parse_pipeline(args);
   args.finish();
 
-  stream::Model model = stream::Model::load(model_path);
+  learn::Model model = learn::Model::load(model_path);
   install_stop_handlers();
-  stream::Node node(cfg, std::move(model));
+  node::Node node(cfg, std::move(model));
   announce(node, cfg, print_endpoints);
   std::jthread timer = stop_after(duration);
   node.run(stop_requested());

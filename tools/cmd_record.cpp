@@ -5,6 +5,7 @@
 
 #include "commands.hpp"
 #include "nats_options.hpp"
+#include "node/inputs.hpp"
 #include "signals.hpp"
 #include "stream/nats.hpp"
 #include "stream/recording.hpp"
@@ -39,13 +40,77 @@ whole record. `kinespec replay FILE` plays it back with the recorded timing. Mes
   --quiet             no start/summary lines
 )";
 
+namespace {
+
+/// What `record` writes: every envelope (the bytes as received), and how many of each kind.
+class Take {
+ public:
+  explicit Take(std::unique_ptr<stream::RecordingWriter> writer) : writer_(std::move(writer)) {}
+  void operator()(std::string_view bytes, std::uint64_t t) {
+    const auto peek = stream::peek_envelope(bytes);  // (read once, as the node reads it)
+    if (!peek.is_envelope()) {
+      ++not_envelopes_;
+      return;
+    }
+    writer_->add(t, bytes);  // the bytes as received
+    ++(peek.frame ? frames_ : descriptions_);
+  }
+  /// Writes what the round took; a new file when this one reached `max_bytes` (0: never).
+  void end_round(const std::string& out, long long max_bytes) {
+    writer_->flush();
+    if (max_bytes <= 0 || writer_->bytes() < std::uint64_t(max_bytes)) return;
+    writer_->sync();
+    records_before_ += writer_->records();
+    writer_ = std::make_unique<stream::RecordingWriter>(out + "." + std::to_string(++file_no_));
+  }
+  void finish() {
+    writer_->flush();
+    writer_->sync();
+  }
+  std::string summary(const std::string& out, const node::SignedDatagrams& signed_in) const {
+    std::string d;
+    const auto add = [&](const char* what, std::uint64_t n) {
+      if (n) d.append(" ").append(what).append("=").append(std::to_string(n));
+    };
+    add("not_an_envelope", not_envelopes_);
+    add("unauthenticated", signed_in.unauthenticated());
+    add("replayed", signed_in.replayed());
+    char b[512];
+    std::snprintf(b, sizeof b, "record: %llu records (%llu frames, %llu descriptions) -> %s%s%s",
+                  (unsigned long long)(records_before_ + writer_->records()),
+                  (unsigned long long)frames_, (unsigned long long)descriptions_,
+                  (file_no_ ? out + " .. " + out + "." + std::to_string(file_no_) : out).c_str(),
+                  d.empty() ? "" : "; not recorded:", d.c_str());
+    return b;
+  }
+
+ private:
+  std::unique_ptr<stream::RecordingWriter> writer_;
+  std::uint64_t records_before_ = 0;  // in the files already closed
+  int file_no_ = 0;
+  std::uint64_t frames_ = 0, descriptions_ = 0, not_envelopes_ = 0;
+};
+
+/// NATS: every partition's frames, on a connection the record loop drives (as a node's).
+struct NatsFrames {
+  NatsFrames(const NatsOptions& o, unsigned partitions)
+      : conn(o.urls, "kinespec record", o.credentials, stream::nats::Connection::Driven{}),
+        in(conn, partitions) {
+    conn.set_loop_thread();
+    for (unsigned p = 0; p < partitions; ++p) in.own(p, std::numeric_limits<std::int64_t>::max());
+  }
+  stream::nats::Connection conn;
+  stream::nats::FrameInput in;
+};
+
+}  // namespace
+
 int cmd_record(cli::Args& args) {
-  const auto udps = args.values("udp");
-  const auto pulls = args.values("zmq");
-  const auto subs = args.values("zmq-sub");
+  node::InputOptions in;
+  in.udp = args.values("udp");
+  in.zmq_pull = args.values("zmq");
+  in.zmq_sub = args.values("zmq-sub");
   const NatsOptions nats_options = parse_nats_options(args);
-  const std::optional<std::string> nats_url =
-      nats_options.urls.empty() ? std::nullopt : std::optional<std::string>(nats_options.urls);
   const auto partitions = args.integer_or("nats-partitions", stream::nats::kDefaultPartitions);
   if (partitions < 1 || partitions > 100000)
     throw cli::UsageError("--nats-partitions must be 1..100000");
@@ -57,143 +122,48 @@ int cmd_record(cli::Args& args) {
   if (max_bytes < 0 || (max_bytes > 0 && max_bytes < 4096))
     throw cli::UsageError("--max-bytes must be at least 4096");
   const bool quiet = args.flag("quiet");
-  const auto key_file = args.value("udp-key");
+  in.udp_key_file = args.value_or("udp-key", "");
   args.finish();
-  if (key_file && udps.empty()) throw cli::UsageError("--udp-key checks UDP datagrams: give --udp");
-  stream::DatagramKeys keys;
-  if (key_file) keys = stream::DatagramKeys::load(*key_file);
-  stream::ReplayWindow window(stream::now_ns());  // signed datagrams: once each, fresh
-  if (udps.empty() && pulls.empty() && subs.empty() && !nats_url)
+  if (!in.udp_key_file.empty() && in.udp.empty())
+    throw cli::UsageError("--udp-key checks UDP datagrams: give --udp");
+  if (in.udp.empty() && in.zmq_pull.empty() && in.zmq_sub.empty() && nats_options.urls.empty())
     throw cli::UsageError("give --udp, --zmq, --zmq-sub or --nats");
 
   install_stop_handlers();
-  std::vector<std::unique_ptr<stream::UdpReceiver>> udp;
-  for (const auto& u : udps) udp.push_back(std::make_unique<stream::UdpReceiver>(u));
   zmq::context_t ctx(1);
-  std::vector<std::unique_ptr<zmq::socket_t>> zs;
-  std::vector<std::string> where;
-  for (const auto& u : udp) where.push_back(u->describe());
-  for (const auto& p : pulls) {
-    zs.push_back(std::make_unique<zmq::socket_t>(ctx, zmq::socket_type::pull));
-    zs.back()->set(zmq::sockopt::rcvhwm, 1000000);
-    where.push_back("zmq pull " + stream::bind_socket(*zs.back(), p));
+  Take take(std::make_unique<stream::RecordingWriter>(*out));
+  node::InputSet inputs(ctx, in, [&](std::string_view b, std::uint64_t t, std::uint64_t) { take(b, t); });
+  std::unique_ptr<NatsFrames> nats;
+  if (!nats_options.urls.empty()) {
+    nats = std::make_unique<NatsFrames>(nats_options, unsigned(partitions));
+    inputs.add(stream::nats::make_frame_input(nats->conn, nats->in));
   }
-  for (const auto& s : subs) {
-    zs.push_back(std::make_unique<zmq::socket_t>(ctx, zmq::socket_type::sub));
-    zs.back()->set(zmq::sockopt::subscribe, "");
-    zs.back()->set(zmq::sockopt::rcvhwm, 1000000);
-    stream::connect_socket(*zs.back(), s);
-    where.push_back("zmq sub " + s);
-  }
-  // NATS: every partition's frames, on a connection this loop drives (as a node's)
-  std::unique_ptr<stream::nats::Connection> nats;
-  std::unique_ptr<stream::nats::FrameInput> nats_in;
-  if (nats_url) {
-    nats = std::make_unique<stream::nats::Connection>(
-        *nats_url, "kinespec record", nats_options.credentials, stream::nats::Connection::Driven{});
-    nats->set_loop_thread();
-    nats_in = std::make_unique<stream::nats::FrameInput>(*nats, unsigned(partitions));
-    for (unsigned p = 0; p < unsigned(partitions); ++p)
-      nats_in->own(p, std::numeric_limits<std::int64_t>::max());
-    where.push_back("nats " + nats->urls());
-  }
-  auto writer_ptr = std::make_unique<stream::RecordingWriter>(*out);
-  std::uint64_t records_before = 0;  // in the files already closed
-  int file_no = 0;
-  auto rotate = [&] {
-    if (max_bytes <= 0 || writer_ptr->bytes() < std::uint64_t(max_bytes)) return;
-    writer_ptr->flush();
-    writer_ptr->sync();
-    records_before += writer_ptr->records();
-    writer_ptr = std::make_unique<stream::RecordingWriter>(*out + "." + std::to_string(++file_no));
-  };
   if (!quiet) {
     std::string w;
-    for (const auto& x : where) w += (w.empty() ? "" : ", ") + x;
+    for (const auto& u : inputs.udp_endpoints()) w += (w.empty() ? "" : ", ") + u;
+    for (const auto& p : inputs.pull_endpoints()) w += (w.empty() ? "" : ", ") + ("zmq pull " + p);
+    for (const auto& s : in.zmq_sub) w += (w.empty() ? "" : ", ") + ("zmq sub " + s);
+    if (nats) w += (w.empty() ? "" : ", ") + ("nats " + nats->conn.urls());
     std::fprintf(stderr, "record: recording on %s -> %s\n", w.c_str(), out->c_str());
   }
-  std::vector<zmq::socket_t*> zp;
-  for (auto& s : zs) zp.push_back(s.get());
-  std::vector<int> fds;
-  for (auto& u : udp) fds.push_back(u->native_handle());
-  const std::size_t nats_item = zp.size() + fds.size();
-  if (nats) fds.push_back(-1);  // (its socket: set each round, it changes on a reconnect)
-  stream::Poller poller(zp, fds);
-
-  wire::Envelope env;
-  std::uint64_t frames = 0, descriptions = 0;
-  std::array<std::uint64_t, stream::kDropReasons> drops{};
-  auto handle = [&](std::string_view bytes, std::uint64_t t) {
-    if (auto why = stream::parse_envelope(bytes, env)) {
-      ++drops[std::size_t(*why)];
-      return;
-    }
-    writer_ptr->add(t, bytes);  // the bytes as received (re-serialising dropped unknown fields)
-    if (env.has_frame())
-      ++frames;
-    else
-      ++descriptions;
-  };
+  std::vector<zmq::pollitem_t> items;
+  for (std::size_t i = 0; i < inputs.size(); ++i) items.push_back(inputs.poll_item(i));
+  stream::Poller poller(std::move(items));
   const auto start = std::chrono::steady_clock::now();
+  // What arrives is written once a round (bounded batches per input: under a flood the loop
+  // still comes round to the stop check), with one write() a round.
   while (!stop_requested().load()) {
     if (duration >= 0 &&
         std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration))
       break;
-    if (nats) poller.set_fd(nats_item, nats->fd(), nats->wants_write());
+    for (std::size_t i = 0; i < inputs.size(); ++i) poller.set_item(i, inputs.poll_item(i));
     poller.wait(50);
-    if (nats) {
-      if (poller.writable(nats_item)) nats->process_write();
-      if (poller.readable(nats_item)) nats->process_read();
-      nats_in->drain([&](std::string_view b, std::uint64_t t, std::uint64_t) { handle(b, t); });
-      nats->process_write();
-    }
-    // Bounded batches per round, so that under a continuous flood the loop still comes round
-    // to the stop check (SIGINT); written with one write() a round.
-    for (std::size_t i = 0; i < zp.size(); ++i) {
-      if (!poller.readable(i)) continue;
-      zmq::message_t m;
-      for (int n = 0; n < 4096 && zp[i]->recv(m, zmq::recv_flags::dontwait); ++n)
-        handle(std::string_view(static_cast<const char*>(m.data()), m.size()), stream::now_ns());
-    }
-    for (std::size_t i = 0; i < udp.size(); ++i) {
-      if (!poller.readable(zp.size() + i)) continue;
-      for (int n = 0; n < 64; ++n) {
-        const auto& batch = udp[i]->receive_batch();
-        const auto& arrived = udp[i]->batch_times();
-        for (std::size_t k = 0; k < batch.size(); ++k) {
-          const std::uint64_t t = arrived[k];  // when it came, however long it waited to be read
-          const std::string_view d = batch[k];
-          if (keys.empty()) {
-            handle(d, t);
-          } else if (const auto s = keys.open(d)) {
-            if (window.take(*s, t))
-              handle(s->envelope, t);
-            else
-              ++drops[std::size_t(stream::DropReason::replayed)];
-          } else {
-            ++drops[std::size_t(stream::DropReason::unauthenticated)];
-          }
-        }
-        if (batch.size() < 64) break;
-      }
-    }
-    writer_ptr->flush();
-    rotate();
+    inputs.receive(poller);
+    inputs.end_round();  // (NATS: what it wrote, its PONGs)
+    take.end_round(*out, max_bytes);
   }
-  writer_ptr->flush();
-  writer_ptr->sync();
-  if (!quiet) {
-    std::string d;
-    for (std::size_t r = 0; r < drops.size(); ++r)
-      if (drops[r])
-        d += " " + std::string(stream::to_string(stream::DropReason(r))) + "=" +
-             std::to_string(drops[r]);
-    std::fprintf(stderr, "record: %llu records (%llu frames, %llu descriptions) -> %s%s%s\n",
-                 (unsigned long long)(records_before + writer_ptr->records()),
-                 (unsigned long long)frames, (unsigned long long)descriptions,
-                 (file_no ? *out + " .. " + *out + "." + std::to_string(file_no) : *out).c_str(),
-                 d.empty() ? "" : "; not recorded:", d.c_str());
-  }
+  take.finish();
+  if (!quiet) std::fprintf(stderr, "%s\n", take.summary(*out, inputs.signed_datagrams()).c_str());
   return 0;
 }
 

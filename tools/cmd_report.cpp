@@ -12,7 +12,7 @@
 #include "room/update_json.hpp"
 #include "stream/atomic_file.hpp"
 #include "stream/json_text.hpp"
-#include "stream/report.hpp"
+#include "learn/report.hpp"
 #include "stream/text.hpp"
 
 namespace kinespec::tools {
@@ -105,7 +105,7 @@ class Colours {
   std::map<std::string, std::string> map_;
 };
 
-std::string timeline_svg(const stream::RecordingReport& r, Colours& colours) {
+std::string timeline_svg(const learn::RecordingReport& r, Colours& colours) {
   const double left = 130, right = 20, top = 30, row = 26, width = 1000;
   const double plot_w = width - left - right;
   const double span = std::max(r.duration_s, 1.0);
@@ -159,7 +159,7 @@ std::string timeline_svg(const stream::RecordingReport& r, Colours& colours) {
   return s.str();
 }
 
-std::string markdown(const stream::RecordingReport& r) {
+std::string markdown(const learn::RecordingReport& r) {
   std::ostringstream s;
   s << "# Rehearsal report: " << md_escape(std::filesystem::path(r.recording).filename().string())
     << "\n\n"
@@ -193,7 +193,7 @@ std::string markdown(const stream::RecordingReport& r) {
   return s.str();
 }
 
-nlohmann::json to_json(const stream::RecordingReport& r) {
+nlohmann::json to_json(const learn::RecordingReport& r) {
   nlohmann::json ps = nlohmann::json::array();
   for (const auto& p : r.performers) {
     nlohmann::json labels = nlohmann::json::array(), spans = nlohmann::json::array();
@@ -234,8 +234,8 @@ int cmd_report(cli::Args& args) {
   const std::string model_path = args.value_or("model", default_model_path());
   const auto pos = args.positionals();
   if (pos.size() != 1) throw cli::UsageError("expected one RECORDING");
-  const auto model = stream::Model::load(model_path);
-  const auto report = stream::report_recording(pos[0], model);
+  const auto model = learn::Model::load(model_path);
+  const auto report = learn::report_recording(pos[0], model);
   for (const auto& p : report.problems)
     std::fprintf(stderr, "kinespec report: %s\n", stream::printable(p, 4096).c_str());
   std::error_code ec;

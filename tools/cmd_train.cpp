@@ -44,7 +44,7 @@ int cmd_train(cli::Args& args) {
 
   const auto clips =
       stream_clip_set(dirs[0], set, opts.settings, "train", dsp::PartMask::of(opts.parts));
-  auto model = stream::train_model(clips, opts);
+  auto model = learn::train_model(clips, opts);
   model.trained_with = cmdline;
   model.save(out);
 

@@ -12,13 +12,13 @@
 
 namespace kinespec::tools {
 
-std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir,
+std::vector<learn::LabelledWindows> stream_clip_set(const std::string& dir,
                                                      const ClipSetOptions& options,
-                                                     const stream::PipelineSettings& settings,
+                                                     const learn::PipelineSettings& settings,
                                                      const char* who, dsp::PartMask parts) {
   namespace fs = std::filesystem;
-  std::vector<stream::LabelledWindows> out;
-  stream::AnalyzerCache analyzers(settings.weights);
+  std::vector<learn::LabelledWindows> out;
+  learn::AnalyzerCache analyzers(settings.weights);
   // recordings with their labelled ranges: DIR/NAME.kspec and DIR/NAME.ranges.tsv
   std::vector<fs::path> recordings;
   bool folders = false;
@@ -33,9 +33,9 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir,
   for (const auto& c : clips) {
     try {
       auto lc = mocap::load_clip(c.path, c.rate_hz, options.profile_file);
-      stream::LabelledWindows lw{c.name, c.category, c.take, c.subject, lc.clip.rate_hz(), {}};
-      lw.windows = stream::stream_clip(lc, settings, analyzers, parts);
-      if (lc.clip.frames > 0) lw.proportions = stream::clip_proportions(lc);
+      learn::LabelledWindows lw{c.name, c.category, c.take, c.subject, lc.clip.rate_hz(), {}};
+      lw.windows = learn::stream_clip(lc, settings, analyzers, parts);
+      if (lc.clip.frames > 0) lw.proportions = learn::clip_proportions(lc);
       const auto proportions = lw.proportions;
       out.push_back(std::move(lw));
       // --tempo: the same frames at tempo x the clip's rate (the movement tempo x as fast)
@@ -44,11 +44,11 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir,
         lc.clip.frame_time_s = frame_time_s / t;
         char suffix[32];
         std::snprintf(suffix, sizeof suffix, "@tempo%g", t);
-        stream::LabelledWindows aw{c.name + suffix, c.category,        c.take,
+        learn::LabelledWindows aw{c.name + suffix, c.category,        c.take,
                                    c.subject,       lc.clip.rate_hz(), {}};
         aw.tempo = t;
         aw.proportions = proportions;
-        aw.windows = stream::stream_clip(lc, settings, analyzers, parts);
+        aw.windows = learn::stream_clip(lc, settings, analyzers, parts);
         out.push_back(std::move(aw));
       }
     } catch (const std::exception& e) {
@@ -64,7 +64,7 @@ std::vector<stream::LabelledWindows> stream_clip_set(const std::string& dir,
                    who, r.string().c_str(), ranges.filename().string().c_str());
       continue;
     }
-    for (auto& lw : stream::stream_recorded_ranges(r.string(), stream::read_ranges(ranges.string()),
+    for (auto& lw : learn::stream_recorded_ranges(r.string(), learn::read_ranges(ranges.string()),
                                                    settings, analyzers, parts))
       out.push_back(std::move(lw));
   }
@@ -104,8 +104,8 @@ const char* const kTrainHelp =
     "  --lead L              evidence lead a new label needs, 0..1 (default 0.2)\n"
     "  --hold-s H            ... held for H s before the label changes (default 0.3)\n";
 
-stream::ModelOptions parse_train_options(cli::Args& args) {
-  stream::ModelOptions o;
+learn::ModelOptions parse_train_options(cli::Args& args) {
+  learn::ModelOptions o;
   o.settings = parse_pipeline(args);
   o.parts =
       dsp::parse_embedding_parts(args.value_or("embedding", "features,posture_mean,joint_speed"));
@@ -158,7 +158,7 @@ std::vector<double> parse_tempos(cli::Args& args) {
 
 }  // namespace
 
-ClipSetOptions parse_clip_set_options(cli::Args& args, const stream::ModelOptions* training) {
+ClipSetOptions parse_clip_set_options(cli::Args& args, const learn::ModelOptions* training) {
   ClipSetOptions o;
   o.alternates = !args.flag("no-alt");
   o.profile_file = parse_profile_file(args);

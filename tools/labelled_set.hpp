@@ -7,7 +7,7 @@
 
 #include "cli.hpp"
 #include "offline_options.hpp"
-#include "stream/training.hpp"
+#include "learn/training.hpp"
 
 namespace kinespec::tools {
 
@@ -22,23 +22,23 @@ struct ClipSetOptions {
 
 /// Streams every clip of DIR through the pipeline; clips that cannot be read are reported on
 /// stderr and skipped (`who` names the command). `parts`: the embedding parts computed per
-/// window (stream::stream_clip). Recordings with labelled ranges keep their own profiles.
-[[nodiscard]] std::vector<stream::LabelledWindows> stream_clip_set(
-    const std::string& dir, const ClipSetOptions& clips, const stream::PipelineSettings& settings,
+/// window (learn::stream_clip). Recordings with labelled ranges keep their own profiles.
+[[nodiscard]] std::vector<learn::LabelledWindows> stream_clip_set(
+    const std::string& dir, const ClipSetOptions& clips, const learn::PipelineSettings& settings,
     const char* who, dsp::PartMask parts = {});
 
 /// --no-alt, --profile FILE and, for a training (`training` given), --tempo LIST: the
 /// augmentation factors. Throws cli::UsageError on a factor outside [0.25, 4], 1 or one given
 /// twice, and with `training->false_unknown` set.
 [[nodiscard]] ClipSetOptions parse_clip_set_options(cli::Args& args,
-                                                    const stream::ModelOptions* training);
+                                                    const learn::ModelOptions* training);
 /// The help of --no-alt (then kProfileFileHelp, offline_options.hpp).
 inline constexpr const char* kNoAltHelp =
     "  --no-alt              leave out the alternates DIR/alt/<source>/<category>/\n";
 
 /// --embedding, --classifier, --shrinkage, --unknown-factor, --still-speed, --min-spread,
 /// --smooth-s, --lead, --hold-s, and the pipeline options.
-[[nodiscard]] stream::ModelOptions parse_train_options(cli::Args& args);
+[[nodiscard]] learn::ModelOptions parse_train_options(cli::Args& args);
 extern const char* const kTrainHelp;
 
 }  // namespace kinespec::tools

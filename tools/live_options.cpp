@@ -2,8 +2,8 @@
 
 namespace kinespec::tools {
 
-stream::PipelineSettings parse_pipeline(cli::Args& args) {
-  stream::PipelineSettings s;
+learn::PipelineSettings parse_pipeline(cli::Args& args) {
+  learn::PipelineSettings s;
   s.filter = dsp::parse_filter_kind(args.value_or("filter", "butterworth"));
   s.order = int(args.integer_or("order", s.order));
   s.cutoff_hz = args.number_or("cutoff-hz", s.cutoff_hz);

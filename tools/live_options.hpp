@@ -6,11 +6,11 @@
 /// pipeline's options are in offline_options.hpp.
 #include "cli.hpp"
 #include "stream/curve.hpp"
-#include "stream/performer.hpp"
+#include "learn/performer.hpp"
 
 namespace kinespec::tools {
 
-stream::PipelineSettings parse_pipeline(cli::Args& args);
+learn::PipelineSettings parse_pipeline(cli::Args& args);
 
 /// --curve-server FILE.pub --curve-key FILE.key of the tools that connect to a node's ZeroMQ
 /// sockets (subscribe, dashboard, replay --zmq): both or neither.

@@ -14,29 +14,32 @@
 
 #include "check.hpp"
 #include "stream/log.hpp"
-#include "stream/model.hpp"
-#include "stream/shard.hpp"
+#include "learn/model.hpp"
+#include "node/shard.hpp"
 #include "stream/wire.hpp"
 
 namespace ks = kinespec::stream;
+namespace kl = kinespec::learn;
+namespace kn = kinespec::node;
 
 namespace {
 
 constexpr std::size_t kShards = 3;
 
 struct World {
-  ks::Model model;
-  ks::ModelSlot models{nullptr};
-  ks::ShardContext context;
+  kl::Model model;
+  kn::ModelSlot models{nullptr};
+  kn::ShardContext context;
   // shared by every input, as a thread's cache is shared by its streams (bounded; FFT plans are
   // what costs to make)
-  ks::AnalyzerCache cache{context.pipeline.weights};
-  World() : model(ks::Model::load(KINESPEC_DEFAULT_MODEL)) {
+  kl::AnalyzerCache cache{context.pipeline.weights};
+  World() : model(kl::Model::load(KINESPEC_DEFAULT_MODEL)) {
     context.max_streams = 16;
+    context.shards = kShards;  // (each takes only the streams routed to it)
     // a short window: the routing is the subject here (a 2 s window at the 10000 Hz a
     // description may claim makes each new stream allocate a 32768-point FFT)
     context.pipeline.window_s = 0.25;
-    models.put(std::make_shared<const ks::Model>(model));
+    models.put(std::make_shared<const kl::Model>(model));
     context.models = &models;
     context.parts = model.needed_parts();
     ks::log_level() = ks::LogLevel::error;
@@ -53,11 +56,12 @@ World& world() {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   World& w = world();
-  ks::ShardShared shared;
-  std::unique_ptr<ks::Shard> shards[kShards];
-  for (auto& s : shards) s = std::make_unique<ks::Shard>(w.context, shared);
-  ks::AnalyzerCache& cache = w.cache;
-  std::vector<ks::Outgoing> out;
+  kn::ShardShared shared;
+  std::unique_ptr<kn::Shard> shards[kShards];
+  for (std::size_t i = 0; i < kShards; ++i)
+    shards[i] = std::make_unique<kn::Shard>(w.context, shared, i);
+  kl::AnalyzerCache& cache = w.cache;
+  std::vector<kn::Outgoing> out;
   std::size_t out_count = 0;
   std::uint64_t t = 1'700'000'000'000'000'000ull, messages = 0;
   std::size_t pos = 0;
@@ -69,7 +73,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::string_view msg(reinterpret_cast<const char*>(data + pos), len);
     pos += len;
     t += std::uint64_t(flags >> 2) * 1'000'000ull;
-    const std::size_t s = ks::shard_of_stream(ks::peek_stream_id(msg), kShards);
+    const std::size_t s = kn::shard_of_stream(ks::peek_stream_id(msg), kShards);
     shards[s]->ingest(msg, t, cache, 1 + (flags & 3));
     ++messages;
     shards[s]->take_out(out, out_count);
@@ -82,7 +86,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       counted += c.frames_in;
       for (const auto d : c.drops) counted += d;
       for (const auto& id : shards[k]->stream_ids()) {
-        check(ks::shard_of_stream(id, kShards) == k,
+        check(kn::shard_of_stream(id, kShards) == k,
               "a stream in a shard its id does not route to");
         ++open;
       }

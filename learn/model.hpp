@@ -35,7 +35,7 @@
 #include "dsp/label_smoother.hpp"
 #include "performer.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
 
 /// A movement's name is at most this long (bytes of UTF-8).
 inline constexpr std::size_t kMaxLabelBytes = 64;
@@ -143,10 +143,10 @@ class Labeller {
   /// `update_interval_s`: hop / rate of the stream (> 0).
   Labeller(const Model& model, double update_interval_s);
   /// Labels an update's window (`out.update`; without one the last labels are returned as
-  /// they are). A window below `min_fill`, or below the model's own settings.min_fill (it
-  /// learned from windows at least that full and knows no emptier ones), is "" and resets the
-  /// smoothing.
-  const WindowLabel& label(const PipelineOutput& out, double min_fill) noexcept;
+  /// they are). A window below the model's settings.min_fill (it learned from windows at least
+  /// that full and knows no emptier ones; a node uses a model only with its own min_fill) is ""
+  /// and resets the smoothing.
+  const WindowLabel& label(const PipelineOutput& out) noexcept;
   void reset() noexcept { smoother_.reset(); }
 
  private:
@@ -158,4 +158,4 @@ class Labeller {
   WindowLabel result_;
 };
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

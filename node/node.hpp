@@ -1,9 +1,11 @@
 #pragma once
 /// \file node.hpp
-/// The live node: ingest over UDP (Boost.Asio sockets), ZeroMQ (SUB connects, PULL binds) and
-/// NATS (the partitions it leases: nats.hpp), each a MessageInput; one PerformerPipeline per
-/// stream; feature updates and a status message published through MessageOutputs (a ZeroMQ PUB
-/// socket, NATS subjects).
+/// The live node, wiring its pieces together: its inputs (inputs.hpp: UDP, with signed datagrams
+/// through signed_input.hpp, ZeroMQ SUB and PULL, and the NATS partitions it leases), the shards
+/// of its streams (shard.hpp: one learn::PerformerPipeline per stream) and their threads
+/// (shard_runner.hpp), its model and the one before (model_switch.hpp), the control socket and
+/// teaching (control.hpp), the recording (recorder.hpp), and the outputs its updates and status
+/// go to (a ZeroMQ PUB socket, NATS subjects).
 ///
 /// Threading: the node's own thread (run()) owns every socket: it receives, stages each message
 /// for the shard that owns its stream (streams are spread over --threads shards by a hash of
@@ -21,35 +23,27 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
-#include <future>
 #include <memory>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "colocation.hpp"
-#include "curve.hpp"
-#include "datagram_keys.hpp"
-#include "latency_histogram.hpp"
-#include "model.hpp"
-#include "nats.hpp"
-#include "performer.hpp"
-#include "rate_limit.hpp"
-#include "recording.hpp"
+#include "control.hpp"
+#include "inputs.hpp"
+#include "learn/model.hpp"
+#include "learn/performer.hpp"
+#include "model_switch.hpp"
+#include "recorder.hpp"
 #include "shard.hpp"
 #include "shard_runner.hpp"
-#include "teaching.hpp"
-#include "transport.hpp"
-#include "wire.hpp"
+#include "stream/curve.hpp"
+#include "stream/latency_histogram.hpp"
+#include "stream/nats.hpp"
+#include "stream/transport.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
-
-/// A command to the control socket is at most this long (a model file of many categories).
-inline constexpr std::size_t kMaxControlMessageBytes = 64u << 20;
-static_assert(kMaxControlMessageBytes > kMaxModelBytes + 4096, "a model fits in a request");
-
-/// Model switches the control socket takes at once, and a second on average (RateLimit).
-inline constexpr double kModelSwitchBurst = 4, kModelSwitchesPerSecond = 1;
+namespace kinespec::node {
 
 /// Pending updates that are handed to ZeroMQ at once (NodeConfig::coalesce_us).
 inline constexpr std::size_t kCoalesceMaxUpdates = 64;
@@ -84,11 +78,11 @@ struct NodeConfig {
   std::vector<std::string> zmq_sub;   ///< endpoints to connect a SUB to (all topics)
   std::vector<std::string> zmq_pull;  ///< endpoints to bind a PULL to
   std::string pub = "tcp://127.0.0.1:45455";
-  PipelineSettings pipeline;
+  learn::PipelineSettings pipeline;
   double stream_timeout_s = 5.0;   ///< a stream silent this long is closed
   std::size_t max_streams = 1024;  ///< more concurrent streams are refused
   int pub_hwm = 10000;             ///< messages queued per subscriber before ZeroMQ drops
-  int udp_buffer_bytes = UdpReceiver::kDefaultReceiveBufferBytes;  ///< per UDP socket
+  int udp_buffer_bytes = stream::UdpReceiver::kDefaultReceiveBufferBytes;  ///< per UDP socket
   double status_interval_s = 1.0;
   /// Updates are handed to ZeroMQ in batches (coalesced_flush_due): when 64 are pending, the
   /// inputs are idle, or the oldest has waited this long (0 = each at once). Batching wakes
@@ -120,7 +114,7 @@ struct NodeConfig {
   /// If set, every message the node takes in that is an Envelope is recorded to this .kspec
   /// file exactly as received (kinespec record's format), written once per receive round.
   std::string record_path;
-  /// If set, a key file (DatagramKeys): UDP datagrams must be signed with one of its keys;
+  /// If set, a key file (stream::DatagramKeys): UDP datagrams must be signed with one of its keys;
   /// the rest are dropped as `unauthenticated`. ZeroMQ inputs are not affected (CURVE).
   std::string udp_key_file;
   /// If set, the node's CURVE secret key (kinespec keygen --curve): the PUB output and the PULL
@@ -139,7 +133,7 @@ struct NodeConfig {
   /// from the partition subjects this node owns, and updates and status are published there
   /// (kinespec.f.<stream>, kinespec.status.<node_name>). `pub` may then be empty (no ZeroMQ).
   std::string nats;
-  nats::Credentials nats_credentials;  ///< how the node proves who it is to the servers
+  stream::nats::Credentials nats_credentials;  ///< how the node proves who it is to the servers
   std::string node_name;          ///< unique among the nodes of a NATS (default: host-pid)
   unsigned nats_partitions = 16;  ///< of the server's mapping (docs/nats/*.conf)
   /// Partitions taken without leases (a static split); empty: leased (nats::PartitionLeases).
@@ -157,7 +151,7 @@ class Node {
  public:
   /// Binds / connects every socket. Throws std::runtime_error naming the endpoint, or if the
   /// model's settings differ from config.pipeline.
-  Node(NodeConfig config, Model model);
+  Node(NodeConfig config, learn::Model model);
   ~Node();
   Node(const Node&) = delete;
   Node& operator=(const Node&) = delete;
@@ -170,27 +164,26 @@ class Node {
   /// smoothing starts again, and its updates carry the new model's id from its next frame on.
   /// The model before it is kept for roll_back_model(). Returns the new model's id. Throws
   /// std::runtime_error saying why a model is refused (settings other than the node's, or a
-  /// part the streams do not compute). The receiving thread's (serve_control), or before run().
-  std::string use_model(Model model);
+  /// part the streams do not compute). The receiving thread's (the control socket), or before
+  /// run().
+  std::string use_model(learn::Model model) { return models_.use(std::move(model)); }
   /// Back to the model before the last use_model (which is then the one to roll back to).
   /// Throws std::runtime_error if there is none.
-  std::string roll_back_model();
-  [[nodiscard]] std::shared_ptr<const Model> model() const { return models_.get(); }
+  std::string roll_back_model() { return models_.roll_back(); }
+  [[nodiscard]] std::shared_ptr<const learn::Model> model() const { return models_.current(); }
 
   /// Where the sockets actually are (ports chosen by the system for port 0); "" without PUB.
   [[nodiscard]] std::string pub_endpoint() const { return pub_endpoint_; }
   /// n of its ZeroMQ I/O threads' names, "<n>/ZMQbg/IO/<i>" (ThreadColocation::io_threads()).
   [[nodiscard]] int zmq_thread_name_prefix() const { return zmq_thread_prefix_; }
   [[nodiscard]] std::string control_endpoint() const { return control_endpoint_; }
-  [[nodiscard]] std::vector<std::string> udp_endpoints() const;
-  [[nodiscard]] std::vector<std::string> pull_endpoints() const { return pull_endpoints_; }
-  /// Messages recorded to config.record_path, and those not (not an Envelope). Any thread.
-  [[nodiscard]] std::uint64_t recorded() const noexcept { return recorded_.load(); }
-  [[nodiscard]] std::uint64_t not_recorded() const noexcept { return not_recorded_.load(); }
-  /// Messages (and their bytes) the recording lost to a failing file system (a full disk): the
-  /// analysis went on without them being recorded. Any thread.
-  [[nodiscard]] std::uint64_t lost_records() const noexcept { return lost_records_.load(); }
-  [[nodiscard]] std::uint64_t lost_bytes() const noexcept { return lost_bytes_.load(); }
+  [[nodiscard]] std::vector<std::string> udp_endpoints() const { return inputs_->udp_endpoints(); }
+  [[nodiscard]] std::vector<std::string> pull_endpoints() const {
+    return inputs_->pull_endpoints();
+  }
+  /// The recording (--record), nullptr without one: what it recorded, and what it lost to a
+  /// failing file system. Any thread.
+  [[nodiscard]] const Recorder* recorder() const noexcept { return recorder_.get(); }
   /// ZeroMQ clients the CURVE allow-list refused (0 without --curve-key).
   [[nodiscard]] std::uint64_t clients_refused() const noexcept {
     return zap_ ? zap_->refused() : 0;
@@ -205,7 +198,41 @@ class Node {
   void flush_pending();
 
  private:
-  [[nodiscard]] std::size_t shard_of(std::string_view bytes) const;
+  // the constructor's steps: the CURVE key pair (none without --curve-key; the ZAP allow-list
+  // set up), the PUB and NATS outputs, the control socket, the inputs
+  stream::CurveKeyPair load_curve();
+  void open_outputs(const stream::CurveKeyPair& curve);
+  void open_nats();
+  void open_control(const stream::CurveKeyPair& curve);
+  /// Binds a socket that clients reach: a CURVE server on the allow-list with --curve-key,
+  /// else warned about when it is not on loopback. Returns the endpoint bound.
+  std::string bind_server(zmq::socket_t& s, const std::string& endpoint,
+                          const stream::CurveKeyPair& curve, const std::string& name,
+                          const std::string& anyone_who_reaches_it);
+
+  /// Every message an input takes: recorded, offered to teaching, staged for its shard.
+  void take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source);
+  [[nodiscard]] std::size_t shard_of(std::string_view stream_id) const noexcept {
+    return shard_of_stream(stream_id, shards_.size());
+  }
+  // The steps of a run() round, in order (all on the receiving thread):
+  /// Drains the inputs that are ready (a bounded batch each), staging each message for its
+  /// shard; then this round's records and teaching frames are written (one write each).
+  void receive_round(const stream::Poller& poller);
+  /// Hands each worker its staged share, or claims the shard (claimed_ids_) to run the share
+  /// here when it is small and the worker idle. Returns how many were claimed.
+  std::size_t hand_out_shares();
+  /// Runs shard 0 and the claimed shares on this thread, then releases the claimed workers.
+  void run_shares_here(std::size_t claimed);
+  /// Idle-stream sweep, counters, the output of the workers, load estimate, coalesced flush,
+  /// status.
+  void end_of_round(std::chrono::steady_clock::time_point round_start, bool idle);
+  /// The poll timeout of the next round's wait (ms).
+  [[nodiscard]] int wait_ms() const;
+  /// run()'s end: every stream ended, the last updates and status out, the recording synced.
+  void finish();
+  [[nodiscard]] std::chrono::steady_clock::duration status_period() const;
+
   void collect();  // moves what the workers produced into pending_
   /// Appends the shard's output to pending_.
   void queue(Shard& shard);
@@ -218,24 +245,6 @@ class Node {
   void start_workers();
   void stop_workers();
   [[nodiscard]] bool workers_have_output() const;
-  // The steps of a run() round, in order (all on the receiving thread):
-  /// Drains the inputs that are ready (a bounded batch each), staging each message for its
-  /// shard. The inputs are the first items of `poller`, in order.
-  void receive_round(const Poller& poller);
-  /// An input, and what takes its messages (default: take()).
-  void add_input(std::unique_ptr<MessageInput> input, MessageInput::Take take = {});
-  void take(std::string_view bytes, std::uint64_t receive_ns, std::uint64_t source);
-  void take_datagram(UdpReceiver& from, std::string_view datagram, std::uint64_t receive_ns,
-                     std::uint64_t source);  // checks the signature with --udp-key
-  /// Hands each worker its staged share, or claims the shard (claimed_ids_) to run the share
-  /// here when it is small and the worker idle. Returns how many were claimed.
-  std::size_t hand_out_shares();
-  /// Runs shard 0 and the claimed shares on this thread, then releases the claimed workers.
-  void run_shares_here(std::size_t claimed);
-  /// Idle-stream sweep, counters, the output of the workers, load estimate, coalesced flush,
-  /// status.
-  void end_of_round(std::chrono::steady_clock::time_point round_start, bool idle);
-  [[nodiscard]] std::chrono::steady_clock::duration status_period() const;
 
   /// Messages a second over the last 10 ms, against the heavy-load threshold.
   struct LoadEstimate {
@@ -257,95 +266,38 @@ class Node {
   };
   LoopState loop_;
 
-  /// One command from the control socket, answered (docs/control.md), or for `train` taken
-  /// to a thread and answered by finish_training().
-  void serve_control();
-  /// Starts `train` on a thread (options: JSON, "" for few_shot_options).
-  void start_training(const std::string& client, const std::string& options_json);
-  /// Answers the command that started it once the training thread is done (any round).
-  void finish_training();
-  /// `load`: the model parsed on a thread of its own, then switched to (finish_loading).
-  void start_loading(const std::string& client, std::string name, zmq::message_t text);
-  void finish_loading();
-  [[nodiscard]] std::string teach_command(const std::vector<zmq::message_t>& req,
-                                          std::size_t first);
-  /// A model switch asked over the control socket (load, rollback), or std::runtime_error
-  /// when they come too often (switches_).
-  void take_switch();
-  [[nodiscard]] std::string switch_limit_text(double wait_s) const;
-  /// Model switches over the control socket: a client that loads or rolls back in a loop
-  /// would have every stream relabelled by two models in turn (497 switches in 10 s).
-  RateLimit switches_{kModelSwitchBurst, kModelSwitchesPerSecond};
-
   NodeConfig config_;
-  ModelSlot models_;                       // the model the shards label with
-  std::shared_ptr<const Model> previous_;  // the one before it (roll_back_model)
+  ModelSwitch models_;          // the model the shards label with, and the one before
   ShardContext shard_context_;  // read by every shard; outlives them (shards_ come after)
   ShardShared shared_;
   /// One per shard; shard 0 is the receiving thread's, 1.. have worker threads while run() runs.
   std::vector<std::unique_ptr<ShardRunner>> shards_;
   std::vector<std::size_t> claimed_ids_;  // the shards this thread claimed in a round
   zmq::context_t ctx_;
-  int zmq_thread_prefix_;              // ctx_'s I/O threads' names: apart from other nodes'
-  LightLoadColocation colocation_;     // --colocate: finds ctx_'s I/O thread by that name
-  std::unique_ptr<ZapAllowList> zap_;  // --curve-key: the allow-list (before any socket binds)
-  std::vector<std::unique_ptr<MessageOutput>> outputs_;  // ZeroMQ PUB, NATS
-  // --nats: the connection, its input and output, the leases (destroyed in reverse order)
-  std::unique_ptr<nats::Connection> nats_;  // driven by run()'s loop
-  std::unique_ptr<nats::FrameInput> nats_in_;
-  std::unique_ptr<nats::Connection> nats_leases_;  // the lease thread's
-  std::unique_ptr<nats::PartitionLeases> leases_;
-  void open_nats();
-  // the constructor's steps: the CURVE key pair (none without --curve-key; the ZAP allow-list
-  // set up), the PUB and NATS outputs, the control socket, the ZeroMQ and UDP inputs
-  CurveKeyPair load_curve();
-  void open_outputs(const CurveKeyPair& curve);
-  void open_control(const CurveKeyPair& curve);
-  void open_zmq_inputs(const CurveKeyPair& curve);
-  void open_udp_inputs();
-  void warn_if_open(const std::string& where, const std::string& what);  // not loopback
-  /// Binds a socket that clients reach: a CURVE server on the allow-list with --curve-key,
-  /// else warned about when it is not on loopback. Returns the endpoint bound.
-  std::string bind_server(zmq::socket_t& s, const std::string& endpoint, const CurveKeyPair& curve,
-                          const std::string& name, const std::string& anyone_who_reaches_it);
-  std::unique_ptr<zmq::socket_t> control_;  // --control: ROUTER (a `train` is answered later)
-  std::string control_endpoint_;
-  std::unique_ptr<TeachingSession> teaching_;  // --teach
-  std::future<TaughtModel> training_;          // a `train` under way
-  std::string training_client_;                // the ROUTER identity of the one who asked
-  std::future<Model> loading_;                 // a `load` being parsed
-  std::string loading_client_;
-  struct Input {
-    std::unique_ptr<MessageInput> input;
-    MessageInput::Take take;
-  };
-  std::vector<Input> inputs_;      // NATS, ZeroMQ PULL and SUB, UDP: polled in this order
-  std::vector<UdpReceiver*> udp_;  // (the UDP inputs' receivers)
-  DatagramKeys udp_keys_;          // --udp-key (empty: datagrams taken as they are)
-  std::atomic<std::uint64_t> unauthenticated_{0};  // datagrams udp_keys_ refused
-  ReplayWindow replay_{now_ns()};                  // signed datagrams taken (--udp-key)
-  std::atomic<std::uint64_t> replayed_{0};         // signed datagrams it refused
-  int wake_fd_ = -1;                   // eventfd: a worker has output for the node's thread
+  int zmq_thread_prefix_;                      // ctx_'s I/O threads' names: apart from other nodes'
+  LightLoadColocation colocation_;             // --colocate: finds ctx_'s I/O thread by that name
+  std::unique_ptr<stream::ZapAllowList> zap_;  // --curve-key: the allow-list (before any bind)
+  std::vector<std::unique_ptr<stream::MessageOutput>> outputs_;  // ZeroMQ PUB, NATS
+  int wake_fd_ = -1;                   // eventfd: a worker or a control job has news
   std::atomic<bool> sleeping_{false};  // the node's thread is in (or entering) poll
+  // --nats: the connection, its input and output, the leases (destroyed in reverse order)
+  std::unique_ptr<stream::nats::Connection> nats_;  // driven by run()'s loop
+  std::unique_ptr<stream::nats::FrameInput> nats_in_;
+  std::unique_ptr<stream::nats::Connection> nats_leases_;  // the lease thread's
+  std::unique_ptr<stream::nats::PartitionLeases> leases_;
+  std::unique_ptr<ControlServer> control_;  // --control (with --teach: the teaching session)
+  std::string control_endpoint_;
+  std::unique_ptr<InputSet> inputs_;    // NATS, ZeroMQ PULL and SUB, UDP
+  std::unique_ptr<Recorder> recorder_;  // --record
   std::string pub_endpoint_;
-  std::unique_ptr<RecordingWriter> recorder_;  // --record
-  wire::Envelope record_check_;                // what is recorded must parse as an Envelope
-  std::atomic<std::uint64_t> recorded_{0}, not_recorded_{0};
-  std::atomic<std::uint64_t> lost_records_{0}, lost_bytes_{0};  // a failing recording
-  bool record_failed_ = false;                                  // the last flush failed
-  std::string record_error_;                                    // the last failure, for status
-  std::chrono::steady_clock::time_point record_retry_{};        // not before this again
-  static constexpr std::chrono::seconds kRecordRetry{5};
-  void flush_recording() noexcept;
-  std::vector<std::string> pull_endpoints_;
   std::atomic<std::uint64_t> updates_out_{0};
   wire::NodeStatus status_;
   std::string out_;
-  LatencyHistogram latencies_us_;  // receive -> publish of the updates since the last status
-  double max_round_us_ = 0;        // longest receive round since the last status
-  std::vector<Outgoing> pending_;  // slots reused; pending_count_ in use
+  stream::LatencyHistogram latencies_us_;  // receive -> publish of the updates since the status
+  double max_round_us_ = 0;                // longest receive round since the last status
+  std::vector<Outgoing> pending_;          // slots reused; pending_count_ in use
   std::size_t pending_count_ = 0;
   std::chrono::steady_clock::time_point pending_since_;
 };
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node

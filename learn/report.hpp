@@ -12,7 +12,7 @@
 
 #include "model.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
 
 /// A stretch of time one (smoothed) label held.
 struct LabelSpan {
@@ -66,4 +66,4 @@ struct RecordingReport {
 /// it is not a recording.
 [[nodiscard]] RecordingReport report_recording(const std::string& path, const Model& model);
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

@@ -11,13 +11,14 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "recording.hpp"
-#include "text.hpp"
-#include "sequence_tracker.hpp"
-#include "shard.hpp"
-#include "wire.hpp"
+#include "stream/recording.hpp"
+#include "stream/text.hpp"
+#include "stream/sequence_tracker.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
 
 namespace {
 
@@ -301,7 +302,7 @@ ClipLabels label_clip(const Model& model, const LabelledWindows& clip) {
   const double dt = double(model.settings.hop_frames) / clip.rate_hz;
   Labeller labeller(model, dt);
   for (const auto& w : clip.windows) {
-    const auto& l = labeller.label(w.output(), model.settings.min_fill);
+    const auto& l = labeller.label(w.output());
     if (l.raw < 0) continue;
     if (out.raw.empty()) out.first_frame = w.frame;
     out.raw.push_back(l.raw);
@@ -312,4 +313,4 @@ ClipLabels label_clip(const Model& model, const LabelledWindows& clip) {
   return out;
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

@@ -8,13 +8,15 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "atomic_file.hpp"
-#include "json_text.hpp"
-#include "log.hpp"
-#include "text.hpp"
-#include "wire.hpp"
+#include "stream/atomic_file.hpp"
+#include "stream/json_text.hpp"
+#include "stream/log.hpp"
+#include "stream/text.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -97,9 +99,9 @@ double TeachingSession::seconds_since_t0(std::uint64_t ns) const noexcept {
   return ns > t0_ ? double(ns - t0_) * 1e-9 : 0.0;
 }
 
-void TeachingSession::offer(std::string_view envelope, std::uint64_t receive_ns) {
-  if (is_description(envelope)) {
-    const std::string_view id = peek_stream_id(envelope);
+void TeachingSession::offer(std::string_view envelope, std::uint64_t receive_ns,
+                            std::string_view id, bool description) {
+  if (description) {
     if (id.empty()) return;
     auto it = last_description_.find(id);
     if (it == last_description_.end()) {
@@ -110,7 +112,7 @@ void TeachingSession::offer(std::string_view envelope, std::uint64_t receive_ns)
     it->second.assign(envelope);
   } else {
     if (open_.empty()) return;
-    const auto it = open_.find(peek_stream_id(envelope));
+    const auto it = open_.find(id);
     if (it == open_.end()) return;
     Open& o = it->second;
     if (!o.first_ns) o.first_ns = receive_ns;
@@ -286,4 +288,4 @@ TaughtModel train_from_folder(const std::string& dir, const ModelOptions& option
   return out;
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

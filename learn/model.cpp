@@ -13,11 +13,13 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "atomic_file.hpp"
-#include "json_text.hpp"
-#include "text.hpp"
+#include "stream/atomic_file.hpp"
+#include "stream/json_text.hpp"
+#include "stream/text.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
 
 using nlohmann::json;
 
@@ -128,17 +130,7 @@ Model Model::parse(std::string_view text, const std::string& path) {
     if (format != kFormat)
       throw std::runtime_error("format is '" + format + "', expected '" + kFormat + "'");
     Model m;
-    const json& s = j.at("settings");
-    m.settings.filter = dsp::parse_filter_kind(s.at("filter").get<std::string>());
-    m.settings.order = s.at("order").get<int>();
-    m.settings.cutoff_hz = s.at("cutoff_hz").get<double>();
-    m.settings.ripple_db = s.at("ripple_db").get<double>();
-    m.settings.window_s = s.at("window_s").get<double>();
-    m.settings.hop_frames = s.at("hop_frames").get<unsigned>();
-    m.settings.weights.k1 = s.at("k1").get<double>();
-    m.settings.weights.k2 = s.at("k2").get<double>();
-    m.settings.min_fill = s.at("min_fill").get<double>();
-    m.settings.validate();
+    m.settings = stream::settings_from_json(j.at("settings"));
     m.unknown_factor = j.at("unknown_factor").get<double>();
     m.still_speed = j.at("still_speed").get<double>();
     m.still_spread = j.at("still_spread").get<double>();
@@ -211,16 +203,7 @@ void Model::save(const std::string& path) const {
   const auto& k = classifier;
   const json j{
       {"format", kFormat},
-      {"settings",
-       {{"filter", dsp::to_string(settings.filter)},
-        {"order", settings.order},
-        {"cutoff_hz", settings.cutoff_hz},
-        {"ripple_db", settings.ripple_db},
-        {"window_s", settings.window_s},
-        {"hop_frames", settings.hop_frames},
-        {"k1", settings.weights.k1},
-        {"k2", settings.weights.k2},
-        {"min_fill", settings.min_fill}}},
+      {"settings", settings},
       {"embedding", dsp::to_string(parts)},
       {"part_weights", dsp::to_string(part_weights)},
       {"unknown_factor", unknown_factor},
@@ -268,21 +251,7 @@ std::string Model::unlike_skeleton(const Proportions& p) const {
 }
 
 std::string Model::mismatch(const PipelineSettings& s) const {
-  std::ostringstream os;
-  const PipelineSettings& m = settings;
-  auto diff = [&](const char* what, auto mine, auto theirs) {
-    os << (os.tellp() > 0 ? "; " : "") << what << " is " << mine << " here but " << theirs
-       << " in the model";
-  };
-  if (s.filter != m.filter) diff("filter", dsp::to_string(s.filter), dsp::to_string(m.filter));
-  if (s.order != m.order) diff("order", s.order, m.order);
-  if (s.cutoff_hz != m.cutoff_hz) diff("cutoff_hz", s.cutoff_hz, m.cutoff_hz);
-  if (s.filter == dsp::FilterKind::chebyshev1 && s.ripple_db != m.ripple_db)
-    diff("ripple_db", s.ripple_db, m.ripple_db);
-  if (s.window_s != m.window_s) diff("window_s", s.window_s, m.window_s);
-  if (s.weights.k1 != m.weights.k1) diff("k1", s.weights.k1, m.weights.k1);
-  if (s.weights.k2 != m.weights.k2) diff("k2", s.weights.k2, m.weights.k2);
-  return os.str();
+  return stream::differences(s, settings);
 }
 
 bool is_still(double mean_speed, double posture_spread, const dsp::Features& f, double still_speed,
@@ -308,13 +277,13 @@ Labeller::Labeller(const Model& model, double update_interval_s)
                   std::max({k.spreads[Eigen::Index(c)], k.pooled_spread(), model.min_spread}));
 }
 
-const WindowLabel& Labeller::label(const PipelineOutput& out, double min_fill) noexcept {
+const WindowLabel& Labeller::label(const PipelineOutput& out) noexcept {
   const Model& m = *model_;
   WindowLabel& r = result_;
   if (!out.update) return r;  // no new window: the labels stand
   const int nearest = m.classifier.classify(out.embedding, scratch_, distances_);
   r.raw_confidence = 0;
-  if (!full_enough(out.fill, std::max(min_fill, m.settings.min_fill))) {
+  if (!full_enough(out.fill, m.settings.min_fill)) {
     smoother_.reset();
     r.raw = r.smoothed = r.runner_up = -1;
     r.confidence = 0;
@@ -342,4 +311,4 @@ const WindowLabel& Labeller::label(const PipelineOutput& out, double min_fill) n
   return r;
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

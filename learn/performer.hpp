@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -23,8 +24,10 @@
 #include "dsp/spectrum.hpp"
 #include "dsp/window_stats.hpp"
 #include "mocap/profile.hpp"
+#include "stream/settings.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
 
 /// A skeleton's proportions: the length of each of the label embedding's 13 segments
 /// (dsp::kSegmentJoints: upper arms, forearms, thighs, shanks, feet, trunk, head, shoulder
@@ -36,22 +39,14 @@ using Proportions = std::array<double, dsp::kSegments>;
                                                const mocap::ResolvedProfile& profile,
                                                double body_height) noexcept;
 
-/// Settings of the live pipeline. Defaults and their reasons: docs/pipeline.md.
-struct PipelineSettings {
-  dsp::FilterKind filter = dsp::FilterKind::butterworth;
-  int order = 4;
-  double cutoff_hz = 6.0;
-  double ripple_db = 0.5;
-  double window_s = 2.0;                  ///< sliding window of speeds
-  unsigned hop_frames = 1;                ///< a feature update every hop frames
-  dsp::FeatureWeights weights{1.0, 1.0};  ///< k1, k2
-  double max_bridge_s = 0.1;  ///< gaps up to this long are interpolated, longer ones restart
-  double min_fill = 0.5;      ///< below this window fill an update carries no label
-  /// Throws std::invalid_argument naming the parameter if out of range (for any rate).
-  void validate() const;
-  /// The window length in speed samples at `rate_hz` (at least 2).
-  [[nodiscard]] std::size_t window_frames(double rate_hz) const;
-};
+/// The skeleton mapping a stream is served with: the sender's own (profile_joints, checked by
+/// from_wire), else the built-in profile it names, else the one detect_profile finds
+/// (built-ins, then the automatic mapping); std::nullopt if none fits. The node, training from
+/// recordings and the report map a stream alike.
+[[nodiscard]] std::optional<mocap::ResolvedProfile> profile_for(const stream::StreamInfo& info);
+
+/// The pipeline's settings: stream/settings.hpp, their one home.
+using stream::PipelineSettings;
 
 /// Whether a window this full (0..1) may carry a label under PipelineSettings::min_fill. The fill
 /// is a ratio of sample counts, so a window exactly at min_fill may come out a rounding error
@@ -168,4 +163,4 @@ class PerformerPipeline {
   std::uint64_t bridged_ = 0;
 };
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

@@ -3,11 +3,14 @@
 #include <algorithm>
 #include <cmath>
 
-#include "log.hpp"
-#include "rate_schedule.hpp"
-#include "sequence_tracker.hpp"
+#include "stream/log.hpp"
+#include "stream/rate_schedule.hpp"
+#include "stream/sequence_tracker.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::node {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
+using namespace kinespec::learn;   // (the pipelines, the model)
 
 using steady = std::chrono::steady_clock;
 
@@ -54,24 +57,9 @@ struct Shard::StreamState {
   int published_label = -2;  // (none yet)
 };
 
-std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
-  if (info.profile_joints.size() == mocap::kProfileRoles) {
-    std::array<int, mocap::kProfileRoles> j;
-    std::copy(info.profile_joints.begin(), info.profile_joints.end(), j.begin());
-    return mocap::resolved_of(info.skeleton_profile.empty() ? "sender" : info.skeleton_profile, j);
-  }
-  for (const auto& p : mocap::builtin_profiles())
-    if (p.name == info.skeleton_profile)
-      if (auto r = mocap::resolve(p, info.joint_names)) return r;
-  try {
-    return mocap::detect_profile(info.joint_names, info.parents);
-  } catch (const std::exception&) {
-    return std::nullopt;
-  }
-}
-
-Shard::Shard(const ShardContext& context, ShardShared& shared)
+Shard::Shard(const ShardContext& context, ShardShared& shared, std::size_t index)
     : context_(context),
+      index_(index),
       model_(context.models->get()),
       model_generation_(context.models->generation()),
       shared_(shared) {}
@@ -121,12 +109,12 @@ void Shard::ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCac
     drop(*why, "");
     return;
   }
-  // Streams are routed to shards by peek_stream_id: a message whose parsed id differs from
-  // what routing read (peek gives up where protobuf does not) could reach another shard than
-  // its stream's; it is refused, so one stream is always one shard.
+  // Streams are routed to shards by the id peek_envelope reads: a message whose parsed id
+  // routes elsewhere (peek gives up where protobuf does not) is refused, so one stream is
+  // always one shard.
   const std::string& parsed =
       env_.has_description() ? env_.description().stream_id() : env_.frame().stream_id();
-  if (peek_stream_id(bytes) != parsed) {
+  if (shard_of_stream(parsed, context_.shards) != index_) {
     drop(DropReason::unroutable, "");
     return;
   }
@@ -308,7 +296,7 @@ Outgoing& Shard::next_out() {
 
 void Shard::publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
                            std::uint64_t receive_ns) {
-  const WindowLabel& l = s.labeller->label(out, context_.pipeline.min_fill);
+  const WindowLabel& l = s.labeller->label(out);
   if (context_.publish_hz > 0 && !publish_due(s, f.sequence(), l.smoothed)) return;
   UpdateContent c;
   c.stream_id = s.info.stream_id;
@@ -370,4 +358,4 @@ void Shard::take_out(std::vector<Outgoing>& to, std::size_t& to_count) {
   move_outgoing(out_, out_count_, to, to_count);
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node

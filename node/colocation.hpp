@@ -17,7 +17,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace kinespec::stream {
+namespace kinespec::node {
 
 /// When to pin and when to let go (no system calls: ThreadColocation does them).
 class ColocationPolicy {
@@ -119,4 +119,4 @@ class LightLoadColocation {
   std::uint64_t pins_ = 0;
 };
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node

@@ -13,10 +13,10 @@
 #include "kinespec.pb.h"
 #include "mocap/feature_input.hpp"
 #include "model.hpp"
-#include "sequence_tracker.hpp"
-#include "wire.hpp"
+#include "stream/sequence_tracker.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
 
 /// One update of a clip streamed through the pipeline.
 struct ClipWindow {
@@ -64,10 +64,10 @@ struct LabelledRange {
 
 /// One recorded session of a stream streamed as the node streams it: its description's rate,
 /// body height and profile, frames taken in sequence order, short gaps bridged and long ones
-/// restarting the window (SequenceTracker). For training from recordings and for reports.
+/// restarting the window (stream::SequenceTracker). For training from recordings and for reports.
 class SessionStreamer {
  public:
-  SessionStreamer(const StreamInfo& info, const mocap::ResolvedProfile& profile,
+  SessionStreamer(const stream::StreamInfo& info, const mocap::ResolvedProfile& profile,
                   const PipelineSettings& settings, AnalyzerCache& analyzers,
                   dsp::PartMask parts = {});
   /// The frame of sequence `seq` (in increasing order): the pipeline's output, or nothing for a
@@ -80,7 +80,7 @@ class SessionStreamer {
   double rate_hz_;
   PerformerPipeline pipe_;
   std::shared_ptr<dsp::SpectrumAnalyzer> analyzer_;
-  SequenceTracker sequence_;
+  stream::SequenceTracker sequence_;
 };
 
 /// Reads a ranges file: one range a line, `stream<TAB>start<TAB>end<TAB>label` (seconds; a
@@ -120,4 +120,4 @@ struct ClipLabels {
 };
 [[nodiscard]] ClipLabels label_clip(const Model& model, const LabelledWindows& clip);
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

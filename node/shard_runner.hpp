@@ -29,17 +29,18 @@
 #include <vector>
 
 #include "counters.hpp"
-#include "performer.hpp"
+#include "learn/performer.hpp"
 #include "shard.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::node {
 
 /// How often idle streams are looked for (closed after ShardContext::stream_timeout_s).
 inline constexpr std::chrono::milliseconds kIdleSweepPeriod{100};
 
 class ShardRunner {
  public:
-  ShardRunner(dsp::FeatureWeights weights, const ShardContext& context, ShardShared& shared);
+  ShardRunner(dsp::FeatureWeights weights, const ShardContext& context, ShardShared& shared,
+              std::size_t index = 0);
   ~ShardRunner();  // stop()s the worker
   ShardRunner(const ShardRunner&) = delete;
   ShardRunner& operator=(const ShardRunner&) = delete;
@@ -61,7 +62,7 @@ class ShardRunner {
   /// streams' order) and returns true. The caller run_staged()s and release()s.
   bool try_claim(std::size_t max_messages, std::vector<Outgoing>& to, std::size_t& to_count);
   /// Runs the staged share on the calling thread with its analyzers; the output is in shard().
-  void run_staged(AnalyzerCache& with);
+  void run_staged(learn::AnalyzerCache& with);
   /// After run_staged() on a claimed shard: publishes its counters and lets the worker go on.
   void release();
   /// Moves the worker's output onto `to`.
@@ -72,7 +73,7 @@ class ShardRunner {
   /// holds the claim).
   [[nodiscard]] Shard& shard() noexcept { return shard_; }
   /// The worker thread's analyzers (a runner without a worker: the receiving thread's).
-  [[nodiscard]] AnalyzerCache& analyzers() noexcept { return analyzers_; }
+  [[nodiscard]] learn::AnalyzerCache& analyzers() noexcept { return analyzers_; }
   /// Makes what the receiving thread's runs of the shard counted visible to counters().
   void publish_counters();
   [[nodiscard]] NodeCounters counters() const;
@@ -83,7 +84,7 @@ class ShardRunner {
   struct Item {
     std::size_t offset, size;
     std::uint64_t receive_ns;
-    std::uint64_t source;  // the sender (UdpReceiver source_key), 0 for ZeroMQ
+    std::uint64_t source;  // the sender (stream::UdpReceiver source_key), 0 for ZeroMQ
   };
   /// Messages as one byte buffer and their places in it; hand-overs swap whole inboxes.
   struct Inbox {
@@ -93,11 +94,11 @@ class ShardRunner {
     void append(const Inbox& other);
     void clear() noexcept;
   };
-  void run(const Inbox& batch, AnalyzerCache& with);
+  void run(const Inbox& batch, learn::AnalyzerCache& with);
   void loop(int wake_fd, const std::atomic<bool>& receiver_sleeping);
 
   Shard shard_;
-  AnalyzerCache analyzers_;  // the FFT plans and buffers of its thread's pipelines
+  learn::AnalyzerCache analyzers_;  // the FFT plans and buffers of its thread's pipelines
   Inbox stage_;              // the receiving thread's
   // guarded by m_:
   mutable std::mutex m_;
@@ -114,4 +115,4 @@ class ShardRunner {
   std::thread thread_;
 };
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node

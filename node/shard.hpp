@@ -1,7 +1,7 @@
 #pragma once
 /// \file shard.hpp
 /// A share of a node's streams: per stream its description, sequence state and
-/// PerformerPipeline; what arrives for them (Envelope bytes) in, serialised updates out. No
+/// learn::PerformerPipeline; what arrives for them (Envelope bytes) in, serialised updates out. No
 /// sockets and no threads of its own: one thread at a time calls it (its worker, or the node's
 /// receiving thread). Streams are assigned to shards by stream id, so a
 /// stream's messages are handled in arrival order by one thread.
@@ -19,11 +19,11 @@
 #include <vector>
 
 #include "counters.hpp"
-#include "model.hpp"
-#include "performer.hpp"
-#include "wire.hpp"
+#include "learn/model.hpp"
+#include "learn/performer.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::node {
 
 /// A message for the PUB socket: topic, serialised body, and for a feature update the receive
 /// time of its frame (the node appends the publish time when it hands the update to ZeroMQ).
@@ -38,14 +38,14 @@ struct Outgoing {
 /// tells it there is one). A shard keeps the model it uses alive (shared_ptr) until it moves on.
 class ModelSlot {
  public:
-  explicit ModelSlot(std::shared_ptr<const Model> model) : model_(std::move(model)) {}
+  explicit ModelSlot(std::shared_ptr<const learn::Model> model) : model_(std::move(model)) {}
   /// Any thread.
-  void put(std::shared_ptr<const Model> model) {
+  void put(std::shared_ptr<const learn::Model> model) {
     const std::lock_guard lock(mutex_);
     model_ = std::move(model);
     generation_.fetch_add(1, std::memory_order_release);
   }
-  [[nodiscard]] std::shared_ptr<const Model> get() const {
+  [[nodiscard]] std::shared_ptr<const learn::Model> get() const {
     const std::lock_guard lock(mutex_);
     return model_;
   }
@@ -56,7 +56,7 @@ class ModelSlot {
 
  private:
   mutable std::mutex mutex_;
-  std::shared_ptr<const Model> model_;
+  std::shared_ptr<const learn::Model> model_;
   std::atomic<std::uint64_t> generation_{0};
 };
 
@@ -64,7 +64,7 @@ class ModelSlot {
 /// and model, and outliving them (the node owns it; only the model in `models` changes while
 /// they run).
 struct ShardContext {
-  PipelineSettings pipeline;
+  learn::PipelineSettings pipeline;
   double stream_timeout_s = 5.0;   ///< a stream silent this long is closed
   std::size_t max_streams = 1024;  ///< more concurrent streams are refused (across shards)
   ModelSlot* models = nullptr;
@@ -73,29 +73,31 @@ struct ShardContext {
   dsp::PartMask parts;
   double publish_hz = 0;                ///< NodeConfig::publish_hz
   wire::PipelineSettings settings_msg;  ///< `pipeline` as every update carries it
+  std::size_t shards = 1;               ///< how many shards share the streams (shard_of_stream)
 };
 
 /// What the shards of a node share and change: the stream count (for the cap), and "warned
 /// once" flags per drop reason. Owned by the node, like the context.
 struct ShardShared {
   std::atomic<std::size_t> active_streams{0};
-  std::array<std::atomic<bool>, kDropReasons> warned{};
+  std::array<std::atomic<bool>, stream::kDropReasons> warned{};
 };
 
 class Shard {
  public:
-  Shard(const ShardContext& context, ShardShared& shared);
+  /// `index`: which of the context's shards this one is (it takes only the streams routed to it).
+  Shard(const ShardContext& context, ShardShared& shared, std::size_t index = 0);
   ~Shard();
   Shard(const Shard&) = delete;
   Shard& operator=(const Shard&) = delete;
 
   /// One received message (Envelope bytes). `scratch`: the calling thread's analyzers (FFT
   /// buffers), used for whichever stream the message is for.
-  /// `source`: the sender (UdpReceiver::batch_sources(); 0 for ZeroMQ). A stream is bound to
+  /// `source`: the sender (stream::UdpReceiver::batch_sources(); 0 for ZeroMQ). A stream is bound to
   /// the source of its description: messages for it from another source are dropped
   /// (foreign_source) unless its own source has been silent for a second, when a description
   /// from the new one takes the stream over (a sender restarted on another port).
-  void ingest(std::string_view bytes, std::uint64_t receive_ns, AnalyzerCache& scratch,
+  void ingest(std::string_view bytes, std::uint64_t receive_ns, learn::AnalyzerCache& scratch,
               std::uint64_t source = 0);
   /// Closes the streams silent for longer than the timeout ('ended', reason "timeout").
   void close_idle_streams();
@@ -114,10 +116,10 @@ class Shard {
   struct StreamState;
   using Streams = std::unordered_map<std::string, std::unique_ptr<StreamState>>;
   void on_description(const wire::StreamDescription& d, std::string_view bytes,
-                      AnalyzerCache& scratch, std::uint64_t source);
-  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, AnalyzerCache& scratch,
+                      learn::AnalyzerCache& scratch, std::uint64_t source);
+  void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, learn::AnalyzerCache& scratch,
                 std::uint64_t source);
-  void publish_update(StreamState& s, const PipelineOutput& out, const wire::SkeletonFrame& f,
+  void publish_update(StreamState& s, const learn::PipelineOutput& out, const wire::SkeletonFrame& f,
                       std::uint64_t receive_ns);
   void publish_ended(StreamState& s, const std::string& reason);
   /// --publish-hz: whether the update of frame `seq`, labelled `label`, is published.
@@ -125,14 +127,15 @@ class Shard {
   Outgoing& next_out();
   void remember_description(StreamState& s, std::string_view bytes);
   void erase_stream(Streams::iterator it);
-  void drop(DropReason r, const std::string& stream_id);
+  void drop(stream::DropReason r, const std::string& stream_id);
 
-  /// Takes the slot's model if it changed: every stream gets a new Labeller of it (its label
+  /// Takes the slot's model if it changed: every stream gets a new learn::Labeller of it (its label
   /// smoothing starts again; its filters and windows go on).
   void follow_model();
 
   const ShardContext& context_;
-  std::shared_ptr<const Model> model_;  // the slot's, as of model_generation_
+  std::size_t index_;
+  std::shared_ptr<const learn::Model> model_;  // the slot's, as of model_generation_
   std::uint64_t model_generation_ = 0;
   ShardShared& shared_;
   Streams streams_;
@@ -145,11 +148,6 @@ class Shard {
   std::size_t out_count_ = 0;
 };
 
-/// The skeleton mapping the node serves a description with: the sender's own (profile_joints,
-/// checked by from_wire), else the built-in profile it names, else the one detect_profile finds
-/// (built-ins, then the automatic mapping); std::nullopt if none fits.
-[[nodiscard]] std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info);
-
 /// The shard of `shards` that serves the stream `stream_id` (the node routes every message by
 /// the id peek_stream_id reads; a shard refuses a message whose parsed id routes elsewhere).
 [[nodiscard]] inline std::size_t shard_of_stream(std::string_view stream_id,
@@ -161,4 +159,4 @@ class Shard {
 void move_outgoing(std::vector<Outgoing>& from, std::size_t& from_count, std::vector<Outgoing>& to,
                    std::size_t& to_count);
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node

@@ -22,10 +22,11 @@
 #include <vector>
 
 #include "model.hpp"
-#include "recording.hpp"
+#include "stream/recording.hpp"
+#include "stream/wire.hpp"
 #include "training.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
 
 /// One example, open or kept.
 struct Example {
@@ -44,7 +45,15 @@ class TeachingSession {
   /// a description is kept when it differs from the last one kept of its stream, a frame when an
   /// example of its stream is open. Cheap otherwise (a byte test and, with an example open, a
   /// peek at the stream id).
-  void offer(std::string_view envelope, std::uint64_t receive_ns);
+  /// `stream_id` and `description`: what the node read of the envelope on its way in
+  /// (stream::peek_envelope), not read again here.
+  void offer(std::string_view envelope, std::uint64_t receive_ns, std::string_view stream_id,
+             bool description);
+  /// The same, reading the envelope itself.
+  void offer(std::string_view envelope, std::uint64_t receive_ns) {
+    const auto peek = stream::peek_envelope(envelope);
+    offer(envelope, receive_ns, peek.stream_id, peek.description);
+  }
   /// Writes what offer() kept since the last call (once per receive round, one write()). Never
   /// throws: a failing disk is logged, and the examples open meanwhile are refused at stop().
   void flush() noexcept;
@@ -79,7 +88,7 @@ class TeachingSession {
   void append_range(const Example& e) const;
 
   std::string dir_, recording_path_, ranges_path_;
-  RecordingWriter writer_;
+  stream::RecordingWriter writer_;
   std::uint64_t t0_ = 0;  // receive time of the first record, 0 before it
   std::map<std::string, std::string, std::less<>> last_description_;
   std::map<std::string, Open, std::less<>> open_;
@@ -104,4 +113,4 @@ struct TaughtModel {
 /// held-out 'unknown' radius (docs/teaching.md).
 [[nodiscard]] ModelOptions few_shot_options(const PipelineSettings& settings);
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

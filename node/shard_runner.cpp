@@ -5,7 +5,10 @@
 #include <algorithm>
 #include <chrono>
 
-namespace kinespec::stream {
+namespace kinespec::node {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
+using namespace kinespec::learn;   // (the pipelines, the model)
 
 using steady = std::chrono::steady_clock;
 
@@ -25,8 +28,8 @@ void ShardRunner::Inbox::clear() noexcept {
 }
 
 ShardRunner::ShardRunner(dsp::FeatureWeights weights, const ShardContext& context,
-                         ShardShared& shared)
-    : shard_(context, shared), analyzers_(weights) {}
+                         ShardShared& shared, std::size_t index)
+    : shard_(context, shared, index), analyzers_(weights) {}
 
 ShardRunner::~ShardRunner() { stop(); }
 
@@ -172,4 +175,4 @@ void ShardRunner::loop(int wake_fd, const std::atomic<bool>& receiver_sleeping) 
   }
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node

@@ -1,4 +1,4 @@
-#include "stream/colocation.hpp"
+#include "node/colocation.hpp"
 
 #include <dirent.h>
 #include <unistd.h>
@@ -9,7 +9,9 @@
 
 #include "stream/log.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::node {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
 
 using Action = ColocationPolicy::Action;
 
@@ -130,4 +132,4 @@ void LightLoadColocation::act(ColocationPolicy::Action a) {
           std::to_string(cpu) + " while it lasts (--colocate off: never)");
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node

@@ -5,12 +5,13 @@
 #include <filesystem>
 #include <map>
 
-#include "recording.hpp"
-#include "shard.hpp"
+#include "stream/recording.hpp"
 #include "training.hpp"
-#include "wire.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
 
 double LevelStats::sd() const noexcept {
   if (!n) return NAN;
@@ -91,7 +92,7 @@ RecordingReport report_recording(const std::string& path, const Model& model) {
       p.end_s = std::max(p.end_s, t);
       const auto o = streamer.push(seq, entry.envelope().frame());
       if (!o) continue;
-      const auto& l = labeller.label(*o, model.settings.min_fill);
+      const auto& l = labeller.label(*o);
       if (l.smoothed < 0) continue;
       const std::string& name = model.class_name(l.smoothed);
       ++p.updates;
@@ -114,4 +115,4 @@ RecordingReport report_recording(const std::string& path, const Model& model) {
   return out;
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

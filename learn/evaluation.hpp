@@ -11,7 +11,7 @@
 
 #include "training.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::learn {
 
 /// Which clips a model scores (`test`) and which it is trained on (`train`), by index.
 struct Fold {
@@ -67,4 +67,4 @@ struct Scores {
 };
 [[nodiscard]] Scores score(const std::vector<ClipResult>& results);
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

@@ -5,27 +5,24 @@
 #include <cmath>
 #include <stdexcept>
 
-namespace kinespec::stream {
+namespace kinespec::learn {
 
-void PipelineSettings::validate() const {
-  auto bad = [](const std::string& w) { throw std::invalid_argument(w); };
-  if (order < 1 || order > 10) bad("order = " + std::to_string(order) + " is outside 1..10");
-  if (!(cutoff_hz > 0)) bad("cutoff_hz = " + std::to_string(cutoff_hz) + " must be > 0");
-  if (!(window_s > 0 && window_s <= 60))
-    bad("window_s = " + std::to_string(window_s) + " is outside (0, 60]");
-  if (hop_frames < 1 || hop_frames > 100000)
-    bad("hop_frames = " + std::to_string(hop_frames) + " is outside 1..100000");
-  if (!(weights.k1 >= 0 && weights.k2 >= 0 && std::isfinite(weights.k1) &&
-        std::isfinite(weights.k2)))
-    bad("k1, k2 must be finite and >= 0");
-  if (!(max_bridge_s >= 0 && max_bridge_s <= 10))
-    bad("max_bridge_s = " + std::to_string(max_bridge_s) + " is outside [0, 10]");
-  if (!(min_fill > 0 && min_fill <= 1))
-    bad("min_fill = " + std::to_string(min_fill) + " is outside (0, 1]");
-}
+using namespace kinespec::stream;  // (the wire, its value types, files)
 
-std::size_t PipelineSettings::window_frames(double rate_hz) const {
-  return std::max<std::size_t>(2, static_cast<std::size_t>(std::llround(window_s * rate_hz)));
+std::optional<mocap::ResolvedProfile> profile_for(const StreamInfo& info) {
+  if (info.profile_joints.size() == mocap::kProfileRoles) {
+    std::array<int, mocap::kProfileRoles> j;
+    std::copy(info.profile_joints.begin(), info.profile_joints.end(), j.begin());
+    return mocap::resolved_of(info.skeleton_profile.empty() ? "sender" : info.skeleton_profile, j);
+  }
+  for (const auto& p : mocap::builtin_profiles())
+    if (p.name == info.skeleton_profile)
+      if (auto r = mocap::resolve(p, info.joint_names)) return r;
+  try {
+    return mocap::detect_profile(info.joint_names, info.parents);
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
 }
 
 std::shared_ptr<dsp::SpectrumAnalyzer> AnalyzerCache::get(std::size_t window, double dt_s) {
@@ -219,4 +216,4 @@ PipelineOutput PerformerPipeline::push(std::span<const float> world, const float
   return out;
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

@@ -5,7 +5,9 @@
 #include <set>
 #include <stdexcept>
 
-namespace kinespec::stream {
+namespace kinespec::learn {
+
+using namespace kinespec::stream;  // (the wire, its value types, files)
 
 std::vector<Fold> make_folds(const std::vector<LabelledWindows>& clips, HoldOut how) {
   if (how == HoldOut::nothing) {
@@ -106,4 +108,4 @@ Scores score(const std::vector<ClipResult>& results) {
   return s;
 }
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::learn

@@ -5,9 +5,9 @@
 #include <array>
 #include <cstdint>
 
-#include "wire.hpp"
+#include "stream/wire.hpp"
 
-namespace kinespec::stream {
+namespace kinespec::node {
 
 struct NodeCounters {
   std::uint64_t frames_in = 0;
@@ -15,8 +15,8 @@ struct NodeCounters {
   std::uint64_t streams_refused = 0;
   std::uint64_t streams_closed = 0;
   std::uint64_t window_restarts = 0;
-  std::array<std::uint64_t, kDropReasons> drops{};
+  std::array<std::uint64_t, stream::kDropReasons> drops{};
   NodeCounters& operator+=(const NodeCounters& o);
 };
 
-}  // namespace kinespec::stream
+}  // namespace kinespec::node
