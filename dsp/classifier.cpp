@@ -6,6 +6,7 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <tuple>
 #include <stdexcept>
 
 namespace kinespec::dsp {
@@ -154,6 +155,70 @@ constexpr int kCalibrationFolds = 5;
 
 }  // namespace
 
+namespace {
+
+void check_training(const Eigen::MatrixXd& z, std::span<const int> labels,
+                    std::span<const int> groups, std::span<const int> takes, Eigen::Index c,
+                    const ClassifierSpec& spec) {
+  const Eigen::Index n = z.rows();
+  if (std::size_t(n) != labels.size() || std::size_t(n) != groups.size())
+    bad("one label and group per row");
+  if (takes.size() != groups.size()) bad("one take per row");
+  if (c < 2) bad("at least 2 categories are needed");
+  if (spec.indices.empty()) bad("no embedding dimensions");
+  if (!(spec.shrinkage >= 0 && spec.shrinkage <= 1)) bad("shrinkage must be in [0, 1]");
+  if (!(spec.false_unknown >= 0 && spec.false_unknown < 1)) bad("false_unknown must be in [0, 1)");
+  if (!spec.weights.empty() && spec.weights.size() != spec.indices.size())
+    bad("one weight per index");
+  for (double w : spec.weights)
+    if (!(w > 0 && std::isfinite(w))) bad("weights must be finite and > 0");
+  if (z.cols() != Eigen::Index(spec.indices.size())) bad("x needs one column per index");
+  if (!z.allFinite()) bad("non-finite training value");
+  for (int l : labels)
+    if (l < 0 || l >= c) bad("label " + std::to_string(l) + " out of range");
+}
+
+/// The distance within which 1 - false_unknown of the windows held out of their category
+/// fall from the centroid of its other clips (folds of whole takes: each category's takes
+/// dealt to the folds in turn; a model learnt without a fold measures how far a take it has
+/// not seen falls), and how many windows were measured; (0, 0) where none can be.
+std::pair<double, std::size_t> calibrate_held_out(const Eigen::MatrixXd& z,
+                                               std::span<const int> labels,
+                                               std::span<const int> groups,
+                                               std::span<const int> takes, Eigen::Index c,
+                                               const ClassifierSpec& spec) {
+  const Eigen::Index n = z.rows();
+  std::map<int, int> fold_of, dealt;  // take -> fold; category -> takes dealt
+  for (Eigen::Index r = 0; r < n; ++r)
+    if (const int t = takes[std::size_t(r)]; !fold_of.count(t))
+      fold_of[t] = dealt[labels[std::size_t(r)]]++ % kCalibrationFolds;
+  std::vector<double> held_out;
+  for (int fold = 0; fold < kCalibrationFolds; ++fold) {
+    std::vector<Eigen::Index> in, out;
+    for (Eigen::Index r = 0; r < n; ++r)
+      (fold_of[takes[std::size_t(r)]] == fold ? out : in).push_back(r);
+    if (out.empty()) continue;
+    // With one clip a category, a fold can hold every clip (nothing left to fit) or all but
+    // one category's (LDA has no direction between categories then): no measure there.
+    std::set<int> left;
+    for (const Eigen::Index r : in) left.insert(labels[std::size_t(r)]);
+    if (left.empty() || (spec.lda && left.size() < 2)) continue;
+    const Fit without = fit(z, labels, groups, in, c, spec);
+    for (const Eigen::Index r : out) {
+      const int l = labels[std::size_t(r)];
+      if (without.clips[l] == 0) continue;  // the category's only clip
+      // (each fold's projection is scaled as the final one, w^T S w = 1: distances compare)
+      held_out.push_back((z.row(r) * without.projection - without.centroids.row(l)).norm());
+    }
+  }
+  if (held_out.empty()) return {0.0, 0};
+  const auto q = std::size_t(std::ceil((1 - spec.false_unknown) * double(held_out.size()))) - 1;
+  std::nth_element(held_out.begin(), held_out.begin() + std::ptrdiff_t(q), held_out.end());
+  return {held_out[q], held_out.size()};
+}
+
+}  // namespace
+
 EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<const int> labels,
                                                std::span<const int> groups,
                                                const std::vector<std::string>& names,
@@ -161,24 +226,9 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
                                                std::span<const int> takes) {
   const Eigen::Index n = z.rows();
   const auto c = Eigen::Index(names.size());
-  if (std::size_t(n) != labels.size() || std::size_t(n) != groups.size())
-    bad("one label and group per row");
   if (takes.empty()) takes = groups;
-  if (takes.size() != groups.size()) bad("one take per row");
-  if (c < 2) bad("at least 2 categories are needed");
-  if (spec.indices.empty()) bad("no embedding dimensions");
-  if (!(spec.shrinkage >= 0 && spec.shrinkage <= 1)) bad("shrinkage must be in [0, 1]");
-  if (!(spec.false_unknown >= 0 && spec.false_unknown < 1)) bad("false_unknown must be in [0, 1)");
+  check_training(z, labels, groups, takes, c, spec);
   const auto k = Eigen::Index(spec.indices.size());
-  if (!spec.weights.empty() && spec.weights.size() != spec.indices.size())
-    bad("one weight per index");
-  for (double w : spec.weights)
-    if (!(w > 0 && std::isfinite(w))) bad("weights must be finite and > 0");
-  if (z.cols() != k) bad("x needs one column per index");
-  if (!z.allFinite()) bad("non-finite training value");
-  for (int l : labels)
-    if (l < 0 || l >= c) bad("label " + std::to_string(l) + " out of range");
-
   EmbeddingClassifier m;
   m.names = names;
   m.indices = spec.indices;
@@ -211,41 +261,9 @@ EmbeddingClassifier EmbeddingClassifier::train(Eigen::MatrixXd z, std::span<cons
   for (Eigen::Index i = 0; i < c; ++i)
     m.spreads[i] = std::sqrt(m.spreads[i] / double(m.counts[std::size_t(i)]));
   m.within_var = std::max(ss / double(n) / double(y.cols()), 1e-12);
-
-  if (spec.false_unknown > 0) {
-    // Folds of whole takes: each category's takes dealt to the folds in turn. A model learnt
-    // without a fold (projection and centroids) measures how far its clips' windows lie from
-    // their category: how far a take the model has not seen falls.
-    std::map<int, int> fold_of, dealt;  // take -> fold; category -> takes dealt
-    for (Eigen::Index r = 0; r < n; ++r)
-      if (const int t = takes[std::size_t(r)]; !fold_of.count(t))
-        fold_of[t] = dealt[labels[std::size_t(r)]]++ % kCalibrationFolds;
-    std::vector<double> held_out;
-    for (int fold = 0; fold < kCalibrationFolds; ++fold) {
-      std::vector<Eigen::Index> in, out;
-      for (Eigen::Index r = 0; r < n; ++r)
-        (fold_of[takes[std::size_t(r)]] == fold ? out : in).push_back(r);
-      if (out.empty()) continue;
-      // With one clip a category, a fold can hold every clip (nothing left to fit) or all but
-      // one category's (LDA has no direction between categories then): no measure there.
-      std::set<int> left;
-      for (const Eigen::Index r : in) left.insert(labels[std::size_t(r)]);
-      if (left.empty() || (spec.lda && left.size() < 2)) continue;
-      const Fit without = fit(z, labels, groups, in, c, spec);
-      for (const Eigen::Index r : out) {
-        const int l = labels[std::size_t(r)];
-        if (without.clips[l] == 0) continue;  // the category's only clip
-        // (each fold's projection is scaled as the final one, w^T S w = 1: distances compare)
-        held_out.push_back((z.row(r) * without.projection - without.centroids.row(l)).norm());
-      }
-    }
-    if (!held_out.empty()) {
-      const auto q = std::size_t(std::ceil((1 - spec.false_unknown) * double(held_out.size()))) - 1;
-      std::nth_element(held_out.begin(), held_out.begin() + std::ptrdiff_t(q), held_out.end());
-      m.held_out_radius = held_out[q];
-      m.held_out_windows = held_out.size();
-    }
-  }
+  if (spec.false_unknown > 0)
+    std::tie(m.held_out_radius, m.held_out_windows) =
+        calibrate_held_out(z, labels, groups, takes, c, spec);
   int max_index = 0;
   for (int i : spec.indices) max_index = std::max(max_index, i);
   m.validate(std::size_t(max_index) + 1);

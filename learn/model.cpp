@@ -113,6 +113,91 @@ std::string label_problem(std::string_view label) {
   return "'" + printable(label) + "' cannot name a category: " + why;
 }
 
+namespace {
+
+void check_format(const json& j) {
+  const std::string format = j.at("format").get<std::string>();
+  if (format == "kinespec-model/1")
+    throw std::runtime_error(
+        "format is 'kinespec-model/1', a (q1, qc)-only model of an older kinespec; this one "
+        "reads '" +
+        std::string(kFormat) + "': retrain it with `kinespec train`");
+  if (format != kFormat)
+    throw std::runtime_error("format is '" + format + "', expected '" + kFormat + "'");
+}
+
+/// The labelling rules: 'still', 'unknown', the smoothing, the embedding and its weights.
+void read_rules(const json& j, Model& m) {
+  m.unknown_factor = j.at("unknown_factor").get<double>();
+  m.still_speed = j.at("still_speed").get<double>();
+  m.still_spread = j.at("still_spread").get<double>();
+  m.min_spread = j.at("min_spread").get<double>();
+  m.false_unknown = j.value("false_unknown", 0.0);  // (models before it: the spread rule)
+  if (!(m.false_unknown >= 0 && m.false_unknown < 1))
+    throw std::runtime_error("false_unknown must be in [0, 1)");
+  if (!(m.unknown_factor > 0) || !(m.still_speed >= 0) || !(m.min_spread >= 0) ||
+      !(m.still_spread >= 0))
+    throw std::runtime_error(
+        "unknown_factor must be > 0, still_speed, still_spread and min_spread >= 0");
+  const json& sm = j.at("smoothing");
+  m.smoothing.time_constant_s = sm.at("time_constant_s").get<double>();
+  m.smoothing.lead = sm.at("lead").get<double>();
+  m.smoothing.hold_s = sm.at("hold_s").get<double>();
+  m.smoothing.validate();
+  m.parts = dsp::parse_embedding_parts(j.at("embedding").get<std::string>());
+  m.part_weights = dsp::parse_part_weights(j.value("part_weights", std::string()));
+  if (const auto part = dsp::unheld_weight(m.parts, m.part_weights))
+    throw std::runtime_error("part_weights weighs '" + std::string(dsp::to_string(*part)) +
+                             "', which the embedding does not hold");
+}
+
+/// The classifier, its cost bounded before its matrices are read (kMaxCategories; the
+/// projection's shape: EmbeddingClassifier::validate).
+void read_classifier(const json& c, Model& m) {
+  auto& k = m.classifier;
+  m.lda = c.at("lda").get<bool>();
+  m.shrinkage = c.at("shrinkage").get<double>();
+  k.names = c.at("categories").get<std::vector<std::string>>();
+  if (k.names.size() > kMaxCategories)
+    throw std::runtime_error(std::to_string(k.names.size()) + " categories, over the " +
+                             std::to_string(kMaxCategories) + " a model may have");
+  for (const auto& n : k.names)
+    if (const auto why = label_problem(n); !why.empty()) throw std::runtime_error("category: " + why);
+  k.indices = dsp::embedding_indices(m.parts);
+  k.mean = vector_from(c.at("mean"));
+  k.scale = vector_from(c.at("scale"));
+  k.projection = matrix_from(c.at("projection"), "projection");
+  k.centroids = matrix_from(c.at("centroids"), "centroids");
+  k.spreads = vector_from(c.at("spreads"));
+  k.counts = c.at("counts").get<std::vector<std::size_t>>();
+  k.within_var = c.at("within_var").get<double>();
+  k.held_out_radius = c.value("held_out_radius", 0.0);
+  k.held_out_windows = c.value("held_out_windows", std::size_t(0));
+  k.validate(dsp::kEmbeddingDims);
+}
+
+/// What the model says of itself: the plane's centroids, the bodies it saw, its clips.
+void read_description(const json& j, Model& m) {
+  if (j.contains("feature_centroids") && !j.at("feature_centroids").empty()) {  // (save's [])
+    m.feature_centroids = j.at("feature_centroids").get<std::vector<std::array<double, 2>>>();
+    if (m.feature_centroids.size() != m.categories())
+      throw std::runtime_error("feature_centroids needs one [q1, qc] per category");
+  }
+  if (j.contains("skeleton_proportions") && !j.at("skeleton_proportions").empty()) {
+    m.proportion_range = j.at("skeleton_proportions").get<std::vector<std::array<double, 2>>>();
+    if (m.proportion_range.size() != dsp::kSegments)
+      throw std::runtime_error("skeleton_proportions needs one [min, max] per segment (" +
+                               std::to_string(dsp::kSegments) + ")");
+    for (const auto& [lo, hi] : m.proportion_range)
+      if (!(lo >= 0 && lo <= hi && std::isfinite(hi)))
+        throw std::runtime_error("skeleton_proportions: [min, max] with 0 <= min <= max");
+  }
+  if (j.contains("clips")) m.clips = j.at("clips").get<std::vector<std::string>>();
+  if (j.contains("trained_with")) m.trained_with = j.at("trained_with").get<std::string>();
+}
+
+}  // namespace
+
 Model Model::parse(std::string_view text, const std::string& path) {
   json j;
   try {
@@ -121,75 +206,12 @@ Model Model::parse(std::string_view text, const std::string& path) {
     throw std::runtime_error(path + ": not valid JSON: " + e.what());
   }
   try {
-    const std::string format = j.at("format").get<std::string>();
-    if (format == "kinespec-model/1")
-      throw std::runtime_error(
-          "format is 'kinespec-model/1', a (q1, qc)-only model of an older kinespec; this one "
-          "reads '" +
-          kFormat + "': retrain it with `kinespec train`");
-    if (format != kFormat)
-      throw std::runtime_error("format is '" + format + "', expected '" + kFormat + "'");
+    check_format(j);
     Model m;
     m.settings = stream::settings_from_json(j.at("settings"));
-    m.unknown_factor = j.at("unknown_factor").get<double>();
-    m.still_speed = j.at("still_speed").get<double>();
-    m.still_spread = j.at("still_spread").get<double>();
-    m.min_spread = j.at("min_spread").get<double>();
-    m.false_unknown = j.value("false_unknown", 0.0);  // (models before it: the spread rule)
-    if (!(m.false_unknown >= 0 && m.false_unknown < 1))
-      throw std::runtime_error("false_unknown must be in [0, 1)");
-    if (!(m.unknown_factor > 0) || !(m.still_speed >= 0) || !(m.min_spread >= 0) ||
-        !(m.still_spread >= 0))
-      throw std::runtime_error(
-          "unknown_factor must be > 0, still_speed, still_spread and min_spread >= 0");
-    const json& sm = j.at("smoothing");
-    m.smoothing.time_constant_s = sm.at("time_constant_s").get<double>();
-    m.smoothing.lead = sm.at("lead").get<double>();
-    m.smoothing.hold_s = sm.at("hold_s").get<double>();
-    m.smoothing.validate();
-    m.parts = dsp::parse_embedding_parts(j.at("embedding").get<std::string>());
-    m.part_weights = dsp::parse_part_weights(j.value("part_weights", std::string()));
-    if (const auto part = dsp::unheld_weight(m.parts, m.part_weights))
-      throw std::runtime_error("part_weights weighs '" + std::string(dsp::to_string(*part)) +
-                               "', which the embedding does not hold");
-    const json& c = j.at("classifier");
-    auto& k = m.classifier;
-    m.lda = c.at("lda").get<bool>();
-    m.shrinkage = c.at("shrinkage").get<double>();
-    k.names = c.at("categories").get<std::vector<std::string>>();
-    if (k.names.size() > kMaxCategories)
-      throw std::runtime_error(std::to_string(k.names.size()) + " categories, over the " +
-                               std::to_string(kMaxCategories) + " a model may have");
-    for (const auto& n : k.names)
-      if (const auto why = label_problem(n); !why.empty())
-        throw std::runtime_error("category: " + why);
-    k.indices = dsp::embedding_indices(m.parts);
-    k.mean = vector_from(c.at("mean"));
-    k.scale = vector_from(c.at("scale"));
-    k.projection = matrix_from(c.at("projection"), "projection");
-    k.centroids = matrix_from(c.at("centroids"), "centroids");
-    k.spreads = vector_from(c.at("spreads"));
-    k.counts = c.at("counts").get<std::vector<std::size_t>>();
-    k.within_var = c.at("within_var").get<double>();
-    k.held_out_radius = c.value("held_out_radius", 0.0);
-    k.held_out_windows = c.value("held_out_windows", std::size_t(0));
-    k.validate(dsp::kEmbeddingDims);
-    if (j.contains("feature_centroids") && !j.at("feature_centroids").empty()) {  // (save's [])
-      m.feature_centroids = j.at("feature_centroids").get<std::vector<std::array<double, 2>>>();
-      if (m.feature_centroids.size() != m.categories())
-        throw std::runtime_error("feature_centroids needs one [q1, qc] per category");
-    }
-    if (j.contains("skeleton_proportions") && !j.at("skeleton_proportions").empty()) {
-      m.proportion_range = j.at("skeleton_proportions").get<std::vector<std::array<double, 2>>>();
-      if (m.proportion_range.size() != dsp::kSegments)
-        throw std::runtime_error("skeleton_proportions needs one [min, max] per segment (" +
-                                 std::to_string(dsp::kSegments) + ")");
-      for (const auto& [lo, hi] : m.proportion_range)
-        if (!(lo >= 0 && lo <= hi && std::isfinite(hi)))
-          throw std::runtime_error("skeleton_proportions: [min, max] with 0 <= min <= max");
-    }
-    if (j.contains("clips")) m.clips = j.at("clips").get<std::vector<std::string>>();
-    if (j.contains("trained_with")) m.trained_with = j.at("trained_with").get<std::string>();
+    read_rules(j, m);
+    read_classifier(j.at("classifier"), m);
+    read_description(j, m);
     m.id = model_id(text, path);
     return m;
   } catch (const json::exception& e) {

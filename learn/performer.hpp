@@ -23,6 +23,7 @@
 #include "dsp/sos_filter.hpp"
 #include "dsp/spectrum.hpp"
 #include "dsp/window_stats.hpp"
+#include "mocap/detect_profile.hpp"
 #include "mocap/profile.hpp"
 #include "stream/settings.hpp"
 #include "stream/wire.hpp"

@@ -1,6 +1,7 @@
 add_library(kinespec_mocap
   asf_amc.cpp
   bvh.cpp
+  detect_profile.cpp
   feature_input.cpp
   profile.cpp
   skeleton_map.cpp

@@ -115,109 +115,133 @@ Eigen::Matrix3d ordered_rotation(const std::string& order, const Eigen::Vector3d
   return r;
 }
 
-Asf parse_asf(const std::string& text, const std::string& name) {
-  Lines L = split_lines(text, name);
+/// What parse_asf keeps between lines.
+struct AsfState {
   Asf asf;
-  std::unordered_set<std::string> bone_names;
+  std::unordered_set<std::string> bone_names;  // (a pairwise check is quadratic in the bones)
   std::string section;
   bool have_root = false, have_hierarchy = false, in_bone = false, in_limits = false;
+};
+
+using Words = decltype(words_of(std::string_view()));
+
+void units_line(Lines& L, const Words& w, Asf& asf) {
+  if (w.size() < 2) L.fail("expected 'mass|length|angle VALUE'");
+  if (w[0] == "length") {
+    asf.length_unit = L.number(w[1], "a length unit");
+  } else if (w[0] == "angle") {
+    if (w[1] == "deg")
+      asf.radians = false;
+    else if (w[1] == "rad")
+      asf.radians = true;
+    else
+      L.fail("'" + std::string(w[1]) + "': expected deg or rad");
+  }
+}
+
+void root_line(Lines& L, const Words& w, Asf& asf) {
+  if (w[0] == "order") {
+    for (std::size_t i = 1; i < w.size(); ++i) asf.root_order.push_back(dof_channel(L, w[i]));
+    if (asf.root_order.empty()) L.fail("root order lists no channel");
+  } else if (w[0] == "axis") {
+    if (w.size() != 2 || !parse_axis_order(w[1], asf.root_axis))
+      L.fail("expected 'axis XYZ' (any order)");
+  } else if (w[0] == "position" || w[0] == "orientation") {
+    if (w.size() != 4) L.fail("expected '" + std::string(w[0]) + " X Y Z'");
+    Eigen::Vector3d& v = w[0] == "position" ? asf.root_position : asf.root_orientation;
+    for (int a = 0; a < 3; ++a) v[a] = L.number(w[std::size_t(a) + 1], "a number");
+  } else {
+    L.fail("'" + std::string(w[0]) + "': expected order, axis, position or orientation");
+  }
+}
+
+/// A field of the bone being read (between begin and end).
+void bone_field(Lines& L, const Words& w, Bone& b, AsfState& st) {
+  if (w[0] == "name") {
+    if (w.size() != 2) L.fail("expected 'name NAME'");
+    b.name = std::string(w[1]);
+    if (b.name == "root" || !st.bone_names.insert(b.name).second)
+      L.fail("bone name '" + b.name + "' is used twice");
+  } else if (w[0] == "direction") {
+    if (w.size() != 4) L.fail("expected 'direction X Y Z'");
+    for (int a = 0; a < 3; ++a) b.direction[a] = L.number(w[std::size_t(a) + 1], "a number");
+    b.have_direction = true;
+  } else if (w[0] == "length") {
+    if (w.size() != 2) L.fail("expected 'length L'");
+    b.length = L.number(w[1], "a bone length");
+    b.have_length = true;
+  } else if (w[0] == "axis") {
+    if (w.size() != 5) L.fail("expected 'axis A B C ORDER'");
+    for (int a = 0; a < 3; ++a) b.axis_deg[a] = L.number(w[std::size_t(a) + 1], "an axis angle");
+    if (!parse_axis_order(w[4], b.axis_order))
+      L.fail("'" + std::string(w[4]) + "': expected an axis order such as XYZ");
+  } else if (w[0] == "dof") {
+    for (std::size_t i = 1; i < w.size(); ++i) b.dofs.push_back(dof_channel(L, w[i]));
+  } else if (w[0] == "limits" || (st.in_limits && w[0][0] == '(')) {
+    st.in_limits = true;  // read, not enforced
+  } else if (w[0] != "id" && w[0] != "bodymass" && w[0] != "cofmass") {
+    L.fail("'" + std::string(w[0]) + "': unknown bone field");
+  }
+  if (w[0] != "limits" && w[0][0] != '(') st.in_limits = false;
+}
+
+void bonedata_line(Lines& L, const Words& w, AsfState& st) {
+  if (w[0] == "begin") {
+    if (st.in_bone) L.fail("'begin' inside a bone");
+    st.in_bone = true;
+    st.asf.bones.push_back(Bone{});
+    st.asf.bones.back().line = L.at + 1;
+    return;
+  }
+  if (!st.in_bone) L.fail("'" + std::string(w[0]) + "': expected 'begin'");
+  Bone& b = st.asf.bones.back();
+  if (w[0] == "end") {
+    if (b.name.empty()) L.fail("bone without a name");
+    if (!b.have_direction || !b.have_length)
+      L.fail("bone '" + b.name + "' lacks direction or length");
+    st.in_bone = false;
+    st.in_limits = false;
+    return;
+  }
+  bone_field(L, w, b, st);
+}
+
+/// A section's first line (`:name`): true if it is one, else the line is the section's.
+bool section_line(Lines& L, const Words& w, AsfState& st) {
+  if (w[0][0] != ':') return false;
+  if (st.in_bone) L.fail("new section '" + std::string(w[0]) + "' inside a bone's begin/end");
+  st.section = std::string(w[0]);
+  st.in_limits = false;
+  if (st.section == ":root") st.have_root = true;
+  if (st.section == ":hierarchy") st.have_hierarchy = true;
+  for (const char* known : {":units", ":root", ":bonedata", ":hierarchy", ":version", ":name",
+                            ":documentation", ":skin"})
+    if (st.section == known) return true;
+  L.fail("unknown section '" + st.section + "'");
+}
+
+Asf parse_asf(const std::string& text, const std::string& name) {
+  Lines L = split_lines(text, name);
+  AsfState st;
   for (L.at = 0; L.at < L.lines.size(); ++L.at) {
     const auto w = words_of(L.lines[L.at]);
-    if (w.empty() || w[0][0] == '#') continue;
-    if (w[0][0] == ':') {
-      if (in_bone) L.fail("new section '" + std::string(w[0]) + "' inside a bone's begin/end");
-      section = std::string(w[0]);
-      in_limits = false;
-      if (section == ":root") have_root = true;
-      if (section == ":hierarchy") have_hierarchy = true;
-      if (section == ":units" || section == ":root" || section == ":bonedata" ||
-          section == ":hierarchy" || section == ":version" || section == ":name" ||
-          section == ":documentation" || section == ":skin") {
-        continue;
-      }
-      L.fail("unknown section '" + section + "'");
-    }
-    if (section == ":units") {
-      if (w.size() < 2) L.fail("expected 'mass|length|angle VALUE'");
-      if (w[0] == "length")
-        asf.length_unit = L.number(w[1], "a length unit");
-      else if (w[0] == "angle") {
-        if (w[1] == "deg")
-          asf.radians = false;
-        else if (w[1] == "rad")
-          asf.radians = true;
-        else
-          L.fail("'" + std::string(w[1]) + "': expected deg or rad");
-      }
-    } else if (section == ":root") {
-      if (w[0] == "order") {
-        for (std::size_t i = 1; i < w.size(); ++i) asf.root_order.push_back(dof_channel(L, w[i]));
-        if (asf.root_order.empty()) L.fail("root order lists no channel");
-      } else if (w[0] == "axis") {
-        if (w.size() != 2 || !parse_axis_order(w[1], asf.root_axis))
-          L.fail("expected 'axis XYZ' (any order)");
-      } else if (w[0] == "position" || w[0] == "orientation") {
-        if (w.size() != 4) L.fail("expected '" + std::string(w[0]) + " X Y Z'");
-        Eigen::Vector3d& v = w[0] == "position" ? asf.root_position : asf.root_orientation;
-        for (int a = 0; a < 3; ++a) v[a] = L.number(w[std::size_t(a) + 1], "a number");
-      } else {
-        L.fail("'" + std::string(w[0]) + "': expected order, axis, position or orientation");
-      }
-    } else if (section == ":bonedata") {
-      if (w[0] == "begin") {
-        if (in_bone) L.fail("'begin' inside a bone");
-        in_bone = true;
-        asf.bones.push_back(Bone{});
-        asf.bones.back().line = L.at + 1;
-        continue;
-      }
-      if (!in_bone) L.fail("'" + std::string(w[0]) + "': expected 'begin'");
-      Bone& b = asf.bones.back();
-      if (w[0] == "end") {
-        if (b.name.empty()) L.fail("bone without a name");
-        if (!b.have_direction || !b.have_length)
-          L.fail("bone '" + b.name + "' lacks direction or length");
-        in_bone = false;
-        in_limits = false;
-      } else if (w[0] == "id") {
-      } else if (w[0] == "name") {
-        if (w.size() != 2) L.fail("expected 'name NAME'");
-        b.name = std::string(w[1]);
-        // a hash set of the names so far (a pairwise check is quadratic in the bones)
-        if (b.name == "root" || !bone_names.insert(b.name).second)
-          L.fail("bone name '" + b.name + "' is used twice");
-      } else if (w[0] == "direction") {
-        if (w.size() != 4) L.fail("expected 'direction X Y Z'");
-        for (int a = 0; a < 3; ++a) b.direction[a] = L.number(w[std::size_t(a) + 1], "a number");
-        b.have_direction = true;
-      } else if (w[0] == "length") {
-        if (w.size() != 2) L.fail("expected 'length L'");
-        b.length = L.number(w[1], "a bone length");
-        b.have_length = true;
-      } else if (w[0] == "axis") {
-        if (w.size() != 5) L.fail("expected 'axis A B C ORDER'");
-        for (int a = 0; a < 3; ++a)
-          b.axis_deg[a] = L.number(w[std::size_t(a) + 1], "an axis angle");
-        if (!parse_axis_order(w[4], b.axis_order))
-          L.fail("'" + std::string(w[4]) + "': expected an axis order such as XYZ");
-      } else if (w[0] == "dof") {
-        for (std::size_t i = 1; i < w.size(); ++i) b.dofs.push_back(dof_channel(L, w[i]));
-      } else if (w[0] == "limits" || (in_limits && w[0][0] == '(')) {
-        in_limits = true;  // read, not enforced
-      } else if (w[0] == "bodymass" || w[0] == "cofmass") {
-      } else {
-        L.fail("'" + std::string(w[0]) + "': unknown bone field");
-      }
-      if (w[0] != "limits" && w[0][0] != '(') in_limits = false;
-    } else if (section == ":hierarchy") {
+    if (w.empty() || w[0][0] == '#' || section_line(L, w, st)) continue;
+    if (st.section == ":units") {
+      units_line(L, w, st.asf);
+    } else if (st.section == ":root") {
+      root_line(L, w, st.asf);
+    } else if (st.section == ":bonedata") {
+      bonedata_line(L, w, st);
+    } else if (st.section == ":hierarchy") {
       if (w[0] == "begin" || w[0] == "end") continue;
-      std::vector<std::string>& kids = asf.children[std::string(w[0])];
+      std::vector<std::string>& kids = st.asf.children[std::string(w[0])];
       for (std::size_t i = 1; i < w.size(); ++i) kids.emplace_back(w[i]);
     }
   }
-  if (in_bone) L.fail("file ends inside a bone's begin/end");
-  if (!have_root) throw ParseError(name + ": no :root section");
-  if (!have_hierarchy) throw ParseError(name + ": no :hierarchy section");
+  if (st.in_bone) L.fail("file ends inside a bone's begin/end");
+  if (!st.have_root) throw ParseError(name + ": no :root section");
+  if (!st.have_hierarchy) throw ParseError(name + ": no :hierarchy section");
+  Asf& asf = st.asf;
   if (asf.root_order.empty()) throw ParseError(name + ": :root has no 'order' line");
   if (asf.radians) {
     for (Bone& b : asf.bones) b.axis_deg *= 180.0 / std::numbers::pi;
@@ -251,27 +275,46 @@ ChannelLayout layout(const std::vector<Channel>& dofs, const std::string& order)
   return out;
 }
 
-}  // namespace
+/// The joints of an ASF, built depth-first from the root, with each joint's AMC channel layout.
+/// Each bone appears once; a bone listed under two parents, or a cycle, is an error; bones never
+/// reached from the root are an error.
+struct AsfSkeleton {
+  Skeleton skeleton;
+  std::vector<ChannelLayout> layouts;  // per joint
+};
 
-Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, double rate_hz) {
-  if (!(rate_hz > 0) || !std::isfinite(rate_hz))
-    throw ParseError(amc_path + ": frame rate " + std::to_string(rate_hz) + " must be > 0");
-  return parse_asf_amc(detail::read_file(asf_path), asf_path, detail::read_file(amc_path),
-                       amc_path, rate_hz);
+/// A bone's joint (and, for a leaf, its End Site), after its parent's.
+void add_bone(const Bone& b, int parent_joint, const Asf& asf, AsfSkeleton& out,
+              std::vector<Eigen::Matrix3d>& c_of_joint, std::vector<Eigen::Vector3d>& vec_of_joint) {
+  Skeleton& sk = out.skeleton;
+  const auto p = std::size_t(parent_joint);
+  const Eigen::Matrix3d c = ordered_rotation(b.axis_order, b.axis_deg);
+  Joint j;
+  j.name = b.name;
+  j.parent = parent_joint;
+  j.offset = c_of_joint[p].transpose() * vec_of_joint[p];
+  j.pre = c_of_joint[p].transpose() * c;
+  const ChannelLayout lay = layout(b.dofs, b.axis_order);
+  j.channels = lay.channels;
+  out.layouts.push_back(lay);
+  sk.joints.push_back(j);
+  const int ji = int(sk.joints.size() - 1);
+  c_of_joint.push_back(c);
+  vec_of_joint.push_back(b.direction.normalized() * b.length);
+  const bool leaf = !asf.children.count(b.name) || asf.children.at(b.name).empty();
+  if (!leaf) return;
+  Joint e;
+  e.name = b.name + "_end";
+  e.parent = ji;
+  e.offset = c.transpose() * vec_of_joint.back();
+  e.end_site = true;
+  sk.joints.push_back(e);
+  out.layouts.push_back({});
+  c_of_joint.push_back(c);
+  vec_of_joint.push_back(Eigen::Vector3d::Zero());
 }
 
-Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_path,
-                   const std::string& amc_text, const std::string& amc_path, double rate_hz) {
-  if (!(rate_hz > 0) || !std::isfinite(rate_hz))
-    throw ParseError(amc_path + ": frame rate " + std::to_string(rate_hz) + " must be > 0");
-  const Asf asf = parse_asf(asf_text, asf_path);
-
-  Clip clip;
-  clip.format = "asf/amc";
-  clip.source = amc_path;
-  clip.frame_time_s = 1.0 / rate_hz;
-  clip.units = "ASF length units (length " + std::to_string(asf.length_unit) + ")";
-
+AsfSkeleton asf_skeleton(const Asf& asf, const std::string& asf_path) {
   std::map<std::string, std::size_t> bone_index;
   for (std::size_t i = 0; i < asf.bones.size(); ++i) bone_index[asf.bones[i].name] = i;
   for (const auto& [parent, kids] : asf.children) {
@@ -281,82 +324,50 @@ Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_path,
       if (!bone_index.count(k))
         throw ParseError(asf_path + ": :hierarchy names unknown bone '" + k + "'");
   }
-
-  // Build joints depth-first from the root. Each bone appears once; a bone listed under two
-  // parents, or a cycle, is an error; bones never reached from the root are an error.
-  Skeleton& sk = clip.skeleton;
-  std::vector<ChannelLayout> layouts;
+  AsfSkeleton out;
   std::vector<int> joint_of_bone(asf.bones.size(), -1);
   const Eigen::Matrix3d c_root = ordered_rotation(asf.root_axis, asf.root_orientation);
-  {
-    Joint root;
-    root.name = "root";
-    root.offset = asf.root_position;
-    root.pre = c_root;
-    const ChannelLayout lay = layout(asf.root_order, asf.root_axis);
-    root.channels = lay.channels;
-    layouts.push_back(lay);
-    sk.joints.push_back(root);
-  }
+  Joint root;
+  root.name = "root";
+  root.offset = asf.root_position;
+  root.pre = c_root;
+  const ChannelLayout root_layout = layout(asf.root_order, asf.root_axis);
+  root.channels = root_layout.channels;
+  out.layouts.push_back(root_layout);
+  out.skeleton.joints.push_back(root);
   std::vector<Eigen::Matrix3d> c_of_joint{c_root};
   std::vector<Eigen::Vector3d> vec_of_joint{Eigen::Vector3d::Zero()};  // bone vector, global rest
-  struct Item {
-    std::string bone;
-    int parent_joint;
-  };
-  std::vector<Item> stack;
+  std::vector<std::pair<std::string, int>> stack;  // (bone, its parent's joint)
   auto push_children = [&](const std::string& parent, int parent_joint) {
     auto it = asf.children.find(parent);
     if (it == asf.children.end()) return;
     for (auto k = it->second.rbegin(); k != it->second.rend(); ++k)
-      stack.push_back({*k, parent_joint});
+      stack.emplace_back(*k, parent_joint);
   };
   push_children("root", 0);
   while (!stack.empty()) {
-    const Item item = stack.back();
+    const auto [bone, parent_joint] = stack.back();
     stack.pop_back();
-    const std::size_t bi = bone_index.at(item.bone);
+    const std::size_t bi = bone_index.at(bone);
     if (joint_of_bone[bi] >= 0)
-      throw ParseError(asf_path + ": bone '" + item.bone +
+      throw ParseError(asf_path + ": bone '" + bone +
                        "' appears twice in :hierarchy (cycle or two parents)");
-    const Bone& b = asf.bones[bi];
-    const auto p = std::size_t(item.parent_joint);
-    const Eigen::Matrix3d c = ordered_rotation(b.axis_order, b.axis_deg);
-    Joint j;
-    j.name = b.name;
-    j.parent = item.parent_joint;
-    j.offset = c_of_joint[p].transpose() * vec_of_joint[p];
-    j.pre = c_of_joint[p].transpose() * c;
-    const ChannelLayout lay = layout(b.dofs, b.axis_order);
-    j.channels = lay.channels;
-    layouts.push_back(lay);
-    sk.joints.push_back(j);
-    const int ji = int(sk.joints.size() - 1);
-    joint_of_bone[bi] = ji;
-    c_of_joint.push_back(c);
-    vec_of_joint.push_back(b.direction.normalized() * b.length);
-    const bool leaf = !asf.children.count(b.name) || asf.children.at(b.name).empty();
-    if (leaf) {
-      Joint e;
-      e.name = b.name + "_end";
-      e.parent = ji;
-      e.offset = c.transpose() * vec_of_joint.back();
-      e.end_site = true;
-      sk.joints.push_back(e);
-      layouts.push_back({});
-      c_of_joint.push_back(c);
-      vec_of_joint.push_back(Eigen::Vector3d::Zero());
-    }
-    push_children(b.name, ji);
+    joint_of_bone[bi] = int(out.skeleton.joints.size());
+    add_bone(asf.bones[bi], parent_joint, asf, out, c_of_joint, vec_of_joint);
+    push_children(asf.bones[bi].name, joint_of_bone[bi]);
   }
-  for (std::size_t i = 0; i < asf.bones.size(); ++i) {
+  for (std::size_t i = 0; i < asf.bones.size(); ++i)
     if (joint_of_bone[i] < 0)
       throw ParseError(asf_path + ":" + std::to_string(asf.bones[i].line) + ": bone '" +
                        asf.bones[i].name + "' is not connected to the root in :hierarchy");
-  }
+  return out;
+}
 
-  // Channel offsets of each joint in a frame row.
-  std::vector<std::size_t> first_channel(sk.joints.size());
+/// The AMC's frames into `clip` (its skeleton's channels, values in degrees).
+void read_amc(const std::string& amc_text, const std::string& amc_path,
+              const std::string& asf_path, bool radians, const AsfSkeleton& a, Clip& clip) {
+  const Skeleton& sk = a.skeleton;
+  std::vector<std::size_t> first_channel(sk.joints.size());  // in a frame row
   std::size_t nch = 0;
   for (std::size_t i = 0; i < sk.joints.size(); ++i) {
     first_channel[i] = nch;
@@ -365,13 +376,9 @@ Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_path,
   std::map<std::string, int> joint_by_name;
   for (std::size_t i = 0; i < sk.joints.size(); ++i)
     if (!sk.joints[i].end_site) joint_by_name[sk.joints[i].name] = int(i);
-
-  // AMC
   Lines L = split_lines(amc_text, amc_path);
-  bool radians = asf.radians;
   long expected_frame = -1;
   std::vector<double> row;
-  std::vector<char> seen;
   auto finish_frame = [&]() {
     if (expected_frame < 0) return;
     clip.values.insert(clip.values.end(), row.begin(), row.end());
@@ -404,12 +411,11 @@ Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_path,
     if (it == joint_by_name.end())
       L.fail("unknown bone '" + std::string(w[0]) + "' (not in " + asf_path + ")");
     const auto ji = std::size_t(it->second);
-    const ChannelLayout& lay = layouts[ji];
-    if (w.size() - 1 != lay.slot_of_value.size()) {
+    const ChannelLayout& lay = a.layouts[ji];
+    if (w.size() - 1 != lay.slot_of_value.size())
       L.fail("bone '" + std::string(w[0]) + "' has " + std::to_string(w.size() - 1) +
              " values, expected " + std::to_string(lay.slot_of_value.size()) +
              " (its dof in the ASF)");
-    }
     for (std::size_t i = 0; i + 1 < w.size(); ++i) {
       double v = L.number(w[i + 1], "a number");
       const Channel c = sk.joints[ji].channels[lay.slot_of_value[i]];
@@ -421,6 +427,30 @@ Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_path,
   }
   finish_frame();
   if (clip.frames == 0) throw ParseError(amc_path + ": no frames");
+}
+
+}  // namespace
+
+Clip read_asf_amc(const std::string& asf_path, const std::string& amc_path, double rate_hz) {
+  if (!(rate_hz > 0) || !std::isfinite(rate_hz))
+    throw ParseError(amc_path + ": frame rate " + std::to_string(rate_hz) + " must be > 0");
+  return parse_asf_amc(detail::read_file(asf_path), asf_path, detail::read_file(amc_path),
+                       amc_path, rate_hz);
+}
+
+Clip parse_asf_amc(const std::string& asf_text, const std::string& asf_path,
+                   const std::string& amc_text, const std::string& amc_path, double rate_hz) {
+  if (!(rate_hz > 0) || !std::isfinite(rate_hz))
+    throw ParseError(amc_path + ": frame rate " + std::to_string(rate_hz) + " must be > 0");
+  const Asf asf = parse_asf(asf_text, asf_path);
+  Clip clip;
+  clip.format = "asf/amc";
+  clip.source = amc_path;
+  clip.frame_time_s = 1.0 / rate_hz;
+  clip.units = "ASF length units (length " + std::to_string(asf.length_unit) + ")";
+  AsfSkeleton a = asf_skeleton(asf, asf_path);
+  read_amc(amc_text, amc_path, asf_path, asf.radians, a, clip);
+  clip.skeleton = std::move(a.skeleton);
   return clip;
 }
 

@@ -5,6 +5,7 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "detect_profile.hpp"
 #include "dsp/pose.hpp"
 
 namespace kinespec::mocap {

@@ -6,7 +6,6 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "skeleton_map.hpp"
 
 namespace kinespec::mocap {
 
@@ -109,58 +108,23 @@ int index_of(const std::vector<std::string>& names, const std::string& n) {
   const auto it = std::find(names.begin(), names.end(), n);
   return it == names.end() ? -1 : int(it - names.begin());
 }
-std::vector<std::string> missing(const SkeletonProfile& p, const std::vector<std::string>& names) {
+}  // namespace
+
+std::vector<std::string> missing_joints(const SkeletonProfile& p,
+                                        const std::vector<std::string>& names) {
   std::vector<std::string> m;
   for (const auto& n : role_joints(p))
     if (index_of(names, n) < 0 && std::find(m.begin(), m.end(), n) == m.end()) m.push_back(n);
   return m;
 }
-}  // namespace
 
 std::optional<ResolvedProfile> resolve(const SkeletonProfile& p,
                                        const std::vector<std::string>& names) {
-  if (!missing(p, names).empty()) return std::nullopt;
+  if (!missing_joints(p, names).empty()) return std::nullopt;
   std::array<int, kProfileRoles> j;
   const auto joints = role_joints(p);
   for (std::size_t i = 0; i < kProfileRoles; ++i) j[i] = index_of(names, joints[i]);
   return resolved_of(p.name, j);
-}
-
-ResolvedProfile detect_profile(const std::vector<std::string>& names,
-                               const std::vector<int>& parents,
-                               const std::vector<Eigen::Vector3d>* pose) {
-  std::string best, tried;
-  std::size_t best_missing = std::numeric_limits<std::size_t>::max();
-  std::vector<std::string> best_list;
-  for (const auto& p : builtin_profiles()) {
-    if (auto r = resolve(p, names)) return *r;
-    const auto m = missing(p, names);
-    tried += (tried.empty() ? "" : ", ") + p.name;
-    if (m.size() < best_missing) {
-      best_missing = m.size();
-      best = p.name;
-      best_list = m;
-    }
-  }
-  std::string msg = "skeleton matches no built-in profile (" + tried + "); closest is " + best +
-                    ", which needs joints";
-  for (const auto& n : best_list) msg += " " + n;
-  if (!parents.empty()) {
-    const SkeletonMapping m = map_skeleton(names, parents, pose);
-    if (m.ok())
-      if (auto r = resolve(m.profile, names)) return *r;
-    msg += "; the automatic mapping is not sure of";
-    for (const auto& u : m.unsure) msg += " [" + u + "]";
-    msg += " (see `kinespec profile CLIP`)";
-  }
-  msg += "; give a mapping file with --profile FILE";
-  throw std::runtime_error(msg);
-}
-
-ResolvedProfile detect_profile(const Skeleton& sk, const double* frame) {
-  Pose pose;
-  forward_kinematics(sk, frame, pose);
-  return detect_profile(joint_names(sk), parent_indices(sk), &pose.positions);
 }
 
 SkeletonProfile read_profile_file(const std::string& path) {

@@ -46,20 +46,11 @@ inline constexpr std::size_t kProfileRoles = dsp::kMajorJoints + 4;
 [[nodiscard]] const std::vector<SkeletonProfile>& builtin_profiles();
 
 /// Resolves `p` against joint names; std::nullopt if a name is missing.
+/// The joints of profile `p` that `joint_names` lacks, each once.
+[[nodiscard]] std::vector<std::string> missing_joints(const SkeletonProfile& p,
+                                                      const std::vector<std::string>& joint_names);
 [[nodiscard]] std::optional<ResolvedProfile> resolve(const SkeletonProfile& p,
                                                      const std::vector<std::string>& joint_names);
-
-/// The first built-in profile whose every joint exists; else, given the parents, the mapping
-/// map_skeleton() finds by itself (skeleton_map.hpp; `pose`, one position per joint, enables its
-/// topology fallback). Throws std::runtime_error naming the closest built-in profile's missing
-/// joints and the roles the automatic mapping was not sure of.
-[[nodiscard]] ResolvedProfile detect_profile(const std::vector<std::string>& joint_names,
-                                             const std::vector<int>& parents = {},
-                                             const std::vector<Eigen::Vector3d>* pose = nullptr);
-/// detect_profile for a skeleton, with one frame's channel values (or the neutral pose if null)
-/// as the pose: a frame shows the body as it stands, where a rest pose may not (bandai-1's lies
-/// along +X).
-[[nodiscard]] ResolvedProfile detect_profile(const Skeleton& sk, const double* frame = nullptr);
 
 /// Reads a mapping file: one `ROLE JOINT` pair per line ('#' comments), every role once.
 /// Throws std::runtime_error "FILE:LINE: ...".

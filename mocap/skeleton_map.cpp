@@ -194,6 +194,18 @@ class Mapper {
 
   SkeletonMapping by_names();
   SkeletonMapping by_topology();
+  // A limb's main path: hip, knee, ankle, toes (or shoulder, elbow, wrist, fingers).
+  struct Limb {
+    int a = -1, b = -1, c = -1, d = -1;
+  };
+  // The body's trunk by its branches: the pelvis (three branches: two legs, a spine), the upper
+  // spine (two arms and a neck), the neck's branch, the arms; pelvis < 0 when not found (`why`).
+  struct Trunk {
+    int pelvis = -1, upper = -1, neck_branch = -1;
+    std::vector<int> pelvis_branches, arms;
+    Eigen::Vector3d up = Eigen::Vector3d::Zero();
+    std::string role, why;  // the role that could not be placed, and why
+  };
   // Where the pose says left lies (up x forward), checked against the mapping's left hip.
   std::string check_sides(const SkeletonMapping& m) const;
 
@@ -219,6 +231,12 @@ class Mapper {
   // none; -2 if two on different branches (ambiguous).
   int find(std::initializer_list<Part> parts, char side, int under) const;
   std::size_t subtree(int j) const { return subtree_[std::size_t(j)]; }  // joints, itself included
+  // j's branches of at least min_size joints, the biggest first
+  std::vector<int> branches(int j, std::size_t min_size) const;
+  Trunk trunk() const;
+  // The joints of a limb's main path that do not sit on their predecessor; the two longest
+  // adjacent segments are the upper and lower limb.
+  Limb limb(int root) const;
   // Finds a limb's joints parent to child, each step below the one before (the first anywhere
   // on `side`), and sets their roles; returns them (< 0 from the step that failed on).
   struct Step {
@@ -421,25 +439,23 @@ SkeletonMapping Mapper::by_names() {
   return b.done("names");
 }
 
-SkeletonMapping Mapper::by_topology() {
-  Builder b(names_);
-  if (!pose_) {
-    b.set("pelvis", -1, "names fail and no pose is known to read the topology from");
-    return b.m;
-  }
-  auto branches = [&](int j, std::size_t min_size) {
-    std::vector<int> out;
-    for (int c : children_[std::size_t(j)])
-      if (subtree(c) >= min_size) out.push_back(c);
-    std::sort(out.begin(), out.end(), [&](int a, int c) { return subtree(a) > subtree(c); });
-    return out;
-  };
+std::vector<int> Mapper::branches(int j, std::size_t min_size) const {
+  std::vector<int> out;
+  for (int c : children_[std::size_t(j)])
+    if (subtree(c) >= min_size) out.push_back(c);
+  std::sort(out.begin(), out.end(), [&](int a, int c) { return subtree(a) > subtree(c); });
+  return out;
+}
+
+Mapper::Trunk Mapper::trunk() const {
+  Trunk t;
   int pelvis = -1;
   for (int j = 0; j < n_ && pelvis < 0; ++j)
     if (branches(j, 3).size() >= 3) pelvis = j;
   if (pelvis < 0) {
-    b.set("pelvis", -1, "topology: no joint has three branches (two legs and a spine)");
-    return b.m;
+    t.role = "pelvis";
+    t.why = "topology: no joint has three branches (two legs and a spine)";
+    return t;
   }
   const auto pb = branches(pelvis, 3);
   int upper = -1;
@@ -449,54 +465,76 @@ SkeletonMapping Mapper::by_topology() {
       break;
     }
   if (upper < 0) {
-    b.set("pelvis", -1, "topology: no upper spine with two arms and a neck above '" +
-                            names_[std::size_t(pelvis)] + "'");
-    return b.m;
+    t.role = "pelvis";
+    t.why = "topology: no upper spine with two arms and a neck above '" +
+            names_[std::size_t(pelvis)] + "'";
+    return t;
   }
   const Eigen::Vector3d up = (at(upper) - at(pelvis)).normalized();
   // The neck: of the upper spine's branches, the one that goes on along the spine.
   auto ub = branches(upper, 1);
   auto lead = [&](int c) {  // direction of a branch's first segment of length
     for (int j : main_path(c))
-      if ((at(j) - at(upper)).norm() > 1e-9 * scale()) return Eigen::Vector3d((at(j) - at(upper)).normalized());
+      if ((at(j) - at(upper)).norm() > 1e-9 * scale())
+        return Eigen::Vector3d((at(j) - at(upper)).normalized());
     return Eigen::Vector3d::Zero().eval();
   };
-  const int neck_branch = *std::max_element(ub.begin(), ub.end(),
-                                            [&](int a, int c) { return lead(a).dot(up) < lead(c).dot(up); });
-  std::vector<int> arms;
+  const int neck_branch = *std::max_element(
+      ub.begin(), ub.end(), [&](int a, int c) { return lead(a).dot(up) < lead(c).dot(up); });
   for (int c : branches(upper, 3))
-    if (c != neck_branch) arms.push_back(c);
-  if (arms.size() != 2) {
-    b.set("left_shoulder", -1, "topology: the upper spine has not exactly two arms");
+    if (c != neck_branch) t.arms.push_back(c);
+  if (t.arms.size() != 2) {
+    t.role = "left_shoulder";
+    t.why = "topology: the upper spine has not exactly two arms";
+    return t;
+  }
+  t.pelvis = pelvis;
+  t.upper = upper;
+  t.neck_branch = neck_branch;
+  t.pelvis_branches = pb;
+  t.up = up;
+  return t;
+}
+
+Mapper::Limb Mapper::limb(int root) const {
+  std::vector<int> kept;
+  for (int j : main_path(root))
+    if (kept.empty() ? !coincides(j) || j == root
+                     : (at(j) - at(kept.back())).norm() > 1e-9 * scale())
+      kept.push_back(j);
+  // of the adjacent pairs within 15% of the longest, the last: a clavicle and upper arm can be
+  // as long as the upper arm and forearm (CMU's skeletons), never longer by much
+  std::vector<double> pair;
+  for (std::size_t i = 0; i + 2 < kept.size(); ++i)
+    pair.push_back((at(kept[i + 1]) - at(kept[i])).norm() +
+                   (at(kept[i + 2]) - at(kept[i + 1])).norm());
+  Limb l;
+  const double best = pair.empty() ? 0 : *std::max_element(pair.begin(), pair.end());
+  for (std::size_t i = 0; i < pair.size(); ++i)
+    if (pair[i] >= 0.85 * best)
+      l = {kept[i], kept[i + 1], kept[i + 2], i + 3 < kept.size() ? kept[i + 3] : kept[i + 2]};
+  return l;
+}
+
+SkeletonMapping Mapper::by_topology() {
+  Builder b(names_);
+  if (!pose_) {
+    b.set("pelvis", -1, "names fail and no pose is known to read the topology from");
     return b.m;
   }
-  // A limb: the joints of its main path that do not sit on their predecessor; the two longest
-  // adjacent segments are the upper and lower limb.
-  struct Limb {
-    int a = -1, b = -1, c = -1, d = -1;  // hip, knee, ankle, toes (or shoulder, elbow, wrist, fingers)
-  };
-  auto limb = [&](int root) {
-    std::vector<int> kept;
-    for (int j : main_path(root))
-      if (kept.empty() ? !coincides(j) || j == root : (at(j) - at(kept.back())).norm() > 1e-9 * scale())
-        kept.push_back(j);
-    // of the adjacent pairs within 15% of the longest, the last: a clavicle and upper arm can
-    // be as long as the upper arm and forearm (CMU's skeletons), never longer by much
-    std::vector<double> pair;
-    for (std::size_t i = 0; i + 2 < kept.size(); ++i)
-      pair.push_back((at(kept[i + 1]) - at(kept[i])).norm() + (at(kept[i + 2]) - at(kept[i + 1])).norm());
-    Limb l;
-    const double best = pair.empty() ? 0 : *std::max_element(pair.begin(), pair.end());
-    for (std::size_t i = 0; i < pair.size(); ++i)
-      if (pair[i] >= 0.85 * best)
-        l = {kept[i], kept[i + 1], kept[i + 2], i + 3 < kept.size() ? kept[i + 3] : kept[i + 2]};
-    return l;
-  };
-  const Limb leg0 = limb(pb[1]), leg1 = limb(pb[2]), arm0 = limb(arms[0]), arm1 = limb(arms[1]);
+  const Trunk tr = trunk();
+  if (tr.pelvis < 0) {
+    b.set(tr.role, -1, tr.why);
+    return b.m;
+  }
+  const auto& pb = tr.pelvis_branches;
+  const Limb leg0 = limb(pb[1]), leg1 = limb(pb[2]), arm0 = limb(tr.arms[0]),
+             arm1 = limb(tr.arms[1]);
   if (leg0.a < 0 || leg1.a < 0 || arm0.a < 0 || arm1.a < 0) {
     b.set("left_knee", -1, "topology: a limb has fewer than three joints apart");
     return b.m;
   }
+  const Eigen::Vector3d& up = tr.up;
   Eigen::Vector3d fwd = (at(leg0.d) - at(leg0.c)) + (at(leg1.d) - at(leg1.c));
   fwd -= fwd.dot(up) * up;
   if (fwd.norm() < 1e-6 * scale()) {
@@ -504,19 +542,16 @@ SkeletonMapping Mapper::by_topology() {
     return b.m;
   }
   const Eigen::Vector3d left = up.cross(fwd.normalized());
-  const double s_leg = (at(leg0.a) - at(leg1.a)).dot(left), s_arm = (at(arm0.a) - at(arm1.a)).dot(left);
+  const double s_leg = (at(leg0.a) - at(leg1.a)).dot(left),
+               s_arm = (at(arm0.a) - at(arm1.a)).dot(left);
   if (std::abs(s_leg) < 1e-6 * scale() || std::abs(s_arm) < 1e-6 * scale()) {
     b.set("left_hip", -1, "topology: the limbs do not lie left and right of the body");
     return b.m;
   }
-  const Limb& ll = s_leg > 0 ? leg0 : leg1;
-  const Limb& rl = s_leg > 0 ? leg1 : leg0;
-  const Limb& la = s_arm > 0 ? arm0 : arm1;
-  const Limb& ra = s_arm > 0 ? arm1 : arm0;
   const std::string t = "topology: ";
   for (int s = 0; s < 2; ++s) {
-    const Limb& l = s == 0 ? ll : rl;
-    const Limb& a = s == 0 ? la : ra;
+    const Limb& l = (s == 0) == (s_leg > 0) ? leg0 : leg1;
+    const Limb& a = (s == 0) == (s_arm > 0) ? arm0 : arm1;
     const std::string sn = side_name(s == 0 ? 'L' : 'R');
     const std::string side = " of the " + sn + " leg (side of up x forward)";
     b.set(sn + "_hip", l.a, t + "start of the two longest segments" + side);
@@ -529,17 +564,16 @@ SkeletonMapping Mapper::by_topology() {
     b.set(sn + "_wrist", a.c, t + "end of the two longest segments" + aside);
     b.set(sn + "_fingers", a.d, t + "the next joint after the wrist" + aside);
   }
-  b.set("pelvis", pelvis, t + "the joint nearest the root with three branches");
-  b.set("neck", neck_branch, t + "the upper spine's branch that continues the spine");
+  b.set("pelvis", tr.pelvis, t + "the joint nearest the root with three branches");
+  b.set("neck", tr.neck_branch, t + "the upper spine's branch that continues the spine");
   // the head: the last joint of the neck's branch, but for an End Site (a leaf after two or
   // more joints: Neck -> Head -> Head_end; a stream without End Sites ends Neck -> Head)
-  auto np = main_path(neck_branch);
+  auto np = main_path(tr.neck_branch);
   if (np.size() >= 3 || (np.size() == 2 && info_[std::size_t(np.back())].end)) np.pop_back();
-  const int head = np.back();
-  b.set("head", head, t + "the last joint of the neck's branch (an End Site left out)");
+  b.set("head", np.back(), t + "the last joint of the neck's branch (an End Site left out)");
   int spine = -1;
   for (int j : main_path(pb[0]))
-    if (spine < 0 && (at(j) - at(pelvis)).norm() > 1e-9 * scale()) spine = j;
+    if (spine < 0 && (at(j) - at(tr.pelvis)).norm() > 1e-9 * scale()) spine = j;
   b.set("spine", spine, t + "the first joint of the spine apart from the pelvis");
   return b.done("topology");
 }

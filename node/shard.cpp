@@ -136,6 +136,81 @@ void Shard::erase_stream(Streams::iterator it) {
   shared_.active_streams.fetch_sub(1, std::memory_order_relaxed);
 }
 
+bool Shard::known_description(Streams::iterator it, const StreamInfo& info,
+                              std::string_view bytes, std::uint64_t source) {
+  StreamState& s = *it->second;
+  if (s.source != source) {
+    // Another sender for a live stream: a forger, or the real sender restarted on another
+    // port. Its own source silent for a second decides: then the new one takes over.
+    if (steady::now() - s.last_heard < std::chrono::seconds(1)) {
+      drop(DropReason::foreign_source, s.info.stream_id);
+      return true;
+    }
+    if (s.info == info) {  // the same session from a new port: rebind, keep the window
+      s.source = source;
+      s.last_heard = steady::now();
+      remember_description(s, bytes);
+      return true;
+    }
+  } else if (s.info == info) {  // the same description in other bytes (e.g. reordered)
+    s.last_heard = steady::now();
+    remember_description(s, bytes);
+    return true;
+  }
+  // A new session (or a changed skeleton): the sender restarted. Its slot under the cap is
+  // handed on to the new session.
+  publish_ended(s, "restart");
+  erase_stream(it);
+  return false;
+}
+
+bool Shard::take_slot(const std::string& stream_id) {
+  // The cap is shared by every shard: take a slot, or refuse.
+  std::size_t n = shared_.active_streams.load(std::memory_order_relaxed);
+  do {
+    if (n >= context_.max_streams) {
+      ++counters_.streams_refused;
+      drop(DropReason::stream_cap, stream_id);
+      return false;
+    }
+  } while (!shared_.active_streams.compare_exchange_weak(n, n + 1, std::memory_order_relaxed));
+  return true;
+}
+
+std::unique_ptr<Shard::StreamState> Shard::new_stream(StreamInfo info, AnalyzerCache& scratch,
+                                                      std::string& why) {
+  const auto profile = profile_for(info);
+  if (!profile) {
+    why = "its joint names match no skeleton profile";
+    return nullptr;
+  }
+  auto st = std::make_unique<StreamState>();
+  try {
+    st->pipeline =
+        std::make_unique<PerformerPipeline>(context_.pipeline, info.rate_hz, info.body_height,
+                                            *profile, context_.parts, info.up_axis_index());
+    st->analyzer = scratch.get(st->pipeline->window_length(), st->pipeline->dt_s());
+    st->analyzer_from = &scratch;
+  } catch (const std::exception& e) {
+    why = e.what();
+    return nullptr;
+  }
+  st->labeller =
+      std::make_unique<Labeller>(*model_, double(context_.pipeline.hop_frames) / info.rate_hz);
+  st->topic = "f/" + info.stream_id;
+  st->last_heard = steady::now();
+  // A stream silent longer than the timeout is closed, so no honest frame is further ahead
+  // than that many frames (plus a second of slack). One forged frame with sequence 2^63 made
+  // every later honest frame 'late' and froze the stream.
+  st->sequence = SequenceTracker(SequenceTracker::Limits::for_stream(
+      info.rate_hz, context_.pipeline.max_bridge_s, context_.stream_timeout_s));
+  log(LogLevel::info, "stream " + info.stream_id + " (session " + std::to_string(info.session) +
+                          "): " + std::to_string(info.joint_names.size()) + " joints, " +
+                          profile->name + ", " + std::to_string(info.rate_hz) + " Hz");
+  st->info = std::move(info);
+  return st;
+}
+
 void Shard::on_description(const wire::StreamDescription& d, std::string_view bytes,
                            AnalyzerCache& scratch, std::uint64_t source) {
   std::string why;
@@ -146,81 +221,20 @@ void Shard::on_description(const wire::StreamDescription& d, std::string_view by
     log(LogLevel::debug, "bad description: " + why);
     return;
   }
-  auto it = streams_.find(info->stream_id);
-  if (it != streams_.end()) {
-    StreamState& s = *it->second;
-    if (s.source != source) {
-      // Another sender for a live stream: a forger, or the real sender restarted on another
-      // port. Its own source silent for a second decides: then the new one takes over.
-      if (steady::now() - s.last_heard < std::chrono::seconds(1)) {
-        drop(DropReason::foreign_source, s.info.stream_id);
-        return;
-      }
-      if (s.info == *info) {  // the same session from a new port: rebind, keep the window
-        s.source = source;
-        s.last_heard = steady::now();
-        remember_description(s, bytes);
-        return;
-      }
-    } else if (s.info == *info) {  // the same description in other bytes (e.g. reordered)
-      s.last_heard = steady::now();
-      remember_description(s, bytes);
-      return;
-    }
-    // A new session (or a changed skeleton): the sender restarted. Its slot under the cap is
-    // handed on to the new session.
-    publish_ended(s, "restart");
-    erase_stream(it);
-  }
-  // The cap is shared by every shard: take a slot, or refuse.
-  std::size_t n = shared_.active_streams.load(std::memory_order_relaxed);
-  do {
-    if (n >= context_.max_streams) {
-      ++counters_.streams_refused;
-      drop(DropReason::stream_cap, info->stream_id);
-      return;
-    }
-  } while (!shared_.active_streams.compare_exchange_weak(n, n + 1, std::memory_order_relaxed));
-  auto give_back = [&] { shared_.active_streams.fetch_sub(1, std::memory_order_relaxed); };
-  auto profile = profile_for(*info);
-  if (!profile) {
-    give_back();
-    drop(DropReason::bad_description, info->stream_id);
-    log(LogLevel::warn,
-        "stream " + info->stream_id + ": its joint names match no skeleton profile; ignored");
+  if (auto it = streams_.find(info->stream_id); it != streams_.end())
+    if (known_description(it, *info, bytes, source)) return;
+  if (!take_slot(info->stream_id)) return;
+  const std::string id = info->stream_id;
+  auto st = new_stream(std::move(*info), scratch, why);
+  if (!st) {
+    shared_.active_streams.fetch_sub(1, std::memory_order_relaxed);  // (the slot given back)
+    drop(DropReason::bad_description, id);
+    log(LogLevel::warn, "stream " + id + ": " + why + "; ignored");
     return;
   }
-  auto st = std::make_unique<StreamState>();
-  try {
-    st->pipeline =
-        std::make_unique<PerformerPipeline>(context_.pipeline, info->rate_hz, info->body_height,
-                                            *profile, context_.parts, info->up_axis_index());
-    st->analyzer = scratch.get(st->pipeline->window_length(), st->pipeline->dt_s());
-    st->analyzer_from = &scratch;
-  } catch (const std::exception& e) {
-    give_back();
-    drop(DropReason::bad_description, info->stream_id);
-    log(LogLevel::warn, "stream " + info->stream_id + ": " + e.what() + "; ignored");
-    return;
-  }
-  st->labeller =
-      std::make_unique<Labeller>(*model_, double(context_.pipeline.hop_frames) / info->rate_hz);
   st->source = source;
-  st->info = std::move(*info);
   remember_description(*st, bytes);
-  st->topic = "f/" + st->info.stream_id;
-  st->last_heard = steady::now();
-  // A stream silent longer than the timeout is closed, so no honest frame is further ahead
-  // than that many frames (plus a second of slack). One forged frame with sequence 2^63 made
-  // every later honest frame 'late' and froze the stream.
-  st->sequence = SequenceTracker(SequenceTracker::Limits::for_stream(
-      st->info.rate_hz, context_.pipeline.max_bridge_s, context_.stream_timeout_s));
-  log(LogLevel::info, "stream " + st->info.stream_id + " (session " +
-                          std::to_string(st->info.session) +
-                          "): " + std::to_string(st->info.joint_names.size()) + " joints, " +
-                          profile->name + ", " + std::to_string(st->info.rate_hz) + " Hz");
-  const std::string key = st->info.stream_id;
-  streams_.emplace(key, std::move(st));
+  streams_.emplace(id, std::move(st));
 }
 
 void Shard::on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, AnalyzerCache& scratch,

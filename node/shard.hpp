@@ -115,6 +115,15 @@ class Shard {
  private:
   struct StreamState;
   using Streams = std::unordered_map<std::string, std::unique_ptr<StreamState>>;
+  /// A description of a stream that is open: true when it is done with (a repeat, a rebind,
+  /// a forger's refused); false when it is a new session (the old one ended).
+  bool known_description(Streams::iterator it, const stream::StreamInfo& info,
+                         std::string_view bytes, std::uint64_t source);
+  /// A slot under the streams' cap (shared by every shard), or false (refused, counted).
+  bool take_slot(const std::string& stream_id);
+  /// A stream's state made from its description, or nullptr saying `why`.
+  std::unique_ptr<StreamState> new_stream(stream::StreamInfo info, learn::AnalyzerCache& scratch,
+                                          std::string& why);
   void on_description(const wire::StreamDescription& d, std::string_view bytes,
                       learn::AnalyzerCache& scratch, std::uint64_t source);
   void on_frame(const wire::SkeletonFrame& f, std::uint64_t receive_ns, learn::AnalyzerCache& scratch,

@@ -14,7 +14,7 @@
 #include <thread>
 #include <vector>
 
-#include "dashboard.hpp"
+#include "dashboard_config.hpp"
 #include "kinespec.pb.h"
 #include "osc.hpp"
 #include "stream/update_source.hpp"

@@ -6,7 +6,6 @@
 #include <vector>
 
 #include "stream/json_text.hpp"
-#include "websocket_session.hpp"
 
 namespace kinespec::room {
 
@@ -62,13 +61,13 @@ std::string SharedState::refusal(
   return "";
 }
 
-void SharedState::join(const std::shared_ptr<WebSocketSession>& s) {
+void SharedState::join(const std::shared_ptr<Page>& s) {
   sessions_.insert(s);
   counters->clients = sessions_.size();
   s->send(std::make_shared<const std::string>(hello(s->may_teach())));
 }
 
-void SharedState::from_page(WebSocketSession& s, std::string_view text) {
+void SharedState::from_page(Page& s, std::string_view text) {
   if (s.may_teach()) {
     if (teacher_says) teacher_says(text);
     return;
@@ -87,7 +86,7 @@ void SharedState::from_page(WebSocketSession& s, std::string_view text) {
                                        "cannot teach"}})));
 }
 
-void SharedState::leave(const std::shared_ptr<WebSocketSession>& s) {
+void SharedState::leave(const std::shared_ptr<Page>& s) {
   sessions_.erase(s);
   counters->clients = sessions_.size();
 }
@@ -96,7 +95,7 @@ void SharedState::broadcast(const std::string& text) {
   auto m = std::make_shared<const std::string>(text);
   // (a copy: a failing send may leave() while this iterates)
   for (const auto& s :
-       std::vector<std::shared_ptr<WebSocketSession>>(sessions_.begin(), sessions_.end()))
+       std::vector<std::shared_ptr<Page>>(sessions_.begin(), sessions_.end()))
     s->send(m);
 }
 

@@ -14,12 +14,19 @@
 #include <string_view>
 #include <utility>  // before Asio: boost 1.74 uses std::exchange without it
 
-#include "dashboard.hpp"
+#include "dashboard_config.hpp"
 #include "teach_gate.hpp"
 
 namespace kinespec::room {
 
-class WebSocketSession;
+/// A page's live connection as the shared state sees it (WebSocketSession is one): what it is
+/// sent, and whether it may teach.
+class Page {
+ public:
+  virtual ~Page() = default;
+  virtual void send(std::shared_ptr<const std::string> message) = 0;
+  [[nodiscard]] virtual bool may_teach() const noexcept = 0;
+};
 
 class SharedState {
  public:
@@ -40,15 +47,15 @@ class SharedState {
   /// Who may teach (a page offers the token when its WebSocket opens).
   TeachGate gate;
 
-  void join(const std::shared_ptr<WebSocketSession>& s);
-  void leave(const std::shared_ptr<WebSocketSession>& s);
+  void join(const std::shared_ptr<Page>& s);
+  void leave(const std::shared_ptr<Page>& s);
   /// The same text to every open WebSocket (each queues it; a slow page loses older ticks).
   void broadcast(const std::string& text);
   [[nodiscard]] bool anyone() const noexcept { return !sessions_.empty(); }
 
   /// A page's message: a teacher's goes to `from_page`; a teaching command of a page that may
   /// not teach is answered to that page alone (counted), never passed on.
-  void from_page(WebSocketSession& s, std::string_view text);
+  void from_page(Page& s, std::string_view text);
 
   std::function<std::string(bool may_teach)> hello;  // what a page gets when it connects
   std::function<void(std::string_view)> teacher_says;  // a teaching page's message
@@ -56,7 +63,7 @@ class SharedState {
 
  private:
   std::map<std::string, std::pair<std::string, std::string>> files_;  // path -> (body, mime)
-  std::set<std::shared_ptr<WebSocketSession>> sessions_;
+  std::set<std::shared_ptr<Page>> sessions_;
   std::set<std::string> origins_, hosts_;
   std::size_t max_clients_ = 64;
 };

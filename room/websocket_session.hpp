@@ -13,18 +13,19 @@
 #include <string>
 #include <utility>  // before Asio: boost 1.74 uses std::exchange without it
 
+#include "shared_state.hpp"
+
 namespace kinespec::room {
 
-class SharedState;
-
-class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
+class WebSocketSession final : public Page,
+                               public std::enable_shared_from_this<WebSocketSession> {
  public:
   /// `may_teach`: the page offered the teaching token and may teach (teach_gate.hpp).
   WebSocketSession(boost::asio::ip::tcp::socket&& s, SharedState& state, bool may_teach);
-  [[nodiscard]] bool may_teach() const noexcept { return may_teach_; }
+  [[nodiscard]] bool may_teach() const noexcept override { return may_teach_; }
   /// Accepts the upgrade `req` (already checked by the HTTP session) and joins the room.
   void start(boost::beast::http::request<boost::beast::http::string_body> req);
-  void send(std::shared_ptr<const std::string> message);
+  void send(std::shared_ptr<const std::string> message) override;
 
  private:
   void read();

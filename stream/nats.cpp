@@ -255,18 +255,68 @@ struct LoopEvents {
   }
 };
 
+/// natsOptions owned (destroyed on every way out), and each call checked: a failure throws
+/// naming the servers and what was set.
+class ConnectOptions {
+ public:
+  explicit ConnectOptions(std::string where) : where_(std::move(where)) {
+    check(natsOptions_Create(&opts_), "options");
+  }
+  ~ConnectOptions() { natsOptions_Destroy(opts_); }
+  ConnectOptions(const ConnectOptions&) = delete;
+  ConnectOptions& operator=(const ConnectOptions&) = delete;
+  void check(natsStatus s, const char* what) const {
+    if (s == NATS_OK) return;
+    const char* last = nats_GetLastError(nullptr);
+    throw std::runtime_error(std::string("nats ") + where_ + ": " + what + ": " + status_text(s) +
+                             (last && *last ? std::string(" (") + last + ")" : ""));
+  }
+  [[nodiscard]] natsOptions* get() const noexcept { return opts_; }
+
+ private:
+  std::string where_;
+  natsOptions* opts_ = nullptr;
+};
+
+void Connection::set_credentials(const ConnectOptions& o, const Credentials& cr,
+                                 const std::string& urls) {
+  if (int(!cr.nkey_file.empty()) + int(!cr.creds_file.empty()) + int(!cr.user_file.empty()) > 1)
+    throw std::invalid_argument("nats: give one of --nats-nkey, --nats-creds, --nats-user-file");
+  if (!cr.nkey_file.empty()) {
+    nkey_ = std::make_unique<UserNKey>(UserNKey::load(cr.nkey_file));
+    o.check(natsOptions_SetNKey(o.get(), nkey_->public_key().c_str(), &NKeySigner::sign,
+                                nkey_.get()),
+            "the NKey");
+  } else if (!cr.creds_file.empty()) {
+    require_private_key_file(cr.creds_file);
+    o.check(natsOptions_SetUserCredentialsFromFiles(o.get(), cr.creds_file.c_str(), nullptr),
+            "the credentials file");
+  } else if (!cr.user_file.empty()) {
+    const std::string line = first_line_of_private_file(cr.user_file, "USER:PASSWORD");
+    const auto colon = line.find(':');
+    if (colon == std::string::npos || colon == 0)
+      throw std::runtime_error(cr.user_file + ": its first line is not USER:PASSWORD");
+    o.check(natsOptions_SetUserInfo(o.get(), line.substr(0, colon).c_str(),
+                                    line.c_str() + colon + 1),
+            "the user");
+  }
+  if (!cr.tls() && urls.find("tls://") == std::string::npos) return;
+  o.check(natsOptions_SetSecure(o.get(), true), "TLS");
+  if (!cr.tls_ca.empty())
+    o.check(natsOptions_LoadCATrustedCertificates(o.get(), cr.tls_ca.c_str()), "the TLS CA file");
+  if (cr.tls_cert.empty() != cr.tls_key.empty())
+    throw std::invalid_argument("nats: --nats-tls-cert and --nats-tls-key go together");
+  if (!cr.tls_cert.empty()) {
+    require_private_key_file(cr.tls_key);
+    o.check(natsOptions_LoadCertificatesChain(o.get(), cr.tls_cert.c_str(), cr.tls_key.c_str()),
+            "the TLS certificate and key");
+  }
+}
+
 void Connection::connect(const std::string& name, const Credentials& cr) {
   const std::string urls = urls_;  // (as given; only their redacted form is kept and shown)
   urls_ = redacted(urls);
-  natsOptions* opts = nullptr;
-  auto check = [&](natsStatus s, const char* what) {
-    if (s == NATS_OK) return;
-    if (opts) natsOptions_Destroy(opts);
-    const char* last = nats_GetLastError(nullptr);
-    throw std::runtime_error(std::string("nats ") + urls_ + ": " + what + ": " + status_text(s) +
-                             (last && *last ? std::string(" (") + last + ")" : ""));
-  };
-  check(natsOptions_Create(&opts), "options");
+  const ConnectOptions o(urls_);
   std::vector<std::string> list;
   for (std::size_t at = 0; at <= urls.size();) {
     const std::size_t comma = std::min(urls.find(',', at), urls.size());
@@ -276,64 +326,29 @@ void Connection::connect(const std::string& name, const Credentials& cr) {
   std::vector<const char*> servers;
   for (const auto& u : list) servers.push_back(u.c_str());
   if (servers.empty()) throw std::runtime_error("nats: no server URL given");
-  check(natsOptions_SetServers(opts, servers.data(), int(servers.size())), "the server URL(s)");
-  check(natsOptions_SetName(opts, name.c_str()), "name");
-  check(natsOptions_SetMaxReconnect(opts, -1), "reconnect");
-  check(natsOptions_SetReconnectWait(opts, 250), "reconnect wait");
-  check(natsOptions_SetReconnectBufSize(opts, 8 << 20), "reconnect buffer");
-  check(natsOptions_SetTimeout(opts, 2000), "timeout");
+  natsOptions* opts = o.get();
+  o.check(natsOptions_SetServers(opts, servers.data(), int(servers.size())), "the server URL(s)");
+  o.check(natsOptions_SetName(opts, name.c_str()), "name");
+  o.check(natsOptions_SetMaxReconnect(opts, -1), "reconnect");
+  o.check(natsOptions_SetReconnectWait(opts, 250), "reconnect wait");
+  o.check(natsOptions_SetReconnectBufSize(opts, 8 << 20), "reconnect buffer");
+  o.check(natsOptions_SetTimeout(opts, 2000), "timeout");
   // every subscription's messages delivered by one shared thread, not one thread each
-  check(natsOptions_UseGlobalMessageDelivery(opts, true), "message delivery");
-  check(natsOptions_SetDisconnectedCB(opts, &ConnectionEvents::disconnected, this), "callback");
-  check(natsOptions_SetReconnectedCB(opts, &ConnectionEvents::reconnected, this), "callback");
-  check(natsOptions_SetErrorHandler(opts, &ConnectionEvents::error, this), "callback");
-  if (int(!cr.nkey_file.empty()) + int(!cr.creds_file.empty()) + int(!cr.user_file.empty()) > 1) {
-    natsOptions_Destroy(opts);
-    throw std::invalid_argument("nats: give one of --nats-nkey, --nats-creds, --nats-user-file");
-  }
-  if (!cr.nkey_file.empty()) {
-    nkey_ = std::make_unique<UserNKey>(UserNKey::load(cr.nkey_file));
-    check(natsOptions_SetNKey(opts, nkey_->public_key().c_str(), &NKeySigner::sign, nkey_.get()),
-          "the NKey");
-  } else if (!cr.creds_file.empty()) {
-    require_private_key_file(cr.creds_file);
-    check(natsOptions_SetUserCredentialsFromFiles(opts, cr.creds_file.c_str(), nullptr),
-          "the credentials file");
-  } else if (!cr.user_file.empty()) {
-    const std::string line = first_line_of_private_file(cr.user_file, "USER:PASSWORD");
-    const auto colon = line.find(':');
-    if (colon == std::string::npos || colon == 0) {
-      natsOptions_Destroy(opts);
-      throw std::runtime_error(cr.user_file + ": its first line is not USER:PASSWORD");
-    }
-    check(natsOptions_SetUserInfo(opts, line.substr(0, colon).c_str(), line.c_str() + colon + 1),
-          "the user");
-  }
-  if (cr.tls() || urls.find("tls://") != std::string::npos) {
-    check(natsOptions_SetSecure(opts, true), "TLS");
-    if (!cr.tls_ca.empty())
-      check(natsOptions_LoadCATrustedCertificates(opts, cr.tls_ca.c_str()), "the TLS CA file");
-    if (cr.tls_cert.empty() != cr.tls_key.empty()) {
-      natsOptions_Destroy(opts);
-      throw std::invalid_argument("nats: --nats-tls-cert and --nats-tls-key go together");
-    }
-    if (!cr.tls_cert.empty()) {
-      require_private_key_file(cr.tls_key);
-      check(natsOptions_LoadCertificatesChain(opts, cr.tls_cert.c_str(), cr.tls_key.c_str()),
-            "the TLS certificate and key");
-    }
-  }
+  o.check(natsOptions_UseGlobalMessageDelivery(opts, true), "message delivery");
+  o.check(natsOptions_SetDisconnectedCB(opts, &ConnectionEvents::disconnected, this), "callback");
+  o.check(natsOptions_SetReconnectedCB(opts, &ConnectionEvents::reconnected, this), "callback");
+  o.check(natsOptions_SetErrorHandler(opts, &ConnectionEvents::error, this), "callback");
+  set_credentials(o, cr, urls);
   if (driven_) {
-    check(natsOptions_SetEventLoop(opts, this, &LoopEvents::attach, &LoopEvents::read,
-                                   &LoopEvents::write, &LoopEvents::detach),
-          "event loop");
+    o.check(natsOptions_SetEventLoop(opts, this, &LoopEvents::attach, &LoopEvents::read,
+                                     &LoopEvents::write, &LoopEvents::detach),
+            "event loop");
     // With an event loop, "as soon as possible" means: ask the loop for a write (the next
     // round's end) rather than kick libnats's flusher thread, which sleeps 1 ms and then asks
     // the same (a thread wake-up a round, and the millisecond)
-    check(natsOptions_SetSendAsap(opts, true), "send asap");
+    o.check(natsOptions_SetSendAsap(opts, true), "send asap");
   }
   const natsStatus s = natsConnection_Connect(&nc_, opts);
-  natsOptions_Destroy(opts);
   if (s != NATS_OK) {
     const char* last = nats_GetLastError(nullptr);
     const std::string detail = last && *last ? std::string(last) : status_text(s);

@@ -88,6 +88,8 @@ struct ConnectionCounters {
   std::uint64_t slow_consumer = 0;     ///< messages the server or client dropped for us
 };
 
+class ConnectOptions;  // (nats.cpp: libnats's options, each call checked)
+
 /// A connection to one or more servers (`urls`: nats://HOST:PORT[,nats://HOST:PORT...]), as a
 /// client named `name`. It reconnects without end (every 250 ms, to any server of the list
 /// or of the cluster the server announced) and logs every loss and return; while it is away,
@@ -139,6 +141,9 @@ class Connection {
   friend struct ConnectionEvents;  // libnats's callbacks (nats.cpp)
   friend struct LoopEvents;        // its event-loop adapter (a driven connection)
   void connect(const std::string& name, const Credentials& credentials);
+  /// Who this client is (an NKey, a credentials file, a user) and TLS, set on `options`.
+  void set_credentials(const ConnectOptions& options, const Credentials& credentials,
+                       const std::string& urls);
   void wake_loop() noexcept;  // from another thread than the loop's
   std::string urls_;  // (redacted)
   std::unique_ptr<UserNKey> nkey_;  // --nats-nkey: signs the server's nonce

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "dsp/clip_features.hpp"
+#include "mocap/detect_profile.hpp"
 #include "mocap/feature_input.hpp"
 #include "mocap/readers.hpp"
 

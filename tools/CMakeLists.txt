@@ -23,6 +23,7 @@ add_executable(kinespec
   clip_set.cpp
   live_options.cpp
   nats_options.cpp
+  sink_options.cpp
   offline_options.cpp
   series_file.cpp
   resources.cpp

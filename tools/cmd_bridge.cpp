@@ -8,6 +8,7 @@
 #include "signals.hpp"
 #include "stream/log.hpp"
 #include "nats_options.hpp"
+#include "sink_options.hpp"
 #include "stream/nats.hpp"
 
 namespace kinespec::tools {
@@ -69,6 +70,49 @@ last second and over the whole run), and where the protocol reports it (NatNet) 
 system's own latency from mid-exposure to transmission.
 )" + kCurveClientHelp;
 
+namespace {
+
+std::uint16_t port_option(cli::Args& args, const char* name, long dflt) {
+  const long p = args.integer_or(name, dflt);
+  if (p < 0 || p > 65535) throw cli::UsageError(std::string("--") + name + " must be 0..65535");
+  return std::uint16_t(p);
+}
+
+bridge::NatNetBridgeConfig natnet_config(cli::Args& args) {
+  bridge::NatNetBridgeConfig natnet;
+  natnet.server = args.required("server");
+  natnet.command_port = port_option(args, "command-port", natnet.command_port);
+  natnet.data_port = port_option(args, "data-port", natnet.data_port);
+  const auto group = args.value("multicast");
+  const bool unicast = args.flag("unicast");
+  if (group && unicast) throw cli::UsageError("give --multicast or --unicast, not both");
+  natnet.multicast = unicast ? "" : group.value_or(natnet.multicast);
+  natnet.bind = args.value_or("bind", "");
+  natnet.rate_hz = args.number_or("rate-hz", natnet.rate_hz);
+  if (!(natnet.rate_hz > 0 && natnet.rate_hz <= 10000))
+    throw cli::UsageError("--rate-hz must be in (0, 10000]");
+  return natnet;
+}
+
+/// The status line a second (bridge_counters.hpp).
+void print_status(const bridge::BridgeCounters& c) {
+  std::fprintf(
+      stderr,
+      "bridge: %llu connection(s), %u skeletons, %llu frames sent, %llu refused, "
+      "%llu packets dropped, %llu frames not convertible, %llu out of order, latency p50 %u us "
+      "p99 %u us max %u us (whole run: p50 %u p99 %u max %u)%s\n",
+      (unsigned long long)c.connections, c.skeletons, (unsigned long long)c.frames_sent,
+      (unsigned long long)c.not_sent, (unsigned long long)c.bad_packets,
+      (unsigned long long)c.bad_frames, (unsigned long long)c.out_of_order, c.latency_p50_us,
+      c.latency_p99_us, c.latency_max_us, c.run_latency_p50_us, c.run_latency_p99_us,
+      c.run_latency_max_us,
+      c.has_system_latency
+          ? (", system latency p50 " + std::to_string(c.system_latency_p50_us) + " us").c_str()
+          : "");
+}
+
+}  // namespace
+
 int cmd_bridge(cli::Args& args) {
   const auto pos = args.positionals_raw();
   const std::string system = pos.empty() ? "" : pos[0];
@@ -77,72 +121,29 @@ int cmd_bridge(cli::Args& args) {
   const std::string id_prefix = args.value_or("id-prefix", "");
   const double body_height = args.number_or("body-height", 0.0);
   if (body_height < 0) throw cli::UsageError("--body-height must be > 0");
-  auto port_of = [&](const char* name, long dflt) {
-    const long p = args.integer_or(name, dflt);
-    if (p < 0 || p > 65535) throw cli::UsageError(std::string("--") + name + " must be 0..65535");
-    return std::uint16_t(p);
-  };
   bridge::QtmBridgeConfig qtm;
   bridge::NatNetBridgeConfig natnet;
   if (system == "qtm") {
     qtm.host = args.required("host");
-    qtm.port = port_of("port", qtm.port);
+    qtm.port = port_option(args, "port", qtm.port);
     qtm.id_prefix = id_prefix;
     qtm.body_height_m = body_height;
   } else {
-    natnet.server = args.required("server");
-    natnet.command_port = port_of("command-port", natnet.command_port);
-    natnet.data_port = port_of("data-port", natnet.data_port);
-    const auto group = args.value("multicast");
-    const bool unicast = args.flag("unicast");
-    if (group && unicast) throw cli::UsageError("give --multicast or --unicast, not both");
-    natnet.multicast = unicast ? "" : group.value_or(natnet.multicast);
-    natnet.bind = args.value_or("bind", "");
-    natnet.rate_hz = args.number_or("rate-hz", natnet.rate_hz);
-    if (!(natnet.rate_hz > 0 && natnet.rate_hz <= 10000))
-      throw cli::UsageError("--rate-hz must be in (0, 10000]");
+    natnet = natnet_config(args);
     natnet.id_prefix = id_prefix;
     natnet.body_height_m = body_height;
   }
   const double duration = args.number_or("duration", -1.0);
   const bool quiet = args.flag("quiet");
-  const auto udp = args.value("udp");
-  const auto zmq_push = args.value("zmq");
-  const NatsOptions nats = parse_nats_options(args);
-  const auto key_file = args.value("udp-key");
-  const stream::CurveClient curve = parse_curve_client(args);
-  if (int(bool(udp)) + int(bool(zmq_push)) + int(!nats.urls.empty()) != 1)
-    throw cli::UsageError("give one of --udp, --zmq, --nats");
-  if (key_file && !udp) throw cli::UsageError("--udp-key signs UDP datagrams: give --udp");
-  if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
+  const SinkOptions to = SinkOptions::parse(args, false);
   if (args.positionals().size() != 1) throw cli::UsageError("expected one system (qtm, natnet)");
+  to.check();
   zmq::context_t ctx(1);
-  stream::DatagramKeys keys;
-  if (key_file) keys = stream::DatagramKeys::load(*key_file);
-  std::unique_ptr<stream::Sink> sink;
-  if (udp)
-    sink = stream::make_udp_sink(*udp, std::move(keys));
-  else if (zmq_push)
-    sink = stream::make_zmq_push_sink(ctx, *zmq_push, curve);
-  else
-    sink = stream::nats::make_nats_sink(nats.urls, "kinespec bridge", nats.credentials);
+  const std::unique_ptr<stream::Sink> sink = to.open(ctx, "kinespec bridge");
   install_stop_handlers();
   std::jthread timer = stop_after(duration);
-  auto status = [&](const bridge::BridgeCounters& c) {
-    if (quiet) return;
-    std::fprintf(
-        stderr,
-        "bridge: %llu connection(s), %u skeletons, %llu frames sent, %llu refused, "
-        "%llu packets dropped, %llu frames not convertible, %llu out of order, latency p50 %u us "
-        "p99 %u us "
-        "max %u us (whole run: p50 %u p99 %u max %u)%s\n",
-        (unsigned long long)c.connections, c.skeletons, (unsigned long long)c.frames_sent,
-        (unsigned long long)c.not_sent, (unsigned long long)c.bad_packets,
-        (unsigned long long)c.bad_frames, (unsigned long long)c.out_of_order, c.latency_p50_us, c.latency_p99_us, c.latency_max_us,
-        c.run_latency_p50_us, c.run_latency_p99_us, c.run_latency_max_us,
-        c.has_system_latency
-            ? (", system latency p50 " + std::to_string(c.system_latency_p50_us) + " us").c_str()
-            : "");
+  const auto status = [quiet](const bridge::BridgeCounters& c) {
+    if (!quiet) print_status(c);
   };
   if (system == "qtm") {
     if (!quiet)

@@ -71,24 +71,9 @@ double pulse(double phase) {  // sharp periodic pulse in [0, 1]
   return std::pow(s, 6);
 }
 
-}  // namespace
-
-int cmd_generate(cli::Args& args) {
-  args.alias("-o", "output");
-  const std::string style = args.required("style");
-  const std::string out = args.required("output");
-  const double duration = args.number_or("duration", 20);
-  const double rate = args.number_or("rate-hz", 60);
-  const auto seed = args.integer_or("seed", 1);
-  args.finish();
-  if (!(duration > 0) || !(rate > 0)) throw cli::UsageError("--duration and --rate-hz must be > 0");
-  if (style != "walk" && style != "sway" && style != "punch" && style != "run" && style != "still")
-    throw cli::UsageError("--style: unknown '" + style + "'");
-
-  std::FILE* f = std::fopen(out.c_str(), "w");
-  if (!f) throw std::runtime_error(out + ": cannot create");
+/// The skeleton's hierarchy, with every joint's offset and channels.
+void write_hierarchy(std::FILE* f) {
   std::fprintf(f, "HIERARCHY\n");
-  // write hierarchy recursively
   std::function<void(int, int)> write = [&](int i, int depth) {
     const std::string ind(std::size_t(depth), '\t');
     const J& j = kJoints[std::size_t(i)];
@@ -111,74 +96,110 @@ int cmd_generate(cli::Args& args) {
     std::fprintf(f, "%s}\n", ind.c_str());
   };
   write(0, 0);
+}
+
+/// One frame's channels: the root's position and yaw, and per joint its Z, X, Y rotation
+/// (degrees).
+struct FramePose {
+  std::vector<double> a = std::vector<double>(kJoints.size() * 3, 0.0);
+  double px = 0, py = 0.95, pz = 0, yaw = 0;
+  void rot(int j, double z, double x, double y) {
+    a[std::size_t(3 * j)] += z;
+    a[std::size_t(3 * j + 1)] += x;
+    a[std::size_t(3 * j + 2)] += y;
+  }
+};
+
+constexpr double kTau = 2 * std::numbers::pi;
+
+void walk_or_run(FramePose& p, double t, bool run, double ph0) {
+  const double fr = run ? 2.6 : 0.9, w = kTau * fr * t + ph0;
+  const double leg = run ? 40 : 25, arm = run ? 45 : 20;
+  p.rot(1, 0, -leg * std::sin(w), 0);
+  p.rot(5, 0, leg * std::sin(w), 0);
+  p.rot(2, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2)), 0);
+  p.rot(6, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2 + std::numbers::pi)), 0);
+  // Arms swing against the legs and elbows bend forward. The arms hang by Z (applied last:
+  // R = Rz Rx Ry), so a swing about the body's lateral axis is a Y rotation (an X rotation
+  // would only twist the arm about itself).
+  p.rot(12, 0, 0, arm * std::sin(w));
+  p.rot(16, 0, 0, arm * std::sin(w));
+  p.rot(13, 0, 0, -(run ? 80 : 20) - 10 * std::sin(w));
+  p.rot(17, 0, 0, (run ? 80 : 20) - 10 * std::sin(w));
+  p.py += (run ? 0.05 : 0.02) * std::sin(2 * w);
+  p.yaw = 10 * t;  // turning slowly on a circle
+  p.pz = (run ? 3.0 : 1.2) * t;
+}
+
+void sway(FramePose& p, double t, double ph0, double ph1) {
+  const double w = kTau * 0.4 * t + ph0;
+  p.px = 0.08 * std::sin(w);
+  p.rot(0, 8 * std::sin(w), 0, 20 * std::sin(0.5 * w));
+  p.rot(9, -6 * std::sin(w), 10 * std::sin(0.5 * w + ph1), 0);
+  p.rot(12, 60 * (0.5 + 0.5 * std::sin(w)), 0, 20 * std::sin(0.7 * w));
+  p.rot(16, -60 * (0.5 + 0.5 * std::sin(w + 1.0)), 0, -20 * std::sin(0.7 * w));
+  p.rot(13, 0, -30 * (0.5 + 0.5 * std::sin(1.3 * w)), 0);
+  p.rot(17, 0, -30 * (0.5 + 0.5 * std::sin(1.3 * w + 2)), 0);
+  p.rot(11, 10 * std::sin(0.8 * w), 8 * std::sin(w), 0);
+}
+
+void punch(FramePose& p, double t, double ph0) {
+  const double w = kTau * 1.4 * t + ph0;
+  const double pl = pulse(w), pr = pulse(w + std::numbers::pi);
+  // A boxer's guard: upper arms turned forward (Y, the T pose's arms lie along x) and lowered
+  // 45 degrees (X), forearms bent up to the chin (Z); a punch straightens the arm forward.
+  // R = Rz Rx Ry (channel order), so Y turns the arm first.
+  p.rot(12, 75, 45 * (1 - pl), -80);
+  p.rot(13, 110 * (1 - pl), 0, 0);
+  p.rot(16, -75, 45 * (1 - pr), 80);
+  p.rot(17, -110 * (1 - pr), 0, 0);
+  p.rot(9, 0, 5, 15 * (pl - pr));
+  p.py += 0.03 * std::sin(2 * kTau * 1.4 * t);
+  p.rot(2, 0, 15 + 5 * std::sin(2 * kTau * 1.4 * t), 0);
+  p.rot(6, 0, 15 + 5 * std::sin(2 * kTau * 1.4 * t), 0);
+}
+
+}  // namespace
+
+int cmd_generate(cli::Args& args) {
+  args.alias("-o", "output");
+  const std::string style = args.required("style");
+  const std::string out = args.required("output");
+  const double duration = args.number_or("duration", 20);
+  const double rate = args.number_or("rate-hz", 60);
+  const auto seed = args.integer_or("seed", 1);
+  args.finish();
+  if (!(duration > 0) || !(rate > 0)) throw cli::UsageError("--duration and --rate-hz must be > 0");
+  if (style != "walk" && style != "sway" && style != "punch" && style != "run" && style != "still")
+    throw cli::UsageError("--style: unknown '" + style + "'");
+
+  std::FILE* f = std::fopen(out.c_str(), "w");
+  if (!f) throw std::runtime_error(out + ": cannot create");
+  write_hierarchy(f);
   const auto frames = static_cast<std::size_t>(std::llround(duration * rate));
   std::fprintf(f, "MOTION\nFrames: %zu\nFrame Time: %.9f\n", frames, 1.0 / rate);
-
   std::mt19937_64 rng(static_cast<std::uint64_t>(seed));
   std::normal_distribution<double> jitter(0.0, 0.3);
   std::uniform_real_distribution<double> uni(0, 2 * std::numbers::pi);
   const double ph0 = uni(rng), ph1 = uni(rng);
-  const double tau = 2 * std::numbers::pi;
   for (std::size_t n = 0; n < frames; ++n) {
     const double t = double(n) / rate;
-    std::vector<double> a(kJoints.size() * 3, 0.0);  // per joint: Z, X, Y rotation (degrees)
-    double px = 0, py = 0.95, pz = 0, yaw = 0;
-    auto rot = [&](int j, double z, double x, double y) {
-      a[std::size_t(3 * j)] += z;
-      a[std::size_t(3 * j + 1)] += x;
-      a[std::size_t(3 * j + 2)] += y;
-    };
-    rot(12, -75, 0, 0);  // arms down from the T pose
-    rot(16, 75, 0, 0);
-    if (style == "walk" || style == "run") {
-      const bool run = style == "run";
-      const double fr = run ? 2.6 : 0.9, w = tau * fr * t + ph0;
-      const double leg = run ? 40 : 25, arm = run ? 45 : 20;
-      rot(1, 0, -leg * std::sin(w), 0);
-      rot(5, 0, leg * std::sin(w), 0);
-      rot(2, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2)), 0);
-      rot(6, 0, (run ? 70 : 35) * std::max(0.0, std::sin(w + 1.2 + std::numbers::pi)), 0);
-      // Arms swing against the legs and elbows bend forward. The arms hang by Z (applied last:
-      // R = Rz Rx Ry), so a swing about the body's lateral axis is a Y rotation (an X rotation
-      // would only twist the arm about itself).
-      rot(12, 0, 0, arm * std::sin(w));
-      rot(16, 0, 0, arm * std::sin(w));
-      rot(13, 0, 0, -(run ? 80 : 20) - 10 * std::sin(w));
-      rot(17, 0, 0, (run ? 80 : 20) - 10 * std::sin(w));
-      py += (run ? 0.05 : 0.02) * std::sin(2 * w);
-      yaw = 10 * t;  // turning slowly on a circle
-      pz = (run ? 3.0 : 1.2) * t;
-    } else if (style == "sway") {
-      const double w = tau * 0.4 * t + ph0;
-      px = 0.08 * std::sin(w);
-      rot(0, 8 * std::sin(w), 0, 20 * std::sin(0.5 * w));
-      rot(9, -6 * std::sin(w), 10 * std::sin(0.5 * w + ph1), 0);
-      rot(12, 60 * (0.5 + 0.5 * std::sin(w)), 0, 20 * std::sin(0.7 * w));
-      rot(16, -60 * (0.5 + 0.5 * std::sin(w + 1.0)), 0, -20 * std::sin(0.7 * w));
-      rot(13, 0, -30 * (0.5 + 0.5 * std::sin(1.3 * w)), 0);
-      rot(17, 0, -30 * (0.5 + 0.5 * std::sin(1.3 * w + 2)), 0);
-      rot(11, 10 * std::sin(0.8 * w), 8 * std::sin(w), 0);
-    } else if (style == "punch") {
-      const double w = tau * 1.4 * t + ph0;
-      const double pl = pulse(w), pr = pulse(w + std::numbers::pi);
-      // A boxer's guard: upper arms turned forward (Y, the T pose's arms lie along x) and
-      // lowered 45 degrees (X), forearms bent up to the chin (Z); a punch straightens the arm
-      // forward. R = Rz Rx Ry (channel order), so Y turns the arm first.
-      rot(12, 75, 45 * (1 - pl), -80);
-      rot(13, 110 * (1 - pl), 0, 0);
-      rot(16, -75, 45 * (1 - pr), 80);
-      rot(17, -110 * (1 - pr), 0, 0);
-      rot(9, 0, 5, 15 * (pl - pr));
-      py += 0.03 * std::sin(2 * tau * 1.4 * t);
-      rot(2, 0, 15 + 5 * std::sin(2 * tau * 1.4 * t), 0);
-      rot(6, 0, 15 + 5 * std::sin(2 * tau * 1.4 * t), 0);
-    } else {  // still: breathing
-      rot(9, 0, 1.0 * std::sin(tau * 0.25 * t + ph0), 0);
-    }
-    for (double& v : a) v += jitter(rng);
-    std::fprintf(f, "%.5f %.5f %.5f %.4f %.4f %.4f", px, py, pz, a[0], a[1], a[2] + yaw);
+    FramePose p;
+    p.rot(12, -75, 0, 0);  // arms down from the T pose
+    p.rot(16, 75, 0, 0);
+    if (style == "walk" || style == "run")
+      walk_or_run(p, t, style == "run", ph0);
+    else if (style == "sway")
+      sway(p, t, ph0, ph1);
+    else if (style == "punch")
+      punch(p, t, ph0);
+    else  // still: breathing
+      p.rot(9, 0, 1.0 * std::sin(kTau * 0.25 * t + ph0), 0);
+    for (double& v : p.a) v += jitter(rng);
+    std::fprintf(f, "%.5f %.5f %.5f %.4f %.4f %.4f", p.px, p.py, p.pz, p.a[0], p.a[1],
+                 p.a[2] + p.yaw);
     for (std::size_t j = 1; j < kJoints.size(); ++j)
-      std::fprintf(f, " %.4f %.4f %.4f", a[3 * j], a[3 * j + 1], a[3 * j + 2]);
+      std::fprintf(f, " %.4f %.4f %.4f", p.a[3 * j], p.a[3 * j + 1], p.a[3 * j + 2]);
     std::fprintf(f, "\n");
   }
   if (std::fclose(f) != 0) throw std::runtime_error(out + ": write failed");

@@ -6,6 +6,8 @@
 #include "live_options.hpp"
 #include "stream/control_client.hpp"
 #include "learn/model.hpp"
+#include "stream/json_text.hpp"
+#include "stream/text.hpp"
 #include "learn/teaching.hpp"
 #include "stream/transport.hpp"
 
@@ -70,33 +72,34 @@ void print_teaching(const nlohmann::json& j) {
 }
 }  // namespace
 
-int cmd_model(cli::Args& args) {
-  const std::string node = args.value_or("node", "tcp://127.0.0.1:45457");
-  const bool json = args.flag("json");
-  const stream::CurveClient curve = parse_curve_client(args);
-  const std::optional<double> timeout_given = args.number("timeout-s");
-  if (timeout_given && !(*timeout_given > 0)) throw cli::UsageError("--timeout-s must be > 0");
-  const std::string embedding = args.value_or("embedding", "");
-  const std::optional<std::string> part_weights = args.value("part-weights");
-  const double false_unknown = args.number_or("false-unknown", -1);
-  const auto pos = args.positionals();
+namespace {
+
+/// `train`'s options (read before the command's words: cli::Args wants them first).
+struct TrainWords {
+  std::string embedding;
+  std::optional<std::string> part_weights;
+  double false_unknown = -1;
+};
+
+/// The request a command line makes (the model's checks the node would make done here first).
+std::vector<std::string> model_request(const TrainWords& t, const std::vector<std::string>& pos) {
+  const std::string& embedding = t.embedding;
+  const std::optional<std::string>& part_weights = t.part_weights;
+  const double false_unknown = t.false_unknown;
   const std::string command = pos.empty() ? "" : pos[0];
-  const double timeout_s = timeout_given ? *timeout_given : command == "train" ? 60.0 : 5.0;
-  std::vector<std::string> request;
   if (command == "load") {
     if (pos.size() != 2) throw cli::UsageError("model load takes one FILE");
     std::string text = learn::Model::read_file(pos[1]);
     (void)learn::Model::parse(text, pos[1]);  // what the node would refuse, said here
-    request = {"load", pos[1], std::move(text)};
-  } else if ((command == "show" || command == "rollback" || command == "undo" ||
-              command == "examples") &&
-             pos.size() == 1) {
-    request = {command};
-  } else if (command == "example" && pos.size() == 3) {
-    request = {command, pos[1], pos[2]};
-  } else if (command == "stop" && pos.size() == 2) {
-    request = {command, pos[1]};
-  } else if (command == "train" && pos.size() == 1) {
+    return {"load", pos[1], std::move(text)};
+  }
+  if ((command == "show" || command == "rollback" || command == "undo" ||
+       command == "examples") &&
+      pos.size() == 1)
+    return {command};
+  if (command == "example" && pos.size() == 3) return {command, pos[1], pos[2]};
+  if (command == "stop" && pos.size() == 2) return {command, pos[1]};
+  if (command == "train" && pos.size() == 1) {
     nlohmann::json options = nlohmann::json::object();
     if (!embedding.empty()) options["embedding"] = embedding;
     if (part_weights) {
@@ -107,12 +110,45 @@ int cmd_model(cli::Args& args) {
       if (!(false_unknown < 1)) throw cli::UsageError("--false-unknown must be in [0, 1)");
       options["false_unknown"] = false_unknown;
     }
-    request = {command, options.dump()};
-  } else {
-    throw cli::UsageError(
-        "expected: kinespec model load FILE | show | rollback | example STREAM LABEL | "
-        "stop STREAM | undo | examples | train");
+    return {command, stream::json_text(options)};
   }
+  throw cli::UsageError(
+      "expected: kinespec model load FILE | show | rollback | example STREAM LABEL | "
+      "stop STREAM | undo | examples | train");
+}
+
+/// `show`'s answer as two lines: the model and the one before it.
+void print_show(const std::string& answer) {
+  const auto j = nlohmann::json::parse(answer);
+  for (const char* which : {"model", "previous"}) {
+    const auto& m = j.at(which);
+    if (m.is_null()) {
+      std::printf("%-9s (none)\n", which);
+      continue;
+    }
+    std::string cats;
+    for (const auto& c : m.at("categories"))
+      cats += (cats.empty() ? "" : ", ") + c.get<std::string>();
+    std::printf("%-9s %s: %s (embedding %s, %zu clips)\n", which,
+                m.at("id").get<std::string>().c_str(), stream::printable(cats, 1024).c_str(),
+                m.at("embedding").get<std::string>().c_str(), m.at("clips").get<std::size_t>());
+  }
+}
+
+}  // namespace
+
+int cmd_model(cli::Args& args) {
+  const std::string node = args.value_or("node", "tcp://127.0.0.1:45457");
+  const bool json = args.flag("json");
+  const stream::CurveClient curve = parse_curve_client(args);
+  const std::optional<double> timeout_given = args.number("timeout-s");
+  if (timeout_given && !(*timeout_given > 0)) throw cli::UsageError("--timeout-s must be > 0");
+  const TrainWords train{args.value_or("embedding", ""), args.value("part-weights"),
+                         args.number_or("false-unknown", -1)};
+  const auto pos = args.positionals();
+  const std::string command = pos.empty() ? "" : pos[0];
+  const double timeout_s = timeout_given ? *timeout_given : command == "train" ? 60.0 : 5.0;
+  const std::vector<std::string> request = model_request(train, pos);
   zmq::context_t ctx(1);
   stream::ControlClient client(ctx, node, curve);
   (void)client.send(request, std::chrono::milliseconds(long(timeout_s * 1000)));
@@ -121,36 +157,18 @@ int cmd_model(cli::Args& args) {
   }
   if (!reply->ok) {
     std::fprintf(stderr, "kinespec model: %s%s\n", reply->answered ? "the node refused it: " : "",
-                 reply->text.c_str());
+                 stream::printable(reply->text, 4096).c_str());
     return 1;
   }
   const std::string& answer = reply->text;
-  if (command == "show") {
-    if (json) {
-      std::printf("%s\n", answer.c_str());
-      return 0;
-    }
-    const auto j = nlohmann::json::parse(answer);
-    for (const char* which : {"model", "previous"}) {
-      const auto& m = j.at(which);
-      if (m.is_null()) {
-        std::printf("%-9s (none)\n", which);
-        continue;
-      }
-      std::string cats;
-      for (const auto& c : m.at("categories"))
-        cats += (cats.empty() ? "" : ", ") + c.get<std::string>();
-      std::printf("%-9s %s: %s (embedding %s, %zu clips)\n", which,
-                  m.at("id").get<std::string>().c_str(), cats.c_str(),
-                  m.at("embedding").get<std::string>().c_str(), m.at("clips").get<std::size_t>());
-    }
-  } else if (command == "load" || command == "rollback") {
+  if (command == "show" && !json)
+    print_show(answer);
+  else if (command == "load" || command == "rollback")
     std::printf("the node labels with %s\n", answer.c_str());
-  } else if (json) {
+  else if (json || command == "show")
     std::printf("%s\n", answer.c_str());
-  } else {
+  else
     print_teaching(nlohmann::json::parse(answer));
-  }
   return 0;
 }
 

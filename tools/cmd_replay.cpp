@@ -1,5 +1,6 @@
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <iostream>
 
 #include "clip_set.hpp"
@@ -7,6 +8,7 @@
 #include "live_options.hpp"
 #include "offline_options.hpp"
 #include "signals.hpp"
+#include "sink_options.hpp"
 #include "nats_options.hpp"
 #include "stream/nats.hpp"
 #include "stream/replay.hpp"
@@ -52,25 +54,13 @@ Exit status 1 when at least a quarter of the messages were refused (over UDP: no
 HOST:PORT). ZeroMQ PUSH queues messages until a receiver connects and cannot tell.
 )";
 
-int cmd_replay(cli::Args& args) {
-  const auto udp = args.value("udp");
-  const auto zmq_push = args.value("zmq");
-  const auto zmq_pub = args.value("zmq-pub");
-  const NatsOptions nats = parse_nats_options(args);
-  const auto key_file = args.value("udp-key");
-  const stream::CurveClient curve = parse_curve_client(args);
-  if (curve.enabled() && !zmq_push) throw cli::UsageError("--curve-server is for --zmq");
-  const double speed = args.number_or("speed", 1.0);
-  if (speed < 0) throw cli::UsageError("--speed must be >= 0");
-  const bool loop = args.flag("loop");
-  const bool quiet = args.flag("quiet");
-  const auto ids = args.values("id");
-  const ClipOptions co = ClipOptions::parse(args);
-  const auto files = args.positionals();
-  if (files.empty()) throw cli::UsageError("no file to replay");
-  if (int(bool(udp)) + int(bool(zmq_push)) + int(bool(zmq_pub)) + int(!nats.urls.empty()) != 1)
-    throw cli::UsageError("give exactly one of --udp, --zmq, --zmq-pub, --nats");
+namespace {
 
+/// Every file a track: a recording's streams as recorded, a clip one performer (its id the
+/// n-th --id, else its file's name).
+std::vector<std::unique_ptr<stream::Track>> tracks_of(const std::vector<std::string>& files,
+                                                      const std::vector<std::string>& ids,
+                                                      const ClipOptions& co, bool loop) {
   std::vector<std::unique_ptr<stream::Track>> tracks;
   std::size_t clip_n = 0;
   for (const auto& f : files) {
@@ -89,20 +79,26 @@ int cmd_replay(cli::Args& args) {
     }
   }
   if (ids.size() > clip_n) throw cli::UsageError("more --id than clips");
+  return tracks;
+}
 
+}  // namespace
+
+int cmd_replay(cli::Args& args) {
+  const SinkOptions to = SinkOptions::parse(args, true);
+  const double speed = args.number_or("speed", 1.0);
+  if (speed < 0) throw cli::UsageError("--speed must be >= 0");
+  const bool loop = args.flag("loop");
+  const bool quiet = args.flag("quiet");
+  const auto ids = args.values("id");
+  const ClipOptions co = ClipOptions::parse(args);
+  const auto files = args.positionals();
+  if (files.empty()) throw cli::UsageError("no file to replay");
+  to.check();
+  auto tracks = tracks_of(files, ids, co, loop);
   zmq::context_t ctx(1);
-  if (key_file && !udp) throw cli::UsageError("--udp-key signs UDP datagrams: give --udp");
-  stream::DatagramKeys keys;
-  if (key_file) keys = stream::DatagramKeys::load(*key_file);
-  std::unique_ptr<stream::Sink> sink;
-  if (udp)
-    sink = stream::make_udp_sink(*udp, std::move(keys));
-  else if (zmq_push)
-    sink = stream::make_zmq_push_sink(ctx, *zmq_push, curve);
-  else if (zmq_pub)
-    sink = stream::make_zmq_pub_sink(ctx, *zmq_pub);
-  else
-    sink = stream::nats::make_nats_sink(nats.urls, "kinespec replay", nats.credentials);
+  const std::unique_ptr<stream::Sink> sink = to.open(ctx, "kinespec replay");
+  const stream::CurveClient& curve = to.curve;
   install_stop_handlers();
   double total = 0;
   for (const auto& t : tracks) total = std::max(total, t->duration_s());

@@ -145,86 +145,105 @@ void show_update(const wire::FeatureUpdate& u, bool json, std::map<std::string, 
 }
 }  // namespace
 
-int cmd_subscribe(cli::Args& args) {
-  const std::string prefix = args.value_or("stream", "");
-  const bool json = args.flag("json");
-  const auto count = args.integer_or("count", -1);
-  const double duration = args.number_or("duration", -1);
-  const stream::CurveClient curve = parse_curve_client(args);
-  const NatsOptions nats = parse_nats_options(args);
+namespace {
+
+/// What the user asked for.
+struct SubscribeOptions {
+  std::string prefix, endpoint, where;
+  bool json = false;
+  long long count = -1;
+  double duration = -1;
+  stream::CurveClient curve;
+  NatsOptions nats;
+};
+
+SubscribeOptions parse_subscribe(cli::Args& args) {
+  SubscribeOptions o;
+  o.prefix = args.value_or("stream", "");
+  o.json = args.flag("json");
+  o.count = args.integer_or("count", -1);
+  o.duration = args.number_or("duration", -1);
+  o.curve = parse_curve_client(args);
+  o.nats = parse_nats_options(args);
   auto pos = args.positionals();
   if (pos.size() > 1) throw cli::UsageError("expected at most one ENDPOINT");
-  const std::string ep = pos.empty() ? "tcp://127.0.0.1:45455" : pos[0];
-
-  if (!nats.urls.empty() && (!pos.empty() || curve.enabled()))
+  o.endpoint = pos.empty() ? "tcp://127.0.0.1:45455" : pos[0];
+  if (!o.nats.urls.empty() && (!pos.empty() || o.curve.enabled()))
     throw cli::UsageError("--nats reads from a NATS server: no ENDPOINT or CURVE keys with it");
-  const std::string where =
-      !nats.urls.empty() ? "nats " + stream::nats::redacted(nats.urls) : ep;
+  o.where = !o.nats.urls.empty() ? "nats " + stream::nats::redacted(o.nats.urls) : o.endpoint;
+  return o;
+}
 
+/// ZeroMQ connects in the background and says nothing when no node is there: said after 2 s.
+void say_nothing_came(const SubscribeOptions& o) {
+  std::fprintf(stderr,
+               "kinespec subscribe: nothing from %s for 2 s: is a node publishing there "
+               "(kinespec node --%s %s) and is anything streaming to it?%s\n",
+               o.where.c_str(), !o.nats.urls.empty() ? "nats" : "pub",
+               !o.nats.urls.empty() ? stream::nats::redacted(o.nats.urls).c_str()
+                                    : o.endpoint.c_str(),
+               o.curve.enabled() ? " (with CURVE: is this client's key on the node's "
+                                   "--curve-allow list, and the server key the node's?)"
+                                 : "");
+}
+
+}  // namespace
+
+int cmd_subscribe(cli::Args& args) {
+  const SubscribeOptions o = parse_subscribe(args);
   install_stop_handlers();
   // One of two sources: a node's ZeroMQ PUB, or every node's updates on a NATS server.
   stream::UpdateSourceOptions so;
-  so.endpoint = ep;
-  so.curve = curve;
-  so.stream_prefix = prefix;
-  so.nats_url = nats.urls;
-  so.nats_credentials = nats.credentials;
+  so.endpoint = o.endpoint;
+  so.curve = o.curve;
+  so.stream_prefix = o.prefix;
+  so.nats_url = o.nats.urls;
+  so.nats_credentials = o.nats.credentials;
   so.client_name = "kinespec subscribe";
   stream::UpdateSource source(so);
-  // the next message, waiting up to 50 ms for the first of a batch
-  auto next = [&source](bool first, std::string_view& topic, std::string_view& body) {
-    return source.next(first, std::chrono::milliseconds(50), topic, body);
-  };
-  const bool tty = !json && ::isatty(STDOUT_FILENO);
+  const bool tty = !o.json && ::isatty(STDOUT_FILENO);
   std::map<std::string, Row> rows;
   wire::FeatureUpdate u;
   wire::NodeStatus status;
   std::map<std::string, HeardStatus> nodes;  // the last status of each (by its name)
   long long seen = 0;
   const auto start = std::chrono::steady_clock::now();
-  auto next_draw = start;
-  auto last_heard = start;
+  auto next_draw = start, last_heard = start;
   bool warned = false, heard = false;
   while (!stop_requested().load()) {
     const auto now = std::chrono::steady_clock::now();
     if (!warned && now - last_heard > std::chrono::seconds(2)) {
-      // ZeroMQ connects in the background and says nothing when no node is there
-      std::fprintf(stderr,
-                   "kinespec subscribe: nothing from %s for 2 s: is a node publishing there "
-                   "(kinespec node --%s %s) and is anything streaming to it?%s\n",
-                   where.c_str(), !nats.urls.empty() ? "nats" : "pub",
-                   !nats.urls.empty() ? stream::nats::redacted(nats.urls).c_str() : ep.c_str(),
-                   curve.enabled() ? " (with CURVE: is this client's key on the node's "
-                                     "--curve-allow list, and the server key the node's?)"
-                                   : "");
+      say_nothing_came(o);
       warned = true;
     }
-    if (duration >= 0 && now - start >= std::chrono::duration<double>(duration)) break;
-    if (count >= 0 && seen >= count) break;
-    if (!json && now >= next_draw) {
+    if (o.duration >= 0 && now - start >= std::chrono::duration<double>(o.duration)) break;
+    if (o.count >= 0 && seen >= o.count) break;
+    if (!o.json && now >= next_draw) {
       print_table(rows, tty, nodes);
       next_draw = now + std::chrono::milliseconds(tty ? 500 : 1000);
     }
     std::string_view t, body;
-    for (bool first = true; next(first, t, body); first = false) {
+    // the next messages, waiting up to 50 ms for the first of a batch
+    for (bool first = true; source.next(first, std::chrono::milliseconds(50), t, body);
+         first = false) {
       last_heard = std::chrono::steady_clock::now();
       warned = false;
       if (!heard)  // (scripts wait for this line instead of guessing how long connecting takes)
-        std::fprintf(stderr, "kinespec subscribe: receiving from %s\n", where.c_str());
+        std::fprintf(stderr, "kinespec subscribe: receiving from %s\n", o.where.c_str());
       heard = true;
       if (t == "status") {
         if (status.ParseFromArray(body.data(), int(body.size())))
           nodes[status.node()] = {status, last_heard};
         continue;
       }
-      if (t.substr(2, prefix.size()) != prefix) continue;  // (NATS: every stream comes)
+      if (t.substr(2, o.prefix.size()) != o.prefix) continue;  // (NATS: every stream comes)
       if (!u.ParseFromArray(body.data(), int(body.size()))) continue;
       ++seen;
-      show_update(u, json, rows);
-      if (count >= 0 && seen >= count) break;
+      show_update(u, o.json, rows);
+      if (o.count >= 0 && seen >= o.count) break;
     }
   }
-  if (!json) print_table(rows, false, nodes);
+  if (!o.json) print_table(rows, false, nodes);
   return heard ? 0 : 1;  // nothing ever arrived: the endpoint is wrong or the node is not there
 }
 
