@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cctype>
 #include <chrono>
@@ -29,6 +30,7 @@
 #include <cstring>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -205,287 +207,363 @@ pid_t start_nats_server(const Options& o, std::string& url) {
   std::exit(1);
 }
 
-Result run(const Options& o, int n, const km::LoadedClip& clip) {
-  std::string nats_url;
-  const pid_t server = o.nats ? start_nats_server(o, nats_url) : -1;
-  const int udp_port = free_port(SOCK_DGRAM), pub_port = free_port(SOCK_STREAM);
-  const std::string udp = "127.0.0.1:" + std::to_string(udp_port);
-  const std::string pub = "tcp://127.0.0.1:" + std::to_string(pub_port);
-  const std::string control = "tcp://127.0.0.1:" + std::to_string(free_port(SOCK_STREAM));
-  const pid_t node = ::fork();
-  if (node == 0) {
-    const std::string hop = std::to_string(o.hop);
-    std::vector<const char*> argv{o.kinespec.c_str(), "node",           "--hop",
-                                  hop.c_str(),        "--log-level",    "warn",
-                                  "--max-streams",    "100000",         "--pub-hwm",
-                                  "1000000",          "--coalesce-us",  o.coalesce_us.c_str(),
-                                  "--threads",        o.threads.c_str()};
-    const auto node_keys = nats_credentials(o, "node");
-    for (const char* a : o.nats
-                             ? std::vector<const char*>{"--nats", nats_url.c_str(), "--nats-nkey",
-                                                        node_keys.nkey_file.c_str()}
-                             : std::vector<const char*>{"--udp", udp.c_str(), "--pub", pub.c_str()})
-      argv.push_back(a);
-    if (o.nats_tls) {
-      argv.push_back("--nats-tls-ca");
-      argv.push_back(node_keys.tls_ca.c_str());
-    }
-    if (!o.max_delay_us.empty()) {
-      argv.push_back("--max-delay-us");
-      argv.push_back(o.max_delay_us.c_str());
-    }
-    if (!o.publish_hz.empty()) {
-      argv.push_back("--publish-hz");
-      argv.push_back(o.publish_hz.c_str());
-    }
-    if (!o.udp_key.empty()) {
-      argv.push_back("--udp-key");
-      argv.push_back(o.udp_key.c_str());
-    }
-    if (!o.swap_models.empty()) {
-      argv.push_back("--control");
-      argv.push_back(control.c_str());
-    }
-    argv.push_back(nullptr);
-    ::execv(o.kinespec.c_str(), const_cast<char* const*>(argv.data()));
-    std::perror("exec kinespec");  // the child never returns
+/// The node this run measures, and with --nats its server, with --dashboard a dashboard.
+struct Processes {
+  pid_t server = -1, node = -1, dash = -1;
+  std::string nats_url;  // --nats
+  int udp_port = 0;
+  std::string udp, pub, control;
+};
+
+/// fork + exec of args[0] with args; `what` names it if exec fails.
+pid_t spawn(const std::vector<std::string>& args, const char* what) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::execv(argv[0], argv.data());
+    std::perror(what);  // the child never returns
     std::_Exit(127);
   }
-  pid_t dash = -1;
+  return pid;
+}
+
+std::vector<std::string> node_arguments(const Options& o, const Processes& p) {
+  std::vector<std::string> a{o.kinespec,      "node",         "--hop",     std::to_string(o.hop),
+                             "--log-level",   "warn",         "--max-streams", "100000",
+                             "--pub-hwm",     "1000000",      "--coalesce-us", o.coalesce_us,
+                             "--threads",     o.threads};
+  const auto node_keys = nats_credentials(o, "node");
+  if (o.nats)
+    a.insert(a.end(), {"--nats", p.nats_url, "--nats-nkey", node_keys.nkey_file});
+  else
+    a.insert(a.end(), {"--udp", p.udp, "--pub", p.pub});
+  if (o.nats_tls) a.insert(a.end(), {"--nats-tls-ca", node_keys.tls_ca});
+  if (!o.max_delay_us.empty()) a.insert(a.end(), {"--max-delay-us", o.max_delay_us});
+  if (!o.publish_hz.empty()) a.insert(a.end(), {"--publish-hz", o.publish_hz});
+  if (!o.udp_key.empty()) a.insert(a.end(), {"--udp-key", o.udp_key});
+  if (!o.swap_models.empty()) a.insert(a.end(), {"--control", p.control});
+  return a;
+}
+
+Processes start_processes(const Options& o) {
+  Processes p;
+  if (o.nats) p.server = start_nats_server(o, p.nats_url);
+  p.udp_port = free_port(SOCK_DGRAM);
+  p.udp = "127.0.0.1:" + std::to_string(p.udp_port);
+  p.pub = "tcp://127.0.0.1:" + std::to_string(free_port(SOCK_STREAM));
+  p.control = "tcp://127.0.0.1:" + std::to_string(free_port(SOCK_STREAM));
+  p.node = spawn(node_arguments(o, p), "exec kinespec");
   if (o.dashboard) {
-    dash = ::fork();
-    if (dash == 0) {
-      // OSC to a port nobody reads: the datagrams are built and sent all the same
-      const std::string osc = "127.0.0.1:" + std::to_string(free_port(SOCK_DGRAM));
-      ::execl(o.kinespec.c_str(), o.kinespec.c_str(), "dashboard", "--node", pub.c_str(), "--http",
-              "127.0.0.1:0", "--osc", osc.c_str(), nullptr);
-      std::perror("exec kinespec dashboard");
-      std::_Exit(127);
-    }
+    // OSC to a port nobody reads: the datagrams are built and sent all the same
+    const std::string osc = "127.0.0.1:" + std::to_string(free_port(SOCK_DGRAM));
+    p.dash = spawn({o.kinespec, "dashboard", "--node", p.pub, "--http", "127.0.0.1:0", "--osc", osc},
+                   "exec kinespec dashboard");
   }
   // for a soak script that adds senders of its own (scripts/soak.py)
-  std::fprintf(stderr, "load_node: node pid %d udp %s pub %s\n", int(node), udp.c_str(),
-               pub.c_str());
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  zmq::context_t ctx(1);                       // (--swap-models' control socket)
-  std::unique_ptr<ks::nats::Connection> nats;  // --nats: the senders' connection
-  if (o.nats)
-    nats = std::make_unique<ks::nats::Connection>(nats_url, "load_node senders",
-                                                  nats_credentials(o, "sender"));
-  ks::UpdateSourceOptions so;  // the subscriber
-  so.endpoint = pub;
-  so.rcvhwm = 0;
-  so.rcvbuf = 8 << 20;
-  if (o.nats) {
-    so.nats_url = nats_url;
-    so.nats_credentials = nats_credentials(o, "reader");
-  }
-  so.client_name = "load_node";
-  auto source = std::make_unique<ks::UpdateSource>(so);
-  std::this_thread::sleep_for(std::chrono::milliseconds(o.nats ? 1500 : 300));  // (leases)
+  std::fprintf(stderr, "load_node: node pid %d udp %s pub %s\n", int(p.node), p.udp.c_str(),
+               p.pub.c_str());
+  return p;
+}
 
-  std::atomic<bool> done{false};
+void stop(pid_t& pid, int sig) {
+  if (pid <= 0) return;
+  ::kill(pid, sig);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  pid = -1;
+}
+
+/// CPU seconds so far of the node, this tool, the server and the dashboard (-1: not running).
+struct CpuTimes {
+  double node = 0, tool = 0, server = -1, dash = -1;
+};
+
+CpuTimes cpu_times(const Processes& p) {
+  CpuTimes c;
+  c.node = cpu_seconds(p.node);
+  c.tool = own_cpu_seconds();
+  if (p.server > 0) c.server = cpu_seconds(p.server);
+  if (p.dash > 0) c.dash = cpu_seconds(p.dash);
+  return c;
+}
+
+/// What the subscriber saw: every update's latency, split where it goes, and the node's status.
+struct Measurements {
   // Set 2 s into the run: the start (500 windows filling, connections warming up) is not in the
   // percentiles (nor in the node's longest round); its worst latency is reported on its own.
-  std::atomic<std::uint64_t> measure_from_ns{~0ull}, measure_until_ns{~0ull};
+  std::atomic<std::uint64_t> from_ns{~0ull}, until_ns{~0ull};
   std::uint64_t warmup_max_us = 0;
   std::vector<std::uint32_t> lat, lat_in, lat_proc, lat_out;
   std::vector<std::array<std::uint64_t, 4>> slow;  // capture, node receive, publish, subscriber
-  for (auto* v : {&lat, &lat_in, &lat_proc, &lat_out})
-    v->reserve(std::size_t(double(n) * o.rate * (o.seconds + 2)));
   std::uint64_t updates = 0, node_in = 0, node_drops = 0, ended = 0;
   std::map<std::string, std::uint64_t> by_model;
   double node_max_round_us = 0;
   int statuses = 0, colocated = 0;
-  std::thread reader([&] {
-    std::string_view topic, body;
-    // the next message of either transport (waiting up to 20 ms for the first of a batch)
-    auto next = [&](bool first) {
-      return source->next(first, std::chrono::milliseconds(20), topic, body);
-    };
-    wire::FeatureUpdate u;
-    wire::NodeStatus st;
-    auto quiet_since = std::chrono::steady_clock::now();
-    while (true) {
-      bool got = false;
-      for (bool first = true; next(first); first = false) {
-        const auto now = ks::now_ns();
-        if (topic == "status") {
-          st.ParseFromArray(body.data(), int(body.size()));
-          node_in = st.frames_in();
-          if (st.time_ns() >= measure_from_ns.load()) {
-            node_max_round_us = std::max(node_max_round_us, st.max_round_us());
-            if (st.time_ns() <= measure_until_ns.load()) {  // (idle after it, it may pin again)
-              ++statuses;
-              colocated += st.has_colocated_cpu();
-            }
-          }
-          node_drops = 0;
-          for (const auto& d : st.drops()) node_drops += d.count();
-          continue;
-        }
-        u.ParseFromArray(body.data(), int(body.size()));
-        // only the load's own performers p0..pN (a soak adds other senders of its own)
-        if (u.stream_id().size() < 2 || u.stream_id()[0] != 'p' ||
-            !std::isdigit(static_cast<unsigned char>(u.stream_id()[1])))
-          continue;
-        if (u.ended()) {  // (the node is stopped after the reader: none is from its shutdown)
-          ++ended;
-          continue;
-        }
-        ++by_model[u.model()];
-        got = true;  // quiet = no updates (the status keeps coming)
-        ++updates;
-        const std::uint64_t total_us = (now - u.capture_time_ns()) / 1000;
-        if (total_us > 2000 && slow.size() < 100000)
-          slow.push_back({u.capture_time_ns(), u.receive_time_ns(), u.publish_time_ns(), now});
-        if (u.capture_time_ns() < measure_from_ns.load()) {
-          warmup_max_us = std::max(warmup_max_us, total_us);
-          continue;
-        }
-        lat.push_back(std::uint32_t(total_us));
-        auto us = [](std::uint64_t a, std::uint64_t b) {
-          return std::uint32_t(b > a ? (b - a) / 1000 : 0);
-        };
-        lat_in.push_back(us(u.capture_time_ns(), u.receive_time_ns()));
-        lat_proc.push_back(us(u.receive_time_ns(), u.publish_time_ns()));
-        lat_out.push_back(us(u.publish_time_ns(), now));
+
+  void status(const wire::NodeStatus& st) {
+    node_in = st.frames_in();
+    if (st.time_ns() >= from_ns.load()) {
+      node_max_round_us = std::max(node_max_round_us, st.max_round_us());
+      if (st.time_ns() <= until_ns.load()) {  // (idle after it, it may pin again)
+        ++statuses;
+        colocated += st.has_colocated_cpu();
       }
-      if (got) quiet_since = std::chrono::steady_clock::now();
-      if (done && std::chrono::steady_clock::now() - quiet_since > std::chrono::milliseconds(1500))
-        break;
+    }
+    node_drops = 0;
+    for (const auto& d : st.drops()) node_drops += d.count();
+  }
+
+  /// One of the load's updates, received at `now`; false if it is not counted (an end).
+  bool update(const wire::FeatureUpdate& u, std::uint64_t now) {
+    if (u.ended()) {  // (the node is stopped after the reader: none is from its shutdown)
+      ++ended;
+      return false;
+    }
+    ++by_model[u.model()];
+    ++updates;
+    const std::uint64_t total_us = (now - u.capture_time_ns()) / 1000;
+    if (total_us > 2000 && slow.size() < 100000)
+      slow.push_back({u.capture_time_ns(), u.receive_time_ns(), u.publish_time_ns(), now});
+    if (u.capture_time_ns() < from_ns.load()) {
+      warmup_max_us = std::max(warmup_max_us, total_us);
+      return true;
+    }
+    lat.push_back(std::uint32_t(total_us));
+    auto us = [](std::uint64_t a, std::uint64_t b) {
+      return std::uint32_t(b > a ? (b - a) / 1000 : 0);
+    };
+    lat_in.push_back(us(u.capture_time_ns(), u.receive_time_ns()));
+    lat_proc.push_back(us(u.receive_time_ns(), u.publish_time_ns()));
+    lat_out.push_back(us(u.publish_time_ns(), now));
+    return true;
+  }
+};
+
+/// Reads updates and statuses until `done` and 1.5 s without an update.
+void read_updates(ks::UpdateSource& source, Measurements& m, const std::atomic<bool>& done) {
+  std::string_view topic, body;
+  // the next message of either transport (waiting up to 20 ms for the first of a batch)
+  auto next = [&](bool first) {
+    return source.next(first, std::chrono::milliseconds(20), topic, body);
+  };
+  wire::FeatureUpdate u;
+  wire::NodeStatus st;
+  auto quiet_since = std::chrono::steady_clock::now();
+  while (true) {
+    bool got = false;  // quiet = no updates (the status keeps coming)
+    for (bool first = true; next(first); first = false) {
+      const auto now = ks::now_ns();
+      if (topic == "status") {
+        st.ParseFromArray(body.data(), int(body.size()));
+        m.status(st);
+        continue;
+      }
+      u.ParseFromArray(body.data(), int(body.size()));
+      // only the load's own performers p0..pN (a soak adds other senders of its own)
+      if (u.stream_id().size() < 2 || u.stream_id()[0] != 'p' ||
+          !std::isdigit(static_cast<unsigned char>(u.stream_id()[1])))
+        continue;
+      got |= m.update(u, now);
+    }
+    if (got) quiet_since = std::chrono::steady_clock::now();
+    if (done && std::chrono::steady_clock::now() - quiet_since > std::chrono::milliseconds(1500))
+      break;
+  }
+}
+
+/// The subscriber: the node's PUB, or with --nats its subjects.
+std::unique_ptr<ks::UpdateSource> make_source(const Options& o, const Processes& p) {
+  ks::UpdateSourceOptions so;
+  so.endpoint = p.pub;
+  so.rcvhwm = 0;
+  so.rcvbuf = 8 << 20;
+  if (o.nats) {
+    so.nats_url = p.nats_url;
+    so.nats_credentials = nats_credentials(o, "reader");
+  }
+  so.client_name = "load_node";
+  return std::make_unique<ks::UpdateSource>(so);
+}
+
+/// --swap-models: 10 loads over the run, from 2 s on, each answered before the next.
+std::thread start_swaps(const Options& o, zmq::context_t& ctx, const std::string& control,
+                        const std::atomic<bool>& done, int& ok, int& failed) {
+  return std::thread([&o, &ctx, control, &done, &ok, &failed] {
+    zmq::socket_t req(ctx, zmq::socket_type::req);
+    req.set(zmq::sockopt::linger, 0);
+    req.connect(control);
+    const auto t0 = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+    const double every_s = std::max(0.1, (o.seconds - 3) / 10);
+    for (int i = 0; i < 10 && !done; ++i) {
+      std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                             std::chrono::duration<double>(i * every_s)));
+      const std::string& path = o.swap_models[std::size_t(i) % o.swap_models.size()];
+      const std::string cmd = "load", body = kl::Model::read_file(path);
+      req.send(zmq::buffer(cmd), zmq::send_flags::sndmore);
+      req.send(zmq::buffer(path), zmq::send_flags::sndmore);
+      req.send(zmq::buffer(body));
+      zmq::message_t status, answer;
+      (void)req.recv(status);
+      (void)req.recv(answer);
+      (status.to_string() == "ok" ? ok : failed) += 1;
+      if (status.to_string() != "ok")
+        std::fprintf(stderr, "load_node: the node refused %s: %s\n", path.c_str(),
+                     answer.to_string().c_str());
     }
   });
+}
 
-  // One socket sends every performer's descriptions and frames: the node binds a stream to the
-  // address and port its description came from.
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(std::uint16_t(udp_port));
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ks::DatagramKeys keys;
-  if (!o.udp_key.empty()) keys = ks::DatagramKeys::load(o.udp_key);
-  std::vector<std::string> subjects(static_cast<std::size_t>(n));  // --nats
-  const std::string sender =  // (under the sender's own name, as its permission says)
-      o.nats ? ks::nats::sender_name(nats_credentials(o, "sender")) : std::string();
-  for (int p = 0; p < n; ++p)
-    subjects[std::size_t(p)] = "kinespec.frames." + sender + ".p" + std::to_string(p);
-  auto send_desc = [&](int p, std::string d) {
-    if (nats) {
-      (void)nats->publish(subjects[std::size_t(p)], d);
+/// The performers: their descriptions and frames over one UDP socket (the node binds a stream to
+/// the address and port its description came from), or with --nats each on its subject.
+///
+/// The load tool must leave the node its share of the 2 cores: frames are encoded by hand from
+/// pre-encoded parts (stream id and session per performer; positions and orientation per clip
+/// frame) instead of through protobuf, and checked once against protobuf's own encoding; one
+/// sendmmsg per group of performers.
+class Senders {
+ public:
+  Senders(const Options& o, const Processes& p, int n, const km::LoadedClip& clip,
+          ks::nats::Connection* nats)
+      : o_(o), n_(std::size_t(n)), nats_(nats) {
+    fd_ = ::socket(AF_INET, SOCK_DGRAM, 0);
+    to_.sin_family = AF_INET;
+    to_.sin_port = htons(std::uint16_t(p.udp_port));
+    to_.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (!o.udp_key.empty()) keys_ = ks::DatagramKeys::load(o.udp_key);
+    const std::string sender =  // (under the sender's own name, as its permission says)
+        o.nats ? ks::nats::sender_name(nats_credentials(o, "sender")) : std::string();
+    subjects_.resize(n_);
+    for (std::size_t p = 0; p < n_; ++p)
+      subjects_[p] = "kinespec.frames." + sender + ".p" + std::to_string(p);
+    describe(clip);
+    encode_parts(clip);
+    bufs_.resize(n_);
+    msgs_.resize(n_);
+    iov_.resize(n_);
+  }
+  ~Senders() { close(); }
+  Senders(const Senders&) = delete;
+  Senders& operator=(const Senders&) = delete;
+
+  void close() {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+  }
+
+  void send_descriptions() {
+    for (std::size_t p = 0; p < n_; ++p) send_description(p);
+  }
+
+  /// Frame k of every performer. Performers are independent senders: performer p sends frame k
+  /// at (k + p / n) / rate after `start` (with --burst, all at k / rate, as if one capture system
+  /// sent every performer at once).
+  void send_period(std::uint64_t k, std::chrono::steady_clock::time_point start) {
+    const int n = int(n_);
+    const int groups = o_.burst ? 1 : std::min(n, 50);  // wake-ups per period
+    int group_start = 0;
+    for (int p = 0; p < n; ++p) {
+      if (p * groups % n < groups) {  // first performer of a group: send the previous group, wait
+        if (p > group_start) flush(group_start, p);
+        group_start = p;
+        const auto due = start + std::chrono::nanoseconds(
+                                     std::int64_t((double(k) + double(p) / n) * 1e9 / o_.rate));
+        std::this_thread::sleep_until(due);
+        const double late =
+            std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - due)
+                .count();
+        late_max_us = std::max(late_max_us, late);
+        if (late > 1000) ++late_groups;
+      }
+      const std::size_t f = (k + std::size_t(p) * 7) % tails_.size();
+      std::string& buf = bufs_[std::size_t(p)];
+      encode_frame(buf, heads_[std::size_t(p)], k, ks::now_ns(), tails_[f]);
+      if (!keys_.empty()) keys_.sign(buf);
+    }
+    flush(group_start, n);
+  }
+
+  std::uint64_t sent = 0, refused = 0, late_groups = 0;
+  double late_max_us = 0;
+
+ private:
+  void send_description(std::size_t p) {
+    std::string d = descs_[p];
+    if (nats_) {
+      (void)nats_->publish(subjects_[p], d);
       return;
     }
-    if (!keys.empty()) keys.sign(d);
-    (void)::sendto(fd, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
-  };
-  // per performer: description, frames from the clip at an offset
-  const std::size_t frames = clip.clip.frames;
-  std::vector<std::vector<float>> pos(frames);
-  std::vector<std::array<float, 4>> quat(frames);
-  {
+    if (!keys_.empty()) keys_.sign(d);
+    (void)::sendto(fd_, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to_),
+                   sizeof to_);
+  }
+
+  // per performer: its id and description
+  void describe(const km::LoadedClip& clip) {
+    descs_.resize(n_);
+    ids_.resize(n_);
+    for (std::size_t p = 0; p < n_; ++p) {
+      ids_[p] = std::string(1, 'p').append(std::to_string(p));  // (no + chain: GCC 12 -Wrestrict)
+      ks::StreamInfo info = ks::describe_clip(clip, ids_[p], std::uint32_t(p + 1));
+      info.rate_hz = o_.rate;
+      wire::Envelope e;
+      ks::to_wire(info, e.mutable_description());
+      e.SerializeToString(&descs_[p]);
+    }
+  }
+
+  // heads (stream id, session) per performer, tails (positions, orientation) per clip frame
+  void encode_parts(const km::LoadedClip& clip) {
+    const std::size_t frames = clip.clip.frames;
+    std::vector<std::vector<float>> pos(frames);
+    std::vector<std::array<float, 4>> quat(frames);
     km::Pose pose;
     for (std::size_t f = 0; f < frames; ++f) km::world_frame(clip, f, pose, pos[f], quat[f]);
-  }
-  std::vector<std::string> descs(static_cast<std::size_t>(n)), ids(static_cast<std::size_t>(n));
-  for (int p = 0; p < n; ++p) {
-    ids[std::size_t(p)] =
-        std::string(1, 'p').append(std::to_string(p));  // (no + chain: GCC 12 -Wrestrict)
-    ks::StreamInfo info = ks::describe_clip(clip, ids[std::size_t(p)], std::uint32_t(p + 1));
-    info.rate_hz = o.rate;
-    wire::Envelope e;
-    ks::to_wire(info, e.mutable_description());
-    e.SerializeToString(&descs[std::size_t(p)]);
-  }
-  for (int p = 0; p < n; ++p) send_desc(p, descs[std::size_t(p)]);
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
-
-  // --swap-models: 10 loads over the run, from 2 s on, each answered before the next
-  int swaps_ok = 0, swaps_failed = 0;
-  std::thread swapper;
-  if (!o.swap_models.empty()) {
-    swapper = std::thread([&] {
-      zmq::socket_t req(ctx, zmq::socket_type::req);
-      req.set(zmq::sockopt::linger, 0);
-      req.connect(control);
-      const auto t0 = std::chrono::steady_clock::now() + std::chrono::seconds(2);
-      const double every_s = std::max(0.1, (o.seconds - 3) / 10);
-      for (int i = 0; i < 10 && !done; ++i) {
-        std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                               std::chrono::duration<double>(i * every_s)));
-        const std::string& path = o.swap_models[std::size_t(i) % o.swap_models.size()];
-        const std::string cmd = "load", body = kl::Model::read_file(path);
-        req.send(zmq::buffer(cmd), zmq::send_flags::sndmore);
-        req.send(zmq::buffer(path), zmq::send_flags::sndmore);
-        req.send(zmq::buffer(body));
-        zmq::message_t status, answer;
-        (void)req.recv(status);
-        (void)req.recv(answer);
-        (status.to_string() == "ok" ? swaps_ok : swaps_failed) += 1;
-        if (status.to_string() != "ok")
-          std::fprintf(stderr, "load_node: the node refused %s: %s\n", path.c_str(),
-                       answer.to_string().c_str());
-      }
-    });
+    heads_.resize(n_);
+    for (std::size_t p = 0; p < n_; ++p) {
+      std::string& h = heads_[p];
+      h.push_back(char(0x0A));  // field 1, length-delimited: stream_id
+      ks::append_varint(h, ids_[p].size());
+      h += ids_[p];
+      h.push_back(char(0x10));  // field 2, varint: session
+      ks::append_varint(h, std::uint64_t(p + 1));
+    }
+    tails_.resize(frames);
+    for (std::size_t f = 0; f < frames; ++f) {
+      std::string& t = tails_[f];
+      t.push_back(char(0x2A));  // field 5, packed floats: positions
+      ks::append_varint(t, 4 * pos[f].size());
+      t.append(reinterpret_cast<const char*>(pos[f].data()), 4 * pos[f].size());
+      t.push_back(char(0x32));  // field 6, packed floats: root orientation
+      ks::append_varint(t, 16);
+      t.append(reinterpret_cast<const char*>(quat[f].data()), 16);
+    }
+    check_encoding(pos[3], quat[3]);
   }
 
-  const double cpu0 = cpu_seconds(node), tool0 = own_cpu_seconds();
-  const double server0 = server > 0 ? cpu_seconds(server) : 0;
-  const double dash0 = dash > 0 ? cpu_seconds(dash) : 0;
-  const auto total = static_cast<std::uint64_t>(o.seconds * o.rate);
-  wire::Envelope env;
-  std::uint64_t sent = 0, refused = 0, sender_late_groups = 0;
-  double sender_late_max_us = 0;
-  const auto start = std::chrono::steady_clock::now();
-  const std::uint64_t start_ns = ks::now_ns();
-  // Performers are independent senders: performer p sends frame k at (k + p / n) / rate (with
-  // --burst, all at k / rate, as if one capture system sent every performer at once).
-  const int groups = o.burst ? 1 : std::min(n, 50);  // wake-ups per period
-  // One sendmmsg per group: the load tool itself must leave the node its share of 2 cores.
-  std::vector<std::string> bufs(static_cast<std::size_t>(n));
-  // The load tool must leave the node its share of the 2 cores: frames are encoded by hand from
-  // pre-encoded parts (stream id and session per performer; positions and orientation per clip
-  // frame) instead of through protobuf, and checked once against protobuf's own encoding.
-  std::vector<std::string> heads(static_cast<std::size_t>(n)), tails(frames);
-  for (int p = 0; p < n; ++p) {
-    std::string& h = heads[std::size_t(p)];
-    h.push_back(char(0x0A));  // field 1, length-delimited: stream_id
-    ks::append_varint(h, ids[std::size_t(p)].size());
-    h += ids[std::size_t(p)];
-    h.push_back(char(0x10));  // field 2, varint: session
-    ks::append_varint(h, std::uint64_t(p + 1));
-  }
-  for (std::size_t f = 0; f < frames; ++f) {
-    std::string& t = tails[f];
-    t.push_back(char(0x2A));  // field 5, packed floats: positions
-    ks::append_varint(t, 4 * pos[f].size());
-    t.append(reinterpret_cast<const char*>(pos[f].data()), 4 * pos[f].size());
-    t.push_back(char(0x32));  // field 6, packed floats: root orientation
-    ks::append_varint(t, 16);
-    t.append(reinterpret_cast<const char*>(quat[f].data()), 16);
-  }
-  {
+  void check_encoding(const std::vector<float>& pos, const std::array<float, 4>& quat) const {
     std::string mine;
-    encode_frame(mine, heads[0], 12345, 678901234567ull, tails[3]);
+    encode_frame(mine, heads_[0], 12345, 678901234567ull, tails_[3]);
+    wire::Envelope env;
     auto* fr = env.mutable_frame();
-    fr->set_stream_id(ids[0]);
+    fr->set_stream_id(ids_[0]);
     fr->set_session(1);
     fr->set_sequence(12345);
     fr->set_capture_time_ns(678901234567ull);
-    fr->mutable_positions()->Add(pos[3].begin(), pos[3].end());
-    fr->mutable_root_orientation()->Add(quat[3].begin(), quat[3].end());
+    fr->mutable_positions()->Add(pos.begin(), pos.end());
+    fr->mutable_root_orientation()->Add(quat.begin(), quat.end());
     wire::Envelope back;
     if (!back.ParseFromString(mine) || back.SerializeAsString() != env.SerializeAsString()) {
       std::fprintf(stderr, "load_node: hand-encoded frame differs from protobuf's\n");
       std::exit(1);
     }
   }
-  std::vector<mmsghdr> msgs(static_cast<std::size_t>(n));
-  std::vector<iovec> iov(static_cast<std::size_t>(n));
-  auto flush = [&](int from, int to_p) {
-    if (nats) {  // (libnats buffers; its flusher thread writes)
+
+  void flush(int from, int to_p) {
+    if (nats_) {  // (libnats buffers; its flusher thread writes)
       for (int q = from; q < to_p; ++q) {
-        if (nats->publish(subjects[std::size_t(q)], bufs[std::size_t(q)]))
+        if (nats_->publish(subjects_[std::size_t(q)], bufs_[std::size_t(q)]))
           ++sent;
         else
           ++refused;
@@ -493,16 +571,17 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       return;
     }
     for (int q = from; q < to_p; ++q) {
-      iov[std::size_t(q)] = {bufs[std::size_t(q)].data(), bufs[std::size_t(q)].size()};
-      msgs[std::size_t(q)] = {};
-      msgs[std::size_t(q)].msg_hdr.msg_name = &to;
-      msgs[std::size_t(q)].msg_hdr.msg_namelen = sizeof to;
-      msgs[std::size_t(q)].msg_hdr.msg_iov = &iov[std::size_t(q)];
-      msgs[std::size_t(q)].msg_hdr.msg_iovlen = 1;
+      const auto i = std::size_t(q);
+      iov_[i] = {bufs_[i].data(), bufs_[i].size()};
+      msgs_[i] = {};
+      msgs_[i].msg_hdr.msg_name = &to_;
+      msgs_[i].msg_hdr.msg_namelen = sizeof to_;
+      msgs_[i].msg_hdr.msg_iov = &iov_[i];
+      msgs_[i].msg_hdr.msg_iovlen = 1;
     }
     int done_n = 0;
     while (done_n < to_p - from) {
-      const int r = ::sendmmsg(fd, msgs.data() + from + done_n, unsigned(to_p - from - done_n), 0);
+      const int r = ::sendmmsg(fd_, msgs_.data() + from + done_n, unsigned(to_p - from - done_n), 0);
       if (r <= 0) {
         refused += std::uint64_t(to_p - from - done_n);
         break;
@@ -510,108 +589,132 @@ Result run(const Options& o, int n, const km::LoadedClip& clip) {
       done_n += r;
       sent += std::uint64_t(r);
     }
-  };
-  for (std::uint64_t k = 0; k < total; ++k) {
-    if (k == std::uint64_t(2 * o.rate)) measure_from_ns = ks::now_ns();
-    if (k % std::uint64_t(o.rate) == 0 && k > 0)
-      for (int p = 0; p < n; ++p) send_desc(p, descs[std::size_t(p)]);
-    int group_start = 0;
-    for (int p = 0; p < n; ++p) {
-      if (p * groups % n < groups) {  // first performer of a group: send the previous group, wait
-        if (p > group_start) flush(group_start, p);
-        group_start = p;
-        const auto due = start + std::chrono::nanoseconds(
-                                     std::int64_t((double(k) + double(p) / n) * 1e9 / o.rate));
-        std::this_thread::sleep_until(due);
-        const double late =
-            std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - due)
-                .count();
-        sender_late_max_us = std::max(sender_late_max_us, late);
-        if (late > 1000) ++sender_late_groups;
-      }
-      const std::size_t f = (k + std::size_t(p) * 7) % frames;
-      encode_frame(bufs[std::size_t(p)], heads[std::size_t(p)], k, ks::now_ns(), tails[f]);
-      if (!keys.empty()) keys.sign(bufs[std::size_t(p)]);
-    }
-    flush(group_start, n);
-  }
-  measure_until_ns = ks::now_ns();
-  ::close(fd);
-  if (swapper.joinable()) swapper.join();
-  const double wall =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
-  const double cpu1 = cpu_seconds(node), tool1 = own_cpu_seconds();
-  const double server1 = server > 0 ? cpu_seconds(server) : 0;
-  const double dash1 = dash > 0 ? cpu_seconds(dash) : 0;
-  done = true;
-  reader.join();
-  ::kill(node, SIGINT);
-  int status = 0;
-  ::waitpid(node, &status, 0);
-  if (dash > 0) {
-    ::kill(dash, SIGINT);
-    ::waitpid(dash, &status, 0);
-  }
-  source.reset();
-  nats.reset();
-  if (server > 0) {
-    ::kill(server, SIGTERM);
-    ::waitpid(server, &status, 0);
   }
 
-  if (!o.slow_file.empty()) {
-    std::ofstream out(o.slow_file);
-    out << "# updates over 2 ms: capture time (ms since the first frame), then us spent "
-           "send->node, node->publish, publish->subscriber\n";
-    for (const auto& e : slow)
-      out << double(e[0] - start_ns) / 1e6 << ' ' << (e[1] - e[0]) / 1000 << ' '
-          << (e[2] - e[1]) / 1000 << ' ' << (e[3] - e[2]) / 1000 << '\n';
-  }
+  const Options& o_;
+  std::size_t n_;
+  ks::nats::Connection* nats_;
+  int fd_ = -1;
+  sockaddr_in to_{};
+  ks::DatagramKeys keys_;
+  std::vector<std::string> subjects_, descs_, ids_, heads_, tails_, bufs_;
+  std::vector<mmsghdr> msgs_;
+  std::vector<iovec> iov_;
+};
+
+/// --slow FILE: every update over 2 ms, for a timeline.
+void write_slow(const Options& o, const Measurements& m, std::uint64_t start_ns) {
+  if (o.slow_file.empty()) return;
+  std::ofstream out(o.slow_file);
+  out << "# updates over 2 ms: capture time (ms since the first frame), then us spent "
+         "send->node, node->publish, publish->subscriber\n";
+  for (const auto& e : m.slow)
+    out << double(e[0] - start_ns) / 1e6 << ' ' << (e[1] - e[0]) / 1000 << ' '
+        << (e[2] - e[1]) / 1000 << ' ' << (e[3] - e[2]) / 1000 << '\n';
+}
+
+void set_latencies(Result& r, Measurements& m) {
+  for (auto* v : {&m.lat, &m.lat_in, &m.lat_proc, &m.lat_out}) std::sort(v->begin(), v->end());
+  auto pct_of = [](const std::vector<std::uint32_t>& v, double q) {
+    return v.empty() ? 0.0 : double(v[std::min(v.size() - 1, std::size_t(q * double(v.size())))]);
+  };
+  r.in_p50 = pct_of(m.lat_in, 0.5);
+  r.in_p99 = pct_of(m.lat_in, 0.99);
+  r.proc_p50 = pct_of(m.lat_proc, 0.5);
+  r.proc_p99 = pct_of(m.lat_proc, 0.99);
+  r.out_p50 = pct_of(m.lat_out, 0.5);
+  r.out_p99 = pct_of(m.lat_out, 0.99);
+  r.p50 = pct_of(m.lat, 0.5);
+  r.p90 = pct_of(m.lat, 0.9);
+  r.p99 = pct_of(m.lat, 0.99);
+  r.max = m.lat.empty() ? 0 : double(m.lat.back());
+  r.warmup_max_us = double(m.warmup_max_us);
+}
+
+Result result_of(const Options& o, int n, std::uint64_t total, Measurements& m,
+                 const Senders& senders, const CpuTimes& cpu0, const CpuTimes& cpu1, double wall) {
   Result r;
   r.performers = n;
-  r.sent = sent;
-  r.node_in = node_in;
-  r.node_drops = node_drops;
-  r.updates = updates;
+  r.sent = senders.sent;
+  r.node_in = m.node_in;
+  r.node_drops = m.node_drops;
+  r.updates = m.updates;
   // updates start at the 4th frame of each stream (3 speeds) and come every hop frames after
   r.expected = std::uint64_t(n) *
                ((total - 3) / std::uint64_t(o.hop) + ((total - 3) % std::uint64_t(o.hop) ? 1 : 0));
   if (o.hop == 1) r.expected = std::uint64_t(n) * (total - 3);
   // with --publish-hz the node publishes as labels change too: no count to expect, the frames
   // the node took (node in = sent) are what is checked
-  if (!o.publish_hz.empty()) r.expected = updates;
-  for (auto* v : {&lat, &lat_in, &lat_proc, &lat_out}) std::sort(v->begin(), v->end());
-  auto pct_of = [](const std::vector<std::uint32_t>& v, double q) {
-    return v.empty() ? 0.0 : double(v[std::min(v.size() - 1, std::size_t(q * double(v.size())))]);
-  };
-  auto pct = [&](double q) { return pct_of(lat, q); };
-  r.in_p50 = pct_of(lat_in, 0.5);
-  r.in_p99 = pct_of(lat_in, 0.99);
-  r.proc_p50 = pct_of(lat_proc, 0.5);
-  r.proc_p99 = pct_of(lat_proc, 0.99);
-  r.out_p50 = pct_of(lat_out, 0.5);
-  r.out_p99 = pct_of(lat_out, 0.99);
-  r.p50 = pct(0.5);
-  r.p90 = pct(0.9);
-  r.p99 = pct(0.99);
-  r.max = lat.empty() ? 0 : double(lat.back());
-  r.node_cpu_s = cpu1 - cpu0;
-  r.tool_cpu_s = tool1 - tool0;
-  if (server > 0) r.server_cpu_s = server1 - server0;
-  if (dash > 0) r.dashboard_cpu_s = dash1 - dash0;
+  if (!o.publish_hz.empty()) r.expected = m.updates;
+  set_latencies(r, m);
+  r.node_cpu_s = cpu1.node - cpu0.node;
+  r.tool_cpu_s = cpu1.tool - cpu0.tool;
+  if (cpu0.server >= 0) r.server_cpu_s = cpu1.server - cpu0.server;
+  if (cpu0.dash >= 0) r.dashboard_cpu_s = cpu1.dash - cpu0.dash;
   r.wall_s = wall;
-  r.sender_late_max_us = sender_late_max_us;
-  r.sender_late_groups = sender_late_groups;
-  r.node_max_round_us = node_max_round_us;
-  r.statuses = statuses;
-  r.colocated = colocated;
-  r.warmup_max_us = double(warmup_max_us);
+  r.sender_late_max_us = senders.late_max_us;
+  r.sender_late_groups = senders.late_groups;
+  r.node_max_round_us = m.node_max_round_us;
+  r.statuses = m.statuses;
+  r.colocated = m.colocated;
+  r.ended = m.ended;
+  r.by_model = m.by_model;
+  return r;
+}
+
+Result run(const Options& o, int n, const km::LoadedClip& clip) {
+  Processes procs = start_processes(o);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  zmq::context_t ctx(1);                       // (--swap-models' control socket)
+  std::unique_ptr<ks::nats::Connection> nats;  // --nats: the senders' connection
+  if (o.nats)
+    nats = std::make_unique<ks::nats::Connection>(procs.nats_url, "load_node senders",
+                                                  nats_credentials(o, "sender"));
+  auto source = make_source(o, procs);
+  std::this_thread::sleep_for(std::chrono::milliseconds(o.nats ? 1500 : 300));  // (leases)
+
+  std::atomic<bool> done{false};
+  Measurements m;
+  for (auto* v : {&m.lat, &m.lat_in, &m.lat_proc, &m.lat_out})
+    v->reserve(std::size_t(double(n) * o.rate * (o.seconds + 2)));
+  std::thread reader([&] { read_updates(*source, m, done); });
+
+  Senders senders(o, procs, n, clip, nats.get());
+  senders.send_descriptions();
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  int swaps_ok = 0, swaps_failed = 0;
+  std::thread swapper;
+  if (!o.swap_models.empty())
+    swapper = start_swaps(o, ctx, procs.control, done, swaps_ok, swaps_failed);
+
+  const CpuTimes cpu0 = cpu_times(procs);
+  const auto total = static_cast<std::uint64_t>(o.seconds * o.rate);
+  const auto start = std::chrono::steady_clock::now();
+  const std::uint64_t start_ns = ks::now_ns();
+  for (std::uint64_t k = 0; k < total; ++k) {
+    if (k == std::uint64_t(2 * o.rate)) m.from_ns = ks::now_ns();
+    if (k % std::uint64_t(o.rate) == 0 && k > 0) senders.send_descriptions();
+    senders.send_period(k, start);
+  }
+  m.until_ns = ks::now_ns();
+  senders.close();
+  if (swapper.joinable()) swapper.join();
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // a status after the last frame
+  const CpuTimes cpu1 = cpu_times(procs);
+  done = true;
+  reader.join();
+  stop(procs.node, SIGINT);
+  stop(procs.dash, SIGINT);
+  source.reset();
+  nats.reset();
+  stop(procs.server, SIGTERM);
+
+  write_slow(o, m, start_ns);
+  Result r = result_of(o, n, total, m, senders, cpu0, cpu1, wall);
   r.swaps_ok = swaps_ok;
   r.swaps_failed = swaps_failed;
-  r.ended = ended;
-  r.by_model = by_model;
-  (void)refused;
   return r;
 }
 
@@ -656,9 +759,7 @@ void print(const Result& r, const Options& o) {
   std::fflush(stdout);
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+Options parse_options(int argc, char** argv) {
   Options o;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -710,17 +811,14 @@ int main(int argc, char** argv) {
                    "[--seconds S] [--hop H] [--coalesce-us U] [--max-delay-us U] [--publish-hz R] "
                    "[--burst] [--search] [--threads N] [--slow FILE] [--udp-key FILE] "
                    "[--swap-models A.json,B.json] [--nats [--nats-tls]]\n");
-      return 2;
+      std::exit(2);
     }
   }
-  if (o.nats) prepare_nats(o);
-  const char* env = std::getenv("KINESPEC_CMU_DIR");
-  const auto clip =
-      km::load_clip(std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/modern/05_04.bvh");
-  if (!o.search) {
-    print(run(o, o.performers, clip), o);
-    return 0;
-  }
+  return o;
+}
+
+/// --search: doubles, then bisects N to the largest N with zero loss and p99 < 2 ms.
+void search(const Options& o, const km::LoadedClip& clip) {
   int lo = 0, hi = o.performers;
   while (true) {  // grow until it fails
     const Result r = run(o, hi, clip);
@@ -737,5 +835,27 @@ int main(int argc, char** argv) {
   }
   std::printf("largest N that holds (zero loss, p99 < 2 ms): %d performers at %.0f Hz, hop %d\n",
               lo, o.rate, o.hop);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o = parse_options(argc, argv);
+  for (const auto& path : o.swap_models) {  // (read by the swapping thread: a bad one said here)
+    try {
+      (void)kl::Model::read_file(path);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "load_node: --swap-models: %s\n", e.what());
+      return 2;
+    }
+  }
+  if (o.nats) prepare_nats(o);
+  const char* env = std::getenv("KINESPEC_CMU_DIR");
+  const auto clip =
+      km::load_clip(std::string(env ? env : KINESPEC_DEFAULT_CMU_DIR) + "/modern/05_04.bvh");
+  if (o.search)
+    search(o, clip);
+  else
+    print(run(o, o.performers, clip), o);
   return 0;
 }

@@ -20,7 +20,7 @@ add_executable(kinespec
   cmd_dashboard.cpp
   labelled_set.cpp
   cmd_study.cpp
-  clip_set.cpp
+  clip_arg.cpp
   live_options.cpp
   nats_options.cpp
   sink_options.cpp

@@ -2,7 +2,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "clip_set.hpp"
+#include "clip_arg.hpp"
 #include "commands.hpp"
 #include "dsp/clip_features.hpp"
 #include "offline_options.hpp"

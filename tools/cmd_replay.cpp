@@ -3,7 +3,7 @@
 #include <optional>
 #include <iostream>
 
-#include "clip_set.hpp"
+#include "clip_arg.hpp"
 #include "commands.hpp"
 #include "live_options.hpp"
 #include "offline_options.hpp"

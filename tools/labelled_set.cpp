@@ -7,7 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 
-#include "clip_set.hpp"
+#include "learn/clip_set.hpp"
 #include "live_options.hpp"
 
 namespace kinespec::tools {
@@ -28,8 +28,8 @@ std::vector<learn::LabelledWindows> stream_clip_set(const std::string& dir,
       if (e.is_regular_file() && e.path().extension() == ".kspec") recordings.push_back(e.path());
     }
   std::sort(recordings.begin(), recordings.end());
-  const auto clips = folders || recordings.empty() ? list_clips(dir, options.alternates)
-                                                   : std::vector<LabelledClip>{};
+  const auto clips = folders || recordings.empty() ? learn::list_clips(dir, options.alternates)
+                                                   : std::vector<learn::LabelledClip>{};
   for (const auto& c : clips) {
     try {
       auto lc = mocap::load_clip(c.path, c.rate_hz, options.profile_file);

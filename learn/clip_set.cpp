@@ -12,7 +12,7 @@
 #include "learn/model.hpp"
 #include "stream/text.hpp"
 
-namespace kinespec::tools {
+namespace kinespec::learn {
 
 namespace fs = std::filesystem;
 
@@ -70,7 +70,7 @@ void add_folder(const fs::path& folder, const std::string& category, const std::
                 std::vector<LabelledClip>& out) {
   // (not label_problem: a folder `still` holds clips whose expected label is still)
   if (const auto why = stream::name_problem(category, "the folder's name, its category,",
-                                            learn::kMaxLabelBytes);
+                                            kMaxLabelBytes);
       !why.empty())
     throw std::runtime_error(stream::printable(folder.string()) + ": " + why);
   for (const auto& f : fs::directory_iterator(folder)) {
@@ -136,30 +136,4 @@ std::optional<double> manifest_rate_hz(const std::string& clip_path) {
   return std::nullopt;
 }
 
-}  // namespace kinespec::tools
-
-namespace kinespec::tools {
-
-ClipArg parse_clip_arg(const std::string& arg) {
-  const auto at = arg.rfind('@');
-  if (at == std::string::npos || std::filesystem::exists(arg)) return {arg, std::nullopt};
-  const std::string rate = arg.substr(at + 1);
-  std::size_t used = 0;
-  double r = 0;
-  try {
-    r = std::stod(rate, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != rate.size() || !(r > 0) || !std::isfinite(r))
-    throw std::invalid_argument("'" + arg + "': the rate after @ must be a positive number of Hz");
-  return {arg.substr(0, at), r};
-}
-
-std::optional<double> clip_rate_hz(const ClipArg& clip, std::optional<double> rate_option) {
-  if (clip.rate_hz) return clip.rate_hz;
-  if (rate_option) return rate_option;
-  return manifest_rate_hz(clip.path);
-}
-
-}  // namespace kinespec::tools
+}  // namespace kinespec::learn

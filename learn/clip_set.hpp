@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-namespace kinespec::tools {
+namespace kinespec::learn {
 
 struct LabelledClip {
   std::string category;
@@ -30,22 +30,4 @@ struct LabelledClip {
 /// whose format names the source). std::nullopt if there is no such manifest or row.
 [[nodiscard]] std::optional<double> manifest_rate_hz(const std::string& clip_path);
 
-}  // namespace kinespec::tools
-
-namespace kinespec::tools {
-
-/// A clip named on the command line, `FILE` or `FILE@RATE` (RATE in Hz, > 0).
-struct ClipArg {
-  std::string path;
-  std::optional<double> rate_hz;  ///< from @RATE
-};
-/// Splits `FILE@RATE` (when FILE@RATE is not itself an existing file). Throws
-/// std::invalid_argument naming the argument on a RATE that is not a positive number.
-[[nodiscard]] ClipArg parse_clip_arg(const std::string& arg);
-
-/// The frame rate to use for a clip: `@RATE`, else `--rate-hz`, else its manifest's, else
-/// std::nullopt (the file's own).
-[[nodiscard]] std::optional<double> clip_rate_hz(const ClipArg& clip,
-                                                 std::optional<double> rate_option);
-
-}  // namespace kinespec::tools
+}  // namespace kinespec::learn
