@@ -237,10 +237,16 @@ struct LoopEvents {
     auto& c = *static_cast<Connection*>(loop);
     *user = &c;
     c.fd_.store(int(socket), std::memory_order_release);
+    c.want_read_.store(true, std::memory_order_release);
     c.wake_loop();  // (a reconnect: the loop polls the new socket)
     return NATS_OK;
   }
-  static natsStatus read(void*, bool) { return NATS_OK; }  // (always polled for reading)
+  static natsStatus read(void* user, bool add) {  // (false: the connection is lost)
+    auto& c = *static_cast<Connection*>(user);
+    c.want_read_.store(add, std::memory_order_release);
+    c.wake_loop();
+    return NATS_OK;
+  }
   static natsStatus write(void* user, bool add) {
     auto& c = *static_cast<Connection*>(user);
     const bool was = c.want_write_.exchange(add, std::memory_order_acq_rel);
@@ -250,6 +256,7 @@ struct LoopEvents {
   static natsStatus detach(void* user) {
     auto& c = *static_cast<Connection*>(user);
     c.fd_.store(-1, std::memory_order_release);
+    c.want_read_.store(false, std::memory_order_release);
     c.want_write_.store(false, std::memory_order_release);
     return NATS_OK;
   }
@@ -766,10 +773,24 @@ PartitionLeases::~PartitionLeases() {
     wake_.notify_all();
   }
   thread_.join();
-  for (unsigned p = 0; p < revision_.size(); ++p)
-    if (revision_[p]) let_go(p);
+  // Deleted, a lease is taken by the others at once. With no server to answer, each delete
+  // waited its Wait (17 held a stop 9 s); then, and after 1 s of deletes, the rest lapse in a TTL.
+  const bool connected = natsConnection_Status(conn_.get()) == NATS_CONN_STATUS_CONNECTED;
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+  unsigned lapse = 0;
+  for (unsigned p = 0; p < revision_.size(); ++p) {
+    if (!revision_[p]) continue;
+    const bool tell = connected && std::chrono::steady_clock::now() < give_up;
+    let_go(p, tell);
+    lapse += !tell;
+  }
   const std::string me = "node." + config_.node_name;
-  if (leases_) (void)kvStore_Delete(leases_, me.c_str());
+  if (leases_ && connected && std::chrono::steady_clock::now() < give_up)
+    (void)kvStore_Delete(leases_, me.c_str());
+  if (lapse)
+    log(LogLevel::info, "nats leases: " + config_.node_name + " leaves " + std::to_string(lapse) +
+                            " lease(s) to lapse in " + seconds_text(config_.ttl_s) +
+                            " s (no server answers: " + conn_.urls() + ")");
   kvStore_Destroy(leases_);
   jsCtx_Destroy(js_);
 }
@@ -941,9 +962,9 @@ void PartitionLeases::take_free(unsigned share, std::int64_t asked_ns) {
   }
 }
 
-void PartitionLeases::let_go(unsigned p) {
+void PartitionLeases::let_go(unsigned p, bool tell_server) {
   input_.disown(p);  // fenced first: nothing of it is analysed from here on
-  (void)kvStore_Delete(leases_, lease_key(p).c_str());
+  if (tell_server) (void)kvStore_Delete(leases_, lease_key(p).c_str());
   revision_[p] = 0;
   held_.fetch_sub(1);
 }

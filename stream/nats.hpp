@@ -126,8 +126,12 @@ class Connection {
   // A driven connection's loop (one thread; call set_loop_thread() from it first):
   [[nodiscard]] bool driven() const noexcept { return driven_; }
   void set_loop_thread() noexcept { loop_thread_ = std::this_thread::get_id(); }
-  /// The socket to poll (-1 while reconnecting), and whether for writing too.
-  [[nodiscard]] int fd() const noexcept { return fd_.load(std::memory_order_acquire); }
+  /// The socket to poll, and whether for writing too; -1 while libnats does not read it (a
+  /// lost connection: its socket is closed before a reconnect attaches a new one; polling the
+  /// closed one returned at once, and a core spun until the server was back).
+  [[nodiscard]] int fd() const noexcept {
+    return want_read_.load(std::memory_order_acquire) ? fd_.load(std::memory_order_acquire) : -1;
+  }
   [[nodiscard]] bool wants_write() const noexcept {
     return want_write_.load(std::memory_order_acquire);
   }
@@ -152,7 +156,7 @@ class Connection {
   int wake_fd_ = -1;
   std::thread::id loop_thread_;
   std::atomic<int> fd_{-1};
-  std::atomic<bool> want_write_{false};
+  std::atomic<bool> want_read_{false}, want_write_{false};
   std::atomic<std::uint64_t> disconnects_{0}, reconnects_{0}, publish_failures_{0},
       slow_consumer_{0};
 };
@@ -289,7 +293,7 @@ class PartitionLeases {
   void round();
   void renew(std::int64_t asked_ns);
   void take_free(unsigned share, std::int64_t asked_ns);
-  void let_go(unsigned p);
+  void let_go(unsigned p, bool tell_server = true);  // (false: it lapses in a TTL)
   /// The bucket did not take this node's sign of life (`status`): said once per outage; a
   /// bucket that is gone is made again.
   void lost_bucket(int status);

@@ -351,6 +351,42 @@ class Restart(unittest.TestCase):
             finally:
                 stop_all([sub] if sub else [], procs, [srv])
 
+    def test_a_node_whose_server_is_gone_neither_spins_nor_hangs(self):
+        """Before, a node whose server was killed polled the closed socket (which answers at
+        once) and spun a core until the server came back; and its stop waited for each lease's
+        delete to time out (9 s, 17 of them). Now, with the server gone, the node waits (CPU
+        under a fifth of a core over 2 s), and a SIGINT ends it within 3 s, the leases left
+        to lapse."""
+        with tempfile.TemporaryDirectory() as tmp:
+            srv = Server(tmp, "single.conf", "single")
+            node = Process(tmp, "node", "node", *nats(srv.url, "node"), "--name", "alone")
+            try:
+                self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text())
+                os.kill(srv.proc.pid, signal.SIGKILL)
+                srv.proc.wait(timeout=10)
+                self.assertTrue(wait_until(lambda: "lost the connection" in node.text(),
+                                           10), node.text())
+                cpu0, t0 = cpu_seconds(node.proc.pid), time.monotonic()
+                time.sleep(2.0)  # fixed: a CPU time is measured over an interval, not waited for
+                share = (cpu_seconds(node.proc.pid) - cpu0) / (time.monotonic() - t0)
+                self.assertLess(share, 0.2, f"the node used {share:.0%} of a core with its server gone")
+                start = time.monotonic()
+                node.proc.send_signal(signal.SIGINT)
+                node.proc.wait(timeout=10)
+                took = time.monotonic() - start
+                self.assertLess(took, 3.0, f"the node took {took:.1f} s to stop")
+                self.assertEqual(node.proc.returncode, 0, node.text())
+                self.assertIn("lease(s) to lapse", node.text())
+            finally:
+                stop_all([], [node.proc], [srv])
+
+
+def cpu_seconds(pid):
+    """User + system CPU seconds of a process so far (/proc/PID/stat)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
 
 class Doors(unittest.TestCase):
     """Who may do what on the shipped configurations, tried by hostile clients (the NATS
