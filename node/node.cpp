@@ -409,6 +409,35 @@ int Node::wait_ms() const {
   return kIdleWaitMs;
 }
 
+bool Node::round(stream::Poller& poller, int wait, std::size_t wake_item,
+                 std::size_t control_item) {
+  // --max-delay-us: the next batch gathers while this thread sleeps (no wake-up a message).
+  if (loop_.gathering) std::this_thread::sleep_until(loop_.gather_until);
+  sleeping_.store(true);  // from here on a worker with output wakes this thread
+  for (std::size_t i = 0; i < inputs_->size(); ++i)
+    poller.set_item(i, inputs_->poll_item(i));  // (a NATS socket changes)
+  const bool idle = !poller.wait(wait);
+  sleeping_.store(false, std::memory_order_relaxed);
+  const auto round_start = steady::now();
+  if (poller.readable(wake_item)) {
+    std::uint64_t n;
+    (void)!::read(wake_fd_, &n, sizeof n);
+  }
+  const std::uint64_t received_before = loop_.received;
+  receive_round(poller);
+  if (control_) {
+    if (poller.readable(control_item)) control_->serve();
+    control_->finish_jobs();
+  }
+  run_shares_here(hand_out_shares());
+  const auto gather = gather_time(config_.max_delay_us, loop_.load.messages_per_s);
+  loop_.gathering = gather.count() > 0 && loop_.received > received_before;
+  loop_.gather_until = round_start + gather;
+  end_of_round(round_start, idle || loop_.gathering);  // a gathered batch is published whole
+  inputs_->end_round();                                // (NATS: what the round published)
+  return !idle;
+}
+
 void Node::run(const std::atomic<bool>& stop) {
   // polled: the inputs, the control socket, the eventfd of the workers and the control's jobs
   if (nats_) nats_->set_loop_thread();
@@ -424,32 +453,11 @@ void Node::run(const std::atomic<bool>& stop) {
   loop_.next_status = steady::now() + status_period();
   loop_.next_sweep = steady::now() + kIdleSweepPeriod;
   loop_.load.window_start = steady::now();
-  while (!stop.load(std::memory_order_relaxed)) {
-    // --max-delay-us: the next batch gathers while this thread sleeps (no wake-up a message).
-    if (loop_.gathering) std::this_thread::sleep_until(loop_.gather_until);
-    sleeping_.store(true);  // from here on a worker with output wakes this thread
-    const int wait = wait_ms();
-    for (std::size_t i = 0; i < inputs_->size(); ++i)
-      poller.set_item(i, inputs_->poll_item(i));  // (a NATS socket changes)
-    const bool idle = !poller.wait(wait);
-    sleeping_.store(false, std::memory_order_relaxed);
-    const auto round_start = steady::now();
-    if (poller.readable(wake_item)) {
-      std::uint64_t n;
-      (void)!::read(wake_fd_, &n, sizeof n);
-    }
-    const std::uint64_t received_before = loop_.received;
-    receive_round(poller);
-    if (control_) {
-      if (poller.readable(control_item)) control_->serve();
-      control_->finish_jobs();
-    }
-    run_shares_here(hand_out_shares());
-    const auto gather = gather_time(config_.max_delay_us, loop_.load.messages_per_s);
-    loop_.gathering = gather.count() > 0 && loop_.received > received_before;
-    loop_.gather_until = round_start + gather;
-    end_of_round(round_start, idle || loop_.gathering);  // a gathered batch is published whole
-    inputs_->end_round();                                // (NATS: what the round published)
+  while (!stop.load(std::memory_order_relaxed)) round(poller, wait_ms(), wake_item, control_item);
+  // stopped: what has already arrived is analysed before the streams end (stream::kDrainMax)
+  const auto drain_end = steady::now() + stream::kDrainMax;
+  while (steady::now() < drain_end &&
+         round(poller, int(stream::kDrainQuiet.count()), wake_item, control_item)) {
   }
   finish();
 }

@@ -215,7 +215,11 @@ class Node {
   [[nodiscard]] std::size_t shard_of(std::string_view stream_id) const noexcept {
     return shard_of_stream(stream_id, shards_.size());
   }
-  // The steps of a run() round, in order (all on the receiving thread):
+  /// One round of run(): waits up to `wait` ms for an input, the control socket (item
+  /// `control_item`) or a worker's output (`wake_item`), then the steps below. Whether anything
+  /// was ready.
+  bool round(stream::Poller& poller, int wait, std::size_t wake_item, std::size_t control_item);
+  // The steps of a round, in order (all on the receiving thread):
   /// Drains the inputs that are ready (a bounded batch each), staging each message for its
   /// shard; then this round's records and teaching frames are written (one write each).
   void receive_round(const stream::Poller& poller);

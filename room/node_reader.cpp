@@ -1,11 +1,16 @@
 #include "node_reader.hpp"
 
 #include <chrono>
+#include <cstdio>
+
+#include "stream/nats.hpp"
 
 namespace kinespec::room {
 
 NodeReader::NodeReader(const DashboardConfig& cfg, DashboardCounters& counters)
-    : source_(source_options(cfg)), counters_(counters) {
+    : source_(source_options(cfg)),
+      where_(cfg.nats.empty() ? cfg.node : "nats " + stream::nats::redacted(cfg.nats)),
+      counters_(counters) {
   for (const auto& o : cfg.osc) osc_.emplace_back(o, cfg.osc_hz);
 }
 
@@ -39,12 +44,17 @@ void NodeReader::take(Batch& out) {
 void NodeReader::run() {
   auto next_round = std::chrono::steady_clock::now();
   std::string_view topic, body;
+  bool heard = false;
   while (!stop_.load(std::memory_order_relaxed)) {
     // One round every kRound at most: the node publishes a round's updates one by one, and a
     // wake-up per update cost the dashboard twice the CPU of the 20 ms poll it replaces (50
     // performers x 120 Hz: 37% of a core, 18% before). OSC then leaves within kRound.
     std::this_thread::sleep_until(next_round);
     if (!source_.next(true, std::chrono::milliseconds(100), topic, body)) continue;
+    if (!heard) {  // (scripts wait for this line instead of guessing how long connecting takes)
+      std::fprintf(stderr, "kinespec dashboard: receiving from %s\n", where_.c_str());
+      heard = true;
+    }
     next_round = std::chrono::steady_clock::now() + kRound;
     // a round of at most 1024 messages, parsed straight into the batch (the dashboard's thread
     // only swaps batches under the lock)

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -56,6 +57,7 @@ class NodeReader {
   void handle(std::string_view topic, std::string_view body, Batch& b);
   stream::UpdateSource source_;  // the node's PUB, or --nats
   std::vector<OscOut> osc_;
+  std::string where_;  // what source_ follows, as the log says it
   DashboardCounters& counters_;
   std::mutex mutex_;
   Batch pending_;

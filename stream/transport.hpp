@@ -6,6 +6,7 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/udp.hpp>
+#include <chrono>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -174,6 +175,13 @@ class Poller {
  private:
   std::vector<zmq::pollitem_t> items_;
 };
+
+/// Stopping, a reader (the node, record, subscribe) first takes what has already arrived (a
+/// datagram waiting in its socket, a ZeroMQ message on its way): it reads on until its inputs
+/// have been quiet for kDrainQuiet, for kDrainMax at most (a sender that goes on does not hold
+/// the stop).
+inline constexpr std::chrono::milliseconds kDrainQuiet{20};
+inline constexpr std::chrono::milliseconds kDrainMax{100};
 
 /// Throws std::invalid_argument saying what is expected unless `endpoint` is tcp://HOST:PORT,
 /// ipc://PATH or inproc://NAME.

@@ -27,7 +27,7 @@ import unittest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-from loopback import CMU, PROTOCOLS, free_port, wait_for_line  # noqa: E402
+from loopback import CMU, PROTOCOLS, free_port, wait_for_line, wait_until  # noqa: E402
 
 KINESPEC = None
 PROTO = None
@@ -654,7 +654,7 @@ class NatNetBridge(SameStream, unittest.TestCase):
         sim, cport = natnet_simulator(self.clip, "--corrupt")
         br = self.bridge(cport, udp)
         self.assertIsNotNone(wait_for_line(sim.p.stderr, "malformed", 30))
-        time.sleep(0.5)
+        wait_until(lambda: len(read_recording(rec, live=True)[1].get("nn-05_04", [])) >= 1200, 10)
         code, _, berr = br.stop()
         sim.stop(signal.SIGTERM)
         ncode, _, nerr = n.stop()

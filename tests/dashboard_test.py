@@ -21,7 +21,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import free_port, interrupt  # noqa: E402
+from loopback import free_port, interrupt, wait_for_line, wait_until  # noqa: E402
 
 KINESPEC = None
 SHOT = None
@@ -92,20 +92,17 @@ class Dashboard(unittest.TestCase):
         dash, line = start_dashboard("--node", pub, "--http", f"127.0.0.1:{port}")
         self.assertEqual(line.strip(), f"dashboard http://127.0.0.1:{port}/")
         replay = start("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--loop", "--quiet")
-        env = dict(os.environ, WATCH_S="8")
-        check = subprocess.Popen(["node", "dashboard_check.js", f"http://127.0.0.1:{port}/", SHOT, "3"],
+        env = dict(os.environ, WATCH_S="40", PERFORMERS="3")  # (at most: it ends once every stream has)
+        check = subprocess.Popen(["node", "dashboard_check.js", f"http://127.0.0.1:{port}/", SHOT, "20"],
                                  cwd=BROWSER_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         try:
             # the page is loaded, read twice and photographed when the script says PHASE1
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and check.stderr.readline().strip() != "PHASE1":
-                if check.poll() is not None:
-                    break
+            wait_for_line(check.stderr, "PHASE1", 90)
             interrupt(dash)  # the dashboard restarts on the same port
-            time.sleep(0.8)
+            self.assertIsNotNone(wait_for_line(check.stderr, "STATE reconnecting", 20), "the page saw no drop")
             dash, _ = start_dashboard("--node", pub, "--http", f"127.0.0.1:{port}")
-            time.sleep(2.5)
-            interrupt(replay)  # the performers stop: after 1 s their streams end
+            self.assertIsNotNone(wait_for_line(check.stderr, "STATE live", 20), "the page did not reconnect")
+            interrupt(replay)  # the performers stop: after 1 s their streams end (the script's end)
             out, err = check.communicate(timeout=60)
         finally:
             for p in (replay, dash, node):
@@ -177,13 +174,14 @@ class Dashboard(unittest.TestCase):
                     pass
         t = threading.Thread(target=receive)
         t.start()
-        time.sleep(1.0)
+        for p, what in ((sub, "the subscriber"), (dash, "the dashboard")):
+            self.assertIsNotNone(wait_for_line(p.stderr, "receiving from", 10), f"{what} never connected")
         r = subprocess.run([KINESPEC, "replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--speed", "4", "--quiet"],
                            capture_output=True, text=True, timeout=60)
         self.assertEqual(r.returncode, 0, r.stderr)
-        time.sleep(1.0)
-        interrupt(node)
-        time.sleep(1.0)
+        interrupt(node)  # (what the node has received is analysed before it stops)
+        ended = lambda: {b[0][0].split("/")[2] for b in list(bundles) if b[0][0].endswith("/ended")}
+        wait_until(lambda: len(ended()) == 3, 10)  # every stream's end, over OSC
         stop.set()
         t.join()
         interrupt(dash)
@@ -223,7 +221,7 @@ class Dashboard(unittest.TestCase):
         rx.settimeout(0.5)
         dash, _ = start_dashboard("--node", pub, "--no-http", "--osc", f"127.0.0.1:{rx.getsockname()[1]}",
                                   "--osc-hz", "10")
-        time.sleep(0.5)
+        self.assertIsNotNone(wait_for_line(dash.stderr, "receiving from", 10), "the dashboard never connected")
         replay = start("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--quiet")
         n = 0
         t0 = time.monotonic()
@@ -434,7 +432,7 @@ class Doors(unittest.TestCase):
                     v = f.read().rsplit(")", 1)[1].split()
                 return (int(v[11]) + int(v[12])) / os.sysconf("SC_CLK_TCK")
             c0, t0 = cpu(), time.monotonic()
-            time.sleep(2.0)
+            time.sleep(2.0)  # (a CPU share is measured over a time)
             share = (cpu() - c0) / (time.monotonic() - t0)
             self.assertLess(share, 0.2, "the accept loop spins")
             for c in held:

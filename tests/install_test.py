@@ -15,7 +15,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import free_port  # noqa: E402
+from loopback import free_port, wait_for_line  # noqa: E402
 
 BUILD = None
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -44,7 +44,7 @@ class Install(unittest.TestCase):
             client = subprocess.Popen(["/usr/bin/python3", os.path.join(share, "python", "python_subscriber.py"),
                                        "--endpoint", pub, "--count", "5", "--seconds", "10"],
                                       cwd=elsewhere, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            time.sleep(1.0)
+            self.assertIsNotNone(wait_for_line(client.stderr, "receiving from", 10), "the client never connected")
             rp = subprocess.run([k, "replay", os.path.join(HERE, "..", "replay_data", "rehearsal.kspec"),
                                  "--udp", f"127.0.0.1:{udp}", "--speed", "4", "--quiet"], cwd=elsewhere,
                                 capture_output=True, text=True, timeout=60)

@@ -1,6 +1,7 @@
 """Helpers shared by the process-level tests: free loopback ports, the CMU clip folder and the
 vendors' protocol material (../shared/protocols, KINESPEC_PROTOCOLS_DIR)."""
 import os
+import select
 import selectors
 import signal
 import socket
@@ -23,23 +24,81 @@ def free_port(kind=socket.SOCK_DGRAM):
     return p
 
 
+def _holds_bytes(reader):
+    """Whether the BufferedReader `reader` already holds bytes read from its pipe (which select()
+    cannot see), or can read some now, without blocking."""
+    fd = reader.fileno()
+    blocking = os.get_blocking(fd)
+    os.set_blocking(fd, False)
+    try:
+        return bool(reader.peek(1))
+    except BlockingIOError:
+        return False
+    finally:
+        os.set_blocking(fd, blocking)
+
+
 def wait_for_line(stream, text, timeout):
-    """Reads lines from a process's pipe (text mode) until one contains `text`, or `timeout`
-    seconds pass, or the pipe closes. Returns the lines read if it came, else None."""
+    """Reads lines from a process's pipe until one contains `text`, or `timeout` seconds pass, or
+    the pipe closes. Returns the lines read if it came, else None. Read a line at a time from the
+    pipe's byte buffer, so lines that came together are all seen, and what is left there stays
+    for the pipe's next read (readline, communicate)."""
+    reader = getattr(stream, "buffer", stream)
+    as_text = reader is not stream
     sel = selectors.DefaultSelector()
-    sel.register(stream, selectors.EVENT_READ)
+    sel.register(reader, selectors.EVENT_READ)
     end = time.monotonic() + timeout
     seen = []
     while time.monotonic() < end:
-        if not sel.select(timeout=max(0.0, end - time.monotonic())):
+        if not _holds_bytes(reader) and not sel.select(timeout=max(0.0, end - time.monotonic())):
             continue
-        line = stream.readline()
+        line = reader.readline()
         if not line:
             break
-        seen.append(line)
-        if text in line:
+        seen.append(line.decode(errors="replace") if as_text else line)
+        if text in seen[-1]:
             return seen
     return None
+
+
+class PipeLines:
+    """The lines of a process's pipe as they come, read from its file descriptor (so that no line
+    waits unseen in Python's buffer while select() says there is nothing). Use it instead of the
+    pipe's own reads, communicate() included."""
+
+    def __init__(self, stream):
+        self.fd, self.buf, self.lines, self.closed = stream.fileno(), b"", [], False
+
+    def wait(self, done, timeout):
+        """Reads until done(lines) is true, `timeout` s pass or the pipe closes; whether done."""
+        end = time.monotonic() + timeout
+        while not done(self.lines):
+            left = end - time.monotonic()
+            if left <= 0 or self.closed:
+                return False
+            if not select.select([self.fd], [], [], left)[0]:
+                continue
+            chunk = os.read(self.fd, 65536)
+            self.closed = not chunk
+            *whole, self.buf = (self.buf + chunk).split(b"\n")
+            self.lines += [l.decode(errors="replace") for l in whole]
+        return True
+
+    def rest(self, timeout=10):
+        """Every line, once the pipe has closed (within `timeout` s)."""
+        self.wait(lambda _: False, timeout)
+        return self.lines
+
+
+def wait_until(condition, timeout, step=0.05):
+    """Calls `condition` every `step` s until it returns true or `timeout` s pass; whether it did."""
+    end = time.monotonic() + timeout
+    while True:
+        if condition():
+            return True
+        if time.monotonic() >= end:
+            return False
+        time.sleep(step)
 
 
 def interrupt(p, timeout=10):

@@ -449,7 +449,7 @@ class Doors(unittest.TestCase):
         node = Process(self.tmp.name, "node", "node", *nats(self.srv.url, "node"), "--name", "solo",
                        "--status-interval-s", "0.5")
         self.procs.append(node.proc)
-        self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text())
+        self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text() + read(self.srv.log)[-3000:])
         rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")
         self.procs.append(subprocess.Popen([KINESPEC, "replay", rec, *nats(self.srv.url, "sender"), "--loop",
                                             "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
@@ -531,7 +531,7 @@ class Doors(unittest.TestCase):
         ca = ["--nats-tls-ca", os.path.join(tls_dir, "ca.pem")]
         node = Process(self.tmp.name, "node", "node", *nats(url, "node"), *ca, "--name", "solo")
         self.procs.append(node.proc)
-        self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text())
+        self.assertTrue(wait_until(lambda: len(node.partitions()) == PARTITIONS, 15), node.text() + read(self.srv.log)[-3000:])
         py = NatsClient(url, key("reader"), tls_ca=os.path.join(tls_dir, "ca.pem"))
         py.sub("kinespec.f.*")
         rec = os.path.join(HERE, "..", "replay_data", "rehearsal.kspec")

@@ -18,7 +18,7 @@ import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from few_shot_test import BANDAI  # noqa: E402
-from loopback import CMU, free_port, wait_for_line  # noqa: E402
+from loopback import CMU, PipeLines, free_port, wait_for_line  # noqa: E402
 
 KINESPEC = None
 PROTO = None
@@ -65,9 +65,9 @@ class NodeEndToEnd(unittest.TestCase):
                                "--zmq", node.pull, "--speed", "3", "--quiet"])
         self.assertEqual(r1.wait(timeout=60), 0)
         self.assertEqual(r2.wait(timeout=60), 0)
-        time.sleep(0.5)
-        code, took, err = node.stop()
-        out, _ = sub.communicate(timeout=40)
+        code, took, err = node.stop()  # (what the node has received is analysed before it stops)
+        sub.send_signal(signal.SIGINT)  # (it shows what has arrived before it stops)
+        out, _ = sub.communicate(timeout=10)
         self.assertEqual(code, 0, err)
         labels = collections.defaultdict(collections.Counter)
         ended = set()
@@ -94,21 +94,27 @@ class NodeEndToEnd(unittest.TestCase):
         self.assertIsNotNone(wait_for_line(client.stderr, "receiving from", 10), "the Python client never connected")
         rp = subprocess.Popen([KINESPEC, "replay", os.path.join(HERE, "..", "replay_data", "rehearsal.kspec"),
                                "--udp", f"127.0.0.1:{node.udp}", "--loop", "--quiet"])
-        time.sleep(3.0)
+        lines = PipeLines(client.stdout)
+        live = lambda ls: [l for l in ls if " ended " not in l]
+        labelled = lambda ls: [l for l in live(ls) if len(l.split()) > 2 and l.split()[2] != "-"]
+        # the stop comes while the streams are labelled
+        lines.wait(lambda ls: len(live(ls)) > 300 and len(labelled(ls)) > 100, 30)
         code, took, err = node.stop()
         rp.send_signal(signal.SIGINT)
         rp.wait(timeout=10)
-        time.sleep(0.5)
+        ended = lambda ls: {l.split()[0] for l in ls if " ended shutdown" in l}
+        lines.wait(lambda ls: len(ended(ls)) == 3, 10)
         client.send_signal(signal.SIGINT)
-        out, cerr = client.communicate(timeout=10)
+        out = "\n".join(lines.rest())
+        cerr = client.stderr.read()
+        client.wait(timeout=10)
+        client.stdout.close()
+        client.stderr.close()
         self.assertEqual(code, 0, err)
         self.assertLess(took, 1.0)
-        ended = {l.split()[0] for l in out.splitlines() if " ended shutdown" in l}
-        self.assertEqual(ended, {"dancer_a", "boxer_b", "walker_c"}, out[-2000:] + cerr)
-        live = [l for l in out.splitlines() if " ended " not in l]
-        self.assertGreater(len(live), 300)
-        labelled = [l for l in live if l.split()[2] != "-"]
-        self.assertGreater(len(labelled), 100)
+        self.assertEqual(ended(lines.lines), {"dancer_a", "boxer_b", "walker_c"}, out[-2000:] + cerr)
+        self.assertGreater(len(live(out.splitlines())), 300)
+        self.assertGreater(len(labelled(out.splitlines())), 100)
 
     def test_a_skeleton_unlike_the_models_is_named_once(self):
         """The node compares each stream's skeleton at its first frame with the model's training

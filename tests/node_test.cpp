@@ -1513,7 +1513,7 @@ TEST(Node, AStreamIsBoundToItsSender) {
   for (const auto& u : h.of("victim")) EXPECT_EQ(u.session(), 1u);
 
   // The real sender restarts on another port after 1.2 s of silence: taken back.
-  std::this_thread::sleep_for(1200ms);
+  std::this_thread::sleep_for(1200ms);  // (the rule tested: the old port quiet for 1 s)
   auto restarted = ks::make_udp_sink(where);
   SentClip again = c;
   again.info.session = 2;

@@ -18,7 +18,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import CMU, free_port, wait_for_line  # noqa: E402
+from loopback import CMU, free_port, wait_for_line, wait_until  # noqa: E402
 import kspec_file  # noqa: E402
 
 KINESPEC = None
@@ -119,11 +119,10 @@ class RecordWhileMonitoring(unittest.TestCase):
         node, udp, pub = start_node(*node_args)
         sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json"], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
-        time.sleep(1.0)
+        self.assertIsNotNone(wait_for_line(sub.stderr, "receiving from", 10), "the subscriber never connected")
         r = run("replay", replay_file, "--udp", f"127.0.0.1:{udp}", "--speed", str(speed), "--quiet", timeout=120)
         self.assertEqual(r.returncode, 0, r.stderr)
-        time.sleep(1.0)
-        code, err = stop(node)
+        code, err = stop(node)  # (what the node has received is analysed before it stops)
         self.assertEqual(code, 0, err)
         sub.send_signal(2)
         out, _ = sub.communicate(timeout=10)
@@ -161,8 +160,7 @@ class HostileSenders(unittest.TestCase):
         for _ in range(300):
             s.sendto(bad, ("127.0.0.1", udp))
             time.sleep(0.0005)
-        time.sleep(0.5)
-        code, err = stop(node)
+        code, err = stop(node)  # (what the node has received is read before it stops)
         self.assertEqual(code, 0, err)
         lines = [l for l in err.splitlines() if "protobuf" in l.lower()]
         self.assertLessEqual(len(lines), 2, lines[:5])
@@ -182,7 +180,7 @@ class HostileSenders(unittest.TestCase):
         big = b"\x12" + b"\xff" * (96 << 20)
         for _ in range(3):
             push.send(big)
-        time.sleep(1.5)
+        time.sleep(1.5)  # (no event says a refused message was not buffered: 288 MiB take 0.2 s)
         with open(f"/proc/{node.pid}/status") as f:
             rss_kb = int(next(l for l in f if l.startswith("VmRSS:")).split()[1])
         push.close()
@@ -190,7 +188,7 @@ class HostileSenders(unittest.TestCase):
         # the node still analyses an honest stream
         sub = subprocess.Popen([KINESPEC, "subscribe", pub, "--json", "--count", "20", "--duration", "15"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(0.5)
+        self.assertIsNotNone(wait_for_line(sub.stderr, "receiving from", 10), "the subscriber never connected")
         r = run("replay", REHEARSAL, "--udp", f"127.0.0.1:{udp}", "--speed", "4", "--quiet")
         out, _ = sub.communicate(timeout=30)
         code, err = stop(node)
@@ -367,7 +365,7 @@ class Recorder(unittest.TestCase):
             port = free_port(socket.SOCK_DGRAM)
             rec = subprocess.Popen([KINESPEC, "record", "--udp", f"127.0.0.1:{port}", "-o", out],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            time.sleep(0.5)
+            self.assertIsNotNone(wait_for_line(rec.stderr, "recording on", 10))
             # a frame envelope with an unknown field 99 (varint 7) inside the frame
             frame = bytes([0x0A, 1, ord("s"), 0x18, 5]) + bytes([0x98, 0x06, 7])
             env = bytes([0x12, len(frame)]) + frame
@@ -381,7 +379,7 @@ class Recorder(unittest.TestCase):
             threads = [threading.Thread(target=flood) for _ in range(2)]
             for t in threads:
                 t.start()
-            time.sleep(1.0)
+            wait_until(lambda: os.path.exists(out) and os.path.getsize(out) > 100 * len(env), 10)  # (the flood is being recorded)
             t0 = time.monotonic()
             rec.send_signal(2)
             try:
@@ -410,11 +408,10 @@ class Recorder(unittest.TestCase):
             port = free_port(socket.SOCK_DGRAM)
             rec = subprocess.Popen([KINESPEC, "record", "--udp", f"127.0.0.1:{port}", "-o", out, "--max-bytes", "300000"],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            time.sleep(0.5)
+            self.assertIsNotNone(wait_for_line(rec.stderr, "recording on", 10))
             r = run("replay", REHEARSAL, "--udp", f"127.0.0.1:{port}", "--speed", "8", "--quiet")
             self.assertEqual(r.returncode, 0, r.stderr)
-            time.sleep(0.3)
-            rec.send_signal(2)
+            rec.send_signal(2)  # (what it has received is recorded before it stops)
             _, err = rec.communicate(timeout=10)
             files = sorted(f for f in os.listdir(d))
             self.assertGreaterEqual(len(files), 4, files)  # 1.35 MB in files of ~300 kB

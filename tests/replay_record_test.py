@@ -14,7 +14,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import CMU, free_port  # noqa: E402
+from loopback import CMU, free_port, wait_until  # noqa: E402
 
 KINESPEC = None
 TIMING = False
@@ -29,6 +29,7 @@ class Recorder:
         assert "recording on" in line, line
 
     def stop(self, sig=signal.SIGINT):
+        """(What it has received is recorded before it stops: no need to wait for the sender.)"""
         self.proc.send_signal(sig)
         _, err = self.proc.communicate(timeout=10)
         assert self.proc.returncode == 0, err
@@ -67,7 +68,6 @@ class ReplayRecord(unittest.TestCase):
         port = free_port()
         rec = Recorder(["--udp", f"127.0.0.1:{port}"], a)
         replay(*clips, "--udp", f"127.0.0.1:{port}", "--speed", "4", "--id", "walker", "--quiet")
-        time.sleep(0.3)
         rec.stop()
         ea, tail = kspec_file.read(a)
         self.assertIsNone(tail)
@@ -89,7 +89,6 @@ class ReplayRecord(unittest.TestCase):
         port2 = free_port(socket.SOCK_STREAM)
         rec = Recorder(["--zmq", f"tcp://127.0.0.1:{port2}"], b)
         replay(a, "--zmq", f"tcp://127.0.0.1:{port2}", "--quiet")  # at the recorded pace
-        time.sleep(0.3)
         rec.stop(signal.SIGTERM)
         eb, tail = kspec_file.read(b)
         self.assertIsNone(tail)
@@ -114,7 +113,8 @@ class ReplayRecord(unittest.TestCase):
         import kspec_file
         out = os.path.join(self.d, "int.kspec")
         rec, rp = self._record_a_long_clip(out)
-        time.sleep(2.0)
+        # in the middle of the stream: 150 frames (of 1200) on disk
+        self.assertTrue(wait_until(lambda: os.path.exists(out) and os.path.getsize(out) > 150 * 400, 20))
         err = rec.stop(signal.SIGINT)
         rp.send_signal(signal.SIGINT)
         rp.wait(timeout=10)
@@ -143,7 +143,7 @@ class ReplayRecord(unittest.TestCase):
         size = wait_for_records(8)  # the stream flows (more than the file's header)
         rec.proc.send_signal(signal.SIGSTOP)
         stopped_ns = time.time_ns()
-        time.sleep(0.6)  # the hold-up the recorder must see through
+        time.sleep(0.6)  # the hold-up the recorder must see through (a stall is what is tested)
         resumed_ns = time.time_ns()
         rec.proc.send_signal(signal.SIGCONT)
         wait_for_records(size)
@@ -180,7 +180,6 @@ class ReplayRecord(unittest.TestCase):
         port = free_port()
         rec = Recorder(["--udp", f"127.0.0.1:{port}"], src)
         replay(clip, "--udp", f"127.0.0.1:{port}", "--speed", "10", "--quiet")
-        time.sleep(0.3)
         rec.stop()
         return src
 
@@ -189,7 +188,6 @@ class ReplayRecord(unittest.TestCase):
         port = free_port()
         rec = Recorder(["--udp", f"127.0.0.1:{port}"], out)
         r = replay(path, "--udp", f"127.0.0.1:{port}", "--speed", "10")
-        time.sleep(0.3)
         rec.stop()
         import kspec_file
         again, tail = kspec_file.read(out)
@@ -263,7 +261,6 @@ class ReplayRecord(unittest.TestCase):
         r = Recorder(["--udp", f"127.0.0.1:{(port := free_port())}"], rec)
         walk, modern = os.path.join(CMU, "walk", "35_02.bvh"), os.path.join(CMU, "modern", "05_11.bvh")
         replay(walk, modern, "--id", "anna", "--id", "ben", "--udp", f"127.0.0.1:{port}", "--speed", "2", "--quiet")
-        time.sleep(0.3)  # the last datagrams into the recorder's socket before it stops
         r.stop()
         with open(os.path.join(self.d, "rehearsal.ranges.tsv"), "w") as f:
             f.write("stream\tstart\tend\tlabel\n# the whole of each performer\nanna\t0\t60\twalk\nben\t0\t60\tmodern\n")
@@ -320,7 +317,6 @@ class Timing(unittest.TestCase):
             port = free_port()
             rec = Recorder(["--udp", f"127.0.0.1:{port}"], out)
             replay(clip, "--udp", f"127.0.0.1:{port}", "--quiet", timeout=120)
-            time.sleep(0.3)
             rec.stop()
             frames = frames_of(kspec_file.read(out)[0])
             self.assertEqual(len(frames), 61 * 60)

@@ -18,7 +18,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import CMU, WebSocketClient, free_port  # noqa: E402
+from loopback import CMU, WebSocketClient, free_port, wait_for_line  # noqa: E402
 
 KINESPEC = None
 
@@ -263,7 +263,6 @@ class UdpKeys(unittest.TestCase):
         self.assertEqual(updates, sorted(updates))
         self.assertIn("that came before or is not fresh", err)
         # a new node: everything captured before it started is refused
-        time.sleep(0.1)
         stale = [sign(d, key_a, sender=42, counter=k, clock_ns=time.time_ns() - 6 * 10 ** 9)
                  for k, d in enumerate(plain)]
         updates, drops, err = run_node(stale, lambda u, d: d.get("replayed") == len(stale))
@@ -757,7 +756,7 @@ class Curve(unittest.TestCase):
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         got = {name: [] for name in subs}
         got["client"] += wait_for_status(subs["client"])  # connected, handshake done
-        time.sleep(0.5)  # the CLI subscriber, which says nothing when it is connected
+        self.assertIsNotNone(wait_for_line(cli.stderr, "receiving from", 10), "the CLI subscriber never connected")
         clip = os.path.join(CMU, "walk", "35_02.bvh")
         ok = run("replay", clip, "--zmq", pull, "--curve-server", self.key("node.pub"), "--curve-key",
                  self.key("sender.key"), "--id", "allowed", "--speed", "4", "--quiet")

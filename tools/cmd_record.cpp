@@ -10,6 +10,7 @@
 #include "stream/nats.hpp"
 #include "stream/recording.hpp"
 #include "stream/transport.hpp"
+#include "stream/transport.hpp"
 #include "stream/wire.hpp"
 
 namespace kinespec::tools {
@@ -152,15 +153,24 @@ int cmd_record(cli::Args& args) {
   const auto start = std::chrono::steady_clock::now();
   // What arrives is written once a round (bounded batches per input: under a flood the loop
   // still comes round to the stop check), with one write() a round.
+  auto round = [&](int wait_ms) {
+    for (std::size_t i = 0; i < inputs.size(); ++i) poller.set_item(i, inputs.poll_item(i));
+    const bool ready = poller.wait(wait_ms);
+    inputs.receive(poller);
+    inputs.end_round();  // (NATS: what it wrote, its PONGs)
+    take.end_round(*out, max_bytes);
+    return ready;
+  };
   while (!stop_requested().load()) {
     if (duration >= 0 &&
         std::chrono::steady_clock::now() - start >= std::chrono::duration<double>(duration))
       break;
-    for (std::size_t i = 0; i < inputs.size(); ++i) poller.set_item(i, inputs.poll_item(i));
-    poller.wait(50);
-    inputs.receive(poller);
-    inputs.end_round();  // (NATS: what it wrote, its PONGs)
-    take.end_round(*out, max_bytes);
+    round(50);
+  }
+  // stopped (SIGINT): what has already arrived is recorded first (stream::kDrainMax)
+  const auto drain_end = std::chrono::steady_clock::now() + stream::kDrainMax;
+  while (stop_requested().load() && std::chrono::steady_clock::now() < drain_end &&
+         round(int(stream::kDrainQuiet.count()))) {
   }
   take.finish();
   if (!quiet) std::fprintf(stderr, "%s\n", take.summary(*out, inputs.signed_datagrams()).c_str());

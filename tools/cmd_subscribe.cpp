@@ -13,6 +13,7 @@
 #include "room/update_json.hpp"
 #include "nats_options.hpp"
 #include "signals.hpp"
+#include "stream/transport.hpp"
 #include "stream/update_source.hpp"
 #include "stream/wire.hpp"
 
@@ -210,22 +211,12 @@ int cmd_subscribe(cli::Args& args) {
   const auto start = std::chrono::steady_clock::now();
   auto next_draw = start, last_heard = start;
   bool warned = false, heard = false;
-  while (!stop_requested().load()) {
-    const auto now = std::chrono::steady_clock::now();
-    if (!warned && now - last_heard > std::chrono::seconds(2)) {
-      say_nothing_came(o);
-      warned = true;
-    }
-    if (o.duration >= 0 && now - start >= std::chrono::duration<double>(o.duration)) break;
-    if (o.count >= 0 && seen >= o.count) break;
-    if (!o.json && now >= next_draw) {
-      print_table(rows, tty, nodes);
-      next_draw = now + std::chrono::milliseconds(tty ? 500 : 1000);
-    }
+  // the next messages, waiting up to `wait` for the first of a batch; whether any came
+  auto read_batch = [&](std::chrono::milliseconds wait) {
+    bool any = false;
     std::string_view t, body;
-    // the next messages, waiting up to 50 ms for the first of a batch
-    for (bool first = true; source.next(first, std::chrono::milliseconds(50), t, body);
-         first = false) {
+    for (bool first = true; source.next(first, wait, t, body); first = false) {
+      any = true;
       last_heard = std::chrono::steady_clock::now();
       warned = false;
       if (!heard)  // (scripts wait for this line instead of guessing how long connecting takes)
@@ -242,6 +233,26 @@ int cmd_subscribe(cli::Args& args) {
       show_update(u, o.json, rows);
       if (o.count >= 0 && seen >= o.count) break;
     }
+    return any;
+  };
+  while (!stop_requested().load()) {
+    const auto now = std::chrono::steady_clock::now();
+    if (!warned && now - last_heard > std::chrono::seconds(2)) {
+      say_nothing_came(o);
+      warned = true;
+    }
+    if (o.duration >= 0 && now - start >= std::chrono::duration<double>(o.duration)) break;
+    if (o.count >= 0 && seen >= o.count) break;
+    if (!o.json && now >= next_draw) {
+      print_table(rows, tty, nodes);
+      next_draw = now + std::chrono::milliseconds(tty ? 500 : 1000);
+    }
+    read_batch(std::chrono::milliseconds(50));
+  }
+  // stopped (SIGINT): what has already arrived is shown first (stream::kDrainMax)
+  const auto drain_end = std::chrono::steady_clock::now() + stream::kDrainMax;
+  while (stop_requested().load() && !(o.count >= 0 && seen >= o.count) &&
+         std::chrono::steady_clock::now() < drain_end && read_batch(stream::kDrainQuiet)) {
   }
   if (!o.json) print_table(rows, false, nodes);
   return heard ? 0 : 1;  // nothing ever arrived: the endpoint is wrong or the node is not there

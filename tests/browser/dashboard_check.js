@@ -1,6 +1,6 @@
 // Opens the dashboard in Debian's headless Chromium (puppeteer-core over the DevTools
 // protocol; no browser download) and reports what its DOM shows, as JSON on stdout.
-// usage: node dashboard_check.js URL SCREENSHOT.png WAIT_S
+// usage: node dashboard_check.js URL SCREENSHOT.png WAIT_S (PERFORMERS=N: the cards waited for)
 "use strict";
 const puppeteer = require("puppeteer-core");
 
@@ -31,10 +31,19 @@ const puppeteer = require("puppeteer-core");
       // teaching needs --control: without it no card nor panel offers it
       teach_shown: [...document.querySelectorAll(".teachrow, #teach")].some(e => e.offsetParent !== null),
     }));
-    await new Promise(r => setTimeout(r, 1000 * Number(waitS)));
-    out.first = await read();
-    await new Promise(r => setTimeout(r, 2000));
-    out.second = await read();
+    // (polls until what is checked is there, WAIT_S at most each)
+    const poll = async (done) => {
+      const end = Date.now() + 1000 * Number(waitS);
+      for (let r = await read(); ; r = await read()) {
+        if (done(r) || Date.now() >= end) return r;
+        await new Promise(res => setTimeout(res, 100));
+      }
+    };
+    out.first = await poll(r => r.performers.length >= Number(process.env.PERFORMERS || 1) &&
+                                r.performers.every(p => p.label && p.samples >= 25));  // (~2.5 s of a stream: its window full)
+    const before = Object.fromEntries(out.first.performers.map(p => [p.id, p.samples]));
+    out.second = await poll(r => r.status_rows >= 5 &&
+                                 r.performers.every(p => p.samples > (before[p.id] || 0) + 10));
     await page.screenshot({ path: shot });
     console.error("PHASE1");  // the caller may now restart the dashboard
     // the dashboard may now be restarted by the caller: watch the page reconnect
@@ -42,7 +51,14 @@ const puppeteer = require("puppeteer-core");
     const until = Date.now() + 1000 * Number(process.env.WATCH_S || 0);
     while (Date.now() < until) {
       const s = await page.evaluate(() => document.querySelector("#conn").dataset.state);
-      if (out.states[out.states.length - 1] !== s) out.states.push(s);
+      if (out.states[out.states.length - 1] !== s) {
+        out.states.push(s);
+        console.error("STATE " + s);  // the caller waits for these
+      }
+      if (s === "live" && out.states.includes("reconnecting")) {  // back: until every stream ends
+        const now = await read();
+        if (now.performers.length && now.performers.every(p => p.ended)) break;
+      }
       await new Promise(r => setTimeout(r, 100));
     }
     out.last = await read();

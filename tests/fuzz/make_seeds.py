@@ -12,7 +12,6 @@ import struct
 import subprocess
 import sys
 import tempfile
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
@@ -39,8 +38,7 @@ def main(kinespec, out):
                                stderr=subprocess.PIPE, text=True)
         assert "recording on" in rec.stderr.readline()
         subprocess.run([kinespec, "replay", *clips, "--udp", f"127.0.0.1:{port}", "--quiet"], check=True)
-        time.sleep(0.3)
-        rec.send_signal(signal.SIGINT)
+        rec.send_signal(signal.SIGINT)  # (what it has received is recorded before it stops)
         rec.communicate(timeout=30)
         with open(rec_path, "rb") as f:
             data = f.read()
