@@ -14,6 +14,7 @@ add_library(kinespec_dsp
   resample.cpp
   sos_filter.cpp
   spectrum.cpp
+  templates.cpp
   window_stats.cpp
 )
 add_library(kinespec::dsp ALIAS kinespec_dsp)

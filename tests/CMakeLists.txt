@@ -1,7 +1,7 @@
 include(GoogleTest)
 
 add_executable(dsp_tests dsp_filter_test.cpp dsp_spectrum_test.cpp dsp_cluster_test.cpp dsp_optimize_test.cpp
-  dsp_label_test.cpp)
+  dsp_label_test.cpp dsp_templates_test.cpp)
 target_link_libraries(dsp_tests PRIVATE kinespec::dsp GTest::gtest_main)
 target_compile_definitions(dsp_tests PRIVATE
   KINESPEC_TEST_REFERENCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/reference")
