@@ -39,7 +39,9 @@ std::ofstream open_output(const StudySettings& o, const std::string& name) {
 }  // namespace
 
 void write_tables(const StudySettings& o, const Study& s) {
-  const auto& [clips, grid, summary] = s;
+  const ClipTable& clips = s.clips;
+  const Grid& grid = s.grid;
+  const std::vector<Summary>& summary = s.summary;
   fs::create_directories(fs::path(o.outdir) / "figures");
   const std::size_t nk = grid.weights();
   auto setting_columns = [&](std::size_t si) {
