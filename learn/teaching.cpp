@@ -6,6 +6,8 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "stream/atomic_file.hpp"
@@ -246,6 +248,23 @@ ModelOptions few_shot_options(const PipelineSettings& settings) {
   o.part_weights = {{dsp::EmbeddingPart::swing_shape, 0.3}, {dsp::EmbeddingPart::twist, 0.5}};
   o.false_unknown = 0.05;
   return o;
+}
+
+std::size_t most_takes_per_category(const std::vector<LabelledWindows>& clips) {
+  std::map<std::string, std::set<std::string>> takes;
+  for (const auto& c : clips) takes[c.category].insert(c.take);
+  std::size_t most = 0;
+  for (const auto& [category, t] : takes) most = std::max(most, t.size());
+  return most;
+}
+
+bool use_few_shot_options_if_few(ModelOptions& o, const std::vector<LabelledWindows>& clips) {
+  if (clips.empty() || most_takes_per_category(clips) > kFewExamples) return false;
+  const ModelOptions f = few_shot_options(o.settings);
+  o.parts = f.parts;
+  o.part_weights = f.part_weights;
+  o.false_unknown = f.false_unknown;
+  return true;
 }
 
 TaughtModel train_from_folder(const std::string& dir, const ModelOptions& options) {

@@ -113,4 +113,15 @@ struct TaughtModel {
 /// held-out 'unknown' radius (docs/teaching.md).
 [[nodiscard]] ModelOptions few_shot_options(const PipelineSettings& settings);
 
+/// At most this many takes of every movement are few examples: `kinespec train` and `evaluate`
+/// then train with the few-shot options unless told what to use (docs/teaching.md).
+inline constexpr std::size_t kFewExamples = 5;
+
+/// The most takes of any one category among `clips` (a take's copies and alternates once).
+[[nodiscard]] std::size_t most_takes_per_category(const std::vector<LabelledWindows>& clips);
+
+/// `o` with the few-shot embedding, part weights and 'unknown' radius (the rest kept), if
+/// `clips` has at most kFewExamples takes of each category; whether it was changed.
+bool use_few_shot_options_if_few(ModelOptions& o, const std::vector<LabelledWindows>& clips);
+
 }  // namespace kinespec::learn

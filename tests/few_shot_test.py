@@ -32,6 +32,10 @@ FEW_SHOT = ["--embedding", "features,speed_shape,travel_dir,travel,swing_shape,t
             "--false-unknown", "0.05", "--part-weights", "swing_shape=0.3,twist=0.5"]
 
 
+# what `kinespec train` used whatever the examples (now: with more than 5 takes a movement)
+OLD_DEFAULTS = ["--embedding", "features,posture_mean,joint_speed"]
+
+
 def bandai_clips():
     """(content, style, path) of every clip of bandai-1, dataset-1_{content}_{style}_{id}.bvh."""
     for f in sorted(os.listdir(os.path.join(BANDAI, "data"))):
@@ -96,7 +100,7 @@ def unknown_share(j):
 
 class FewShot(unittest.TestCase):
     def test_two_styles_taught_hold_on_the_other_thirteen(self):
-        """Before (the defaults of `kinespec train`): 0.21 balanced on these choices, almost every
+        """Before (the defaults `kinespec train` had for any number of examples): 0.21 balanced on these choices, almost every
         window `unknown` (the rejection radius came from the taught clips' own windows) and walk-back
         taken for walk (no part of the embedding saw where the body goes). The few-shot options before
         the shape parts: 0.69 balanced and 0.70 of clips on average, the worst choice 0.47. With the
@@ -110,7 +114,11 @@ class FewShot(unittest.TestCase):
         for seed in range(4):
             j = run(2, seed, FEW_SHOT)
             few.append(j)
-            plain.append(run(2, seed, []))
+            plain.append(run(2, seed, OLD_DEFAULTS))
+            if seed == 0:  # with no option given, train sees few examples and takes the same options
+                same = run(2, seed, [])
+                for key in ("balanced_accuracy", "clip_majority_accuracy", "confusion"):
+                    self.assertEqual(same[key], j[key], key)
             print(f"taught {'+'.join(taught_styles(2, seed))}: balanced {j['balanced_accuracy']:.3f}, clip majority "
                   f"{j['clip_majority_accuracy']:.3f}, unknown {unknown_share(j):.3f} (defaults: "
                   f"{plain[-1]['balanced_accuracy']:.3f})", file=sys.stderr)
@@ -129,7 +137,7 @@ def table():
     # the choices of styles the options were chosen on (seeds 0-7), then for k = 2 the 16 never
     # used to choose
     for k, seeds in ((1, range(8)), (2, range(8)), (3, range(8)), (5, range(8)), (2, range(8, 24))):
-        plain = [run(k, s, []) for s in seeds]
+        plain = [run(k, s, OLD_DEFAULTS) for s in seeds]
         few = [run(k, s, FEW_SHOT) for s in seeds]
         b = [j["balanced_accuracy"] for j in few]
         print(f"| {k} | {len(seeds)}{'' if seeds.start == 0 else f' (seeds {seeds.start}-{seeds.stop - 1})'} | {mean(plain, 'balanced_accuracy'):.3f} / {mean(plain, 'clip_majority_accuracy'):.3f} "
@@ -143,7 +151,7 @@ def untaught():
     print("| rule | taught movements, other styles: balanced / `unknown` | untaught movements called `unknown` |")
     print("|---|---|---|")
     at = FEW_SHOT.index("--false-unknown") + 1
-    rules = (("the defaults of `kinespec train` (3 x spread)", []), ("the few-shot options", FEW_SHOT),
+    rules = (("the old defaults of `kinespec train` (3 x spread)", OLD_DEFAULTS), ("the few-shot options", FEW_SHOT),
              *((f"the few-shot options, `--false-unknown {r}`", [*FEW_SHOT[:at], r, *FEW_SHOT[at + 1:]])
                for r in ("0.2", "0.4")))
     for name, options in rules:

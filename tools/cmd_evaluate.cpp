@@ -153,11 +153,12 @@ int cmd_evaluate(cli::Args& args) {
     throw cli::UsageError("--cv is '" + *cv + "'; expected take or subject");
   std::optional<learn::Model> fixed;
   learn::ModelOptions opts;
+  bool chosen = true;
   if (model_path) {
     fixed = learn::Model::load(*model_path);
     opts.settings = fixed->settings;
   } else {
-    opts = parse_train_options(args);
+    opts = parse_train_options(args, &chosen);
   }
   const auto set = parse_clip_set_options(args, fixed ? nullptr : &opts);
   const auto dirs = args.positionals();
@@ -166,9 +167,10 @@ int cmd_evaluate(cli::Args& args) {
   // only the parts the model reads, but all of them for --windows (the CSV has every dimension)
   const dsp::PartMask parts = windows_csv ? dsp::PartMask{}
                               : fixed     ? fixed->needed_parts()
-                                          : dsp::PartMask::of(opts.parts);
+                                          : parts_to_stream(opts, chosen);
   const auto clips = stream_clip_set(dirs[0], set, opts.settings, "evaluate", parts);
   if (clips.empty()) throw std::runtime_error(dirs[0] + ": no clip could be read");
+  if (!fixed) decide_options(opts, chosen, clips, "evaluate");
 
   if (windows_csv) write_windows_csv(*windows_csv, clips, opts.settings.min_fill);
 

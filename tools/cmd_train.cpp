@@ -37,13 +37,15 @@ int cmd_train(cli::Args& args) {
   for (const auto& t : args.positionals_raw()) cmdline += " " + t;
   args.alias("-o", "output");
   const std::string out = args.required("output");
-  const auto opts = parse_train_options(args);
+  bool chosen = false;
+  auto opts = parse_train_options(args, &chosen);
   const auto set = parse_clip_set_options(args, &opts);
   const auto dirs = args.positionals();
   if (dirs.size() != 1) throw cli::UsageError("expected one DIR");
 
   const auto clips =
-      stream_clip_set(dirs[0], set, opts.settings, "train", dsp::PartMask::of(opts.parts));
+      stream_clip_set(dirs[0], set, opts.settings, "train", parts_to_stream(opts, chosen));
+  decide_options(opts, chosen, clips, "train");
   auto model = learn::train_model(clips, opts);
   model.trained_with = cmdline;
   model.save(out);

@@ -1,14 +1,14 @@
 #include "labelled_set.hpp"
 
-#include "stream/text.hpp"
-
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 
 #include "learn/clip_set.hpp"
+#include "learn/teaching.hpp"
 #include "live_options.hpp"
+#include "stream/text.hpp"
 
 namespace kinespec::tools {
 
@@ -78,7 +78,9 @@ const char* const kTrainHelp =
     "                        travel_dir, travel_spread, speed_shape, accel_shape,\n"
     "                        swing_shape, travel_pace, twist, tilt_swing (docs/labels.md, \"The\n"
     "                        label embedding\")\n"
-    "                        (default: features,posture_mean,joint_speed)\n"
+    "                        (default: with at most 5 takes of each movement the few-shot\n"
+    "                        options, said on stderr, docs/teaching.md; else\n"
+    "                        features,posture_mean,joint_speed)\n"
     "  --part-weights LIST   weights of parts in the standardised space, e.g.\n"
     "                        swing_shape=0.3 (a part not named weighs 1; with LDA they act\n"
     "                        through the shrinkage: docs/teaching.md)\n"
@@ -104,12 +106,12 @@ const char* const kTrainHelp =
     "  --lead L              evidence lead a new label needs, 0..1 (default 0.2)\n"
     "  --hold-s H            ... held for H s before the label changes (default 0.3)\n";
 
-learn::ModelOptions parse_train_options(cli::Args& args) {
+learn::ModelOptions parse_train_options(cli::Args& args, bool* chosen) {
   learn::ModelOptions o;
   o.settings = parse_pipeline(args);
-  o.parts =
-      dsp::parse_embedding_parts(args.value_or("embedding", "features,posture_mean,joint_speed"));
-  o.part_weights = dsp::parse_part_weights(args.value_or("part-weights", ""));
+  const auto embedding = args.value("embedding"), weights = args.value("part-weights");
+  o.parts = dsp::parse_embedding_parts(embedding.value_or("features,posture_mean,joint_speed"));
+  o.part_weights = dsp::parse_part_weights(weights.value_or(""));
   if (const auto part = dsp::unheld_weight(o.parts, o.part_weights))
     throw cli::UsageError("--part-weights weighs " + std::string(dsp::to_string(*part)) +
                           ", which --embedding does not list");
@@ -124,7 +126,9 @@ learn::ModelOptions parse_train_options(cli::Args& args) {
   o.still_speed = args.number_or("still-speed", o.still_speed);
   o.still_spread = args.number_or("still-spread", o.still_spread);
   o.min_spread = args.number_or("min-spread", o.min_spread);
-  o.false_unknown = args.number_or("false-unknown", o.false_unknown);
+  const auto false_unknown = args.number("false-unknown");
+  o.false_unknown = false_unknown.value_or(o.false_unknown);
+  if (chosen) *chosen = embedding || weights || false_unknown;
   if (!(o.false_unknown >= 0 && o.false_unknown < 1))
     throw cli::UsageError("--false-unknown must be in [0, 1)");
   o.smoothing.time_constant_s = args.number_or("smooth-s", o.smoothing.time_constant_s);
@@ -132,6 +136,23 @@ learn::ModelOptions parse_train_options(cli::Args& args) {
   o.smoothing.hold_s = args.number_or("hold-s", o.smoothing.hold_s);
   o.smoothing.validate();
   return o;
+}
+
+dsp::PartMask parts_to_stream(const learn::ModelOptions& o, bool chosen) {
+  auto parts = o.parts;
+  if (!chosen)
+    for (const auto p : learn::few_shot_options(o.settings).parts) parts.push_back(p);
+  return dsp::PartMask::of(parts);
+}
+
+void decide_options(learn::ModelOptions& o, bool chosen,
+                    const std::vector<learn::LabelledWindows>& clips, const char* who) {
+  if (chosen || !learn::use_few_shot_options_if_few(o, clips)) return;
+  std::fprintf(stderr,
+               "kinespec %s: %zu take(s) of a movement at most: few examples, so the few-shot "
+               "options (docs/teaching.md): --embedding %s --part-weights %s --false-unknown %g\n",
+               who, learn::most_takes_per_category(clips), dsp::to_string(o.parts).c_str(),
+               dsp::to_string(o.part_weights).c_str(), o.false_unknown);
 }
 
 namespace {

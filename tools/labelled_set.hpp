@@ -38,7 +38,19 @@ inline constexpr const char* kNoAltHelp =
 
 /// --embedding, --classifier, --shrinkage, --unknown-factor, --still-speed, --min-spread,
 /// --smooth-s, --lead, --hold-s, and the pipeline options.
-[[nodiscard]] learn::ModelOptions parse_train_options(cli::Args& args);
+/// `chosen`, if given, says whether --embedding, --part-weights or --false-unknown was given:
+/// if none was, train and evaluate use the few-shot ones where every category has at most
+/// learn::kFewExamples takes (decide_options).
+[[nodiscard]] learn::ModelOptions parse_train_options(cli::Args& args, bool* chosen = nullptr);
+
+/// The parts to stream a set with before decide_options: `o`'s, and the few-shot ones too unless
+/// the user chose.
+[[nodiscard]] dsp::PartMask parts_to_stream(const learn::ModelOptions& o, bool chosen);
+
+/// After streaming: the few-shot options if the user chose none and the examples are few, said
+/// on stderr by `who` (how many takes a category has at most).
+void decide_options(learn::ModelOptions& o, bool chosen,
+                    const std::vector<learn::LabelledWindows>& clips, const char* who);
 extern const char* const kTrainHelp;
 
 }  // namespace kinespec::tools
