@@ -4,6 +4,8 @@
 #include "node/node.hpp"
 
 #include <gtest/gtest.h>
+
+#include <filesystem>
 #include <sched.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -629,11 +631,15 @@ TEST(Node, ModelSwitchedWhileTheStreamsGoOn) {
   first.id = "first:0";
   NodeHarness h(cfg, first);
   kl::Model second = plane_model(s, {"left", "centre", "right"}, {{0, 0}, {5, 5}, {9, 9}}, 1000);
-  const std::string second_path = ::testing::TempDir() + "second.json";
+  // (file names of this test alone: ctest runs the tests of this file in parallel processes,
+  // and ModelSwitchesAreRateLimited's second.json, of two categories, once replaced this one)
+  const std::string dir = ::testing::TempDir() + "model-switched/";
+  std::filesystem::create_directories(dir);
+  const std::string second_path = dir + "second.json";
   second.save(second_path);
   kl::PipelineSettings other = s;
   other.window_s = 1.5;
-  const std::string other_path = ::testing::TempDir() + "other.json";
+  const std::string other_path = dir + "other.json";
   plane_model(other, {"x", "y"}, {{0, 0}, {1, 1}}, 1).save(other_path);
   const auto text = kl::Model::read_file;
 
@@ -753,7 +759,9 @@ TEST(Node, ModelSwitchesAreRateLimited) {
   kl::Model first = plane_model(s, {"near", "far"}, {{0, 0}, {100, 100}}, 1000);
   first.id = "first:0";
   NodeHarness h(cfg, first);
-  const std::string second = ::testing::TempDir() + "second.json";
+  const std::string dir = ::testing::TempDir() + "model-switches-rate-limited/";  // (its own)
+  std::filesystem::create_directories(dir);
+  const std::string second = dir + "second.json";
   plane_model(s, {"left", "right"}, {{0, 0}, {9, 9}}, 1000).save(second);
   ControlRequests command(h.node().control_endpoint());
   const auto t0 = std::chrono::steady_clock::now();
