@@ -80,11 +80,12 @@ std::vector<double> splice(const std::vector<TemplateExample>& examples, int cls
 
 }  // namespace
 
-std::vector<double> resample_path(std::span<const double> frames, std::size_t dims,
-                                  std::size_t points, std::span<const double> at) {
-  const std::size_t rows = dims ? frames.size() / dims : 0;
-  if (rows == 0 || points < 2) throw std::invalid_argument("resample_path: no frames or < 2 points");
-  std::vector<double> cum(rows, 0.0);  // the path's length up to each frame
+namespace {
+
+/// The path's length up to each of `rows` frames (0 at the first).
+std::vector<double> path_lengths(std::span<const double> frames, std::size_t dims,
+                                 std::size_t rows) {
+  std::vector<double> cum(rows, 0.0);
   for (std::size_t r = 1; r < rows; ++r) {
     double s = 0;
     for (std::size_t k = 0; k < dims; ++k) {
@@ -93,6 +94,14 @@ std::vector<double> resample_path(std::span<const double> frames, std::size_t di
     }
     cum[r] = cum[r - 1] + std::sqrt(s);
   }
+  return cum;
+}
+
+/// resample_path with the path's lengths `cum` (path_lengths) already known.
+std::vector<double> resample_along(std::span<const double> frames, std::size_t dims,
+                                   const std::vector<double>& cum, std::size_t points,
+                                   std::span<const double> at) {
+  const std::size_t rows = cum.size();
   std::vector<double> out(points * dims);
   const double total = cum.back();
   std::size_t r = 0;
@@ -109,33 +118,43 @@ std::vector<double> resample_path(std::span<const double> frames, std::size_t di
   return out;
 }
 
+std::size_t rows_of(std::span<const double> frames, std::size_t dims, std::size_t points) {
+  const std::size_t rows = dims ? frames.size() / dims : 0;
+  if (rows == 0 || points < 2) throw std::invalid_argument("resample_path: no frames or < 2 points");
+  return rows;
+}
+
+}  // namespace
+
+std::vector<double> resample_path(std::span<const double> frames, std::size_t dims,
+                                  std::size_t points, std::span<const double> at) {
+  const std::size_t rows = rows_of(frames, dims, points);
+  return resample_along(frames, dims, path_lengths(frames, dims, rows), points, at);
+}
+
 Course make_course(std::span<const double> frames, std::size_t dims, const TemplateSpec& spec,
                    std::span<const double> at) {
   if (spec.points < 3) throw std::invalid_argument("templates: at least 3 points");
-  const auto p = resample_path(frames, dims, spec.points, at);
+  const auto cum = path_lengths(frames, dims, rows_of(frames, dims, spec.points));
+  const auto p = resample_along(frames, dims, cum, spec.points, at);
   Course c;
+  c.length = cum.back();
   const std::size_t m = spec.points - 1;
   c.steps.resize(m * dims);
   c.travel.assign(dims, 0.0);
   std::vector<double> lo(p.begin(), p.begin() + std::ptrdiff_t(dims)), hi = lo;
   for (std::size_t i = 0; i < m; ++i) {
-    std::vector<double> step(dims);
+    double* step = c.steps.data() + i * dims;
+    double norm = 0;
     for (std::size_t k = 0; k < dims; ++k) {
       step[k] = p[(i + 1) * dims + k] - p[i * dims + k];
+      norm += step[k] * step[k];
       c.travel[k] += std::abs(step[k]);
       lo[k] = std::min(lo[k], p[(i + 1) * dims + k]);
       hi[k] = std::max(hi[k], p[(i + 1) * dims + k]);
     }
-    normalise(step);
-    std::copy(step.begin(), step.end(), c.steps.begin() + std::ptrdiff_t(i * dims));
-  }
-  for (std::size_t r = 1; r < frames.size() / dims; ++r) {
-    double sq = 0;
-    for (std::size_t k = 0; k < dims; ++k) {
-      const double dv = frames[r * dims + k] - frames[(r - 1) * dims + k];
-      sq += dv * dv;
-    }
-    c.length += std::sqrt(sq);
+    norm = std::sqrt(norm);  // the unit step (a zero row where the path stops)
+    for (std::size_t k = 0; k < dims; ++k) step[k] = norm > 1e-12 ? step[k] / norm : 0.0;
   }
   c.extent.resize(dims);
   for (std::size_t k = 0; k < dims; ++k) c.extent[k] = hi[k] - lo[k];

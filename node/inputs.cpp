@@ -43,10 +43,15 @@ void InputSet::open_udp(const InputOptions& o) {
     stream::UdpReceiver& r = input->receiver();
     udp_.push_back(&r);
     inputs_.push_back(std::move(input));
-    // (a datagram is checked with --udp-key before it is taken)
-    takes_.push_back([this, &r](std::string_view d, std::uint64_t t, std::uint64_t src) {
-      if (const auto bytes = signed_.open(d, t, r.describe())) take_(*bytes, t, src);
-    });
+    // (a datagram is checked with --udp-key before it is taken; the socket's name, for the
+    // log lines of refusals, is made once here, not a datagram)
+    if (signed_.enabled())
+      takes_.push_back([this, where = r.describe()](std::string_view d, std::uint64_t t,
+                                                    std::uint64_t src) {
+        if (const auto bytes = signed_.open(d, t, where)) take_(*bytes, t, src);
+      });
+    else
+      takes_.push_back(take_);
     if (!signed_.enabled() && !stream::is_local_endpoint(ep))
       log(LogLevel::warn, ep + " can be reached from other machines and has no --udp-key: "
                                "anyone who reaches it can send frames");

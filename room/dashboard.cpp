@@ -106,6 +106,8 @@ std::string Dashboard::http_endpoint() const {
   return ep.address().to_string() + ":" + std::to_string(ep.port());
 }
 
+const std::string& Dashboard::following() const noexcept { return impl_->reader.where(); }
+
 std::string Dashboard::teach_url() const {
   if (!impl_->pages.gate.enabled() || !impl_->listener) return "";
   const auto ep = impl_->listener->endpoint();

@@ -31,6 +31,8 @@ class Dashboard {
   [[nodiscard]] std::string http_endpoint() const;
   /// The page's address for teaching (http://HOST:PORT/#teach=TOKEN), "" without teaching.
   [[nodiscard]] std::string teach_url() const;
+  /// What it follows (NodeReader::where).
+  [[nodiscard]] const std::string& following() const noexcept;
   /// Serves until `stop` is true.
   void run(const std::atomic<bool>& stop);
   [[nodiscard]] const DashboardCounters& counters() const noexcept;

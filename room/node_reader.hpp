@@ -41,6 +41,8 @@ class NodeReader {
   NodeReader(const NodeReader&) = delete;
   NodeReader& operator=(const NodeReader&) = delete;
   void start();
+  /// What it follows, as the log says it: the node's endpoint, or "nats " and the servers.
+  [[nodiscard]] const std::string& where() const noexcept { return where_; }
   /// Everything since the last call, into `out` (whose messages are then reused).
   void take(Batch& out);
 

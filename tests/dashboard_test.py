@@ -21,7 +21,7 @@ import time
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import free_port, interrupt, wait_for_line, wait_until  # noqa: E402
+from loopback import cpu_seconds, free_port, interrupt, wait_for_line, wait_until  # noqa: E402
 
 KINESPEC = None
 SHOT = None
@@ -426,14 +426,9 @@ class Doors(unittest.TestCase):
             for _ in range(60):
                 held.append(socket.create_connection(("127.0.0.1", port), timeout=5))
             time.sleep(0.5)  # (the accepts fail from here on)
-
-            def cpu():
-                with open(f"/proc/{p.pid}/stat") as f:
-                    v = f.read().rsplit(")", 1)[1].split()
-                return (int(v[11]) + int(v[12])) / os.sysconf("SC_CLK_TCK")
-            c0, t0 = cpu(), time.monotonic()
+            c0, t0 = cpu_seconds(p.pid), time.monotonic()
             time.sleep(2.0)  # (a CPU share is measured over a time)
-            share = (cpu() - c0) / (time.monotonic() - t0)
+            share = (cpu_seconds(p.pid) - c0) / (time.monotonic() - t0)
             self.assertLess(share, 0.2, "the accept loop spins")
             for c in held:
                 c.close()

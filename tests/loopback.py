@@ -90,6 +90,13 @@ class PipeLines:
         return self.lines
 
 
+def cpu_seconds(pid):
+    """User + system CPU seconds of a process so far (/proc/PID/stat)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def wait_until(condition, timeout, step=0.05):
     """Calls `condition` every `step` s until it returns true or `timeout` s pass; whether it did."""
     end = time.monotonic() + timeout

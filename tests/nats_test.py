@@ -29,7 +29,7 @@ import unittest
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from loopback import CMU, free_port, interrupt, wait_for_line  # noqa: E402
+from loopback import CMU, cpu_seconds, free_port, interrupt, wait_for_line  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tools"))
 from python_subscriber import NatsClient, nkey_public  # noqa: E402
 
@@ -379,13 +379,6 @@ class Restart(unittest.TestCase):
                 self.assertIn("lease(s) to lapse", node.text())
             finally:
                 stop_all([], [node.proc], [srv])
-
-
-def cpu_seconds(pid):
-    """User + system CPU seconds of a process so far (/proc/PID/stat)."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 class Doors(unittest.TestCase):

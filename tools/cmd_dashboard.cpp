@@ -102,9 +102,7 @@ int cmd_dashboard(cli::Args& args) {
   if (!d.teach_url().empty()) std::printf("teach %s\n", d.teach_url().c_str());
   for (const auto& o : cfg.osc) std::printf("osc %s\n", o.c_str());
   std::fflush(stdout);
-  std::fprintf(stderr, "kinespec dashboard: following %s\n",
-               cfg.nats.empty() ? cfg.node.c_str()
-                                : ("nats " + stream::nats::redacted(cfg.nats)).c_str());
+  std::fprintf(stderr, "kinespec dashboard: following %s\n", d.following().c_str());
   std::jthread timer = stop_after(duration);
   d.run(stop_requested());
   if (timer.joinable()) timer.join();
